@@ -1,0 +1,130 @@
+"""Base (identifiable) dynamic parameters, by QR on seeded regressor samples.
+
+As SymPyBotics does numerically: stack ``Y(q, v, a)`` at random states into
+``W``, take the QR factorisation with column pivoting ``W P = Q R``, read the
+rank ``r`` off the diagonal of ``R``, and split the pivoted columns into the
+independent ones (``b``) and the rest (``d``). Then
+
+.. math::
+
+    Y \\pi = Y_b \\beta,\\qquad \\beta = \\pi_b + K \\pi_d,\\qquad
+    K = R_{bb}^{-1} R_{bd},
+
+and the grouping matrix ``G`` (r x 10 nb) gives ``beta = G pi``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+__all__ = ["BaseParameters", "base_parameters", "random_states"]
+
+
+@dataclass
+class BaseParameters:
+    """The base parameter set of a regressor.
+
+    Attributes
+    ----------
+    columns : list of int
+        Indices into ``pi`` of the independent columns (``Y_b = Y[:, columns]``).
+    names : list of str
+        The base parameters as linear combinations of ``pi`` names.
+    grouping : ndarray, shape (r, 10 nb)
+        ``beta = grouping @ pi``.
+    rank : int
+    samples : int
+        Number of random states stacked.
+    seed : int
+    Yb : casadi.Function
+        ``Yb(q, v, a) -> Yb`` with ``tau = Yb beta``.
+    """
+
+    columns: list
+    names: list
+    grouping: np.ndarray
+    rank: int
+    samples: int
+    seed: int
+    tolerance: float
+    Yb: object
+
+    def values(self, pi):
+        """``beta = G pi``."""
+        return self.grouping @ np.asarray(pi, dtype=float)
+
+
+def random_states(robot, n, seed):
+    """``n`` seeded random ``(q, v, a)`` with ``q`` on the manifold (nq x n, nv x n, nv x n)."""
+    import pinocchio as pin
+
+    rng = np.random.default_rng(seed)
+    model = robot.model
+    q0 = pin.neutral(model)
+    Q = np.empty((model.nq, n))
+    for k in range(n):
+        Q[:, k] = pin.integrate(model, q0, rng.uniform(-np.pi, np.pi, model.nv))
+    V = rng.uniform(-2, 2, (model.nv, n))
+    A = rng.uniform(-5, 5, (model.nv, n))
+    return Q, V, A
+
+
+def base_parameters(sym, *, samples=None, seed=20150401, tolerance=None):
+    """Compute the :class:`BaseParameters` of a :class:`~workbench.symbolic.SymbolicModel`."""
+    robot = sym.robot
+    npar = sym.np
+    nv = sym.nv
+    if samples is None:
+        samples = max(20, 3 * npar // max(nv, 1) + 10)
+    Q, V, A = random_states(robot, samples, seed)
+    Y = sym.Y
+    if sym.parameter_names:
+        raise ValueError("base parameters are computed on the numeric model (parameters=None)")
+    Ym = Y.map(samples)
+    W = np.asarray(Ym(Q, V, A))  # nv x (np * samples)
+    W = W.reshape(nv, samples, npar, order="F").transpose(1, 0, 2).reshape(samples * nv, npar)
+    _, R, P = scipy.linalg.qr(W, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    if tolerance is None:
+        tolerance = max(W.shape) * np.finfo(float).eps * (d[0] if d.size else 1.0) * 1e3
+    r = int(np.sum(d > tolerance))
+    b = list(P[:r])
+    dd = list(P[r:])
+    K = np.linalg.solve(R[:r, :r], R[:r, r:]) if dd else np.zeros((r, 0))
+    K[np.abs(K) < 1e-10] = 0.0
+    G = np.zeros((r, npar))
+    for row, col in enumerate(b):
+        G[row, col] = 1.0
+    for c, col in enumerate(dd):
+        G[:, col] = K[:, c]
+    order = np.argsort(b)
+    G = G[order]
+    b = [b[i] for i in order]
+    names = []
+    pn = sym.pi_names
+    for row in range(r):
+        terms = []
+        for col in np.nonzero(G[row])[0]:
+            c = G[row, col]
+            if col == b[row] and c == 1.0:
+                terms.insert(0, pn[col])
+            else:
+                terms.append(f"{c:+.6g}*{pn[col]}")
+        names.append(" ".join(terms))
+    q = ca.SX.sym("q", sym.nq)
+    v = ca.SX.sym("v", nv)
+    a = ca.SX.sym("a", nv)
+    Yb = ca.Function("Yb", [q, v, a], [Y(q, v, a)[:, b]], ["q", "v", "a"], ["Yb"])
+    return BaseParameters(
+        columns=[int(x) for x in b],
+        names=names,
+        grouping=G,
+        rank=r,
+        samples=samples,
+        seed=seed,
+        tolerance=float(tolerance),
+        Yb=Yb,
+    )

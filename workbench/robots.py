@@ -1,0 +1,354 @@
+"""Robots: URDF (or a known name) -> validated Pinocchio model -> :class:`Robot`.
+
+>>> import workbench
+>>> robot = workbench.load_robot("thesis-arm")
+>>> robot.nq, robot.nv, robot.tip
+(2, 2, 'tip')
+>>> sym = robot.symbolic()
+>>> sym.M([0.1, 0.2]).shape
+(2, 2)
+
+Known names are the two thesis arms (``urdf/``) and robots of
+example-robot-data 6, whose wheel ships URDFs under the cmeel prefix with no
+Python loader; :func:`example_robot_data_dir` finds them from the installed
+distribution's file list, then from ``sys.path``.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import WorkbenchError
+
+__all__ = ["Robot", "load_robot", "known_robots", "example_robot_data_dir", "URDF_DIR"]
+
+URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
+
+#: The thesis's gravity, m/s^2 (section 5.6); Pinocchio's default is 9.81.
+THESIS_G = 9.8
+
+
+@dataclass(frozen=True)
+class _Entry:
+    path: str  # relative to URDF_DIR ("thesis") or the example-robot-data robots folder
+    origin: str  # "thesis" or "erd"
+    gravity: float | None = None
+    lock: tuple = ()  # joints locked at their neutral value (buildReducedModel)
+    note: str = ""
+
+
+_REGISTRY = {
+    "thesis-arm": _Entry("thesis_arm.urdf", "thesis", THESIS_G, note="Khan (2015) ch. 3/5 arm, vertical plane"),
+    "thesis-arm-horizontal": _Entry(
+        "thesis_arm_horizontal.urdf", "thesis", THESIS_G, note="Khan (2015) 3.2.2 Form I, horizontal plane"
+    ),
+    "ur3": _Entry("ur_description/urdf/ur3_robot.urdf", "erd"),
+    "ur5": _Entry("ur_description/urdf/ur5_robot.urdf", "erd"),
+    "ur10": _Entry("ur_description/urdf/ur10_robot.urdf", "erd"),
+    "xarm7": _Entry("xarm_description/urdf/xarm7.urdf", "erd"),
+    "z1": _Entry("z1_description/urdf/z1.urdf", "erd"),
+    "so100": _Entry("so_arm_description/urdf/so100.urdf", "erd"),
+    "so101": _Entry("so_arm_description/urdf/so101.urdf", "erd"),
+    "panda": _Entry(
+        "panda_description/urdf/panda.urdf",
+        "erd",
+        lock=("panda_finger_joint1", "panda_finger_joint2"),
+        note="7-joint arm; the gripper's mimic finger pair is locked at neutral",
+    ),
+    "double_pendulum": _Entry("double_pendulum_description/urdf/double_pendulum.urdf", "erd"),
+    "asr_twodof": _Entry("asr_twodof_description/urdf/TwoDofs.urdf", "erd"),
+    "finger_edu": _Entry("finger_edu_description/robots/finger_edu.urdf", "erd"),
+    "a1": _Entry("a1_description/urdf/a1.urdf", "erd", note="fixed-base load of the legged tree"),
+    "solo12": _Entry("solo_description/robots/solo12.urdf", "erd", note="fixed-base load of the legged tree"),
+    "kinova": _Entry("kinova_description/robots/kinova.urdf", "erd"),
+}
+
+
+def known_robots():
+    """Names accepted by :func:`load_robot`."""
+    return sorted(_REGISTRY)
+
+
+def example_robot_data_dir():
+    """The ``robots`` folder of the installed example-robot-data, or raise."""
+    from importlib import metadata
+
+    tail = ("share", "example-robot-data", "robots")
+    try:
+        dist = metadata.distribution("example-robot-data")
+        for f in dist.files or ():
+            parts = Path(str(f)).parts
+            if "share" in parts and "example-robot-data" in parts:
+                i = parts.index("share")
+                cand = Path(dist.locate_file(Path(*parts[: i + 1]))) / "example-robot-data" / "robots"
+                if cand.is_dir():
+                    return cand
+    except metadata.PackageNotFoundError:
+        pass
+    for p in sys.path:
+        cand = Path(p) / "cmeel.prefix" / Path(*tail)
+        if cand.is_dir():
+            return cand
+    raise WorkbenchError("example-robot-data is not installed (pip install example-robot-data)")
+
+
+def _resolve(source):
+    if isinstance(source, Path) or (isinstance(source, str) and (source.endswith(".urdf") or "/" in source)):
+        path = Path(source)
+        if not path.is_file():
+            raise WorkbenchError(f"URDF file not found: {path}")
+        return path.stem, path, _Entry(str(path), "file")
+    if not isinstance(source, str):
+        raise WorkbenchError(f"robot source must be a URDF path or a name, got {type(source).__name__}")
+    key = source.strip().lower().replace("_", "-")
+    entry = _REGISTRY.get(source) or _REGISTRY.get(key) or _REGISTRY.get(key.replace("-", "_"))
+    if entry is None:
+        raise WorkbenchError(f"unknown robot '{source}'; known robots: {', '.join(known_robots())}")
+    name = next(k for k, v in _REGISTRY.items() if v is entry)
+    base = URDF_DIR if entry.origin == "thesis" else example_robot_data_dir()
+    path = base / entry.path
+    if not path.is_file():
+        raise WorkbenchError(f"URDF of robot '{name}' not found at {path}")
+    return name, path, entry
+
+
+def _inertia_matrix(el):
+    g = lambda k: float(el.get(k, "0"))  # noqa: E731
+    return np.array(
+        [[g("ixx"), g("ixy"), g("ixz")], [g("ixy"), g("iyy"), g("iyz")], [g("ixz"), g("iyz"), g("izz")]]
+    )
+
+
+def validate_urdf(path, locked=()):
+    """Parse and check a URDF before Pinocchio sees it; return the XML root.
+
+    Rejected, each with one clear message: unreadable or malformed XML, a root
+    that is not ``<robot>``, floating or planar joints, mimic joints, negative
+    mass, zero mass with a non-zero rotational inertia, and rotational inertias
+    that are not positive semi-definite or break the triangle inequalities
+    (physically impossible bodies). Zero rotational inertia about the centre of
+    mass is accepted: it is an exact point mass (see ``urdf/thesis_arm.urdf``).
+    """
+    try:
+        text = Path(path).read_bytes()
+    except OSError as exc:
+        raise WorkbenchError(f"cannot read URDF {path}: {exc.strerror or exc}") from None
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise WorkbenchError(f"malformed URDF {path}: {exc}") from None
+    if root.tag != "robot":
+        raise WorkbenchError(f"malformed URDF {path}: root element is <{root.tag}>, expected <robot>")
+    for j in root.iter("joint"):
+        if j.find("parent") is None and j.find("child") is None:
+            continue  # transmission-style references
+        jtype = j.get("type")
+        name = j.get("name")
+        if jtype in ("floating", "planar"):
+            raise WorkbenchError(f"joint '{name}' is {jtype}: floating-base models are not supported yet")
+        if j.find("mimic") is not None and name not in locked:
+            raise WorkbenchError(f"joint '{name}' is a mimic joint: mimic joints are not supported yet")
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        lname = link.get("name")
+        mass_el = inertial.find("mass")
+        try:
+            mass = float(mass_el.get("value")) if mass_el is not None else 0.0
+            I = _inertia_matrix(inertial.find("inertia")) if inertial.find("inertia") is not None else np.zeros((3, 3))
+        except (TypeError, ValueError) as exc:
+            raise WorkbenchError(f"malformed URDF {path}: link '{lname}' inertial: {exc}") from None
+        if not np.isfinite(mass) or not np.all(np.isfinite(I)):
+            raise WorkbenchError(f"link '{lname}' has a non-finite mass or inertia")
+        if mass < 0:
+            raise WorkbenchError(f"link '{lname}' has negative mass {mass:g} kg")
+        scale = max(1.0, float(np.abs(I).max()))
+        if mass == 0 and np.abs(I).max() > 0:
+            raise WorkbenchError(f"link '{lname}' has zero mass but a non-zero rotational inertia")
+        ev = np.linalg.eigvalsh(I)
+        if ev.min() < -1e-9 * scale:
+            raise WorkbenchError(
+                f"link '{lname}' has an inertia that is not positive (semi)definite: eigenvalues {np.round(ev, 12).tolist()}"
+            )
+        e = np.sort(ev)
+        if e[0] + e[1] < e[2] - 1e-9 * scale:
+            raise WorkbenchError(
+                f"link '{lname}' has a physically impossible inertia: principal moments {e.tolist()} break the triangle inequality"
+            )
+    return root
+
+
+def _tip_frame(model, tip):
+    import pinocchio as pin
+
+    if tip is not None:
+        if not model.existFrame(tip):
+            names = [f.name for f in model.frames]
+            raise WorkbenchError(f"unknown tip frame '{tip}'; frames: {', '.join(names)}")
+        return model.getFrameId(tip)
+    last = model.njoints - 1
+    ids = [i for i, f in enumerate(model.frames) if f.parentJoint == last and f.type != pin.FrameType.JOINT]
+    if not ids:
+        ids = [i for i, f in enumerate(model.frames) if f.parentJoint == last]
+    return ids[-1] if ids else len(model.frames) - 1
+
+
+def _gravity_vector(gravity, default):
+    if gravity is None:
+        return None if default is None else np.array([0.0, 0.0, -default])
+    arr = np.asarray(gravity, dtype=float) if not isinstance(gravity, (int, float)) else None
+    if arr is None:
+        return np.array([0.0, 0.0, -float(gravity)])
+    if arr.shape == ():
+        return np.array([0.0, 0.0, -float(arr)])
+    if arr.shape != (3,):
+        raise WorkbenchError(f"gravity must be a magnitude or a 3-vector, got shape {arr.shape}")
+    return arr
+
+
+class Robot:
+    """A validated Pinocchio model with its tip frame.
+
+    Attributes
+    ----------
+    name : str
+    urdf : pathlib.Path
+    model : pinocchio.Model
+        The one model truth (gravity set on it).
+    nq, nv : int
+    tip : str
+        Name of the tip (end-effector) frame; ``tip_id`` its index.
+    """
+
+    def __init__(self, name, urdf, model, tip_id, note=""):
+        self.name = name
+        self.urdf = Path(urdf)
+        self.model = model
+        self.nq = model.nq
+        self.nv = model.nv
+        self.tip_id = int(tip_id)
+        self.tip = model.frames[tip_id].name
+        self.note = note
+        self._symbolic = {}
+
+    def __repr__(self):
+        return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, tip={self.tip!r})"
+
+    @property
+    def gravity(self):
+        return np.asarray(self.model.gravity.linear).copy()
+
+    @property
+    def joint_names(self):
+        return [self.model.names[i] for i in range(1, self.model.njoints)]
+
+    def parameterizations(self):
+        """Names accepted by :meth:`symbolic` besides ``None``."""
+        names = ["inertial"]
+        if self.name in ("thesis-arm", "thesis-arm-horizontal"):
+            names.append("thesis")
+        return names
+
+    def symbolic(self, parameters=None):
+        """The :class:`~workbench.symbolic.SymbolicModel` of this robot.
+
+        Parameters
+        ----------
+        parameters : None, "inertial", "thesis" or Parameterization
+            ``None``: numeric inertial parameters from the URDF. ``"inertial"``:
+            all ``10 nb`` dynamic parameters as one input ``pi``. ``"thesis"``
+            (thesis arms only): the point masses, link lengths and gravity
+            ``m1, m2, l1, l2, g`` as inputs, so that e.g. ``M(q, m1, m2, l1, l2, g)``.
+        """
+        from . import dynamics as dyn
+        from .symbolic import Parameterization, SymbolicModel, inertial_parameterization
+
+        key = parameters if isinstance(parameters, (str, type(None))) else id(parameters)
+        if key in self._symbolic:
+            return self._symbolic[key]
+        kin = dyn.kinematics_of(self.model, self.tip_id)
+        if parameters is None:
+            par = None
+        elif isinstance(parameters, Parameterization):
+            par = parameters
+        elif parameters == "inertial":
+            par = inertial_parameterization(len(kin.joints))
+        elif parameters == "thesis" and "thesis" in self.parameterizations():
+            from .thesis_arm import thesis_parameterization
+
+            par = thesis_parameterization(self)
+        else:
+            raise WorkbenchError(
+                f"unknown parameterization {parameters!r} for robot '{self.name}'; known: None, "
+                + ", ".join(repr(p) for p in self.parameterizations())
+            )
+        sym = SymbolicModel(self, kin, par)
+        self._symbolic[key] = sym
+        return sym
+
+    def random_state(self, seed, n=1):
+        """Seeded random ``(q, v, a)`` arrays (nq x n, nv x n, nv x n), q on the manifold."""
+        from .regressor import random_states
+
+        return random_states(self, n, seed)
+
+
+def load_robot(source, *, gravity=None, tip=None):
+    """Load a robot from a URDF path or a known name.
+
+    Parameters
+    ----------
+    source : str or pathlib.Path
+        A URDF path, ``"thesis-arm"``, ``"thesis-arm-horizontal"`` or an
+        example-robot-data name (:func:`known_robots`).
+    gravity : float or array_like of 3, optional
+        A magnitude (acting along -z) or a vector. Default: 9.8 m/s^2 for the
+        thesis arms, Pinocchio's 9.81 otherwise.
+    tip : str, optional
+        Name of the tip frame. Default: the last frame attached to the last
+        joint of the chain.
+
+    Returns
+    -------
+    Robot
+    """
+    import pinocchio as pin
+
+    name, path, entry = _resolve(source)
+    validate_urdf(path, entry.lock)
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except Exception as exc:  # Pinocchio's parser errors are RuntimeError/ValueError
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise WorkbenchError(f"Pinocchio cannot build a model from {path}: {msg}") from None
+    if entry.lock:
+        ids = [model.getJointId(j) for j in entry.lock if model.existJointName(j)]
+        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+    if model.nv == 0:
+        raise WorkbenchError(f"robot '{name}' has no moving joints")
+    from .dynamics import joints_of
+
+    joints_of(model)  # raises on unsupported joint types
+    _check_masses(model, name)
+    g = _gravity_vector(gravity, entry.gravity)
+    if g is not None:
+        model.gravity = pin.Motion(np.asarray(g, dtype=float), np.zeros(3))
+    return Robot(name, path, model, _tip_frame(model, tip), entry.note)
+
+
+def _check_masses(model, name):
+    """Every moving joint must carry some mass (itself or its subtree)."""
+    sub = [model.inertias[i].mass for i in range(model.njoints)]
+    for i in range(model.njoints - 1, 0, -1):
+        p = model.parents[i]
+        if p > 0:
+            sub[p] += sub[i]
+    for i in range(1, model.njoints):
+        if not sub[i] > 0 or not math.isfinite(sub[i]):
+            raise WorkbenchError(f"joint '{model.names[i]}' of robot '{name}' moves zero mass")

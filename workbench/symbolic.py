@@ -1,0 +1,211 @@
+"""The symbolic model of a robot: named ``casadi.Function`` objects.
+
+:meth:`workbench.Robot.symbolic` returns a :class:`SymbolicModel` whose
+attributes are the public contract used by the controllers, the claims engine,
+code generation and outside checks:
+
+=========  ==========================  ==========================================
+name       inputs                      meaning
+=========  ==========================  ==========================================
+``M``      ``q``                       joint-space inertia (3.3)
+``h``      ``q, v``                    ``C(q, v) v + g(q)`` (3.4), (3.20)
+``g``      ``q``                       generalized gravity (output ``tau_g``)
+``C``      ``q, v``                    Christoffel form (3.11)
+``Mdot``   ``q, v``                    ``dM/dt`` along ``v``
+``J``      ``q``                       tip Jacobian, 6 x nv, LOCAL_WORLD_ALIGNED (3.25)
+``Y``      ``q, v, a``                 regressor, ``tau = Y pi`` (3.5)-(3.7)
+``Ysl``    ``q, v, vr, ar``            Slotine-Li: ``M ar + C vr + g = Ysl pi``
+``tau``    ``q, v, a``                 inverse dynamics ``M a + h``
+=========  ==========================  ==========================================
+
+With a parameterization, every Function takes the parameter inputs after its
+own (``M(q, m1, m2, l1, l2, g)`` for the thesis arm, or ``M(q, pi)``).
+``pi`` is always the 10 standard dynamic parameters per body in Pinocchio's
+order (``Inertia.toDynamicParameters``), body after body.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import dynamics as dyn
+from .spatial import SE3
+
+__all__ = ["SymbolicModel", "Parameterization", "inertial_parameterization", "FUNCTION_NAMES"]
+
+FUNCTION_NAMES = ("M", "h", "g", "C", "Mdot", "J", "Y", "Ysl", "tau")
+
+PI_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+
+@dataclass
+class Parameterization:
+    """Symbolic model parameters and how they enter the kinematics.
+
+    Parameters
+    ----------
+    name : str
+        Short name (``"thesis"``, ``"inertial"``).
+    inputs : list of (str, casadi.SX)
+        The Function inputs added after the state arguments, in order.
+    apply : callable
+        ``apply(kin) -> kin`` returning a copy of the numeric
+        :class:`~workbench.dynamics.Kinematics` with symbolic entries.
+    """
+
+    name: str
+    inputs: list
+    apply: object
+
+
+def inertial_parameterization(nbodies):
+    """All ``10 nb`` dynamic parameters as one symbolic input ``pi``."""
+    pi = ca.SX.sym("pi", 10 * nbodies)
+
+    def apply(kin):
+        k = _copy_kin(kin)
+        k.pis = [pi[10 * b : 10 * b + 10] for b in range(nbodies)]
+        return k
+
+    return Parameterization("inertial", [("pi", pi)], apply)
+
+
+def _copy_kin(kin):
+    return dyn.Kinematics(
+        joints=list(kin.joints),
+        pis=list(kin.pis),
+        gravity=kin.gravity,
+        tip_joint=kin.tip_joint,
+        tip_placement=kin.tip_placement,
+        nq=kin.nq,
+        nv=kin.nv,
+        extra=dict(kin.extra),
+    )
+
+
+class SymbolicModel:
+    """Named CasADi Functions of one robot (see the module docstring)."""
+
+    def __init__(self, robot, kin, parameterization=None):
+        self.robot = robot
+        self.parameterization = parameterization
+        nq, nv = kin.nq, kin.nv
+        self.nq, self.nv = nq, nv
+        self.nbodies = len(kin.joints)
+        self.np = 10 * self.nbodies
+        pnames = [n for n, _ in parameterization.inputs] if parameterization else []
+        psyms = [s for _, s in parameterization.inputs] if parameterization else []
+        self.parameter_names = pnames
+        self.parameter_sizes = [s.numel() for s in psyms]
+        if parameterization is not None:
+            kin = parameterization.apply(kin)
+        self.kinematics = kin
+
+        q = ca.SX.sym("q", nq)
+        v = ca.SX.sym("v", nv)
+        a = ca.SX.sym("a", nv)
+        vr = ca.SX.sym("vr", nv)
+        ar = ca.SX.sym("ar", nv)
+
+        def fn(name, ins, innames, outs, outnames):
+            return ca.Function(name, ins + psyms, outs, innames + pnames, outnames)
+
+        M = dyn.crba(kin, q)
+        g = dyn.rnea(kin, q, ca.DM.zeros(nv), ca.DM.zeros(nv))
+        h = dyn.rnea(kin, q, v, ca.DM.zeros(nv))
+        tau = dyn.rnea(kin, q, v, a)
+        J = dyn.frame_jacobian(kin, q)
+        C, Mdot = _christoffel(kin, M, q, v)
+
+        self.M = fn("M", [q], ["q"], [M], ["M"])
+        self.g = fn("g", [q], ["q"], [g], ["tau_g"])
+        self.h = fn("h", [q, v], ["q", "v"], [h], ["h"])
+        self.tau = fn("tau", [q, v, a], ["q", "v", "a"], [tau], ["tau"])
+        self.J = fn("J", [q], ["q"], [J], ["J"])
+        self.C = fn("C", [q, v], ["q", "v"], [C], ["C"])
+        self.Mdot = fn("Mdot", [q, v], ["q", "v"], [Mdot], ["Mdot"])
+
+        # Regressors: the same algorithms with pi symbolic, differentiated (exact:
+        # every quantity is linear in pi).
+        pi = ca.SX.sym("pi", self.np)
+        kpi = _copy_kin(kin)
+        kpi.pis = [pi[10 * b : 10 * b + 10] for b in range(self.nbodies)]
+        tau_pi = dyn.rnea(kpi, q, v, a)
+        Y = ca.jacobian(tau_pi, pi)
+        Mpi = dyn.crba(kpi, q)
+        Cpi, _ = _christoffel(kpi, Mpi, q, v)
+        gpi = dyn.rnea(kpi, q, ca.DM.zeros(nv), ca.DM.zeros(nv))
+        sl = ca.mtimes(Mpi, ar) + ca.mtimes(Cpi, vr) + gpi
+        Ysl = ca.jacobian(sl, pi)
+        self.Y = fn("Y", [q, v, a], ["q", "v", "a"], [Y], ["Y"])
+        self.Ysl = fn("Ysl", [q, v, vr, ar], ["q", "v", "vr", "ar"], [Ysl], ["Ysl"])
+        self._pi_value = None
+        self._base = None
+
+    # ------------------------------------------------------------------
+    @property
+    def functions(self):
+        """``{name: casadi.Function}`` for every public Function."""
+        return {n: getattr(self, n) for n in FUNCTION_NAMES}
+
+    @property
+    def pi(self):
+        """The URDF's dynamic parameters (10 per body, Pinocchio's order)."""
+        if self._pi_value is None:
+            model = self.robot.model
+            self._pi_value = np.concatenate(
+                [np.asarray(model.inertias[i].toDynamicParameters()) for i in range(1, model.njoints)]
+            )
+        return self._pi_value
+
+    @property
+    def pi_names(self):
+        """Names of the entries of ``pi``: ``"<joint>.<param>"``."""
+        model = self.robot.model
+        return [f"{model.names[i]}.{p}" for i in range(1, model.njoints) for p in PI_NAMES]
+
+    @property
+    def base(self):
+        """The base (identifiable) parameters, see :mod:`workbench.regressor`."""
+        if self._base is None:
+            from .regressor import base_parameters
+
+            self._base = base_parameters(self)
+        return self._base
+
+    def operation_counts(self):
+        """``{name: number of SX instructions}`` of every Function."""
+        return {n: int(f.n_instructions()) for n, f in self.functions.items()}
+
+
+def _christoffel(kin, M, q, v):
+    """Christoffel-form ``C(q, v)`` (3.11) and ``Mdot(q, v)``.
+
+    .. math::
+
+        C_{ij} = \\tfrac12 \\sum_k \\left(\\frac{\\partial M_{ij}}{\\partial q_k}
+            + \\frac{\\partial M_{ik}}{\\partial q_j}
+            - \\frac{\\partial M_{jk}}{\\partial q_i}\\right) \\dot q_k,
+        \\qquad \\dot M = \\sum_k \\frac{\\partial M}{\\partial q_k} \\dot q_k,
+
+    with ``d/dq_k`` the derivative along the tangent direction ``k``
+    (:func:`~workbench.dynamics.tangent_map`).
+    """
+    n = kin.nv
+    T = dyn.tangent_map(kin, q)
+    dM = [None] * n  # dM[k] = dM/dq_k (n x n)
+    Jm = ca.mtimes(ca.jacobian(ca.vec(M), q), T)  # (n*n) x n
+    for k in range(n):
+        dM[k] = ca.reshape(Jm[:, k], n, n)
+    C = ca.SX.zeros(n, n)
+    for i in range(n):
+        for j in range(n):
+            s = 0
+            for k in range(n):
+                c = dM[k][i, j] + dM[j][i, k] - dM[i][j, k]
+                s = s + 0.5 * c * v[k]
+            C[i, j] = s
+    Mdot = sum((dM[k] * v[k] for k in range(n)), ca.SX.zeros(n, n))
+    return C, Mdot
