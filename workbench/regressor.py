@@ -82,10 +82,12 @@ def base_parameters(sym, *, samples=None, seed=20150401, tolerance=None):
     Q, V, A = random_states(robot, samples, seed)
     Y = sym.Y
     if sym.parameter_names:
-        raise ValueError("base parameters are computed on the numeric model (parameters=None)")
+        from .errors import WorkbenchError
+
+        raise WorkbenchError("base parameters are computed on the numeric model (parameters=None)")
     Ym = Y.map(samples)
     W = np.asarray(Ym(Q, V, A))  # nv x (np * samples)
-    W = W.reshape(nv, samples, npar, order="F").transpose(1, 0, 2).reshape(samples * nv, npar)
+    W = W.reshape(nv, npar, samples, order="F").transpose(2, 0, 1).reshape(samples * nv, npar)
     _, R, P = scipy.linalg.qr(W, mode="economic", pivoting=True)
     d = np.abs(np.diag(R))
     if tolerance is None:
