@@ -182,7 +182,10 @@ def _text(d):
 @click.option("--closed-forms/--no-closed-forms", default=None, help="Default: on for nv <= 3.")
 def derive_command(source, out, as_json, closed_forms):
     """Derive the symbolic model of a robot, with property checks and evidence."""
-    d = derive(source, closed_forms=closed_forms, progress=lambda m: click.echo(f"... {m}", err=True) if not as_json else None)
+    import sys
+
+    tty = sys.stderr.isatty()
+    d = derive(source, closed_forms=closed_forms, progress=(lambda m: click.echo(f"... {m}", err=True)) if tty else None)
     if out:
         with atomic_output_dir(out) as tmp:
             try:
