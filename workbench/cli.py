@@ -6,6 +6,7 @@ printed and no half-written output is left behind.
 """
 from __future__ import annotations
 
+import importlib.util
 import os
 import sys
 
@@ -16,7 +17,42 @@ from .errors import WorkbenchError
 __all__ = ["main", "cli"]
 
 
+#: Subcommands, loaded lazily (``workbench derive`` does not import the
+#: simulator): ``name -> "module:attribute"``. Register a subcommand by adding
+#: one entry here.
+COMMANDS = {
+    "derive": "workbench.derive:derive_command",
+    "check": "workbench.check:check_command",
+    "codegen": "workbench.codegen:codegen_command",
+    "simulate": "workbench.simulate:simulate_command",
+    "design": "workbench.design:design_command",
+    "report": "workbench.report:report_command",
+    "bench": "workbench.bench:bench_command",
+}
+
+
 class _Group(click.Group):
+    def list_commands(self, ctx):
+        return [n for n in COMMANDS if self._load(n) is not None]
+
+    def get_command(self, ctx, name):
+        return self._load(name)
+
+    @staticmethod
+    def _load(name):
+        import importlib
+
+        target = COMMANDS.get(name)
+        if target is None:
+            return None
+        mod, attr = target.split(":")
+        try:
+            return getattr(importlib.import_module(mod), attr)
+        except (ImportError, AttributeError):
+            if importlib.util.find_spec(mod) is None:
+                return None  # not part of this build
+            raise
+
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
@@ -33,16 +69,6 @@ class _Group(click.Group):
 def cli():
     """Design and check robot-manipulator controllers (Khan 2015 audit)."""
     os.environ.setdefault("MPLBACKEND", "Agg")
-
-
-def _register():
-    from .derive import derive_command
-
-    cli.add_command(derive_command)
-    # Further subcommands register here, one line each.
-
-
-_register()
 
 
 def main(argv=None):

@@ -31,13 +31,58 @@ import casadi as ca
 import numpy as np
 
 from . import dynamics as dyn
-from .spatial import SE3
+from .errors import WorkbenchError
 
-__all__ = ["SymbolicModel", "Parameterization", "inertial_parameterization", "FUNCTION_NAMES"]
+__all__ = ["SymbolicModel", "Parameterization", "inertial_parameterization", "CheckedFunction", "FUNCTION_NAMES"]
 
 FUNCTION_NAMES = ("M", "h", "g", "C", "Mdot", "J", "Y", "Ysl", "tau")
 
 PI_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+
+class CheckedFunction(ca.Function):
+    """A ``casadi.Function`` whose calls check their arguments' sizes.
+
+    A wrong size raises :class:`~workbench.errors.WorkbenchError` naming the
+    Function, the input and the expected shape, instead of CasADi's multi-line
+    error. Everything else (``map``, code generation, derivatives) is the
+    plain ``casadi.Function``.
+    """
+
+    def __call__(self, *args, **kwargs):
+        if args and not kwargs:
+            if len(args) != self.n_in():
+                raise WorkbenchError(
+                    f"{self.name()}({', '.join(self.name_in())}) takes {self.n_in()} inputs, got {len(args)}"
+                )
+            for k, a in enumerate(args):
+                _check_arg(self, k, a)
+        elif kwargs:
+            names = self.name_in()
+            for key, a in kwargs.items():
+                if key not in names:
+                    raise WorkbenchError(f"{self.name()} has no input '{key}'; inputs: {', '.join(names)}")
+                _check_arg(self, names.index(key), a)
+        return super().__call__(*args, **kwargs)
+
+
+def _check_arg(f, k, a):
+    exp = tuple(f.size_in(k))
+    if isinstance(a, (ca.SX, ca.MX, ca.DM)):
+        shape = tuple(a.shape)
+    else:
+        try:
+            arr = np.asarray(a, dtype=float)
+        except (TypeError, ValueError):
+            raise WorkbenchError(f"{f.name()}: input '{f.name_in(k)}' must be numeric with shape {exp}") from None
+        shape = arr.shape if arr.ndim == 2 else ((arr.size, 1) if arr.ndim <= 1 else arr.shape)
+        if arr.ndim == 0:
+            shape = (1, 1)
+    ok = shape == exp or (1 in exp and 1 in shape and shape[0] * shape[1] == exp[0] * exp[1])
+    if not ok:
+        raise WorkbenchError(
+            f"{f.name()}: input '{f.name_in(k)}' must have shape {exp}, got {shape}"
+        )
 
 
 @dataclass
@@ -110,7 +155,7 @@ class SymbolicModel:
         ar = ca.SX.sym("ar", nv)
 
         def fn(name, ins, innames, outs, outnames):
-            return ca.Function(name, ins + psyms, outs, innames + pnames, outnames)
+            return CheckedFunction(ca.Function(name, ins + psyms, outs, innames + pnames, outnames))
 
         M = dyn.crba(kin, q)
         g = dyn.rnea(kin, q, ca.DM.zeros(nv), ca.DM.zeros(nv))
