@@ -16,6 +16,7 @@ distribution's file list, then from ``sys.path``.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -118,7 +119,10 @@ def _resolve(source):
 
 
 def _inertia_matrix(el):
-    g = lambda k: float(el.get(k, "0"))  # noqa: E731
+    missing = [k for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz") if el.get(k) is None]
+    if missing:  # urdfdom drops the whole inertial then, and Pinocchio silently gets I = 0
+        raise ValueError(f"<inertia> lacks the attribute(s) {', '.join(missing)}")
+    g = lambda k: float(el.get(k))  # noqa: E731
     return np.array(
         [[g("ixx"), g("ixy"), g("ixz")], [g("ixy"), g("iyy"), g("iyz")], [g("ixz"), g("iyz"), g("izz")]]
     )
@@ -153,6 +157,14 @@ def validate_urdf(path, locked=()):
             raise WorkbenchError(f"joint '{name}' is {jtype}: floating-base models are not supported yet")
         if j.find("mimic") is not None and name not in locked:
             raise WorkbenchError(f"joint '{name}' is a mimic joint: mimic joints are not supported yet")
+        axis = j.find("axis")
+        if jtype in ("revolute", "continuous", "prismatic") and axis is not None and axis.get("xyz") is not None:
+            try:
+                a = np.array([float(x) for x in axis.get("xyz").split()])
+            except ValueError:
+                a = np.array([])
+            if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
+                raise WorkbenchError(f"joint '{name}' has an invalid axis '{axis.get('xyz')}': need a non-zero 3-vector")
     for link in root.iter("link"):
         inertial = link.find("inertial")
         if inertial is None:
@@ -188,9 +200,12 @@ def _tip_frame(model, tip):
     import pinocchio as pin
 
     if tip is not None:
+        if not isinstance(tip, str):
+            raise WorkbenchError(f"tip must be a frame name (str), got {type(tip).__name__}")
         if not model.existFrame(tip):
             names = [f.name for f in model.frames]
             raise WorkbenchError(f"unknown tip frame '{tip}'; frames: {', '.join(names)}")
+        # a frame fixed to the base is accepted: its Jacobian is honestly 0
         return model.getFrameId(tip)
     last = model.njoints - 1
     ids = [i for i, f in enumerate(model.frames) if f.parentJoint == last and f.type != pin.FrameType.JOINT]
@@ -202,13 +217,18 @@ def _tip_frame(model, tip):
 def _gravity_vector(gravity, default):
     if gravity is None:
         return None if default is None else np.array([0.0, 0.0, -default])
-    arr = np.asarray(gravity, dtype=float) if not isinstance(gravity, (int, float)) else None
-    if arr is None:
-        return np.array([0.0, 0.0, -float(gravity)])
+    if isinstance(gravity, (bool, np.bool_, str, bytes, dict)):
+        raise WorkbenchError(f"gravity must be a magnitude or a 3-vector, got {gravity!r}")
+    try:
+        arr = np.asarray(gravity, dtype=float)
+    except (TypeError, ValueError):
+        raise WorkbenchError(f"gravity must be a magnitude or a 3-vector, got {gravity!r}") from None
     if arr.shape == ():
-        return np.array([0.0, 0.0, -float(arr)])
+        arr = np.array([0.0, 0.0, -float(arr)])
     if arr.shape != (3,):
         raise WorkbenchError(f"gravity must be a magnitude or a 3-vector, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise WorkbenchError(f"gravity must be finite, got {arr.tolist()}")
     return arr
 
 
@@ -323,10 +343,13 @@ def load_robot(source, *, gravity=None, tip=None):
     name, path, entry = _resolve(source)
     validate_urdf(path, entry.lock)
     try:
-        model = pin.buildModelFromUrdf(str(path))
+        with _captured_stderr() as captured:
+            model = pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # Pinocchio's parser errors are RuntimeError/ValueError
+        said = [ln.strip() for ln in captured.text().splitlines() if ln.strip()]
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise WorkbenchError(f"Pinocchio cannot build a model from {path}: {msg}") from None
+        detail = f" ({said[0]})" if said else ""
+        raise WorkbenchError(f"Pinocchio cannot build a model from {path}: {msg}{detail}") from None
     if entry.lock:
         ids = [model.getJointId(j) for j in entry.lock if model.existJointName(j)]
         model = pin.buildReducedModel(model, ids, pin.neutral(model))
@@ -340,6 +363,37 @@ def load_robot(source, *, gravity=None, tip=None):
     if g is not None:
         model.gravity = pin.Motion(np.asarray(g, dtype=float), np.zeros(3))
     return Robot(name, path, model, _tip_frame(model, tip), entry.note)
+
+
+class _captured_stderr:
+    """Capture what C++ code (urdfdom) writes to file descriptor 2.
+
+    urdfdom prints its parse errors straight to stderr; the workbench reports
+    them in its own one-line error instead.
+    """
+
+    def __enter__(self):
+        import tempfile
+
+        self._file = tempfile.TemporaryFile(mode="w+b")
+        try:
+            sys.stderr.flush()
+        except Exception:  # pragma: no cover
+            pass
+        self._saved = os.dup(2)
+        os.dup2(self._file.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        os.dup2(self._saved, 2)
+        os.close(self._saved)
+        return False
+
+    def text(self):
+        self._file.seek(0)
+        data = self._file.read().decode(errors="replace")
+        self._file.close()
+        return data
 
 
 def _check_masses(model, name):
