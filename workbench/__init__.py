@@ -15,5 +15,13 @@ Pipeline, one module per step::
 from .errors import WorkbenchError
 from .robots import Robot, known_robots, load_robot
 
-__all__ = ["WorkbenchError", "Robot", "load_robot", "known_robots"]
+
+def run_scenario(name_or_path, **kwargs):
+    """Run a simulation scenario; lazy wrapper of :func:`workbench.simulate.run_scenario`."""
+    from .simulate import run_scenario as _run
+
+    return _run(name_or_path, **kwargs)
+
+
+__all__ = ["WorkbenchError", "Robot", "load_robot", "known_robots", "run_scenario"]
 __version__ = "0.1.0"

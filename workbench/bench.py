@@ -1,0 +1,92 @@
+"""``workbench bench``: run the benchmarks of ``bench/`` and write their JSON results.
+
+``bench/`` is a top-level folder of the repository, not a package: each benchmark is
+a file ``bench/bench_<name>.py`` with a function ``run(out_dir) -> dict`` that writes
+``<out_dir>/<name>.json`` and returns its content. :data:`BENCHMARKS` maps a name to a
+callable ``(out_dir) -> dict`` that loads its file lazily (nothing is imported until
+the benchmark runs). Performance numbers live only here, never in the tests.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import click
+
+import workbench
+
+from .errors import WorkbenchError
+
+__all__ = ["BENCH_DIR", "BENCHMARKS", "load_bench_module", "bench_file", "run_benchmarks", "bench_command"]
+
+#: The repository's ``bench/`` folder.
+BENCH_DIR = Path(workbench.__file__).resolve().parent.parent / "bench"
+
+
+def load_bench_module(filename):
+    """Import ``bench/<filename>`` as a module (``bench/`` is not a package)."""
+    path = BENCH_DIR / filename
+    if not path.is_file():
+        raise WorkbenchError(f"benchmark file {path} not found")
+    spec = importlib.util.spec_from_file_location(f"workbench_bench_{path.stem}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def bench_file(filename, function="run"):
+    """A lazy callable ``(out_dir) -> dict`` running ``function`` of ``bench/<filename>``."""
+
+    def run(out_dir):
+        return getattr(load_bench_module(filename), function)(out_dir)
+
+    run.__doc__ = f"Run {function}() of bench/{filename}."
+    run.filename = filename
+    return run
+
+
+#: ``{name: callable(out_dir) -> dict}``; add one line per benchmark.
+BENCHMARKS = {
+    "codegen": bench_file("bench_codegen.py"),
+    "derive": bench_file("bench_derive.py"),
+    "closed_loop": bench_file("bench_closed_loop.py"),
+}
+
+
+def run_benchmarks(out_dir, only=None):
+    """Run the benchmarks (all, or the names in ``only``) into ``out_dir``.
+
+    Returns
+    -------
+    dict
+        ``{name: result dict}``.
+    """
+    names = list(BENCHMARKS) if not only else list(only)
+    unknown = [n for n in names if n not in BENCHMARKS]
+    if unknown:
+        raise WorkbenchError(f"unknown benchmark {unknown[0]!r}; known: {', '.join(sorted(BENCHMARKS))}")
+    out_dir = Path(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise WorkbenchError(f"cannot write benchmark results to {out_dir}: {exc.strerror or exc}") from None
+    return {n: BENCHMARKS[n](out_dir) for n in names}
+
+
+@click.command("bench")
+@click.option("--only", "only", multiple=True, help="Run only this benchmark (repeatable).")
+@click.option(
+    "--out",
+    "out_dir",
+    default=str(BENCH_DIR / "results"),
+    show_default=True,
+    type=click.Path(path_type=Path),
+    help="Folder of the JSON results.",
+)
+def bench_command(only, out_dir):
+    """Run the benchmarks and write their JSON results."""
+    results = run_benchmarks(out_dir, only)
+    for name, res in results.items():
+        summary = res.get("summary") if isinstance(res, dict) else None
+        click.echo(f"{name}: {json.dumps(summary) if summary is not None else 'done'} -> {out_dir}/{name}.json")

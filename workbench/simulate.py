@@ -1,0 +1,569 @@
+"""Stiff simulation of the chapter-5 closed loop with CVODES, and ``workbench simulate``.
+
+:func:`run_scenario` loads a scenario (:mod:`workbench.scenarios`), builds the closed
+loop (:func:`workbench.closed_loop.build_closed_loop`) and integrates it with
+``casadi.integrator(..., "cvodes", ...)`` (BDF, Newton with the exact Jacobian of the
+right-hand side). The whole horizon is integrated inside the solver, one call per
+segment with the dense output grid; the force onset ``t_on`` is a break: ``[0, t_on]``
+and ``[t_on, T]`` are two integrator calls, so the discontinuity of ``Fext`` is a grid
+point and never inside a step.
+
+When :func:`workbench.codegen.compiled` is available the right-hand side is the generated
+C code (compiled with ``gcc``, its generated Jacobian included): ``summary["backend"] ==
+"c"``; otherwise the CasADi SX virtual machine is used (``"vm"``).
+
+Signals of a result (arrays ``(len(t), k)``): ``q, qd`` (plant), ``qhat, qdhat``
+(observer), ``qr, qrd`` (reference), ``tau`` (applied), ``tau_c`` (commanded, differs
+only with saturation), ``fext`` (3-D, world axes), ``ahat, etahat, Thetahat``, ``S``
+(5.4) as the controller sees it, and the errors ``e = qr - q`` (tracking), ``ehat = qr -
+qhat`` (the thesis's "robust convergence" ``Et``), ``eq = q - qhat`` and ``eqd = qd -
+qdhat`` (estimation errors, the thesis's ``Es``).
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import click
+import numpy as np
+
+from . import scenarios as scn
+from .errors import WorkbenchError, atomic_output_dir
+
+__all__ = ["SimulationResult", "run_scenario", "simulate", "integrate", "simulate_command", "rhs_backend"]
+
+DEFAULT_SOLVER = {"abstol": 1e-9, "reltol": 1e-7, "max_num_steps": 500000}
+
+
+@dataclass
+class SimulationResult:
+    """Result of :func:`run_scenario`.
+
+    Attributes
+    ----------
+    name : str
+    t : numpy.ndarray
+        Output grid (includes 0, ``t_on`` and the horizon).
+    x : dict of str -> numpy.ndarray
+        Named signals, each ``(len(t), k)`` (module docstring).
+    parameters : dict
+        Resolved scenario (robot, observer, horizon, initial state, parameter blocks, solver).
+    summary : dict
+        Peaks, RMS and final errors, solver statistics, backend, wall time.
+    runs : dict
+        For a comparison scenario, ``{name: SimulationResult}`` (``t``/``x`` are the first's).
+    """
+
+    name: str
+    t: np.ndarray
+    x: dict
+    parameters: dict
+    summary: dict
+    runs: dict = field(default_factory=dict)
+    closed_loop: object = None
+    out: object = None
+
+
+# ---------------------------------------------------------------------------
+def rhs_backend(fun):
+    """``(Function, backend)``: the compiled C version of ``fun`` if possible, else ``fun``."""
+    try:
+        from .codegen import compiled
+    except ImportError:
+        return fun, "vm"
+    try:
+        return compiled(fun), "c"
+    except WorkbenchError as exc:  # e.g. no C compiler: the VM computes the same Function
+        import warnings
+
+        warnings.warn(f"compiled backend unavailable ({exc}); using the CasADi VM", stacklevel=2)
+        return fun, "vm"
+
+
+def _dae(rhs, nx, npar):
+    t = ca.MX.sym("t")
+    x = ca.MX.sym("x", nx)
+    p = ca.MX.sym("p", npar)
+    return {"t": t, "x": x, "p": p, "ode": rhs(t, x, p)}
+
+
+def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, split_state=None):
+    """Integrate ``xdot = rhs(t, x, p)`` over ``grid`` with CVODES (BDF, exact Jacobian).
+
+    Parameters
+    ----------
+    rhs : casadi.Function
+        ``(t, x, p) -> xdot``.
+    x0, p : array_like
+    grid : array_like
+        Increasing output times; ``grid[0]`` is the initial time.
+    breaks : sequence of float
+        Times that start a new integrator call (discontinuities); each must be in ``grid``.
+    solver : dict
+        ``abstol``, ``reltol``, ``max_num_steps``.
+    progress : callable, optional
+        ``progress(t_reached)`` after every segment.
+
+    Returns
+    -------
+    X : numpy.ndarray (len(grid), nx)
+    stats : dict
+        Summed CVODES statistics of the segments and their count.
+    """
+    opts = dict(DEFAULT_SOLVER)
+    opts.update(solver or {})
+    grid = np.asarray(grid, dtype=float)
+    x0 = np.asarray(x0, dtype=float)
+    nx = x0.size
+    p = np.asarray(p, dtype=float)
+    dae = _dae(rhs, nx, p.size)
+    cuts = [0] + [int(np.searchsorted(grid, b)) for b in sorted(breaks) if grid[0] < b < grid[-1]] + [len(grid) - 1]
+    X = np.empty((len(grid), nx))
+    X[0] = x0
+    stats = {"segments": 0}
+    xk = x0
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        if b <= a:
+            continue
+        tout = grid[a + 1 : b + 1]
+        iopts = {
+            "abstol": float(opts["abstol"]),
+            "reltol": float(opts["reltol"]),
+            "max_num_steps": int(opts["max_num_steps"]),
+            "linear_multistep_method": "bdf",
+            "newton_scheme": "direct",
+            "disable_internal_warnings": True,
+        }
+        integ = ca.integrator("closed_loop_sim", "cvodes", dae, float(grid[a]), list(tout), iopts)
+        try:
+            res = integ(x0=xk, p=p)
+        except RuntimeError as exc:
+            raise _failure(rhs, xk, p, grid[a : b + 1], iopts, exc, split_state) from None
+        Xs = np.array(res["xf"]).T.reshape(len(tout), nx)
+        if not np.all(np.isfinite(Xs)):
+            bad = int(np.argmax(~np.all(np.isfinite(Xs), axis=1)))
+            raise WorkbenchError(
+                f"simulation produced non-finite states at t={tout[bad]:.6g} s (last finite state at "
+                f"t={grid[a + bad]:.6g} s: {_state_str(X[a + bad] if bad == 0 else Xs[bad - 1], split_state)})"
+            )
+        X[a + 1 : b + 1] = Xs
+        xk = Xs[-1]
+        st = integ.stats()
+        for k, v in st.items():
+            if k in _STAT_KEYS:
+                stats[k] = stats.get(k, 0) + v
+        stats["segments"] += 1
+        if progress:
+            progress(float(grid[b]))
+    return X, stats
+
+
+_STAT_KEYS = ("nsteps", "nfevals", "nlinsetups", "netfails", "nniters", "nncfails", "n_call_jacF", "t_wall_daeF", "t_wall_jacF")
+
+
+def _state_str(x, split_state):
+    if split_state is None:
+        return np.array2string(np.asarray(x), precision=4, max_line_width=10**6)
+    parts = split_state(x)
+    return ", ".join(f"{k}={np.array2string(np.atleast_1d(v), precision=4)}" for k, v in parts.items())
+
+
+def _failure(rhs, x0, p, grid, iopts, exc, split_state):
+    """Locate a CVODES failure: re-integrate grid interval by interval (failure path only)."""
+    dae = _dae(rhs, x0.size, p.size)
+    xk, tk = np.asarray(x0, dtype=float), float(grid[0])
+    for t1 in grid[1:]:
+        try:
+            integ = ca.integrator("locate", "cvodes", dae, tk, [float(t1)], iopts)
+            xn = np.array(integ(x0=xk, p=p)["xf"]).ravel()
+            if not np.all(np.isfinite(xn)):
+                raise RuntimeError("non-finite state")
+        except RuntimeError:
+            break
+        xk, tk = xn, float(t1)
+    import re
+
+    m = re.search(r"(CV_[A-Z_]+)", str(exc))
+    why = f"CVode returned {m.group(1)}" if m else (str(exc).strip().splitlines() or ["unknown error"])[-1][:160]
+    return WorkbenchError(
+        f"CVODES failed after t={tk:.6g} s ({why}); state there: {_state_str(xk, split_state)}"
+    )
+
+
+# ---------------------------------------------------------------------------
+def _resolve(sc, overrides):
+    """Apply overrides to a loaded scenario: top-level keys replace, tables merge."""
+    over = {}
+    for k, v in overrides.items():
+        if v is None:
+            continue
+        over[k] = v
+    return scn.validate(scn.merge(sc, over)) if over else scn.validate(sc)
+
+
+def _build(sc):
+    from .closed_loop import build_closed_loop
+    from .robots import load_robot
+
+    robot = load_robot(sc["robot"])
+    cl = build_closed_loop(robot, observer=sc["observer"])
+    values = {PB: sc[T] for T, PB in scn.PARAM_TABLES.items() if T in sc}
+    try:
+        p = cl.pack_params(values)
+    except WorkbenchError as exc:
+        raise WorkbenchError(f"scenario {sc['name']}: {exc}") from None
+    resolved = cl.unpack_params(p)
+    scn.check_params(sc["name"], resolved)
+    ini = dict(sc.get("initial", {}))
+    n = cl.n
+    try:
+        q0 = np.asarray(ini.get("q", [0.0] * n), dtype=float)
+        qd0 = np.asarray(ini.get("qd", [0.0] * n), dtype=float)
+        x1o = np.asarray(ini.get("x1hat_offset", [0.0] * n), dtype=float)
+        x2o = np.asarray(ini.get("x2hat_offset", [0.0] * n), dtype=float)
+        if q0.shape != (n,) or qd0.shape != (n,) or x1o.shape != (n,) or x2o.shape != (n,):
+            raise WorkbenchError(
+                f"initial q, qd, x1hat_offset, x2hat_offset must have {n} entries each (robot {robot.name})"
+            )
+        x0 = cl.initial_state(
+            q0,
+            qd0,
+            x1hat=q0 + x1o,
+            x2hat=qd0 + x2o,
+            ahat=float(ini.get("ahat", 0.02)),
+            etahat=float(ini.get("etahat", 0.0)),
+            Thetahat=ini.get("Thetahat"),
+        )
+    except (TypeError, ValueError) as exc:
+        raise WorkbenchError(f"scenario {sc['name']}: bad [initial] value: {exc}") from None
+    except WorkbenchError as exc:
+        raise WorkbenchError(f"scenario {sc['name']}: {exc}") from None
+    return robot, cl, p, x0, resolved
+
+
+def simulate(sc, *, progress=None, backend="auto"):
+    """Simulate a resolved scenario dict; return a :class:`SimulationResult` (no files)."""
+    robot, cl, p, x0, resolved = _build(sc)
+    T = float(sc["horizon"])
+    dt = float(sc["grid_step"])
+    t_on = resolved["force"]["t_on"][0]
+    grid = np.linspace(0.0, T, int(round(T / dt)) + 1)
+    has_force = any(abs(a) > 0 for a in resolved["force"]["amplitude"])
+    breaks = []
+    if has_force and 0 < t_on < T:
+        grid = np.union1d(grid, [t_on])
+        breaks = [t_on]
+    wall0 = time.perf_counter()
+    if backend == "vm":
+        rhs, kind = cl.rhs, "vm"
+    else:
+        rhs, kind = rhs_backend(cl.rhs)
+    wall_build = time.perf_counter() - wall0
+    solver = dict(DEFAULT_SOLVER)
+    solver.update(sc.get("solver", {}))
+    wall1 = time.perf_counter()
+    X, stats = integrate(rhs, x0, p, grid, breaks=breaks, solver=solver, progress=progress, split_state=cl.split_state)
+    wall = time.perf_counter() - wall1
+    sig = _signals(cl, grid, X, p)
+    parameters = {
+        "scenario": sc["name"],
+        "title": sc.get("title", ""),
+        "robot": sc["robot"],
+        "observer": sc["observer"],
+        "horizon": T,
+        "grid_step": dt,
+        "initial_state": {k: [float(v) for v in np.atleast_1d(val)] for k, val in cl.split_state(x0).items()},
+        "parameters": resolved,
+        "theta_true": [float(v) for v in cl.theta_true(p)],
+        "solver": {**solver, "method": "cvodes BDF, Newton (direct), exact Jacobian"},
+        "breaks": [float(b) for b in breaks],
+    }
+    summary = _summary(grid, sig, cl, p, stats, kind, wall, wall_build)
+    return SimulationResult(sc["name"], grid, sig, parameters, summary, closed_loop=cl)
+
+
+def _signals(cl, t, X, p):
+    parts = cl.split_state(X)
+    N = len(t)
+    outs = cl.outputs.map(N)(ca.DM(t).T, ca.DM(X).T, ca.repmat(ca.DM(p), 1, N))
+    names = cl.outputs.name_out()
+    o = {nm: np.array(v).T for nm, v in zip(names, outs)}
+    sig = {
+        "q": parts["q"],
+        "qd": parts["qd"],
+        "qhat": parts["x1hat"],
+        "qdhat": parts["x2hat"],
+        "qr": o["qr"],
+        "qrd": o["qrd"],
+        "tau": o["tau"],
+        "tau_c": o["tau_c"],
+        "fext": o["fext"],
+        "ahat": parts["ahat"],
+        "etahat": parts["etahat"],
+        "Thetahat": parts["Thetahat"],
+        "S": o["S"],
+    }
+    sig["e"] = sig["qr"] - sig["q"]
+    sig["ehat"] = sig["qr"] - sig["qhat"]
+    sig["eq"] = sig["q"] - sig["qhat"]
+    sig["eqd"] = sig["qd"] - sig["qdhat"]
+    return {k: np.asarray(v, dtype=float).reshape(N, -1) for k, v in sig.items()}
+
+
+def _lst(a):
+    return [float(v) for v in np.atleast_1d(a)]
+
+
+def _summary(t, sig, cl, p, stats, backend, wall, wall_build):
+    def rms(a):
+        return _lst(np.sqrt(np.mean(a**2, axis=0)))
+
+    th_true = cl.theta_true(p)
+    s = {
+        "backend": backend,
+        "wall_time_s": wall,
+        "build_time_s": wall_build,
+        "n_points": int(len(t)),
+        "peak_abs_tau": _lst(np.max(np.abs(sig["tau"]), axis=0)),
+        "peak_abs_fext": _lst(np.max(np.abs(sig["fext"]), axis=0)),
+        "rms_tracking_error": rms(sig["e"]),
+        "final_tracking_error": _lst(sig["e"][-1]),
+        "max_abs_tracking_error_last_5s": _lst(np.max(np.abs(sig["e"][t >= t[-1] - 5]), axis=0)),
+        "rms_position_estimation_error": rms(sig["eq"]),
+        "rms_velocity_estimation_error": rms(sig["eqd"]),
+        "max_abs_position_estimation_error": _lst(np.max(np.abs(sig["eq"]), axis=0)),
+        "max_abs_velocity_estimation_error": _lst(np.max(np.abs(sig["eqd"]), axis=0)),
+        "final_position_estimation_error": _lst(sig["eq"][-1]),
+        "final_velocity_estimation_error": _lst(sig["eqd"][-1]),
+        "final_ahat": float(sig["ahat"][-1, 0]),
+        "final_etahat": float(sig["etahat"][-1, 0]),
+        "final_Thetahat": _lst(sig["Thetahat"][-1]),
+        "Theta_true": _lst(th_true),
+        "saturated_fraction": float(np.mean(np.any(np.abs(sig["tau"] - sig["tau_c"]) > 1e-12, axis=1))),
+        "solver_stats": {k: v for k, v in stats.items()},
+    }
+    return s
+
+
+# ---------------------------------------------------------------------------
+def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **overrides):
+    """Run a scenario by name or path; optionally write its outputs.
+
+    Parameters
+    ----------
+    name_or_path : str or pathlib.Path
+        A scenario in :data:`workbench.scenarios.SCENARIO_DIR` or a TOML file.
+    out : path, optional
+        Folder for ``trajectory.csv``, ``summary.json`` and the figures (written
+        atomically: nothing is left on failure).
+    progress : callable, optional
+        ``progress(t_reached)`` after every integrator segment.
+    backend : {"auto", "vm"}
+        ``"auto"`` uses the compiled C right-hand side when available.
+    **overrides
+        Top-level scenario keys (``horizon=2.0``) or tables (``force={"t_on": 1.0}``),
+        merged into the scenario before validation.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    sc = scn.load_scenario(name_or_path)
+    sc = _resolve(sc, overrides)
+    if "compare" in sc:
+        runs = {}
+        for nm in sc["compare"]:
+            sub = _resolve(scn.load_scenario(nm), {k: v for k, v in overrides.items()})
+            runs[nm] = simulate(sub, progress=progress, backend=backend)
+        first = next(iter(runs.values()))
+        summary = {"compare": {nm: r.summary for nm, r in runs.items()}, "backend": first.summary["backend"]}
+        summary["comparison"] = _comparison(runs)
+        params = {"scenario": sc["name"], "title": sc.get("title", ""), "runs": {nm: r.parameters for nm, r in runs.items()}}
+        res = SimulationResult(sc["name"], first.t, first.x, params, summary, runs=runs)
+    else:
+        res = simulate(sc, progress=progress, backend=backend)
+    if out is not None:
+        with atomic_output_dir(out) as tmp:
+            _write(res, tmp)
+        res.out = Path(out).resolve()
+    return res
+
+
+def _comparison(runs):
+    keys = ("peak_abs_tau", "rms_tracking_error", "max_abs_velocity_estimation_error", "max_abs_position_estimation_error")
+    return {k: {nm: r.summary[k] for nm, r in runs.items()} for k in keys}
+
+
+def _write(res, folder):
+    folder = Path(folder)
+    if res.runs:
+        for nm, r in res.runs.items():
+            _write_run(r, folder / nm)
+        (folder / "summary.json").write_text(
+            json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2, default=_json_default) + "\n"
+        )
+        comparison_figures(res.runs, folder)
+    else:
+        _write_run(res, folder)
+
+
+def _write_run(res, folder):
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    cols, data = ["t"], [res.t[:, None]]
+    for k, a in res.x.items():
+        cols += [f"{k}{i + 1}" if a.shape[1] > 1 else k for i in range(a.shape[1])]
+        data.append(a)
+    np.savetxt(folder / "trajectory.csv", np.hstack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+    (folder / "summary.json").write_text(
+        json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2, default=_json_default) + "\n"
+    )
+    thesis_figures(res, folder)
+
+
+# ---------------------------------------------------------------------------
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _panel(ax, t, curves, ylabel, title):
+    for y, label, style in curves:
+        ax.plot(t, y, style, label=label, lw=1.2)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+
+
+def thesis_figures(res, folder):
+    """PNG panels like the thesis's Figs. 5-3 to 5-100 (one file per figure group).
+
+    ``force.png`` (Fext, cf. Fig. 5-3), ``positions.png`` (qhat_i vs qr_i and the true q_i,
+    cf. 5-4/5-5), ``velocities.png`` (qdhat_i vs qrd_i, cf. 5-6/5-7), ``estimation_errors.png``
+    (q - qhat, qd - qdhat, cf. 5-8/5-9), ``tracking_errors.png`` (qr - qhat, qrd - qdhat and the
+    true qr - q, cf. 5-10/5-11), ``torques.png`` (tau, cf. 5-12), ``adaptive.png`` (ahat,
+    etahat, Thetahat with the true Theta).
+    """
+    plt = _plt()
+    t, x, n = res.t, res.x, res.x["q"].shape[1]
+    tag = f"{res.name} ({res.parameters.get('observer', '')})"
+
+    def save(fig, name):
+        fig.tight_layout()
+        fig.savefig(Path(folder) / name, dpi=110)
+        plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    f = x["fext"]
+    _panel(ax, t, [(f[:, i], f"F{'xyz'[i]}(t)", "-") for i in range(3) if np.any(f[:, i])] or [(f[:, 0], "F = 0", "-")],
+           "Fext (N)", f"external force, {tag}")
+    save(fig, "force.png")
+    for key, ref, true, unit, nm in (("qhat", "qr", "q", "rad", "positions"), ("qdhat", "qrd", "qd", "rad/s", "velocities")):
+        fig, axs = plt.subplots(n, 1, figsize=(6, 2.6 * n), squeeze=False)
+        for i in range(n):
+            _panel(axs[i, 0], t, [(x[key][:, i], f"{key}{i + 1}", "-"), (x[ref][:, i], f"{ref}{i + 1}", "--"),
+                                  (x[true][:, i], f"{true}{i + 1} (true)", ":")], f"{unit}", f"joint {i + 1}, {tag}")
+        save(fig, f"{nm}.png")
+    fig, axs = plt.subplots(2, 1, figsize=(6, 5.2))
+    _panel(axs[0], t, [(x["eq"][:, i], f"q{i + 1} - qhat{i + 1}", "-") for i in range(n)], "rad", f"position estimation error, {tag}")
+    _panel(axs[1], t, [(x["eqd"][:, i], f"qd{i + 1} - qdhat{i + 1}", "-") for i in range(n)], "rad/s", "velocity estimation error")
+    save(fig, "estimation_errors.png")
+    fig, axs = plt.subplots(2, 1, figsize=(6, 5.2))
+    _panel(axs[0], t, [(x["ehat"][:, i], f"qr{i + 1} - qhat{i + 1}", "-") for i in range(n)]
+           + [(x["e"][:, i], f"qr{i + 1} - q{i + 1} (true)", ":") for i in range(n)], "rad", f"tracking error, {tag}")
+    ed = x["qrd"] - x["qdhat"]
+    _panel(axs[1], t, [(ed[:, i], f"qrd{i + 1} - qdhat{i + 1}", "-") for i in range(n)], "rad/s", "velocity tracking error")
+    save(fig, "tracking_errors.png")
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    _panel(ax, t, [(x["tau"][:, i], f"tau{i + 1}", "-") for i in range(n)], "N m", f"applied torque, {tag}")
+    save(fig, "torques.png")
+    fig, axs = plt.subplots(2, 1, figsize=(6, 5.2))
+    _panel(axs[0], t, [(x["ahat"][:, 0], "ahat", "-"), (x["etahat"][:, 0], "etahat", "--")], "", f"adaptive bounds, {tag}")
+    th = res.summary["Theta_true"]
+    cur = [(x["Thetahat"][:, i], f"Thetahat{i + 1}", "-") for i in range(x["Thetahat"].shape[1])]
+    cur += [(np.full_like(t, th[i]), f"Theta{i + 1} (true)", ":") for i in range(len(th))]
+    _panel(axs[1], t, cur, "", "parameter estimates")
+    save(fig, "adaptive.png")
+
+
+def comparison_figures(runs, folder):
+    """Section 5.7 style: the runs side by side (torques, tracking and estimation errors)."""
+    plt = _plt()
+    names = list(runs)
+    rows = (("tau", "N m", "applied torque"), ("ehat", "rad", "qr - qhat"), ("eqd", "rad/s", "qd - qdhat"))
+    fig, axs = plt.subplots(len(rows), len(names), figsize=(5 * len(names), 2.8 * len(rows)), squeeze=False)
+    for j, nm in enumerate(names):
+        r = runs[nm]
+        for i, (key, unit, title) in enumerate(rows):
+            a = r.x[key]
+            _panel(axs[i, j], r.t, [(a[:, k], f"{key}{k + 1}", "-") for k in range(a.shape[1])], unit, f"{title}, {nm}")
+    fig.tight_layout()
+    fig.savefig(Path(folder) / "comparison.png", dpi=110)
+    plt.close(fig)
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(type(o).__name__)
+# ---------------------------------------------------------------------------
+@click.command("simulate")
+@click.option("--scenario", "scenario", default=None, help="Scenario name (see --list) or a TOML path.")
+@click.option("--out", "out_dir", default=None, type=click.Path(path_type=Path),
+              help="Output folder [default: simulations/<scenario>].")
+@click.option("--list", "list_only", is_flag=True, help="List the known scenarios and exit.")
+def simulate_command(scenario, out_dir, list_only):
+    """Simulate a chapter-5 scenario (CVODES); write trajectory.csv, summary.json, figures."""
+    if list_only:
+        for nm in scn.list_scenarios():
+            try:
+                title = scn.load_scenario(nm).get("title", "")
+            except WorkbenchError as exc:
+                title = f"(invalid: {exc})"
+            click.echo(f"{nm:20s} {title}")
+        return
+    if not scenario:
+        raise WorkbenchError("give --scenario NAME (or --list); known: " + ", ".join(scn.list_scenarios()))
+    sc = scn.load_scenario(scenario)
+    out = out_dir if out_dir is not None else Path("simulations") / sc["name"]
+    from tqdm import tqdm
+
+    subs = sc.get("compare", [sc["name"]])
+    total = sum(float(scn.load_scenario(s).get("horizon", 0.0)) for s in subs) if "compare" in sc else float(sc.get("horizon", 0.0))
+    state = {"done": 0.0, "last": 0.0}
+    with tqdm(total=total, unit="s", desc=sc["name"], file=sys.stderr, leave=False, disable=None,
+              bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}]") as bar:
+        def progress(t):
+            if t < state["last"]:  # a new run of a comparison
+                state["done"] += state["last"]
+            state["last"] = t
+            bar.n = min(total, state["done"] + t)
+            bar.refresh()
+
+        res = run_scenario(scenario, out=out, progress=progress)
+    s = res.summary
+    if res.runs:
+        for nm, r in res.runs.items():
+            click.echo(f"{nm}: peak |tau| = {_fmtv(r.summary['peak_abs_tau'])} N m, "
+                       f"rms tracking error = {_fmtv(r.summary['rms_tracking_error'])} rad")
+    else:
+        click.echo(f"{res.name}: backend {s['backend']}, {s['solver_stats'].get('nsteps', '?')} steps, "
+                   f"{s['wall_time_s']:.2f} s wall; peak |tau| = {_fmtv(s['peak_abs_tau'])} N m; "
+                   f"rms tracking error = {_fmtv(s['rms_tracking_error'])} rad")
+    click.echo(f"wrote {res.out}")
+
+
+def _fmtv(v):
+    return "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
