@@ -51,6 +51,7 @@ BENCHMARKS = {
     "codegen": bench_file("bench_codegen.py"),
     "derive": bench_file("bench_derive.py"),
     "closed_loop": bench_file("bench_closed_loop.py"),
+    "check": bench_file("bench_check.py"),
 }
 
 

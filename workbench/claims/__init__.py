@@ -1,0 +1,44 @@
+"""The claims engine: every printed equation gets a computed verdict.
+
+Kinds (:mod:`.kinds`): :class:`Identity` (``a == b``), :class:`Inequality`
+(``lhs <= rhs`` over a domain), :class:`Definiteness` (a symmetric matrix (semi)definite
+over a domain), :class:`Condition` (a theorem's gain conditions at given gains),
+:class:`LyapunovStep` (``Vdot`` computed by the engine along a vector field, compared with
+or bounded by a printed expression). Domains (:mod:`.domain`), machinery (:mod:`.engine`),
+loading derivation files (:mod:`.sources`) and reporting (:mod:`.reporting`).
+"""
+from .domain import Domain, Var
+from .kinds import (
+    VERDICTS,
+    Claim,
+    Cond,
+    Condition,
+    Definiteness,
+    Identity,
+    Inequality,
+    LyapunovStep,
+    Verdict,
+    derivative,
+)
+from .reporting import record, table, to_json
+from .sources import load_claims, source_files
+
+__all__ = [
+    "Domain",
+    "Var",
+    "Claim",
+    "Cond",
+    "Condition",
+    "Definiteness",
+    "Identity",
+    "Inequality",
+    "LyapunovStep",
+    "Verdict",
+    "VERDICTS",
+    "derivative",
+    "record",
+    "table",
+    "to_json",
+    "load_claims",
+    "source_files",
+]
