@@ -68,7 +68,7 @@ def test_place_gives_the_requested_poles(arm):
     assert np.allclose(_sorted(got), _sorted(poles), atol=1e-8), got
     assert d.report["design"]["placement_residual"] < 1e-8
     assert d.report["hurwitz"]["verdict"] is True
-    assert d.observer is None and "cannot hold" in d.layout_note  # full L on the linearised robot
+    assert d.observer == "luenberger" and "full matrix" in d.layout_note  # full L on the linearised robot
 
 
 def test_place_per_joint_on_chain_maps_to_chgo_layout(arm):
@@ -247,3 +247,50 @@ def test_analyse_thesis_gains_closed_form(arm):
     assert d.report["hurwitz"]["verdict"] is False
     ev = np.linalg.eigvals(np.array([[-L1, 1 - L2], [-L3, -L4]]))
     assert np.allclose(_sorted(np.linalg.eigvals(d.A_obs)), _sorted(np.repeat(ev, 2)), rtol=1e-9)
+
+
+# --- the matrix-gain observer that holds place/lqe designs -------------------------------------
+
+def test_luenberger_observer_equals_numpy_formula():
+    """observer_luenberger (the workbench's matrix-gain observer) against numpy + Pinocchio."""
+    import pinocchio as pin
+
+    from workbench.observers import luenberger
+
+    robot = wb.load_robot("thesis-arm")
+    F = luenberger(robot)
+    model, data = robot.model, robot.model.createData()
+    seed = 20150471
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        x1h, x2h, y, tau = (rng.uniform(-1, 1, 2) for _ in range(4))
+        L = rng.uniform(-50, 50, (4, 2))
+        M = pin.crba(model, data, x1h)
+        M = np.triu(M) + np.triu(M, 1).T
+        acc = np.linalg.solve(M, tau - pin.nonLinearEffects(model, data, x1h, x2h))
+        ref1 = x2h + L[:2] @ (y - x1h)
+        ref2 = acc + L[2:] @ (y - x1h)
+        o1, o2 = F(x1h, x2h, y, tau, L.ravel(order="F"))
+        assert np.allclose(np.asarray(o1).ravel(), ref1, rtol=1e-12, atol=1e-12), f"seed {seed}"
+        assert np.allclose(np.asarray(o2).ravel(), ref2, rtol=1e-12, atol=1e-12), f"seed {seed}"
+
+
+def test_place_design_runs_in_the_closed_loop(tmp_path):
+    """A full-matrix pole-placement design maps to observer_luenberger and is simulated."""
+    from workbench.scenarios import SCENARIO_DIR
+
+    from workbench.design import design_observer
+
+    d = design_observer("thesis-arm", "place", poles=[-20, -25, -30, -35])
+    assert d.observer == "luenberger" and len(d.p) == 8
+    assert d.report["layout_check"]["passed"], d.report["layout_check"]
+    f = tmp_path / "placed.toml"
+    f.write_text(
+        f'extends = "{SCENARIO_DIR / "ch5-chgo-case4.toml"}"\nobserver = "luenberger"\nhorizon = 4.0\n'
+        f"[initial]\nx1hat_offset = [0.05, -0.05]\n[observer_gains]\nL = {list(d.p)}\n"
+    )
+    r = wb.run_scenario(f)
+    eq = np.abs(r.x["eq"])
+    assert eq[0].max() > 0.04  # the initial estimation error is there ...
+    assert eq[-200:].max() < 0.02, eq[-200:].max()  # ... and decays to the model-mismatch level
+

@@ -45,7 +45,7 @@ from .errors import WorkbenchError, check_vector
 
 __all__ = ["ClosedLoop", "build_closed_loop", "OBSERVERS", "FORCE_LAYOUT", "reference_layout"]
 
-OBSERVERS = ("chgo", "tvhgo", "hgo")
+OBSERVERS = ("chgo", "tvhgo", "hgo", "luenberger")
 FORCE_LAYOUT = [("amplitude", 3), ("phase", 3), ("omega", 1), ("t_on", 1)]
 
 
@@ -71,6 +71,8 @@ def _defaults(robot, observer):
         "chgo": {"L1": [51.0], "L2": [1.0], "L3": [50.0], "L4": [1.0 + 100.0**4]},
         "tvhgo": {"lambda": [100.0], "lambda_max": [100.0], "varsigma": [1.0], "L3": [500.0]},
         "hgo": {"alpha1": [2.0], "alpha2": [1.0], "eps": [0.01], "u_max": [0.0]},
+        # the hgo gains above as a matrix: L = [alpha1/eps I; alpha2/eps^2 I]
+        "luenberger": {"L": np.vstack([200.0 * np.eye(n), 1e4 * np.eye(n)]).ravel(order="F").tolist()},
     }[observer]
     force = {"amplitude": [0.0] * 3, "phase": [0.0] * 3, "omega": [1.0], "t_on": [0.0]}
     ph = [0.0, np.pi / 2] if n == 2 else [0.0] * n
@@ -246,7 +248,7 @@ def build_closed_loop(robot, *, observer="chgo", theta_true=0.2, reference=None,
         raise WorkbenchError(f"unknown observer {observer!r}; known: {', '.join(OBSERVERS)}")
     n, nth = robot.nv, control.theta_size(robot)
     clay = control.controller_layout(n, nth)
-    olay = observers.observer_layout(observer)
+    olay = observers.observer_layout(observer, robot.nv)
     flay = list(FORCE_LAYOUT)
     rlay = reference_layout(n)
     play = [("theta", nth)]
@@ -299,8 +301,10 @@ def build_closed_loop(robot, *, observer="chgo", theta_true=0.2, reference=None,
         x1d, x2d = observers.chgo(robot)(xs["x1hat"], xs["x2hat"], q, qd, tau, po)
     elif observer == "tvhgo":
         x1d, x2d = observers.tvhgo(robot)(t, xs["x1hat"], xs["x2hat"], q, qd, tau, po)
-    else:
+    elif observer == "hgo":
         x1d, x2d = observers.hgo(robot)(xs["x1hat"], xs["x2hat"], q, tau, po)
+    else:
+        x1d, x2d = observers.luenberger(robot)(xs["x1hat"], xs["x2hat"], q, tau, po)
 
     xdot = ca.vertcat(qd, qdd, x1d, x2d, ahat_dot, etahat_dot, Thetahat_dot)
     rhs = ca.Function("closed_loop_rhs", [t, x, p], [xdot], ["t", "x", "p"], ["xdot"])

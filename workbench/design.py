@@ -453,10 +453,18 @@ def _map_layout(design):
         design.layout_note = "velocity-only output: the chapter-5 observers all measure the position; no layout"
         return
     coef = _block_scalar(L, n, lin.C.shape[0])
+    if coef is None and lin.output == "position":
+        design.observer, design.p = "luenberger", [float(v) for v in np.asarray(L).ravel(order="F")]
+        design.layout_note = (
+            "L is a full matrix (its n x n blocks are not scalars times I): observer_luenberger, "
+            "the workbench's matrix-gain position observer, p = vec(L) column-major"
+        )
+        return
     if coef is None:
         design.layout_note = (
-            "L is a full matrix (its n x n blocks are not scalars times I); the observers' layout "
-            "(scalar gains L1..L4, observers.OBSERVER_LAYOUTS) cannot hold it: use L"
+            "L is a full matrix (its n x n blocks are not scalars times I); the thesis's observer "
+            "(scalar gains L1..L4) cannot hold it and the matrix-gain observer_luenberger measures "
+            "the position only: use L"
         )
         return
     if lin.output == "position":
@@ -478,10 +486,12 @@ def _layout_check(robot, design):
         return None
     x1, x2, tau = lin.q, lin.qd, lin.tau
     xh1, xh2 = ca.SX.sym("xh1", n), ca.SX.sym("xh2", n)
-    if design.observer == "hgo":
-        F = observers.hgo(robot)
+    if design.observer in ("hgo", "luenberger"):
+        F = observers.hgo(robot) if design.observer == "hgo" else observers.luenberger(robot)
         out = F(xh1, xh2, x1, tau, design.p)
         Lused, Cused = design.L, np.hstack([np.eye(n), np.zeros((n, n))])
+        if design.observer == "luenberger":
+            Lused = np.asarray(design.p).reshape(2 * n, n, order="F")
     else:
         F = observers.chgo(robot)
         out = F(xh1, xh2, x1, x2, tau, design.p)
@@ -975,13 +985,16 @@ def _nonlinear_separation(robot, design, Abar, union, theta, e0):
 
     lin = design.lin
     n = lin.n
-    from .observers import OBSERVER_LAYOUTS
+    from .observers import observer_layout
 
-    names = [nm for nm, _ in OBSERVER_LAYOUTS[design.observer]]
     pvals = list(design.p)
-    if design.observer == "hgo":
-        pvals[3] = 0.0  # no saturation in the linearisation
-    obs = {nm: [v] for nm, v in zip(names, pvals)}
+    if design.observer == "luenberger":
+        obs = {"L": pvals}
+    else:
+        names = [nm for nm, _ in observer_layout(design.observer)]
+        if design.observer == "hgo":
+            pvals[3] = 0.0  # no saturation in the linearisation
+        obs = {nm: [v] for nm, v in zip(names, pvals)}
     frozen = {"gamma_a": [0.0], "gamma_eta": [0.0], "Gamma": [0.0]}
     T = np.block([[np.eye(2 * n), np.zeros((2 * n, 2 * n))], [np.eye(2 * n), -np.eye(2 * n)]])  # (x, xhat) -> (x, e)
     cases = {}

@@ -39,7 +39,7 @@ import casadi as ca
 
 from .errors import WorkbenchError
 
-__all__ = ["chgo", "tvhgo", "hgo", "OBSERVER_LAYOUTS", "observer_layout", "lambda1"]
+__all__ = ["chgo", "tvhgo", "hgo", "luenberger", "OBSERVER_LAYOUTS", "observer_layout", "lambda1"]
 
 #: Gains vector layouts of the observers, ``[(name, size), ...]``.
 OBSERVER_LAYOUTS = {
@@ -49,8 +49,16 @@ OBSERVER_LAYOUTS = {
 }
 
 
-def observer_layout(kind):
-    """The gains layout ``[(name, size), ...]`` of observer ``kind``."""
+def observer_layout(kind, n=None):
+    """The gains layout ``[(name, size), ...]`` of observer ``kind``.
+
+    ``"luenberger"`` (the workbench's matrix-gain observer) needs the number of
+    joints ``n``: its single entry ``L`` holds the ``2n x n`` gain matrix, column-major.
+    """
+    if kind == "luenberger":
+        if n is None:
+            raise ValueError("observer_layout('luenberger') needs n")
+        return [("L", 2 * n * n)]
     return list(OBSERVER_LAYOUTS[kind])
 
 
@@ -145,6 +153,40 @@ def hgo(robot):
         "observer_hgo",
         [x1hat, x2hat, y, tau, p],
         [x1hat_dot, x2hat_dot],
+        ["x1hat", "x2hat", "y", "tau", "p"],
+        ["x1hat_dot", "x2hat_dot"],
+    )
+
+
+def luenberger(robot):
+    r"""The workbench's position-only observer with a full gain matrix (not the thesis's).
+
+    What ``workbench design observer --method place|lqe`` produces when its gain
+    matrix does not fit the scalar gains of :func:`chgo` / :func:`hgo`:
+
+    .. math::
+
+        \dot{\hat x}_1 = \hat x_2 + L_1 (y - \hat x_1),\qquad
+        \dot{\hat x}_2 = M_0^{-1}(\hat x_1)[\tau - h_0(\hat x_1, \hat x_2)] + L_2 (y - \hat x_1),
+
+    with ``L = [L_1; L_2]`` (2n x n). :func:`hgo` is the special case
+    ``L_1 = alpha1/eps I``, ``L_2 = alpha2/eps^2 I`` (4.41).
+
+    Returns
+    -------
+    casadi.Function
+        ``"observer_luenberger"``, inputs ``x1hat, x2hat, y, tau, p`` (``p = vec(L)``,
+        column-major, ``2 n^2`` entries), outputs ``x1hat_dot, x2hat_dot``.
+    """
+    x1hat, x2hat, y, _x2, tau, acc = _model_terms(robot)
+    n = robot.nv
+    p = ca.SX.sym("p", 2 * n * n)
+    L = ca.reshape(p, 2 * n, n)
+    corr = ca.mtimes(L, y - x1hat)
+    return ca.Function(
+        "observer_luenberger",
+        [x1hat, x2hat, y, tau, p],
+        [x2hat + corr[:n], acc + corr[n:]],
         ["x1hat", "x2hat", "y", "tau", "p"],
         ["x1hat_dot", "x2hat_dot"],
     )
