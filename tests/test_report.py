@@ -95,3 +95,18 @@ def test_report_renders_in_headless_chromium(report, tmp_path):
         assert max(hist) < 0.995 * sum(hist), "screenshot is almost one colour"
     finally:
         d.quit()
+
+
+def test_tables_are_reproducible():
+    """The same inputs give the same tables: two builds of the same sections agree row by row."""
+    from workbench import report_sections as rs
+    from workbench.report import Table
+
+    for build in (rs.model_section, rs.stability_section, rs.codegen_section):
+        a, b = build(quick=True), build(quick=True)
+        ta = [x for x in a.blocks if isinstance(x, Table)]
+        tb = [x for x in b.blocks if isinstance(x, Table)]
+        assert ta and [t.name for t in ta] == [t.name for t in tb], build.__name__
+        for x, y in zip(ta, tb):
+            assert x.rows == y.rows, (build.__name__, x.name)
+            assert x.source and x.caption, x.name  # every table names the command that produced it
