@@ -389,10 +389,16 @@ def simulations_section(quick=False):
         "Why the numbers differ where they do: the thesis gives neither the external-force waveform nor gamma_eta nor "
         "etahat(0), and its 'initial error' is not defined precisely; the scenario files state the choices made "
         "(force A sin/cos from the figures' 5 s onset, gamma_eta = gamma_a, etahat(0) = ahat(0), 'no initial error' = "
-        "q(0) = qr(0)). The printed CHGO (5.28)-(5.29) is driven by the measured velocity x2, so its position error "
-        "collapses to round-off, whereas the thesis's figures show position errors of about 0.1 rad: the printed "
-        "observer cannot have produced those figures as printed (see the audit)."
+        "q(0) = qr(0))."
     )
+    chgo_pos = [max(summaries[n]["max_abs_position_estimation_error"]) for n in summaries if n.startswith("ch5-chgo-")]
+    if chgo_pos:
+        worst = max(chgo_pos)
+        s.blocks.append(
+            f"The printed CHGO (5.28)-(5.29) is driven by the measured velocity x2: over the CHGO runs above its largest "
+            f"position estimation error |q - qhat| is {worst:.2e} rad, against about 0.1 rad in the thesis's figures"
+            + (" -- the observer as printed cannot have produced those figures." if worst < 1e-3 else ".")
+        )
     s.data["simulations"] = summaries
     return s
 
