@@ -19,7 +19,10 @@ EXPECTED = [f"ch5-{o}-case{c}" for o in ("chgo", "tvhgo") for c in (1, 2, 3, 4)]
 def test_all_scenarios_listed_and_valid():
     names = scn.list_scenarios()
     assert set(EXPECTED) <= set(names), sorted(set(EXPECTED) - set(names))
-    for nm in names:
+    from workbench.sync_sim import is_sync_scenario
+
+    assert "ch6-sync" in names and is_sync_scenario("ch6-sync")
+    for nm in (n for n in names if not is_sync_scenario(n)):
         sc = scn.validate(scn.load_scenario(nm))
         assert sc.get("title"), nm
         if "compare" not in sc:

@@ -52,6 +52,7 @@ BENCHMARKS = {
     "derive": bench_file("bench_derive.py"),
     "closed_loop": bench_file("bench_closed_loop.py"),
     "check": bench_file("bench_check.py"),
+    "sync": bench_file("bench_sync.py"),
 }
 
 

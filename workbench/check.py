@@ -20,8 +20,32 @@ from .errors import WorkbenchError
 __all__ = ["check_command", "run_check"]
 
 
-def run_check(source="khan2015", only=None):
+def _evaluate(c):
+    try:
+        return c.evaluate()
+    except WorkbenchError:
+        raise
+    except Exception as exc:
+        raise WorkbenchError(f"claim {c.id}: evaluation failed: {type(exc).__name__}: {exc}") from None
+
+
+def _worker(args):
+    """Evaluate the claims with the given ids in a fresh process (claims hold SX, not picklable)."""
+    source, ids = args
+    from .claims import load_claims
+
+    wanted = set(ids)
+    return [(c.id, _evaluate(c)) for c in load_claims(source) if c.id in wanted]
+
+
+def run_check(source="khan2015", only=None, jobs=1):
     """Evaluate the claims of ``source`` (optionally only the ids in ``only``).
+
+    Parameters
+    ----------
+    jobs : int
+        Worker processes. Every claim is seeded by its own id, so the verdicts and
+        their evidence do not depend on ``jobs``; only the wall time does.
 
     Returns
     -------
@@ -37,16 +61,15 @@ def run_check(source="khan2015", only=None):
         if unknown:
             raise WorkbenchError(f"unknown claim id(s) {', '.join(unknown)}; known ids: {', '.join(known)}")
         claims = [c for c in claims if c.id in wanted]
-    out = []
-    for c in claims:
-        try:
-            v = c.evaluate()
-        except WorkbenchError:
-            raise
-        except Exception as exc:
-            raise WorkbenchError(f"claim {c.id}: evaluation failed: {type(exc).__name__}: {exc}") from None
-        out.append((c, v))
-    return out
+    if jobs <= 1 or len(claims) < 2:
+        return [(c, _evaluate(c)) for c in claims]
+    import multiprocessing as mp
+
+    ids = [c.id for c in claims]
+    chunks = [ids[k::jobs] for k in range(jobs)]
+    with mp.get_context("spawn").Pool(jobs) as pool:
+        done = dict(kv for part in pool.map(_worker, [(str(source), ch) for ch in chunks]) for kv in part)
+    return [(c, done[c.id]) for c in claims]
 
 
 @click.command("check")
@@ -54,11 +77,12 @@ def run_check(source="khan2015", only=None):
 @click.option("--only", multiple=True, metavar="ID", help="check only these claim ids (repeat or comma-separate)")
 @click.option("--json", "as_json", is_flag=True, help="write the JSON document to stdout instead of the table")
 @click.option("--fail-on-fails", is_flag=True, help="exit 1 if any claim fails")
-def check_command(source, only, as_json, fail_on_fails):
+@click.option("--jobs", default=1, show_default=True, type=click.IntRange(1, 64), help="worker processes (same verdicts)")
+def check_command(source, only, as_json, fail_on_fails, jobs):
     """Compute a verdict (holds / fails / inconclusive) for every claim of a derivation."""
     from .claims import table, to_json
 
-    pairs = run_check(source, only)
+    pairs = run_check(source, only, jobs=jobs)
     click.echo(to_json(pairs) if as_json else table(pairs))
     if fail_on_fails and any(v.verdict == "fails" for _, v in pairs):
         sys.exit(1)

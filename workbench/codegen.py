@@ -728,9 +728,16 @@ def compiled(fun, *, cache_dir=None):
 @click.command("codegen")
 @click.option("--robot", "source", default="thesis-arm", show_default=True, help="Robot name or URDF path.")
 @click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path), help="Output folder.")
-def codegen_command(source, out_dir):
+@click.option("--scenario", default=None, help="A chapter-6 sync scenario: bundle its p-arm closed loop (workbench.sync_sim).")
+def codegen_command(source, out_dir, scenario):
     """Generate the self-contained C bundle (sources, header, Makefile, example)."""
     from .robots import load_robot
+
+    if scenario:  # chapter 6: the p-arm closed loop of a kind = "sync" scenario
+        from .sync_sim import codegen_scenario
+
+        codegen_scenario(scenario, out_dir, echo=click.echo)
+        return
 
     robot = load_robot(source)
     manifest = generate_bundle(robot, out_dir)

@@ -35,9 +35,10 @@ class Figure:
     """A PNG figure with its caption and provenance."""
 
     name: str  # file name under figures/
-    png: bytes
+    png: bytes  # the image bytes (PNG, or GIF for animations: see ``mime``)
     caption: str
     source: str  # the command/scenario that produced it
+    mime: str = "image/png"
 
 
 @dataclass
@@ -138,7 +139,7 @@ def render_html(sections, meta):
             if isinstance(b, Figure):
                 data = base64.b64encode(b.png).decode()
                 parts.append(
-                    f'<figure id="fig-{html.escape(b.name)}"><img alt="{html.escape(b.caption)}" src="data:image/png;base64,{data}">'
+                    f'<figure id="fig-{html.escape(b.name)}"><img alt="{html.escape(b.caption)}" src="data:{b.mime};base64,{data}">'
                     f"<figcaption>{html.escape(b.caption)} Produced by <code>{html.escape(b.source)}</code>.</figcaption></figure>"
                 )
             elif isinstance(b, Table):

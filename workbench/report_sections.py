@@ -124,9 +124,11 @@ def _claims_table(name, pairs, caption, source):
 @functools.lru_cache(maxsize=1)
 def audit_pairs():
     """``(claim, verdict)`` pairs of the whole khan2015 check, computed once per report."""
+    import os
+
     from .check import run_check
 
-    return tuple(run_check("khan2015"))
+    return tuple(run_check("khan2015", jobs=min(2, os.cpu_count() or 1)))
 
 
 def audit_section(quick=False):
@@ -348,8 +350,11 @@ def simulations_section(quick=False):
         "on the generated C right-hand side. Quantities the thesis leaves open are chosen in the TOML files, each with its reason.",
     )
     names = [n for n in list_scenarios() if n.startswith("ch5-")]
+    if quick:  # --quick: cases 1 and 4 of each observer, 6 s horizons
+        names = [n for n in names if n.endswith(("case1", "case4")) and n != "ch5-compare"]
+        s.intro += " This is a --quick build: cases 1 and 4 only, 6 s horizons; `workbench report` runs every scenario over 15 s."
     overrides = {"horizon": 6.0} if quick else {}
-    rows, summaries = [], {}
+    rows, summaries, figures = [], {}, []
     for name in names:
         res = run_scenario(name, **overrides)
         summ = res.summary
@@ -364,7 +369,7 @@ def simulations_section(quick=False):
                 files = ["positions.png", "estimation_errors.png", "torques.png"] if quick else sorted(
                     f.name for f in Path(tmp).glob("*.png"))
             for fn in files:
-                s.blocks.append(Figure(f"{name}-{fn}", (Path(tmp) / fn).read_bytes(), f"{name}: {fn[:-4].replace('_', ' ')}.", cmd))
+                figures.append(Figure(f"{name}-{fn}", (Path(tmp) / fn).read_bytes(), f"{name}: {fn[:-4].replace('_', ' ')}.", cmd))
         if "compare" in summ:
             continue
         peak = max(summ["peak_abs_tau"])
@@ -399,20 +404,61 @@ def simulations_section(quick=False):
             f"position estimation error |q - qhat| is {worst:.2e} rad, against about 0.1 rad in the thesis's figures"
             + (" -- the observer as printed cannot have produced those figures." if worst < 1e-3 else ".")
         )
+    s.blocks.extend(figures)
     s.data["simulations"] = summaries
     return s
 
 
+#: Peak torques read off the thesis's chapter 6 figures (EQUATIONS.md), N m, arms 1..3.
+THESIS_CH6_PEAK_TAU = [200, 270, 90]
+
+
 def synchronization_section(quick=False):
-    s = Section("synchronization", "Synchronization (chapter 6)", "Three thesis arms synchronised with time-varying high-gain observers.")
-    try:
-        from .sync import report_blocks
-    except ImportError as exc:
-        s.blocks.append(f"Synchronization is not available in this build ({exc}).")
-        return s
-    res = report_blocks(quick=quick)
-    s.blocks.extend(res.get("blocks", []))
-    s.data.update(res.get("data", {}))
+    """The ch6-sync scenario: figures, animation, both resolutions of the loop of (6.20)."""
+    import tempfile
+
+    from .sync_sim import run_sync_scenario
+
+    s = Section(
+        "synchronization",
+        "Synchronization (chapter 6)",
+        "Three thesis arms synchronised by the cooperative scheme (6.18)-(6.28) with one TVHGO (6.49)-(6.50) per arm "
+        "(scenario derivations/khan2015/scenarios/ch6-sync.toml). The printed law is an algebraic loop through the "
+        "arms' accelerations (6.20); the run uses the resolution named in the table and compares it with the other.",
+    )
+    overrides = {"horizon": 2.0} if quick else {}
+    cmd = "workbench simulate --scenario ch6-sync" + (" (report --quick: horizon 2 s)" if quick else "")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        res = run_sync_scenario("ch6-sync", out=out, compare_loops=True, **overrides)
+        summ = res.summary
+        figures = []
+        for f in sorted(out.glob("*.png")):
+            figures.append(Figure(f"ch6-sync-{f.name}", f.read_bytes(), f"ch6-sync: {f.stem.replace('_', ' ')}.", cmd))
+        gif = out / "animation.gif"
+        if gif.is_file():
+            figures.insert(0, Figure("ch6-sync-animation.gif", gif.read_bytes(), "ch6-sync: the arms moving together (animated GIF).", cmd, mime="image/gif"))
+    peaks = summ["peak_abs_tau_per_arm"]
+    rows = [[f"arm {i + 1}", f"{pk:.1f}", f"~{THESIS_CH6_PEAK_TAU[i]}" if i < len(THESIS_CH6_PEAK_TAU) else ""] for i, pk in enumerate(peaks)]
+    s.blocks.append(Table("sync-peaks", ["arm", "peak |tau| (N m)", "thesis"], rows,
+                          f"Peak applied torque per arm, loop resolution '{summ['loop']}', observer form ({summ['observer_form']}).", cmd))
+    lc = summ.get("loop_comparison", {})
+    diff = lc.get("difference", {})
+    rows = [[k, f"{v['max_abs']:.3e}", f"{v['rms']:.3e}", f"{v['max_abs_ref']:.3g}", v["unit"]] for k, v in diff.items()]
+    if rows:
+        s.blocks.append(Table("sync-loop-comparison", ["signal", "max |difference|", "rms difference", "max |signal|", "unit"], rows,
+                              f"How much the two honest resolutions of the loop (6.20) differ: '{summ['loop']}' vs '{lc.get('other', '')}'.", cmd))
+    rows = [
+        ["max |q_i - q_j| (rad)", ", ".join(f"{v:.3e}" for v in summ.get("max_abs_sync_error", []))],
+        ["max |q_i - q_j| in the last second (rad)", ", ".join(f"{v:.3e}" for v in summ.get("max_abs_sync_error_last_1s", []))],
+        ["rms tracking error (rad)", ", ".join(f"{v:.3e}" for v in summ["rms_tracking_error"])],
+        ["max loop residual", f"{summ['max_loop_residual']:.2e}"],
+        ["loop condition number (t = 0, max sampled)", f"{summ['loop_condition_number']['t0']:.3g}, {summ['loop_condition_number']['max_sampled']:.3g}"],
+        ["backend", summ["backend"]],
+    ]
+    s.blocks.append(Table("sync-summary", ["quantity", "value"], rows, "Synchronization and loop evidence.", cmd))
+    s.blocks.extend(figures)
+    s.data["ch6-sync"] = summ
     return s
 
 

@@ -61,7 +61,10 @@ NONNEGATIVE = {"controller": ("sigma",), "observer": ("L2",), "force": ("t_on",)
 
 
 def list_scenarios(directory=None):
-    """Names of the scenario files (without ``.toml``), sorted; bases (``_*``) excluded."""
+    """Names of the scenario files (without ``.toml``), sorted; bases (``_*``) excluded.
+
+    Chapter-6 files (``kind = "sync"``, run by :mod:`workbench.sync_sim`) are listed too;
+    :func:`workbench.sync_sim.is_sync_scenario` tells them apart."""
     d = Path(directory) if directory else SCENARIO_DIR
     if not d.is_dir():
         return []
@@ -112,6 +115,8 @@ def load_scenario(name_or_path, directory=None, _seen=None):
         raise WorkbenchError(f"malformed scenario file {path.name}: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise WorkbenchError(f"cannot read scenario file {path}: {exc}") from None
+    if data.get("kind") == "sync":  # chapter 6 scenarios: checked and run by workbench.sync_sim
+        return dict(data, name=path.stem, path=str(path))
     unknown = set(data) - TOP_KEYS - TABLES
     if unknown:
         raise WorkbenchError(f"scenario {path.stem}: unknown key(s) {', '.join(sorted(unknown))}")
