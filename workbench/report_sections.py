@@ -147,9 +147,11 @@ def audit_section(quick=False):
         counts[v.verdict] = counts.get(v.verdict, 0) + 1
     s.intro += " Totals: " + ", ".join(f"{k} {n}" for k, n in sorted(counts.items())) + f" of {len(pairs)} claims."
     chapters = {}
+    import re
+
     for c, v in pairs:
-        cid = c.id.lstrip("T")
-        chapters.setdefault(cid.split(".")[0], []).append((c, v))
+        m = re.search(r"\d+", c.id)  # "5.17", "T5.1", "R6.5" (remarks) -> chapter 5, 5, 6
+        chapters.setdefault(m.group() if m else "other", []).append((c, v))
     all_records = []
     for ch in sorted(chapters):
         t, recs = _claims_table(
