@@ -43,7 +43,7 @@ import numpy as np
 from . import control, observers
 from .errors import WorkbenchError, check_vector
 
-__all__ = ["ClosedLoop", "build_closed_loop", "OBSERVERS", "FORCE_LAYOUT", "reference_layout"]
+__all__ = ["ClosedLoop", "ParameterVector", "true_model", "build_closed_loop", "OBSERVERS", "FORCE_LAYOUT", "reference_layout"]
 
 OBSERVERS = ("chgo", "tvhgo", "hgo", "luenberger")
 FORCE_LAYOUT = [("amplitude", 3), ("phase", 3), ("omega", 1), ("t_on", 1)]
@@ -81,67 +81,26 @@ def _defaults(robot, observer):
     return {"controller": ctrl, "observer": obs, "force": force, "reference": ref, "plant": plant}
 
 
-@dataclass
-class ClosedLoop:
-    """A built closed loop (see the module docstring).
-
-    Attributes
-    ----------
-    robot : workbench.Robot
-    observer : str
-    rhs : casadi.Function
-        ``"closed_loop_rhs"(t, x, p) -> xdot``.
-    jac : casadi.Function
-        ``"closed_loop_jac"(t, x, p) -> J`` with ``J = d xdot / d x``.
-    outputs : casadi.Function
-        ``"closed_loop_outputs"(t, x, p) -> tau, tau_c, fext, qr, qrd, qrdd, S``:
-        applied and commanded torque, force, reference and the sliding variable (5.4)
-        (computed from the estimates, as the controller sees it).
-    state_layout, param_layout : list of (str, int)
-        ``param_layout`` names are ``"block.name"``.
-    p0 : numpy.ndarray
-        The parameter values given to :func:`build_closed_loop` (defaults filled in).
-    """
-
-    robot: object
-    observer: str
-    rhs: object
-    jac: object
-    outputs: object
-    state_layout: list
-    param_layout: list
-    p0: np.ndarray
-    n: int
-    ntheta: int
-    blocks: dict = field(default_factory=dict)
-
-    @property
-    def nx(self):
-        return sum(s for _, s in self.state_layout)
+class ParameterVector:
+    """The named parameter vector of a closed loop: ``param_layout`` of ``"block.name"``
+    entries, ``blocks``, defaults ``p0``; shared by :class:`ClosedLoop` and
+    :class:`workbench.sync.SyncLoop`."""
 
     @property
     def np(self):
         return sum(s for _, s in self.param_layout)
 
-    def _slices(self, layout):
+    @staticmethod
+    def _slices(layout):
         out, k = {}, 0
         for name, size in layout:
             out[name] = slice(k, k + size)
             k += size
         return out
 
-    def state_slices(self):
-        """``{name: slice}`` of the state vector."""
-        return self._slices(self.state_layout)
-
     def param_slices(self):
         """``{"block.name": slice}`` of the parameter vector."""
         return self._slices(self.param_layout)
-
-    def split_state(self, x):
-        """``{name: x[..., slice]}`` for a state vector or an array of states (rows)."""
-        x = np.asarray(x)
-        return {k: x[..., s] for k, s in self.state_slices().items()}
 
     def pack_params(self, values=None, base=None):
         """Parameter vector from a nested dict ``{block: {name: value}}`` over ``base`` (default p0).
@@ -179,16 +138,6 @@ class ClosedLoop:
             out.setdefault(block, {})[name] = val
         return out
 
-    def initial_state(self, q, qd, *, x1hat=None, x2hat=None, ahat=0.02, etahat=0.0, Thetahat=None):
-        """The state vector from its parts; the observer defaults to the plant state."""
-        n, nth = self.n, self.ntheta
-        q = check_vector("initial q", q, n)
-        qd = check_vector("initial qd", qd, n)
-        x1 = q if x1hat is None else check_vector("initial x1hat", x1hat, n)
-        x2 = qd if x2hat is None else check_vector("initial x2hat", x2hat, n)
-        th = np.full(nth, 0.01) if Thetahat is None else check_vector("initial Thetahat", Thetahat, nth)
-        return np.concatenate([q, qd, x1, x2, [float(ahat)], [float(etahat)], th])
-
     def theta_true(self, p=None):
         """The true ``Theta`` of (5.3) for parameters ``p``: kg offsets (thesis arms) or body scalings."""
         p = self.p0 if p is None else np.asarray(p, dtype=float)
@@ -201,6 +150,64 @@ class ClosedLoop:
         return theta.copy()
 
 
+@dataclass
+class ClosedLoop(ParameterVector):
+    """A built closed loop (see the module docstring).
+
+    Attributes
+    ----------
+    robot : workbench.Robot
+    observer : str
+    rhs : casadi.Function
+        ``"closed_loop_rhs"(t, x, p) -> xdot``.
+    jac : casadi.Function
+        ``"closed_loop_jac"(t, x, p) -> J`` with ``J = d xdot / d x``.
+    outputs : casadi.Function
+        ``"closed_loop_outputs"(t, x, p) -> tau, tau_c, fext, qr, qrd, qrdd, S``:
+        applied and commanded torque, force, reference and the sliding variable (5.4)
+        (computed from the estimates, as the controller sees it).
+    state_layout, param_layout : list of (str, int)
+        ``param_layout`` names are ``"block.name"``.
+    p0 : numpy.ndarray
+        The parameter values given to :func:`build_closed_loop` (defaults filled in).
+    """
+
+    robot: object
+    observer: str
+    rhs: object
+    jac: object
+    outputs: object
+    state_layout: list
+    param_layout: list
+    p0: np.ndarray
+    n: int
+    ntheta: int
+    blocks: dict = field(default_factory=dict)
+
+    @property
+    def nx(self):
+        return sum(s for _, s in self.state_layout)
+
+    def state_slices(self):
+        """``{name: slice}`` of the state vector."""
+        return self._slices(self.state_layout)
+
+    def split_state(self, x):
+        """``{name: x[..., slice]}`` for a state vector or an array of states (rows)."""
+        x = np.asarray(x)
+        return {k: x[..., s] for k, s in self.state_slices().items()}
+
+    def initial_state(self, q, qd, *, x1hat=None, x2hat=None, ahat=0.02, etahat=0.0, Thetahat=None):
+        """The state vector from its parts; the observer defaults to the plant state."""
+        n, nth = self.n, self.ntheta
+        q = check_vector("initial q", q, n)
+        qd = check_vector("initial qd", qd, n)
+        x1 = q if x1hat is None else check_vector("initial x1hat", x1hat, n)
+        x2 = qd if x2hat is None else check_vector("initial x2hat", x2hat, n)
+        th = np.full(nth, 0.01) if Thetahat is None else check_vector("initial Thetahat", Thetahat, nth)
+        return np.concatenate([q, qd, x1, x2, [float(ahat)], [float(etahat)], th])
+
+
 def _is_numeric(value):
     try:
         np.asarray(value, dtype=float)
@@ -209,7 +216,7 @@ def _is_numeric(value):
         return False
 
 
-def _true_model(robot, theta):
+def true_model(robot, theta):
     """``M(q), h(q, qd)`` builders of the true plant with relative parameter error ``theta``."""
     if control.uses_thesis_masses(robot):
         from .thesis_arm import thesis_values
@@ -292,7 +299,7 @@ def build_closed_loop(robot, *, observer="chgo", theta_true=0.2, reference=None,
     else:
         tau = tau_c
 
-    Mt, ht = _true_model(robot, ps["plant.theta"])
+    Mt, ht = true_model(robot, ps["plant.theta"])
     q, qd = xs["q"], xs["qd"]
     J = robot.symbolic().J(q)[0:3, :]
     qdd = ca.solve(Mt(q), tau + ca.mtimes(J.T, fext) - ht(q, qd))  # (5.1)

@@ -80,6 +80,7 @@ import casadi as ca
 import numpy as np
 
 from . import control, observers
+from .closed_loop import ParameterVector, true_model
 from .errors import WorkbenchError, check_vector
 
 __all__ = [
@@ -476,7 +477,7 @@ def check_well_posed(A, T, K, *, max_cond=1e12):
 # closed loop
 # ---------------------------------------------------------------------------
 @dataclass
-class SyncLoop:
+class SyncLoop(ParameterVector):
     """The p-arm closed loop (module docstring).
 
     Attributes
@@ -516,13 +517,6 @@ class SyncLoop:
     def nx(self):
         return self.p * self.nx_arm
 
-    def param_slices(self):
-        out, k = {}, 0
-        for name, size in self.param_layout:
-            out[name] = slice(k, k + size)
-            k += size
-        return out
-
     def split_state(self, x):
         """``{name: array (..., p, size)}`` of a state vector or rows of states."""
         x = np.asarray(x, dtype=float)
@@ -531,37 +525,6 @@ class SyncLoop:
         for name, s in self.arm_layout:
             out[name] = X[..., k : k + s]
             k += s
-        return out
-
-    def pack_params(self, values=None, base=None):
-        """Parameter vector from ``{block: {name: value}}`` over ``base`` (default ``p0``)."""
-        p = np.array(self.p0 if base is None else base, dtype=float)
-        sl = self.param_slices()
-        for block, entries in (values or {}).items():
-            if block not in self.blocks:
-                raise WorkbenchError(f"unknown parameter block {block!r}; known: {', '.join(self.blocks)}")
-            if not isinstance(entries, dict):
-                raise WorkbenchError(f"parameter block {block!r} must be a table of named values")
-            for name, value in entries.items():
-                key = f"{block}.{name}"
-                if key not in sl:
-                    known = ", ".join(k.split(".", 1)[1] for k in sl if k.startswith(block + "."))
-                    raise WorkbenchError(f"unknown parameter {key!r}; known in {block}: {known}")
-                s = sl[key]
-                try:
-                    v = np.atleast_1d(np.asarray(value, dtype=float))
-                except (TypeError, ValueError):
-                    raise WorkbenchError(f"parameter {key} must be numeric, got {value!r}") from None
-                if v.size == 1 and s.stop - s.start > 1:
-                    v = np.full(s.stop - s.start, float(v[0]))
-                p[s] = check_vector(key, v, s.stop - s.start)
-        return p
-
-    def unpack_params(self, p):
-        out = {}
-        for key, s in self.param_slices().items():
-            block, name = key.split(".", 1)
-            out.setdefault(block, {})[name] = [float(v) for v in np.asarray(p, dtype=float)[s]]
         return out
 
     def initial_state(self, q, qd, *, x1hat=None, x2hat=None, ahat=0.02, etahat=0.0, Thetahat=None):
@@ -574,34 +537,6 @@ class SyncLoop:
         th = np.full(nth, 0.01) if Thetahat is None else check_vector("initial Thetahat", Thetahat, nth)
         rows = [np.concatenate([q[i], qd[i], x1[i], x2[i], [float(ahat)], [float(etahat)], th]) for i in range(p)]
         return np.concatenate(rows)
-
-    def theta_true(self, p=None):
-        p = self.p0 if p is None else np.asarray(p, dtype=float)
-        theta = p[self.param_slices()["plant.theta"]]
-        if control.uses_thesis_masses(self.robot):
-            from .thesis_arm import thesis_values
-
-            v = thesis_values(self.robot)
-            return np.array([v["m1"], v["m2"]]) * theta
-        return theta.copy()
-
-
-def _true_model(robot, theta):
-    """``M(q), h(q, qd)`` of the true plant with relative parameter error ``theta``
-    (thesis masses ``m0 (1 + theta)`` or body parameters ``pi_b (1 + theta_b)``, as in
-    :mod:`workbench.closed_loop`)."""
-    if control.uses_thesis_masses(robot):
-        from .thesis_arm import thesis_values
-
-        v = thesis_values(robot)
-        symt = robot.symbolic("thesis")
-        args = (v["m1"] * (1 + theta[0]), v["m2"] * (1 + theta[1]), v["l1"], v["l2"], v["g"])
-        return (lambda q: symt.M(q, *args)), (lambda q, qd: symt.h(q, qd, *args))
-    symi = robot.symbolic("inertial")
-    pi0 = robot.symbolic().pi
-    nb = robot.model.njoints - 1
-    pi = ca.vertcat(*[ca.DM(pi0[10 * b : 10 * b + 10]) * (1 + theta[b]) for b in range(nb)])
-    return (lambda q: symi.M(q, pi)), (lambda q, qd: symi.h(q, qd, pi))
 
 
 def _defaults(robot):
@@ -673,7 +608,7 @@ def _arm_eval(robot, loop, observer_form, blocks, arm_layout):
     qrdd = d2 - (d * a - wa)  # (6.20)
     tau, T, ad, ed, Td = arm_controller(robot)(t, x1, x2, qr, qrd, qrdd, xs["ahat"], xs["etahat"], xs["Thetahat"], pc)
     Ao, co, x1d = observer_affine(robot, t, x1, x2, q, qd, po, observer_form)
-    Mt, ht = _true_model(robot, ps["plant.theta"])
+    Mt, ht = true_model(robot, ps["plant.theta"])
     Mq = Mt(q)
     cp = ca.mtimes(robot.symbolic().J(q)[0:3, :].T, fext) - ht(q, qd)  # (6.14): M qdd = tau + J^T Fext - h
     qdd = ca.solve(Mq, tau + cp)
