@@ -52,9 +52,9 @@ def _run(p, jacobian):
     import workbench as wb
     from workbench import sync_sim
 
-    gain = 1.0 / (p - 1)  # every arm's total coupling sum_j K_ij = 1, as in ch6-sync for p = 3 (K_ij = 0.5)
+    gain = 1.0 / (p - 1)  # K_ij of total = 1: every arm's sum_j K_ij = I, as ch6-sync (K_ij = 0.5 I at p = 3)
     sc = sync_sim._resolve(sync_sim.load_sync_scenario("ch6-sync"),
-                           {"arms": p, "jacobian": jacobian, "coupling": {"kind": "all-to-all", "gain": gain}})
+                           {"arms": p, "jacobian": jacobian, "coupling": {"kind": "all-to-all", "total": 1.0}})
     t0 = time.perf_counter()
     robot, sl, par, x0, resolved = sync_sim._build(sc)
     build = time.perf_counter() - t0
