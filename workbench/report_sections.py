@@ -542,6 +542,15 @@ def _bench_rows(name, d):
             rows.append([f"stiffness L4 = {L4:.0e}: CVODES steps / wall s", f"{n} / {w:.3g}", ""])
         if steps:
             rows.append(["CVODES steps, largest / smallest L4", _fmt(steps[-1][1] / steps[0][1]), "<= 3"])
+    elif name == "sync":
+        for r in d.get("scaling_block_jacobian", []):
+            rows.append([f"5 s ch6-sync run, p = {r['p']} arms: wall s", _fmt(r["wall_s"]), ""])
+        if "growth_exponent_block" in d:
+            rows.append(["wall-time growth exponent in p (block Jacobian)", _fmt(d["growth_exponent_block"]), f"<= {d.get('goal_exponent', 1.5):g}"])
+        if "growth_exponent_exact" in d:
+            rows.append(["wall-time growth exponent in p (dense exact Jacobian, for comparison)", _fmt(d["growth_exponent_exact"]), ""])
+        for r in d.get("c_controller", {}).get("rows", []):
+            rows.append([f"p-arm controller in C, p = {r['p']}: ns per call / p x single arm", f"{r['ns_per_call']:.4g} / {r['p_times_single_arm_ns']:.4g}", f"ratio {r['ratio']:.3g}"])
     else:
         summ = d.get("summary")
         src = summ if isinstance(summ, dict) else {k: v for k, v in d.items() if isinstance(v, (int, float, str))}
