@@ -112,7 +112,7 @@ def run(out_dir=None, *, sympy_budget_s=600.0, max_sympy_n=8):
         # 3. workbench vs SymPy Lagrange on planar chains
         rows = []
         spent = 0.0
-        ctx = mp.get_context("spawn")
+        ctx = mp.get_context("fork")  # bench files are loaded by path: spawn could not re-import them
         for n in range(2, max_sympy_n + 1):
             t0 = time.perf_counter()
             robot = wb.load_robot(_write(chain_urdf(n, planar=True), tmp, f"p{n}.urdf"))
