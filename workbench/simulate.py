@@ -91,7 +91,7 @@ def _dae(rhs, nx, npar):
     return {"t": t, "x": x, "p": p, "ode": rhs(t, x, p)}
 
 
-def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, split_state=None):
+def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, split_state=None, linear_solver=None):
     """Integrate ``xdot = rhs(t, x, p)`` over ``grid`` with CVODES (BDF, exact Jacobian).
 
     Parameters
@@ -107,6 +107,10 @@ def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, split_
         ``abstol``, ``reltol``, ``max_num_steps``.
     progress : callable, optional
         ``progress(t_reached)`` after every segment.
+    split_state : callable, optional
+        ``x -> {name: part}`` for the failure message.
+    linear_solver : str, optional
+        CVODES's linear solver (e.g. ``"csparse"`` for the sparse p-arm loop); CasADi's default otherwise.
 
     Returns
     -------
@@ -138,6 +142,8 @@ def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, split_
             "newton_scheme": "direct",
             "disable_internal_warnings": True,
         }
+        if linear_solver:
+            iopts["linear_solver"] = linear_solver
         integ = ca.integrator("closed_loop_sim", "cvodes", dae, float(grid[a]), list(tout), iopts)
         try:
             res = integ(x0=xk, p=p)

@@ -213,51 +213,18 @@ def _build(sc):
     return robot, sl, par, x0, resolved
 
 
-def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, linear_solver="csparse"):
+def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, linear_solver="csparse", split_state=None):
     """CVODES (BDF, Newton with the Jacobian ``rhs`` reports) over ``grid``; breaks start new calls.
 
-    Returns ``(X (len(grid), nx), stats)``; raises :class:`WorkbenchError` on failure.
+    :func:`workbench.simulate.integrate` with the sparse linear solver and this module's solver
+    defaults. Returns ``(X (len(grid), nx), stats)``; raises :class:`WorkbenchError` on failure.
     """
+    from .simulate import integrate as _integrate
+
     opts = dict(DEFAULT_SOLVER)
     opts.update(solver or {})
-    grid = np.asarray(grid, dtype=float)
-    x0 = np.asarray(x0, dtype=float)
-    p = np.asarray(p, dtype=float)
-    t, x, pp = ca.MX.sym("t"), ca.MX.sym("x", x0.size), ca.MX.sym("p", p.size)
-    dae = {"t": t, "x": x, "p": pp, "ode": rhs(t, x, pp)}
-    cuts = [0] + [int(np.searchsorted(grid, b)) for b in sorted(breaks) if grid[0] < b < grid[-1]] + [len(grid) - 1]
-    X = np.empty((len(grid), x0.size))
-    X[0] = x0
-    stats, xk = {"segments": 0}, x0
-    iopts = {"abstol": float(opts["abstol"]), "reltol": float(opts["reltol"]),
-             "max_num_steps": int(opts["max_num_steps"]), "linear_multistep_method": "bdf",
-             "newton_scheme": "direct", "linear_solver": linear_solver, "disable_internal_warnings": True}
-    for a, b in zip(cuts[:-1], cuts[1:]):
-        if b <= a:
-            continue
-        tout = grid[a + 1 : b + 1]
-        integ = ca.integrator("sync_sim", "cvodes", dae, float(grid[a]), list(tout), iopts)
-        try:
-            res = integ(x0=xk, p=p)
-        except RuntimeError as exc:
-            import re
-
-            m = re.search(r"(CV_[A-Z_]+)", str(exc))
-            raise WorkbenchError(f"CVODES failed in [{grid[a]:.6g}, {grid[b]:.6g}] s"
-                                 f" ({m.group(1) if m else 'integrator error'})") from None
-        Xs = np.array(res["xf"]).T.reshape(len(tout), x0.size)
-        if not np.all(np.isfinite(Xs)):
-            raise WorkbenchError(f"simulation produced non-finite states after t={grid[a]:.6g} s")
-        X[a + 1 : b + 1] = Xs
-        xk = Xs[-1]
-        for k, v in integ.stats().items():
-            if k in ("nsteps", "nfevals", "nlinsetups", "netfails", "nniters", "nncfails", "n_call_jacF",
-                     "t_wall_daeF", "t_wall_jacF"):
-                stats[k] = stats.get(k, 0) + v
-        stats["segments"] += 1
-        if progress:
-            progress(float(grid[b]))
-    return X, stats
+    return _integrate(rhs, x0, p, grid, breaks=breaks, solver=opts, progress=progress, split_state=split_state,
+                      linear_solver=linear_solver)
 
 
 class _BlockRHS(ca.Callback):
