@@ -206,22 +206,17 @@ def is_uniform(K):
 
 
 def _laplacian_apply(K, X):
-    """``(L X)_i = sum_{j != i} K_ij (X_i - X_j)`` for a list ``X`` of p n-vectors (SX or numpy)."""
+    """``(L X)_i = sum_{j != i} K_ij (X_i - X_j) = d_i X_i - w_i`` for a list ``X`` of p n-vectors
+    (SX or numpy), with the degrees ``d_i = sum_{j != i} K_ij`` and :func:`_weighted_sums` ``w``."""
     p = len(X)
-    uni, G = is_uniform(K)
-    if uni:
-        s = X[0]
-        for j in range(1, p):
-            s = s + X[j]
-        return [G * (p * X[i] - s) if isinstance(X[i], np.ndarray) else ca.DM(G) * (p * X[i] - s) for i in range(p)]
-    out = []
-    for i in range(p):
-        acc = 0 * X[i]
-        for j in range(p):
-            if j != i and np.any(K[i, j]):
-                acc = acc + (ca.DM(K[i, j]) if not isinstance(X[i], np.ndarray) else K[i, j]) * (X[i] - X[j])
-        out.append(acc)
-    return out
+    w = _weighted_sums(K, X)
+    deg = [sum(K[i, j] for j in range(p) if j != i) for i in range(p)]
+    return [_scaled(deg[i], X[i]) - w[i] for i in range(p)]
+
+
+def _scaled(k, x):
+    """``diag(k) x`` for an SX or numpy vector ``x``."""
+    return k * x if isinstance(x, np.ndarray) else ca.DM(k) * x
 
 
 def sync_reference(K, qd, qdd_d, qddd_d, q, v, a=None):
@@ -554,20 +549,20 @@ def _defaults(robot):
 
 
 def _weighted_sums(K, X):
-    """``w_i = sum_{j != i} K_ij X_j`` for a list ``X`` of p n-vectors (uniform: ``G (s - X_i)``)."""
+    """``w_i = sum_{j != i} K_ij X_j`` for a list ``X`` of p n-vectors, SX or numpy (uniform: ``G (s - X_i)``)."""
     p = len(X)
     uni, G = is_uniform(K)
     if uni:
         s = X[0]
         for j in range(1, p):
             s = s + X[j]
-        return [ca.DM(G) * (s - X[i]) for i in range(p)]
+        return [_scaled(G, s - X[i]) for i in range(p)]
     out = []
     for i in range(p):
         acc = 0 * X[i]
         for j in range(p):
             if j != i and np.any(K[i, j]):
-                acc = acc + ca.DM(K[i, j]) * X[j]
+                acc = acc + _scaled(K[i, j], X[j])
         out.append(acc)
     return out
 

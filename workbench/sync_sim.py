@@ -38,6 +38,7 @@ import numpy as np
 
 from . import scenarios as scn
 from .errors import WorkbenchError, atomic_output_dir
+from .simulate import _json_default, _plt
 
 __all__ = [
     "SyncResult",
@@ -463,14 +464,6 @@ def run_sync_scenario(name_or_path, *, out=None, progress=None, backend="auto", 
     return res
 
 
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    raise TypeError(type(o).__name__)
-
-
 def write(res, folder, animation=True):
     """Write the outputs of a result into ``folder``."""
     folder = Path(folder)
@@ -502,15 +495,6 @@ def write(res, folder, animation=True):
         loop_comparison_figure(res, folder)
     if animation:
         animate(res, folder / "animation.gif")
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def sync_figures(res, folder):
