@@ -1,17 +1,27 @@
-"""Workbench: from a URDF and a paper's controller to checked derivations,
-generated C code and simulations (Khan 2015 audit).
+"""Workbench: from a URDF and a controller to checked derivations, generated C code and
+simulations.
 
-Pipeline, one module per step::
+The pipeline, one step per module or subpackage::
 
-    robots.py     URDF / name  -> validated Pinocchio model (Robot)
-    dynamics.py   Pinocchio model -> CasADi SX RNEA / CRBA / Jacobian
-    symbolic.py   named casadi.Functions M, h, g, C, Mdot, J, Y, Ysl
-    regressor.py  base (identifiable) parameters
-    properties.py structural checks with evidence (3.21)-(3.24)
-    closed_form.py SX -> SymPy -> LaTeX / MathML
-    derive.py     `workbench derive`
-    cli.py        the command line
+    robots.py        URDF / name  -> validated Pinocchio model (Robot)
+    dynamics.py      Pinocchio model -> CasADi SX RNEA / CRBA / Jacobian
+    symbolic.py      named casadi.Functions M, h, g, C, Mdot, J, Y, Ysl
+    regressor.py     base (identifiable) parameters
+    properties.py    structural checks with evidence
+    closed_form.py   SX -> SymPy -> LaTeX / MathML
+    components/      Controller, Observer, Reference, Disturbance and the standard library
+    designs.py       Design: robot + components + uncertainty; design files
+    closed_loop.py   one builder: plant + measurement + observer + controller + disturbance
+    claims/          the claims engine (`workbench check`)
+    codegen.py       C bundle and compiled() externals
+    scenarios.py     TOML scenarios -> Design
+    simulate.py      CVODES on the generated C (`workbench simulate`)
+    report.py        offline reports (`workbench report`)
+    cli.py           the command line
 """
+from .components import Component, Context, Controller, Disturbance, Observer, Param, Reference
+from .components import controllers, disturbances, observers, references
+from .designs import Design, load_design
 from .errors import WorkbenchError
 from .robots import Robot, known_robots, load_robot
 
@@ -23,5 +33,16 @@ def run_scenario(name_or_path, **kwargs):
     return _run(name_or_path, **kwargs)
 
 
-__all__ = ["WorkbenchError", "Robot", "load_robot", "known_robots", "run_scenario"]
+def simulate(design, out=None, **overrides):
+    """Simulate a :class:`Design`; see :func:`workbench.simulate.simulate`."""
+    from .simulate import simulate as _sim
+
+    return _sim(design, out, **overrides)
+
+
+__all__ = [
+    "WorkbenchError", "Robot", "load_robot", "known_robots", "run_scenario", "simulate",
+    "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
+    "controllers", "observers", "references", "disturbances",
+]
 __version__ = "0.1.0"

@@ -1,37 +1,30 @@
-"""The closed loop of Khan (2015), chapter 5: true plant + observer + robust adaptive controller.
+r"""One closed-loop builder for any controller, observer, reference and disturbance.
 
-State ``x`` (layout :attr:`ClosedLoop.state_layout`)::
+:func:`build_closed_loop` composes :mod:`workbench.components` into one ODE
 
-    q (n), qd (n)            true plant (5.25)-(5.26)
-    x1hat (n), x2hat (n)     observer estimates of q, qd (5.28)-(5.29)
-    ahat, etahat             adaptive bounds (5.9), (5.10)
-    Thetahat (ntheta)        parameter estimates (5.11)
+.. math::
 
-Right-hand side::
+    \dot x = f(t, x, p),\qquad x = (q, \dot q, z_\mathrm{obs}, z_\mathrm{ctrl}, z_\mathrm{ref}, z_\mathrm{dist})
 
-    qr, qrd, qrdd = reference(t)                                   (reference block)
-    tau_c, ahat_dot, ... = controller(t, x1hat, x2hat, qr, qrd, qrdd, ahat, etahat, Thetahat)
-    tau = sat(tau_c)            (only the ``hgo`` observer with u_max > 0; else tau = tau_c)
-    Fext = force(t)                                               (force block, world axes, 3-D)
-    qdd = M(q; true)^{-1} [tau + J(q)^T Fext - h(q, qd; true)]    (5.1), (5.26)
-    x1hat_dot, x2hat_dot = observer(x1hat, x2hat, y=q, x2=qd, tau)
+with, in this order::
 
-The controller is fed by the observer's estimates (output feedback), never the true state.
+    qr, qrd, qrdd = reference(t)                          (joint coordinates; qr mapped onto the manifold)
+    y, yd         = q, qd                                 (measurement: yd only if the observer measures it)
+    qc, qdc       = observer estimate (qhat, qdhat)       (or the true q, qd when there is no observer)
+    tau_c, zc_dot = controller(t, qc, qdc, qr, qrd, qrdd) (model: the NOMINAL robot)
+    tau           = sat(tau_c)                            (only with saturation: |tau_i| <= u_max_i, u_max_i > 0)
+    F             = disturbance(t, q, qd)                 (tip force/wrench in world axes, or joint torques)
+    qdd           = M_true(q)^{-1} [tau + J(q)^T F - h_true(q, qd)]
+    zo_dot        = observer(t, y, yd, tau)
+    q_dot         = T(q) qd                               (T = identity block except continuous joints)
 
-Parameters ``p`` (layout :attr:`ClosedLoop.param_layout`), one flat vector of blocks:
+**True plant** (block ``plant``): ``theta`` (one entry per body) scales every body's ten
+inertial parameters, ``pi_b -> (1 + theta_b) pi_b``; ``payload`` (kg) adds a point mass at the
+tip frame's origin. The controller and observer use the nominal model ``robot.symbolic()``.
 
-* ``controller``: :func:`workbench.control.controller_layout`;
-* ``observer``: :data:`workbench.observers.OBSERVER_LAYOUTS` ``[kind]``;
-* ``force``: ``amplitude`` (3), ``phase`` (3), ``omega``, ``t_on``:
-  ``Fext_i(t) = [t >= t_on] amplitude_i sin(omega (t - t_on) + phase_i)`` (world axes; the
-  thesis arm moves in the x-z plane, so the thesis's ``[F1, F2]`` are components 0 and 2);
-* ``reference``: ``amplitude, omega, phase, offset`` (n each):
-  ``qr(t) = offset + amplitude sin(omega t + phase)``; the thesis's ``0.5 [sin t, cos t]``
-  is amplitude 0.5, omega 1, phase ``[0, pi/2]``, offset 0;
-* ``plant``: ``theta`` (ntheta), the relative parameter error of the true plant: thesis arms
-  ``m_i = m_i0 (1 + theta_i)`` (thesis: 20 %), other robots every body's inertial parameters
-  ``pi_b (1 + theta_b)``. The true ``Theta`` of (5.3) is then ``m_i0 theta_i`` (kg), resp.
-  ``theta_b`` (:meth:`ClosedLoop.theta_true`).
+Parameters ``p`` are one flat vector of blocks ``controller, observer, disturbance, reference,
+plant, saturation`` (:attr:`ClosedLoop.param_layout`, names ``"block.name"``), each parameter
+flattened column-major in the component's declaration order.
 """
 from __future__ import annotations
 
@@ -40,51 +33,17 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from . import control, observers
+from .components.base import Context, Controller, Disturbance, Observer, ParamDict, Reference
 from .errors import WorkbenchError, check_vector
 
-__all__ = ["ClosedLoop", "ParameterVector", "true_model", "build_closed_loop", "OBSERVERS", "FORCE_LAYOUT", "reference_layout"]
+__all__ = ["ClosedLoop", "ParameterVector", "true_model", "build_closed_loop", "difference", "BLOCKS"]
 
-OBSERVERS = ("chgo", "tvhgo", "hgo", "luenberger")
-FORCE_LAYOUT = [("amplitude", 3), ("phase", 3), ("omega", 1), ("t_on", 1)]
-
-
-def reference_layout(n):
-    """Layout of the reference block: ``amplitude, omega, phase, offset`` (n each)."""
-    return [("amplitude", n), ("omega", n), ("phase", n), ("offset", n)]
-
-
-def _defaults(robot, observer):
-    """Default parameter values (section 5.6 of the thesis where it gives them)."""
-    n, nth = robot.nv, control.theta_size(robot)
-    lam = [5.0, 8.0] if n == 2 else [5.0] * n
-    ctrl = {
-        "K": [2.0] * n,
-        "Lambda": lam,
-        "delta": [0.2],
-        "sigma": [0.1],
-        "gamma_a": [0.03],
-        "gamma_eta": [0.03],  # not given in the thesis (workbench choice)
-        "Gamma": [0.5] * nth,
-    }
-    obs = {
-        "chgo": {"L1": [51.0], "L2": [1.0], "L3": [50.0], "L4": [1.0 + 100.0**4]},
-        "tvhgo": {"lambda": [100.0], "lambda_max": [100.0], "varsigma": [1.0], "L3": [500.0]},
-        "hgo": {"alpha1": [2.0], "alpha2": [1.0], "eps": [0.01], "u_max": [0.0]},
-        # the hgo gains above as a matrix: L = [alpha1/eps I; alpha2/eps^2 I]
-        "luenberger": {"L": np.vstack([200.0 * np.eye(n), 1e4 * np.eye(n)]).ravel(order="F").tolist()},
-    }[observer]
-    force = {"amplitude": [0.0] * 3, "phase": [0.0] * 3, "omega": [1.0], "t_on": [0.0]}
-    ph = [0.0, np.pi / 2] if n == 2 else [0.0] * n
-    ref = {"amplitude": [0.5] * n, "omega": [1.0] * n, "phase": ph, "offset": [0.0] * n}
-    plant = {"theta": [0.2] * nth}
-    return {"controller": ctrl, "observer": obs, "force": force, "reference": ref, "plant": plant}
+BLOCKS = ("controller", "observer", "disturbance", "reference", "plant", "saturation")
 
 
 class ParameterVector:
     """The named parameter vector of a closed loop: ``param_layout`` of ``"block.name"``
-    entries, ``blocks``, defaults ``p0``; shared by :class:`ClosedLoop` and
-    :class:`workbench.sync.SyncLoop`."""
+    entries, ``blocks``, defaults ``p0``."""
 
     @property
     def np(self):
@@ -102,31 +61,51 @@ class ParameterVector:
         """``{"block.name": slice}`` of the parameter vector."""
         return self._slices(self.param_layout)
 
-    def pack_params(self, values=None, base=None):
+    def check_value(self, key, value):
+        """Bounds of parameter ``key`` (``"block.name"``): an error string or None."""
+        return None
+
+    def pack_params(self, values=None, base=None, *, where=""):
         """Parameter vector from a nested dict ``{block: {name: value}}`` over ``base`` (default p0).
 
-        Raises :class:`WorkbenchError` on unknown names or wrong sizes.
+        Every unknown name, non-numeric value, wrong size and bound violation is collected and
+        reported in one :class:`WorkbenchError`. A scalar broadcasts to a parameter's size.
         """
         p = np.array(self.p0 if base is None else base, dtype=float)
         sl = self.param_slices()
+        errors = []
         for block, entries in (values or {}).items():
             if block not in self.blocks:
-                raise WorkbenchError(f"unknown parameter block {block!r}; known: {', '.join(self.blocks)}")
+                errors.append(f"unknown parameter block {block!r} (known: {', '.join(self.blocks)})")
+                continue
             if not isinstance(entries, dict):
-                raise WorkbenchError(f"parameter block {block!r} must be a table of named values")
+                errors.append(f"parameter block {block!r} must be a table of named values")
+                continue
             for name, value in entries.items():
                 key = f"{block}.{name}"
                 if key not in sl:
-                    known = ", ".join(k.split(".", 1)[1] for k in sl if k.startswith(block + "."))
-                    raise WorkbenchError(f"unknown parameter {key!r}; known in {block}: {known}")
+                    known = ", ".join(k.split(".", 1)[1] for k in sl if k.startswith(block + ".")) or "(none)"
+                    errors.append(f"unknown parameter {key!r} (known in {block}: {known})")
+                    continue
                 s = sl[key]
                 size = s.stop - s.start
-                v = np.atleast_1d(np.asarray(value, dtype=float)) if _is_numeric(value) else None
+                v = _numeric(value)
                 if v is None:
-                    raise WorkbenchError(f"parameter {key} must be numeric, got {value!r}")
+                    errors.append(f"parameter {key} must be numeric, got {value!r}")
+                    continue
+                v = v.ravel(order="F")
                 if v.size == 1 and size > 1:
                     v = np.full(size, float(v[0]))
-                p[s] = check_vector(key, v, size)
+                if v.size != size:
+                    errors.append(f"parameter {key} must have {size} entries, got {v.size}")
+                    continue
+                bad = self.check_value(key, v)
+                if bad:
+                    errors.append(bad)
+                    continue
+                p[s] = v
+        if errors:
+            raise WorkbenchError((where + ": " if where else "") + "; ".join(errors))
         return p
 
     def unpack_params(self, p):
@@ -134,62 +113,168 @@ class ParameterVector:
         out = {}
         for key, s in self.param_slices().items():
             block, name = key.split(".", 1)
-            val = [float(v) for v in np.asarray(p, dtype=float)[s]]
-            out.setdefault(block, {})[name] = val
+            out.setdefault(block, {})[name] = [float(v) for v in np.asarray(p, dtype=float)[s]]
         return out
 
     def theta_true(self, p=None):
-        """The true ``Theta`` of (5.3) for parameters ``p``: kg offsets (thesis arms) or body scalings."""
+        """The true plant's relative body errors ``plant.theta`` of ``p``."""
         p = self.p0 if p is None else np.asarray(p, dtype=float)
-        theta = p[self.param_slices()["plant.theta"]]
-        if control.uses_thesis_masses(self.robot):
-            from .thesis_arm import thesis_values
+        return p[self.param_slices()["plant.theta"]].copy()
 
-            v = thesis_values(self.robot)
-            return np.array([v["m1"], v["m2"]]) * theta
-        return theta.copy()
+
+def _numeric(value):
+    """``value`` as a float array, or None when it is not numeric (strings and bools are not)."""
+    def ok(v):
+        if isinstance(v, (list, tuple)):
+            return all(ok(u) for u in v)
+        if isinstance(v, np.ndarray):
+            return v.dtype.kind in "iuf"
+        return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+    if not ok(value):
+        return None
+    try:
+        return np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        return None
+
+
+def difference(robot, q0, q1):
+    """``q1 (-) q0`` on the configuration manifold (Pinocchio's ``difference``), SX, size nv.
+
+    ``q1 - q0`` for revolute and prismatic joints; the angle of ``R(q0)^T R(q1)`` for a
+    continuous joint stored as ``(cos, sin)``.
+    """
+    if robot.nq == robot.nv:
+        return q1 - q0
+    kin = robot.symbolic().kinematics
+    out = []
+    for j in kin.joints:
+        a, b = q0[j.idx_q : j.idx_q + j.nq], q1[j.idx_q : j.idx_q + j.nq]
+        if j.kind == "continuous":
+            out.append(ca.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1]))
+        else:
+            out.append(b[0] - a[0])
+    return ca.vertcat(*out)
+
+
+def from_coordinates(robot, x):
+    """The configuration of joint coordinates ``x`` (nv): ``integrate(neutral, x)``."""
+    if robot.nq == robot.nv:
+        return x
+    kin = robot.symbolic().kinematics
+    out = []
+    for j in kin.joints:
+        d = x[j.idx_v]
+        out += [ca.cos(d), ca.sin(d)] if j.kind == "continuous" else [d]
+    return ca.vertcat(*out)
+
+
+def qdot_of(robot, q, v):
+    """``dq/dt = T(q) v`` (nq), with a constraint-stabilising term for continuous joints.
+
+    For a joint stored as ``(c, s)``: ``d/dt (c, s) = v (-s, c) + k (1 - c^2 - s^2)(c, s)``
+    with ``k = 10`` 1/s, so that rounding does not drift off the unit circle.
+    """
+    if robot.nq == robot.nv:
+        return v
+    kin = robot.symbolic().kinematics
+    out = []
+    for j in kin.joints:
+        if j.kind == "continuous":
+            c, s = q[j.idx_q], q[j.idx_q + 1]
+            w, k = v[j.idx_v], 10.0 * (1 - c * c - s * s)
+            out += [-s * w + k * c, c * w + k * s]
+        else:
+            out.append(v[j.idx_v])
+    return ca.vertcat(*out)
+
+
+def _point_mass_pi(robot):
+    """Dynamic parameters (10, about the tip joint's frame) of a 1 kg point at the tip frame."""
+    import pinocchio as pin
+
+    frame = robot.model.frames[robot.tip_id]
+    c = np.asarray(frame.placement.translation)
+    inertia = pin.Inertia(1.0, c, np.zeros((3, 3)))
+    return int(frame.parentJoint), np.asarray(inertia.toDynamicParameters())
+
+
+def true_model(robot, theta, payload=None):
+    """``M(q), h(q, qd)`` builders of the true plant (module docstring).
+
+    Parameters
+    ----------
+    theta : SX or array_like
+        Relative error of every body's inertial parameters (one entry per body).
+    payload : SX or float, optional
+        Point mass (kg) at the tip frame's origin.
+    """
+    pi = true_pi(robot, theta, payload)
+    symi = robot.symbolic("inertial")
+    return (lambda q: symi.M(q, pi)), (lambda q, qd: symi.h(q, qd, pi))
+
+
+def true_pi(robot, theta, payload=None):
+    """The true plant's dynamic parameters ``pi_b (1 + theta_b)`` (+ the payload's)."""
+    pi0 = robot.symbolic().pi
+    nb = robot.model.njoints - 1
+    pis = [ca.DM(pi0[10 * b : 10 * b + 10]) * (1 + theta[b]) for b in range(nb)]
+    if payload is not None:
+        jid, ppi = _point_mass_pi(robot)
+        if jid >= 1:
+            pis[jid - 1] = pis[jid - 1] + payload * ca.DM(ppi)
+    return ca.vertcat(*pis)
 
 
 @dataclass
 class ClosedLoop(ParameterVector):
-    """A built closed loop (see the module docstring).
+    """A built closed loop (module docstring).
 
     Attributes
     ----------
     robot : workbench.Robot
-    observer : str
+    components : dict
+        ``{role: ResolvedComponent}`` of the components present.
     rhs : casadi.Function
         ``"closed_loop_rhs"(t, x, p) -> xdot``.
     jac : casadi.Function
-        ``"closed_loop_jac"(t, x, p) -> J`` with ``J = d xdot / d x``.
+        ``"closed_loop_jac"(t, x, p) -> J``, ``J = d xdot / d x``.
     outputs : casadi.Function
-        ``"closed_loop_outputs"(t, x, p) -> tau, tau_c, fext, qr, qrd, qrdd, S``:
-        applied and commanded torque, force, reference and the sliding variable (5.4)
-        (computed from the estimates, as the controller sees it).
+        ``"closed_loop_outputs"(t, x, p) -> tau, tau_c, fext, qr, qrd, qrdd, qhat, qdhat, ...``
+        (``...``: the signals recorded by the components).
+    controller_fn, observer_fn : casadi.Function
+        The controller ``(t, q, qd, qr, qrd, qrdd, [z,] p) -> tau[, z_dot, records]`` and the
+        observer ``(t, y, [yd,] tau, z, p) -> z_dot, qhat, qdhat`` alone, as exported to C.
     state_layout, param_layout : list of (str, int)
-        ``param_layout`` names are ``"block.name"``.
     p0 : numpy.ndarray
-        The parameter values given to :func:`build_closed_loop` (defaults filled in).
     """
 
     robot: object
-    observer: str
+    components: dict
     rhs: object
     jac: object
     outputs: object
+    controller_fn: object
+    observer_fn: object
     state_layout: list
     param_layout: list
     p0: np.ndarray
     n: int
-    ntheta: int
     blocks: dict = field(default_factory=dict)
+    saturation: bool = False
+
+    @property
+    def observer(self):
+        """Name of the observer component, or None."""
+        rc = self.components.get("observer")
+        return rc.component.name if rc else None
 
     @property
     def nx(self):
         return sum(s for _, s in self.state_layout)
 
     def state_slices(self):
-        """``{name: slice}`` of the state vector."""
         return self._slices(self.state_layout)
 
     def split_state(self, x):
@@ -197,73 +282,246 @@ class ClosedLoop(ParameterVector):
         x = np.asarray(x)
         return {k: x[..., s] for k, s in self.state_slices().items()}
 
-    def initial_state(self, q, qd, *, x1hat=None, x2hat=None, ahat=0.02, etahat=0.0, Thetahat=None):
-        """The state vector from its parts; the observer defaults to the plant state."""
-        n, nth = self.n, self.ntheta
-        q = check_vector("initial q", q, n)
-        qd = check_vector("initial qd", qd, n)
-        x1 = q if x1hat is None else check_vector("initial x1hat", x1hat, n)
-        x2 = qd if x2hat is None else check_vector("initial x2hat", x2hat, n)
-        th = np.full(nth, 0.01) if Thetahat is None else check_vector("initial Thetahat", Thetahat, nth)
-        return np.concatenate([q, qd, x1, x2, [float(ahat)], [float(etahat)], th])
+    def check_value(self, key, value):
+        block, name = key.split(".", 1)
+        rc = self.components.get(block)
+        if rc is not None and name in rc.component.params:
+            return rc.component.check_value(name, value)
+        if key == "plant.theta" and np.any(np.asarray(value) <= -1):
+            return f"plant.theta must be > -1 (a body's mass stays positive), got {value}"
+        if key == "plant.payload" and np.any(np.asarray(value) < 0):
+            return f"plant.payload must be >= 0 kg, got {value}"
+        return None
+
+    def breaks(self, p):
+        """Times of the components' declared discontinuities for parameters ``p``."""
+        vals = self.unpack_params(p)
+        out = []
+        for role, rc in self.components.items():
+            comp = rc.component
+            if callable(comp.breaks):
+                out += [float(b) for b in comp.breaks(vals.get(role, {}))]
+            else:
+                out += [float(vals[role][b][0]) for b in comp.breaks]
+        return sorted(set(out))
+
+    def initial_state(self, q0, qd0, states=None, *, where="initial"):
+        """The state vector: plant ``q0, qd0``; every component state at its default, or at
+        ``states[name]``, or (observer states declared ``"q"``/``"qd"``) at the plant value
+        plus ``states[name + "_offset"]``. All errors are reported at once."""
+        n, nq = self.robot.nv, self.robot.nq
+        errors = []
+        states = dict(states or {})
+        try:
+            q0 = check_vector(f"{where} q", q0, nq)
+        except WorkbenchError as exc:
+            errors.append(str(exc))
+            q0 = np.zeros(nq)
+        try:
+            qd0 = check_vector(f"{where} qd", qd0, n)
+        except WorkbenchError as exc:
+            errors.append(str(exc))
+            qd0 = np.zeros(n)
+        parts = [q0, qd0]
+        used = set()
+        for role in ("observer", "controller", "reference", "disturbance"):
+            rc = self.components.get(role)
+            if rc is None:
+                continue
+            for name, d in rc.state_defaults.items():
+                size = rc.state_size(name)
+                if isinstance(d, str):
+                    val = (q0 if d == "q" else qd0).copy()
+                    if name + "_offset" in states:
+                        used.add(name + "_offset")
+                        v = _numeric(states[name + "_offset"])
+                        if v is None or v.size not in (1, size):
+                            errors.append(f"{where} {name}_offset must be numeric with {size} entries, got {states[name + '_offset']!r}")
+                        else:
+                            val = val + v if d == "qd" or nq == n else np.asarray(
+                                ca.DM(from_coordinates(self.robot, ca.DM(difference_np(self.robot, val) + v)))).ravel()
+                else:
+                    val = np.array(d, dtype=float)
+                if name in states:
+                    used.add(name)
+                    v = _numeric(states[name])
+                    if v is None or v.size not in (1, size):
+                        errors.append(f"{where} {name} must be numeric with {size} entries, got {states[name]!r}")
+                    else:
+                        val = np.full(size, float(v[0])) if v.size == 1 else v.ravel()
+                parts.append(np.asarray(val, dtype=float).ravel())
+        unknown = set(states) - used
+        if unknown:
+            known = ["q", "qd"] + [k for k, _ in self.state_layout[2:]]
+            known += [k + "_offset" for role in ("observer",) if role in self.components
+                      for k, d in self.components[role].state_defaults.items() if isinstance(d, str)]
+            errors.append(f"unknown {where} key(s) {', '.join(sorted(unknown))} (known: {', '.join(known)})")
+        if errors:
+            raise WorkbenchError("; ".join(errors))
+        return np.concatenate(parts)
 
 
-def _is_numeric(value):
+def difference_np(robot, q):
+    """Joint coordinates of a configuration (angles of continuous joints)."""
+    kin = robot.symbolic().kinematics
+    out = []
+    for j in kin.joints:
+        if j.kind == "continuous":
+            out.append(np.arctan2(q[j.idx_q + 1], q[j.idx_q]))
+        else:
+            out.append(q[j.idx_q])
+    return np.asarray(out)
+
+
+# ---------------------------------------------------------------------------
+def _syms(prefix, layout):
+    """SX symbols of a layout and the stacked vector."""
+    parts = {k: ca.SX.sym(f"{prefix}{k}", s) for k, s in layout}
+    vec = ca.vertcat(*parts.values()) if parts else ca.SX(0, 1)
+    return parts, vec
+
+
+def _call(rc, ctx, p_parts, z_parts):
+    """Evaluate a component's law in ``ctx``: a Python function or a casadi.Function."""
+    comp = rc.component
+    if isinstance(comp.law, ca.Function):
+        f = comp.law
+        args = []
+        for nm in f.name_in():
+            if nm == "p":
+                args.append(ca.vertcat(*p_parts.values()) if p_parts else ca.SX(0, 1))
+            elif nm == "z":
+                args.append(ca.vertcat(*z_parts.values()) if z_parts else ca.SX(0, 1))
+            elif nm in p_parts:
+                args.append(p_parts[nm])
+            else:
+                args.append(getattr(ctx, nm))
+        try:
+            out = f(*args)
+        except RuntimeError as exc:
+            raise WorkbenchError(f"{comp.role} {comp.name!r}: calling its casadi.Function failed: "
+                                 f"{str(exc).strip().splitlines()[-1][:200]}") from None
+        out = list(out) if isinstance(out, (tuple, list)) else [out]
+        if comp.role == "controller":
+            return (out[0], out[1]) if z_parts else out[0]
+        if comp.role == "reference" and len(out) >= 3:
+            return tuple(out[:3])
+        return out[0]
     try:
-        np.asarray(value, dtype=float)
-        return True
-    except (TypeError, ValueError):
-        return False
+        return comp.law(ctx)
+    except WorkbenchError:
+        raise
+    except (TypeError, ValueError, IndexError, KeyError, AttributeError, RuntimeError, NotImplementedError) as exc:
+        msg = str(exc).strip().splitlines()
+        raise WorkbenchError(f"{comp.role} {comp.name!r}: its law failed: {type(exc).__name__}: {(msg or [''])[-1][:200]}") from None
 
 
-def true_model(robot, theta):
-    """``M(q), h(q, qd)`` builders of the true plant with relative parameter error ``theta``."""
-    if control.uses_thesis_masses(robot):
-        from .thesis_arm import thesis_values
-
-        v = thesis_values(robot)
-        symt = robot.symbolic("thesis")
-        m1, m2 = v["m1"] * (1 + theta[0]), v["m2"] * (1 + theta[1])
-        args = (m1, m2, v["l1"], v["l2"], v["g"])
-        return (lambda q: symt.M(q, *args)), (lambda q, qd: symt.h(q, qd, *args))
-    symi = robot.symbolic("inertial")
-    pi0 = robot.symbolic().pi
-    nb = robot.model.njoints - 1
-    pi = ca.vertcat(*[ca.DM(pi0[10 * b : 10 * b + 10]) * (1 + theta[b]) for b in range(nb)])
-    return (lambda q: symi.M(q, pi)), (lambda q, qd: symi.h(q, qd, pi))
+def _column(comp, what, expr, size):
+    try:
+        e = ca.SX(expr) if not isinstance(expr, ca.SX) else expr
+    except (NotImplementedError, TypeError, RuntimeError):
+        raise WorkbenchError(f"{comp.role} {comp.name!r}: {what} must be a CasADi expression, got {type(expr).__name__}") from None
+    if e.shape == (1, size) and size > 1:
+        e = e.T
+    if e.shape != (size, 1):
+        raise WorkbenchError(f"{comp.role} {comp.name!r}: {what} must have shape ({size}, 1), got {e.shape}")
+    return e
 
 
-def build_closed_loop(robot, *, observer="chgo", theta_true=0.2, reference=None, force=None, params=None):
-    """Build the closed loop of chapter 5 (module docstring) as CasADi Functions.
+def _state_dot(comp, rc, out, z_parts):
+    """Stack a law's state derivative (vector or dict by state name) in layout order."""
+    lay = rc.state_layout
+    total = sum(s for _, s in lay)
+    if isinstance(out, dict):
+        missing = [k for k, _ in lay if k not in out]
+        extra = [k for k in out if k not in dict(lay)]
+        if missing or extra:
+            raise WorkbenchError(f"{comp.role} {comp.name!r}: state_dot keys must be {', '.join(k for k, _ in lay)}"
+                                 f" (missing: {', '.join(missing) or '-'}; unknown: {', '.join(extra) or '-'})")
+        return ca.vertcat(*[_column(comp, f"state_dot[{k!r}]", out[k], s) for k, s in lay])
+    return _column(comp, "state_dot", out, total)
+
+
+def _reference_terms(rc, robot, t, p_parts, z_parts):
+    comp = rc.component
+    n = robot.nv
+    ctx = Context(t=t, p=ParamDict(f"reference {comp.name!r}", p_parts), z=z_parts, n=n, robot=robot)
+    out = _call(rc, ctx, p_parts, z_parts)
+    if isinstance(out, (tuple, list)):
+        if len(out) != 3:
+            raise WorkbenchError(f"reference {comp.name!r}: law must return qr or (qr, qrd, qrdd), got {len(out)} items")
+        qr, qrd, qrdd = (_column(comp, nm, o, n) for nm, o in zip(("qr", "qrd", "qrdd"), out))
+    else:
+        qr = _column(comp, "qr", out, n)
+        qrd = ca.jacobian(qr, t)
+        qrdd = ca.jacobian(qrd, t)
+    return qr, qrd, qrdd, ctx._records
+
+
+def build_closed_loop(robot, controller, *, observer=None, reference=None, disturbance=None, saturation=False,
+                      uncertainty=None, payload=False, params=None):
+    """Compose the closed loop (module docstring) as CasADi Functions.
 
     Parameters
     ----------
     robot : workbench.Robot
-    observer : {"chgo", "tvhgo", "hgo"}
-    theta_true : float or array_like
-        Relative error of the true plant (default +20 %, section 5.6), block ``plant.theta``.
-    reference, force : dict, optional
-        Values of the ``reference`` / ``force`` blocks (see the module docstring).
+        The nominal robot (the controller's and observer's model).
+    controller : workbench.Controller
+    observer : workbench.Observer, optional
+        Without one the controller is fed by the true state.
+    reference : workbench.Reference, optional
+        Default: :func:`workbench.references.sinusoid` with its defaults.
+    disturbance : workbench.Disturbance, optional
+    saturation : bool
+        Add the block ``saturation.u_max`` (nv; ``<= 0``: no limit on that joint).
+    uncertainty : float or array_like, optional
+        Default of ``plant.theta`` (relative error of every body; scalar broadcasts).
+    payload : bool
+        Add the parameter ``plant.payload`` (kg at the tip).
     params : dict, optional
-        Further ``{block: {name: value}}`` values (controller, observer, ...).
+        ``{block: {name: value}}`` values over the defaults.
 
     Returns
     -------
     ClosedLoop
     """
-    if observer not in OBSERVERS:
-        raise WorkbenchError(f"unknown observer {observer!r}; known: {', '.join(OBSERVERS)}")
-    n, nth = robot.nv, control.theta_size(robot)
-    clay = control.controller_layout(n, nth)
-    olay = observers.observer_layout(observer, robot.nv)
-    flay = list(FORCE_LAYOUT)
-    rlay = reference_layout(n)
-    play = [("theta", nth)]
-    blocks = {"controller": clay, "observer": olay, "force": flay, "reference": rlay, "plant": play}
+    from . import references as refs
+
+    if not isinstance(controller, Controller):
+        raise WorkbenchError(f"controller must be a workbench.Controller, got {type(controller).__name__}")
+    if observer is not None and not isinstance(observer, Observer):
+        raise WorkbenchError(f"observer must be a workbench.Observer, got {type(observer).__name__}")
+    if reference is None:
+        reference = refs.sinusoid()
+    if not isinstance(reference, Reference):
+        raise WorkbenchError(f"reference must be a workbench.Reference, got {type(reference).__name__}")
+    if disturbance is not None and not isinstance(disturbance, Disturbance):
+        raise WorkbenchError(f"disturbance must be a workbench.Disturbance, got {type(disturbance).__name__}")
+    n, nq = robot.nv, robot.nq
+    nb = robot.model.njoints - 1
+    comps = {"controller": controller.resolve(robot)}
+    if observer is not None:
+        comps["observer"] = observer.resolve(robot)
+    if disturbance is not None:
+        comps["disturbance"] = disturbance.resolve(robot)
+    comps["reference"] = reference.resolve(robot)
+    play = [("theta", nb)] + ([("payload", 1)] if payload else [])
+    blocks = {role: comps[role].param_layout for role in ("controller", "observer", "disturbance", "reference") if role in comps}
+    blocks["plant"] = play
+    if saturation:
+        blocks["saturation"] = [("u_max", n)]
     param_layout = [(f"{b}.{name}", s) for b, lay in blocks.items() for name, s in lay]
-    state_layout = [("q", n), ("qd", n), ("x1hat", n), ("x2hat", n), ("ahat", 1), ("etahat", 1), ("Thetahat", nth)]
-    nx = sum(s for _, s in state_layout)
     npar = sum(s for _, s in param_layout)
+
+    # state layout: plant, observer, controller, reference, disturbance; names unique
+    state_layout = [("q", nq), ("qd", n)]
+    for role in ("observer", "controller", "reference", "disturbance"):
+        if role in comps:
+            for k, s in comps[role].state_layout:
+                if k in dict(state_layout):
+                    raise WorkbenchError(f"state name {k!r} of the {role} is already used; rename the state")
+                state_layout.append((k, s))
+    nx = sum(s for _, s in state_layout)
 
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", nx)
@@ -277,76 +535,190 @@ def build_closed_loop(robot, *, observer="chgo", theta_true=0.2, reference=None,
         ps[name] = p[k : k + s]
         k += s
 
-    # reference qr(t) = offset + A sin(w t + phi)
-    A, w, ph, off = (ps[f"reference.{k}"] for k in ("amplitude", "omega", "phase", "offset"))
-    arg = w * t + ph
-    qr = off + A * ca.sin(arg)
-    qrd = A * w * ca.cos(arg)
-    qrdd = -A * w**2 * ca.sin(arg)
-    # force (world axes, 3-D), switched on at t_on
-    Fa, Fph, Fw, Fon = (ps[f"force.{k}"] for k in ("amplitude", "phase", "omega", "t_on"))
-    fext = ca.if_else(t >= Fon, Fa * ca.sin(Fw * (t - Fon) + Fph), ca.DM.zeros(3))
+    def pparts(role):
+        return {nm: ps[f"{role}.{nm}"] for nm, _ in blocks.get(role, [])}
 
-    ctrl = control.robust_adaptive_controller(robot)
-    pc = ca.vertcat(*[ps[f"controller.{name}"] for name, _ in clay])
-    tau_c, ahat_dot, etahat_dot, Thetahat_dot = ctrl(
-        t, xs["x1hat"], xs["x2hat"], qr, qrd, qrdd, xs["ahat"], xs["etahat"], xs["Thetahat"], pc
-    )
-    po = ca.vertcat(*[ps[f"observer.{name}"] for name, _ in olay])
-    if observer == "hgo":
-        umax = ps["observer.u_max"]
+    def zparts(role):
+        return {nm: xs[nm] for nm, _ in comps[role].state_layout} if role in comps else {}
+
+    sym = robot.symbolic()
+    q, qd = xs["q"], xs["qd"]
+    records = {}
+
+    # reference
+    qr_c, qrd, qrdd, rec = _reference_terms(comps["reference"], robot, t, pparts("reference"), zparts("reference"))
+    records.update(rec)
+    qr = from_coordinates(robot, qr_c)
+    zr_dot = ca.SX(0, 1)
+
+    # observer estimate
+    if "observer" in comps:
+        oc = comps["observer"]
+        octx = Context(t=t, y=q, yd=qd if "qd" in observer.measures else None, p=ParamDict(f"observer {observer.name!r}", pparts("observer")),
+                       z=zparts("observer"), model=sym, robot=robot, n=n,
+                       difference=lambda a, b: difference(robot, a, b), qdot=lambda a, b: qdot_of(robot, a, b))
+        qc, qdc = observer.estimates(octx)
+        qc, qdc = _column(observer, "qhat", qc, nq), _column(observer, "qdhat", qdc, n)
+    else:
+        qc, qdc = q, qd
+
+    # controller
+    cc = comps["controller"]
+    zc = zparts("controller")
+    cctx = Context(t=t, q=qc, qd=qdc, qr=qr, qrd=qrd, qrdd=qrdd, e=difference(robot, qc, qr), ed=qrd - qdc,
+                   p=ParamDict(f"controller {controller.name!r}", pparts("controller")), z=zc, model=sym, robot=robot, n=n,
+                   difference=lambda a, b: difference(robot, a, b))
+    out = _call(cc, cctx, pparts("controller"), zc)
+    if zc:
+        if not (isinstance(out, (tuple, list)) and len(out) == 2):
+            raise WorkbenchError(f"controller {controller.name!r} has states: its law must return (tau, state_dot)")
+        tau_c = _column(controller, "tau", out[0], n)
+        zc_dot = _state_dot(controller, cc, out[1], zc)
+    else:
+        if isinstance(out, (tuple, list)):
+            raise WorkbenchError(f"controller {controller.name!r} has no states: its law must return tau only")
+        tau_c = _column(controller, "tau", out, n)
+        zc_dot = ca.SX(0, 1)
+    records.update(cctx._records)
+
+    if saturation:
+        umax = ps["saturation.u_max"]
         tau = ca.if_else(umax > 0, ca.fmin(ca.fmax(tau_c, -umax), umax), tau_c)
     else:
         tau = tau_c
+    if "observer" in comps:
+        octx.tau = tau
 
-    Mt, ht = true_model(robot, ps["plant.theta"])
-    q, qd = xs["q"], xs["qd"]
-    J = robot.symbolic().J(q)[0:3, :]
-    qdd = ca.solve(Mt(q), tau + ca.mtimes(J.T, fext) - ht(q, qd))  # (5.1)
-
-    if observer == "chgo":
-        x1d, x2d = observers.chgo(robot)(xs["x1hat"], xs["x2hat"], q, qd, tau, po)
-    elif observer == "tvhgo":
-        x1d, x2d = observers.tvhgo(robot)(t, xs["x1hat"], xs["x2hat"], q, qd, tau, po)
-    elif observer == "hgo":
-        x1d, x2d = observers.hgo(robot)(xs["x1hat"], xs["x2hat"], q, tau, po)
+    # disturbance
+    if "disturbance" in comps:
+        dc = comps["disturbance"]
+        dctx = Context(t=t, q=q, qd=qd, p=ParamDict(f"disturbance {disturbance.name!r}", pparts("disturbance")),
+                       z=zparts("disturbance"), robot=robot, n=n)
+        F = _call(dc, dctx, pparts("disturbance"), zparts("disturbance"))
+        records.update(dctx._records)
+        F = ca.SX(F) if not isinstance(F, ca.SX) else F
+        if F.shape[0] == 1 and F.shape[1] > 1:
+            F = F.T
+        if disturbance.target == "joint":
+            F = _column(disturbance, "joint torque", F, n)
+            tau_ext = F
+        else:
+            if F.shape not in ((3, 1), (6, 1)):
+                raise WorkbenchError(f"disturbance {disturbance.name!r}: a tip force has shape (3, 1) or a wrench (6, 1), got {F.shape}")
+            J = sym.J(q)[0 : F.shape[0], :]
+            tau_ext = ca.mtimes(J.T, F)
+        fext = F
     else:
-        x1d, x2d = observers.luenberger(robot)(xs["x1hat"], xs["x2hat"], q, tau, po)
+        fext = ca.SX.zeros(3, 1)
+        tau_ext = None
 
-    xdot = ca.vertcat(qd, qdd, x1d, x2d, ahat_dot, etahat_dot, Thetahat_dot)
+    pi_true = true_pi(robot, ps["plant.theta"], ps.get("plant.payload"))
+    qdd = forward_dynamics(robot, q, qd, tau if tau_ext is None else tau + tau_ext, pi_true)
+
+    if "observer" in comps:
+        zo_dot = _state_dot(observer, oc, _call(oc, octx, pparts("observer"), zparts("observer")), zparts("observer"))
+        records.update(octx._records)
+    else:
+        zo_dot = ca.SX(0, 1)
+
+    xdot = ca.vertcat(qdot_of(robot, q, qd), qdd, zo_dot, zc_dot, zr_dot)
+    if "disturbance" in comps and comps["disturbance"].state_layout:
+        raise WorkbenchError(f"disturbance {disturbance.name!r}: disturbance states are not supported")
+    if xdot.shape[0] != nx:
+        raise WorkbenchError(f"internal: state derivative has {xdot.shape[0]} entries, the state {nx}")
     rhs = ca.Function("closed_loop_rhs", [t, x, p], [xdot], ["t", "x", "p"], ["xdot"])
     jac = ca.Function("closed_loop_jac", [t, x, p], [ca.jacobian(xdot, x)], ["t", "x", "p"], ["J"])
-    Lam = ca.diag(ps["controller.Lambda"])
-    S = (qrd - xs["x2hat"]) + ca.mtimes(Lam, qr - xs["x1hat"])  # (5.4), as the controller sees it
+    rec_names = [r for r in records if r not in ("tau", "tau_c", "fext", "qr", "qrd", "qrdd", "qhat", "qdhat")]
     outputs = ca.Function(
         "closed_loop_outputs",
         [t, x, p],
-        [tau, tau_c, fext, qr, qrd, qrdd, S],
+        [tau, tau_c, fext, qr, qrd, qrdd, qc, qdc] + [records[r] for r in rec_names],
         ["t", "x", "p"],
-        ["tau", "tau_c", "fext", "qr", "qrd", "qrdd", "S"],
+        ["tau", "tau_c", "fext", "qr", "qrd", "qrdd", "qhat", "qdhat"] + rec_names,
     )
-    cl = ClosedLoop(
-        robot=robot,
-        observer=observer,
-        rhs=rhs,
-        jac=jac,
-        outputs=outputs,
-        state_layout=state_layout,
-        param_layout=param_layout,
-        p0=np.zeros(npar),
-        n=n,
-        ntheta=nth,
-        blocks=blocks,
-    )
-    values = _defaults(robot, observer)
-    th = np.atleast_1d(np.asarray(theta_true, dtype=float))
-    values["plant"]["theta"] = th if th.size > 1 else [float(th[0])] * nth
-    cl.p0 = cl.pack_params(values, base=np.zeros(npar))
-    extra = {}
-    if reference:
-        extra["reference"] = reference
-    if force:
-        extra["force"] = force
-    extra.update(params or {})
-    cl.p0 = cl.pack_params(extra)
+    controller_fn = _controller_function(robot, controller, cc, blocks)
+    observer_fn = _observer_function(robot, observer, comps.get("observer"), blocks) if observer is not None else None
+    cl = ClosedLoop(robot=robot, components=comps, rhs=rhs, jac=jac, outputs=outputs, controller_fn=controller_fn,
+                    observer_fn=observer_fn, state_layout=state_layout, param_layout=param_layout,
+                    p0=np.zeros(npar), n=n, blocks=blocks, saturation=bool(saturation))
+    base = np.zeros(npar)
+    sl = cl.param_slices()
+    for role, rc in comps.items():
+        for nm, v in rc.param_defaults.items():
+            base[sl[f"{role}.{nm}"]] = v
+    th = np.atleast_1d(np.asarray(0.0 if uncertainty is None else uncertainty, dtype=float))
+    base[sl["plant.theta"]] = th if th.size > 1 else float(th[0])
+    cl.p0 = base
+    cl.p0 = cl.pack_params(params or {})
     return cl
+
+
+def forward_dynamics(robot, q, qd, tau, pi):
+    """``qdd`` of the plant with dynamic parameters ``pi``: ABA when the model has it, else ``M \\ (tau - h)``."""
+    symi = robot.symbolic("inertial")
+    aba = getattr(symi, "aba", None)
+    if aba is not None:
+        return aba(q, qd, tau, pi)
+    return ca.solve(symi.M(q, pi), tau - symi.h(q, qd, pi))
+
+
+def _controller_function(robot, controller, cc, blocks):
+    """``controller(t, q, qd, qr, qrd, qrdd, [z,] p) -> tau[, z_dot][, records]`` alone."""
+    n, nq = robot.nv, robot.nq
+    t = ca.SX.sym("t")
+    q, qd, qr = ca.SX.sym("q", nq), ca.SX.sym("qd", n), ca.SX.sym("qr", nq)
+    qrd, qrdd = ca.SX.sym("qrd", n), ca.SX.sym("qrdd", n)
+    lay = blocks["controller"]
+    p = ca.SX.sym("p", sum(s for _, s in lay))
+    pp, k = {}, 0
+    for nm, s in lay:
+        pp[nm] = p[k : k + s]
+        k += s
+    zl = cc.state_layout
+    z = ca.SX.sym("z", sum(s for _, s in zl))
+    zz, k = {}, 0
+    for nm, s in zl:
+        zz[nm] = z[k : k + s]
+        k += s
+    ctx = Context(t=t, q=q, qd=qd, qr=qr, qrd=qrd, qrdd=qrdd, e=difference(robot, q, qr), ed=qrd - qd,
+                  p=ParamDict(f"controller {controller.name!r}", pp), z=zz, model=robot.symbolic(), robot=robot, n=n,
+                  difference=lambda a, b: difference(robot, a, b))
+    out = _call(cc, ctx, pp, zz)
+    ins, names = [t, q, qd, qr, qrd, qrdd], ["t", "q", "qd", "qr", "qrd", "qrdd"]
+    if zl:
+        tau, zdot = _column(controller, "tau", out[0], n), _state_dot(controller, cc, out[1], zz)
+        ins, names, outs, onames = ins + [z, p], names + ["z", "p"], [tau, zdot], ["tau", "z_dot"]
+    else:
+        tau = _column(controller, "tau", out, n)
+        ins, names, outs, onames = ins + [p], names + ["p"], [tau], ["tau"]
+    for r, e in ctx._records.items():
+        outs.append(e)
+        onames.append(r)
+    return ca.Function("controller", ins, outs, names, onames)
+
+
+def _observer_function(robot, observer, oc, blocks):
+    """``observer(t, y, [yd,] tau, z, p) -> z_dot, qhat, qdhat`` alone."""
+    n, nq = robot.nv, robot.nq
+    t, y, yd, tau = ca.SX.sym("t"), ca.SX.sym("y", nq), ca.SX.sym("yd", n), ca.SX.sym("tau", n)
+    lay = blocks["observer"]
+    p = ca.SX.sym("p", sum(s for _, s in lay))
+    pp, k = {}, 0
+    for nm, s in lay:
+        pp[nm] = p[k : k + s]
+        k += s
+    zl = oc.state_layout
+    z = ca.SX.sym("z", sum(s for _, s in zl))
+    zz, k = {}, 0
+    for nm, s in zl:
+        zz[nm] = z[k : k + s]
+        k += s
+    has_yd = "qd" in observer.measures
+    ctx = Context(t=t, y=y, yd=yd if has_yd else None, tau=tau, p=ParamDict(f"observer {observer.name!r}", pp), z=zz,
+                  model=robot.symbolic(), robot=robot, n=n, difference=lambda a, b: difference(robot, a, b),
+                  qdot=lambda a, b: qdot_of(robot, a, b))
+    zdot = _state_dot(observer, oc, _call(oc, ctx, pp, zz), zz)
+    qh, qdh = observer.estimates(ctx)
+    ins = [t, y] + ([yd] if has_yd else []) + [tau, z, p]
+    names = ["t", "y"] + (["yd"] if has_yd else []) + ["tau", "z", "p"]
+    return ca.Function("observer", ins, [zdot, qh, qdh], names, ["z_dot", "qhat", "qdhat"])

@@ -1,21 +1,26 @@
-"""Simulation scenarios: TOML files in ``derivations/khan2015/scenarios/``.
+"""Simulation scenarios: TOML files describing a :class:`workbench.Design`.
 
-A scenario file (``tomllib``) has the top-level keys ``title``, ``description``,
-``robot``, ``observer`` (``"chgo" | "tvhgo" | "hgo"``), ``horizon`` (s), ``grid_step``
-(s, the dense output grid) and the tables
+A scenario file (``tomllib``) has the top-level keys ``title``, ``description``, ``robot``,
+``horizon`` (s), ``grid_step`` (s, the dense output grid), ``extends`` and the tables
 
-* ``[initial]``: ``q``, ``qd`` (plant), ``x1hat_offset``, ``x2hat_offset`` (observer
-  initial error: ``x1hat(0) = q(0) + x1hat_offset``), ``ahat``, ``etahat``, ``Thetahat``;
-* ``[controller]``, ``[observer_gains]``, ``[force]``, ``[reference]``, ``[plant]``: the
-  parameter blocks of :mod:`workbench.closed_loop` (``observer_gains`` is the block
-  ``observer``);
+* ``[controller]``, ``[observer]``, ``[reference]``, ``[disturbance]``: a component selected
+  by ``kind = "computed_torque"`` (:data:`workbench.components.KINDS`) or by
+  ``function = "file.py:name"`` (relative to the TOML file: a component, a factory returning
+  one, or a plain law), the other entries being its parameter values. Scalars broadcast to a
+  parameter's size;
+* ``[plant]``: ``theta`` (relative error of every body of the true plant), ``payload`` (kg);
+* ``[nominal]``: ``masses`` (one per body) and ``payload`` (kg at the tip) override the nominal
+  model (what the controller and observer know);
+* ``[saturation]``: ``u_max`` (N m per joint);
+* ``[initial]``: ``q``, ``qd`` (plant) and component states by name (``ahat = 0.02``), or
+  ``<state>_offset`` for an observer state that starts at the plant's value;
 * ``[solver]``: ``abstol``, ``reltol``, ``max_num_steps`` (CVODES, BDF);
 
-or, for a comparison, ``compare = ["scenario-a", "scenario-b"]`` (section 5.7).
-``extends = "name"`` starts from another scenario (looked up beside the file, then in
-:data:`SCENARIO_DIR`) and overrides table entries;
-files whose name starts with ``_`` are bases only and are not listed. A child that changes
-``observer`` does not inherit the base's ``[observer_gains]``.
+or, for a comparison, ``compare = ["scenario-a", "scenario-b"]``. ``extends = "name"`` starts
+from another scenario (looked up beside the file, then in :data:`SCENARIO_DIR`) and overrides
+table entries; a child whose component table selects another ``kind``/``function`` replaces
+the parent's table instead of merging it. Files whose name starts with ``_`` are bases only.
+Every unknown key, wrong size or bad value of a file is reported in one message.
 """
 from __future__ import annotations
 
@@ -33,31 +38,16 @@ __all__ = [
     "load_scenario",
     "merge",
     "validate",
-    "PARAM_TABLES",
-    "check_params",
+    "COMPONENT_TABLES",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "derivations" / "khan2015" / "scenarios"
 
-#: scenario table -> closed-loop parameter block
-PARAM_TABLES = {
-    "controller": "controller",
-    "observer_gains": "observer",
-    "force": "force",
-    "reference": "reference",
-    "plant": "plant",
-}
-TOP_KEYS = {"title", "description", "extends", "robot", "observer", "horizon", "grid_step", "compare"}
-TABLES = set(PARAM_TABLES) | {"initial", "solver"}
-INITIAL_KEYS = {"q", "qd", "x1hat_offset", "x2hat_offset", "ahat", "etahat", "Thetahat"}
+COMPONENT_TABLES = ("controller", "observer", "reference", "disturbance")
+TOP_KEYS = {"title", "description", "extends", "robot", "horizon", "grid_step", "compare"}
+TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver"}
 SOLVER_KEYS = {"abstol", "reltol", "max_num_steps"}
-
-#: gains that must be > 0 (block, name); ">= 0" ones listed separately
-POSITIVE = {
-    "controller": ("K", "Lambda", "delta", "gamma_a", "gamma_eta", "Gamma"),
-    "observer": ("L1", "L3", "L4", "lambda", "lambda_max", "varsigma", "alpha1", "alpha2", "eps"),
-}
-NONNEGATIVE = {"controller": ("sigma",), "observer": ("L2",), "force": ("t_on",)}
+PLANT_KEYS = {"theta", "payload"}
 
 
 def list_scenarios(directory=None):
@@ -87,12 +77,22 @@ def scenario_path(name_or_path, directory=None):
     raise WorkbenchError(f"unknown scenario {s!r}; known: {known}")
 
 
+def _selector(t):
+    return (t.get("kind"), t.get("function")) if isinstance(t, dict) else None
+
+
 def merge(base, over):
-    """Recursive dict merge: tables merge, other values of ``over`` replace."""
+    """Recursive dict merge: tables merge, other values of ``over`` replace. A component table
+    of ``over`` that selects another component (``kind``/``function``) replaces the base's."""
     out = copy.deepcopy(base)
     for k, v in over.items():
+        if isinstance(v, str) and k in COMPONENT_TABLES:
+            v = {"kind": v}  # observer="high_gain" shorthand
         if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = merge(out[k], v)
+            if k in COMPONENT_TABLES and ("kind" in v or "function" in v) and _selector(v) != _selector(out[k]):
+                out[k] = copy.deepcopy(v)
+            else:
+                out[k] = merge(out[k], v)
         else:
             out[k] = copy.deepcopy(v)
     return out
@@ -117,6 +117,7 @@ def load_scenario(name_or_path, directory=None, _seen=None):
         raise WorkbenchError(f"cannot read scenario file {path}: {exc}") from None
     if data.get("kind") == "sync":  # chapter 6 scenarios: checked and run by workbench.sync_sim
         return dict(data, name=path.stem, path=str(path))
+    _absolute_functions(data, path.parent)
     unknown = set(data) - TOP_KEYS - TABLES
     if unknown:
         raise WorkbenchError(f"scenario {path.stem}: unknown key(s) {', '.join(sorted(unknown))}")
@@ -128,11 +129,20 @@ def load_scenario(name_or_path, directory=None, _seen=None):
         base = load_scenario(parent, here, seen)
         base.pop("title", None)
         base.pop("description", None)
-        if "observer" in data and data["observer"] != base.get("observer"):
-            base.pop("observer_gains", None)  # gains of another observer kind do not carry over
         data = merge(base, {k: v for k, v in data.items() if k != "extends"})
     data["name"] = path.stem
     data["path"] = str(path)
+    return data
+
+
+def _absolute_functions(data, folder):
+    """Resolve ``function = "file.py:name"`` against the folder of the file that declares it."""
+    for t in COMPONENT_TABLES:
+        tab = data.get(t)
+        if isinstance(tab, dict) and isinstance(tab.get("function"), str) and ":" in tab["function"]:
+            f, _, nm = tab["function"].rpartition(":")
+            if not Path(f).is_absolute():
+                tab["function"] = f"{(folder / f).resolve()}:{nm}"
     return data
 
 
@@ -145,61 +155,69 @@ def _num(name, v):
 def validate(sc):
     """Check a loaded (and overridden) scenario's top-level values and tables; return it.
 
-    Sizes and positivity of parameter blocks are checked against the closed loop by
-    :func:`check_params` once the robot is known.
+    All problems found are reported in one :class:`WorkbenchError`. Component parameters are
+    checked against their components by :func:`workbench.designs.design_from_scenario`.
     """
     name = sc.get("name", "scenario")
+    errors = []
     unknown = set(sc) - TOP_KEYS - TABLES - {"name", "path"}
     if unknown:
-        raise WorkbenchError(f"scenario {name}: unknown key(s) {', '.join(sorted(unknown))}")
+        errors.append(f"unknown key(s) {', '.join(sorted(unknown))}")
     if "compare" in sc:
         c = sc["compare"]
         if not isinstance(c, list) or len(c) < 2 or not all(isinstance(s, str) for s in c):
-            raise WorkbenchError(f"scenario {name}: 'compare' must list at least two scenario names")
+            errors.append("'compare' must list at least two scenario names")
+        if errors:
+            raise WorkbenchError(f"scenario {name}: " + "; ".join(errors))
         return sc
-    for key in ("robot", "observer", "horizon", "grid_step"):
+    for key in ("robot", "horizon", "controller"):
         if key not in sc:
-            raise WorkbenchError(f"scenario {name}: missing key '{key}'")
+            errors.append(f"missing key '{key}'")
     for t in TABLES:
         if t in sc and not isinstance(sc[t], dict):
-            raise WorkbenchError(f"scenario {name}: '{t}' must be a table")
-    h = _num(f"scenario {name}: horizon", sc["horizon"])
-    dt = _num(f"scenario {name}: grid_step", sc["grid_step"])
-    if h <= 0:
-        raise WorkbenchError(f"scenario {name}: horizon must be > 0, got {h}")
-    if not 0 < dt <= h:
-        raise WorkbenchError(f"scenario {name}: grid_step must be in (0, horizon], got {dt}")
-    if h / dt > 2_000_000:
-        raise WorkbenchError(f"scenario {name}: output grid of {h / dt:.0f} points is too dense")
-    bad = set(sc.get("initial", {})) - INITIAL_KEYS
-    if bad:
-        raise WorkbenchError(f"scenario {name}: unknown [initial] key(s) {', '.join(sorted(bad))}")
-    solver = sc.get("solver", {})
+            errors.append(f"'{t}' must be a table")
+    h = dt = None
+    try:
+        h = _num("horizon", sc.get("horizon", 1.0))
+        if h <= 0:
+            errors.append(f"horizon must be > 0, got {h}")
+    except WorkbenchError as exc:
+        errors.append(str(exc))
+    if "grid_step" in sc:
+        try:
+            dt = _num("grid_step", sc["grid_step"])
+            if h is not None and not 0 < dt <= h:
+                errors.append(f"grid_step must be in (0, horizon], got {dt}")
+            elif h is not None and h / dt > 2_000_000:
+                errors.append(f"output grid of {h / dt:.0f} points is too dense")
+        except WorkbenchError as exc:
+            errors.append(str(exc))
+    solver = sc.get("solver", {}) if isinstance(sc.get("solver", {}), dict) else {}
     bad = set(solver) - SOLVER_KEYS
     if bad:
-        raise WorkbenchError(f"scenario {name}: unknown [solver] key(s) {', '.join(sorted(bad))}")
+        errors.append(f"unknown [solver] key(s) {', '.join(sorted(bad))}")
     for k in ("abstol", "reltol"):
-        if k in solver and _num(f"scenario {name}: solver.{k}", solver[k]) <= 0:
-            raise WorkbenchError(f"scenario {name}: solver.{k} must be > 0, got {solver[k]}")
+        if k in solver:
+            try:
+                if _num(f"solver.{k}", solver[k]) <= 0:
+                    errors.append(f"solver.{k} must be > 0, got {solver[k]}")
+            except WorkbenchError as exc:
+                errors.append(str(exc))
     if "max_num_steps" in solver:
         v = solver["max_num_steps"]
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
-            raise WorkbenchError(f"scenario {name}: solver.max_num_steps must be a positive integer, got {v!r}")
+            errors.append(f"solver.max_num_steps must be a positive integer, got {v!r}")
+    plant = sc.get("plant", {}) if isinstance(sc.get("plant", {}), dict) else {}
+    bad = set(plant) - PLANT_KEYS
+    if bad:
+        errors.append(f"unknown [plant] key(s) {', '.join(sorted(bad))} (known: {', '.join(sorted(PLANT_KEYS))})")
+    sat = sc.get("saturation", {}) if isinstance(sc.get("saturation", {}), dict) else {}
+    bad = set(sat) - {"u_max"}
+    if bad:
+        errors.append(f"unknown [saturation] key(s) {', '.join(sorted(bad))} (known: u_max)")
+    if errors:
+        raise WorkbenchError(f"scenario {name}: " + "; ".join(errors))
     return sc
-
-
-def check_params(name, values):
-    """Positivity of the gains in ``{block: {name: list}}`` (resolved parameters)."""
-    for block, names in POSITIVE.items():
-        for k in names:
-            v = values.get(block, {}).get(k)
-            if v is not None and not all(x > 0 for x in v):
-                raise WorkbenchError(f"scenario {name}: {block}.{k} must be > 0, got {_fmt(v)}")
-    for block, names in NONNEGATIVE.items():
-        for k in names:
-            v = values.get(block, {}).get(k)
-            if v is not None and not all(x >= 0 for x in v):
-                raise WorkbenchError(f"scenario {name}: {block}.{k} must be >= 0, got {_fmt(v)}")
 
 
 def _fmt(v):

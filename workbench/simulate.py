@@ -34,7 +34,7 @@ import numpy as np
 from . import scenarios as scn
 from .errors import WorkbenchError, atomic_output_dir
 
-__all__ = ["SimulationResult", "run_scenario", "simulate", "integrate", "simulate_command", "rhs_backend"]
+__all__ = ["SimulationResult", "run_scenario", "simulate", "simulate_design", "simulate_scenario", "integrate", "simulate_command", "rhs_backend"]
 
 DEFAULT_SOLVER = {"abstol": 1e-9, "reltol": 1e-7, "max_num_steps": 500000}
 
@@ -203,93 +203,106 @@ def _failure(rhs, x0, p, grid, iopts, exc, split_state):
 # ---------------------------------------------------------------------------
 def _resolve(sc, overrides):
     """Apply overrides to a loaded scenario: top-level keys replace, tables merge."""
-    over = {}
-    for k, v in overrides.items():
-        if v is None:
-            continue
-        over[k] = v
+    over = {k: v for k, v in overrides.items() if v is not None}
     return scn.validate(scn.merge(sc, over)) if over else scn.validate(sc)
 
 
-def _build(sc):
-    from .closed_loop import build_closed_loop
-    from .robots import load_robot
-
-    robot = load_robot(sc["robot"])
-    cl = build_closed_loop(robot, observer=sc["observer"])
-    values = {PB: sc[T] for T, PB in scn.PARAM_TABLES.items() if T in sc}
-    try:
-        p = cl.pack_params(values)
-    except WorkbenchError as exc:
-        raise WorkbenchError(f"scenario {sc['name']}: {exc}") from None
-    resolved = cl.unpack_params(p)
-    scn.check_params(sc["name"], resolved)
-    ini = dict(sc.get("initial", {}))
-    n = cl.n
-    try:
-        q0 = np.asarray(ini.get("q", [0.0] * n), dtype=float)
-        qd0 = np.asarray(ini.get("qd", [0.0] * n), dtype=float)
-        x1o = np.asarray(ini.get("x1hat_offset", [0.0] * n), dtype=float)
-        x2o = np.asarray(ini.get("x2hat_offset", [0.0] * n), dtype=float)
-        if q0.shape != (n,) or qd0.shape != (n,) or x1o.shape != (n,) or x2o.shape != (n,):
-            raise WorkbenchError(
-                f"initial q, qd, x1hat_offset, x2hat_offset must have {n} entries each (robot {robot.name})"
-            )
-        x0 = cl.initial_state(
-            q0,
-            qd0,
-            x1hat=q0 + x1o,
-            x2hat=qd0 + x2o,
-            ahat=float(ini.get("ahat", 0.02)),
-            etahat=float(ini.get("etahat", 0.0)),
-            Thetahat=ini.get("Thetahat"),
-        )
-    except (TypeError, ValueError) as exc:
-        raise WorkbenchError(f"scenario {sc['name']}: bad [initial] value: {exc}") from None
-    except WorkbenchError as exc:
-        raise WorkbenchError(f"scenario {sc['name']}: {exc}") from None
-    return robot, cl, p, x0, resolved
+DESIGN_OVERRIDES = {"horizon", "grid_step", "q0", "qd0", "initial", "solver"}
+BLOCK_OVERRIDES = {"controller", "observer", "reference", "disturbance", "plant", "saturation"}
 
 
-def simulate(sc, *, progress=None, backend="auto"):
-    """Simulate a resolved scenario dict; return a :class:`SimulationResult` (no files)."""
-    robot, cl, p, x0, resolved = _build(sc)
-    T = float(sc["horizon"])
-    dt = float(sc["grid_step"])
-    t_on = resolved["force"]["t_on"][0]
-    grid = np.linspace(0.0, T, int(round(T / dt)) + 1)
-    has_force = any(abs(a) > 0 for a in resolved["force"]["amplitude"])
-    breaks = []
-    if has_force and 0 < t_on < T:
-        grid = np.union1d(grid, [t_on])
-        breaks = [t_on]
+def simulate_design(design, *, progress=None, backend="auto", overrides=None):
+    """Simulate a :class:`workbench.Design`; return a :class:`SimulationResult` (no files).
+
+    ``overrides``: ``horizon``, ``grid_step``, ``q0``, ``qd0``, ``initial``, ``solver`` and
+    parameter blocks ``{block: {name: value}}`` (controller, observer, reference,
+    disturbance, plant, saturation). The closed loop and its compiled C are built once per
+    design and reused.
+    """
+    from .designs import Design
+
+    if not isinstance(design, Design):
+        raise WorkbenchError(f"simulate() needs a workbench.Design, got {type(design).__name__}")
+    ov = dict(overrides or {})
+    bad = set(ov) - DESIGN_OVERRIDES - BLOCK_OVERRIDES
+    if bad:
+        raise WorkbenchError(f"design {design.name}: unknown override(s) {', '.join(sorted(bad))}; known: "
+                             + ", ".join(sorted(DESIGN_OVERRIDES | BLOCK_OVERRIDES)))
+    cl = design.closed_loop()
+    blocks = {k: v for k, v in ov.items() if k in BLOCK_OVERRIDES}
+    for k, v in blocks.items():
+        if not isinstance(v, dict):
+            raise WorkbenchError(f"design {design.name}: override {k}= must be a dict of parameter values, got {v!r}")
+    p = design.parameter_values(blocks)
+    if ov.get("horizon") is not None or ov.get("grid_step") is not None:
+        design = design.with_changes(horizon=ov.get("horizon", design.horizon), grid_step=ov.get("grid_step", design.grid_step))
+        design._cl = cl
+    x0 = design.initial_state(ov.get("q0"), ov.get("qd0"), ov.get("initial"), p=p)
+    solver = design.solver_options()
+    if ov.get("solver"):
+        bad = set(ov["solver"]) - set(solver)
+        if bad:
+            raise WorkbenchError(f"design {design.name}: unknown solver key(s) {', '.join(sorted(bad))}")
+        solver.update(ov["solver"])
+    T = design.horizon
+    grid = design.grid()
+    breaks = [b for b in cl.breaks(p) if 0 < b < T]
+    if breaks:
+        grid = np.union1d(grid, breaks)
+    check_nominal_mass_matrix(design, cl, grid, p)
     wall0 = time.perf_counter()
     if backend == "vm":
         rhs, kind = cl.rhs, "vm"
     else:
-        rhs, kind = rhs_backend(cl.rhs)
+        if getattr(cl, "_compiled", None) is None:
+            cl._compiled = rhs_backend(cl.rhs)
+        rhs, kind = cl._compiled
     wall_build = time.perf_counter() - wall0
-    solver = dict(DEFAULT_SOLVER)
-    solver.update(sc.get("solver", {}))
     wall1 = time.perf_counter()
     X, stats = integrate(rhs, x0, p, grid, breaks=breaks, solver=solver, progress=progress, split_state=cl.split_state)
     wall = time.perf_counter() - wall1
     sig = _signals(cl, grid, X, p)
+    values = cl.unpack_params(p)
+    truth = {}
+    for role, rc in cl.components.items():
+        if rc.component.truth is not None:
+            truth.update({k: [float(x) for x in np.atleast_1d(v)] for k, v in rc.component.truth(design.robot, values["plant"]).items()})
     parameters = {
-        "scenario": sc["name"],
-        "title": sc.get("title", ""),
-        "robot": sc["robot"],
-        "observer": sc["observer"],
+        "scenario": design.name,
+        "title": design.title,
+        "robot": design.robot.name,
+        "components": {role: rc.component.name for role, rc in cl.components.items()},
+        "observer": cl.observer or "none",
         "horizon": T,
-        "grid_step": dt,
+        "grid_step": float(grid[1] - grid[0]) if len(grid) > 1 else T,
         "initial_state": {k: [float(v) for v in np.atleast_1d(val)] for k, val in cl.split_state(x0).items()},
-        "parameters": resolved,
-        "theta_true": [float(v) for v in cl.theta_true(p)],
+        "parameters": values,
+        "true_values": truth,
         "solver": {**solver, "method": "cvodes BDF, Newton (direct), exact Jacobian"},
         "breaks": [float(b) for b in breaks],
     }
-    summary = _summary(grid, sig, cl, p, stats, kind, wall, wall_build)
-    return SimulationResult(sc["name"], grid, sig, parameters, summary, closed_loop=cl)
+    summary = _summary(grid, sig, cl, truth, stats, kind, wall, wall_build)
+    return SimulationResult(design.name, grid, sig, parameters, summary, closed_loop=cl)
+
+
+def check_nominal_mass_matrix(design, cl, grid, p, *, samples=101):
+    """Refuse a robot whose nominal ``M`` is singular on the reference (checked on samples of the
+    reference's positions over the horizon: smallest eigenvalue ``<= 1e-12 * max(1, largest)``)."""
+    ts = np.linspace(grid[0], grid[-1], min(samples, len(grid)))
+    N = len(ts)
+    outs = cl.outputs.map(N)(ca.DM(ts).T, ca.DM.zeros(cl.nx, N), ca.repmat(ca.DM(p), 1, N))
+    qr = np.array(outs[cl.outputs.name_out().index("qr")])
+    Mf = design.robot.symbolic().M
+    Ms = np.array(Mf.map(N)(ca.DM(qr)))
+    n = cl.n
+    for k in range(N):
+        Mk = Ms[:, k * n : (k + 1) * n]
+        ev = np.linalg.eigvalsh(0.5 * (Mk + Mk.T))
+        if not np.all(np.isfinite(ev)) or ev[0] <= 1e-12 * max(1.0, ev[-1]):
+            raise WorkbenchError(
+                f"design {design.name}: the nominal mass matrix M(q) of robot '{design.robot.name}' is singular on the "
+                f"reference at t = {ts[k]:.4g} s (smallest eigenvalue {ev[0]:.3g}); check the URDF's inertias"
+            )
 
 
 def _signals(cl, t, X, p):
@@ -298,37 +311,50 @@ def _signals(cl, t, X, p):
     outs = cl.outputs.map(N)(ca.DM(t).T, ca.DM(X).T, ca.repmat(ca.DM(p), 1, N))
     names = cl.outputs.name_out()
     o = {nm: np.array(v).T for nm, v in zip(names, outs)}
-    sig = {
-        "q": parts["q"],
-        "qd": parts["qd"],
-        "qhat": parts["x1hat"],
-        "qdhat": parts["x2hat"],
-        "qr": o["qr"],
-        "qrd": o["qrd"],
-        "tau": o["tau"],
-        "tau_c": o["tau_c"],
-        "fext": o["fext"],
-        "ahat": parts["ahat"],
-        "etahat": parts["etahat"],
-        "Thetahat": parts["Thetahat"],
-        "S": o["S"],
-    }
-    sig["e"] = sig["qr"] - sig["q"]
-    sig["ehat"] = sig["qr"] - sig["qhat"]
-    sig["eq"] = sig["q"] - sig["qhat"]
-    sig["eqd"] = sig["qd"] - sig["qdhat"]
+    sig = {"q": parts["q"], "qd": parts["qd"]}
+    for nm in ("qhat", "qdhat"):
+        if cl.observer is not None:
+            sig[nm] = o[nm]
+    for nm in ("qr", "qrd", "tau", "tau_c", "fext"):
+        sig[nm] = o[nm]
+    for nm, _ in cl.state_layout[2:]:
+        if nm not in sig:
+            sig[nm] = parts[nm]
+    for nm in names[8:]:
+        sig.setdefault(nm, o[nm])
+    robot = cl.robot
+    if robot.nq == robot.nv:
+        sig["e"] = sig["qr"] - sig["q"]
+        if cl.observer is not None:
+            sig["ehat"] = sig["qr"] - sig["qhat"]
+            sig["eq"] = sig["q"] - sig["qhat"]
+    else:
+        diff = _difference_fn(robot)
+        sig["e"] = np.array(diff.map(N)(ca.DM(sig["q"]).T, ca.DM(sig["qr"]).T)).T
+        if cl.observer is not None:
+            sig["ehat"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(sig["qr"]).T)).T
+            sig["eq"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(sig["q"]).T)).T
+    if cl.observer is not None:
+        sig["eqd"] = sig["qd"] - sig["qdhat"]
     return {k: np.asarray(v, dtype=float).reshape(N, -1) for k, v in sig.items()}
+
+
+def _difference_fn(robot):
+    from .closed_loop import difference
+
+    a, b = ca.SX.sym("a", robot.nq), ca.SX.sym("b", robot.nq)
+    return ca.Function("difference", [a, b], [difference(robot, a, b)], ["q0", "q1"], ["dq"])
 
 
 def _lst(a):
     return [float(v) for v in np.atleast_1d(a)]
 
 
-def _summary(t, sig, cl, p, stats, backend, wall, wall_build):
+def _summary(t, sig, cl, truth, stats, backend, wall, wall_build):
     def rms(a):
         return _lst(np.sqrt(np.mean(a**2, axis=0)))
 
-    th_true = cl.theta_true(p)
+    last5 = t >= t[-1] - 5
     s = {
         "backend": backend,
         "wall_time_s": wall,
@@ -338,24 +364,62 @@ def _summary(t, sig, cl, p, stats, backend, wall, wall_build):
         "peak_abs_fext": _lst(np.max(np.abs(sig["fext"]), axis=0)),
         "rms_tracking_error": rms(sig["e"]),
         "final_tracking_error": _lst(sig["e"][-1]),
-        "max_abs_tracking_error_last_5s": _lst(np.max(np.abs(sig["e"][t >= t[-1] - 5]), axis=0)),
-        "rms_position_estimation_error": rms(sig["eq"]),
-        "rms_velocity_estimation_error": rms(sig["eqd"]),
-        "max_abs_position_estimation_error": _lst(np.max(np.abs(sig["eq"]), axis=0)),
-        "max_abs_velocity_estimation_error": _lst(np.max(np.abs(sig["eqd"]), axis=0)),
-        "final_position_estimation_error": _lst(sig["eq"][-1]),
-        "final_velocity_estimation_error": _lst(sig["eqd"][-1]),
-        "final_ahat": float(sig["ahat"][-1, 0]),
-        "final_etahat": float(sig["etahat"][-1, 0]),
-        "final_Thetahat": _lst(sig["Thetahat"][-1]),
-        "Theta_true": _lst(th_true),
-        "saturated_fraction": float(np.mean(np.any(np.abs(sig["tau"] - sig["tau_c"]) > 1e-12, axis=1))),
-        "solver_stats": {k: v for k, v in stats.items()},
+        "max_abs_tracking_error_last_5s": _lst(np.max(np.abs(sig["e"][last5]), axis=0)),
     }
+    if cl.observer is not None:
+        s.update({
+            "rms_position_estimation_error": rms(sig["eq"]),
+            "rms_velocity_estimation_error": rms(sig["eqd"]),
+            "max_abs_position_estimation_error": _lst(np.max(np.abs(sig["eq"]), axis=0)),
+            "max_abs_velocity_estimation_error": _lst(np.max(np.abs(sig["eqd"]), axis=0)),
+            "final_position_estimation_error": _lst(sig["eq"][-1]),
+            "final_velocity_estimation_error": _lst(sig["eqd"][-1]),
+        })
+    for role in ("controller", "reference", "disturbance"):
+        rc = cl.components.get(role)
+        for nm, size in (rc.state_layout if rc else []):
+            s[f"final_{nm}"] = float(sig[nm][-1, 0]) if size == 1 else _lst(sig[nm][-1])
+    s["true_values"] = truth
+    s["saturated_fraction"] = float(np.mean(np.any(np.abs(sig["tau"] - sig["tau_c"]) > 1e-12, axis=1)))
+    s["solver_stats"] = dict(stats)
     return s
 
 
 # ---------------------------------------------------------------------------
+def simulate_scenario(sc, *, progress=None, backend="auto"):
+    """Simulate a resolved scenario dict (its :class:`workbench.Design`)."""
+    from .designs import design_from_scenario
+
+    return simulate_design(design_from_scenario(sc), progress=progress, backend=backend)
+
+
+def simulate(design, out=None, *, progress=None, backend="auto", **overrides):
+    """Simulate a :class:`workbench.Design` (CVODES on the generated C right-hand side).
+
+    Parameters
+    ----------
+    design : workbench.Design
+    out : path, optional
+        Folder for ``trajectory.csv``, ``summary.json`` and the figures (atomic).
+    **overrides
+        ``horizon``, ``grid_step``, ``q0``, ``qd0``, ``initial`` (component states),
+        ``solver`` and parameter blocks, e.g. ``controller={"Kp": 50.0}``.
+
+    Returns
+    -------
+    SimulationResult
+        ``.t``, ``.x`` (signals ``q, qd, qr, qrd, tau, tau_c, fext``, ``qhat, qdhat`` with an
+        observer, the components' states and recorded signals, errors ``e`` (and ``eq, eqd,
+        ehat``)), ``.parameters``, ``.summary``.
+    """
+    res = simulate_design(design, progress=progress, backend=backend, overrides=overrides)
+    if out is not None:
+        with atomic_output_dir(out) as tmp:
+            _write(res, tmp)
+        res.out = Path(out).resolve()
+    return res
+
+
 def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **overrides):
     """Run a scenario by name or path; optionally write its outputs.
 
@@ -387,14 +451,14 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **ove
         runs = {}
         for nm in sc["compare"]:
             sub = _resolve(scn.load_scenario(nm), {k: v for k, v in overrides.items()})
-            runs[nm] = simulate(sub, progress=progress, backend=backend)
+            runs[nm] = simulate_scenario(sub, progress=progress, backend=backend)
         first = next(iter(runs.values()))
         summary = {"compare": {nm: r.summary for nm, r in runs.items()}, "backend": first.summary["backend"]}
         summary["comparison"] = _comparison(runs)
         params = {"scenario": sc["name"], "title": sc.get("title", ""), "runs": {nm: r.parameters for nm, r in runs.items()}}
         res = SimulationResult(sc["name"], first.t, first.x, params, summary, runs=runs)
     else:
-        res = simulate(sc, progress=progress, backend=backend)
+        res = simulate_scenario(sc, progress=progress, backend=backend)
     if out is not None:
         with atomic_output_dir(out) as tmp:
             _write(res, tmp)
@@ -455,16 +519,16 @@ def _panel(ax, t, curves, ylabel, title):
 
 
 def thesis_figures(res, folder):
-    """PNG panels like the thesis's Figs. 5-3 to 5-100 (one file per figure group).
+    """PNG panels of a run (one file per figure group), drawn for the signals the design has.
 
-    ``force.png`` (Fext, cf. Fig. 5-3), ``positions.png`` (qhat_i vs qr_i and the true q_i,
-    cf. 5-4/5-5), ``velocities.png`` (qdhat_i vs qrd_i, cf. 5-6/5-7), ``estimation_errors.png``
-    (q - qhat, qd - qdhat, cf. 5-8/5-9), ``tracking_errors.png`` (qr - qhat, qrd - qdhat and the
-    true qr - q, cf. 5-10/5-11), ``torques.png`` (tau, cf. 5-12), ``adaptive.png`` (ahat,
-    etahat, Thetahat with the true Theta).
+    ``force.png`` (the disturbance, if any), ``positions.png`` (q, qr and qhat),
+    ``velocities.png``, ``estimation_errors.png`` (with an observer), ``tracking_errors.png``,
+    ``torques.png`` and ``adaptive.png`` (the controller's own states, beside the true values
+    the component declares).
     """
     plt = _plt()
-    t, x, n = res.t, res.x, res.x["q"].shape[1]
+    t, x, n = res.t, res.x, res.x["e"].shape[1]
+    obs = "qhat" in x
     tag = f"{res.name} ({res.parameters.get('observer', '')})"
 
     def save(fig, name):
@@ -472,37 +536,52 @@ def thesis_figures(res, folder):
         fig.savefig(Path(folder) / name, dpi=110)
         plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6, 3.2))
-    f = x["fext"]
-    _panel(ax, t, [(f[:, i], f"F{'xyz'[i]}(t)", "-") for i in range(3) if np.any(f[:, i])] or [(f[:, 0], "F = 0", "-")],
-           "Fext (N)", f"external force, {tag}")
-    save(fig, "force.png")
-    for key, ref, true, unit, nm in (("qhat", "qr", "q", "rad", "positions"), ("qdhat", "qrd", "qd", "rad/s", "velocities")):
-        fig, axs = plt.subplots(n, 1, figsize=(6, 2.6 * n), squeeze=False)
-        for i in range(n):
-            _panel(axs[i, 0], t, [(x[key][:, i], f"{key}{i + 1}", "-"), (x[ref][:, i], f"{ref}{i + 1}", "--"),
-                                  (x[true][:, i], f"{true}{i + 1} (true)", ":")], f"{unit}", f"joint {i + 1}, {tag}")
+    if np.any(x["fext"]):
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        f = x["fext"]
+        _panel(ax, t, [(f[:, i], f"F{i + 1}(t)", "-") for i in range(f.shape[1]) if np.any(f[:, i])], "Fext (N)", f"external force, {tag}")
+        save(fig, "force.png")
+    nq = x["q"].shape[1]
+    for key, ref, true, unit, nm, m in (("qhat", "qr", "q", "rad", "positions", nq), ("qdhat", "qrd", "qd", "rad/s", "velocities", n)):
+        fig, axs = plt.subplots(m, 1, figsize=(6, 2.6 * m), squeeze=False)
+        for i in range(m):
+            cur = ([(x[key][:, i], f"{key}{i + 1}", "-")] if obs else []) + [(x[ref][:, i], f"{ref}{i + 1}", "--"),
+                                                                            (x[true][:, i], f"{true}{i + 1} (true)", ":")]
+            _panel(axs[i, 0], t, cur, f"{unit}", f"joint {i + 1}, {tag}")
         save(fig, f"{nm}.png")
+    if obs:
+        fig, axs = plt.subplots(2, 1, figsize=(6, 5.2))
+        _panel(axs[0], t, [(x["eq"][:, i], f"q{i + 1} - qhat{i + 1}", "-") for i in range(n)], "rad", f"position estimation error, {tag}")
+        _panel(axs[1], t, [(x["eqd"][:, i], f"qd{i + 1} - qdhat{i + 1}", "-") for i in range(n)], "rad/s", "velocity estimation error")
+        save(fig, "estimation_errors.png")
     fig, axs = plt.subplots(2, 1, figsize=(6, 5.2))
-    _panel(axs[0], t, [(x["eq"][:, i], f"q{i + 1} - qhat{i + 1}", "-") for i in range(n)], "rad", f"position estimation error, {tag}")
-    _panel(axs[1], t, [(x["eqd"][:, i], f"qd{i + 1} - qdhat{i + 1}", "-") for i in range(n)], "rad/s", "velocity estimation error")
-    save(fig, "estimation_errors.png")
-    fig, axs = plt.subplots(2, 1, figsize=(6, 5.2))
-    _panel(axs[0], t, [(x["ehat"][:, i], f"qr{i + 1} - qhat{i + 1}", "-") for i in range(n)]
-           + [(x["e"][:, i], f"qr{i + 1} - q{i + 1} (true)", ":") for i in range(n)], "rad", f"tracking error, {tag}")
-    ed = x["qrd"] - x["qdhat"]
-    _panel(axs[1], t, [(ed[:, i], f"qrd{i + 1} - qdhat{i + 1}", "-") for i in range(n)], "rad/s", "velocity tracking error")
+    cur = ([(x["ehat"][:, i], f"qr{i + 1} - qhat{i + 1}", "-") for i in range(n)] if obs else [])
+    _panel(axs[0], t, cur + [(x["e"][:, i], f"qr{i + 1} - q{i + 1} (true)", ":") for i in range(n)], "rad", f"tracking error, {tag}")
+    ed = x["qrd"] - (x["qdhat"] if obs else x["qd"])
+    _panel(axs[1], t, [(ed[:, i], f"qrd{i + 1} - {'qdhat' if obs else 'qd'}{i + 1}", "-") for i in range(n)], "rad/s", "velocity tracking error")
     save(fig, "tracking_errors.png")
     fig, ax = plt.subplots(figsize=(6, 3.2))
     _panel(ax, t, [(x["tau"][:, i], f"tau{i + 1}", "-") for i in range(n)], "N m", f"applied torque, {tag}")
     save(fig, "torques.png")
-    fig, axs = plt.subplots(2, 1, figsize=(6, 5.2))
-    _panel(axs[0], t, [(x["ahat"][:, 0], "ahat", "-"), (x["etahat"][:, 0], "etahat", "--")], "", f"adaptive bounds, {tag}")
-    th = res.summary["Theta_true"]
-    cur = [(x["Thetahat"][:, i], f"Thetahat{i + 1}", "-") for i in range(x["Thetahat"].shape[1])]
-    cur += [(np.full_like(t, th[i]), f"Theta{i + 1} (true)", ":") for i in range(len(th))]
-    _panel(axs[1], t, cur, "", "parameter estimates")
-    save(fig, "adaptive.png")
+    cl = res.closed_loop
+    rc = cl.components.get("controller") if cl is not None else None
+    states = rc.state_layout if rc else []
+    if states:
+        truth = res.summary.get("true_values", {})
+        scal = [k for k, s_ in states if s_ == 1]
+        vec = [k for k, s_ in states if s_ > 1]
+        rows = (1 if scal else 0) + len(vec)
+        fig, axs = plt.subplots(rows, 1, figsize=(6, 2.6 * rows), squeeze=False)
+        r = 0
+        if scal:
+            _panel(axs[0, 0], t, [(x[k][:, 0], k, "-") for k in scal], "", f"controller states, {tag}")
+            r = 1
+        for k in vec:
+            cur = [(x[k][:, i], f"{k}{i + 1}", "-") for i in range(x[k].shape[1])]
+            cur += [(np.full_like(t, v), f"{k}{i + 1} true", ":") for i, v in enumerate(truth.get(k, []))]
+            _panel(axs[r, 0], t, cur, "", k)
+            r += 1
+        save(fig, "adaptive.png")
 
 
 def comparison_figures(runs, folder):

@@ -1,6 +1,6 @@
-"""State observers of Khan (2015), section 5.5, and the workbench's own high-gain observer.
+"""State observers of Khan (2015), section 5.5.
 
-All three are ``casadi.Function`` objects on the nominal model ``M0, h0`` of
+Both are ``casadi.Function`` objects on the nominal model ``M0, h0`` of
 ``robot.symbolic()``; ``M0^{-1}(.)`` is applied with ``casadi.solve`` (no explicit inverse).
 Every gain ``L_i`` is a scalar times the identity.
 
@@ -23,29 +23,21 @@ Every gain ``L_i`` is a scalar times the identity.
 
   in the same equations (5.28)-(5.29); gains ``p = [lambda, lambda_max, varsigma, L3]``.
 
-``observer_hgo`` -- *not the thesis's*: the workbench's position-only high-gain observer
-(the standard one of chapter 4, (4.41)), i.e. ``L2 = L4 = 0``::
-
-    x1hat_dot = x2hat + (alpha1/eps) (y - x1hat)
-    x2hat_dot = M0^{-1}(x1hat) [tau - h0(x1hat, x2hat)] + (alpha2/eps^2) (y - x1hat)
-
-  gains ``p = [alpha1, alpha2, eps, u_max]``. ``u_max`` is not used by the observer
-  itself: the closed loop (:mod:`workbench.closed_loop`) saturates the controller output
-  to ``|tau_i| <= u_max`` against peaking (``u_max <= 0``: no saturation).
+The workbench's own position-only observers (high-gain (4.41), matrix-gain Luenberger) are
+standard components: :mod:`workbench.components.observers`.
 """
 from __future__ import annotations
 
 import casadi as ca
 
-from .errors import WorkbenchError
+from workbench.errors import WorkbenchError
 
-__all__ = ["chgo", "tvhgo", "hgo", "luenberger", "OBSERVER_LAYOUTS", "observer_layout", "lambda1"]
+__all__ = ["chgo", "tvhgo", "OBSERVER_LAYOUTS", "observer_layout", "lambda1"]
 
 #: Gains vector layouts of the observers, ``[(name, size), ...]``.
 OBSERVER_LAYOUTS = {
     "chgo": [("L1", 1), ("L2", 1), ("L3", 1), ("L4", 1)],
     "tvhgo": [("lambda", 1), ("lambda_max", 1), ("varsigma", 1), ("L3", 1)],
-    "hgo": [("alpha1", 1), ("alpha2", 1), ("eps", 1), ("u_max", 1)],
 }
 
 
@@ -129,64 +121,5 @@ def tvhgo(robot):
         [t, x1hat, x2hat, y, x2, tau, p],
         list(out),
         ["t", "x1hat", "x2hat", "y", "x2", "tau", "p"],
-        ["x1hat_dot", "x2hat_dot"],
-    )
-
-
-def hgo(robot):
-    """The workbench's position-only high-gain observer (4.41) (not the thesis's).
-
-    Returns
-    -------
-    casadi.Function
-        ``"observer_hgo"``, inputs ``x1hat, x2hat, y, tau, p``
-        (``p = [alpha1, alpha2, eps, u_max]``, ``u_max`` used by the closed loop only),
-        outputs ``x1hat_dot, x2hat_dot``.
-    """
-    x1hat, x2hat, y, _x2, tau, acc = _model_terms(robot)
-    p = ca.SX.sym("p", 4)
-    a1, a2, eps = p[0], p[1], p[2]
-    e1 = y - x1hat
-    x1hat_dot = x2hat + (a1 / eps) * e1
-    x2hat_dot = acc + (a2 / eps**2) * e1
-    return ca.Function(
-        "observer_hgo",
-        [x1hat, x2hat, y, tau, p],
-        [x1hat_dot, x2hat_dot],
-        ["x1hat", "x2hat", "y", "tau", "p"],
-        ["x1hat_dot", "x2hat_dot"],
-    )
-
-
-def luenberger(robot):
-    r"""The workbench's position-only observer with a full gain matrix (not the thesis's).
-
-    What ``workbench design observer --method place|lqe`` produces when its gain
-    matrix does not fit the scalar gains of :func:`chgo` / :func:`hgo`:
-
-    .. math::
-
-        \dot{\hat x}_1 = \hat x_2 + L_1 (y - \hat x_1),\qquad
-        \dot{\hat x}_2 = M_0^{-1}(\hat x_1)[\tau - h_0(\hat x_1, \hat x_2)] + L_2 (y - \hat x_1),
-
-    with ``L = [L_1; L_2]`` (2n x n). :func:`hgo` is the special case
-    ``L_1 = alpha1/eps I``, ``L_2 = alpha2/eps^2 I`` (4.41).
-
-    Returns
-    -------
-    casadi.Function
-        ``"observer_luenberger"``, inputs ``x1hat, x2hat, y, tau, p`` (``p = vec(L)``,
-        column-major, ``2 n^2`` entries), outputs ``x1hat_dot, x2hat_dot``.
-    """
-    x1hat, x2hat, y, _x2, tau, acc = _model_terms(robot)
-    n = robot.nv
-    p = ca.SX.sym("p", 2 * n * n)
-    L = ca.reshape(p, 2 * n, n)
-    corr = ca.mtimes(L, y - x1hat)
-    return ca.Function(
-        "observer_luenberger",
-        [x1hat, x2hat, y, tau, p],
-        [x2hat + corr[:n], acc + corr[n:]],
-        ["x1hat", "x2hat", "y", "tau", "p"],
         ["x1hat_dot", "x2hat_dot"],
     )

@@ -45,7 +45,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .errors import WorkbenchError
+from workbench.errors import WorkbenchError
 
 __all__ = [
     "CONTROLLER_LAYOUT",
@@ -135,7 +135,7 @@ def phi_function(robot):
     q = ca.SX.sym("q", robot.nq)
     qd = ca.SX.sym("qd", robot.nv)
     if uses_thesis_masses(robot):
-        from .thesis_arm import thesis_values
+        from workbench.thesis_arm import thesis_values
 
         vals = thesis_values(robot)
         symt = robot.symbolic("thesis")

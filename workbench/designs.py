@@ -1,0 +1,355 @@
+"""A design: a robot with its controller, observer, reference, disturbance and uncertainty.
+
+:class:`Design` is what :func:`workbench.simulate`, ``workbench codegen --design`` and
+``workbench report --design`` take. A *design file* is a Python module with a function
+``design()`` returning a :class:`Design` (and optionally ``claims()``). A scenario TOML file
+(:mod:`workbench.scenarios`) is read into the same :class:`Design` by
+:func:`design_from_scenario`.
+"""
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .components import KINDS, Controller, Disturbance, Observer, Reference, by_kind
+from .components.base import Component
+from .errors import WorkbenchError
+
+__all__ = ["Design", "load_design", "design_from_scenario", "component_from_table", "COMPONENT_ROLES"]
+
+COMPONENT_ROLES = {"controller": Controller, "observer": Observer, "reference": Reference, "disturbance": Disturbance}
+DEFAULT_SOLVER = {"abstol": 1e-9, "reltol": 1e-7, "max_num_steps": 500000}
+
+
+@dataclass
+class Design:
+    """A closed-loop design (see the module docstring).
+
+    Parameters
+    ----------
+    robot : workbench.Robot or str
+        The nominal robot (a name or URDF path is loaded with :func:`workbench.load_robot`).
+    controller : workbench.Controller
+    observer : workbench.Observer, optional
+        Without one the controller is fed by the true state.
+    reference : workbench.Reference, optional
+        Default: :func:`workbench.references.sinusoid`.
+    disturbance : workbench.Disturbance, optional
+    uncertainty : float or array_like, optional
+        Relative error of the true plant's bodies (``plant.theta``, one per body; a scalar
+        broadcasts). Default 0: the plant is the nominal robot.
+    horizon : float
+        Simulated time (s).
+    q0, qd0 : array_like, optional
+        Initial plant state (default: the reference at t = 0, at rest).
+    saturation : float or array_like, optional
+        ``|tau_i| <= u_max_i`` (``<= 0``: no limit on that joint).
+    payload : float, optional
+        A point mass (kg) at the tip of the true plant (``plant.payload``).
+    initial : dict, optional
+        Initial values of component states (``{"ahat": 0.02}``) or observer offsets
+        (``{"qhat_offset": [...]}``).
+    params : dict, optional
+        ``{block: {name: value}}`` over the components' defaults.
+    grid_step : float, optional
+        Output grid (default ``horizon / 2000``).
+    solver : dict, optional
+        CVODES ``abstol``, ``reltol``, ``max_num_steps``.
+    name, title : str
+    """
+
+    robot: object
+    controller: Controller
+    observer: Observer | None = None
+    reference: Reference | None = None
+    disturbance: Disturbance | None = None
+    uncertainty: object = None
+    horizon: float = 10.0
+    q0: object = None
+    qd0: object = None
+    saturation: object = None
+    payload: object = None
+    initial: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)
+    grid_step: float | None = None
+    solver: dict = field(default_factory=dict)
+    name: str = "design"
+    title: str = ""
+    source: str | None = None
+
+    def __post_init__(self):
+        from .robots import Robot, load_robot
+
+        if not isinstance(self.robot, Robot):
+            self.robot = load_robot(self.robot)
+        for role, cls in COMPONENT_ROLES.items():
+            v = getattr(self, role)
+            if v is None and role != "controller":
+                continue
+            if not isinstance(v, cls):
+                raise WorkbenchError(f"design {self.name}: {role} must be a workbench.{cls.__name__}, got {type(v).__name__}")
+        h = _positive(self.horizon, f"design {self.name}: horizon")
+        self.horizon = h
+        if self.grid_step is not None:
+            dt = _positive(self.grid_step, f"design {self.name}: grid_step")
+            if dt > h:
+                raise WorkbenchError(f"design {self.name}: grid_step must be <= horizon, got {dt}")
+            if h / dt > 2_000_000:
+                raise WorkbenchError(f"design {self.name}: output grid of {h / dt:.0f} points is too dense")
+        bad = set(self.solver) - set(DEFAULT_SOLVER)
+        if bad:
+            raise WorkbenchError(f"design {self.name}: unknown solver key(s) {', '.join(sorted(bad))}")
+        self._cl = None
+
+    # ------------------------------------------------------------------
+    @property
+    def n(self):
+        return self.robot.nv
+
+    def closed_loop(self):
+        """The :class:`workbench.closed_loop.ClosedLoop` of this design (built once)."""
+        if self._cl is None:
+            from .closed_loop import build_closed_loop
+
+            self._cl = build_closed_loop(
+                self.robot, self.controller, observer=self.observer, reference=self.reference,
+                disturbance=self.disturbance, saturation=self.saturation is not None, uncertainty=self.uncertainty,
+                payload=self.payload is not None,
+            )
+        return self._cl
+
+    def parameter_values(self, overrides=None):
+        """The design's parameter vector ``p`` (defaults, then ``params``, then ``overrides``)."""
+        cl = self.closed_loop()
+        base = {}
+        if self.saturation is not None:
+            base["saturation"] = {"u_max": self.saturation}
+        if self.payload is not None:
+            base["plant"] = {"payload": self.payload}
+        p = cl.pack_params(base, where=f"design {self.name}")
+        p = cl.pack_params(self.params, base=p, where=f"design {self.name}")
+        return cl.pack_params(overrides or {}, base=p, where=f"design {self.name}")
+
+    def initial_state(self, q0=None, qd0=None, initial=None, p=None):
+        """The initial state vector (defaults: the reference at t = 0, at rest)."""
+        cl = self.closed_loop()
+        if q0 is None:
+            q0 = self.q0
+        if qd0 is None:
+            qd0 = self.qd0
+        if q0 is None or qd0 is None:
+            qr0 = cl.outputs(0.0, np.zeros(cl.nx), self.parameter_values() if p is None else p)
+            names = cl.outputs.name_out()
+            if q0 is None:
+                q0 = np.asarray(qr0[names.index("qr")]).ravel()
+            if qd0 is None:
+                qd0 = np.zeros(cl.n)
+        states = dict(self.initial)
+        states.update(initial or {})
+        return cl.initial_state(q0, qd0, states, where=f"design {self.name}: initial")
+
+    def with_changes(self, **kw):
+        """A copy with some fields replaced (the closed loop is rebuilt if needed)."""
+        import dataclasses
+
+        return dataclasses.replace(self, **kw)
+
+    def solver_options(self):
+        s = dict(DEFAULT_SOLVER)
+        s.update(self.solver)
+        return s
+
+    def grid(self):
+        dt = self.grid_step if self.grid_step is not None else self.horizon / 2000
+        return np.linspace(0.0, self.horizon, int(round(self.horizon / dt)) + 1)
+
+
+def _positive(v, what):
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
+        raise WorkbenchError(f"{what} must be a finite number, got {v!r}")
+    if v <= 0:
+        raise WorkbenchError(f"{what} must be > 0, got {v}")
+    return float(v)
+
+
+# ---------------------------------------------------------------------------
+def load_design(path):
+    """The :class:`Design` of a design file (a module with ``design()``)."""
+    from .files import load_module
+
+    mod = load_module(path, what="design file")
+    if not hasattr(mod, "design") or not callable(mod.design):
+        raise WorkbenchError(f"design file {Path(path).name} has no function design()")
+    try:
+        d = mod.design()
+    except WorkbenchError:
+        raise
+    except Exception as exc:
+        msg = (str(exc).strip().splitlines() or [""])[-1][:200]
+        raise WorkbenchError(f"design() of {Path(path).name} failed: {type(exc).__name__}: {msg}") from None
+    if not isinstance(d, Design):
+        raise WorkbenchError(f"design() of {Path(path).name} must return a workbench.Design, got {type(d).__name__}")
+    if d.name == "design":
+        d.name = Path(path).stem
+    d.source = str(path)
+    return d
+
+
+def component_from_table(role, table, *, base=None, where=""):
+    """A component and its parameter values from a scenario table.
+
+    ``kind = "name"`` selects a standard component (:data:`workbench.components.KINDS`);
+    ``function = "file.py:name"`` (relative to ``base``) a component object, a factory
+    returning one, or a plain law (then the table's other entries are its parameters).
+    Returns ``(component, {name: value})``.
+    """
+    from .files import load_object
+
+    cls = COMPONENT_ROLES[role]
+    table = dict(table)
+    kind, fun = table.pop("kind", None), table.pop("function", None)
+    if kind is not None and fun is not None:
+        raise WorkbenchError(f"{where}[{role}]: give kind or function, not both")
+    if kind is None and fun is None:
+        raise WorkbenchError(f"{where}[{role}]: missing kind = \"...\" (known: {', '.join(sorted(KINDS[role]))}) or function = \"file.py:name\"")
+    if kind is not None:
+        if not isinstance(kind, str):
+            raise WorkbenchError(f"{where}[{role}]: kind must be a string")
+        return by_kind(role, kind), table
+    obj = load_object(fun, base=base, what=role)
+    if isinstance(obj, Component):
+        comp = obj
+    elif callable(obj):
+        try:
+            sig = inspect.signature(obj)
+            required = [p for p in sig.parameters.values() if p.default is p.empty and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        except (TypeError, ValueError):
+            required = []
+        if not required:
+            try:
+                comp = obj()
+            except WorkbenchError:
+                raise
+            except Exception as exc:
+                raise WorkbenchError(f"{where}[{role}]: {fun}() failed: {type(exc).__name__}: {exc}") from None
+        else:  # a plain law: the table's entries are its parameters
+            name = fun.rpartition(":")[2]
+            comp = cls(name, obj, params={k: v for k, v in table.items()})
+    else:
+        raise WorkbenchError(f"{where}[{role}]: {fun} is not a component or function")
+    if not isinstance(comp, cls):
+        raise WorkbenchError(f"{where}[{role}]: {fun} gives a {type(comp).__name__}, not a workbench.{cls.__name__}")
+    return comp, table
+
+
+def design_from_scenario(sc):
+    """A :class:`Design` from a loaded, validated scenario dict (:mod:`workbench.scenarios`)."""
+    from .robots import load_robot
+
+    name = sc.get("name", "scenario")
+    where = f"scenario {name}: "
+    base = Path(sc["path"]).parent if sc.get("path") else None
+    errors = []
+    comps, values = {}, {}
+    for role in COMPONENT_ROLES:
+        tab = sc.get(role)
+        if tab is None:
+            continue
+        try:
+            comp, vals = component_from_table(role, tab, base=base, where=where)
+            comps[role], values[role] = comp, vals
+        except WorkbenchError as exc:
+            errors.append(str(exc).replace(where, ""))
+    if "controller" not in comps and not any("[controller]" in e for e in errors):
+        errors.append("missing [controller] table")
+    try:
+        robot = load_robot(sc["robot"])
+        robot = apply_nominal(robot, sc.get("nominal", {}))
+    except WorkbenchError as exc:
+        errors.append(str(exc))
+        robot = None
+    if errors:
+        raise WorkbenchError(where + "; ".join(errors))
+    plant = dict(sc.get("plant", {}))
+    sat = sc.get("saturation", {})
+    ini = dict(sc.get("initial", {}))
+    q0, qd0 = ini.pop("q", None), ini.pop("qd", None)
+    d = Design(
+        robot, comps["controller"], observer=comps.get("observer"), reference=comps.get("reference"),
+        disturbance=comps.get("disturbance"), uncertainty=None, horizon=sc["horizon"], q0=None, qd0=None,
+        saturation=sat.get("u_max") if sat else None, payload=plant.get("payload"), initial={},
+        params={}, grid_step=sc.get("grid_step"), solver=dict(sc.get("solver", {})), name=name,
+        title=sc.get("title", ""), source=sc.get("path"),
+    )
+    # every wrong key, size and value of the file in one message
+    cl = d.closed_loop()
+    params = {role: vals for role, vals in values.items() if vals}
+    pl = {k: v for k, v in plant.items() if k != "payload"}
+    if pl:
+        params["plant"] = pl
+    try:
+        p = d.parameter_values(params)
+    except WorkbenchError as exc:
+        errors.append(str(exc).replace(f"design {name}: ", ""))
+        p = None
+    d.params = params
+    try:
+        d.q0 = _vec(q0, "initial q") if q0 is not None else None
+        d.qd0 = _vec(qd0, "initial qd") if qd0 is not None else None
+        d.initial = ini
+        d.initial_state(p=p if p is not None else cl.p0)
+    except WorkbenchError as exc:
+        errors.append(str(exc).replace(f"design {name}: ", ""))
+    if errors:
+        raise WorkbenchError(where + "; ".join(errors))
+    return d
+
+
+def _vec(v, what):
+    from .closed_loop import _numeric
+
+    a = _numeric(v)
+    if a is None:
+        raise WorkbenchError(f"{what} must be numeric, got {v!r}")
+    return a.ravel()
+
+
+def apply_nominal(robot, nominal):
+    """The robot with nominal overrides: ``masses`` (one per body, kg; inertias scaled along)
+    and ``payload`` (kg point mass at the tip frame, fixed to the last body)."""
+    if not nominal:
+        return robot
+    import pinocchio as pin
+
+    from .robots import Robot
+
+    bad = set(nominal) - {"masses", "payload"}
+    if bad:
+        raise WorkbenchError(f"unknown [nominal] key(s) {', '.join(sorted(bad))} (known: masses, payload)")
+    model = robot.model.copy()
+    nb = model.njoints - 1
+    if "masses" in nominal:
+        m = np.atleast_1d(np.asarray(nominal["masses"], dtype=float))
+        if m.size == 1:
+            m = np.full(nb, m[0])
+        if m.size != nb:
+            raise WorkbenchError(f"[nominal] masses must have {nb} entries (one per body), got {m.size}")
+        if np.any(m <= 0):
+            raise WorkbenchError(f"[nominal] masses must be > 0, got {m.tolist()}")
+        for b in range(nb):
+            I = model.inertias[b + 1]
+            if I.mass <= 0:
+                raise WorkbenchError(f"[nominal] body {b + 1} has no mass to scale")
+            model.inertias[b + 1] = pin.Inertia(float(m[b]), I.lever, I.inertia * (m[b] / I.mass))
+    if "payload" in nominal:
+        mp = float(nominal["payload"])
+        if mp < 0:
+            raise WorkbenchError(f"[nominal] payload must be >= 0 kg, got {mp}")
+        fr = model.frames[robot.tip_id]
+        j = fr.parentJoint
+        model.inertias[j] = model.inertias[j] + pin.Inertia(mp, np.asarray(fr.placement.translation), np.zeros((3, 3)))
+    r = Robot(robot.name + "*", robot.urdf, model, robot.tip_id, note="nominal parameters overridden")
+    return r
