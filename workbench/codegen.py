@@ -59,11 +59,10 @@ __all__ = [
     "MODEL_FUNCTIONS",
     "EXAMPLE_T",
     "renamed",
-    "CONTROL_FUNCTIONS",
     "BUNDLE_NAME",
     "STRICT_CFLAGS",
     "model_functions",
-    "control_functions",
+    "design_functions",
     "bundle_functions",
     "parameter_layouts",
     "state_layouts",
@@ -83,15 +82,6 @@ MODEL_FUNCTIONS = {
     "jacobian": "J",
 }
 
-#: Names of the control-side Functions, in bundle order.
-CONTROL_FUNCTIONS = (
-    "controller",
-    "observer_chgo",
-    "observer_tvhgo",
-    "observer_hgo",
-    "closed_loop_rhs",
-    "closed_loop_jac",
-)
 
 #: Base name of the generated sources and libraries.
 BUNDLE_NAME = "workbench_gen"
@@ -131,147 +121,81 @@ def model_functions(robot):
     return {name: renamed(getattr(sym, attr), name) for name, attr in MODEL_FUNCTIONS.items()}
 
 
-def _module(name):
-    """Import ``workbench.<name>`` if the module exists, else ``None``."""
-    full = f"{__package__}.{name}"
-    if importlib.util.find_spec(full) is None:
-        return None
-    return importlib.import_module(full)
+def design_functions(design):
+    """``{name: casadi.Function}`` of a design: ``controller``, ``observer`` (if any),
+    ``closed_loop_rhs`` and ``closed_loop_jac`` (see :mod:`workbench.closed_loop`)."""
+    cl = design.closed_loop()
+    out = {"controller": renamed(cl.controller_fn, "controller")}
+    if cl.observer_fn is not None:
+        out["observer"] = renamed(cl.observer_fn, "observer")
+    out["closed_loop_rhs"] = cl.rhs
+    out["closed_loop_jac"] = cl.jac
+    return out
 
 
-def control_functions(robot):
-    """Control-side Functions available for ``robot``, and why others are missing.
-
-    Returns
-    -------
-    functions : dict
-        ``{name: casadi.Function}`` for the names of :data:`CONTROL_FUNCTIONS` that the
-        modules :mod:`workbench.control`, :mod:`workbench.observers` and
-        :mod:`workbench.closed_loop` provide for this robot.
-    skipped : dict
-        ``{name: reason}`` for the others.
-    """
-    robot = _robot(robot)
-    out, skipped = {}, {}
-
-    def attempt(names, module, build):
-        mod = _module(module)
-        if mod is None:
-            for n in names:
-                skipped[n] = f"module workbench.{module} not present"
-            return
-        try:
-            funs = build(mod)
-        except (WorkbenchError, RuntimeError) as exc:  # RuntimeError: CasADi refusing the robot's shapes
-            msg = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-            for n in names:
-                skipped[n] = f"workbench.{module}: {msg}"
-            return
-        for n, f in zip(names, funs):
-            out[n] = renamed(f, n)
-
-    attempt(["controller"], "control", lambda m: [m.robust_adaptive_controller(robot)])
-    attempt(
-        ["observer_chgo", "observer_tvhgo", "observer_hgo"],
-        "observers",
-        lambda m: [m.chgo(robot), m.tvhgo(robot), m.hgo(robot)],
-    )
-
-    def closed(m):
-        cl = m.build_closed_loop(robot)
-        return [cl.rhs, cl.jac]
-
-    attempt(["closed_loop_rhs", "closed_loop_jac"], "closed_loop", closed)
-    return out, skipped
-
-
-def bundle_functions(robot, functions=None):
-    """The Functions of the bundle, in order, and the skipped ones.
+def bundle_functions(robot, functions=None, design=None):
+    """The Functions of the bundle, in order.
 
     Parameters
     ----------
     robot : workbench.Robot or str
     functions : None, or sequence of str / casadi.Function
-        ``None``: every model Function and every available control Function. Otherwise
-        names from :data:`MODEL_FUNCTIONS` / :data:`CONTROL_FUNCTIONS` and/or extra
-        ``casadi.Function`` objects (kept under their own names).
+        ``None``: every model Function (and the design's Functions). Otherwise names from
+        :data:`MODEL_FUNCTIONS` / the design's Functions and/or extra ``casadi.Function``
+        objects (kept under their own names).
+    design : workbench.Design, optional
 
     Returns
     -------
-    funs : dict
+    dict
         ``{name: casadi.Function}``.
-    skipped : dict
-        ``{name: reason}``.
     """
     robot = _robot(robot)
-    model = model_functions(robot)
-    control, skipped = control_functions(robot)
-    known = {**model, **control}
+    known = dict(model_functions(robot))
+    if design is not None:
+        known.update(design_functions(design))
     if functions is None:
-        return known, skipped
+        return known
     funs = {}
     for item in functions:
         if isinstance(item, ca.Function):
             funs[item.name()] = item
         elif item in known:
             funs[item] = known[item]
-        elif item in skipped:
-            raise WorkbenchError(f"function {item!r} is not available for robot '{robot.name}': {skipped[item]}")
         else:
-            raise WorkbenchError(
-                f"unknown function {item!r}; known: {', '.join(list(MODEL_FUNCTIONS) + list(CONTROL_FUNCTIONS))}"
-            )
+            raise WorkbenchError(f"unknown function {item!r}; known: {', '.join(known)}")
     if not funs:
         raise WorkbenchError("no functions to generate")
-    return funs, {k: v for k, v in skipped.items() if k in functions}
+    return funs
 
 
-def _closed_loop(robot, kind="chgo"):
-    """``closed_loop.build_closed_loop(robot, observer=kind)`` or ``None`` if unavailable."""
-    cl = _module("closed_loop")
-    if cl is None:
-        return None
-    try:
-        return cl.build_closed_loop(robot, observer=kind)
-    except (WorkbenchError, RuntimeError):
-        return None
-
-
-def parameter_layouts(robot, names):
-    """Parameter-vector layouts ``{function: [[entry, size], ...]}`` from the control modules.
-
-    Only for the Functions in ``names``, each from its module's own layout:
-    ``control.controller_layout(n, ntheta)``, ``observers.observer_layout(kind)``, and
-    and the closed loop's ``param_layout``.
-    """
-    robot = _robot(robot)
-    layouts = {}
-    ctl = _module("control")
-    if ctl is not None and "controller" in names:
-        layouts["controller"] = [[n, int(s)] for n, s in ctl.controller_layout(robot.nv, ctl.theta_size(robot))]
-    obs = _module("observers")
-    if obs is not None:
-        for kind in ("chgo", "tvhgo", "hgo"):
-            if f"observer_{kind}" in names:
-                layouts[f"observer_{kind}"] = [[n, int(s)] for n, s in obs.observer_layout(kind)]
-    if "closed_loop_rhs" in names or "closed_loop_jac" in names:
-        cl = _closed_loop(robot)
-        if cl is not None:
-            lay = [[n, int(s)] for n, s in cl.param_layout]
-            for f in ("closed_loop_rhs", "closed_loop_jac"):
-                if f in names:
-                    layouts[f] = lay
-    return layouts
-
-
-def state_layouts(robot, names):
-    """State-vector layouts ``{function: [[entry, size], ...]}`` of the closed-loop Functions."""
+def parameter_layouts(design, names):
+    """Parameter-vector layouts ``{function: [[entry, size], ...]}`` of a design's Functions."""
+    if design is None:
+        return {}
+    cl = design.closed_loop()
     out = {}
-    if "closed_loop_rhs" in names or "closed_loop_jac" in names:
-        cl = _closed_loop(_robot(robot))
-        if cl is not None:
-            lay = [[n, int(s)] for n, s in cl.state_layout]
-            out.update({f: lay for f in ("closed_loop_rhs", "closed_loop_jac") if f in names})
+    for f, block in (("controller", "controller"), ("observer", "observer")):
+        if f in names and block in cl.blocks:
+            out[f] = [[n, int(s)] for n, s in cl.blocks[block]]
+    for f in ("closed_loop_rhs", "closed_loop_jac"):
+        if f in names:
+            out[f] = [[n, int(s)] for n, s in cl.param_layout]
+    return out
+
+
+def state_layouts(design, names):
+    """State-vector layouts ``{function: [[entry, size], ...]}`` of a design's Functions."""
+    if design is None:
+        return {}
+    cl = design.closed_loop()
+    out = {}
+    for f, role in (("controller", "controller"), ("observer", "observer")):
+        if f in names and role in cl.components:
+            out[f] = [[n, int(s)] for n, s in cl.components[role].state_layout]
+    for f in ("closed_loop_rhs", "closed_loop_jac"):
+        if f in names:
+            out[f] = [[n, int(s)] for n, s in cl.state_layout]
     return out
 
 
@@ -298,115 +222,76 @@ def _describe(fun):
 EXAMPLE_T = 0.5
 
 
-def _reference(t, n):
-    """Reference of section 5.6, ``qr(t) = 0.5 [sin t, cos t]``, and its derivatives.
-
-    For ``n != 2`` joints, joint ``k`` follows ``0.5 sin(t + k pi/2)`` (which is the
-    thesis's reference for ``n = 2``).
-    """
-    ph = t + np.arange(n) * np.pi / 2
-    return 0.5 * np.sin(ph), 0.5 * np.cos(ph), -0.5 * np.sin(ph)
-
-
-def example_inputs(robot, fun):
+def example_inputs(robot, fun, design=None):
     """Documented input values of ``fun`` for the example client and the benchmark.
 
-    The state is the thesis's section 5.6 start: ``q = [0.5, 0, ...]`` (on the
-    configuration manifold: the neutral configuration moved by 0.5 rad along the
-    first joint), ``qd = 0``, at
-    ``t = EXAMPLE_T`` with the reference ``qr(t) = 0.5 [sin t, cos t]`` and derivatives;
-    estimates ``ahat = 0.02``, ``Thetahat = 0.01``, ``etahat = 0.01`` (``etahat(0)``
-    is not given in the thesis).
-    Observer estimates ``x1hat = q + 0.01``, ``x2hat = qd - 0.02``, measurement
-    ``y = q``, ``x2 = qd``, torque ``tau = linspace(1, 2, n)``; gains vectors ``p``
-    from the closed loop's defaults (:func:`_default_parameters`); the closed loop's
-    ``x`` stacks the same values. Any other input is ``0.1 * (1, 2, ...) / size``.
-    The values are recorded in ``functions.json`` (``"example"``).
+    With a design: its default point at ``t = EXAMPLE_T``: the design's initial plant state
+    ``q0, qd0``, the reference and its derivatives at ``t``, the components' initial states
+    ``z``, the parameter defaults ``p`` (declaration order), the measurement ``y = q0``
+    (``yd = qd0``), the controller's own ``tau`` at that point (for the observer) and the
+    closed loop's initial state ``x``. Without a design (model Functions): ``q`` = the neutral
+    configuration moved by 0.5 rad along the first joint, ``v = 0.1``, ``a = 0``,
+    ``tau = linspace(1, 2, n)``. An input not in this list is 0, and
+    ``functions.json`` says so (``"example"."defaulted"``).
 
     Returns
     -------
     dict
         ``{input name: numpy array (dense, column-major nonzeros)}``.
     """
-    robot = _robot(robot)
-    n = robot.nv
-    t = EXAMPLE_T
-    qr, qrd, qrdd = _reference(t, n)
+    return _example(robot, fun, design)[0]
+
+
+def _example(robot, fun, design=None):
     import pinocchio as pin
 
+    robot = _robot(robot)
+    n = robot.nv
     dq = np.zeros(n)
     dq[0] = 0.5
-    q = np.asarray(pin.integrate(robot.model, pin.neutral(robot.model), dq), dtype=float)  # [0.5, 0, ...]
-    qd = np.zeros(n)
-    base = {
-        "t": [t],
-        "q": q,
-        "qd": qd,
-        "v": qd + 0.1,
-        "qr": qr,
-        "qrd": qrd,
-        "qrdd": qrdd,
-        "qdd": qrdd,
-        "ahat": [0.02],
-        "etahat": [0.01],
-        "Thetahat": None,
-        "qhat": q + 0.01,
-        "qdhat": qd - 0.02,
-        "x1hat": q + 0.01,
-        "x2hat": qd - 0.02,
-        "y": q,
-        "tau": np.linspace(1.0, 2.0, n),
-    }
-    out = {}
+    q = np.asarray(pin.integrate(robot.model, pin.neutral(robot.model), dq), dtype=float)
+    base = {"t": [EXAMPLE_T], "q": q, "qd": np.zeros(n), "v": np.full(n, 0.1), "a": np.zeros(n),
+            "tau": np.linspace(1.0, 2.0, n), "y": q, "yd": np.zeros(n)}
+    if design is not None:
+        base.update(_design_point(design))
+    out, defaulted = {}, []
     for i in range(fun.n_in()):
         name = fun.name_in(i)
         size = int(fun.sparsity_in(i).nnz())
         val = base.get(name)
-        if name == "Thetahat":
-            val = np.full(size, 0.01)
-        if name == "p":
-            val = _default_parameters(robot, fun.name())
-        if name == "x" and fun.name().startswith("closed_loop"):
-            val = _closed_loop_state(robot, base)
+        if isinstance(val, dict):
+            val = val.get(fun.name())
         if val is None or np.asarray(val).size != size:
-            val = 0.1 * np.arange(1, size + 1) / max(size, 1)
+            val = np.zeros(size)
+            defaulted.append(name)
         out[name] = np.asarray(val, dtype=float).ravel()
-    return out
+    return out, defaulted
 
 
-def _default_parameters(robot, fname):
-    """Default parameter vector ``p`` of a bundle Function, or ``None``.
-
-    Taken from the closed loop's defaults ``build_closed_loop(robot, observer=kind).p0``
-    (section 5.6 values where the thesis gives them): the ``controller.*`` block for the
-    controller, the ``observer.*`` block for an observer, all of ``p0`` for the closed
-    loop (built with the CHGO).
-    """
-    kind = fname[len("observer_") :] if fname.startswith("observer_") else "chgo"
-    cl = _closed_loop(robot, kind)
-    if cl is None:
-        ctl = _module("control")
-        if fname == "controller" and ctl is not None and hasattr(ctl, "default_gains"):
-            return np.asarray(ctl.default_gains(robot), dtype=float)
-        return None
-    if fname.startswith("closed_loop"):
-        return np.asarray(cl.p0, dtype=float)
-    block = "controller" if fname == "controller" else "observer" if fname.startswith("observer_") else None
-    if block is None:
-        return None
+def _design_point(design):
+    """The design's documented default point (see :func:`example_inputs`)."""
+    cl = design.closed_loop()
+    p = design.parameter_values()
+    x0 = design.initial_state(p=p)
+    parts = cl.split_state(x0)
+    o = dict(zip(cl.outputs.name_out(), cl.outputs(EXAMPLE_T, x0, p)))
     sl = cl.param_slices()
-    return np.concatenate([cl.p0[s] for k, s in sl.items() if k.startswith(block + ".")])
 
+    def block(b):
+        return np.concatenate([p[s] for k, s in sl.items() if k.startswith(b + ".")] or [np.zeros(0)])
 
-def _closed_loop_state(robot, base):
-    """Closed-loop state vector at the documented example state, or ``None``."""
-    cl = _closed_loop(robot)
-    if cl is None:
-        return None
-    return cl.initial_state(
-        base["q"], base["qd"], x1hat=base["qhat"], x2hat=base["qdhat"], ahat=0.02, etahat=0.01,
-        Thetahat=np.full(cl.ntheta, 0.01),
-    )
+    def states(role):
+        rc = cl.components.get(role)
+        return np.concatenate([parts[k] for k, _ in rc.state_layout] or [np.zeros(0)]) if rc else np.zeros(0)
+
+    qr, qrd, qrdd = (np.asarray(o[k]).ravel() for k in ("qr", "qrd", "qrdd"))
+    q0, qd0 = parts["q"], parts["qd"]
+    pc, zc = block("controller"), states("controller")
+    args = [EXAMPLE_T, q0, qd0, qr, qrd, qrdd] + ([zc] if zc.size else []) + [pc]
+    tau = np.asarray(cl.controller_fn(*args)[0] if cl.controller_fn.n_out() > 1 else cl.controller_fn(*args)).ravel()
+    return {"t": [EXAMPLE_T], "q": q0, "qd": qd0, "qr": qr, "qrd": qrd, "qrdd": qrdd, "y": q0, "yd": qd0, "tau": tau,
+            "x": x0, "p": {"controller": pc, "observer": block("observer"), "closed_loop_rhs": p, "closed_loop_jac": p},
+            "z": {"controller": zc, "observer": states("observer")}}
 
 
 # ---------------------------------------------------------------------------
@@ -418,19 +303,13 @@ def _c_array(name, values):
     return f"static const casadi_real {name}[{n}] = {{{vals}}};"
 
 
-def _example_c(fun, inputs, robot_name, header):
+def _example_c(fun, inputs, robot_name, header, point="the documented point"):
     """Source of ``example.c``: evaluate ``fun`` at ``inputs`` and print every output."""
     fname = fun.name()
     lines = [
         f"/* example.c -- evaluate `{fname}` of the workbench bundle for robot '{robot_name}'.",
         " *",
-        " * Documented state (see workbench.codegen.example_inputs; each function uses the entries",
-        " * matching its inputs): the thesis's section 5.6",
-        f" * start q = [0.5, 0], qd = 0, at t = {EXAMPLE_T} s with the reference",
-        " * qr(t) = 0.5 [sin t, cos t] and its derivatives, ahat = 0.02, etahat = 0.01,",
-        " * Thetahat = 0.01, gains p = section 5.6 (K = 2 I, Lambda = diag(5, 8), delta = 0.2,",
-        " * sigma = 0.1, gamma_a = 0.03, gamma_eta = 0.03, Gamma = 0.5 I).",
-        " * Input values:",
+        f" * Inputs: {point} at t = {EXAMPLE_T} s (see workbench.codegen.example_inputs):",
     ]
     for name, val in inputs.items():
         lines.append(f" *   {name} = [{', '.join(f'{v:.17g}' for v in val)}]")
@@ -574,55 +453,62 @@ def _generate_sources(funs, folder, name=BUNDLE_NAME, with_jacobians=False):
     return Path(folder) / f"{name}.c"
 
 
-def generate_bundle(robot, out_dir, *, functions=None):
-    """Write the self-contained C bundle of ``robot`` into ``out_dir`` (atomically).
+def generate_bundle(robot, out_dir, *, functions=None, design=None):
+    """Write the self-contained C bundle of ``robot`` (and ``design``) into ``out_dir`` (atomically).
 
     Parameters
     ----------
     robot : workbench.Robot or str
-        A robot or a source accepted by :func:`workbench.load_robot`.
+        A robot or a source accepted by :func:`workbench.load_robot` (with a design: its robot).
     out_dir : path
         Target folder; replaced as a whole on success, untouched on failure.
     functions : None or sequence
         See :func:`bundle_functions`.
+    design : workbench.Design, optional
+        Adds ``controller``, ``observer`` (if any), ``closed_loop_rhs`` and ``closed_loop_jac``;
+        ``example.c`` then calls ``controller`` at the design's default point.
 
     Returns
     -------
     dict
         The content of ``functions.json``.
     """
-    robot = _robot(robot)
+    robot = design.robot if design is not None else _robot(robot)
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise WorkbenchError(f"output {out_dir} exists and is not a folder")
-    funs, skipped = bundle_functions(robot, functions)
+    funs = bundle_functions(robot, functions, design)
     example_fun = funs.get("controller") or next(iter(funs.values()))
-    inputs = example_inputs(robot, example_fun)
+    inputs, defaulted = _example(robot, example_fun, design)
     with atomic_output_dir(out_dir) as tmp:
         try:
             os.chmod(tmp, 0o755)  # mkdtemp's 0700 is not what a build folder should have
             _generate_sources(funs, tmp)
-            example = _example_c(example_fun, inputs, robot.name, f"{BUNDLE_NAME}.h")
+            example = _example_c(example_fun, inputs, robot.name, f"{BUNDLE_NAME}.h",
+                                 "the design's default point" if design is not None else "the documented model state")
             (tmp / "example.c").write_text(example)
             (tmp / "Makefile").write_text(_MAKEFILE.format(name=BUNDLE_NAME, cflags=" ".join(STRICT_CFLAGS)))
         except OSError as exc:
             raise WorkbenchError(f"cannot write the bundle into {out_dir}: {exc.strerror or exc}") from None
         manifest = {
             "robot": robot.name,
-            "urdf": str(robot.urdf),
+            "urdf": _portable_path(robot.urdf),
             "nq": robot.nq,
             "nv": robot.nv,
+            "design": None if design is None else {
+                "name": design.name,
+                "components": {role: rc.component.name for role, rc in design.closed_loop().components.items()},
+            },
             "casadi_version": ca.__version__,
             "codegen_options": _CG_OPTIONS,
             "cflags": list(STRICT_CFLAGS),
             "functions": [_describe(f) for f in funs.values()],
-            "skipped": skipped,
-            "parameter_layouts": parameter_layouts(robot, list(funs)),
-            "state_layouts": state_layouts(robot, list(funs)),
-            "closed_loop_observer": "chgo" if "closed_loop_rhs" in funs else None,
+            "parameter_layouts": parameter_layouts(design, list(funs)),
+            "state_layouts": state_layouts(design, list(funs)),
             "example": {
                 "function": example_fun.name(),
                 "inputs": {k: v.tolist() for k, v in inputs.items()},
+                "defaulted": defaulted,
                 "outputs": {
                     example_fun.name_out(i): np.asarray(o).ravel(order="F").tolist()
                     for i, o in enumerate(_eval_vm(example_fun, inputs))
@@ -634,6 +520,21 @@ def generate_bundle(robot, out_dir, *, functions=None):
         }
         (tmp / "functions.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
+
+
+def _portable_path(path):
+    """``path`` relative to the project, or its package-relative tail (no machine path)."""
+    from .files import project_root
+
+    p = Path(path).resolve()
+    try:
+        return str(p.relative_to(project_root()))
+    except ValueError:
+        parts = p.parts
+        for marker in ("robots", "share"):
+            if marker in parts:
+                return "/".join(parts[parts.index(marker):])
+        return p.name
 
 
 def _eval_vm(fun, inputs):
@@ -726,25 +627,41 @@ def compiled(fun, *, cache_dir=None):
 # CLI
 # ---------------------------------------------------------------------------
 @click.command("codegen")
-@click.option("--robot", "source", default="thesis-arm", show_default=True, help="Robot name or URDF path.")
+@click.option("--robot", "source", default=None, help="Robot name or URDF path: its model functions.")
+@click.option("--design", "design_file", default=None, type=click.Path(path_type=Path),
+              help="A design file (design() -> workbench.Design): its controller, observer and closed loop too.")
+@click.option("--scenario", default=None, help="A scenario (name or TOML): its design's functions.")
 @click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path), help="Output folder.")
-@click.option("--scenario", default=None, help="A chapter-6 sync scenario: bundle its p-arm closed loop (workbench.sync_sim).")
-def codegen_command(source, out_dir, scenario):
+def codegen_command(source, design_file, scenario, out_dir):
     """Generate the self-contained C bundle (sources, header, Makefile, example)."""
     from .robots import load_robot
 
-    if scenario:  # chapter 6: the p-arm closed loop of a kind = "sync" scenario
-        from .sync_sim import codegen_scenario
+    given = [x for x in (source, design_file, scenario) if x]
+    if len(given) > 1:
+        raise WorkbenchError("give one of --robot, --design, --scenario")
+    design = None
+    if scenario:
+        from . import scenarios as scn
 
-        codegen_scenario(scenario, out_dir, echo=click.echo)
-        return
+        runner = scn.runner_of(scenario)
+        if runner is not None:
+            if not hasattr(runner, "codegen_scenario"):
+                raise WorkbenchError(f"scenario {scenario}: its runner has no codegen_scenario()")
+            runner.codegen_scenario(scenario, out_dir, echo=click.echo)
+            return
+        sc = scn.load_scenario(scenario)
+        from .designs import design_from_scenario
 
-    robot = load_robot(source)
-    manifest = generate_bundle(robot, out_dir)
-    click.echo(f"wrote {out_dir} for robot '{robot.name}' (casadi {manifest['casadi_version']})")
+        design = design_from_scenario(scn.validate(sc))
+    elif design_file:
+        from .designs import load_design
+
+        design = load_design(design_file)
+    robot = design.robot if design is not None else load_robot(source or "thesis-arm")
+    manifest = generate_bundle(robot, out_dir, design=design)
+    what = f"design '{design.name}'" if design is not None else f"robot '{robot.name}'"
+    click.echo(f"wrote {out_dir} for {what} (casadi {manifest['casadi_version']})")
     width = max(len(f["name"]) for f in manifest["functions"])
     for f in manifest["functions"]:
         ins = ", ".join(i["name"] for i in f["inputs"])
         click.echo(f"  {f['name']:<{width}}  {f['instructions']:>7d} operations  ({ins})")
-    for name, why in manifest["skipped"].items():
-        click.echo(f"  skipped {name}: {why}")

@@ -39,6 +39,7 @@ __all__ = [
     "merge",
     "validate",
     "COMPONENT_TABLES",
+    "runner_of",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "derivations" / "khan2015" / "scenarios"
@@ -115,7 +116,7 @@ def load_scenario(name_or_path, directory=None, _seen=None):
         raise WorkbenchError(f"malformed scenario file {path.name}: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise WorkbenchError(f"cannot read scenario file {path}: {exc}") from None
-    if data.get("kind") == "sync":  # chapter 6 scenarios: checked and run by workbench.sync_sim
+    if "runner" in data:  # run by its own module (a study's runner), which checks it
         return dict(data, name=path.stem, path=str(path))
     _absolute_functions(data, path.parent)
     unknown = set(data) - TOP_KEYS - TABLES
@@ -133,6 +134,27 @@ def load_scenario(name_or_path, directory=None, _seen=None):
     data["name"] = path.stem
     data["path"] = str(path)
     return data
+
+
+def runner_of(name_or_path, directory=None):
+    """The runner module of a scenario that names one (``runner = "file.py"``), else None.
+
+    A runner module defines ``run_scenario(name_or_path, *, out, progress, backend, **overrides)``
+    and optionally ``codegen_scenario(name_or_path, out_dir, echo=...)``.
+    """
+    from .files import load_module
+
+    try:
+        path = scenario_path(name_or_path, directory)
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (WorkbenchError, tomllib.TOMLDecodeError, OSError, UnicodeDecodeError):
+        return None
+    r = data.get("runner")
+    if r is None:
+        return None
+    if not isinstance(r, str):
+        raise WorkbenchError(f"scenario {path.stem}: runner must be a file name")
+    return load_module(path.parent / r, what=f"runner of scenario {path.stem}")
 
 
 def _absolute_functions(data, folder):

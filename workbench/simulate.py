@@ -442,9 +442,9 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **ove
     -------
     SimulationResult
     """
-    from .sync_sim import is_sync_scenario, run_sync_scenario  # chapter 6: kind = "sync" (dispatch hook)
-    if is_sync_scenario(name_or_path):
-        return run_sync_scenario(name_or_path, out=out, progress=progress, backend=backend, **overrides)
+    runner = scn.runner_of(name_or_path)  # a scenario run by its own module (runner = "file.py")
+    if runner is not None:
+        return runner.run_scenario(name_or_path, out=out, progress=progress, backend=backend, **overrides)
     sc = scn.load_scenario(name_or_path)
     sc = _resolve(sc, overrides)
     if "compare" in sc:

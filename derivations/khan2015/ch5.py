@@ -5,14 +5,14 @@ the engine computes every derivative itself:
 
 * Theorem 5.1: the closed loop of the true plant (thesis arm, masses ``m0 + Theta``, Theta
   = 20 % of the nominal ``m10 = 2, m20 = 1``) with the controller
-  :func:`workbench.control.robust_adaptive_controller` (the same CasADi Function the
+  :func:`khan2015.controller.robust_adaptive_controller` (the same CasADi Function the
   simulation and code generation use), true-state feedback, adaptation laws (5.9)-(5.11)
   from that Function's outputs, and ``Fext`` free in a box. ``tau_a1`` and ``tau_a2``
   are isolated from the Function: ``tau_a1 = tau - tau|ahat=0``, ``tau_a2 = tau|ahat=0 -
   tau|ahat=etahat=Thetahat=0``.
 * Theorems 5.2, 5.3: the printed error model (5.30)-(5.31) with ``zeta`` a scalar,
   ``phi`` in R^2 and ``w`` in R^2 free at the point (their values enter ``Vdot``, their
-  derivatives do not); the observer Functions :func:`workbench.observers.chgo`/``tvhgo``
+  derivatives do not); the observer Functions :func:`khan2015.observers.chgo`/``tvhgo``
   for (5.28)-(5.31).
 
 Gains (section 5.6): ``K = 2 I, Lambda = diag(5, 8), delta = 0.2, sigma = 0.1,
@@ -27,7 +27,8 @@ import casadi as ca
 import numpy as np
 
 import workbench as wb
-from workbench import control, observers
+from . import controller as control
+from . import observers
 from workbench.claims import Cond, Condition, Definiteness, Domain, Identity, Inequality, LyapunovStep, derivative
 from workbench.thesis_arm import thesis_values
 

@@ -9,12 +9,12 @@ the engine computes every derivative itself:
   (6.31)-(6.44) is per arm; the coupling enters only through ``qr_i, qrd_i, qrdd_i``). The
   claims therefore use one arm -- the thesis arm, true masses ``m0 + Theta`` (Theta = 20 %) --
   with its references ``qr, qrd, qrdd`` free in a box (``qrdd`` is whatever the loop of
-  (6.20) resolves to) and the controller :func:`workbench.sync.arm_controller` ((6.23)-(6.28),
+  (6.20) resolves to) and the controller :func:`khan2015.sync.arm_controller` ((6.23)-(6.28),
   the same Function the simulation and the C bundle use), true-state feedback as in the
   proof. ``tau_a1 = tau - tau|ahat=0``, ``tau_a2 = tau|ahat=0 - tau|ahat=etahat=Thetahat=0``.
 * The observer analysis (6.53)-(6.70) is the error model (6.51)-(6.52) with ``zeta``
   scalar, ``phi, w`` free, per arm (the sum over arms is termwise); the observer itself is
-  :func:`workbench.sync.tvhgo_ch6` (6.49)-(6.50) as printed.
+  :func:`khan2015.sync.tvhgo_ch6` (6.49)-(6.50) as printed.
 
 Gains (section 6.8): ``K = 2 I`` read as ``Kd`` (``Kp = Lambda Kd``), ``Lambda = diag(5, 8),
 delta = 0.2, sigma = 0.1``, and the chapter-5 ``gamma_a = 0.03, Gamma = 0.5 I``,
@@ -27,7 +27,8 @@ import casadi as ca
 import numpy as np
 
 import workbench as wb
-from workbench import control, observers, sync
+from . import controller as control
+from . import observers, sync
 from workbench.claims import Cond, Condition, Definiteness, Domain, Identity, Inequality, LyapunovStep, derivative
 from workbench.thesis_arm import thesis_values
 
@@ -162,7 +163,7 @@ def _reference_claims():
     out.append(Identity("6.19", "qrdot_i (6.19) is the time derivative of qr_i (6.18) (Kcp = Kcv, Remark 6.3)",
                         ca.vertcat(*[derivative(ca.dot(ca.DM([1.0, 2.0]), qr[i]), flow) for i in range(p)]),
                         ca.vertcat(*[ca.dot(ca.DM([1.0, 2.0]), qrd[i]) for i in range(p)]), d,
-                        reading="checked on the test functions qr_i,1 + 2 qr_i,2; workbench.sync.sync_reference"))
+                        reading="checked on the test functions qr_i,1 + 2 qr_i,2; khan2015.sync.sync_reference"))
     out.append(Identity("6.20", "qrdd_i (6.20) is the time derivative of qrdot_i (6.19): the arms' accelerations enter the reference",
                         ca.vertcat(*[derivative(ca.dot(ca.DM([1.0, 2.0]), qrd[i]), flow) for i in range(p)]),
                         ca.vertcat(*[ca.dot(ca.DM([1.0, 2.0]), qrdd[i]) for i in range(p)]), d,

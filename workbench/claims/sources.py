@@ -42,27 +42,27 @@ def source_files(source):
     return [f.resolve() for f in files]
 
 
-def _import(path):
-    name = "wb_derivation_" + "_".join(path.with_suffix("").parts[-2:]).replace("-", "_").replace(".", "_")
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    try:
-        spec.loader.exec_module(mod)
-    except WorkbenchError:
-        raise
-    except Exception as exc:
-        raise WorkbenchError(f"cannot load derivation file {path}: {type(exc).__name__}: {exc}") from None
+def _import(path, required=True):
+    """Import a derivation file (a study folder's files as its package's submodules)."""
+    from ..files import load_module
+
+    mod = load_module(path, what="derivation file")
     if not hasattr(mod, "claims"):
-        raise WorkbenchError(f"derivation file {path} has no function claims()")
+        if required:
+            raise WorkbenchError(f"derivation file {path.name} has no function claims()")
+        return None
     return mod
 
 
 def load_claims(source):
     """All claims of ``source``, in file order; ids must be unique."""
     out, seen = [], {}
-    for path in source_files(source):
-        mod = _import(path)
+    files = source_files(source)
+    single = Path(source).suffix == ".py"
+    for path in files:
+        mod = _import(path, required=single)  # in a folder, modules without claims() are its code
+        if mod is None:
+            continue
         try:
             cl = list(mod.claims())
         except WorkbenchError:

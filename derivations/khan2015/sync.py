@@ -28,7 +28,7 @@ Equations implemented, as printed (``EQUATIONS.md``, chapter 6):
 * (6.23) ``tau_i = h0_i + M0_i Sr_i + (1/2 M0dot_i + 2 Kp_i) S_i + tau_a1_i + tau_a2_i
   - Kp_i epsdot_i - Kd_i eps_i`` with ``Kp_i = Lambda Kd_i``; the sub-controllers and
   adaptation laws (6.24)-(6.28) are (5.7)-(5.11) per arm. The implementation calls the
-  chapter-5 controller :func:`workbench.control.robust_adaptive_controller` with ``K = 2 Kp``
+  chapter-5 controller :func:`khan2015.controller.robust_adaptive_controller` with ``K = 2 Kp``
   and adds ``- Kp epsdot - Kd eps``; the section 6.8 ``K = 2 I`` is read as ``Kd`` (choice);
 * (6.49)-(6.50) one TVHGO per arm, **as printed in (6.50)**: the corrections sit inside the
   ``M0^{-1}`` bracket::
@@ -79,9 +79,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from . import control, observers
-from .closed_loop import ParameterVector, true_model
-from .errors import WorkbenchError, check_vector
+from workbench.closed_loop import ParameterVector, true_model
+from workbench.errors import WorkbenchError, check_vector
+
+from . import controller as control
+from . import observers
 
 __all__ = [
     "LOOPS",
@@ -503,6 +505,16 @@ class SyncLoop(ParameterVector):
     jacobian: str = "exact"
     residual: object = None
     loop_solution: object = None
+
+    def theta_true(self, p=None):
+        """The true ``Theta`` of (5.3): kg offsets ``m_i0 theta_i`` (thesis arms) or body scalings."""
+        th = ParameterVector.theta_true(self, p)
+        if control.uses_thesis_masses(self.robot):
+            from workbench.thesis_arm import thesis_values
+
+            v = thesis_values(self.robot)
+            return np.array([v["m1"], v["m2"]]) * th
+        return th
 
     @property
     def nx_arm(self):

@@ -36,9 +36,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import scenarios as scn
-from .errors import WorkbenchError, atomic_output_dir
-from .simulate import _json_default, _plt
+from workbench import scenarios as scn
+from workbench.errors import WorkbenchError, atomic_output_dir
+from workbench.simulate import _json_default, _plt
 
 __all__ = [
     "SyncResult",
@@ -56,7 +56,7 @@ __all__ = [
     "loop_difference",
 ]
 
-TOP_KEYS = {"kind", "title", "description", "robot", "arms", "loop", "observer_form", "jacobian", "newton",
+TOP_KEYS = {"kind", "runner", "title", "description", "robot", "arms", "loop", "observer_form", "jacobian", "newton",
             "horizon", "grid_step", "compare_loops"}
 TABLES = {"coupling", "initial", "controller", "observer_gains", "force", "reference", "plant", "solver"}
 PARAM_TABLES = {"controller": "controller", "observer_gains": "observer", "force": "force", "reference": "reference",
@@ -80,6 +80,24 @@ class SyncResult:
 
 
 # ---------------------------------------------------------------------------
+#: gains that must be > 0 / >= 0 (block, name)
+POSITIVE = {
+    "controller": ("K", "Lambda", "delta", "gamma_a", "gamma_eta", "Gamma"),
+    "observer": ("L1", "L3", "L4", "lambda", "lambda_max", "varsigma"),
+}
+NONNEGATIVE = {"controller": ("sigma",), "observer": ("L2",), "force": ("t_on",)}
+
+
+def check_params(name, values):
+    """Positivity of the gains in ``{block: {name: list}}`` (resolved parameters)."""
+    for table, want, ok in ((POSITIVE, "> 0", lambda x: x > 0), (NONNEGATIVE, ">= 0", lambda x: x >= 0)):
+        for block, names in table.items():
+            for k in names:
+                v = values.get(block, {}).get(k)
+                if v is not None and not all(ok(x) for x in v):
+                    raise WorkbenchError(f"scenario {name}: {block}.{k} must be {want}, got {v[0] if len(v) == 1 else v}")
+
+
 def _read(path):
     try:
         return tomllib.loads(Path(path).read_text(encoding="utf-8"))
@@ -174,7 +192,7 @@ def _resolve(sc, overrides):
 
 # ---------------------------------------------------------------------------
 def _build(sc):
-    from .robots import load_robot
+    from workbench.robots import load_robot
     from .sync import build_sync_loop
 
     robot = load_robot(sc["robot"])
@@ -188,7 +206,7 @@ def _build(sc):
     except WorkbenchError as exc:
         raise WorkbenchError(f"scenario {sc['name']}: {exc}") from None
     resolved = sl.unpack_params(par)
-    scn.check_params(sc["name"], resolved)
+    check_params(sc["name"], resolved)
     n = sl.n
     ini = dict(sc.get("initial", {}))
     try:
@@ -220,7 +238,7 @@ def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, linear
     :func:`workbench.simulate.integrate` with the sparse linear solver and this module's solver
     defaults. Returns ``(X (len(grid), nx), stats)``; raises :class:`WorkbenchError` on failure.
     """
-    from .simulate import integrate as _integrate
+    from workbench.simulate import integrate as _integrate
 
     opts = dict(DEFAULT_SOLVER)
     opts.update(solver or {})
@@ -291,7 +309,7 @@ def cvodes_rhs(sl, backend="auto"):
     if backend == "auto" and sl.rhs.n_instructions() > AUTO_C_MAX_OPS:
         backend = "vm"
     if backend != "vm":
-        from .simulate import rhs_backend
+        from workbench.simulate import rhs_backend
 
         rhs, kind = rhs_backend(sl.rhs)
         return rhs, kind, None
@@ -681,7 +699,7 @@ def codegen_scenario(scenario, out_dir, *, echo=print, **overrides):
     as input) and ``sync_outputs``; ``functions.json`` gets a ``"sync"`` section with the
     state/parameter layouts, the scenario's parameter vector and initial state.
     """
-    from .codegen import generate_bundle
+    from workbench.codegen import generate_bundle
     from .sync import sync_controller
 
     sc = _resolve(load_sync_scenario(scenario), overrides)
@@ -705,3 +723,7 @@ def codegen_scenario(scenario, out_dir, *, echo=print, **overrides):
     for f in manifest["functions"]:
         echo(f"  {f['name']:<20s} {f['instructions']:>8d} operations")
     return manifest
+
+
+#: The runner protocol of :func:`workbench.scenarios.runner_of` (``runner = "../sync_sim.py"``).
+run_scenario = run_sync_scenario
