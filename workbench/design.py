@@ -478,8 +478,6 @@ def _map_layout(design):
 
 def _layout_check(robot, design):
     """Jacobian of the observer Function wrt (x1hat, x2hat) vs ``A_lin - L C_used`` at the point."""
-    from . import observers
-
     lin = design.lin
     n = lin.n
     if design.observer is None:
@@ -487,13 +485,19 @@ def _layout_check(robot, design):
     x1, x2, tau = lin.q, lin.qd, lin.tau
     xh1, xh2 = ca.SX.sym("xh1", n), ca.SX.sym("xh2", n)
     if design.observer in ("hgo", "luenberger"):
-        F = observers.hgo(robot) if design.observer == "hgo" else observers.luenberger(robot)
-        out = F(xh1, xh2, x1, tau, design.p)
+        from .closed_loop import build_closed_loop
+        from .components import controllers, observers as obs_lib
+
+        comp = obs_lib.high_gain() if design.observer == "hgo" else obs_lib.luenberger()
+        ofn = build_closed_loop(robot, controllers.pd_gravity(), observer=comp).observer_fn
+        po = design.p[:3] if design.observer == "hgo" else design.p
+        out = ofn(0.0, ca.vertcat(xh1, xh2), x1, tau, po)[0]
+        out = [out[:n], out[n:]]
         Lused, Cused = design.L, np.hstack([np.eye(n), np.zeros((n, n))])
         if design.observer == "luenberger":
             Lused = np.asarray(design.p).reshape(2 * n, n, order="F")
     else:
-        F = observers.chgo(robot)
+        F = _study("observers").chgo(robot)
         out = F(xh1, xh2, x1, x2, tau, design.p)
         c = design.p
         I = np.eye(n)
@@ -900,12 +904,20 @@ def hinf_versus_eps(robot, alpha, eps_values=None, *, lin=None):
 
 
 # ---------------------------------------------------------------------------
+def _study(module):
+    """A module of the project's chapter-5 study whose controller this chapter-4 tool analyses
+    (``derivations/khan2015/<module>.py``, loaded by path; see the README)."""
+    from .files import load_module, project_root
+
+    return load_module(project_root() / "derivations" / "khan2015" / f"{module}.py", what="study module")
+
+
 def _controller_linearisation(robot, lin):
     """``K = -d tau_c / d xhat`` of the chapter-5 controller (5.4)-(5.8) at the reference point.
 
     ``xhat = x_ref``, ``ahat = 0.02`` (thesis), ``etahat = 0``, ``Thetahat = 0``, default gains.
     """
-    from . import control as ctl
+    ctl = _study("controller")
 
     n = lin.n
     c = ctl.robust_adaptive_controller(robot)
@@ -982,29 +994,29 @@ def separation_check(robot, design, *, theta=0.2, e0=0.05):
 
 def _nonlinear_separation(robot, design, Abar, union, theta, e0):
     from .closed_loop import build_closed_loop
+    from .components import observers as obs_lib
 
     lin = design.lin
     n = lin.n
-    from .observers import observer_layout
-
+    comps = _study("components")
     pvals = list(design.p)
     if design.observer == "luenberger":
-        obs = {"L": pvals}
+        observer, obs = obs_lib.luenberger(), {"L": pvals}
+    elif design.observer == "hgo":  # no saturation in the linearisation
+        observer, obs = obs_lib.high_gain(), {"alpha1": pvals[0], "alpha2": pvals[1], "eps": pvals[2]}
     else:
-        names = [nm for nm, _ in observer_layout(design.observer)]
-        if design.observer == "hgo":
-            pvals[3] = 0.0  # no saturation in the linearisation
-        obs = {nm: [v] for nm, v in zip(names, pvals)}
+        observer, obs = comps.chgo(), dict(zip(("L1", "L2", "L3", "L4"), pvals))
     frozen = {"gamma_a": [0.0], "gamma_eta": [0.0], "Gamma": [0.0]}
     T = np.block([[np.eye(2 * n), np.zeros((2 * n, 2 * n))], [np.eye(2 * n), -np.eye(2 * n)]])  # (x, xhat) -> (x, e)
     cases = {}
     for tag, th, off in (("nominal_plant_xhat_eq_x", 0.0, 0.0), (f"true_plant_theta_{theta:g}", theta, 0.0),
                          (f"nominal_plant_estimation_error_{e0:g}rad", 0.0, e0)):
-        cl = build_closed_loop(robot, observer=design.observer, theta_true=th,
-                               params={"observer": obs, "controller": frozen})
+        cl = build_closed_loop(robot, comps.robust_adaptive(), observer=observer, reference=_reference_component(),
+                               uncertainty=th, params={"observer": obs, "controller": frozen})
         x1h = lin.q + off
-        x0 = cl.initial_state(lin.q, lin.qd, x1hat=x1h, x2hat=lin.qd, ahat=0.02, etahat=0.0,
-                              Thetahat=np.zeros(cl.ntheta))
+        nth = cl.components["controller"].state_size("Thetahat")
+        x0 = cl.initial_state(lin.q, lin.qd, {"qhat": x1h, "qdhat": lin.qd, "ahat": 0.02, "etahat": 0.0,
+                                              "Thetahat": np.zeros(nth)})
         J = np.array(cl.jac(lin.t_ref, x0, cl.p0))[: 4 * n, : 4 * n]
         Jt = T @ J @ T  # T^{-1} = T
         ll = Jt[2 * n :, : 2 * n]
@@ -1034,6 +1046,13 @@ def _nonlinear_separation(robot, design, Abar, union, theta, e0):
 
 
 # ---------------------------------------------------------------------------
+def _reference_component():
+    """The reference of :func:`reference_point` as a component (0.5 sin(t + k pi/2) per joint)."""
+    from .components import references
+
+    return references.sinusoid(amplitude=0.5, omega=1.0, phase=lambda r: [0.0, np.pi / 2] if r.nv == 2 else [0.0] * r.nv)
+
+
 def peaking_sweep(robot="thesis-arm", eps_values=(0.02, 0.01, 0.005), *, alpha=(2.0, 1.0), u_max_values=(0.0, 60.0),
                   horizon=0.5, x1hat_offset=0.05, scenario="ch5-hgo-case4"):
     """Peaking of the HGO (4.42)-(4.44): peaks of the estimation error and of the torque versus eps.
@@ -1063,13 +1082,13 @@ def peaking_sweep(robot="thesis-arm", eps_values=(0.02, 0.01, 0.005), *, alpha=(
     rows = []
     for um in u_max_values:
         for e in eps_values:
-            gains = {"alpha1": float(alpha[0]), "alpha2": float(alpha[1]), "eps": e, "u_max": float(um)}
-            kw = dict(backend="vm", robot=str(rname), horizon=float(horizon), grid_step=dt, observer_gains=gains,
-                      force={"amplitude": [0.0, 0.0, 0.0]})
+            gains = {"kind": "high_gain", "alpha1": float(alpha[0]), "alpha2": float(alpha[1]), "eps": e}
+            kw = dict(backend="vm", robot=str(rname), horizon=float(horizon), grid_step=dt, observer=gains,
+                      saturation={"u_max": float(um)}, disturbance={"amplitude": [0.0, 0.0, 0.0]})
             try:
-                r = run_scenario(scenario, initial={"x1hat_offset": [float(x1hat_offset)] * 2, "x2hat_offset": [0.0, 0.0]},
+                r = run_scenario(scenario, initial={"qhat_offset": [float(x1hat_offset)] * 2, "qdhat_offset": [0.0, 0.0]},
                                  **kw)
-                b = run_scenario(scenario, initial={"x1hat_offset": [0.0, 0.0], "x2hat_offset": [0.0, 0.0]}, **kw)
+                b = run_scenario(scenario, initial={"qhat_offset": [0.0, 0.0], "qdhat_offset": [0.0, 0.0]}, **kw)
             except WorkbenchError as exc:
                 raise WorkbenchError(f"peaking run eps={e:g}, u_max={um:g}: {exc}") from None
             x, xb = r.x, b.x

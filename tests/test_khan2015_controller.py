@@ -12,7 +12,10 @@ import pinocchio as pin
 import pytest
 
 import workbench as wb
-from workbench import closed_loop, control, observers
+from khan2015_study import components, control, observers, thesis_loop
+from workbench.components import observers as obs_lib
+from workbench.closed_loop import build_closed_loop
+from workbench.components import controllers
 
 SEED = 20150415
 
@@ -161,7 +164,7 @@ def test_norm_has_finite_derivative_at_thesis_initial_state(arm):
     """At q(0) = [0.5, 0] the initial S is in the null space of J: ||J S|| = 0 (see control.norm)."""
     import casadi as ca
 
-    cl = closed_loop.build_closed_loop(arm)
+    cl = thesis_loop(arm)
     x0 = cl.initial_state([0.5, 0.0], [0.0, 0.0])
     J = pin_J(arm, np.array([0.5, 0.0]))
     assert np.linalg.norm(J @ np.array([-2.0, 4.0])) < 1e-12
@@ -181,10 +184,11 @@ def _obs_ref(robot, x1h, x2h, tau):
 
 def test_observers_match_numpy(arm):
     rng = np.random.default_rng(SEED + 3)
-    fc, ft, fh = observers.chgo(arm), observers.tvhgo(arm), observers.hgo(arm)
+    fc, ft = observers.chgo(arm), observers.tvhgo(arm)
+    fh = build_closed_loop(arm, controllers.pd_gravity(), observer=obs_lib.high_gain()).observer_fn
     assert fc.name_in() == ["x1hat", "x2hat", "y", "x2", "tau", "p"]
     assert ft.name_in() == ["t", "x1hat", "x2hat", "y", "x2", "tau", "p"]
-    assert fh.name_in() == ["x1hat", "x2hat", "y", "tau", "p"]
+    assert fh.name_in() == ["t", "y", "tau", "z", "p"]
     for k in range(5):
         x1h, x2h, y, x2, tau = (rng.normal(size=2) for _ in range(5))
         acc = _obs_ref(arm, x1h, x2h, tau)
@@ -199,7 +203,8 @@ def test_observers_match_numpy(arm):
         assert np.allclose(a, x2h + (1 + lam / 2) * (y - x1h) + (1 + l1) * (x2 - x2h)), f"tvhgo seed {SEED + 3}"
         assert np.allclose(b, acc + L3 * (y - x1h) + (1 + l1**4) * (x2 - x2h), rtol=1e-10), f"tvhgo seed {SEED + 3}"
         a1, a2, eps = rng.uniform(0.5, 3), rng.uniform(0.5, 3), rng.uniform(0.001, 0.1)
-        a, b = (np.array(v).ravel() for v in fh(x1h, x2h, y, tau, [a1, a2, eps, 0.0]))
+        zd = np.array(fh(0.0, y, tau, np.concatenate([x1h, x2h]), [a1, a2, eps])[0]).ravel()
+        a, b = zd[:2], zd[2:]
         assert np.allclose(a, x2h + a1 / eps * (y - x1h)), f"hgo seed {SEED + 3}"
         assert np.allclose(b, acc + a2 / eps**2 * (y - x1h), rtol=1e-10), f"hgo seed {SEED + 3}"
 
@@ -207,7 +212,7 @@ def test_observers_match_numpy(arm):
 # ---------------------------------------------------------------- closed loop
 @pytest.mark.parametrize("obs", ["chgo", "tvhgo", "hgo"])
 def test_closed_loop_jacobian_vs_finite_differences(arm, obs):
-    cl = closed_loop.build_closed_loop(arm, observer=obs, force={"amplitude": [1.0, 0.0, 2.0], "t_on": 0.5})
+    cl = thesis_loop(arm, observer=obs, force={"amplitude": [1.0, 0.0, 2.0], "t_on": 0.5})
     p = cl.p0.copy()
     if obs == "chgo":
         p[cl.param_slices()["observer.L4"]] = 1e3  # moderate stiffness: keeps FD rounding small
@@ -229,7 +234,7 @@ def test_closed_loop_jacobian_vs_finite_differences(arm, obs):
 
 def test_closed_loop_jacobian_ur5(ur5):
     """Another robot (Theta = body scalings): Jacobian vs central differences."""
-    cl = closed_loop.build_closed_loop(ur5, observer="chgo", params={"observer": {"L4": 50.0}})
+    cl = thesis_loop(ur5, observer="chgo", params={"observer": {"L4": 50.0}})
     rng = np.random.default_rng(SEED + 6)
     x = rng.normal(size=cl.nx) * 0.3
     J = np.array(cl.jac(0.7, x, cl.p0))
@@ -244,7 +249,7 @@ def test_closed_loop_jacobian_ur5(ur5):
 
 def test_closed_loop_rhs_matches_numpy_plant(arm):
     """qdd of the rhs equals M_true^{-1}(tau + J^T F - h_true) from Pinocchio on the 20 % heavier model."""
-    cl = closed_loop.build_closed_loop(arm, force={"amplitude": [1.5, 0.0, 1.5], "phase": [0, 0, np.pi / 2], "omega": 2.0, "t_on": 1.0})
+    cl = thesis_loop(arm, force={"amplitude": [1.5, 0.0, 1.5], "phase": [0, 0, np.pi / 2], "omega": 2.0, "t_on": 1.0})
     rng = np.random.default_rng(SEED + 5)
     x = rng.normal(size=cl.nx) * 0.5
     t = 2.2
@@ -260,5 +265,5 @@ def test_closed_loop_rhs_matches_numpy_plant(arm):
     c = control.robust_adaptive_controller(arm)
     pc = cl.p0[: sum(sz for _, sz in control.controller_layout(2, 2))]
     qrd = 0.5 * np.array([np.cos(t), -np.sin(t)])
-    tau_ref = np.array(c(t, s["x1hat"], s["x2hat"], qr, qrd, -qr, s["ahat"], s["etahat"], s["Thetahat"], pc)[0]).ravel()
+    tau_ref = np.array(c(t, s["qhat"], s["qdhat"], qr, qrd, -qr, s["ahat"], s["etahat"], s["Thetahat"], pc)[0]).ravel()
     assert np.allclose(tau, tau_ref)
