@@ -255,10 +255,15 @@ def test_luenberger_observer_equals_numpy_formula():
     """observer_luenberger (the workbench's matrix-gain observer) against numpy + Pinocchio."""
     import pinocchio as pin
 
-    from workbench.observers import luenberger
+    from workbench.closed_loop import build_closed_loop
+    from workbench.components import controllers, observers
 
     robot = wb.load_robot("thesis-arm")
-    F = luenberger(robot)
+    ofn = build_closed_loop(robot, controllers.pd_gravity(), observer=observers.luenberger()).observer_fn
+
+    def F(x1h, x2h, y, tau, p):
+        zd = np.asarray(ofn(0.0, y, tau, np.concatenate([x1h, x2h]), p)[0]).ravel()
+        return zd[:2], zd[2:]
     model, data = robot.model, robot.model.createData()
     seed = 20150471
     rng = np.random.default_rng(seed)
@@ -286,8 +291,8 @@ def test_place_design_runs_in_the_closed_loop(tmp_path):
     assert d.report["layout_check"]["passed"], d.report["layout_check"]
     f = tmp_path / "placed.toml"
     f.write_text(
-        f'extends = "{SCENARIO_DIR / "ch5-chgo-case4.toml"}"\nobserver = "luenberger"\nhorizon = 4.0\n'
-        f"[initial]\nx1hat_offset = [0.05, -0.05]\n[observer_gains]\nL = {list(d.p)}\n"
+        f'extends = "{SCENARIO_DIR / "ch5-chgo-case4.toml"}"\nhorizon = 4.0\n'
+        f'[initial]\nqhat_offset = [0.05, -0.05]\n[observer]\nkind = "luenberger"\nL = {list(d.p)}\n'
     )
     r = wb.run_scenario(f)
     eq = np.abs(r.x["eq"])

@@ -19,10 +19,8 @@ EXPECTED = [f"ch5-{o}-case{c}" for o in ("chgo", "tvhgo") for c in (1, 2, 3, 4)]
 def test_all_scenarios_listed_and_valid():
     names = scn.list_scenarios()
     assert set(EXPECTED) <= set(names), sorted(set(EXPECTED) - set(names))
-    from workbench.sync_sim import is_sync_scenario
-
-    assert "ch6-sync" in names and is_sync_scenario("ch6-sync")
-    for nm in (n for n in names if not is_sync_scenario(n)):
+    assert "ch6-sync" in names and scn.runner_of("ch6-sync") is not None
+    for nm in (n for n in names if scn.runner_of(n) is None):
         sc = scn.validate(scn.load_scenario(nm))
         assert sc.get("title"), nm
         if "compare" not in sc:
@@ -34,12 +32,13 @@ def test_case_definitions():
     for obs in ("chgo", "tvhgo"):
         for c in (1, 2, 3, 4):
             sc = scn.load_scenario(f"ch5-{obs}-case{c}")
-            assert sc["observer"] == obs
+            assert sc["observer"]["function"].endswith(f"components.py:{obs}")
+            assert sc["controller"]["function"].endswith("components.py:robust_adaptive")
             assert sc["initial"]["q"] == ([0.5, 0.0] if c in (2, 4) else [0.0, 0.5])
-            forced = any(sc["force"]["amplitude"])
-            assert forced == (c in (3, 4)) and sc["force"]["t_on"] == 5.0
+            forced = any(sc["disturbance"]["amplitude"])
+            assert forced == (c in (3, 4)) and sc["disturbance"]["t_on"] == 5.0
             if obs == "tvhgo":
-                assert set(sc["observer_gains"]) == {"lambda", "lambda_max", "varsigma", "L3"}
+                assert set(sc["observer"]) - {"function"} == {"lambda", "lambda_max", "varsigma", "L3"}
 
 
 def test_short_run_tracks():
@@ -58,11 +57,11 @@ def test_cvodes_agrees_with_scipy_radau():
     """Same rhs, 0.3 s of case 2 with the thesis's stiff CHGO (L4 = 1e8): CVODES vs Radau."""
     from scipy.integrate import solve_ivp
 
-    from workbench.closed_loop import build_closed_loop
+    from khan2015_study import thesis_loop
 
     robot = wb.load_robot("thesis-arm")
-    cl = build_closed_loop(robot)
-    x0 = cl.initial_state([0.5, 0.0], [0.0, 0.0], ahat=0.02, etahat=0.02)
+    cl = thesis_loop(robot)
+    x0 = cl.initial_state([0.5, 0.0], [0.0, 0.0], {"ahat": 0.02, "etahat": 0.02})
     p = cl.p0
     grid = np.linspace(0, 0.3, 7)
     X, _ = integrate(cl.rhs, x0, p, grid, solver={"abstol": 1e-11, "reltol": 1e-10})
@@ -108,7 +107,7 @@ def test_outputs_written(tmp_path):
               "tracking_errors.png", "adaptive.png", "velocities.png", "force.png"):
         assert f in names, f
     data = json.loads((out / "summary.json").read_text())
-    assert data["parameters"]["observer"] == "hgo"
+    assert data["parameters"]["observer"] == "high_gain"
     assert data["summary"]["peak_abs_tau"] == pytest.approx(np.abs(r.x["tau"]).max(axis=0).tolist())
     csv = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     assert csv.shape[0] == len(r.t) and np.allclose(csv[:, 0], r.t)
@@ -123,7 +122,7 @@ def test_compare_scenario(tmp_path):
 
 
 def test_hgo_saturation():
-    r = run_scenario("ch5-hgo-case4", horizon=0.3, observer_gains={"u_max": 5.0})
+    r = run_scenario("ch5-hgo-case4", horizon=0.3, saturation={"u_max": 5.0})
     assert np.abs(r.x["tau"]).max() <= 5.0 + 1e-12
     assert r.summary["saturated_fraction"] > 0
     assert np.abs(r.x["tau_c"]).max() > 5.0
@@ -132,10 +131,10 @@ def test_hgo_saturation():
 # ---------------------------------------------------------------- bad input
 BAD = {
     "malformed": ('extends = "_ch5-base"\n[controller\nK = 1\n', "malformed scenario file"),
-    "size": ('extends = "_ch5-base"\n[controller]\nGamma = [1.0, 2.0, 3.0]\n', "controller.Gamma must have shape (2,)"),
-    "initial": ('extends = "_ch5-base"\n[initial]\nq = [0.1, 0.2, 0.3]\n', "must have 2 entries"),
+    "size": ('extends = "_ch5-base"\n[controller]\nGamma = [1.0, 2.0, 3.0]\n', "controller.Gamma must have 2 entries"),
+    "initial": ('extends = "_ch5-base"\n[initial]\nq = [0.1, 0.2, 0.3]\n', "initial q must have shape (2,)"),
     "negative": ('extends = "_ch5-base"\n[controller]\nK = [-1.0, 2.0]\n', "controller.K must be > 0"),
-    "zero_eps": ('extends = "_ch5-base"\nobserver = "hgo"\n[observer_gains]\neps = 0.0\n', "observer.eps must be > 0"),
+    "zero_eps": ('extends = "_ch5-base"\n[observer]\nkind = "high_gain"\neps = 0.0\n', "observer.eps must be > 0"),
     "unknown_gain": ('extends = "_ch5-base"\n[controller]\nKp = 1.0\n', "unknown parameter 'controller.Kp'"),
     "horizon": ('extends = "_ch5-base"\nhorizon = -1.0\n', "horizon must be > 0"),
     "solver": ('extends = "_ch5-base"\nhorizon = 0.5\n[solver]\nmax_num_steps = 3\n', "CVODES failed after t="),

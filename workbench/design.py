@@ -491,14 +491,16 @@ def _layout_check(robot, design):
         comp = obs_lib.high_gain() if design.observer == "hgo" else obs_lib.luenberger()
         ofn = build_closed_loop(robot, controllers.pd_gravity(), observer=comp).observer_fn
         po = design.p[:3] if design.observer == "hgo" else design.p
-        out = ofn(0.0, ca.vertcat(xh1, xh2), x1, tau, po)[0]
+        out = ofn(0.0, x1, tau, ca.vertcat(xh1, xh2), po)[0]
         out = [out[:n], out[n:]]
+        fname = f"observer ({comp.name})"
         Lused, Cused = design.L, np.hstack([np.eye(n), np.zeros((n, n))])
         if design.observer == "luenberger":
             Lused = np.asarray(design.p).reshape(2 * n, n, order="F")
     else:
         F = _study("observers").chgo(robot)
         out = F(xh1, xh2, x1, x2, tau, design.p)
+        fname = F.name()
         c = design.p
         I = np.eye(n)
         Lused, Cused = np.block([[c[0] * I, c[1] * I], [c[2] * I, c[3] * I]]), np.eye(2 * n)
@@ -508,7 +510,7 @@ def _layout_check(robot, design):
     ref_design = lin.A_lin - design.L @ lin.C
     scale = max(1.0, np.abs(ref).max())
     return {
-        "function": F.name(),
+        "function": fname,
         "residual_rel": float(np.abs(Jn - ref).max() / scale),
         "same_error_dynamics_as_design": bool(np.abs(ref - ref_design).max() <= 1e-12 * scale),
         "passed": bool(np.abs(Jn - ref).max() <= 1e-9 * scale and np.abs(ref - ref_design).max() <= 1e-12 * scale),

@@ -536,10 +536,11 @@ def thesis_figures(res, folder):
         fig.savefig(Path(folder) / name, dpi=110)
         plt.close(fig)
 
-    if np.any(x["fext"]):
+    if res.closed_loop is None or "disturbance" in res.closed_loop.components:
         fig, ax = plt.subplots(figsize=(6, 3.2))
         f = x["fext"]
-        _panel(ax, t, [(f[:, i], f"F{i + 1}(t)", "-") for i in range(f.shape[1]) if np.any(f[:, i])], "Fext (N)", f"external force, {tag}")
+        _panel(ax, t, [(f[:, i], f"F{i + 1}(t)", "-") for i in range(f.shape[1]) if np.any(f[:, i])] or [(f[:, 0], "F = 0", "-")],
+               "Fext (N)", f"external force, {tag}")
         save(fig, "force.png")
     nq = x["q"].shape[1]
     for key, ref, true, unit, nm, m in (("qhat", "qr", "q", "rad", "positions", nq), ("qdhat", "qrd", "qd", "rad/s", "velocities", n)):

@@ -49,9 +49,9 @@ def robust_adaptive(reading="qdd_r"):
             "Lambda": wb.Param(lam_default, lo=0, strict=True, doc="Lambda (diagonal), thesis diag(5, 8)"),
             "delta": wb.Param(0.2, lo=0, strict=True),
             "sigma": wb.Param(0.1, lo=0),
-            "gamma_a": wb.Param(0.03, lo=0, strict=True),
-            "gamma_eta": wb.Param(0.03, lo=0, strict=True, doc="not given in the thesis (workbench choice)"),
-            "Gamma": wb.Param(lambda r: [0.5] * ctl.theta_size(r), lo=0, strict=True),
+            "gamma_a": wb.Param(0.03, lo=0),
+            "gamma_eta": wb.Param(0.03, lo=0, doc="not given in the thesis (workbench choice)"),
+            "Gamma": wb.Param(lambda r: [0.5] * ctl.theta_size(r), lo=0),
         },
         states={"ahat": 0.02, "etahat": 0.0, "Thetahat": lambda r: [0.01] * ctl.theta_size(r)},
         truth=_theta_true,
@@ -88,7 +88,7 @@ def _observer(name, build, params, with_t, doc):
 def chgo():
     """Constant high-gain observer (5.28)-(5.29), gains of section 5.6.1."""
     return _observer("chgo", obs.chgo, {"L1": wb.Param(51.0, lo=0, strict=True), "L2": wb.Param(1.0, lo=0),
-                                        "L3": wb.Param(50.0, lo=0, strict=True), "L4": wb.Param(1.0 + 100.0**4, lo=0, strict=True)},
+                                        "L3": wb.Param(50.0, lo=0, strict=True), "L4": wb.Param(1.0 + 100.0**4, lo=0)},
                      False, "constant high-gain observer (5.28)-(5.29)")
 
 

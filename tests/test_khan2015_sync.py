@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 import workbench as wb
-from workbench import sync
+from khan2015_study import sync
 from workbench.errors import WorkbenchError
 
 SEED = 20150406
@@ -211,7 +211,9 @@ def test_cli_bad_arms(tmp_path):
     from workbench.cli import cli
 
     bad = tmp_path / "bad.toml"
-    bad.write_text('kind = "sync"\nrobot = "thesis-arm"\narms = 1\nhorizon = 1.0\ngrid_step = 0.01\n')
+    from khan2015_study import STUDY
+
+    bad.write_text(f'kind = "sync"\nrunner = "{STUDY / "sync_sim.py"}"\nrobot = "thesis-arm"\narms = 1\nhorizon = 1.0\ngrid_step = 0.01\n')
     r = CliRunner().invoke(cli, ["simulate", "--scenario", str(bad), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2, r.output
     assert "arms must be an integer >= 2" in r.output
