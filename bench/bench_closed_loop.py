@@ -90,13 +90,13 @@ class NumpyClosedLoop:
     def __call__(self, t, x):
         self.nfev += 1
         ps, sl, n = self.ps, self.sl, self.n
-        q, qd, x1, x2 = x[sl["q"]], x[sl["qd"]], x[sl["x1hat"]], x[sl["x2hat"]]
+        q, qd, x1, x2 = x[sl["q"]], x[sl["qd"]], x[sl["qhat"]], x[sl["qdhat"]]
         ahat, etahat, Th = x[sl["ahat"]][0], x[sl["etahat"]][0], x[sl["Thetahat"]]
         A, w, ph, off = (ps[f"reference.{k}"] for k in ("amplitude", "omega", "phase", "offset"))
         qr = off + A * np.sin(w * t + ph)
         qrd = A * w * np.cos(w * t + ph)
         qrdd = -A * w**2 * np.sin(w * t + ph)
-        Fa, Fph, Fw, Fon = (ps[f"force.{k}"] for k in ("amplitude", "phase", "omega", "t_on"))
+        Fa, Fph, Fw, Fon = (ps[f"disturbance.{k}"] for k in ("amplitude", "phase", "omega", "t_on"))
         F = Fa * np.sin(Fw * (t - Fon[0]) + Fph) if t >= Fon[0] else np.zeros(3)
         K, Lam = np.diag(ps["controller.K"]), np.diag(ps["controller.Lambda"])
         delta, sigma = ps["controller.delta"][0], ps["controller.sigma"][0]
@@ -158,14 +158,16 @@ def _cvodes(rhs, x0, p, t_on, T):
 
 def _setup(L4=None):
     from workbench import scenarios as scn
-    from workbench.simulate import _build
+    from workbench.designs import design_from_scenario
 
-    sc = scn.validate(scn.load_scenario(SCENARIO))
-    robot, cl, p, x0, resolved = _build(sc)
+    d = design_from_scenario(scn.validate(scn.load_scenario(SCENARIO)))
+    cl = d.closed_loop()
+    p = d.parameter_values()
+    x0 = d.initial_state(p=p)
     if L4 is not None:
         p = p.copy()
         p[cl.param_slices()["observer.L4"]] = L4
-    return cl, p, x0, float(sc["horizon"]), resolved["force"]["t_on"][0]
+    return cl, p, x0, float(d.horizon), float(p[cl.param_slices()["disturbance.t_on"]][0])
 
 
 def _check_numpy_rhs(cl, p, x0, t_on, seed=7):

@@ -225,6 +225,36 @@ def _relerr(a, b):
     return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
 
 
+def study_functions(robot):
+    """The Khan (2015) study's controller (5.4)-(5.11) and CHGO (5.28)-(5.29) Functions."""
+    from workbench.codegen import renamed
+    from workbench.files import load_module, project_root
+
+    study = project_root() / "derivations" / "khan2015"
+    ctl, obs = load_module(study / "controller.py"), load_module(study / "observers.py")
+    return renamed(ctl.robust_adaptive_controller(robot), "controller"), renamed(obs.chgo(robot), "observer_chgo")
+
+
+def documented_inputs(robot, fun):
+    """The documented state (section 5.6 start): q = [0.5, 0], qd = 0 at t = 0.5 with the reference
+    0.5 [sin t, cos t], ahat = 0.02, etahat = 0.01, Thetahat = 0.01, section 5.6 gains; observer
+    estimates x1hat = q + 0.01, x2hat = qd - 0.02, y = q, x2 = qd, tau = linspace(1, 2, n)."""
+    import numpy as np
+
+    from workbench.codegen import EXAMPLE_T
+
+    n = robot.nv
+    t = EXAMPLE_T
+    ph = t + np.array([0.0, np.pi / 2])
+    q, qd = np.array([0.5, 0.0]), np.zeros(n)
+    gains = {"controller": [2.0, 2.0, 5.0, 8.0, 0.2, 0.1, 0.03, 0.03, 0.5, 0.5],
+             "observer_chgo": [51.0, 1.0, 50.0, 1.0 + 100.0**4]}
+    base = {"t": [t], "q": q, "qd": qd, "qr": 0.5 * np.sin(ph), "qrd": 0.5 * np.cos(ph), "qrdd": -0.5 * np.sin(ph),
+            "ahat": [0.02], "etahat": [0.01], "Thetahat": [0.01, 0.01], "x1hat": q + 0.01, "x2hat": qd - 0.02,
+            "y": q, "x2": qd, "tau": np.linspace(1.0, 2.0, n), "p": gains[fun.name()]}
+    return {k: np.asarray(base[k], dtype=float).ravel() for k in fun.name_in()}
+
+
 def run(out_dir=RESULTS, *, n_c=N_C, n_py=N_PY, repeats=REPEATS):
     """Run the benchmark; write ``<out_dir>/codegen.json`` and return its content."""
     import casadi as ca
@@ -235,11 +265,10 @@ def run(out_dir=RESULTS, *, n_c=N_C, n_py=N_PY, repeats=REPEATS):
     from workbench.thesis_arm import thesis_values
 
     robot = wb.load_robot("thesis-arm")
-    funs, _ = cg.bundle_functions(robot, ["controller", "observer_chgo"])
-    ctrl, obs = funs["controller"], funs["observer_chgo"]
-    ci = cg.example_inputs(robot, ctrl)
+    ctrl, obs = study_functions(robot)
+    ci = documented_inputs(robot, ctrl)
     # the controller is fed the observer's estimates (output feedback, as in the closed loop)
-    oi = cg.example_inputs(robot, obs)
+    oi = documented_inputs(robot, obs)
     ci["q"], ci["qd"] = oi["x1hat"], oi["x2hat"]
     n = robot.nv
 
@@ -269,7 +298,7 @@ def run(out_dir=RESULTS, *, n_c=N_C, n_py=N_PY, repeats=REPEATS):
     # --- C ---------------------------------------------------------------------------
     with tempfile.TemporaryDirectory(prefix="bench_codegen-") as tmp:
         tmp = Path(tmp)
-        cg.generate_bundle(robot, tmp / "bundle", functions=["controller", "observer_chgo"])
+        cg.generate_bundle(robot, tmp / "bundle", functions=[ctrl, obs])
         src = harness_source(ci, {k: oi[k] for k in obs.name_in()}, n)
         (tmp / "harness.c").write_text(src)
         flags = ["-std=c99", "-pedantic", "-Wall", "-Werror", "-O2"]

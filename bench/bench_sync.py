@@ -50,7 +50,9 @@ N_C, REPEATS = 20000, 5
 
 def _run(p, jacobian):
     import workbench as wb
-    from workbench import sync_sim
+    from workbench.files import load_module, project_root
+
+    sync_sim = load_module(project_root() / "derivations" / "khan2015" / "sync_sim.py")
 
     gain = 1.0 / (p - 1)  # K_ij of total = 1: every arm's sum_j K_ij = I, as ch6-sync (K_ij = 0.5 I at p = 3)
     sc = sync_sim._resolve(sync_sim.load_sync_scenario("ch6-sync"),
@@ -139,8 +141,9 @@ def _c_time(fun, inputs, tmp):
 
 
 def _controller_inputs(robot, p, rng):
-    from workbench import control
+    from workbench.files import load_module, project_root
 
+    control = load_module(project_root() / "derivations" / "khan2015" / "controller.py")
     n, nth = robot.nv, control.theta_size(robot)
     g = np.r_[[2.0] * n, [5.0, 8.0][:n] if n == 2 else [5.0] * n, 0.2, 0.1, 0.03, 0.03, [0.5] * nth]
     Q = np.column_stack([np.linspace(0.5, 0.6, p), np.zeros(p)]).T + 0.01 * rng.normal(size=(n, p))

@@ -35,13 +35,26 @@ def _make(folder):
     return folder
 
 
+DESIGN_FUNCTIONS = ["controller", "observer", "closed_loop_rhs", "closed_loop_jac"]
+
+
+def thesis_design():
+    """The chapter-5 CHGO case-4 design (its scenario file)."""
+    from workbench import scenarios as scn
+    from workbench.designs import design_from_scenario
+
+    return design_from_scenario(scn.validate(scn.load_scenario("ch5-chgo-case4")))
+
+
 @pytest.fixture(scope="module")
 def thesis(tmp_path_factory):
-    robot = wb.load_robot("thesis-arm")
+    design = thesis_design()
+    robot = design.robot
     out = tmp_path_factory.mktemp("bundle") / "thesis"
-    manifest = cg.generate_bundle(robot, out)
+    manifest = cg.generate_bundle(robot, out, design=design)
     _make(out)
-    funs, _ = cg.bundle_functions(robot)
+    funs = cg.bundle_functions(robot, design=design)
+    _DESIGN[robot.name] = design
     return robot, out, manifest, funs
 
 
@@ -51,14 +64,14 @@ def ur5(tmp_path_factory):
     out = tmp_path_factory.mktemp("bundle") / "ur5"
     manifest = cg.generate_bundle(robot, out, functions=list(cg.MODEL_FUNCTIONS))
     _make(out)
-    funs, _ = cg.bundle_functions(robot, list(cg.MODEL_FUNCTIONS))
+    funs = cg.bundle_functions(robot, list(cg.MODEL_FUNCTIONS))
     return robot, out, manifest, funs
 
 
 def _random_inputs(robot, fun, seed):
     """Seeded inputs around the documented example state (gains stay positive)."""
     rng = np.random.default_rng(seed)
-    base = cg.example_inputs(robot, fun)
+    base = cg.example_inputs(robot, fun, _DESIGN.get(robot.name))
     out = {}
     for name, val in base.items():
         u = rng.uniform(-1, 1, val.size)
@@ -67,6 +80,9 @@ def _random_inputs(robot, fun, seed):
         else:
             out[name] = val + 0.4 * u
     return out
+
+
+_DESIGN = {}
 
 
 def _vm(fun, inputs):
@@ -85,9 +101,10 @@ def _relerr(a, b):
 def test_bundle_contains_every_required_function(thesis):
     robot, out, manifest, funs = thesis
     names = [f["name"] for f in manifest["functions"]]
-    required = list(cg.MODEL_FUNCTIONS) + list(cg.CONTROL_FUNCTIONS)
-    assert names == required, manifest["skipped"]
-    assert manifest["skipped"] == {}
+    required = list(cg.MODEL_FUNCTIONS) + DESIGN_FUNCTIONS
+    assert names == required, names
+    assert manifest["design"]["components"] == {"controller": "robust_adaptive", "observer": "chgo",
+                                                "disturbance": "sinusoid", "reference": "sinusoid"}
     header = (out / "workbench_gen.h").read_text()
     for n in required:
         assert f"int {n}(const casadi_real** arg" in header, n
@@ -110,18 +127,18 @@ def test_manifest_hashes_versions_and_layouts(thesis):
     robot, out, manifest, _ = thesis
     import hashlib
 
-    from workbench import closed_loop, control, observers
+    from khan2015_study import control
 
     on_disk = json.loads((out / "functions.json").read_text())
     assert on_disk == manifest
     assert manifest["robot"] == "thesis-arm" and manifest["casadi_version"] == ca.__version__
+    assert not manifest["urdf"].startswith("/"), manifest["urdf"]  # no machine path
     for fn, digest in manifest["sha256"].items():
         assert hashlib.sha256((out / fn).read_bytes()).hexdigest() == digest, fn
     lay = manifest["parameter_layouts"]
     assert lay["controller"] == [[n, s] for n, s in control.controller_layout(2, control.theta_size(robot))]
-    for kind in ("chgo", "tvhgo", "hgo"):
-        assert lay[f"observer_{kind}"] == [[n, s] for n, s in observers.observer_layout(kind)]
-    cl = closed_loop.build_closed_loop(robot)
+    assert lay["observer"] == [["L1", 1], ["L2", 1], ["L3", 1], ["L4", 1]]
+    cl = thesis_design().closed_loop()
     assert lay["closed_loop_rhs"] == [[n, s] for n, s in cl.param_layout]
     assert manifest["state_layouts"]["closed_loop_rhs"] == [[n, s] for n, s in cl.state_layout]
     # every layout adds up to its Function's parameter input
@@ -184,12 +201,11 @@ def test_example_prints_vm_tau_at_documented_state(thesis):
     for line in p.stdout.splitlines():
         name, _, vals = line.partition(" = ")
         printed[name] = np.array([float(v) for v in vals.split()])
-    # the documented state, rebuilt here: section 5.6 start q = [0.5, 0], qd = 0 at t = 0.5
-    from workbench import closed_loop
-
+    # the design's default point, rebuilt here from the scenario's printed values: case 4 starts
+    # at q = [0.5, 0], qd = 0; at t = 0.5 the reference 0.5 [sin t, cos t]; the controller's states
+    # ahat = 0.02, etahat = 0.02, Thetahat = 0.01; gains K = 2, Lambda = diag(5, 8), delta = 0.2,
+    # sigma = 0.1, gamma_a = gamma_eta = 0.03, Gamma = 0.5
     t = cg.EXAMPLE_T
-    cl = closed_loop.build_closed_loop(robot)
-    pc = np.concatenate([cl.p0[s] for key, s in cl.param_slices().items() if key.startswith("controller.")])
     state = {
         "t": [t],
         "q": [0.5, 0.0],
@@ -197,11 +213,10 @@ def test_example_prints_vm_tau_at_documented_state(thesis):
         "qr": 0.5 * np.array([np.sin(t), np.cos(t)]),
         "qrd": 0.5 * np.array([np.cos(t), -np.sin(t)]),
         "qrdd": -0.5 * np.array([np.sin(t), np.cos(t)]),
-        "ahat": [0.02],
-        "etahat": [0.01],
-        "Thetahat": [0.01, 0.01],
-        "p": pc,
+        "z": [0.02, 0.02, 0.01, 0.01],
+        "p": [2.0, 2.0, 5.0, 8.0, 0.2, 0.1, 0.03, 0.03, 0.5, 0.5],
     }
+    assert funs["controller"].name_in() == ["t", "q", "qd", "qr", "qrd", "qrdd", "z", "p"]
     for k, v in state.items():
         assert np.allclose(printed[k], v, rtol=1e-15, atol=1e-15), k
     tau = _vm(funs["controller"], state)[0].ravel()
@@ -273,9 +288,9 @@ def _cli(*args):
 
 def test_cli_codegen_prints_functions_and_rejects_bad_input(tmp_path):
     out = tmp_path / "gen"
-    p = _cli("codegen", "--robot", "thesis-arm", "--out", str(out))
+    p = _cli("codegen", "--scenario", "ch5-chgo-case4", "--out", str(out))
     assert p.returncode == 0, p.stderr
-    for name in list(cg.MODEL_FUNCTIONS) + list(cg.CONTROL_FUNCTIONS):
+    for name in list(cg.MODEL_FUNCTIONS) + DESIGN_FUNCTIONS:
         line = next(ln for ln in p.stdout.splitlines() if ln.split() and ln.split()[0] == name)
         assert int(line.split()[1]) > 0 and "operations" in line
     assert (out / "workbench_gen.c").is_file() and (out / "Makefile").is_file()
@@ -294,9 +309,9 @@ def test_cli_codegen_prints_functions_and_rejects_bad_input(tmp_path):
 # ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def loop():
-    from workbench import closed_loop
+    from khan2015_study import thesis_loop
 
-    return closed_loop.build_closed_loop(wb.load_robot("thesis-arm"))
+    return thesis_loop(wb.load_robot("thesis-arm"))
 
 
 def test_compiled_function_and_its_generated_jacobian(loop, tmp_path):
@@ -329,7 +344,7 @@ def test_compiled_rhs_drives_cvodes_with_generated_jacobian(loop, tmp_path, monk
     t, x, p = ca.MX.sym("t"), ca.MX.sym("x", loop.nx), ca.MX.sym("p", loop.np)
     grid = np.linspace(0, 0.5, 6)[1:]
     opts = {"abstol": 1e-10, "reltol": 1e-10}
-    x0 = loop.initial_state([0.5, 0.0], [0.0, 0.0], x1hat=[0.45, 0.05])
+    x0 = loop.initial_state([0.5, 0.0], [0.0, 0.0], {"qhat": [0.45, 0.05]})
     res = {}
     for label, F in (("c", ext), ("vm", loop.rhs)):
         integ = ca.integrator("sim", "cvodes", {"t": t, "x": x, "p": p, "ode": F(t, x, p)}, 0.0, grid, opts)
@@ -364,13 +379,16 @@ def test_bench_registry_and_numpy_reference_step_equal_vm():
     assert callable(bench.BENCHMARKS["codegen"])
     mod = bench.load_bench_module("bench_codegen.py")
     robot = wb.load_robot("thesis-arm")
-    funs, _ = cg.bundle_functions(robot, ["controller", "observer_chgo"])
-    ctrl, obs = funs["controller"], funs["observer_chgo"]
+    ctrl, obs = mod.study_functions(robot)
     v = thesis_values(robot)
     step = mod.numpy_step_factory(v["m1"], v["m2"], v["l1"], v["l2"], v["g"])
     for trial in range(3):
         seed = SEED + 7 + trial
-        ci, oi = _random_inputs(robot, ctrl, seed), _random_inputs(robot, obs, seed + 1)
+        rng = np.random.default_rng(seed)
+        ci = {k: v_ * (1 + 0.3 * rng.uniform(-1, 1, v_.size)) if k in ("p", "t", "ahat", "etahat") else v_ + 0.4 * rng.uniform(-1, 1, v_.size)
+              for k, v_ in mod.documented_inputs(robot, ctrl).items()}
+        oi = {k: v_ * (1 + 0.3 * rng.uniform(-1, 1, v_.size)) if k == "p" else v_ + 0.4 * rng.uniform(-1, 1, v_.size)
+              for k, v_ in mod.documented_inputs(robot, obs).items()}
         args = [ci[k] if ci[k].size > 1 or k == "Thetahat" else float(ci[k][0]) for k in ctrl.name_in()]
         got = step(args, [oi[k] for k in obs.name_in()])
         vm_c = _vm(ctrl, ci)
@@ -383,10 +401,10 @@ def test_bench_registry_and_numpy_reference_step_equal_vm():
 
 def test_compiled_same_name_different_functions_coexist(tmp_path):
     """Two closed loops (CHGO, TVHGO) share the name closed_loop_rhs: separate libraries, no mix-up."""
-    from workbench import closed_loop
+    from khan2015_study import thesis_loop
 
     robot = wb.load_robot("thesis-arm")
-    loops = [closed_loop.build_closed_loop(robot, observer=o) for o in ("chgo", "tvhgo")]
+    loops = [thesis_loop(robot, observer=o) for o in ("chgo", "tvhgo")]
     exts = [cg.compiled(c.rhs, cache_dir=tmp_path) for c in loops]
     assert len(list(tmp_path.rglob("libclosed_loop_rhs.so"))) == 2
     rng = np.random.default_rng(SEED + 1)

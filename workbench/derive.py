@@ -66,6 +66,14 @@ def derive(source, *, closed_forms=None, samples=200, seed=20150402, progress=No
     t0 = time.perf_counter()
     checks = check_properties(robot, sym, samples=samples, seed=seed)
     timings["checks"] = time.perf_counter() - t0
+    for c in checks:
+        if c.id == "M-spd" and c.verdict == "fails":  # not a model: refuse it as bad input (exit 2)
+            at = (c.counterexample or {}).get("point", {}).get("q")
+            where = f" at q = [{', '.join(f'{v:.4g}' for v in at)}]" if at else ""
+            raise WorkbenchError(
+                f"robot '{robot.name}': M(q) is not positive definite{where} (smallest eigenvalue "
+                f"{(c.counterexample or {}).get('lhs', float('nan')):.3g}): a body without mass or inertia?"
+            )
     step("base parameters")
     t0 = time.perf_counter()
     base = sym.base

@@ -165,6 +165,7 @@ def validate_urdf(path, locked=()):
                 a = np.array([])
             if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
                 raise WorkbenchError(f"joint '{name}' has an invalid axis '{axis.get('xyz')}': need a non-zero 3-vector")
+    _check_massless_middle_links(root)
     for link in root.iter("link"):
         inertial = link.find("inertial")
         if inertial is None:
@@ -194,6 +195,54 @@ def validate_urdf(path, locked=()):
                 f"link '{lname}' has a physically impossible inertia: principal moments {e.tolist()} break the triangle inequality"
             )
     return root
+
+
+MOVING = ("revolute", "continuous", "prismatic")
+
+
+def _check_massless_middle_links(root):
+    """Refuse a link without ``<inertial>`` between two moving joints (the middle of a chain).
+
+    Pinocchio would silently give it zero inertia; a link that is moved by a joint and moves
+    another one is a body of the chain, and its mass must be stated (``<mass value="0"/>`` with a
+    zero ``<inertia>`` is accepted: it says so explicitly). Links reached through fixed joints
+    count as part of the same body.
+    """
+    parent_of, children = {}, {}
+    for j in root.iter("joint"):
+        par, ch = j.find("parent"), j.find("child")
+        if par is None or ch is None:
+            continue
+        parent_of[ch.get("link")] = (j.get("type"), j.get("name"), par.get("link"))
+        children.setdefault(par.get("link"), []).append((j.get("type"), j.get("name"), ch.get("link")))
+    has_inertial = {l.get("name"): l.find("inertial") is not None for l in root.iter("link")}
+
+    def moved_by(link):  # the moving joint that carries this link (through fixed joints), or None
+        while link in parent_of:
+            jtype, jname, par = parent_of[link]
+            if jtype in MOVING:
+                return jname
+            link = par
+        return None
+
+    def moves(link):  # a moving joint downstream of this link through fixed joints, or None
+        for jtype, jname, ch in children.get(link, []):
+            if jtype in MOVING:
+                return jname
+            found = moves(ch)
+            if found:
+                return found
+        return None
+
+    for link, ok in has_inertial.items():
+        if ok:
+            continue
+        above, below = moved_by(link), moves(link)
+        if above and below:
+            raise WorkbenchError(
+                f"link '{link}' has no <inertial> but lies between the moving joints '{above}' and '{below}': "
+                "give it a mass and inertia (or an explicit zero mass)"
+            )
 
 
 def _tip_frame(model, tip):

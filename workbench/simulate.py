@@ -202,8 +202,11 @@ def _failure(rhs, x0, p, grid, iopts, exc, split_state):
 
 # ---------------------------------------------------------------------------
 def _resolve(sc, overrides):
-    """Apply overrides to a loaded scenario: top-level keys replace, tables merge."""
+    """Apply overrides to a loaded scenario: top-level keys replace, tables merge (a component
+    table selecting another kind/function replaces the scenario's; a relative
+    ``function = "file.py:name"`` in an override is relative to the working directory)."""
     over = {k: v for k, v in overrides.items() if v is not None}
+    over = scn._absolute_functions({k: (dict(v) if isinstance(v, dict) else v) for k, v in over.items()}, Path.cwd())
     return scn.validate(scn.merge(sc, over)) if over else scn.validate(sc)
 
 
@@ -610,11 +613,13 @@ def _json_default(o):
 # ---------------------------------------------------------------------------
 @click.command("simulate")
 @click.option("--scenario", "scenario", default=None, help="Scenario name (see --list) or a TOML path.")
+@click.option("--design", "design_file", default=None, type=click.Path(path_type=Path),
+              help="A design file: a Python module whose design() returns a workbench.Design.")
 @click.option("--out", "out_dir", default=None, type=click.Path(path_type=Path),
-              help="Output folder [default: simulations/<scenario>].")
+              help="Output folder [default: simulations/<scenario or design>].")
 @click.option("--list", "list_only", is_flag=True, help="List the known scenarios and exit.")
-def simulate_command(scenario, out_dir, list_only):
-    """Simulate a chapter-5 scenario (CVODES); write trajectory.csv, summary.json, figures."""
+def simulate_command(scenario, design_file, out_dir, list_only):
+    """Simulate a scenario or a design (CVODES on the generated C); write trajectory.csv, summary.json, figures."""
     if list_only:
         for nm in scn.list_scenarios():
             try:
@@ -623,16 +628,25 @@ def simulate_command(scenario, out_dir, list_only):
                 title = f"(invalid: {exc})"
             click.echo(f"{nm:20s} {title}")
         return
-    if not scenario:
-        raise WorkbenchError("give --scenario NAME (or --list); known: " + ", ".join(scn.list_scenarios()))
-    sc = scn.load_scenario(scenario)
-    out = out_dir if out_dir is not None else Path("simulations") / sc["name"]
+    if scenario and design_file:
+        raise WorkbenchError("give --scenario or --design, not both")
+    if not scenario and not design_file:
+        raise WorkbenchError("give --scenario NAME, --design FILE (or --list); known scenarios: " + ", ".join(scn.list_scenarios()))
     from tqdm import tqdm
 
-    subs = sc.get("compare", [sc["name"]])
-    total = sum(float(scn.load_scenario(s).get("horizon", 0.0)) for s in subs) if "compare" in sc else float(sc.get("horizon", 0.0))
+    if design_file:
+        from .designs import load_design
+
+        design = load_design(design_file)
+        name, total, subs = design.name, float(design.horizon), None
+    else:
+        sc = scn.load_scenario(scenario)
+        name = sc["name"]
+        subs = sc.get("compare")
+        total = sum(float(scn.load_scenario(s).get("horizon", 0.0)) for s in subs) if subs else float(sc.get("horizon", 0.0))
+    out = out_dir if out_dir is not None else Path("simulations") / name
     state = {"done": 0.0, "last": 0.0}
-    with tqdm(total=total, unit="s", desc=sc["name"], file=sys.stderr, leave=False, disable=None,
+    with tqdm(total=total, unit="s", desc=name, file=sys.stderr, leave=False, disable=None,
               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}]") as bar:
         def progress(t):
             if t < state["last"]:  # a new run of a comparison
@@ -641,7 +655,10 @@ def simulate_command(scenario, out_dir, list_only):
             bar.n = min(total, state["done"] + t)
             bar.refresh()
 
-        res = run_scenario(scenario, out=out, progress=progress)
+        if design_file:
+            res = simulate(design, out, progress=progress)
+        else:
+            res = run_scenario(scenario, out=out, progress=progress)
     s = res.summary
     if res.runs:
         for nm, r in res.runs.items():
@@ -651,7 +668,7 @@ def simulate_command(scenario, out_dir, list_only):
         click.echo(f"{res.name}: backend {s['backend']}, {s['solver_stats'].get('nsteps', '?')} steps, "
                    f"{s['wall_time_s']:.2f} s wall; peak |tau| = {_fmtv(s['peak_abs_tau'])} N m; "
                    f"rms tracking error = {_fmtv(s['rms_tracking_error'])} rad")
-    click.echo(f"wrote {res.out}")
+    click.echo(f"wrote {out}")
 
 
 def _fmtv(v):
