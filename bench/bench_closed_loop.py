@@ -5,7 +5,7 @@ Two parts, one JSON file ``closed_loop.json``:
 1. ``case4``: the scenario ``ch5-chgo-case4`` (thesis CHGO, L4 = 1 + 100^4, external
    force from 5 s, q(0) = [0.5, 0]) integrated by
 
-   * ``cvodes_c``: :func:`workbench.simulate.integrate` on the compiled C right-hand side
+   * ``cvodes_c``: :func:`workbench.simulation.integrate` on the compiled C right-hand side
      (BDF, Newton with the generated exact Jacobian), one call per force segment;
    * ``cvodes_vm``: the same on the CasADi SX virtual machine;
    * ``scipy_lsoda`` and ``scipy_radau``: ``scipy.integrate.solve_ivp`` on an independent
@@ -147,7 +147,7 @@ def _scipy(method, f, x0, t_on, T):
 
 
 def _cvodes(rhs, x0, p, t_on, T):
-    from workbench.simulate import integrate
+    from workbench.simulation import integrate
 
     grid = np.array(sorted({0.0, T} | ({t_on} if 0 < t_on < T else set())))
     t0 = time.perf_counter()
@@ -191,7 +191,7 @@ def _rel(a, b):
 
 
 def run(out_dir=RESULTS):
-    from workbench.simulate import rhs_backend
+    from workbench.simulation import rhs_backend
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

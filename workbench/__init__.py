@@ -27,15 +27,15 @@ from .robots import Robot, known_robots, load_robot
 
 
 def run_scenario(name_or_path, **kwargs):
-    """Run a simulation scenario; lazy wrapper of :func:`workbench.simulate.run_scenario`."""
-    from .simulate import run_scenario as _run
+    """Run a simulation scenario; lazy wrapper of :func:`workbench.simulation.run_scenario`."""
+    from .simulation import run_scenario as _run
 
     return _run(name_or_path, **kwargs)
 
 
 def simulate(design, out=None, **overrides):
-    """Simulate a :class:`Design`; see :func:`workbench.simulate.simulate`."""
-    from .simulate import simulate as _sim
+    """Simulate a :class:`Design`; see :func:`workbench.simulation.simulate`."""
+    from .simulation import simulate as _sim
 
     return _sim(design, out, **overrides)
 

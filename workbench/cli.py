@@ -24,7 +24,7 @@ COMMANDS = {
     "derive": "workbench.derive:derive_command",
     "check": "workbench.check:check_command",
     "codegen": "workbench.codegen:codegen_command",
-    "simulate": "workbench.simulate:simulate_command",
+    "simulate": "workbench.simulation:simulate_command",
     "design": "workbench.design:design_command",
     "report": "workbench.report:report_command",
     "bench": "workbench.bench:bench_command",

@@ -647,7 +647,13 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         for nm, v in rc.param_defaults.items():
             base[sl[f"{role}.{nm}"]] = v
     th = np.atleast_1d(np.asarray(0.0 if uncertainty is None else uncertainty, dtype=float))
+    if th.size not in (1, nb):
+        raise WorkbenchError(f"uncertainty must be a scalar or have {nb} entries (one per body), got {th.size}")
     base[sl["plant.theta"]] = th if th.size > 1 else float(th[0])
+    bad = [cl.check_value(k, base[s]) for k, s in sl.items()]
+    bad = [b for b in bad if b]
+    if bad:  # defaults given to a component factory are checked like any other value
+        raise WorkbenchError("; ".join(bad))
     cl.p0 = base
     cl.p0 = cl.pack_params(params or {})
     return cl

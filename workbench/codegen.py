@@ -478,7 +478,7 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
     if out_dir.exists() and not out_dir.is_dir():
         raise WorkbenchError(f"output {out_dir} exists and is not a folder")
     if design is not None:  # a singular nominal M on the reference is bad input here too
-        from .simulate import check_nominal_mass_matrix
+        from .simulation import check_nominal_mass_matrix
 
         check_nominal_mass_matrix(design, design.closed_loop(), design.grid(), design.parameter_values())
     funs = bundle_functions(robot, functions, design)

@@ -1071,7 +1071,7 @@ def peaking_sweep(robot="thesis-arm", eps_values=(0.02, 0.01, 0.005), *, alpha=(
     dict
         ``rows`` (one per ``u_max`` and ``eps``) and ``fits`` per ``u_max``.
     """
-    from .simulate import run_scenario
+    from .simulation import run_scenario
 
     eps_values = [float(e) for e in eps_values]
     if len(eps_values) < 2 or any(not math.isfinite(e) or e <= 0 for e in eps_values):

@@ -1,6 +1,6 @@
 """A design: a robot with its controller, observer, reference, disturbance and uncertainty.
 
-:class:`Design` is what :func:`workbench.simulate`, ``workbench codegen --design`` and
+:class:`Design` is what :func:`workbench.simulation`, ``workbench codegen --design`` and
 ``workbench report --design`` take. A *design file* is a Python module with a function
 ``design()`` returning a :class:`Design` (and optionally ``claims()``). A scenario TOML file
 (:mod:`workbench.scenarios`) is read into the same :class:`Design` by

@@ -343,7 +343,7 @@ def simulations_section(quick=False):
     import tempfile
 
     from .scenarios import list_scenarios
-    from .simulate import comparison_figures, run_scenario, thesis_figures
+    from .simulation import comparison_figures, run_scenario, thesis_figures
 
     s = Section(
         "simulations",

@@ -38,7 +38,7 @@ import numpy as np
 
 from workbench import scenarios as scn
 from workbench.errors import WorkbenchError, atomic_output_dir
-from workbench.simulate import _json_default, _plt
+from workbench.simulation import _json_default, _plt
 
 __all__ = [
     "SyncResult",
@@ -235,10 +235,10 @@ def _build(sc):
 def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, linear_solver="csparse", split_state=None):
     """CVODES (BDF, Newton with the Jacobian ``rhs`` reports) over ``grid``; breaks start new calls.
 
-    :func:`workbench.simulate.integrate` with the sparse linear solver and this module's solver
+    :func:`workbench.simulation.integrate` with the sparse linear solver and this module's solver
     defaults. Returns ``(X (len(grid), nx), stats)``; raises :class:`WorkbenchError` on failure.
     """
-    from workbench.simulate import integrate as _integrate
+    from workbench.simulation import integrate as _integrate
 
     opts = dict(DEFAULT_SOLVER)
     opts.update(solver or {})
@@ -309,7 +309,7 @@ def cvodes_rhs(sl, backend="auto"):
     if backend == "auto" and sl.rhs.n_instructions() > AUTO_C_MAX_OPS:
         backend = "vm"
     if backend != "vm":
-        from workbench.simulate import rhs_backend
+        from workbench.simulation import rhs_backend
 
         rhs, kind = rhs_backend(sl.rhs)
         return rhs, kind, None
