@@ -176,7 +176,8 @@ def test_continuous_joints_controller_observer_and_simulation():
     assert np.allclose(zd[5:], acc + 1e4 * e, rtol=1e-10, atol=1e-8)
     # the simulation tracks and stays on the manifold
     # exact model, observer started on the plant: computed torque tracks exactly (up to the solver)
-    d = wb.Design(robot, ctrl, observer=obs, reference=wb.references.sinusoid(0.3), uncertainty=0.0, horizon=3.0)
+    d = wb.Design(robot, ctrl, observer=obs, reference=wb.references.sinusoid(0.3), uncertainty=0.0, horizon=3.0,
+                  qd0=[0.3, 0.3, 0.3])  # qrd(0) = 0.3: the plant starts on the reference
     r = wb.simulate(d, backend="vm")
     assert r.x["q"].shape[1] == 5 and r.x["e"].shape[1] == 3
     qf = r.x["q"][-1]
