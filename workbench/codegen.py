@@ -527,18 +527,9 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
 
 
 def _portable_path(path):
-    """``path`` relative to the project, or its package-relative tail (no machine path)."""
-    from .files import project_root
+    from .files import portable_path
 
-    p = Path(path).resolve()
-    try:
-        return str(p.relative_to(project_root()))
-    except ValueError:
-        parts = p.parts
-        for marker in ("robots", "share"):
-            if marker in parts:
-                return "/".join(parts[parts.index(marker):])
-        return p.name
+    return portable_path(path)
 
 
 def _eval_vm(fun, inputs):

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .errors import WorkbenchError
 
-__all__ = ["load_module", "load_object", "project_root"]
+__all__ = ["load_module", "load_object", "project_root", "portable_path"]
 
 
 def project_root():
@@ -87,3 +87,17 @@ def load_object(ref, *, base=None, what="function"):
     if not hasattr(mod, name):
         raise WorkbenchError(f"{p.name} has no {what} {name!r}")
     return getattr(mod, name)
+
+
+def portable_path(path):
+    """``path`` relative to the project, or from the package's ``robots``/``share`` folder on
+    (example-robot-data), else its file name: no machine-specific absolute path in outputs."""
+    p = Path(path).resolve()
+    try:
+        return str(p.relative_to(project_root()))
+    except ValueError:
+        parts = p.parts
+        for marker in ("robots", "share"):
+            if marker in parts:
+                return "/".join(parts[parts.index(marker):])
+        return p.name

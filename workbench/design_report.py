@@ -1,0 +1,154 @@
+"""``workbench report --design FILE``: the offline report of a user's design.
+
+Sections, each built from a live computation (nothing typed):
+
+* **model** -- the robot (joints, nq, nv, tip), the symbolic model's operation counts and the
+  structural property checks with their evidence (:func:`workbench.derive.derive`);
+* **claims** -- the design file's ``claims()``, if it has one, through the claims engine;
+* **simulation** -- the design simulated with CVODES on the generated C (figures, summary);
+* **generated code** -- the C bundle of the design: its functions, the example client built
+  with ``make`` and run, its output compared with the CasADi virtual machine, and the hashes.
+"""
+from __future__ import annotations
+
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .errors import WorkbenchError
+from .report import Figure, Section, Table
+
+__all__ = ["design_sections", "build_design_report"]
+
+
+def _fmt(v):
+    a = np.atleast_1d(np.asarray(v, dtype=float))
+    return ", ".join(f"{x:.4g}" for x in a)
+
+
+def model_section(design):
+    from .derive import derive
+
+    d = derive(design.robot, closed_forms=False)
+    r = design.robot
+    s = Section("model", "Model", f"Robot '{r.name}': {r.nq} configuration and {r.nv} velocity coordinates, "
+                f"tip frame '{r.tip}', from {Path(str(r.urdf)).name}. Every check below is computed from the "
+                "Pinocchio model (workbench derive).")
+    rows = [[p["id"], p["statement"], p["verdict"], p.get("summary", p.get("method", ""))] for p in d["checks"]]
+    s.blocks.append(Table("design-properties", ["id", "statement", "verdict", "evidence"], rows,
+                          "Structural properties of the symbolic model, with evidence.", "workbench derive"))
+    ops = [[f["name"], str(f["operations"])] for f in d["functions"]]
+    s.blocks.append(Table("design-operations", ["function", "SX operations"], ops, "Symbolic model functions.", "workbench derive"))
+    s.data["design-derivation"] = {"checks": d["checks"], "functions": d["functions"]}
+    return s
+
+
+def claims_section(design):
+    s = Section("claims", "Claims", "The design file's claims(), decided by the claims engine (workbench check).")
+    if not design.source:
+        s.blocks.append("The design has no file: no claims.")
+        return s
+    from .files import load_module
+
+    mod = load_module(design.source, what="design file")
+    if not hasattr(mod, "claims"):
+        s.blocks.append("The design file has no claims().")
+        return s
+    from .check import run_check
+    from .claims import record
+
+    pairs = run_check(source=str(design.source))
+    recs = [record(c, v) for c, v in pairs]
+    rows = [[r["id"], r["statement"], r["verdict"] + (" (proven)" if r.get("proven") else ""), r.get("method", "")]
+            for r in recs]
+    s.blocks.append(Table("design-claims", ["id", "statement", "verdict", "method"], rows,
+                          "Claims of the design file with computed verdicts.", f"workbench check --source {Path(design.source).name}"))
+    s.data["design-claims"] = recs
+    return s
+
+
+def simulation_section(design, quick=False):
+    from .simulation import simulate
+
+    horizon = min(design.horizon, 2.0) if quick else design.horizon
+    with tempfile.TemporaryDirectory(prefix="wb-design-report-") as tmp:
+        res = simulate(design, Path(tmp) / "run", horizon=horizon)
+        figs = sorted((Path(tmp) / "run").glob("*.png"))
+        s = Section("simulation", "Simulation", f"{design.name}: CVODES (BDF, exact Jacobian) on the generated C "
+                    f"right-hand side ({res.summary['backend']}), {horizon:g} s.")
+        for f in figs:
+            s.blocks.append(Figure(f"{design.name}-{f.name}", f.read_bytes(), f"{design.name}: {f.stem.replace('_', ' ')}.",
+                                   f"workbench simulate --design {Path(design.source).name if design.source else design.name}"))
+    sm = res.summary
+    rows = [["peak |tau| (N m)", _fmt(sm["peak_abs_tau"])], ["rms tracking error", _fmt(sm["rms_tracking_error"])],
+            ["final tracking error", _fmt(sm["final_tracking_error"])], ["solver steps", str(sm["solver_stats"].get("nsteps"))]]
+    for k in ("max_abs_position_estimation_error", "max_abs_velocity_estimation_error"):
+        if k in sm:
+            rows.append([k.replace("_", " "), _fmt(sm[k])])
+    s.blocks.insert(0, Table("design-simulation", ["quantity", "value"], rows, "Simulation summary.", "workbench simulate --design"))
+    s.data["design-simulation"] = {"parameters": res.parameters, "summary": {k: v for k, v in sm.items() if k != "solver_stats"}}
+    return s
+
+
+def codegen_section(design):
+    import casadi as ca
+
+    from .codegen import _eval_vm, generate_bundle
+
+    s = Section("codegen", "Generated code", "The design's C bundle (workbench codegen --design): the example client "
+                "is built with make and run; its printed outputs are compared with the CasADi virtual machine.")
+    with tempfile.TemporaryDirectory(prefix="wb-design-bundle-") as tmp:
+        out = Path(tmp) / "bundle"
+        man = generate_bundle(design.robot, out, design=design)
+        mk = subprocess.run(["make", "example"], cwd=out, capture_output=True, text=True)
+        if mk.returncode != 0:
+            raise WorkbenchError(f"the design's bundle does not build: {(mk.stderr.strip().splitlines() or ['?'])[-1]}")
+        run = subprocess.run(["./example"], cwd=out, capture_output=True, text=True, timeout=60)
+        if run.returncode != 0:
+            raise WorkbenchError(f"the design's example client failed: {run.stderr.strip()[:200]}")
+    printed = {}
+    for line in run.stdout.splitlines():
+        k, _, v = line.partition(" = ")
+        printed[k] = np.array([float(x) for x in v.split()])
+    ex = man["example"]
+    worst = 0.0
+    for name, vals in ex["outputs"].items():
+        ref = np.asarray(vals, dtype=float)
+        got = printed.get(name, np.full(ref.shape, np.nan))
+        worst = max(worst, float(np.max(np.abs(got - ref)) / max(1.0, float(np.max(np.abs(ref))))) if ref.size else 0.0)
+    rows = [[f["name"], ", ".join(i["name"] for i in f["inputs"]), ", ".join(o["name"] for o in f["outputs"]), str(f["instructions"])]
+            for f in man["functions"]]
+    s.blocks.append(Table("design-functions", ["function", "inputs", "outputs", "operations"], rows,
+                          "Functions of the bundle.", "workbench codegen --design"))
+    verdict = "holds" if worst <= 1e-12 else "fails"
+    s.blocks.append(Table("design-example", ["check", "verdict", "evidence"],
+                          [["example.c (C) == CasADi VM at the design's default point", verdict, f"max rel. difference {worst:.2e}"]],
+                          "Generated code against the virtual machine.", "make example && ./example"))
+    s.data["design-codegen"] = {"functions": man["functions"], "example": ex, "sha256": man["sha256"], "max_rel_difference": worst}
+    _ = ca
+    return s
+
+
+def design_sections(design, *, quick=False, progress=None):
+    """The report's sections for ``design`` (module docstring)."""
+    progress = progress or (lambda name: None)
+    out = []
+    for name, build in (("model", lambda: model_section(design)), ("claims", lambda: claims_section(design)),
+                        ("simulation", lambda: simulation_section(design, quick)), ("codegen", lambda: codegen_section(design))):
+        progress(name)
+        out.append(build())
+    return out
+
+
+def build_design_report(design_file, out, *, quick=False, progress=None):
+    """Build the offline report of a design file into ``out`` (atomically)."""
+    from .designs import load_design
+    from .report import write_report
+
+    design = load_design(design_file)
+    sections = design_sections(design, quick=quick, progress=progress)
+    meta = {"title": f"Design report: {design.name}", "subtitle": design.title or f"{design.name} on robot '{design.robot.name}'",
+            "command": f"workbench report --design {Path(design_file).name}" + (" --quick" if quick else "")}
+    return write_report(out, sections, meta)
