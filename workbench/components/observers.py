@@ -9,6 +9,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..errors import WorkbenchError
 from .base import Observer, Param
 
 __all__ = ["luenberger", "high_gain"]
@@ -29,7 +30,17 @@ def luenberger(L=None):
         \qquad e = y \ominus \hat q,
 
     ``L = [L_1; L_2]`` is ``2n x n``, parameter ``L`` its column-major vector. Default:
-    ``L_1 = 200 I``, ``L_2 = 10^4 I`` (error poles at -100, -100 per joint).
+    ``L_1 = 200 I``, ``L_2 = 10^4 I`` (error poles at -100, -100 per joint). For a continuous
+    joint ``e`` is taken on the manifold and ``qhat`` integrates through ``T(qhat)``.
+
+    Parameters
+    ----------
+    L : array_like, shape (2n, n), optional
+        The gain matrix (checked against the robot when the closed loop is built).
+
+    States
+    ------
+    qhat (starts at the plant's ``q``), qdhat (starts at the plant's ``qd``).
     """
 
     def default(robot):
@@ -38,6 +49,9 @@ def luenberger(L=None):
 
     def law(c):
         n = c.n
+        if c.p["L"].numel() != 2 * n * n:
+            raise WorkbenchError(f"observer luenberger: L must be 2n x n = {2 * n} x {n} ({2 * n * n} entries, "
+                                 f"column-major), got {c.p['L'].numel()} entries")
         Lm = ca.reshape(c.p["L"], 2 * n, n)
         e = c.difference(c.z["qhat"], c.y)
         corr = ca.mtimes(Lm, e)
@@ -56,6 +70,13 @@ def high_gain(alpha1=2.0, alpha2=1.0, eps=0.01):
         \dot{\hat{\dot q}} = M_0^{-1}(\hat q)[\tau - h_0(\hat q, \hat{\dot q})] + \frac{\alpha_2}{\varepsilon^2} e,
 
     error poles at the roots of ``s^2 + alpha1 s + alpha2`` divided by ``eps``.
+
+    Parameters
+    ----------
+    alpha1, alpha2 : float
+        Coefficients of the error polynomial (> 0).
+    eps : float
+        Small parameter (s), > 0.
     """
 
     def law(c):
