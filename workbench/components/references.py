@@ -124,7 +124,7 @@ def read_samples(path, what, *, first="t"):
     """
     p = Path(path)
     if not p.is_file():
-        raise WorkbenchError(f"{what}: no such file {p.name!r}" + (f" in {p.parent}" if str(p.parent) not in ("", ".") else ""))
+        raise WorkbenchError(f"{what}: no such file {p.name!r}")
     try:
         text = p.read_text()
     except (OSError, UnicodeDecodeError) as exc:
@@ -150,52 +150,40 @@ def read_samples(path, what, *, first="t"):
     return header[1:], t, Y
 
 
-def _steps(t, knots):
-    """``[t >= knots[k]]`` for every knot (SX, 0 or 1)."""
-    return [ca.if_else(t >= float(k), 1, 0) for k in knots]
-
-
 def piecewise_cubic(t, knots, coeffs):
     r"""A piecewise cubic of ``t`` (SX) and its first two derivatives, constant outside.
 
     ``coeffs`` has shape ``(4, N - 1, m)`` as :attr:`scipy.interpolate.CubicSpline.c`
-    (highest power first); on ``[t_k, t_{k+1})``
+    (highest power first); with ``t_c = min(max(t, t_0), t_{N-1})`` on ``[t_k, t_{k+1})``
 
-    .. math::  y(t) = \sum_{j=0}^{3} c_{j,k} (t - t_k)^{3 - j},
+    .. math::
 
-    ``y = y(t_0)`` before ``t_0`` and ``y = y(t_{N-1})`` after ``t_{N-1}`` (derivatives 0).
-    The active piece's coefficients are selected by a telescoping sum of step indicators,
-    so the expression has ``O(N m)`` operations and one polynomial per component.
+        y(t) = \sum_{j=0}^{3} c_{j,k} (t_c - t_k)^{3 - j},\qquad
+        \dot y = [t_0 \le t \le t_{N-1}]\, y'(t_c),\qquad \ddot y = [t_0 \le t \le t_{N-1}]\, y''(t_c),
+
+    so ``y`` holds its end values outside ``[t_0, t_{N-1}]`` with zero derivatives. The
+    active piece's coefficients are selected by a telescoping sum of step indicators
+    ``[t >= t_k]``: ``O(N m)`` operations and one polynomial per component.
     """
     knots = np.asarray(knots, dtype=float)
     c = np.asarray(coeffs, dtype=float)
     N = knots.size
-    m = c.shape[2]
-    # pieces: -1 (before t0: constant), 0..N-2 (the spline), N-1 (after: constant)
-    start = np.zeros((4, m))
-    start[3] = c[3, 0]
-    h = knots[-1] - knots[-2]
-    end_val = ((c[0, -1] * h + c[1, -1]) * h + c[2, -1]) * h + c[3, -1]
-    end = np.zeros((4, m))
-    end[3] = end_val
-    pieces = [start] + [c[:, k, :] for k in range(N - 1)] + [end]
-    piece_knots = [knots[0]] + list(knots)
-    ind = _steps(t, knots)  # piece k (k >= 0) is active from knots[k]
-    coef = [ca.DM(pieces[0][j]) for j in range(4)]
-    origin = ca.SX(piece_knots[0])
-    for k in range(N):
-        dc = pieces[k + 1] - pieces[k]
+    tc = ca.fmin(ca.fmax(t, float(knots[0])), float(knots[-1]))
+    coef = [ca.DM(c[j, 0]) for j in range(4)]
+    origin = ca.SX(float(knots[0]))
+    for k in range(1, N - 1):
+        on = ca.if_else(tc >= float(knots[k]), 1, 0)
+        dc = c[:, k, :] - c[:, k - 1, :]
         for j in range(4):
             if np.any(dc[j] != 0):
-                coef[j] = coef[j] + ind[k] * ca.DM(dc[j])
-        dk = piece_knots[k + 1] - piece_knots[k]
-        if dk != 0:
-            origin = origin + ind[k] * dk
-    x = t - origin
+                coef[j] = coef[j] + on * ca.DM(dc[j])
+        origin = origin + on * float(knots[k] - knots[k - 1])
+    x = tc - origin
     c0, c1, c2, c3 = coef
+    inside = ca.if_else((t >= float(knots[0])) * (t <= float(knots[-1])), 1, 0)
     y = ((c0 * x + c1) * x + c2) * x + c3
-    yd = (3 * c0 * x + 2 * c1) * x + c2
-    ydd = 6 * c0 * x + 2 * c1
+    yd = inside * ((3 * c0 * x + 2 * c1) * x + c2)
+    ydd = inside * (6 * c0 * x + 2 * c1)
     return y, yd, ydd
 
 
