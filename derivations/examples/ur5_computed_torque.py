@@ -1,0 +1,85 @@
+"""Example design: UR5, computed torque with a Luenberger observer, 10 % model error.
+
+The true plant's bodies are 10 % heavier than the nominal model the controller and the
+observer use (``uncertainty = 0.1``: every body's ten inertial parameters scaled by 1.1);
+only the joint positions are measured. The reference is a modest sinusoid about a bent
+pose (0.2 rad per joint, 1 rad/s).
+
+- ``design()``: the :class:`workbench.Design` (``workbench simulate --design FILE``,
+  ``workbench codegen --design FILE --out DIR``, ``wb.simulate(design())``).
+- ``claims()``: (1) the error dynamics ``edd + Kd ed + Kp e = 0`` of the nominal closed loop
+  at the design's gains (fed by the true state), (2) the observer's linearised estimation-error
+  dynamics are Hurwitz at the design's gains along the reference (``workbench check --source FILE``).
+"""
+import casadi as ca
+import numpy as np
+
+import workbench as wb
+from workbench.claims import Cond, Condition, Domain, Identity
+from workbench.closed_loop import forward_dynamics, true_pi
+
+__all__ = ["design", "claims"]
+
+OFFSET = [0.0, -1.2, 1.4, -1.6, -1.57, 0.0]
+GAINS = {"Kp": 100.0, "Kd": 20.0}
+
+
+def design():
+    return wb.Design(
+        "ur5",
+        wb.controllers.computed_torque(**GAINS),
+        observer=wb.observers.luenberger(),
+        reference=wb.references.sinusoid(amplitude=0.2, omega=1.0, offset=OFFSET),
+        uncertainty=0.1,
+        horizon=5.0,
+        name="ur5_computed_torque",
+        title="UR5: computed torque + Luenberger observer, 10 % heavier plant",
+    )
+
+
+def claims():
+    d0 = design()
+    cl = d0.closed_loop()
+    robot = d0.robot
+    n, nb = robot.nv, robot.model.njoints - 1
+    sl = cl.param_slices()
+    p = np.concatenate([cl.p0[sl[f"controller.{k}"]] for k, _ in cl.blocks["controller"]])
+    Kp, Kd = cl.p0[sl["controller.Kp"]], cl.p0[sl["controller.Kd"]]
+
+    d = Domain("ur5: q, qr in [-pi, pi]^6, qd, qrd in [-2, 2]^6, qrdd in [-4, 4]^6; nominal plant; design gains")
+    d.param("Kp", Kp)
+    d.param("Kd", Kd)
+    q, qd = d.var("q", n, -np.pi, np.pi), d.var("qd", n, -2, 2)
+    qr, qrd, qrdd = d.var("qr", n, -np.pi, np.pi), d.var("qrd", n, -2, 2), d.var("qrdd", n, -4, 4)
+    tau = cl.controller_fn(0, q, qd, qr, qrd, qrdd, p)
+    qdd = forward_dynamics(robot, q, qd, tau, true_pi(robot, np.zeros(nb)))
+    residual = (qrdd - qdd) + Kd * (qrd - qd) + Kp * (qr - q)
+
+    def along_reference():
+        """max Re eig of the observer's error Jacobian at points of the design's reference."""
+        import importlib.util
+        from pathlib import Path
+
+        spec = importlib.util.spec_from_file_location("wb_example_claims_observers", Path(__file__).with_name("claims_observers.py"))
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        pts = []
+        names = cl.outputs.name_out()
+        x = np.zeros(cl.nx)
+        for t in np.linspace(0.0, d0.horizon, 51):
+            o = cl.outputs(t, x, cl.p0)
+            qr_, qrd_, qrdd_ = (np.asarray(o[names.index(k)]).ravel() for k in ("qr", "qrd", "qrdd"))
+            tau_ = np.asarray(cl.controller_fn(t, qr_, qrd_, qr_, qrd_, qrdd_, p)).ravel()
+            pts.append((qr_, qrd_, tau_))
+        return mod.linearised_error_spectrum(robot, d0.observer, samples=0, points=pts)
+
+    return [
+        Identity("ur5_computed_torque/error-dynamics", "edd + Kd ed + Kp e = 0 (nominal plant, true state)",
+                 residual, ca.DM.zeros(n), d, reading="e = qr - q; tau from the design's controller_fn",
+                 samples=100, starts=1),
+        Condition("ur5_computed_torque/observer-Hurwitz",
+                  "the Luenberger observer's linearised error dynamics are Hurwitz along the reference",
+                  [Cond("max Re eig(dz'/dz) < 0", along_reference, "<", 0.0)],
+                  Domain("ur5: 51 points of the reference over the horizon (plus the rest point)"),
+                  reading="A = d zdot / d z at z = x = (qr, qrd), tau = the controller's torque there"),
+    ]
