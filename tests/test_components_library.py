@@ -486,3 +486,36 @@ def test_registry_holds_the_library():
         for name, factory in kinds.items():
             doc = factory.__doc__ or ""
             assert ".. math::" in doc, f"{role} {name}: docstring without the law in a math block"
+
+
+def test_slotine_li_lyapunov_function_decreases_along_a_simulation():
+    """On a 20 % wrong plant, V = 1/2 s^T M_true s + 1/2 btilde^T Gamma^-1 btilde computed in
+    numpy (Pinocchio's crba on the true parameters) is non-increasing along the simulated
+    closed loop (CVODES on the CasADi VM), and V(t) - V(0) is the integral of -s^T K s."""
+    from workbench.simulate import simulate_design
+
+    R = robot_of("thesis-arm")
+    sym = R.symbolic()
+    theta = np.array([0.2, -0.15])
+    d = wb.Design(R, controllers.slotine_li(Lambda=4.0, K=8.0, Gamma=2.0), uncertainty=theta, horizon=2.0,
+                  reference=references.sinusoid(amplitude=0.6, omega=2.0), qd0=[0.5, -0.5], grid_step=0.0005)
+    res = simulate_design(d, backend="vm", overrides={"solver": {"abstol": 1e-11, "reltol": 1e-10}})
+    pi_true = np.concatenate([sym.pi[10 * b: 10 * b + 10] * (1 + theta[b]) for b in range(2)])
+    beta = sym.base.grouping @ pi_true
+    Ptrue = Pin(R.model, pi_true)
+    q, qd, qr, qrd = (np.asarray(res.x[k]) for k in ("q", "qd", "qr", "qrd"))
+    th = np.asarray(res.x["thetahat"])
+    V, W = [], []
+    for k in range(len(res.t)):
+        s = (qrd[k] - qd[k]) + 4.0 * (qr[k] - q[k])
+        bt = th[k] - beta
+        V.append(0.5 * s @ Ptrue.M(q[k]) @ s + 0.5 * bt @ bt / 2.0)
+        W.append(-8.0 * s @ s)
+    V, W = np.array(V), np.array(W)
+    assert V[0] > 0.1, V[0]
+    assert np.all(np.diff(V) <= 1e-9 * V[0]), f"V increases by {np.max(np.diff(V)):.3g}"
+    from scipy.integrate import cumulative_trapezoid
+
+    drop = cumulative_trapezoid(W, res.t, initial=0.0)  # V(t) - V(0) = int_0^t -s^T K s (O(dt^2) error)
+    err = np.max(np.abs((V - V[0]) - drop)) / V[0]
+    assert err < 3e-4, f"V(t) - V(0) differs from the integral of -s^T K s by {err:.3g} V(0)"
