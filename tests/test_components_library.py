@@ -519,3 +519,38 @@ def test_slotine_li_lyapunov_function_decreases_along_a_simulation():
     drop = cumulative_trapezoid(W, res.t, initial=0.0)  # V(t) - V(0) = int_0^t -s^T K s (O(dt^2) error)
     err = np.max(np.abs((V - V[0]) - drop)) / V[0]
     assert err < 3e-4, f"V(t) - V(0) differs from the integral of -s^T K s by {err:.3g} V(0)"
+
+
+@pytest.mark.parametrize("kind", ["pd_gravity", "computed_torque", "slotine_li", "sliding_mode", "passivity_based"])
+def test_every_controller_tracks_in_simulation(kind):
+    """End to end (CVODES on the CasADi VM, thesis arm, observer in the loop): starting 0.2 rad
+    off a sinusoid (a set point for PD + gravity) on the nominal plant (10 % heavier for the
+    adaptive Slotine-Li), the tracking error shrinks at least fivefold in 3 s."""
+    from workbench.simulate import simulate_design
+
+    R = robot_of("thesis-arm")
+    amp = 0.0 if kind == "pd_gravity" else 0.3
+    d = wb.Design(R, KINDS["controller"][kind](), observer=observers.high_gain(),
+                  uncertainty=0.1 if kind == "slotine_li" else 0.0, horizon=3.0,
+                  reference=references.sinusoid(amplitude=amp, omega=1.5, offset=[0.5, -0.3]), q0=[0.7, -0.1],
+                  grid_step=0.01)
+    res = simulate_design(d, backend="vm")
+    err = np.abs(np.asarray(res.x["q"]) - np.asarray(res.x["qr"])).max(axis=1)
+    final = err[res.t >= 2.5].max()
+    assert np.all(np.isfinite(err)) and final < err[0] / 5, f"{kind}: |e| from {err[0]:.3g} to {final:.3g}"
+
+
+def test_spline_reference_and_csv_disturbance_in_simulation(tmp_path):
+    """A clamped spline reference and a CSV joint-torque disturbance in one simulated loop."""
+    from workbench.simulate import simulate_design
+
+    R = robot_of("thesis-arm")
+    f = _write(tmp_path / "tau.csv", "t, tau1, tau2\n0, 0, 0\n0.5, 0.2, -0.1\n1.0, 0.0, 0.0\n")
+    ref = references.spline([0.0, 0.5, 1.0, 1.5], [[0, 0], [0.3, -0.2], [0.5, 0.1], [0.4, 0.0]])
+    d = wb.Design(R, controllers.computed_torque(), reference=ref, disturbance=disturbances.csv(f, target="joint"),
+                  horizon=2.0, grid_step=0.01)
+    res = simulate_design(d, backend="vm")
+    k = np.searchsorted(res.t, 0.5)
+    close(np.asarray(res.x["fext"])[k], [0.2, -0.1], 1e-12, "csv disturbance at t = 0.5 in the results")
+    close(np.asarray(res.x["qr"])[-1], [0.4, 0.0], 1e-12, "spline end value held")
+    assert np.abs(np.asarray(res.x["q"]) - np.asarray(res.x["qr"])).max() < 0.05
