@@ -65,8 +65,8 @@ def test_wrong_error_dynamics_fail():
 
 
 def test_observer_claim_fails_for_a_slow_observer():
-    """An observer whose gains are too low for the Kinova's light wrist is refuted (the
-    claim computes, it does not assume)."""
+    """A high-gain observer made slow (eps = 5 s: gains 0.4 and 0.04) is refuted on the UR5,
+    the default one holds (the claim computes, it does not assume)."""
     from workbench.components import observers
 
     mod = _module("claims_observers")
