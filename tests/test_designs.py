@@ -366,3 +366,28 @@ def test_singular_mass_matrix_and_massless_middle_link_refused(tmp_path):
     gap.write_text(MASSLESS_MIDDLE)
     with pytest.raises(wb.WorkbenchError, match="link 'a' has no <inertial> but lies between the moving joints 'j1' and 'j2'"):
         wb.load_robot(gap)
+
+
+def test_scenario_factory_arguments_and_relative_paths(tmp_path):
+    """kind = "csv" / "spline": factory arguments from the table, paths relative to the file."""
+    ts = np.linspace(0, 2, 21)
+    np.savetxt(tmp_path / "ref.csv", np.column_stack([ts, 0.2 * np.sin(ts), 0.1 * ts]), delimiter=",",
+               header="t,q1,q2", comments="")
+    (tmp_path / "sub").mkdir()
+    f = tmp_path / "sub" / "csv_ref.toml"
+    f.write_text('robot = "thesis-arm"\nhorizon = 1.0\n[controller]\nkind = "pd_gravity"\n'
+                 '[reference]\nkind = "csv"\npath = "../ref.csv"\n')
+    r = wb.run_scenario(f, backend="vm")
+    from scipy.interpolate import CubicSpline
+
+    cs = CubicSpline(ts, np.column_stack([0.2 * np.sin(ts), 0.1 * ts]), bc_type="clamped")
+    assert np.allclose(r.x["qr"], cs(r.t), atol=1e-12)
+    g = tmp_path / "spline.toml"
+    g.write_text('robot = "thesis-arm"\nhorizon = 1.0\n[controller]\nkind = "pd_gravity"\nKp = 50.0\n'
+                 '[reference]\nkind = "spline"\ntimes = [0.0, 0.5, 1.0]\nwaypoints = [[0.0, 0.0], [0.3, 0.1], [0.2, 0.4]]\n')
+    r = wb.run_scenario(g, backend="vm")
+    assert np.allclose(r.x["qr"][-1], [0.2, 0.4]) and r.parameters["parameters"]["controller"]["Kp"] == [50.0, 50.0]
+    bad = tmp_path / "bad.toml"
+    bad.write_text('robot = "thesis-arm"\nhorizon = 1.0\n[controller]\nkind = "pd_gravity"\n[reference]\nkind = "csv"\npath = "nope.csv"\n')
+    res = CliRunner().invoke(cli, ["simulate", "--scenario", str(bad), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "nope.csv" in res.stderr and "\n" not in res.stderr.strip()

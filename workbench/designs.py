@@ -218,7 +218,9 @@ def component_from_table(role, table, *, base=None, where=""):
     if kind is not None:
         if not isinstance(kind, str):
             raise WorkbenchError(f"{where}[{role}]: kind must be a string")
-        return by_kind(role, kind), table
+        if kind not in KINDS[role]:
+            by_kind(role, kind)  # the one-line error listing the known kinds
+        return _call_factory(KINDS[role][kind], table, base, f"{where}[{role}] kind {kind!r}")
     obj = load_object(fun, base=base, what=role)
     if isinstance(obj, Component):
         comp = obj
@@ -229,12 +231,7 @@ def component_from_table(role, table, *, base=None, where=""):
         except (TypeError, ValueError):
             required = []
         if not required:
-            try:
-                comp = obj()
-            except WorkbenchError:
-                raise
-            except Exception as exc:
-                raise WorkbenchError(f"{where}[{role}]: {fun}() failed: {type(exc).__name__}: {exc}") from None
+            comp, table = _call_factory(obj, table, base, f"{where}[{role}] {fun.rpartition(':')[2]}")
         else:  # a plain law: the table's entries are its parameters
             name = fun.rpartition(":")[2]
             comp = cls(name, obj, params={k: v for k, v in table.items()})
@@ -243,6 +240,41 @@ def component_from_table(role, table, *, base=None, where=""):
     if not isinstance(comp, cls):
         raise WorkbenchError(f"{where}[{role}]: {fun} gives a {type(comp).__name__}, not a workbench.{cls.__name__}")
     return comp, table
+
+
+PATH_ARGS = ("path", "file")
+
+
+def _call_factory(factory, table, base, what):
+    """Call a component factory with the table entries that are its arguments (and not
+    parameters of the component it returns); return ``(component, remaining values)``.
+    String arguments named ``path``/``file`` are relative to the scenario file."""
+    try:
+        names = set(inspect.signature(factory).parameters)
+    except (TypeError, ValueError):
+        names = set()
+    probe = None
+    try:
+        probe = factory()
+    except TypeError:
+        probe = None  # a factory with required arguments (spline, csv): they must come from the table
+    except WorkbenchError:
+        probe = None
+    params = set(probe.params) if isinstance(probe, Component) else set()
+    kwargs = {k: table[k] for k in list(table) if k in names and k not in params}
+    rest = {k: v for k, v in table.items() if k not in kwargs}
+    for k in PATH_ARGS:
+        if isinstance(kwargs.get(k), str) and base is not None and not Path(kwargs[k]).is_absolute():
+            kwargs[k] = str(Path(base) / kwargs[k])
+    if not kwargs and isinstance(probe, Component):
+        return probe, rest
+    try:
+        comp = factory(**kwargs)
+    except WorkbenchError as exc:
+        raise WorkbenchError(f"{what}: {exc}") from None
+    except Exception as exc:
+        raise WorkbenchError(f"{what}: {type(exc).__name__}: {exc}") from None
+    return comp, rest
 
 
 def design_from_scenario(sc):
