@@ -80,7 +80,7 @@ def test_observer_claim_fails_for_a_slow_observer():
 def test_example_designs_simulate(name, tol):
     d = wb.load_design(EXAMPLES / f"{name}.py")
     assert isinstance(d, wb.Design) and d.name == name
-    from workbench.simulate import simulate_design
+    from workbench.simulation import simulate_design
 
     res = simulate_design(d, backend="vm", overrides={"horizon": 0.5, "grid_step": 0.01})
     for k in ("q", "qd", "qr", "tau"):

@@ -201,12 +201,12 @@ MOVING = ("revolute", "continuous", "prismatic")
 
 
 def _check_massless_middle_links(root):
-    """Refuse a link without ``<inertial>`` between two moving joints (the middle of a chain).
+    """Refuse a body without ``<inertial>`` between two moving joints (the middle of a chain).
 
-    Pinocchio would silently give it zero inertia; a link that is moved by a joint and moves
-    another one is a body of the chain, and its mass must be stated (``<mass value="0"/>`` with a
-    zero ``<inertia>`` is accepted: it says so explicitly). Links reached through fixed joints
-    count as part of the same body.
+    Pinocchio would silently give it zero inertia; a body that is moved by a joint and moves
+    another one is part of the chain, and its mass must be stated (``<mass value="0"/>`` with a
+    zero ``<inertia>`` is accepted: it says so explicitly). Links joined by fixed joints are one
+    body: a massless frame fixed to a link with mass is fine.
     """
     parent_of, children = {}, {}
     for j in root.iter("joint"):
@@ -217,31 +217,35 @@ def _check_massless_middle_links(root):
         children.setdefault(par.get("link"), []).append((j.get("type"), j.get("name"), ch.get("link")))
     has_inertial = {l.get("name"): l.find("inertial") is not None for l in root.iter("link")}
 
-    def moved_by(link):  # the moving joint that carries this link (through fixed joints), or None
-        while link in parent_of:
-            jtype, jname, par = parent_of[link]
-            if jtype in MOVING:
-                return jname
-            link = par
-        return None
+    def body_root(link):  # the link whose parent joint moves (links joined by fixed joints are one body)
+        while link in parent_of and parent_of[link][0] not in MOVING:
+            link = parent_of[link][2]
+        return link
 
-    def moves(link):  # a moving joint downstream of this link through fixed joints, or None
-        for jtype, jname, ch in children.get(link, []):
-            if jtype in MOVING:
-                return jname
-            found = moves(ch)
-            if found:
-                return found
-        return None
+    def body_links(root):
+        out, todo = [], [root]
+        while todo:
+            lk = todo.pop()
+            out.append(lk)
+            todo += [ch for jtype, _, ch in children.get(lk, []) if jtype not in MOVING]
+        return out
 
+    seen = set()
     for link, ok in has_inertial.items():
         if ok:
             continue
-        above, below = moved_by(link), moves(link)
-        if above and below:
+        root = body_root(link)
+        if root in seen or root not in parent_of:  # the fixed base is not a moving body
+            continue
+        seen.add(root)
+        body = body_links(root)
+        if any(has_inertial.get(lk, False) for lk in body):
+            continue
+        below = [jname for lk in body for jtype, jname, _ in children.get(lk, []) if jtype in MOVING]
+        if below:
             raise WorkbenchError(
-                f"link '{link}' has no <inertial> but lies between the moving joints '{above}' and '{below}': "
-                "give it a mass and inertia (or an explicit zero mass)"
+                f"link '{root}' has no <inertial> but lies between the moving joints '{parent_of[root][1]}' and "
+                f"'{below[0]}': give it a mass and inertia (or an explicit zero mass)"
             )
 
 
