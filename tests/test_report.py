@@ -3,8 +3,9 @@
 The page is loaded from disk with the network closed to it, the browser console
 must stay free of errors, every section and every figure must be displayed with
 a non-zero size (figures decoded: naturalWidth > 0), and the screenshot of the
-rendered page must not be blank. Needs Debian's chromium and chromium-driver
-(installed by .ci/run).
+rendered page must not be blank. Needs Debian's chromium and chromium-driver:
+where they are missing the browser tests are skipped with that reason, unless
+WORKBENCH_REQUIRE_BROWSER=1 (set by .ci/run, which installs them) makes them fail.
 """
 import io
 import json
@@ -54,7 +55,10 @@ def _driver():
     chromium = shutil.which("chromium") or "/usr/bin/chromium"
     driver_path = shutil.which("chromedriver") or "/usr/bin/chromedriver"
     if not (Path(chromium).exists() and Path(driver_path).exists()):
-        pytest.fail("headless Chromium test needs Debian's chromium and chromium-driver (see .ci/run)")
+        why = "headless Chromium test needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver; see .ci/run)"
+        if os.environ.get("WORKBENCH_REQUIRE_BROWSER") == "1":
+            pytest.fail(why + " and WORKBENCH_REQUIRE_BROWSER=1")
+        pytest.skip(why)
     opts = webdriver.ChromeOptions()
     opts.binary_location = chromium
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

@@ -21,6 +21,7 @@ import click
 import numpy as np
 
 from .errors import WorkbenchError, atomic_output_dir
+from .paths import portable_path
 
 __all__ = ["derive", "derive_command", "render_markdown"]
 
@@ -99,7 +100,7 @@ def derive(source, *, closed_forms=None, samples=200, seed=20150402, progress=No
     return {
         "robot": {
             "name": robot.name,
-            "urdf": str(robot.urdf),
+            "urdf": portable_path(robot.urdf),
             "nq": robot.nq,
             "nv": robot.nv,
             "tip": robot.tip,
