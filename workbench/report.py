@@ -17,6 +17,8 @@ from __future__ import annotations
 import base64
 import html
 import json
+import re
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +27,7 @@ import click
 
 from .errors import WorkbenchError, atomic_output_dir
 
-__all__ = ["build_report", "report_command", "Section", "Figure", "Table"]
+__all__ = ["build_report", "compare_reports", "report_command", "render_html", "render_markdown", "Section", "Figure", "Table"]
 
 DEFAULT_OUT = Path("reports") / "khan2015"
 
@@ -51,6 +53,8 @@ class Table:
     caption: str
     source: str
     html_cols: tuple = ()  # columns whose cells are trusted HTML (MathML)
+    cell_classes: dict = field(default_factory=dict)  # (row, col) -> CSS class (e.g. "off": outside 0.8-1.25)
+    row_ids: list = field(default_factory=list)  # HTML id of each row (links into the table)
 
 
 @dataclass
@@ -58,7 +62,8 @@ class Section:
     id: str
     title: str
     intro: str = ""
-    blocks: list = field(default_factory=list)  # Figure | Table | str (paragraph) | ("math", mathml, latex)
+    # Figure | Table | str (paragraph) | ("math", mathml, latex) | ("heading", id, title) | ("html", html, markdown)
+    blocks: list = field(default_factory=list)
     data: dict = field(default_factory=dict)  # name -> JSON-serialisable, written to data/<name>.json
 
 
@@ -67,12 +72,32 @@ class Section:
 
 
 _CSS = """
-body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222;line-height:1.45}
-h1{border-bottom:2px solid #444}h2{border-bottom:1px solid #aaa;margin-top:2em}
-table{border-collapse:collapse;margin:1em 0;font-size:.9em}td,th{border:1px solid #bbb;padding:.25em .5em;vertical-align:top}
-th{background:#eee}.holds{background:#e6f4e6}.fails{background:#fbe3e3}.inconclusive{background:#fff5d6}
-figure{margin:1em 0}figure img{max-width:100%;border:1px solid #ddd}figcaption,.src{font-size:.85em;color:#555}
-code{background:#f4f4f4;padding:0 .2em}nav ul{columns:2}
+body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:0;color:#222;line-height:1.45}
+.layout{display:grid;grid-template-columns:16em minmax(0,1fr);gap:1.5em;max-width:1400px;margin:0 auto;padding:0 1em}
+nav.toc{position:sticky;top:0;align-self:start;max-height:100vh;overflow-y:auto;font-size:.85em;padding:.5em 0;border-right:1px solid #ddd}
+nav.toc ul{list-style:none;padding-left:.8em;margin:.2em 0}nav.toc>ul{padding-left:0}nav.toc a{text-decoration:none}
+nav.toc summary{font-weight:bold;cursor:pointer}
+main{min-width:0}
+@media (max-width:1000px){.layout{display:block}nav.toc{background:#fff;border-right:0;border-bottom:1px solid #ddd;max-height:45vh;z-index:2}nav.toc details:not([open]){max-height:2em}}
+h1{border-bottom:2px solid #444}h2{border-bottom:1px solid #aaa;margin-top:2em}h3{margin-top:1.6em}
+h2 .top,h3 .top{font-size:.6em;font-weight:normal;margin-left:.8em}
+table{border-collapse:collapse;margin:1em 0;font-size:.85em;max-width:100%}
+td,th{border:1px solid #bbb;padding:.25em .45em;vertical-align:top;overflow-wrap:anywhere}
+th{background:#eee}td.holds,td.fails,td.inconclusive{white-space:nowrap}td:first-child{min-width:6.5em;overflow-wrap:break-word}
+.holds{background:#e6f4e6}.fails{background:#fbe3e3}.inconclusive{background:#fff5d6}
+.off{background:#ffd9a8;font-weight:bold}.proven{background:#cdebd0}
+caption{caption-side:top;text-align:left;font-size:.9em;color:#444;padding:.2em 0}
+.figs{display:grid;grid-template-columns:repeat(2,minmax(0,1fr));gap:1em}
+@media (max-width:700px){.figs{grid-template-columns:minmax(0,1fr)}}
+figure{margin:0}figure img{width:100%;height:auto;border:1px solid #ddd}figcaption,.src{font-size:.85em;color:#555}
+code{background:#f4f4f4;padding:0 .2em;overflow-wrap:anywhere}
+.math{overflow-x:auto}
+.stmt i{font-family:'Times New Roman',serif}
+math mtable.wb-bmatrix{padding:0 .45em;border-left:1.5px solid currentColor;border-right:1.5px solid currentColor;
+background:linear-gradient(currentColor,currentColor) left top/.35em 1.5px no-repeat,
+linear-gradient(currentColor,currentColor) left bottom/.35em 1.5px no-repeat,
+linear-gradient(currentColor,currentColor) right top/.35em 1.5px no-repeat,
+linear-gradient(currentColor,currentColor) right bottom/.35em 1.5px no-repeat}
 """
 
 
@@ -84,13 +109,14 @@ def _cell_class(text):
 def _html_table(t):
     head = "".join(f"<th>{html.escape(str(h))}</th>" for h in t.header)
     body = []
-    for row in t.rows:
+    for r, row in enumerate(t.rows):
         cells = []
         for i, c in enumerate(row):
             content = str(c) if i in t.html_cols else html.escape(str(c))
-            cls = _cell_class(c)
+            cls = " ".join(x for x in (_cell_class(c), t.cell_classes.get((r, i), "")) if x)
             cells.append(f'<td class="{cls}">{content}</td>' if cls else f"<td>{content}</td>")
-        body.append("<tr>" + "".join(cells) + "</tr>")
+        rid = t.row_ids[r] if r < len(t.row_ids) and t.row_ids[r] else None
+        body.append((f'<tr id="{html.escape(rid)}">' if rid else "<tr>") + "".join(cells) + "</tr>")
     return (
         f'<table id="table-{t.name}"><caption>{html.escape(t.caption)}</caption><thead><tr>{head}</tr></thead>'
         f'<tbody>{"".join(body)}</tbody></table><p class="src">Produced by <code>{html.escape(t.source)}</code>; '
@@ -102,6 +128,10 @@ def _md_escape(s):
     return str(s).replace("|", "\\|").replace("\n", " ")
 
 
+def _strip_tags(s):
+    return html.unescape(re.sub(r"<[^>]+>", "", str(s)))
+
+
 def _md_table(t, latex_cols=None):
     lines = ["| " + " | ".join(_md_escape(h) for h in t.header) + " |", "|" + "---|" * len(t.header)]
     for row in t.rows:
@@ -109,8 +139,10 @@ def _md_table(t, latex_cols=None):
         for i, c in enumerate(row):
             if i in t.html_cols and latex_cols and i in latex_cols:
                 cells.append(latex_cols[i](c))
-            elif i in t.html_cols:
+            elif i in t.html_cols and str(c).lstrip().startswith("<math"):
                 cells.append("(MathML in index.html)")
+            elif i in t.html_cols:
+                cells.append(_md_escape(_strip_tags(c)))
             else:
                 cells.append(_md_escape(c))
         lines.append("| " + " | ".join(cells) + " |")
@@ -119,45 +151,78 @@ def _md_table(t, latex_cols=None):
     return "\n".join(lines)
 
 
+def _headings(s):
+    return [(b[1], b[2]) for b in s.blocks if isinstance(b, tuple) and b[0] == "heading"]
+
+
+_TOP = '<a class="top" href="#top">&uarr; top</a>'
+
+
 def render_html(sections, meta):
-    nav = "".join(f'<li><a href="#{s.id}">{html.escape(s.title)}</a></li>' for s in sections)
+    """The self-contained page: sticky contents, one heading per section and sub-heading, figures in a grid."""
+    nav = []
+    for s in sections:
+        subs = "".join(f'<li><a href="#{hid}">{html.escape(ht)}</a></li>' for hid, ht in _headings(s))
+        nav.append(f'<li><a href="#{s.id}">{html.escape(s.title)}</a>' + (f"<ul>{subs}</ul>" if subs else "") + "</li>")
     parts = [
         "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
+        '<html lang="en"><head><meta charset="utf-8"><meta name="viewport" content="width=device-width, initial-scale=1">',
         f"<title>{html.escape(meta['title'])}</title>",
         f"<style>{_CSS}</style></head><body>",
+        '<div class="layout">',
+        f'<nav class="toc"><details open><summary>Contents</summary><ul>{"".join(nav)}</ul></details></nav>',
+        '<main id="top">',
         f"<h1>{html.escape(meta['title'])}</h1>",
         f"<p>{html.escape(meta['subtitle'])}</p>",
-        f'<p class="src">Built by <code>{html.escape(meta["command"])}</code> in {meta["seconds"]:.1f} s; workbench {html.escape(meta["version"])}.</p>',
-        f"<nav><ul>{nav}</ul></nav>",
+        f'<p class="src">Built by <code>{html.escape(meta["command"])}</code>; workbench {html.escape(meta["version"])}.</p>',
     ]
     for s in sections:
-        parts.append(f'<section id="{s.id}"><h2>{html.escape(s.title)}</h2>')
+        parts.append(f'<section id="{s.id}"><h2>{html.escape(s.title)}{_TOP}</h2>')
         if s.intro:
             parts.append(f"<p>{html.escape(s.intro)}</p>")
+        figs = []
+
+        def flush():
+            if figs:
+                parts.append('<div class="figs">' + "".join(figs) + "</div>")
+                figs.clear()
+
         for b in s.blocks:
             if isinstance(b, Figure):
                 data = base64.b64encode(b.png).decode()
-                parts.append(
+                figs.append(
                     f'<figure id="fig-{html.escape(b.name)}"><img alt="{html.escape(b.caption)}" src="data:{b.mime};base64,{data}">'
                     f"<figcaption>{html.escape(b.caption)} Produced by <code>{html.escape(b.source)}</code>.</figcaption></figure>"
                 )
-            elif isinstance(b, Table):
+                continue
+            flush()
+            if isinstance(b, Table):
                 parts.append(_html_table(b))
             elif isinstance(b, tuple) and b[0] == "math":
                 parts.append(f'<div class="math">{b[1]}</div>')
+            elif isinstance(b, tuple) and b[0] == "heading":
+                parts.append(f'<h3 id="{html.escape(b[1])}">{html.escape(b[2])}{_TOP}</h3>')
+            elif isinstance(b, tuple) and b[0] == "html":
+                parts.append(b[1])
             else:
                 parts.append(f"<p>{html.escape(str(b))}</p>")
+        flush()
         parts.append("</section>")
-    parts.append("</body></html>")
+    parts.append("</main></div></body></html>")
     return "\n".join(parts)
 
 
 def render_markdown(sections, meta):
-    out = [f"# {meta['title']}", "", meta["subtitle"], "", f"Built by `{meta['command']}` in {meta['seconds']:.1f} s; workbench {meta['version']}.", ""]
-    out += [f"- [{s.title}](#{s.id})" for s in sections] + [""]
+    """The same content for a code host: figures as files, LaTeX for the mathematics."""
+    out = [f"# {meta['title']}", "", meta["subtitle"], "", f"Built by `{meta['command']}`; workbench {meta['version']}.", ""]
     for s in sections:
-        out += [f'<a id="{s.id}"></a>', f"## {s.title}", ""]
+        out.append(f"- [{s.title}](#{s.id})")
+        out += [f"  - [{ht}](#{hid})" for hid, ht in _headings(s)]
+    out.append("")
+    top = "[↑ top](#top)"
+    out.insert(0, '<a id="top"></a>')
+    for s in sections:
+        out += [f'<a id="{s.id}"></a>', f"## {s.title}", "", top, ""]
         if s.intro:
             out += [s.intro, ""]
         for b in s.blocks:
@@ -167,6 +232,10 @@ def render_markdown(sections, meta):
                 out += [_md_table(b), ""]
             elif isinstance(b, tuple) and b[0] == "math":
                 out += ["$$", b[2], "$$", ""]
+            elif isinstance(b, tuple) and b[0] == "heading":
+                out += [f'<a id="{b[1]}"></a>', f"### {b[2]}", "", top, ""]
+            elif isinstance(b, tuple) and b[0] == "html":
+                out += [b[2], ""]
             else:
                 out += [str(b), ""]
     return "\n".join(out) + "\n"
@@ -175,31 +244,66 @@ def render_markdown(sections, meta):
 # ----------------------------------------------------------------------------
 # building
 
+#: Section builders in report order (the summary is built last: it reads the audit's verdicts).
+SECTION_NAMES = ("audit", "model", "stability", "codegen", "simulations", "synchronization", "performance", "summary")
+_ORDER = ("summary", "model", "audit", "stability", "codegen", "simulations", "synchronization", "performance")
+
+#: Keys of machine-dependent values (wall-clock times); kept out of the committed data/*.json
+#: and written to ``timings.json`` (not committed: see .gitignore).
+_MACHINE_KEY = re.compile(r"(^|_)wall($|_)|^t_wall|build_time|^seconds$|_seconds$")
+#: Significant digits kept in data/*.json (round-off below that is not part of the result).
+DIGITS = 10
+#: Tolerances of ``workbench report --check``: values within them are the same result.
+CHECK_RTOL, CHECK_ATOL = 1e-6, 1e-9
+
 
 def _sections(quick, progress):
     from . import report_sections as rs
 
-    builders = [
-        ("model", rs.model_section),
-        ("audit", rs.audit_section),
-        ("stability", rs.stability_section),
-        ("codegen", rs.codegen_section),
-        ("simulations", rs.simulations_section),
-        ("synchronization", rs.synchronization_section),
-        ("performance", rs.performance_section),
-    ]
-    out = []
-    for name, build in builders:
-        progress(name)
-        out.append(build(quick=quick))
-    return out
+    built = {}
+    for name in SECTION_NAMES:
+        build = getattr(rs, f"{name}_section")
+        t0 = time.perf_counter()
+        progress(name, "start", 0.0)
+        kwargs = {"progress": (lambda frac, label, _n=name: progress(_n, label, frac))} if name in rs.PROGRESS_SECTIONS else {}
+        built[name] = build(quick=quick, **kwargs)
+        progress(name, "done", time.perf_counter() - t0)
+    return [built[n] for n in _ORDER]
+
+
+def _split_machine(obj, path="", out=None):
+    """(deterministic copy of ``obj`` with floats rounded to DIGITS, {path: machine-dependent value})."""
+    import math
+
+    out = {} if out is None else out
+    if isinstance(obj, dict):
+        keep = {}
+        for k, v in obj.items():
+            if isinstance(k, str) and _MACHINE_KEY.search(k) and isinstance(v, (int, float)) and not isinstance(v, bool):
+                out[f"{path}/{k}"] = v
+                continue
+            keep[k] = _split_machine(v, f"{path}/{k}", out)[0]
+        return keep, out
+    if isinstance(obj, (list, tuple)):
+        return [_split_machine(v, f"{path}/{i}", out)[0] for i, v in enumerate(obj)], out
+    if isinstance(obj, float) and math.isfinite(obj) and obj != 0.0:
+        return float(f"{obj:.{DIGITS}g}"), out
+    return obj, out
+
+
+def _plain_json(obj):
+    return json.loads(json.dumps(obj, default=_jsonable))
 
 
 def build_report(out=DEFAULT_OUT, *, quick=False, progress=None):
-    """Build the report into ``out`` (atomically); return the output path."""
+    """Build the report into ``out`` (atomically); return the output path.
+
+    Every committed file is deterministic: wall-clock times go to ``timings.json``
+    (ignored by git), data are rounded to ``DIGITS`` significant digits, no machine path.
+    """
     from . import __version__
 
-    progress = progress or (lambda name: None)
+    progress = progress or (lambda name, label, x: None)
     t0 = time.perf_counter()
     sections = _sections(quick, progress)
     cmd = "workbench report" + (" --quick" if quick else "")
@@ -208,9 +312,9 @@ def build_report(out=DEFAULT_OUT, *, quick=False, progress=None):
         "subtitle": "M. A. R. Khan, Observer based robust adaptive tracking for uncertain robot manipulators with "
         "external force disturbance rejection, MSc thesis, KFUPM, 2015 — every verdict below was computed by the workbench.",
         "command": cmd,
-        "seconds": time.perf_counter() - t0,
         "version": __version__,
     }
+    timings = {"command": cmd, "total_seconds": None, "values": {}}
     out = Path(out)
     with atomic_output_dir(out) as tmp:
         try:
@@ -218,16 +322,24 @@ def build_report(out=DEFAULT_OUT, *, quick=False, progress=None):
             (tmp / "data").mkdir()
             for s in sections:
                 for name, d in s.data.items():
-                    (tmp / "data" / f"{name}.json").write_text(json.dumps(d, indent=2, default=_jsonable))
+                    if name.startswith("bench-"):  # copies of bench/results (recorded, committed there)
+                        clean = _plain_json(d)
+                    else:
+                        clean, machine = _split_machine(_plain_json(d))
+                        timings["values"].update({f"{name}{k}": v for k, v in machine.items()})
+                    (tmp / "data" / f"{name}.json").write_text(json.dumps(clean, indent=2) + "\n")
                 for b in s.blocks:
                     if isinstance(b, Figure):
                         (tmp / "figures" / b.name).write_bytes(b.png)
                     elif isinstance(b, Table):
-                        (tmp / "data" / f"{b.name}.json").write_text(
-                            json.dumps({"caption": b.caption, "source": b.source, "header": b.header, "rows": b.rows}, indent=2, default=_jsonable)
-                        )
+                        rows = [[_strip_tags(c) if i in b.html_cols and not str(c).lstrip().startswith("<math") else c
+                                 for i, c in enumerate(r)] for r in b.rows]
+                        d = {"caption": b.caption, "source": b.source, "header": b.header, "rows": rows}
+                        (tmp / "data" / f"{b.name}.json").write_text(json.dumps(d, indent=2, default=_jsonable) + "\n")
             (tmp / "index.html").write_text(render_html(sections, meta))
             (tmp / "README.md").write_text(render_markdown(sections, meta))
+            timings["total_seconds"] = round(time.perf_counter() - t0, 1)
+            (tmp / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")
         except OSError as exc:
             raise WorkbenchError(f"cannot write report folder {out}: {exc.strerror or exc}") from None
     return out
@@ -243,19 +355,113 @@ def _jsonable(x):
     return str(x)
 
 
+def _diff(a, b, path=""):
+    """First difference between two JSON values beyond the check tolerances (None if the same)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if set(a) != set(b):
+            return f"{path or '/'}: keys differ ({sorted(set(a) ^ set(b))[:5]})"
+        for k in a:
+            d = _diff(a[k], b[k], f"{path}/{k}")
+            if d:
+                return d
+        return None
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return f"{path}: {len(a)} vs {len(b)} entries"
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = _diff(x, y, f"{path}/{i}")
+            if d:
+                return d
+        return None
+    num = (int, float)
+    if isinstance(a, num) and isinstance(b, num) and not isinstance(a, bool) and not isinstance(b, bool):
+        if a == b or abs(a - b) <= CHECK_ATOL + CHECK_RTOL * max(abs(a), abs(b)):
+            return None
+        return f"{path}: {a!r} vs {b!r}"
+    return None if a == b else f"{path}: {str(a)[:60]!r} vs {str(b)[:60]!r}"
+
+
+def compare_reports(committed, fresh):
+    """Differences between the ``data/*.json`` of two report folders: ``[(file, what), ...]``.
+
+    Numbers agree within ``CHECK_RTOL`` relative plus ``CHECK_ATOL`` absolute (round-off
+    differs between machines); everything else must be equal.
+    """
+    committed, fresh = Path(committed), Path(fresh)
+    a = {p.name for p in (committed / "data").glob("*.json")}
+    b = {p.name for p in (fresh / "data").glob("*.json")}
+    diffs = [(n, "only in the committed report") for n in sorted(a - b)]
+    diffs += [(n, "missing from the committed report") for n in sorted(b - a)]
+    for n in sorted(a & b):
+        try:
+            x = json.loads((committed / "data" / n).read_text())
+        except ValueError as exc:
+            diffs.append((n, f"not JSON: {exc}"))
+            continue
+        d = _diff(x, json.loads((fresh / "data" / n).read_text()))
+        if d:
+            diffs.append((n, d))
+    return diffs
+
+
+class _Progress:
+    """Terminal: a bar that moves within sections. Otherwise: one line per section on stderr."""
+
+    def __init__(self, total):
+        self.total, self.done = total, 0
+        self.tty = sys.stderr.isatty()
+        self.bar = None
+        if self.tty:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=float(total), desc="report", file=sys.stderr, leave=False,
+                            bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} sections [{elapsed}] {postfix}")
+
+    def __call__(self, name, label, x):
+        if label == "done":
+            self.done += 1
+            if self.bar is None:
+                print(f"report: [{self.done}/{self.total}] {name} ({x:.1f} s)", file=sys.stderr, flush=True)
+            else:
+                self.bar.n = self.done
+                self.bar.set_postfix_str(name)
+            return
+        if self.bar is not None:
+            self.bar.n = self.done + min(max(float(x), 0.0), 0.999)
+            self.bar.set_postfix_str(name if label == "start" else f"{name}: {label}")
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
 @click.command("report")
 @click.option("--out", "out", type=click.Path(file_okay=False), default=str(DEFAULT_OUT), show_default=True)
-@click.option("--quick", is_flag=True, help="Shorter simulations and fewer samples (well under a minute).")
-def report_command(out, quick):
+@click.option("--quick", is_flag=True, help="Cases 1 and 4, shorter horizons, fewer samples (about half the time).")
+@click.option("--check", "check", is_flag=True,
+              help="Build into a temporary folder and compare its data/*.json with OUT; exit 1 if OUT is stale.")
+def report_command(out, quick, check):
     """Build the full offline report (index.html, README.md, data/, figures/)."""
-    from tqdm import tqdm
+    import tempfile
 
-    bar = tqdm(total=7, desc="report", unit="section", disable=None, leave=False)
-
-    def progress(name):
-        bar.set_postfix_str(name)
-        bar.update(1)
-
-    path = build_report(out, quick=quick, progress=progress)
-    bar.close()
-    click.echo(f"wrote {Path(path).resolve() / 'index.html'}")
+    bar = _Progress(len(SECTION_NAMES))
+    try:
+        if check:
+            if not (Path(out) / "data").is_dir():
+                raise WorkbenchError(f"--check: {out} holds no report (no data/ folder)")
+            with tempfile.TemporaryDirectory() as tmp:
+                fresh = build_report(Path(tmp) / "fresh", quick=quick, progress=bar)
+                bar.close()
+                diffs = compare_reports(out, fresh)
+            if diffs:
+                for n, what in diffs:
+                    click.echo(f"stale: data/{n}: {what}")
+                click.echo(f"{out} is not what the code builds ({len(diffs)} file(s)); run `workbench report`"
+                           + (" --quick" if quick else ""))
+                sys.exit(1)
+            click.echo(f"{out}: data/*.json match a fresh build")
+            return
+        path = build_report(out, quick=quick, progress=bar)
+    finally:
+        bar.close()
+    click.echo(f"wrote {Path(path) / 'index.html'}")

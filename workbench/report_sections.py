@@ -6,9 +6,10 @@ code, simulations, synchronization, performance. Each returns a
 """
 from __future__ import annotations
 
-import functools
 import io
 import json
+import re
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy as np
 from .report import Figure, Section, Table
 
 __all__ = [
+    "summary_section",
     "model_section",
     "audit_section",
     "stability_section",
@@ -23,6 +25,8 @@ __all__ = [
     "simulations_section",
     "synchronization_section",
     "performance_section",
+    "audit_pairs",
+    "pretty_statement",
 ]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -85,13 +89,15 @@ def model_section(quick=False):
             "workbench derive --robot thesis-arm",
         )
     )
-    ch3 = [(c, v) for c, v in audit_pairs() if c.id.startswith("3.")]
+    ch3 = [(c, v) for c, v in audit_pairs(quick) if _chapter(c.id) == "3"]
     t, _ = _claims_table(
         "model-printed-vs-derived",
         ch3,
-        "The printed model equations (3.3)-(3.25) against the model derived from the URDF (verdicts of the claims engine).",
+        "The printed model equations (3.3)-(3.25) against the model derived from the URDF (verdicts of the claims engine); "
+        "these are the chapter 3 rows of the audit, shown here only.",
         "workbench check --source khan2015 --only <id>",
     )
+    s.blocks.append(("heading", "audit-ch3", "Chapter 3: printed model vs derived"))
     s.blocks.append(t)
     s.data["derivation-thesis-arm"] = d
     return s
@@ -101,65 +107,212 @@ def _fmt_point(point):
     parts = []
     for k, v in point.items():
         if isinstance(v, (list, tuple)):
-            parts.append(f"{k}={np.round(np.asarray(v, dtype=float), 4).tolist()}")
+            parts.append(f"{k} = {np.round(np.asarray(v, dtype=float), 4).tolist()}")
         else:
-            parts.append(f"{k}={float(v):.4g}")
+            parts.append(f"{k} = {float(v):.4g}")
     return ", ".join(parts)
+
+
+def _num(x):
+    if isinstance(x, (int, float)) and not isinstance(x, bool):
+        return f"{x:.4g}"
+    if isinstance(x, (list, tuple)):
+        return str(np.round(np.asarray(x, dtype=float), 4).tolist())
+    return str(x)
+
+
+def _sides(d):
+    parts = [f"{k} = {_num(d[k])}" for k in ("lhs", "rhs") if k in d and d[k] is not None]
+    return ", ".join(parts)
+
+
+def _fmt_cex(r):
+    """The counterexample cell: where the claim fails and both sides there (the point once, never a bare "; ")."""
+    cex = r.get("counterexample")
+    if not cex:
+        return ""
+    sides = _sides(cex)
+    conds = [c for c in (r.get("evidence") or {}).get("conditions", []) if c.get("verdict") == "fails"]
+    if conds:  # a Condition: every failing condition with its two sides, at the stated gains
+        where = "at the stated values" if not cex.get("point") else f"at {_fmt_point(cex['point'])}"
+        items = []
+        for c in conds:
+            sub = c.get("counterexample") or {}
+            cs = _sides(c) or _sides(sub)
+            pt = f" at {_fmt_point(sub['point'])}" if sub.get("point") and sub.get("point") != cex.get("point") else ""
+            items.append(f"{c.get('condition', '?')}" + (f": {cs}" if cs else "") + pt
+                         + (f" ({c['reading']})" if c.get("reading") else ""))
+        return f"fails {where}: " + "; ".join(items)
+    label = cex.get("condition")
+    if cex.get("point"):
+        return f"at {_fmt_point(cex['point'])}: {sides}" + (f" ({label})" if label else "")
+    return f"{label}: {sides}" if label else f"at the stated values: {sides}"
+
+
+def _fmt_evidence(r, v):
+    """Method and search effort; the failing point is in the counterexample column, not repeated here."""
+    summary = v.summary()
+    if not r.get("counterexample"):
+        return summary
+    parts = [p for p in summary.split("; ") if not p.lstrip().startswith(("lhs=", "lhs ="))]
+    ev = r.get("evidence") or {}
+    extra = [f"{k.replace('_', ' ')} {ev[k]}" for k in ("samples", "ipopt_starts") if k in ev]
+    return "; ".join(parts + [x for x in extra if x not in " ".join(parts)]) or r.get("method", "")
+
+
+def _anchor(claim_id):
+    return "claim-" + re.sub(r"[^A-Za-z0-9_.-]", "_", claim_id)
 
 
 def _claims_table(name, pairs, caption, source):
     from .claims.reporting import record
 
-    rows, records = [], []
+    rows, records, ids = [], [], []
     for c, v in pairs:
         r = record(c, v)
         records.append(r)
-        cex = r.get("counterexample")
-        cex_s = f"{_fmt_point(cex['point'])}; lhs = {cex['lhs']:.4g}, rhs = {cex['rhs']:.4g}" if cex else ""
-        rows.append([r["id"], r["statement"], r.get("reading") or "", r["verdict"], v.summary(), cex_s])
-    t = Table(name, ["id", "printed statement", "reading", "verdict", "evidence", "counterexample (re-evaluated)"], rows, caption, source)
+        ids.append(_anchor(r["id"]))
+        rows.append([r["id"], pretty_statement(r["statement"]), r.get("reading") or "", r["verdict"], _fmt_evidence(r, v), _fmt_cex(r)])
+    t = Table(name, ["id", "printed statement", "reading", "verdict", "evidence", "counterexample (re-evaluated)"], rows, caption,
+              source, html_cols=(1,), row_ids=ids)
     return t, records
 
 
-@functools.lru_cache(maxsize=1)
-def audit_pairs():
-    """``(claim, verdict)`` pairs of the whole khan2015 check, computed once per report."""
-    import os
+def _chapter(claim_id):
+    m = re.search(r"\d+", claim_id)  # "5.17", "T5.1", "R6.5" (remarks) -> chapter 5, 5, 6
+    return m.group() if m else "other"
 
+
+#: Sections whose builders take ``progress(fraction, label)``.
+PROGRESS_SECTIONS = ("audit", "simulations")
+#: ``--quick`` audits these claims only: the model (chapter 3), the theorems and the remarks.
+QUICK_CLAIMS = re.compile(r"^(3\.|T\d|R\d)")
+_AUDIT_CACHE = {}
+
+
+def audit_pairs(quick=False, progress=None):
+    """``(claim, verdict)`` pairs of the khan2015 check, computed once per report (and per ``quick``)."""
+    import os
+    import threading
+
+    key = bool(quick)
+    if key in _AUDIT_CACHE:
+        return _AUDIT_CACHE[key]
     from .check import run_check
 
-    return tuple(run_check("khan2015", jobs=min(2, os.cpu_count() or 1)))
+    only = None
+    if quick:
+        from .claims import load_claims
+
+        only = [",".join(c.id for c in load_claims("khan2015") if QUICK_CLAIMS.match(c.id))]
+    box = {}
+
+    def work():
+        try:
+            box["pairs"] = tuple(run_check("khan2015", only=only, jobs=min(2, os.cpu_count() or 1)))
+        except BaseException as exc:  # re-raised in the caller's thread
+            box["error"] = exc
+
+    th = threading.Thread(target=work, daemon=True)
+    t0 = time.perf_counter()
+    th.start()
+    expected = _expected_check_seconds() * (0.3 if quick else 1.0)
+    while th.is_alive():
+        th.join(0.5)
+        if progress:
+            el = time.perf_counter() - t0
+            progress(min(0.95, el / expected), f"checking claims ({el:.0f} s)")
+    if "error" in box:
+        raise box["error"]
+    _AUDIT_CACHE[key] = box["pairs"]
+    return box["pairs"]
 
 
-def audit_section(quick=False):
-    """Every claim of chapters 3 and 5 (and 6 where present) with its computed verdict."""
+def _expected_check_seconds():
+    """The recorded wall time of `workbench check` (bench/results/check.json), for the progress bar only."""
+    try:
+        return max(5.0, float(json.loads((ROOT / "bench" / "results" / "check.json").read_text())["total_seconds"]))
+    except (OSError, ValueError, KeyError, TypeError):
+        return 40.0
+
+
+def audit_section(quick=False, progress=None):
+    """Every claim of chapters 5 and 6 with its computed verdict (chapter 3: in the model section)."""
     s = Section(
         "audit",
         "The audit (every printed claim)",
         "Each printed equation as a claim, keyed by its equation number, with a verdict computed by the claims engine "
         "(exact symbolic zero where CasADi or SymPy shows it, otherwise seeded sampling plus IPOPT; counterexamples are "
         "re-evaluated directly). Where a printed claim fails, the claim the derivation supports is stated and checked "
-        "under the id suffix -corrected.",
+        "under the id suffix -corrected. The chapter 3 rows are in the model section.",
     )
-    pairs = audit_pairs()
+    pairs = audit_pairs(quick, progress)
     counts = {}
     for _, v in pairs:
         counts[v.verdict] = counts.get(v.verdict, 0) + 1
     s.intro += " Totals: " + ", ".join(f"{k} {n}" for k, n in sorted(counts.items())) + f" of {len(pairs)} claims."
+    if quick:
+        s.intro += (" This is a --quick build: only the chapter 3 claims, the theorems (T...) and the remarks (R...) are "
+                    "checked; `workbench report` checks every claim.")
     chapters = {}
-    import re
-
     for c, v in pairs:
-        m = re.search(r"\d+", c.id)  # "5.17", "T5.1", "R6.5" (remarks) -> chapter 5, 5, 6
-        chapters.setdefault(m.group() if m else "other", []).append((c, v))
+        chapters.setdefault(_chapter(c.id), []).append((c, v))
     all_records = []
-    for ch in sorted(chapters):
+    for ch in sorted(chapters, key=lambda x: (not x.isdigit(), int(x) if x.isdigit() else 0, x)):
         t, recs = _claims_table(
             f"audit-ch{ch}", chapters[ch], f"Chapter {ch} claims of Khan (2015).", "workbench check --source khan2015 --json"
         )
-        s.blocks.append(t)
         all_records += recs
+        if ch == "3":  # shown once, in the model section (same table)
+            s.data[f"audit-ch{ch}"] = {"caption": t.caption, "source": t.source, "header": t.header,
+                                       "rows": [[re.sub(r"<[^>]+>", "", str(x)) if i == 1 else x for i, x in enumerate(r)] for r in t.rows],
+                                       "shown_in": "model-printed-vs-derived"}
+            continue
+        s.blocks.append(("heading", f"audit-ch{ch}", f"Chapter {ch}" if ch.isdigit() else "Other claims"))
+        s.blocks.append(t)
     s.data["audit"] = {"claims": all_records}
+    return s
+
+
+THEOREMS = ("T5.1", "T5.2", "T5.3", "T6.1")
+
+
+def summary_section(quick=False):
+    """The verdicts at a glance: each theorem, and the counts proven / unrefuted / fails / inconclusive."""
+    from .claims.reporting import record
+
+    pairs = audit_pairs(quick)
+    recs = [(record(c, v), v) for c, v in pairs]
+    n_proven = sum(1 for r, _ in recs if r["verdict"] == "holds" and bool(r.get("proven", False)))
+    n_holds = sum(1 for r, _ in recs if r["verdict"] == "holds")
+    n_fails = sum(1 for r, _ in recs if r["verdict"] == "fails")
+    n_inc = sum(1 for r, _ in recs if r["verdict"] == "inconclusive")
+    s = Section(
+        "summary",
+        "Verdicts at a glance",
+        f"{len(recs)} claims checked: {n_proven} proven (an exact or certified argument), {n_holds - n_proven} unrefuted "
+        f"(hold on every sample and every IPOPT search, which is evidence, not proof), {n_fails} fail (a re-evaluated "
+        f"counterexample), {n_inc} inconclusive." + (" (--quick build: a subset of the claims.)" if quick else ""),
+    )
+    by_id = {r["id"]: (r, v) for r, v in recs}
+    rows, ids = [], []
+    for k, tid in enumerate(THEOREMS):
+        if tid not in by_id:
+            continue
+        r, v = by_id[tid]
+        kind = "proven" if r["verdict"] == "holds" and r.get("proven", False) else (
+            "unrefuted" if r["verdict"] == "holds" else r["verdict"])
+        subs = [(x["id"], x["verdict"]) for x, _ in recs if x["id"].startswith(tid + "/")]
+        rows.append([f'<a href="#{_anchor(tid)}">{tid}</a>', pretty_statement(r["statement"]), r["verdict"], kind,
+                     ", ".join(f'<a href="#{_anchor(i)}">{i}</a> {vd}' for i, vd in subs)])
+        ids.append(None)
+    s.blocks.append(Table("summary-theorems", ["theorem", "statement", "verdict", "kind of evidence", "its parts"], rows,
+                          "The theorems of chapters 5 and 6 with their computed verdicts; the ids link to the audit rows.",
+                          "workbench check --source khan2015", html_cols=(0, 1, 4)))
+    s.blocks.append(Table("summary-counts", ["proven", "unrefuted", "fails", "inconclusive", "claims"],
+                          [[n_proven, n_holds - n_proven, n_fails, n_inc, len(recs)]],
+                          "Counts over every claim of the audit ('proven' read from each verdict's record, false when absent).",
+                          "workbench check --source khan2015 --json"))
     return s
 
 
@@ -327,18 +480,42 @@ def codegen_section(quick=False):
     return s
 
 
-#: Values read off the thesis figures (EQUATIONS.md, "Values read off the thesis figures").
-THESIS_PEAK_TAU = {
-    "ch5-chgo-case1": 25, "ch5-chgo-case2": 40, "ch5-chgo-case3": 35, "ch5-chgo-case4": 40,
-    "ch5-tvhgo-case1": 25, "ch5-tvhgo-case2": 90, "ch5-tvhgo-case3": 30, "ch5-tvhgo-case4": 80,
-}
-THESIS_VEL_ERR = {
-    "ch5-chgo-case1": "order 1e-7", "ch5-chgo-case3": "order 1e-7", "ch5-chgo-case4": "order 1e-6",
-    "ch5-tvhgo-case1": "1 to 6 rad/s", "ch5-tvhgo-case2": "1 to 6 rad/s", "ch5-tvhgo-case3": "1 to 6 rad/s", "ch5-tvhgo-case4": "1 to 6 rad/s",
-}
+#: Where the values read off the thesis's figures live (with the figure each is read from).
+THESIS_VALUES = "derivations/khan2015/thesis_values.toml"
+#: A computed / thesis ratio outside this band is flagged and linked to its explanation.
+RATIO_BAND = (0.8, 1.25)
 
 
-def simulations_section(quick=False):
+def thesis_values():
+    """The values read off the thesis figures (``derivations/khan2015/thesis_values.toml``)."""
+    import tomllib
+
+    return tomllib.loads((ROOT / THESIS_VALUES).read_text())
+
+
+def _ratio_cell(ours, ref, anchor):
+    """(html, css class): the ratio ours / ref, flagged and linked to ``anchor`` when outside RATIO_BAND.
+
+    .. math::
+
+        r = \\frac{\\text{computed}}{\\text{thesis}}, \\qquad r \\notin [0.8, 1.25] \\Rightarrow \\text{flagged}
+    """
+    if ref in (None, 0):
+        return "", ""
+    r = ours / ref
+    if RATIO_BAND[0] <= r <= RATIO_BAND[1]:
+        return f"{r:.2f}", ""
+    return f'<a href="#{anchor}" title="outside {RATIO_BAND[0]}-{RATIO_BAND[1]}: why">{r:.2f}</a>', "off"
+
+
+def _html_par(anchor, text, bold=""):
+    import html as _h
+
+    lead = f"<b>{_h.escape(bold)}</b> " if bold else ""
+    return ("html", f'<p id="{anchor}">{lead}{_h.escape(text)}</p>', (f"**{bold}** " if bold else "") + text)
+
+
+def simulations_section(quick=False, progress=None):
     """Every chapter 5 scenario, its thesis-style figures, and the comparison with the thesis's figures."""
     import tempfile
 
@@ -351,17 +528,24 @@ def simulations_section(quick=False):
         "Every chapter 5 scenario (derivations/khan2015/scenarios/), simulated by CVODES (BDF, exact Jacobian) "
         "on the generated C right-hand side. Quantities the thesis leaves open are chosen in the TOML files, each with its reason.",
     )
+    tv = thesis_values()
+    peaks_ref = {k: v["value"] for k, v in tv["peak_abs_tau"].items()}
+    vel_ref = {k: v["text"] for k, v in tv["velocity_estimation_error"].items()}
+    pos_ref = float(tv["position_estimation_error"]["value"])
     names = [n for n in list_scenarios() if n.startswith("ch5-")]
     if quick:  # --quick: cases 1 and 4 of each observer, 6 s horizons
         names = [n for n in names if n.endswith(("case1", "case4")) and n != "ch5-compare"]
         s.intro += " This is a --quick build: cases 1 and 4 only, 6 s horizons; `workbench report` runs every scenario over 15 s."
     overrides = {"horizon": 6.0} if quick else {}
-    rows, summaries, figures = [], {}, []
-    for name in names:
+    rows, classes, summaries, per_scenario = [], {}, {}, []
+    for k, name in enumerate(names):
+        if progress:
+            progress(k / len(names), name)
         res = run_scenario(name, **overrides)
         summ = res.summary
         summaries[name] = summ
         cmd = f"workbench simulate --scenario {name}" + (" (report --quick: horizon 6 s)" if quick else "")
+        figs = []
         with tempfile.TemporaryDirectory() as tmp:
             if getattr(res, "runs", None):
                 comparison_figures(res.runs, tmp)
@@ -371,48 +555,61 @@ def simulations_section(quick=False):
                 files = ["positions.png", "estimation_errors.png", "torques.png"] if quick else sorted(
                     f.name for f in Path(tmp).glob("*.png"))
             for fn in files:
-                figures.append(Figure(f"{name}-{fn}", (Path(tmp) / fn).read_bytes(), f"{name}: {fn[:-4].replace('_', ' ')}.", cmd))
+                figs.append(Figure(f"{name}-{fn}", (Path(tmp) / fn).read_bytes(), f"{name}: {fn[:-4].replace('_', ' ')}.", cmd))
+        obs = res.parameters.get("observer", "") if getattr(res, "parameters", None) else ""
+        per_scenario.append((name, f"{name} ({obs})" if obs else name, figs))
         if "compare" in summ:
             continue
+        r = len(rows)
         peak = max(summ["peak_abs_tau"])
-        ref = THESIS_PEAK_TAU.get(name)
+        ref = peaks_ref.get(name)
+        pos = max(summ["max_abs_position_estimation_error"])
+        ratio, cls = _ratio_cell(peak, ref, "why-differ")
+        pratio, pcls = _ratio_cell(pos, pos_ref, "why-qhat")
+        if cls:
+            classes[(r, 5)] = cls
+        if pcls:
+            classes[(r, 10)] = pcls
         rows.append([
-            name, res.parameters.get("observer", ""), summ["backend"], f"{peak:.1f}", "" if ref is None else f"~{ref}",
-            "" if ref is None else f"{peak / ref:.2f}",
-            f"{max(summ['max_abs_velocity_estimation_error']):.2e}", THESIS_VEL_ERR.get(name, ""),
-            f"{max(summ['max_abs_position_estimation_error']):.2e}",
+            name, obs, summ["backend"], f"{peak:.1f}", "" if ref is None else f"~{ref}", ratio,
+            f"{max(summ['max_abs_velocity_estimation_error']):.2e}", vel_ref.get(name, ""),
+            f"{pos:.2e}", f"~{pos_ref:g}", pratio,
             f"{max(summ['rms_tracking_error']):.3f}",
         ])
     s.blocks.append(
         Table(
             "simulations-vs-thesis",
-            ["scenario", "observer", "backend", "peak |tau| (N m)", "thesis peak", "ratio", "max |qd - qdhat|", "thesis", "max |q - qhat|", "rms |qr - q|"],
+            ["scenario", "observer", "backend", "peak |tau| (N m)", "thesis peak |tau| (N m)", "ratio",
+             "max |qd - qdhat| (rad/s)", "thesis (rad/s)", "max |q - qhat| (rad)", "thesis (rad)", "ratio", "rms |qr - q| (rad)"],
             rows,
-            "Computed values next to the values read off the thesis's figures (EQUATIONS.md).",
+            f"Computed values next to the values read off the thesis's figures ({THESIS_VALUES} names the figure of each "
+            f"value). Ratios outside {RATIO_BAND[0]}-{RATIO_BAND[1]} are highlighted and link to their explanation below.",
             "workbench simulate --scenario NAME" + (" (report --quick: horizon 6 s)" if quick else ""),
+            html_cols=(5, 10),
+            cell_classes=classes,
         )
     )
-    s.blocks.append(
-        "Why the numbers differ where they do: the thesis gives neither the external-force waveform nor gamma_eta nor "
-        "etahat(0), and its 'initial error' is not defined precisely; the scenario files state the choices made "
-        "(force A sin/cos from the figures' 5 s onset, gamma_eta = gamma_a, etahat(0) = ahat(0), 'no initial error' = "
-        "q(0) = qr(0))."
-    )
+    s.blocks.append(_html_par(
+        "why-differ",
+        "The thesis gives neither the external-force waveform nor gamma_eta nor etahat(0), and its 'initial error' is not "
+        "defined precisely; the scenario files state the choices made (force A sin/cos from the figures' 5 s onset, "
+        "gamma_eta = gamma_a, etahat(0) = ahat(0), 'no initial error' = q(0) = qr(0)). The thesis values are the tops of "
+        "its figure axes, read by eye.", "Why the peak torques differ where they do."))
     chgo_pos = [max(summaries[n]["max_abs_position_estimation_error"]) for n in summaries if n.startswith("ch5-chgo-")]
     if chgo_pos:
         worst = max(chgo_pos)
-        s.blocks.append(
-            f"The printed CHGO (5.28)-(5.29) is driven by the measured velocity x2: over the CHGO runs above its largest "
-            f"position estimation error |q - qhat| is {worst:.2e} rad, against about 0.1 rad in the thesis's figures"
-            + (" -- the observer as printed cannot have produced those figures." if worst < 1e-3 else ".")
-        )
-    s.blocks.extend(figures)
+        s.blocks.append(_html_par(
+            "why-qhat",
+            "The printed CHGO (5.28)-(5.29) is driven by the measured velocity x2 (audit claim 5.28-5.29/signals): over the "
+            f"CHGO runs above its largest position estimation error |q - qhat| is {worst:.2e} rad, against about "
+            f"{pos_ref:g} rad in the thesis's figures"
+            + (" -- the observer as printed cannot have produced those figures; its position-error panels show round-off."
+               if worst < 1e-3 else "."), "Why |q - qhat| differs."))
+    for name, title, figs in per_scenario:
+        s.blocks.append(("heading", f"sim-{name}", title))
+        s.blocks.extend(figs)
     s.data["simulations"] = summaries
     return s
-
-
-#: Peak torques read off the thesis's chapter 6 figures (EQUATIONS.md), N m, arms 1..3.
-THESIS_CH6_PEAK_TAU = [200, 270, 90]
 
 
 def synchronization_section(quick=False):
@@ -440,10 +637,26 @@ def synchronization_section(quick=False):
         gif = out / "animation.gif"
         if gif.is_file():
             figures.insert(0, Figure("ch6-sync-animation.gif", gif.read_bytes(), "ch6-sync: the arms moving together (animated GIF).", cmd, mime="image/gif"))
+    tv = thesis_values()["ch6_peak_abs_tau"]
+    ref = tv["value"]
     peaks = summ["peak_abs_tau_per_arm"]
-    rows = [[f"arm {i + 1}", f"{pk:.1f}", f"~{THESIS_CH6_PEAK_TAU[i]}" if i < len(THESIS_CH6_PEAK_TAU) else ""] for i, pk in enumerate(peaks)]
-    s.blocks.append(Table("sync-peaks", ["arm", "peak |tau| (N m)", "thesis"], rows,
-                          f"Peak applied torque per arm, loop resolution '{summ['loop']}', observer form ({summ['observer_form']}).", cmd))
+    rows, classes = [], {}
+    for i, pk in enumerate(peaks):
+        r = ref[i] if i < len(ref) else None
+        ratio, cls = _ratio_cell(pk, r, "why-ch6-peaks")
+        if cls:
+            classes[(i, 3)] = cls
+        rows.append([f"arm {i + 1}", f"{pk:.1f}", "" if r is None else f"~{r} (Fig. {tv['figure'][i]})", ratio])
+    s.blocks.append(Table("sync-peaks", ["arm", "peak |tau| (N m)", "thesis peak |tau| (N m)", "ratio"], rows,
+                          f"Peak applied torque per arm, loop resolution '{summ['loop']}', observer form ({summ['observer_form']}); "
+                          f"thesis values from {THESIS_VALUES}. Ratios outside {RATIO_BAND[0]}-{RATIO_BAND[1]} are highlighted.",
+                          cmd, html_cols=(3,), cell_classes=classes))
+    s.blocks.append(_html_par(
+        "why-ch6-peaks",
+        "The thesis gives neither the coupling gains K_ij nor the force waveform nor a resolution of the algebraic loop "
+        "(6.20); the scenario file states the choices made. The thesis's own peaks (about 200 / 270 / 90 N m for three "
+        "identical arms started 0.05 rad apart) are the tops of its figure axes, read by eye.",
+        "Why the chapter 6 peak torques differ."))
     lc = summ.get("loop_comparison", {})
     diff = lc.get("difference", {})
     rows = [[k, f"{v['max_abs']:.3e}", f"{v['rms']:.3e}", f"{v['max_abs_ref']:.3g}", v["unit"]] for k, v in diff.items()]
@@ -459,6 +672,7 @@ def synchronization_section(quick=False):
         ["backend", summ["backend"]],
     ]
     s.blocks.append(Table("sync-summary", ["quantity", "value"], rows, "Synchronization and loop evidence.", cmd))
+    s.blocks.append(("heading", "sync-figures", "Chapter 6 figures"))
     s.blocks.extend(figures)
     s.data["ch6-sync"] = summ
     return s
@@ -483,7 +697,7 @@ def performance_section(quick=False):
         s.blocks.append(
             Table(
                 f"bench-{f.stem}",
-                ["quantity", "value", "goal"],
+                ["quantity", "value", "goal", "goal met"],
                 rows,
                 f"Benchmark {f.stem}; full results in bench/results/{f.name} (copied to data/).",
                 f"workbench bench --only {f.stem}",
@@ -504,6 +718,9 @@ def performance_section(quick=False):
             ax.semilogy(n, [r["workbench_s"] for r in rows], "o-", label="workbench (CasADi SX)")
             ns = [r["n"] for r in rows if "sympy_s" in r]
             ax.semilogy(ns, [r["sympy_s"] for r in rows if "sympy_s" in r], "s-", label="SymPy Lagrange")
+            from matplotlib.ticker import MaxNLocator
+
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.set_xlabel("joints")
             ax.set_ylabel("derivation time (s)")
             ax.legend()
@@ -521,9 +738,9 @@ def _bench_rows(name, d):
     rows = []
     if name == "derive":
         for r, v in d.get("derive_7dof", {}).items():
-            rows.append([f"workbench derive {r} (all checks), s", _fmt(v["seconds"]), f"<= {v['goal_s']:g}"])
+            rows.append([f"workbench derive --robot {r} (all checks): wall s", _fmt(v["seconds"]), f"<= {v['goal_s']:g}"])
         for k, v in d.get("growth_7_over_6", {}).items():
-            rows.append([f"operation count {k}: chain of 7 / chain of 6", _fmt(v), "<= 1.6" if k == "M" else "polynomial"])
+            rows.append([f"SX operations of {k}: 7-joint chain / 6-joint chain", _fmt(v), "<= 1.6" if k == "M" else "polynomial"])
         for r in d.get("sympy_vs_workbench", []):
             if "sympy_s" in r:
                 rows.append([f"{r['n']} joints: SymPy Lagrange / workbench time", _fmt(r["ratio_sympy_over_workbench"]), ""])
@@ -532,10 +749,12 @@ def _bench_rows(name, d):
     elif name == "closed_loop":
         runs = d.get("case4", {}).get("runs", {})
         c = runs.get("cvodes_c", {}).get("wall_s")
+        lab = {"cvodes_c": "CVODES on the generated C", "cvodes_vm": "CVODES on the CasADi VM",
+               "scipy_lsoda": "SciPy LSODA", "scipy_radau": "SciPy Radau"}
         for k, v in runs.items():
-            rows.append([f"15 s case 4, {k}: wall s", _fmt(v.get("wall_s")), ""])
+            rows.append([f"15 s case 4, {lab.get(k, k)}: wall s", _fmt(v.get("wall_s")), ""])
             if c and k.startswith("scipy"):
-                rows.append([f"{k} / cvodes_c", _fmt(v["wall_s"] / c), ">= 20" if "lsoda" in k else ""])
+                rows.append([f"{lab.get(k, k)} / CVODES on the generated C: wall-time ratio", _fmt(v["wall_s"] / c), ">= 20" if "lsoda" in k else ""])
         st = d.get("stiffness", [])
         steps = [(e["L4"], e["cvodes"]["nsteps"], e["cvodes"]["wall_s"]) for e in st if "cvodes" in e]
         for L4, n, w in steps:
@@ -550,9 +769,118 @@ def _bench_rows(name, d):
         if "growth_exponent_exact" in d:
             rows.append(["wall-time growth exponent in p (dense exact Jacobian, for comparison)", _fmt(d["growth_exponent_exact"]), ""])
         for r in d.get("c_controller", {}).get("rows", []):
-            rows.append([f"p-arm controller in C, p = {r['p']}: ns per call / p x single arm", f"{r['ns_per_call']:.4g} / {r['p_times_single_arm_ns']:.4g}", f"ratio {r['ratio']:.3g}"])
+            rows.append([f"p-arm controller in C, p = {r['p']}: {r['ns_per_call']:.4g} ns per call against p x single arm "
+                         f"{r['p_times_single_arm_ns']:.4g} ns (ratio)", _fmt(r["ratio"]), ""])
+    elif name == "check":
+        rows.append([f"workbench check --source khan2015: wall s ({d.get('claims', '?')} claims)", _fmt(d.get("total_seconds")),
+                     f"<= {d['goal_seconds']:g}" if "goal_seconds" in d else ""])
+        if "load_seconds" in d:
+            rows.append(["loading the derivation files, s", _fmt(d["load_seconds"]), ""])
+        for k, n in sorted(d.get("verdicts", {}).items()):
+            rows.append([f"claims that {k}", str(n), ""])
+        for e in d.get("slowest", [])[:3]:
+            rows.append([f"slowest claim {e['id']} ({e['kind']}, {e['method']}), s", _fmt(e["seconds"]), ""])
+    elif name == "codegen":
+        ns = d.get("ns_per_step", {})
+        labels = {"c": "generated C", "vm": "CasADi VM (per call from Python)", "numpy": "NumPy reference"}
+        goals = d.get("goals", {})
+        for k, v in ns.items():
+            goal = f"<= {goals['c_le_1us']['goal_ns']:g}" if k == "c" and "c_le_1us" in goals else ""
+            rows.append([f"controller + observer step, {labels.get(k, k)}: ns", _fmt(v), goal])
+        r = d.get("ratios", {})
+        rl = {"vm_over_c": "VM / C", "vm_serial_map_over_c": "VM serial map / C (no Python call overhead)",
+              "numpy_over_c": "NumPy / C", "numpy_over_vm": "NumPy / VM"}
+        for k, v in r.items():
+            goal = f">= {goals['vm_over_c_ge_4']['goal']:g}" if k == "vm_over_c" and "vm_over_c_ge_4" in goals else ""
+            rows.append([f"time ratio {rl.get(k, k.replace('_', ' '))}", _fmt(v), goal])
+        if "c_vs_vm_relerr" in d.get("correctness", {}):
+            rows.append(["max relative |C - VM| at the benchmark state", _fmt(d["correctness"]["c_vs_vm_relerr"]), "0 (round-off)"])
     else:
         summ = d.get("summary")
         src = summ if isinstance(summ, dict) else {k: v for k, v in d.items() if isinstance(v, (int, float, str))}
-        rows = [[k, _fmt(v), ""] for k, v in src.items()]
-    return rows
+        rows = [[k.replace("_", " "), _fmt(v), ""] for k, v in src.items()]
+    return [r + [_met(r[1], r[2])] for r in rows]
+
+
+def _met(value, goal):
+    """'yes' / 'no' when the goal is a number bound (<= x, >= x), else ''."""
+    m = re.fullmatch(r"(<=|>=)\s*([-+0-9.eE]+)", str(goal).strip())
+    v = re.match(r"\s*([-+0-9.eE]+)", str(value))
+    if not (m and v):
+        return ""
+    try:
+        x, g = float(v.group(1)), float(m.group(2))
+    except ValueError:
+        return ""
+    return "yes" if (x <= g if m.group(1) == "<=" else x >= g) else "no"
+
+
+# ----------------------------------------------------------------------------
+# printed statements as mathematics
+
+_GREEK = {
+    "alpha": "α", "beta": "β", "gamma": "γ", "Gamma": "Γ", "delta": "δ", "Delta": "Δ", "eps": "ε", "epsilon": "ε",
+    "zeta": "ζ", "eta": "η", "theta": "θ", "Theta": "Θ", "lambda": "λ", "Lambda": "Λ", "mu": "μ", "xi": "ξ",
+    "pi": "π", "sigma": "σ", "varsigma": "ς", "tau": "τ", "phi": "φ", "Phi": "Φ", "omega": "ω", "Omega": "Ω",
+}
+_ACCENT = {"hat": "\u0302", "tilde": "\u0303", "dot": "\u0307", "dd": "\u0308"}
+_UPRIGHT = {"sin", "cos", "tan", "exp", "log", "max", "min", "sqrt", "diag", "det", "sum", "tr", "sign"}
+_IDENT = re.compile(r"(?P<base>[A-Za-z]+?)(?P<num>\d*)(?P<acc>hat|tilde|dot|dd)?(?P<acc2>_dot)?(?:_(?P<sub>[A-Za-z0-9]+))?")
+_TOKEN = re.compile(r"(?P<sup>\^(?:\{[^{}]*\}|\([^()]*\)|-?[A-Za-z0-9]+))|(?P<id>[A-Za-z_][A-Za-z0-9_]*)|(?P<op><=|>=|>>|<<|!=|==|->|\|\||\*)|(?P<other>.)", re.S)
+_WORDS = {"that", "what", "chat", "add", "odd", "a", "at", "is", "as", "in", "of", "on", "to", "by", "or", "if", "it", "be"}
+_OPS = {"<=": "≤", ">=": "≥", ">>": "≫", "<<": "≪", "!=": "≠", "==": "=", "->": "→", "||": "‖", "*": "·"}
+
+
+def _math_ident(tok):
+    """``lambda1`` -> λ<sub>1</sub>, ``ahat`` -> â, ``qdd_r`` -> q̈<sub>r</sub>; English words unchanged."""
+    import html as _h
+
+    m = _IDENT.fullmatch(tok)
+    if tok in _UPRIGHT or tok.lower() in _WORDS:
+        return _h.escape(tok)
+    if not m:
+        return _h.escape(tok)
+    base = m.group("base")
+    if not (len(base) == 1 or base in _GREEK):
+        return _h.escape(tok)
+    out = _GREEK.get(base, base)
+    for acc in (m.group("acc"), "dot" if m.group("acc2") else None):
+        if acc:
+            out += _ACCENT[acc]
+    subs = [x for x in (m.group("num"), m.group("sub")) if x]
+    sub = ",".join(_GREEK.get(x, x) for x in subs)
+    return f"<i>{out}</i>" + (f"<sub>{sub}</sub>" if sub else "")
+
+
+def pretty_statement(text):
+    """A printed statement in plain text (``Vdot <= -e^T K e``) as HTML mathematics (V̇ ≤ −eᵀ K e).
+
+    .. math::
+
+        \\texttt{lambda1} \\mapsto \\lambda_1,\\quad \\texttt{e\\^{}T} \\mapsto e^{T},\\quad
+        \\texttt{<=} \\mapsto \\le,\\quad \\texttt{||S||} \\mapsto \\lVert S \\rVert
+
+    Greek names, accents (``hat``, ``tilde``, ``dot``, ``dd``), subscripts and
+    superscripts become typeset symbols; words that are not single letters or
+    Greek names stay as they are.
+    """
+    import html as _h
+
+    out, prev = [], " "
+    for m in _TOKEN.finditer(text):
+        kind, tok = m.lastgroup, m.group()
+        if kind == "sup":
+            body = tok[1:]
+            if body[:1] in "{(":
+                body = body[1:-1]
+            out.append(f"<sup>{pretty_statement(body)}</sup>")
+        elif kind == "id":
+            out.append(_h.escape(tok) if prev == "'" else _math_ident(tok))
+        elif kind == "op":
+            out.append(_h.escape(_OPS[tok]))
+        elif tok == "-" and (prev in " (=[,;:" or not out):
+            out.append("\u2212")
+        else:
+            out.append(_h.escape(tok))
+        prev = tok[-1:]
+    return '<span class="stmt">' + "".join(out) + "</span>"
