@@ -444,14 +444,61 @@ def _plt():
     return plt
 
 
-def _panel(ax, t, curves, ylabel, title):
-    for y, label, style in curves:
-        ax.plot(t, y, style, label=label, lw=1.2)
+#: Below this largest magnitude a panel holds only floating-point round-off (it is flagged and log-scaled).
+ROUNDOFF = 1e-9
+
+
+def _panel(ax, t, curves, ylabel, title=None, *, xlim=None):
+    """One panel: curves ``(y, label, style)``, y label with unit, legend outside the plotting area.
+
+    A panel whose largest value is below ``ROUNDOFF`` shows round-off only: it is drawn as
+    ``|y|`` on a log scale and says so, instead of magnifying 1e-16 noise into a full-height signal.
+    """
+    t = np.asarray(t)
+    m = np.ones_like(t, dtype=bool) if xlim is None else (t >= xlim[0]) & (t <= xlim[1])
+    ys = [np.asarray(y) for y, _, _ in curves]
+    peak = max((float(np.nanmax(np.abs(y[m]))) for y in ys if y[m].size), default=0.0)
+    roundoff = 0.0 < peak < ROUNDOFF
+    for (y, label, style), ya in zip(curves, ys):
+        if roundoff:
+            ax.semilogy(t, np.maximum(np.abs(ya), 1e-300), style, label=f"|{label}|", lw=1.2)
+        else:
+            ax.plot(t, ya, style, label=label, lw=1.2)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=9)
+    ax.set_ylabel(f"|{ylabel.split(' (')[0]}| ({ylabel.split(' (')[1]}" if roundoff and " (" in ylabel else ylabel)
+    if roundoff:
+        ax.set_ylim(1e-19, 1e-8)
+        ax.text(0.02, 0.95, f"round-off only: max = {peak:.1e}", transform=ax.transAxes, va="top", fontsize=8,
+                bbox=dict(facecolor="#fff5d6", edgecolor="#c9a400", boxstyle="round,pad=0.2"))
+    if xlim is not None:
+        ax.set_xlim(*xlim)
+        if not roundoff and m.any():
+            lo = min(float(np.nanmin(y[m])) for y in ys)
+            hi = max(float(np.nanmax(y[m])) for y in ys)
+            pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.05
+            ax.set_ylim(lo - pad, hi + pad)
+    if title:
+        ax.set_title(title, fontsize=9)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False)
+    return roundoff
+
+
+def _transient(t, ys, frac=0.03):
+    """The zoom window ``(0, t_z)`` when the curves peak in the first ``frac`` of the run (a start-up spike), else None."""
+    t = np.asarray(t)
+    if t.size < 10 or t[-1] <= 0:
+        return None
+    early = t <= t[0] + frac * (t[-1] - t[0])
+    a = np.max(np.abs(np.column_stack(ys)), axis=1)
+    if not early.any() or (~early).sum() < 2:
+        return None
+    if a[early].max() > 5 * max(a[~early].max(), 1e-300):
+        k = int(np.argmax(a))
+        t_end = t[min(len(t) - 1, np.searchsorted(t, t[k]) + max(5, int(0.01 * len(t))))]
+        tz = max(t_end, 4 * t[k], 2 * (t[1] - t[0]))
+        return (float(t[0]), float(min(tz, frac * (t[-1] - t[0]) * 4)))
+    return None
 
 
 def thesis_figures(res, folder):
@@ -459,65 +506,77 @@ def thesis_figures(res, folder):
 
     ``force.png`` (Fext, cf. Fig. 5-3), ``positions.png`` (qhat_i vs qr_i and the true q_i,
     cf. 5-4/5-5), ``velocities.png`` (qdhat_i vs qrd_i, cf. 5-6/5-7), ``estimation_errors.png``
-    (q - qhat, qd - qdhat, cf. 5-8/5-9), ``tracking_errors.png`` (qr - qhat, qrd - qdhat and the
+    (q - qhat, qd - qdhat, cf. 5-8/5-9; with a zoom on a start-up transient, and round-off
+    panels flagged on a log scale), ``tracking_errors.png`` (qr - qhat, qrd - qdhat and the
     true qr - q, cf. 5-10/5-11), ``torques.png`` (tau, cf. 5-12), ``adaptive.png`` (ahat,
-    etahat, Thetahat with the true Theta).
+    etahat, Thetahat with the true Theta). The scenario is named once per figure (its title).
     """
     plt = _plt()
     t, x, n = res.t, res.x, res.x["q"].shape[1]
     tag = f"{res.name} ({res.parameters.get('observer', '')})"
 
-    def save(fig, name):
+    def save(fig, name, title):
+        fig.suptitle(title, fontsize=10)
         fig.tight_layout()
-        fig.savefig(Path(folder) / name, dpi=110)
+        fig.savefig(Path(folder) / name, dpi=100, bbox_inches="tight")
         plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6, 3.2))
+    fig, ax = plt.subplots(figsize=(6.4, 3.2))
     f = x["fext"]
     _panel(ax, t, [(f[:, i], f"F{'xyz'[i]}(t)", "-") for i in range(3) if np.any(f[:, i])] or [(f[:, 0], "F = 0", "-")],
-           "Fext (N)", f"external force, {tag}")
-    save(fig, "force.png")
-    for key, ref, true, unit, nm in (("qhat", "qr", "q", "rad", "positions"), ("qdhat", "qrd", "qd", "rad/s", "velocities")):
-        fig, axs = plt.subplots(n, 1, figsize=(6, 2.6 * n), squeeze=False)
+           "Fext (N)")
+    save(fig, "force.png", f"external force, {tag}")
+    for key, ref, true, unit, nm, what in (("qhat", "qr", "q", "rad", "positions", "position"),
+                                           ("qdhat", "qrd", "qd", "rad/s", "velocities", "velocity")):
+        fig, axs = plt.subplots(n, 1, figsize=(6.4, 2.6 * n), squeeze=False)
         for i in range(n):
             _panel(axs[i, 0], t, [(x[key][:, i], f"{key}{i + 1}", "-"), (x[ref][:, i], f"{ref}{i + 1}", "--"),
-                                  (x[true][:, i], f"{true}{i + 1} (true)", ":")], f"{unit}", f"joint {i + 1}, {tag}")
-        save(fig, f"{nm}.png")
-    fig, axs = plt.subplots(2, 1, figsize=(6, 5.2))
-    _panel(axs[0], t, [(x["eq"][:, i], f"q{i + 1} - qhat{i + 1}", "-") for i in range(n)], "rad", f"position estimation error, {tag}")
-    _panel(axs[1], t, [(x["eqd"][:, i], f"qd{i + 1} - qdhat{i + 1}", "-") for i in range(n)], "rad/s", "velocity estimation error")
-    save(fig, "estimation_errors.png")
-    fig, axs = plt.subplots(2, 1, figsize=(6, 5.2))
+                                  (x[true][:, i], f"{true}{i + 1} (true)", ":")], f"joint {i + 1} {what} ({unit})")
+        save(fig, f"{nm}.png", f"estimated and reference {what}s, {tag}")
+    eq = [(x["eq"][:, i], f"q{i + 1} - qhat{i + 1}", "-") for i in range(n)]
+    eqd = [(x["eqd"][:, i], f"qd{i + 1} - qdhat{i + 1}", "-") for i in range(n)]
+    zoom = _transient(t, [c[0] for c in eq + eqd])
+    ncol = 2 if zoom else 1
+    fig, axs = plt.subplots(2, ncol, figsize=(6.4 * ncol, 5.2), squeeze=False)
+    _panel(axs[0, 0], t, eq, "q - qhat (rad)", "position estimation error")
+    _panel(axs[1, 0], t, eqd, "qd - qdhat (rad/s)", "velocity estimation error")
+    if zoom:
+        _panel(axs[0, 1], t, eq, "q - qhat (rad)", f"zoom on the start-up transient, t <= {zoom[1]:.3g} s", xlim=zoom)
+        _panel(axs[1, 1], t, eqd, "qd - qdhat (rad/s)", f"zoom, t <= {zoom[1]:.3g} s", xlim=zoom)
+    save(fig, "estimation_errors.png", f"estimation errors, {tag}")
+    fig, axs = plt.subplots(2, 1, figsize=(6.4, 5.2))
     _panel(axs[0], t, [(x["ehat"][:, i], f"qr{i + 1} - qhat{i + 1}", "-") for i in range(n)]
-           + [(x["e"][:, i], f"qr{i + 1} - q{i + 1} (true)", ":") for i in range(n)], "rad", f"tracking error, {tag}")
+           + [(x["e"][:, i], f"qr{i + 1} - q{i + 1} (true)", ":") for i in range(n)], "position tracking error (rad)")
     ed = x["qrd"] - x["qdhat"]
-    _panel(axs[1], t, [(ed[:, i], f"qrd{i + 1} - qdhat{i + 1}", "-") for i in range(n)], "rad/s", "velocity tracking error")
-    save(fig, "tracking_errors.png")
-    fig, ax = plt.subplots(figsize=(6, 3.2))
-    _panel(ax, t, [(x["tau"][:, i], f"tau{i + 1}", "-") for i in range(n)], "N m", f"applied torque, {tag}")
-    save(fig, "torques.png")
-    fig, axs = plt.subplots(2, 1, figsize=(6, 5.2))
-    _panel(axs[0], t, [(x["ahat"][:, 0], "ahat", "-"), (x["etahat"][:, 0], "etahat", "--")], "", f"adaptive bounds, {tag}")
+    _panel(axs[1], t, [(ed[:, i], f"qrd{i + 1} - qdhat{i + 1}", "-") for i in range(n)], "velocity tracking error (rad/s)")
+    save(fig, "tracking_errors.png", f"tracking errors, {tag}")
+    fig, ax = plt.subplots(figsize=(6.4, 3.2))
+    _panel(ax, t, [(x["tau"][:, i], f"tau{i + 1}", "-") for i in range(n)], "applied torque (N m)")
+    save(fig, "torques.png", f"applied torque, {tag}")
+    fig, axs = plt.subplots(2, 1, figsize=(6.4, 5.2))
+    _panel(axs[0], t, [(x["ahat"][:, 0], "ahat (5.9)", "-"), (x["etahat"][:, 0], "etahat (5.10)", "--")],
+           "bound estimates (SI units of the bounded terms)", "adaptive bounds")
     th = res.summary["Theta_true"]
     cur = [(x["Thetahat"][:, i], f"Thetahat{i + 1}", "-") for i in range(x["Thetahat"].shape[1])]
     cur += [(np.full_like(t, th[i]), f"Theta{i + 1} (true)", ":") for i in range(len(th))]
-    _panel(axs[1], t, cur, "", "parameter estimates")
-    save(fig, "adaptive.png")
+    _panel(axs[1], t, cur, "mass uncertainty (kg)", "parameter estimates (5.11)")
+    save(fig, "adaptive.png", f"adaptive estimates, {tag}")
 
 
 def comparison_figures(runs, folder):
     """Section 5.7 style: the runs side by side (torques, tracking and estimation errors)."""
     plt = _plt()
     names = list(runs)
-    rows = (("tau", "N m", "applied torque"), ("ehat", "rad", "qr - qhat"), ("eqd", "rad/s", "qd - qdhat"))
-    fig, axs = plt.subplots(len(rows), len(names), figsize=(5 * len(names), 2.8 * len(rows)), squeeze=False)
+    rows = (("tau", "applied torque (N m)", "tau"), ("ehat", "qr - qhat (rad)", "qr - qhat"), ("eqd", "qd - qdhat (rad/s)", "qd - qdhat"))
+    fig, axs = plt.subplots(len(rows), len(names), figsize=(6.4 * len(names), 2.8 * len(rows)), squeeze=False)
     for j, nm in enumerate(names):
         r = runs[nm]
-        for i, (key, unit, title) in enumerate(rows):
+        for i, (key, ylabel, lab) in enumerate(rows):
             a = r.x[key]
-            _panel(axs[i, j], r.t, [(a[:, k], f"{key}{k + 1}", "-") for k in range(a.shape[1])], unit, f"{title}, {nm}")
+            _panel(axs[i, j], r.t, [(a[:, k], f"{lab}, joint {k + 1}", "-") for k in range(a.shape[1])], ylabel,
+                   nm if i == 0 else None)
     fig.tight_layout()
-    fig.savefig(Path(folder) / "comparison.png", dpi=110)
+    fig.savefig(Path(folder) / "comparison.png", dpi=100, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -534,7 +593,7 @@ def _json_default(o):
               help="Output folder [default: simulations/<scenario>].")
 @click.option("--list", "list_only", is_flag=True, help="List the known scenarios and exit.")
 def simulate_command(scenario, out_dir, list_only):
-    """Simulate a chapter-5 scenario (CVODES); write trajectory.csv, summary.json, figures."""
+    """Simulate a scenario of chapter 5 or 6 (ch6-sync) with CVODES; write trajectory.csv, summary.json, figures."""
     if list_only:
         for nm in scn.list_scenarios():
             try:

@@ -511,7 +511,8 @@ def sync_figures(res, folder):
     folder = Path(folder)
     t, x = res.t, res.x
     p, n = x["q"].shape[1], x["q"].shape[2]
-    tag = f"{res.name}, loop {res.parameters['loop']}, (6.50) form {res.parameters['observer_form']}"
+    form = res.parameters["observer_form"]
+    tag = f"{res.name}, loop {res.parameters['loop']}, observer ({form})" + (" as printed" if form == "6.50" else "")
     shown = list(range(p)) if p <= 8 else sorted(set(np.linspace(0, p - 1, 8).astype(int)))
 
     def fig_lines(fname, curves, ylabel, title, xlim=None):
@@ -520,7 +521,7 @@ def sync_figures(res, folder):
             ax.plot(t, y, st, label=lab, lw=1.1)
         ax.set_xlabel("time (s)")
         ax.set_ylabel(ylabel)
-        ax.set_title(f"{title}\n{tag}", fontsize=8)
+        ax.set_title(f"{title}\n{tag}", fontsize=9)
         ax.grid(True, alpha=0.3)
         if xlim:
             ax.set_xlim(*xlim)
@@ -530,9 +531,9 @@ def sync_figures(res, folder):
                 lo, hi = ys.min(), ys.max()
                 pad = 0.05 * (hi - lo + 1e-12)
                 ax.set_ylim(lo - pad, hi + pad)
-        ax.legend(fontsize=6, loc="best", ncol=2)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False)
         fig.tight_layout()
-        fig.savefig(folder / f"{fname}.png", dpi=100)
+        fig.savefig(folder / f"{fname}.png", dpi=100, bbox_inches="tight")
         plt.close(fig)
 
     f = x["fext"]
@@ -544,16 +545,17 @@ def sync_figures(res, folder):
             a, b = num[(key, k)]
             cur = [(x[key][:, i, k], f"{key}{k + 1},{i + 1}", "-") for i in shown] + [(x[ref][:, k], f"{ref}{k + 1}", "k--")]
             what = "position" if key == "qhat" else "velocity"
-            fig_lines(f"fig6-{a:02d}_{key}{k + 1}", cur, unit, f"Fig. 6-{a}: estimated {what} {k + 1} of every arm vs desired")
-            fig_lines(f"fig6-{b:02d}_{key}{k + 1}_zoom", cur, unit, f"Fig. 6-{b}: magnified", xlim=zoom)
+            lab = f"{key}{k + 1} ({unit})"
+            fig_lines(f"fig6-{a:02d}_{key}{k + 1}", cur, lab, f"Fig. 6-{a}: estimated {what} {k + 1} of every arm vs desired")
+            fig_lines(f"fig6-{b:02d}_{key}{k + 1}_zoom", cur, lab, f"Fig. 6-{b}: Fig. 6-{a} magnified", xlim=zoom)
     for k in range(min(n, 2)):
         fig_lines(f"fig6-{16 + k}_eq{k + 1}", [(x["eq"][:, i, k], f"q{k + 1},{i + 1} - qhat{k + 1},{i + 1}", "-") for i in shown],
-                  "rad", f"Fig. 6-{16 + k}: position estimation error {k + 1}")
+                  f"q{k + 1} - qhat{k + 1} (rad)", f"Fig. 6-{16 + k}: position estimation error {k + 1}")
         fig_lines(f"fig6-{18 + k}_eqd{k + 1}", [(x["eqd"][:, i, k], f"qd{k + 1},{i + 1} - qdhat{k + 1},{i + 1}", "-") for i in shown],
-                  "rad/s", f"Fig. 6-{18 + k}: velocity estimation error {k + 1}")
+                  f"qd{k + 1} - qdhat{k + 1} (rad/s)", f"Fig. 6-{18 + k}: velocity estimation error {k + 1}")
     for i in range(p):
         fig_lines(f"fig6-{20 + i}_torques_arm{i + 1}" if i < 3 else f"torques_arm{i + 1}",
-                  [(x["tau"][:, i, k], f"tau{k + 1}", "-") for k in range(n)], "N m",
+                  [(x["tau"][:, i, k], f"tau{k + 1}", "-") for k in range(n)], "applied torque (N m)",
                   (f"Fig. 6-{20 + i}: " if i < 3 else "") + f"control input of arm {i + 1}")
     pairs = res.parameters["pairs"]
     sel = pairs if len(pairs) <= 10 else [pq for pq in pairs if pq[0] == 0][:10]
@@ -562,27 +564,30 @@ def sync_figures(res, folder):
         for (i, j) in sel:
             idx = pairs.index([i, j])
             axs[k, 0].plot(t, x["sync"][:, idx, k], lw=1.0, label=f"q{k + 1},{i + 1} - q{k + 1},{j + 1}")
-        axs[k, 0].set_ylabel("rad")
+        axs[k, 0].set_ylabel(f"joint {k + 1}: q_i - q_j (rad)")
         axs[k, 0].grid(True, alpha=0.3)
-        axs[k, 0].legend(fontsize=6, ncol=2)
-    axs[0, 0].set_title(f"synchronization errors q_i - q_j\n{tag}", fontsize=8)
+        axs[k, 0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False)
+    axs[0, 0].set_title(f"synchronization errors q_i - q_j\n{tag}", fontsize=9)
     axs[-1, 0].set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(folder / "sync_errors.png", dpi=100)
+    fig.savefig(folder / "sync_errors.png", dpi=100, bbox_inches="tight")
     plt.close(fig)
     fig, axs = plt.subplots(2, 1, figsize=(6.4, 5.2))
     for i in shown:
         for k in range(n):
             axs[0].plot(t, x["eps"][:, i, k], lw=1.0, label=f"eps{k + 1},{i + 1}")
             axs[1].plot(t, x["q"][:, i, k] - x["qd_des"][:, k], lw=1.0, label=f"q{k + 1},{i + 1} - qd{k + 1}")
-    axs[0].set_title(f"synchronization error (6.17) eps = qr - q (true)\n{tag}", fontsize=8)
-    axs[1].set_title("deviation from the desired trajectory q - qd", fontsize=8)
+    axs[0].set_title(f"synchronization error (6.17) eps = qr - q (true)\n{tag}", fontsize=9)
+    axs[1].set_title("deviation from the desired trajectory q - qd", fontsize=9)
+    axs[0].set_ylabel("eps (rad)")
+    axs[1].set_ylabel("q - qd (rad)")
     for ax in axs:
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=5, ncol=3)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False,
+                  ncol=1 if len(ax.get_lines()) <= 8 else 2)
         ax.set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(folder / "tracking_errors.png", dpi=100)
+    fig.savefig(folder / "tracking_errors.png", dpi=100, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -599,14 +604,15 @@ def loop_comparison_figure(res, folder):
             axs[0].plot(t, res.x["tau"][:, i, k] - other.x["tau"][:, i, k], lw=1, label=f"tau{k + 1}, arm {i + 1}")
             axs[1].plot(t, res.x["q"][:, i, k] - other.x["q"][:, i, k], lw=1, label=f"q{k + 1}, arm {i + 1}")
             axs[2].plot(t, res.x["qrdd"][:, i, k] - other.x["qrdd"][:, i, k], lw=1, label=f"qrdd{k + 1}, arm {i + 1}")
-    for ax, lab in zip(axs, ("N m", "rad", "rad/s^2")):
+    for ax, lab in zip(axs, ("torque difference (N m)", "position difference (rad)", "qrdd difference (rad/s^2)")):
         ax.set_ylabel(lab)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=5, ncol=3)
-    axs[0].set_title(f"{res.name}: loop {res.parameters['loop']} minus loop {other_name} (torque, position, (6.20) reference)", fontsize=8)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False,
+                  ncol=1 if len(ax.get_lines()) <= 8 else 2)
+    axs[0].set_title(f"{res.name}: loop {res.parameters['loop']} minus loop {other_name} (torque, position, (6.20) reference)", fontsize=9)
     axs[-1].set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(Path(folder) / "loop_comparison.png", dpi=100)
+    fig.savefig(Path(folder) / "loop_comparison.png", dpi=100, bbox_inches="tight")
     plt.close(fig)
 
 
