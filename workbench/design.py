@@ -345,7 +345,7 @@ def hinf_norm(A, B, C, *, n_grid=600):
                 best, wbest = float(-r.fun), float(10.0**r.x)
     check = _hamiltonian_check(A, B, C, best)
     return {"value": float(best), "omega_peak": float(wbest),
-            "method": "frequency sweep (log grid + bounded refinement), Hamiltonian-confirmed",
+            "method": "frequency sweep (log grid + bounded refinement) with a Hamiltonian check",
             "hamiltonian_check": check}
 
 
@@ -522,8 +522,10 @@ def _analyse(robot, design):
     rep = {}
     rep["poles"] = _cplx(_sorted(poles))
     mr = float(np.max(poles.real))
-    rep["hurwitz"] = {"verdict": bool(mr < 0), "max_real_part": mr,
-                      "evidence": "eigenvalues of A - L C (numpy.linalg.eigvals)"}
+    acc = float((design.report.get("design") or {}).get("pole_accuracy") or 0.0)
+    rep["hurwitz"] = {"verdict": bool(mr + acc < 0), "max_real_part": mr,
+                      "evidence": "eigenvalues of A - L C (numpy.linalg.eigvals)"
+                      + (f"; max Re + pole accuracy {acc:.2g} < 0 required" if acc else "")}
     n2 = Aobs.shape[0]
     if mr < 0:
         P = np.asarray(control.lyap(Aobs.T, np.eye(n2)))
@@ -599,6 +601,7 @@ def place_design(lin, poles):
     n2 = lin.A.shape[0]
     n = lin.n
     p = _parse_poles(poles)
+    convergence = {"converged": True}
     per_joint = lin.model == "chain" and lin.output == "position" and p.size == 2 and n2 != 2
     if p.size != n2 and not per_joint:
         raise WorkbenchError(f"give {n2} poles for a {n}-joint robot (2 per joint on the chain model), got {p.size}")
@@ -633,8 +636,15 @@ def place_design(lin, poles):
                 L = np.asarray(control.acker(lin.A.T, lin.C.T, p)).reshape(-1, 1)
                 how = "control.acker on (A^T, C^T)"
             else:
-                L = np.asarray(control.place(lin.A.T, lin.C.T, p)).T
+                import warnings
+
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    L = np.asarray(control.place(lin.A.T, lin.C.T, p)).T
                 how = "control.place on (A^T, C^T) (scipy place_poles, YT)"
+                notes = [str(w.message).replace("\n", " ") for w in caught if "onvergence" in str(w.message)]
+                if notes:
+                    convergence = {"converged": False, "warning": notes[0]}
         except Exception as exc:  # noqa: BLE001 (python-control / scipy raise several kinds)
             msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise WorkbenchError(f"poles {_fmt_c(p)} cannot be placed: {msg}") from None
@@ -644,8 +654,19 @@ def place_design(lin, poles):
     scale = max(1.0, np.abs(target).max())
     if not np.all(np.isfinite(L)) or res > 1e-6 * scale:
         raise WorkbenchError(f"poles {_fmt_c(p)} cannot be placed: achieved {_fmt_c(got)} (residual {res:.3g})")
+    w, V = np.linalg.eig(lin.A - L @ lin.C)
+    kappa = float(np.linalg.cond(V))
+    # Bauer-Fike: round-off of size eps ||A - LC|| moves each pole by at most kappa(V) times that
+    accuracy = float(kappa * np.finfo(float).eps * max(np.linalg.norm(lin.A - L @ lin.C, 2), 1.0))
+    ok = convergence["converged"] and res <= max(1e-9 * scale, 10 * accuracy)
+    verdict = "holds" if ok else "inconclusive"
+    why = ("poles placed to the requested values within the round-off bound" if ok else
+           (f"python-control did not converge ({convergence.get('warning', '')})" if not convergence["converged"] else
+            "placement residual above the round-off bound")
+           + f"; eigenvector condition number {kappa:.3g}: computed poles are accurate to +-{accuracy:.2g} only")
     return L, {"how": how, "requested": _cplx(_sorted(target)), "placement_residual": res,
-               "placement_residual_rel": res / scale}
+               "placement_residual_rel": res / scale, "eigenvector_condition": kappa, "pole_accuracy": accuracy,
+               "verdict": verdict, "evidence": why, **convergence}
 
 
 def lqe_design(lin, Q, R):
@@ -1221,17 +1242,34 @@ def _mat(M):
     return [[float(v) for v in row] for row in np.atleast_2d(np.asarray(M, dtype=float))]
 
 
-def _fmt1(z):
+def _fmt1(z, tol=None):
+    """A pole: the imaginary part is dropped when within ``tol`` (default 1e-12 |z|) of zero."""
     z = complex(z)
-    return f"{z.real:.4g}" if abs(z.imag) < 1e-12 else f"{z.real:.4g}{z.imag:+.4g}j"
+    tol = 1e-12 * max(1.0, abs(z)) if tol is None else tol
+    return f"{z.real:.4g}" if abs(z.imag) <= tol else f"{z.real:.4g}{z.imag:+.4g}j"
 
 
-def _fmt_c(a):
-    return "[" + ", ".join(_fmt1(z) for z in np.asarray(a).ravel()) + "]"
+def _fmt_c(a, tol=None):
+    return "[" + ", ".join(_fmt1(z, tol) for z in np.asarray(a).ravel()) + "]"
+
+
+#: Relative size below which a printed number is round-off of the computation and shown as 0
+#: (e.g. 0.5 cos(pi/2) = 3.062e-17): 100 machine epsilons of the vector's largest entry.
+ZERO_REL = 100 * np.finfo(float).eps
+
+
+def _fmt_small(v, scale=1.0):
+    """``v`` to 4 digits, or ``0`` when ``|v| <= ZERO_REL * max(1, scale)`` (round-off, not a value)."""
+    if v is None:
+        return "None"
+    v = float(v)
+    return "0" if abs(v) <= ZERO_REL * max(1.0, abs(scale)) else f"{v:.4g}"
 
 
 def _fmt_r(a):
-    return "[" + ", ".join(f"{float(v):.4g}" for v in np.asarray(a).ravel()) + "]"
+    a = np.asarray(a, dtype=float).ravel()
+    scale = float(np.abs(a).max()) if a.size else 1.0
+    return "[" + ", ".join(_fmt_small(v, scale) for v in a) + "]"
 
 
 def _conjugate_closed(p):
@@ -1389,12 +1427,18 @@ def _echo_summary(d, rep):
     lin = d.lin
     e(f"observer design: method {d.method}, robot {lin.robot}, model {lin.model}, output {lin.output}, "
       f"reference point t = {lin.t_ref:g} s (q = {_fmt_r(lin.q)}, qd = {_fmt_r(lin.qd)})")
+    e(f"(numbers within {ZERO_REL:.1e} of zero, relative to the largest entry of their vector, are round-off and printed as 0)")
     e("L =")
     for row in d.L:
         e("  " + _fmt_r(row))
     e(f"gains layout: {d.observer or 'none'}" + (f" p = {_fmt_r(d.p)}" if d.p else "") + f" ({d.layout_note})")
     h = rep["hurwitz"]
-    e(f"poles of A - LC: {_fmt_c([complex(*z) for z in rep['poles']])}")
+    pl = rep.get("design") or {}
+    acc = pl.get("pole_accuracy")
+    e(f"poles of A - LC: {_fmt_c([complex(*z) for z in rep['poles']], tol=acc)}"
+      + (f" (accurate to +-{acc:.2g}; imaginary parts below that printed as 0)" if acc and acc > 1e-12 else ""))
+    if pl.get("verdict"):
+        e(f"pole placement: {pl['verdict']} ({pl['evidence']})")
     e(f"Hurwitz: {_word(h['verdict'])} (max Re = {h['max_real_part']:.4g})")
     ly = rep["lyapunov"]
     if ly.get("P") is not None:
@@ -1402,8 +1446,10 @@ def _echo_summary(d, rep):
           f"residual {ly['residual']:.2g}")
     hn = rep["hinf"]
     hc = hn.get("hamiltonian_check") or {}
-    e(f"||delta -> e||_inf = {hn['value']} at w = {hn.get('omega_peak')} ({hn['method']}; Hamiltonian confirmed: "
-      f"{hc.get('confirmed')})")
+    hv_ = hn["value"]
+    e(f"||delta -> e||_inf = {hv_:.6g} at w = {_fmt_small(hn.get('omega_peak'))} rad/s ({hn['method']}: "
+      + ("confirmed" if hc.get("confirmed") else "not confirmed" if hc else "not run") + ")"
+      if isinstance(hv_, float) and np.isfinite(hv_) else f"||delta -> e||_inf = {hv_} ({hn['method']})")
     lc = rep.get("layout_check")
     if lc:
         e(f"layout check ({lc['function']}): jacobian residual {lc['residual_rel']:.2g}, passed {lc['passed']}")
