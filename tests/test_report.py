@@ -20,7 +20,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SECTIONS = ["model", "audit", "stability", "codegen", "simulations", "synchronization", "performance"]
+SECTIONS = ["summary", "model", "audit", "stability", "codegen", "simulations", "synchronization", "performance"]
+BUILD = {}
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +31,103 @@ def report(tmp_path_factory):
     p = subprocess.run([sys.executable, "-m", "workbench.cli", "report", "--quick", "--out", str(out)],
                        capture_output=True, text=True, env=env, timeout=900)
     assert p.returncode == 0, p.stderr[-3000:]
+    BUILD["stderr"] = p.stderr
     return out
+
+
+def test_progress_without_a_terminal_is_one_line_per_section(report):
+    lines = [x for x in BUILD["stderr"].splitlines() if x.startswith("report: [")]
+    names = [re.match(r"report: \[(\d+)/(\d+)\] (\S+) \(", x).group(3) for x in lines]
+    assert sorted(names) == sorted(SECTIONS), BUILD["stderr"][-2000:]
+    assert "\r" not in BUILD["stderr"]  # no bar redraws in a log
+
+
+def test_no_machine_path_and_no_wall_time_in_committed_files(report):
+    root = str(ROOT)
+    for f in [report / "index.html", report / "README.md", *sorted((report / "data").glob("*.json"))]:
+        text = f.read_text()
+        assert root not in text and str(report) not in text, f"machine path in {f.name}"
+        if not f.name.startswith("bench-"):
+            assert '"wall_time_s"' not in text, f"wall time in {f.name}"
+    assert (report / "timings.json").is_file()  # the one machine-dependent file (ignored by git)
+
+
+def _tables(report):
+    return {f.stem: json.loads(f.read_text()) for f in (report / "data").glob("*.json")
+            if isinstance(json.loads(f.read_text()), dict) and "rows" in json.loads(f.read_text())}
+
+
+def test_audit_cells_say_where_and_never_repeat_the_point(report):
+    tables = _tables(report)
+    audit = {k: v for k, v in tables.items() if k.startswith(("audit-ch", "model-printed"))}
+    assert audit
+    for name, t in audit.items():
+        h = t["header"]
+        ev, cx = h.index("evidence"), h.index("counterexample (re-evaluated)")
+        for row in t["rows"]:
+            for c in row:
+                assert not str(c).lstrip().startswith(";"), (name, row[0], c)
+            if row[cx]:
+                assert "lhs=" not in row[ev] and " at " not in row[ev], (name, row[0], row[ev])
+                assert row[cx].startswith(("at ", "fails ")) or ":" in row[cx], (name, row[0], row[cx])
+            if row[h.index("verdict")] == "fails":
+                assert row[cx], (name, row[0])
+
+
+def test_chapter_3_rows_shown_once(report):
+    html = (report / "index.html").read_text()
+    ids = re.findall(r'<tr id="(claim-3\.[^"]+)"', html)
+    assert ids, "no chapter 3 rows"
+    for i in set(ids):
+        assert ids.count(i) == 1, i
+
+
+def test_thesis_comparison_flags_ratios_and_names_an_existing_file(report):
+    from workbench.report_sections import RATIO_BAND
+
+    html = (report / "index.html").read_text()
+    t = _tables(report)["simulations-vs-thesis"]
+    assert all(h.endswith(")") or h in ("scenario", "observer", "backend", "ratio") for h in t["header"]), t["header"]
+    for path in re.findall(r"[\w/.-]+\.(?:toml|py|md)", t["caption"]):
+        assert (ROOT / path).is_file(), f"caption names {path}, which is not in the repository"
+    ratio_cols = [i for i, h in enumerate(t["header"]) if h == "ratio"]
+    assert len(ratio_cols) == 2
+    rows = re.search(r'<table id="table-simulations-vs-thesis">.*?</table>', html, re.S).group()
+    body = re.findall(r"<tr>(.*?)</tr>", rows.split("<tbody>")[1], re.S)
+    assert len(body) == len(t["rows"])
+    for row, cells_html in zip(t["rows"], body):
+        cells = re.findall(r"<td( class=\"[^\"]*\")?>(.*?)</td>", cells_html, re.S)
+        for i in ratio_cols:
+            if not row[i]:
+                continue
+            r = float(row[i])
+            flagged = "off" in (cells[i][0] or "")
+            assert flagged == (not RATIO_BAND[0] <= r <= RATIO_BAND[1]), (row[0], r)
+            if flagged:
+                target = re.search(r'href="#([^"]+)"', cells[i][1]).group(1)
+                assert f'id="{target}"' in html, target
+    assert t["rows"] and all(row[4] for row in t["rows"] if row[0].startswith("ch5-chgo-case")), "a blank thesis value"
+
+
+def test_every_closed_form_the_report_shows_parses_back(report):
+    """The MathML of index.html and the LaTeX of README.md, read back, equal the CasADi Functions."""
+    import workbench as wb
+    from test_report_closed_forms import check_against_function, parse_latex_matrix
+    from workbench.closed_form import mathml_to_sympy
+
+    sym = wb.load_robot("thesis-arm").symbolic("thesis")
+    html = (report / "index.html").read_text()
+    blocks = re.findall(r'<div class="math">(.*?)</div>', html, re.S)
+    assert len(blocks) >= 5
+    for b in blocks:
+        name = re.search(r"<mi>(\w+)</mi><mo>=</mo>", b).group(1)
+        check_against_function(mathml_to_sympy(b), getattr(sym, name), f"index.html MathML of {name}")
+    md = (report / "README.md").read_text()
+    tex = re.findall(r"\$\$\n(.*?)\n\$\$", md, re.S)
+    assert len(tex) == len(blocks)
+    for b in tex:
+        name = b.split("=")[0].strip()
+        check_against_function(parse_latex_matrix(b), getattr(sym, name), f"README.md LaTeX of {name}")
 
 
 def test_report_files_are_self_contained(report):
@@ -48,7 +145,7 @@ def test_report_files_are_self_contained(report):
         json.loads(f.read_text())
 
 
-def _driver():
+def _driver(width=1280, height=2000):
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
 
@@ -63,7 +160,8 @@ def _driver():
     opts.binary_location = chromium
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
               "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              "--disable-dev-shm-usage", "--window-size=1280,2000", f"--user-data-dir={tempfile.mkdtemp()}"):
+              "--disable-dev-shm-usage", f"--window-size={width},{height}", "--force-device-scale-factor=1",
+              "--hide-scrollbars", f"--user-data-dir={tempfile.mkdtemp()}"):
         opts.add_argument(a)
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     return webdriver.Chrome(service=Service(driver_path), options=opts)
@@ -114,3 +212,78 @@ def test_tables_are_reproducible():
         for x, y in zip(ta, tb):
             assert x.rows == y.rows, (build.__name__, x.name)
             assert x.source and x.caption, x.name  # every table names the command that produced it
+
+
+def test_report_navigation_and_width(report):
+    """Sticky contents, a heading per audit chapter and scenario, back-to-top links, no horizontal scroll at 900 px."""
+    from selenium.webdriver.common.by import By
+
+    html = (report / "index.html").read_text()
+    for hid in ("audit-ch3", "audit-ch5", "audit-ch6"):
+        assert f'id="{hid}"' in html, hid
+    sims = json.loads((report / "data" / "simulations.json").read_text())
+    for name in sims:
+        assert f'<h3 id="sim-{name}">' in html, name
+    d = _driver(1280, 1000)
+    try:
+        d.get((report / "index.html").as_uri())
+        heads = d.find_elements(By.CSS_SELECTOR, "main h2, main h3")
+        assert len(heads) >= 8 + 3 + len(sims)
+        for h in heads:
+            top = h.find_elements(By.CSS_SELECTOR, "a.top")
+            assert top and top[0].get_attribute("href").endswith("#top"), h.text
+        toc = d.find_element(By.CSS_SELECTOR, "nav.toc")
+        links = toc.find_elements(By.CSS_SELECTOR, "a")
+        assert len(links) >= len(heads)
+        for a in links:  # every contents entry points at a heading that exists
+            target = a.get_attribute("href").split("#", 1)[1]
+            assert d.find_elements(By.ID, target), target
+        d.execute_script("window.scrollTo(0, document.body.scrollHeight / 2)")
+        y = d.execute_script("return arguments[0].getBoundingClientRect().top", toc)
+        assert abs(y) <= 1 and toc.is_displayed(), f"contents not sticky: top at {y}px after scrolling"
+        summary = d.find_element(By.ID, "table-summary-theorems")
+        for tid in ("T5.1", "T5.2", "T5.3", "T6.1"):
+            assert tid in summary.text, tid
+        d.set_window_size(900, 1000)
+        sw, cw = d.execute_script("return [document.documentElement.scrollWidth, document.documentElement.clientWidth]")
+        assert sw <= cw, f"horizontal scroll at 900 px: scrollWidth {sw} > clientWidth {cw}"
+    finally:
+        d.quit()
+
+
+def test_matrix_brackets_stretch_over_the_rows(report):
+    """Screenshot measurement: the dark vertical run at each matrix's left and right edge spans its rows."""
+    from PIL import Image
+    from selenium.webdriver.common.by import By
+
+    d = _driver(1280, 1400)
+    try:
+        d.get((report / "index.html").as_uri())
+        tables = d.find_elements(By.CSS_SELECTOR, "div.math mtable")
+        assert len(tables) >= 5
+        line = d.execute_script("return parseFloat(getComputedStyle(document.querySelector('div.math')).fontSize)")
+        measured = 0
+        for tb in tables:
+            rows = len(tb.find_elements(By.CSS_SELECTOR, "mtr"))
+            d.execute_script("arguments[0].scrollIntoView({block: 'center'})", tb)
+            r = d.execute_script("const r = arguments[0].getBoundingClientRect(); return [r.left, r.top, r.width, r.height]", tb)
+            shot = Image.open(io.BytesIO(d.get_screenshot_as_png())).convert("L")
+            left, top, w, h = (int(round(v)) for v in r)
+            if rows >= 2:
+                assert h >= 1.6 * line, f"{rows}-row matrix only {h}px high"
+            if rows < 2:
+                continue
+            pad = int(1.2 * line)  # a fence drawn by a stretchy <mo> sits beside the table, a CSS one on its edge
+            for lo, hi in ((left - pad, left + 4), (left + w - 4, left + w + pad)):
+                best = 0
+                for x in range(max(lo, 0), min(hi, shot.width)):
+                    run = cur = 0
+                    for y in range(max(top - 2, 0), min(top + h + 2, shot.height)):
+                        cur = cur + 1 if shot.getpixel((x, y)) < 110 else 0
+                        run = max(run, cur)
+                    best = max(best, run)
+                assert best >= 0.9 * h, f"bracket near x={lo}..{hi} spans {best}px of a {h}px, {rows}-row matrix"
+            measured += 1
+        assert measured >= 5
+    finally:
+        d.quit()
