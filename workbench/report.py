@@ -415,7 +415,7 @@ class _Progress:
             from tqdm import tqdm
 
             self.bar = tqdm(total=float(total), desc="report", file=sys.stderr, leave=False,
-                            bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} sections [{elapsed}] {postfix}")
+                            bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} sections [{elapsed}]{postfix}")
 
     def __call__(self, name, label, x):
         if label == "done":
