@@ -127,9 +127,9 @@ def test_compare_reports_detects_stale_data_and_tolerates_round_off(tmp_path):
     (b / "data" / "y.json").write_text("{}")
     assert ("y.json", "missing from the committed report") in compare_reports(a, b)
     clean, machine = _split_machine({"wall_time_s": 0.01, "run": {"build_time_s": 1.0, "t_wall_daeF": 2.0, "n": 3,
-                                                                   "x": 0.123456789012345}})
+                                                                   "x": 0.123456789012345}, "timings_s": {"load": 0.1}})
     assert clean == {"run": {"n": 3, "x": 0.123456789}}
-    assert set(machine) == {"/wall_time_s", "/run/build_time_s", "/run/t_wall_daeF"}
+    assert set(machine) == {"/wall_time_s", "/run/build_time_s", "/run/t_wall_daeF", "/timings_s"}
 
 
 def test_committed_report_has_no_machine_data():

@@ -251,6 +251,7 @@ _ORDER = ("summary", "model", "audit", "stability", "codegen", "simulations", "s
 #: Keys of machine-dependent values (wall-clock times); kept out of the committed data/*.json
 #: and written to ``timings.json`` (not committed: see .gitignore).
 _MACHINE_KEY = re.compile(r"(^|_)wall($|_)|^t_wall|build_time|^seconds$|_seconds$")
+_MACHINE_TREE = re.compile(r"^timings?(_s)?$")
 #: Significant digits kept in data/*.json (round-off below that is not part of the result).
 DIGITS = 10
 #: Tolerances of ``workbench report --check``: values within them are the same result.
@@ -280,6 +281,9 @@ def _split_machine(obj, path="", out=None):
         keep = {}
         for k, v in obj.items():
             if isinstance(k, str) and _MACHINE_KEY.search(k) and isinstance(v, (int, float)) and not isinstance(v, bool):
+                out[f"{path}/{k}"] = v
+                continue
+            if isinstance(k, str) and _MACHINE_TREE.match(k) and isinstance(v, dict):  # e.g. derive's "timings_s"
                 out[f"{path}/{k}"] = v
                 continue
             keep[k] = _split_machine(v, f"{path}/{k}", out)[0]
