@@ -100,13 +100,17 @@ def test_thesis_comparison_flags_ratios_and_names_an_existing_file(report):
         for i in ratio_cols:
             if not row[i]:
                 continue
-            r = float(row[i])
+            r = float(re.sub(r"<[^>]+>", "", row[i]))
             flagged = "off" in (cells[i][0] or "")
             assert flagged == (not RATIO_BAND[0] <= r <= RATIO_BAND[1]), (row[0], r)
             if flagged:
                 target = re.search(r'href="#([^"]+)"', cells[i][1]).group(1)
                 assert f'id="{target}"' in html, target
-    assert t["rows"] and all(row[4] for row in t["rows"] if row[0].startswith("ch5-chgo-case")), "a blank thesis value"
+    for row in t["rows"]:  # every run of the thesis has its thesis values
+        if row[0].startswith(("ch5-chgo-case", "ch5-tvhgo-case")):
+            for i, h in enumerate(t["header"]):
+                if h.startswith("thesis"):
+                    assert row[i], f"blank thesis value: {row[0]}, {h}"
 
 
 def test_every_closed_form_the_report_shows_parses_back(report):

@@ -503,9 +503,10 @@ def _ratio_cell(ours, ref, anchor):
     if ref in (None, 0):
         return "", ""
     r = ours / ref
+    txt = f"{r:.2f}" if r >= 0.01 else f"{r:.1e}"
     if RATIO_BAND[0] <= r <= RATIO_BAND[1]:
-        return f"{r:.2f}", ""
-    return f'<a href="#{anchor}" title="outside {RATIO_BAND[0]}-{RATIO_BAND[1]}: why">{r:.2f}</a>', "off"
+        return txt, ""
+    return f'<a href="#{anchor}" title="outside {RATIO_BAND[0]}-{RATIO_BAND[1]}: why">{txt}</a>', "off"
 
 
 def _html_par(anchor, text, bold=""):
@@ -565,7 +566,8 @@ def simulations_section(quick=False, progress=None):
         ref = peaks_ref.get(name)
         pos = max(summ["max_abs_position_estimation_error"])
         ratio, cls = _ratio_cell(peak, ref, "why-differ")
-        pratio, pcls = _ratio_cell(pos, pos_ref, "why-qhat")
+        thesis_run = name in peaks_ref  # the workbench's own observers (ch5-hgo-*) are not in the thesis
+        pratio, pcls = _ratio_cell(pos, pos_ref, "why-qhat") if thesis_run else ("", "")
         if cls:
             classes[(r, 5)] = cls
         if pcls:
@@ -573,7 +575,7 @@ def simulations_section(quick=False, progress=None):
         rows.append([
             name, obs, summ["backend"], f"{peak:.1f}", "" if ref is None else f"~{ref}", ratio,
             f"{max(summ['max_abs_velocity_estimation_error']):.2e}", vel_ref.get(name, ""),
-            f"{pos:.2e}", f"~{pos_ref:g}", pratio,
+            f"{pos:.2e}", f"~{pos_ref:g}" if thesis_run else "", pratio,
             f"{max(summ['rms_tracking_error']):.3f}",
         ])
     s.blocks.append(
