@@ -251,6 +251,11 @@ def test_report_navigation_and_width(report):
         d.set_window_size(900, 1000)
         sw, cw = d.execute_script("return [document.documentElement.scrollWidth, document.documentElement.clientWidth]")
         assert sw <= cw, f"horizontal scroll at 900 px: scrollWidth {sw} > clientWidth {cw}"
+        bar = d.find_element(By.CSS_SELECTOR, "nav.bar")  # narrow screens: a sticky bar of the sections
+        d.execute_script("window.scrollTo(0, document.body.scrollHeight / 3)")
+        y = d.execute_script("return arguments[0].getBoundingClientRect().top", bar)
+        assert bar.is_displayed() and abs(y) <= 1, f"section bar not sticky at 900 px: top at {y}px"
+        assert len(bar.find_elements(By.CSS_SELECTOR, "a")) == len(SECTIONS) + 1
     finally:
         d.quit()
 

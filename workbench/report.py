@@ -78,11 +78,12 @@ nav.toc{position:sticky;top:0;align-self:start;max-height:100vh;overflow-y:auto;
 nav.toc ul{list-style:none;padding-left:.8em;margin:.2em 0}nav.toc>ul{padding-left:0}nav.toc a{text-decoration:none}
 nav.toc summary{font-weight:bold;cursor:pointer}
 main{min-width:0}
-@media (max-width:1000px){.layout{display:block}nav.toc{background:#fff;border-right:0;border-bottom:1px solid #ddd;max-height:45vh;z-index:2}nav.toc details:not([open]){max-height:2em}}
+nav.bar{display:none}
+@media (max-width:1000px){.layout{display:block}nav.toc{position:static;max-height:none;border-right:0;border-bottom:1px solid #ddd}nav.bar{display:block;position:sticky;top:0;z-index:2;background:#fff;border-bottom:1px solid #ccc;padding:.3em 0;font-size:.85em}nav.bar a{margin-right:.9em;text-decoration:none;white-space:nowrap}}
 h1{border-bottom:2px solid #444}h2{border-bottom:1px solid #aaa;margin-top:2em}h3{margin-top:1.6em}
 h2 .top,h3 .top{font-size:.6em;font-weight:normal;margin-left:.8em}
 table{border-collapse:collapse;margin:1em 0;font-size:.85em;max-width:100%}
-td,th{border:1px solid #bbb;padding:.25em .45em;vertical-align:top;overflow-wrap:anywhere}
+td,th{border:1px solid #bbb;padding:.25em .45em;vertical-align:top;overflow-wrap:anywhere}td.nw{white-space:nowrap;overflow-wrap:normal}
 th{background:#eee}td.holds,td.fails,td.inconclusive{white-space:nowrap}td:first-child{min-width:6.5em;overflow-wrap:break-word}
 .holds{background:#e6f4e6}.fails{background:#fbe3e3}.inconclusive{background:#fff5d6}
 .off{background:#ffd9a8;font-weight:bold}.proven{background:#cdebd0}
@@ -113,7 +114,9 @@ def _html_table(t):
         cells = []
         for i, c in enumerate(row):
             content = str(c) if i in t.html_cols else html.escape(str(c))
-            cls = " ".join(x for x in (_cell_class(c), t.cell_classes.get((r, i), "")) if x)
+            plain = _strip_tags(c) if i in t.html_cols else str(c)
+            short = len(plain) <= 12 and not any(ch.isspace() for ch in plain) and not plain.lstrip().startswith("<math")
+            cls = " ".join(x for x in (_cell_class(c), t.cell_classes.get((r, i), ""), "nw" if short else "") if x)
             cells.append(f'<td class="{cls}">{content}</td>' if cls else f"<td>{content}</td>")
         rid = t.row_ids[r] if r < len(t.row_ids) and t.row_ids[r] else None
         body.append((f'<tr id="{html.escape(rid)}">' if rid else "<tr>") + "".join(cells) + "</tr>")
@@ -172,6 +175,8 @@ def render_html(sections, meta):
         '<div class="layout">',
         f'<nav class="toc"><details open><summary>Contents</summary><ul>{"".join(nav)}</ul></details></nav>',
         '<main id="top">',
+        '<nav class="bar">' + " ".join(f'<a href="#{s.id}">{html.escape(s.title.split(" (")[0])}</a>' for s in sections)
+        + ' <a href="#top">&uarr; top</a></nav>',
         f"<h1>{html.escape(meta['title'])}</h1>",
         f"<p>{html.escape(meta['subtitle'])}</p>",
         f'<p class="src">Built by <code>{html.escape(meta["command"])}</code>; workbench {html.escape(meta["version"])}.</p>',

@@ -555,7 +555,7 @@ def thesis_figures(res, folder):
     save(fig, "torques.png", f"applied torque, {tag}")
     fig, axs = plt.subplots(2, 1, figsize=(6.4, 5.2))
     _panel(axs[0], t, [(x["ahat"][:, 0], "ahat (5.9)", "-"), (x["etahat"][:, 0], "etahat (5.10)", "--")],
-           "bound estimates (SI units of the bounded terms)", "adaptive bounds")
+           "bound estimate (SI)", "adaptive bounds")
     th = res.summary["Theta_true"]
     cur = [(x["Thetahat"][:, i], f"Thetahat{i + 1}", "-") for i in range(x["Thetahat"].shape[1])]
     cur += [(np.full_like(t, th[i]), f"Theta{i + 1} (true)", ":") for i in range(len(th))]
