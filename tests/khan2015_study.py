@@ -29,3 +29,4 @@ def thesis_loop(robot, observer="chgo", force=None, params=None, theta=0.2, satu
         params["disturbance"] = force
     return build_closed_loop(robot, components.robust_adaptive(), observer=obs, reference=thesis_reference(robot),
                              disturbance=disturbances.sinusoid(), uncertainty=theta, params=params, saturation=saturation)
+report_sections = load_module(STUDY / "report_sections.py")

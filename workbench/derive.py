@@ -21,7 +21,7 @@ import click
 import numpy as np
 
 from .errors import WorkbenchError, atomic_output_dir
-from .files import portable_path
+from .paths import portable_path
 
 __all__ = ["derive", "derive_command", "render_markdown"]
 
