@@ -391,3 +391,34 @@ def test_scenario_factory_arguments_and_relative_paths(tmp_path):
     bad.write_text('robot = "thesis-arm"\nhorizon = 1.0\n[controller]\nkind = "pd_gravity"\n[reference]\nkind = "csv"\npath = "nope.csv"\n')
     res = CliRunner().invoke(cli, ["simulate", "--scenario", str(bad), "--out", str(tmp_path / "o")])
     assert res.exit_code == 2 and "nope.csv" in res.stderr and "\n" not in res.stderr.strip()
+
+
+REPORT_DESIGN = DESIGN + '''
+
+def claims():
+    import numpy as np
+    from workbench.claims import Domain, Identity
+
+    d = Domain("q in [-pi, pi]^2")
+    q = d.var("q", 2, -np.pi, np.pi)
+    M = wb.load_robot("thesis-arm").symbolic().M(q)
+    return [Identity("M-symmetric", "M(q) = M(q)^T", M, M.T, d)]
+'''
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None, reason="needs gcc and make")
+def test_design_report_cli(tmp_path):
+    f = tmp_path / "arm_pd.py"
+    f.write_text(REPORT_DESIGN)
+    out = tmp_path / "rep"
+    p = _cli("report", "--design", str(f), "--out", str(out), "--quick")
+    assert p.returncode == 0, p.stderr
+    html = (out / "index.html").read_text()
+    for sec in ("Model", "Claims", "Simulation", "Generated code"):
+        assert f">{sec}<" in html, sec
+    claims = json.loads((out / "data" / "design-claims.json").read_text())
+    assert claims["rows"][0][:3] == ["M-symmetric", "M(q) = M(q)^T", claims["rows"][0][2]]
+    assert claims["rows"][0][2].startswith("holds")
+    ex = json.loads((out / "data" / "design-example.json").read_text())
+    assert ex["rows"][0][1] == "holds"
+    assert html.count("<img") >= 4 and str(tmp_path) not in html
