@@ -470,7 +470,7 @@ def _poles_cond(label, A):
         p = ct.poles(sys)
         return float(np.max(p.real)), {"poles": sorted(p.real.tolist())}
 
-    return Cond(label, f, "<", 0.0)
+    return Cond(label, f, "<", 0.0, hurwitz=A)  # equivalent: A Hurwitz (LMI certificate)
 
 
 def _lyap_cond(label, A):
@@ -482,7 +482,7 @@ def _lyap_cond(label, A):
         res = float(np.max(np.abs(A.T @ P + P @ A + np.eye(A.shape[0]))))
         return float(w[0]), {"eig P": w.tolist(), "residual |A^T P + P A + I|": res}
 
-    return Cond(label, f, ">", 0.0)
+    return Cond(label, f, ">", 0.0, hurwitz=A)  # P > 0 solving A^T P + P A = -I iff A Hurwitz
 
 
 def _observer_claims():

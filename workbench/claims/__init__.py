@@ -16,11 +16,13 @@ from .kinds import (
     Definiteness,
     Identity,
     Inequality,
+    LyapunovLMI,
     LyapunovStep,
     Verdict,
     derivative,
 )
-from .reporting import record, table, to_json
+from .certify import verify_certificate
+from .reporting import counts, record, table, to_json
 from .sources import load_claims, source_files
 
 __all__ = [
@@ -33,7 +35,10 @@ __all__ = [
     "Identity",
     "Inequality",
     "LyapunovStep",
+    "LyapunovLMI",
     "Verdict",
+    "verify_certificate",
+    "counts",
     "VERDICTS",
     "derivative",
     "record",

@@ -1,4 +1,11 @@
-"""The domain of a claim: named variables in boxes, and fixed parameters.
+"""The domain of a claim: named variables in boxes, constraints, and fixed parameters.
+
+Beyond boxes, a domain may carry constraints ``lo <= c(x) <= hi`` (SX expressions of its
+variables): :meth:`Domain.ball`, :meth:`Domain.annulus`, :meth:`Domain.sublevel`
+(:math:`\{V \le c\}`), :meth:`Domain.exclude_ball` (the box minus a neighbourhood of a
+point), :meth:`Domain.require` (any condition on the variables, e.g. gains
+:math:`\lambda_i \ge 1/2`), and :meth:`Domain.punctured` (a point, e.g. ``x = 0``, left
+out: "strict except at x = 0").
 
 A :class:`Domain` hands out CasADi SX symbols named like the thesis's quantities
 (``e``, ``edot``, ``S``, ``ahat``, ``e1``, ...), each with a box ``[lo, hi]``
@@ -45,6 +52,8 @@ class Domain:
         self.description = description
         self.vars: list[Var] = []
         self.params: dict[str, object] = {}
+        self.constraints: list[tuple] = []  # (label, SX expression, lo, hi)
+        self.punctures: list[tuple] = []  # (label, SX vector z, point z0)
 
     # ------------------------------------------------------------------
     def var(self, name, size=1, lo=-1.0, hi=1.0):
@@ -64,6 +73,67 @@ class Domain:
         arr = np.asarray(value, dtype=float)
         self.params[name] = arr.tolist() if arr.ndim else float(arr)
         return float(arr) if arr.ndim == 0 else arr
+
+    # constraints ---------------------------------------------------------
+    def require(self, expr, lo=0.0, hi=np.inf, label=None):
+        """Keep only the points with ``lo <= expr <= hi`` (``expr`` a scalar SX of the variables)."""
+        e = ca.SX(expr)
+        if e.numel() != 1:
+            raise WorkbenchError(f"domain constraint {label or ''}: expression must be scalar, got shape {e.shape}")
+        self.constraints.append((label or f"{lo:g} <= c(x) <= {hi:g}", e, float(lo), float(hi)))
+        return self
+
+    def ball(self, z, radius, center=None, label=None):
+        """:math:`\|z - z_0\|_2 \le r`."""
+        z = ca.vec(ca.SX(z))
+        c = np.zeros(z.numel()) if center is None else np.asarray(center, float).ravel()
+        return self.require(ca.sumsqr(z - c), -np.inf, float(radius) ** 2, label or f"||z - z0|| <= {radius:g}")
+
+    def annulus(self, z, r_in, r_out, center=None, label=None):
+        """:math:`r_{in} \le \|z - z_0\|_2 \le r_{out}`."""
+        z = ca.vec(ca.SX(z))
+        c = np.zeros(z.numel()) if center is None else np.asarray(center, float).ravel()
+        return self.require(ca.sumsqr(z - c), float(r_in) ** 2, float(r_out) ** 2, label or f"{r_in:g} <= ||z - z0|| <= {r_out:g}")
+
+    def sublevel(self, V, c, label=None):
+        """The sublevel set :math:`\{V \le c\}`."""
+        return self.require(V, -np.inf, float(c), label or f"V <= {c:g}")
+
+    def exclude_ball(self, z, radius, center=None, label=None):
+        """The box minus the open ball :math:`\|z - z_0\| < r`."""
+        z = ca.vec(ca.SX(z))
+        c = np.zeros(z.numel()) if center is None else np.asarray(center, float).ravel()
+        return self.require(ca.sumsqr(z - c), float(radius) ** 2, np.inf, label or f"||z - z0|| >= {radius:g}")
+
+    def punctured(self, z, point=None, label=None):
+        """Leave out the single point ``z = point`` (default 0): "for all z != point"."""
+        z = ca.vec(ca.SX(z))
+        p = np.zeros(z.numel()) if point is None else np.asarray(point, float).ravel()
+        self.punctures.append((label or "z != 0", z, p))
+        return self
+
+    def constraint_function(self):
+        """``(Function x -> [c_1, ...], lo, hi)`` or ``(None, [], [])`` without constraints."""
+        if not self.constraints:
+            return None, [], []
+        f = ca.Function("domain_constraints", [self.x], [ca.vertcat(*[c[1] for c in self.constraints])], ["x"], ["c"])
+        return f, [c[2] for c in self.constraints], [c[3] for c in self.constraints]
+
+    def inside(self, X):
+        """Boolean mask of the columns of ``X`` (shape ``(nx, m)``) that satisfy the constraints and punctures."""
+        m = X.shape[1]
+        ok = np.ones(m, dtype=bool)
+        if self.constraints:
+            f, lo, hi = self.constraint_function()
+            C = np.asarray(f.map(m)(ca.DM(X))) if m > 1 else np.asarray(f(ca.DM(X))).reshape(-1, 1)
+            C = C.reshape(len(lo), m, order="F")
+            ok &= np.all((C >= np.asarray(lo)[:, None]) & (C <= np.asarray(hi)[:, None]), axis=0)
+        for _, z, p in self.punctures:
+            fz = ca.Function("pz", [self.x], [z])
+            Z = np.asarray(fz.map(m)(ca.DM(X))) if m > 1 else np.asarray(fz(ca.DM(X))).reshape(-1, 1)
+            Z = Z.reshape(p.size, m, order="F")
+            ok &= np.max(np.abs(Z - p[:, None]), axis=0) > 0
+        return ok
 
     # ------------------------------------------------------------------
     @property
@@ -111,15 +181,38 @@ class Domain:
             else:
                 box[v.name] = [[float(a) for a in v.lo], [float(b) for b in v.hi]]
         out = {"variables": box, "parameters": dict(self.params)}
+        if self.constraints:
+            out["constraints"] = [{"label": c[0], "lo": c[2], "hi": c[3]} for c in self.constraints]
+        if self.punctures:
+            out["punctured"] = [{"label": p[0], "point": p[2].tolist()} for p in self.punctures]
         if self.description:
             out["description"] = self.description
         return out
 
     def samples(self, n, seed):
-        """``n`` seeded points: centre, up to 64 box vertices, the rest uniform.
+        """``n`` seeded points inside the domain: centre, vertices, blind spots, uniform.
+
+        Blind spots of plain uniform sampling are added on purpose: points on the box
+        faces, and points close to the origin (relative distances 1e-3 and 1e-6) when it
+        lies in the box. Points violating the constraints or punctures are dropped and
+        replaced by further uniform draws (up to 20 rounds).
 
         Returns an array of shape ``(nx, m)``.
         """
+        X = self._box_samples(n, seed)
+        if not self.constraints and not self.punctures:
+            return X
+        rng = np.random.default_rng(seed + 7)
+        keep = X[:, self.inside(X)]
+        lo, hi = self.lo, self.hi
+        for _ in range(20):
+            if keep.shape[1] >= n:
+                break
+            U = lo[:, None] + rng.random((lo.size, 4 * n)) * (hi - lo)[:, None]
+            keep = np.hstack([keep, U[:, self.inside(U)]])
+        return keep[:, : max(n, 1)] if keep.shape[1] else keep
+
+    def _box_samples(self, n, seed):
         lo, hi = self.lo, self.hi
         nx = lo.size
         if nx == 0:
@@ -139,6 +232,18 @@ class Domain:
             for _ in range(nv):
                 bits = rng.integers(0, 2, size=nx)
                 pts.append(np.where(bits == 1, hi, lo))
+        # blind spots: faces and the neighbourhood of the origin
+        nf = min(2 * nx, max(n // 10, 4))
+        for _ in range(nf):
+            p = lo + rng.random(nx) * (hi - lo)
+            j = int(rng.integers(nx))
+            p[j] = lo[j] if rng.random() < 0.5 else hi[j]
+            pts.append(p)
+        if np.all(lo <= 0) and np.all(hi >= 0):
+            for scale in (1e-3, 1e-6):
+                for _ in range(2):
+                    p = lo + rng.random(nx) * (hi - lo)
+                    pts.append(np.clip(scale * p, lo, hi))
         m = max(n - len(pts), 0)
         U = rng.random((m, nx))
         pts.extend(lo + U * (hi - lo))

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import math
 
-__all__ = ["record", "table", "to_json"]
+__all__ = ["record", "table", "to_json", "counts"]
 
 
 def _clean(obj):
@@ -33,6 +33,8 @@ def record(claim, verdict):
             "kind": claim.kind,
             "reading": claim.reading,
             "verdict": verdict.verdict,
+            "proven": bool(verdict.proven),
+            "certificate": verdict.certificate,
             "method": verdict.method,
             "evidence": verdict.evidence,
             "counterexample": verdict.counterexample,
@@ -49,21 +51,36 @@ def table(pairs):
     """Plain-text table: id, statement, verdict, one-line evidence."""
     rows = [("id", "statement", "verdict", "evidence")]
     for c, v in pairs:
-        rows.append((c.id, _cut(c.statement, 60), v.verdict, _cut(v.summary(), 110)))
+        rows.append((c.id, _cut(c.statement, 60), v.label, _cut(v.summary(), 110)))
     w = [max(len(r[i]) for r in rows) for i in range(3)]
     lines = []
     for k, r in enumerate(rows):
         lines.append(f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]}")
         if k == 0:
             lines.append("-" * (sum(w) + 6 + 20))
-    counts = {}
-    for _, v in pairs:
-        counts[v.verdict] = counts.get(v.verdict, 0) + 1
+    c = counts(pairs)
     lines.append("")
-    lines.append(", ".join(f"{n} {k}" for k, n in sorted(counts.items())) + f" ({len(pairs)} claims)")
+    lines.append(
+        f"{c['proven']} proven, {c['unrefuted']} unrefuted, {c['fails']} fails, {c['inconclusive']} inconclusive"
+        f" ({len(pairs)} claims; {c['holds']} holds, {c['proven_share']:.0%} of them proven)"
+    )
     return "\n".join(lines)
+
+
+def counts(pairs):
+    """Verdict counts: ``proven`` / ``unrefuted`` (holds without certificate) / ``fails`` / ``inconclusive``."""
+    out = {"proven": 0, "unrefuted": 0, "fails": 0, "inconclusive": 0, "holds": 0}
+    for _, v in pairs:
+        if v.verdict == "holds":
+            out["holds"] += 1
+            out["proven" if v.proven else "unrefuted"] += 1
+        else:
+            out[v.verdict] += 1
+    out["proven_share"] = out["proven"] / out["holds"] if out["holds"] else 0.0
+    return out
 
 
 def to_json(pairs):
     """``{"claims": [record, ...]}`` as a JSON string."""
-    return json.dumps({"claims": [record(c, v) for c, v in pairs]}, indent=1)
+    c = counts(pairs)
+    return json.dumps({"claims": [record(c_, v) for c_, v in pairs], "counts": c}, indent=1)
