@@ -479,10 +479,15 @@ class Inequality(Claim):
                     return v
                 notes.append(note)
             else:
+                if not self.strict:
+                    ok, c = cert.sos_nonneg(self.rhs - self.lhs, d)
+                    if ok:
+                        return Verdict("holds", "sos", {"sos": f"Gram matrix {len(c['data']['basis'])} x {len(c['data']['basis'])}, exact"}, proven=True, certificate=c)
+                    sos_note = c
                 v, note = self._interval()
                 if v is not None:
                     return v
-                notes.append(note)
+                notes.append(note + ("; " + sos_note if not self.strict else ""))
         f = self._fun(self.lhs, self.rhs)
         X = d.samples(self.samples, self.seed)
         L, R = evaluate(f, X)
