@@ -635,6 +635,9 @@ def sos_nonneg(expr, domain, max_basis=40):
     """
     import itertools
 
+    f = ca.Function("p", [domain.x], [ca.densify(ca.vec(ca.SX(expr)))], ["x"], ["p"])
+    if _count_nonpoly(f):
+        return None, "SOS: expression has trig or non-polynomial operations"
     try:
         be, (N, D) = _poly_of(expr, domain)
     except Unsupported as exc:

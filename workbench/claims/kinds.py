@@ -228,15 +228,18 @@ class Identity(Claim):
         self._check_free(self.lhs, self.rhs)
         r = self.lhs - self.rhs
         note = None
-        if self.prove:
-            ok, how, c = _prove_zero(r, d, self.budget, sympy=self.exact)
-            if ok:
-                return Verdict("holds", "symbolic", {"exact": how}, proven=True, certificate=c)
-            note = how
         f = self._fun(self.lhs, self.rhs)
         X = d.samples(self.samples, self.seed)
         L, R = evaluate(f, X)
         rel = _rel(L, R)
+        # a residual far above the tolerance at a sample: no proof to look for (the
+        # counterexample is confirmed in ball arithmetic below)
+        gross = bool(np.any(np.isfinite(rel) & (rel > 1e3 * self.tol + 1e-6)))
+        if self.prove and not gross:
+            ok, how, c = _prove_zero(r, d, self.budget, sympy=self.exact)
+            if ok:
+                return Verdict("holds", "symbolic", {"exact": how}, proven=True, certificate=c)
+            note = how
         ev = {"samples": int(X.shape[1])}
         if note:
             ev["exact"] = note
@@ -467,12 +470,19 @@ class Inequality(Claim):
         d = self.domain
         self._check_free(self.lhs, self.rhs)
         ev = {}
-        if not self.strict and self.prove and d.nx:
-            ok, how, c = _prove_zero(self.lhs - self.rhs, d, min(self.budget, 2.0))
+        f = self._fun(self.lhs, self.rhs)
+        X = d.samples(self.samples, self.seed)
+        L, R = evaluate(f, X)
+        score = _viol(L, R)
+        gross = bool(np.any(np.isfinite(score) & (score > 1e3 * self.tol + 1e-6)))
+        if not self.strict and self.prove and d.nx and not gross:
+            ok, how, c = _prove_zero(self.lhs - self.rhs, d, min(self.budget, 1.0))
             if ok:
                 return Verdict("holds", "symbolic", {"exact": f"lhs - rhs = 0 ({how})"}, proven=True, certificate=c)
         notes = []
-        if self.prove:
+        if gross:
+            notes.append("violations far above the tolerance at samples: proof search skipped")
+        elif self.prove:
             if d.punctures:
                 v, note = self._homogeneous()
                 if v is not None:
@@ -488,10 +498,6 @@ class Inequality(Claim):
                 if v is not None:
                     return v
                 notes.append(note + ("; " + sos_note if not self.strict else ""))
-        f = self._fun(self.lhs, self.rhs)
-        X = d.samples(self.samples, self.seed)
-        L, R = evaluate(f, X)
-        score = _viol(L, R)
         finite = np.isfinite(score)
         ev["samples"] = int(X.shape[1])
         if notes:
