@@ -260,96 +260,132 @@ def split_mask(expr, domain):
     return [j for j, dj in enumerate(dep) if not dj]
 
 
-def interval_prove(gfun, domain, strict=False, max_boxes=4000, budget=3.0, refute=None, min_rel_width=1e-7, frozen=()):
-    """Branch-and-bound proof of :math:`g(x) \\le 0` (``< 0`` if ``strict``) on the domain.
+def interval_prove(gfun, domain, strict=False, max_boxes=6000, budget=3.0, refute=None, min_rel_width=1e-7, frozen=(), leaf=None):
+    """Branch-and-bound proof of :math:`g(x) \le 0` (``< 0`` if ``strict``) on the domain.
+
+    Best-first: the undecided box with the largest upper bound of ``g`` is split next
+    (bisection of its widest dimension relative to the domain box), so a thin violating
+    set is reached quickly; every undecided box's midpoint is tried as a counterexample.
 
     Parameters
     ----------
-    gfun : casadi.Function
-        ``x -> g`` (scalar) on ``domain.x``; or any Function for which ``refute``/the
-        leaf test are given (definiteness).
+    gfun : casadi.Function or None
+        ``x -> g`` (scalar) on ``domain.x``; or None with ``leaf`` given.
+    leaf : callable, optional
+        ``leaf(box) -> (decided, priority)`` replacing the test ``sup g(box) <= 0``.
     refute : callable, optional
-        ``refute(x_mid) -> counterexample or None`` called at the midpoint of boxes that
-        cannot be decided; a returned counterexample stops the search (``fails``).
+        ``refute(x) -> counterexample or None``; a returned counterexample stops the search.
 
     Returns
     -------
     (status, data)
         ``("proven", certificate)``, ``("refuted", counterexample)`` or ``("open", reason)``.
     """
+    import heapq
+
     lo0, hi0 = domain.lo.astype(float), domain.hi.astype(float)
     W = hi0 - lo0
     W[list(frozen)] = 0.0
     cfun, clo, chi = domain.constraint_function()
     t0 = time.monotonic()
-    deadline = t0 + budget
-    tree = []
-    stats = {"boxes": 0, "depth": 0, "leaves": 0, "excluded": 0}
     be = ArbBackend(BB_BITS)
 
-    def leaf_ok(box):
-        (vals,) = walk(gfun, [box], be)
-        g = vals[0]
-        if not g.is_finite():
-            return False
-        return bool(g.upper() < 0) if strict else bool(g.upper() <= 0)
+    if leaf is None:
 
-    def rec(lo, hi, depth):
-        stats["boxes"] += 1
-        stats["depth"] = max(stats["depth"], depth)
-        if stats["boxes"] > max_boxes or time.monotonic() > deadline:
-            raise Unsupported(f"budget exhausted ({stats['boxes'] - 1} boxes, {time.monotonic() - t0:.1f} s)")
+        def leaf(box):
+            (vals,) = walk(gfun, [box], be)
+            g = vals[0]
+            if not g.is_finite():
+                return False, float("inf")
+            ok = bool(g.upper() < 0) if strict else bool(g.upper() <= 0)
+            return ok, float(g.upper())
+
+    split, leaves = set(), {}
+    heap = []
+    state = {"count": 0, "open": 0, "depth": 0}
+
+    def gmid(x):
+        if gfun is None:
+            return 0.0
+        try:
+            v = float(gfun(ca.DM(x)))
+        except Exception:  # pragma: no cover
+            return 0.0
+        return v if np.isfinite(v) else 0.0
+
+    def assess(path, lo, hi):
+        """Decide a new box or queue it; a counterexample ends the search."""
+        state["count"] += 1
+        state["depth"] = max(state["depth"], len(path))
         box = _box(lo, hi)
-        excl, inside = _constraints_exclude(cfun, box, clo, chi)
-        if excl:
-            tree.append("x")
-            stats["excluded"] += 1
+        if _constraints_exclude(cfun, box, clo, chi)[0]:
+            leaves[path] = "x"
             return None
-        if leaf_ok(box):
-            tree.append("0")
-            stats["leaves"] += 1
+        ok, prio = leaf(box)
+        if ok:
+            leaves[path] = "0"
             return None
         mid = lo + 0.5 * (hi - lo)
-        if refute is not None:
+        gm = gmid(mid)
+        if refute is not None and (gfun is None or gm > 0):
             ce = refute(mid)
             if ce is not None:
                 return ce
-        j = _split_dim(lo, hi, W)
-        if W[j] <= 0 or (hi[j] - lo[j]) <= min_rel_width * W[j]:
-            raise Unsupported("boxes became too small without a decision")
-        tree.append("1")
-        m = lo[j] + 0.5 * (hi[j] - lo[j])
-        hi1 = hi.copy()
-        hi1[j] = m
-        lo2 = lo.copy()
-        lo2[j] = m
-        return rec(lo, hi1, depth + 1) or rec(lo2, hi, depth + 1)
+        key = -prio if np.isfinite(prio) else -1e300
+        # largest upper bound first; ties: largest value at the midpoint, then deepest
+        heapq.heappush(heap, (key, -gm, -len(path), state["count"], path, lo, hi))
+        return None
 
     old = flint.ctx.prec
     try:
-        ce = rec(lo0.copy(), hi0.copy(), 0)
-    except Unsupported as exc:
-        return "open", f"interval branch-and-bound: {exc}"
-    except RecursionError:
-        return "open", "interval branch-and-bound: too deep"
+        ce = assess("", lo0.copy(), hi0.copy())
+        while ce is None and heap:
+            if state["count"] > max_boxes or time.monotonic() - t0 > budget:
+                return "open", f"interval branch-and-bound: budget exhausted ({state['count']} boxes, {time.monotonic() - t0:.1f} s)"
+            *_, path, lo, hi = heapq.heappop(heap)
+            j = _split_dim(lo, hi, W)
+            if W.size == 0 or W[j] <= 0 or (hi[j] - lo[j]) <= min_rel_width * W[j]:
+                if refute is not None:
+                    for corner in (lo, hi):
+                        ce = refute(corner.copy())
+                        if ce is not None:
+                            break
+                leaves[path] = "?"
+                state["open"] += 1
+                continue
+            split.add(path)
+            m = lo[j] + 0.5 * (hi[j] - lo[j])
+            hi1, lo2 = hi.copy(), lo.copy()
+            hi1[j] = m
+            lo2[j] = m
+            ce = assess(path + "0", lo, hi1) or assess(path + "1", lo2, hi)
+        if ce is not None:
+            return "refuted", ce
     finally:
         flint.ctx.prec = old
-    if ce is not None:
-        return "refuted", ce
+    count, nopen, depth = state["count"], state["open"], state["depth"]
+    if nopen:
+        return "open", f"interval branch-and-bound: {nopen} box(es) undecided at the minimum width"
     import base64
+    import sys
     import zlib
 
-    enc = "".join(tree)
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10000))
+
+    def enc(path):
+        return "1" + enc(path + "0") + enc(path + "1") if path in split else leaves[path]
+
+    tree = enc("")
     data = {
-        "boxes": stats["boxes"],
-        "leaves": stats["leaves"],
-        "excluded": stats["excluded"],
-        "max_depth": stats["depth"],
+        "boxes": count,
+        "leaves": sum(1 for v in leaves.values() if v == "0"),
+        "excluded": sum(1 for v in leaves.values() if v == "x"),
+        "max_depth": depth,
         "strict": bool(strict),
         "frozen": [int(j) for j in frozen],
         "precision_bits": BB_BITS,
-        "recipe": "depth-first bisection at the midpoint of the widest dimension relative to the domain box; preorder tree: 1 = split, 0 = leaf with sup g <= 0, x = leaf outside the constraints",
-        "tree_zlib_b64": base64.b64encode(zlib.compress(enc.encode(), 9)).decode(),
+        "recipe": "bisection at the midpoint of the widest dimension relative to the domain box (frozen dimensions never split); preorder tree: 1 = split, 0 = leaf proven, x = leaf outside the constraints",
+        "tree_zlib_b64": base64.b64encode(zlib.compress(tree.encode(), 9)).decode(),
         "seconds": round(time.monotonic() - t0, 3),
     }
     return "proven", {"method": "interval", "data": data}

@@ -700,6 +700,8 @@ class Definiteness(Claim):
         if not np.all(np.isfinite(Pk)):
             return None
         w, U = np.linalg.eigh(s * Pk)
+        if w[0] > 1e-6 * (1 + np.max(np.abs(w))):
+            return None  # clearly definite in doubles: nothing to confirm
         u = U[:, 0]
         (vals,) = cert.hp_eval(f, x)
         flint.ctx.prec = cert.HP_BITS
@@ -742,7 +744,7 @@ class Definiteness(Claim):
             try:
                 leaf = self.interval_leaf_test()
                 leaf([cert.arb_of((a, b)) for a, b in zip(d.lo, d.hi)])
-                status, data = _bb_custom(d, leaf, lambda xm: self._refute_at(xm), self.budget, frozen=frozen)
+                status, data = cert.interval_prove(None, d, strict=True, budget=self.budget, refute=self._refute_at, frozen=frozen, leaf=lambda box: (leaf(box), 0.0))
             except cert.Unsupported as exc:
                 status, data = "open", f"interval arithmetic unsupported ({exc})"
             if status == "proven":
@@ -821,75 +823,6 @@ class Definiteness(Claim):
             return Verdict("inconclusive", method, ev)
         ev.setdefault("not_proven", "no proof method applied")
         return Verdict("holds", method, ev)
-
-
-def _bb_custom(d, leaf, refute, budget, max_boxes=4000, frozen=()):
-    """:func:`certify.interval_prove` with a custom leaf test (matrix enclosures)."""
-
-    class _G:  # adapter: interval_prove walks gfun; here the leaf decides directly
-        pass
-
-    import time as _time
-
-    lo0, hi0 = d.lo.astype(float), d.hi.astype(float)
-    W = hi0 - lo0
-    W[list(frozen)] = 0.0
-    cfun, clo, chi = d.constraint_function()
-    t0 = _time.monotonic()
-    tree, st = [], {"boxes": 0, "depth": 0, "leaves": 0, "excluded": 0}
-
-    def rec(lo, hi, depth):
-        st["boxes"] += 1
-        st["depth"] = max(st["depth"], depth)
-        if st["boxes"] > max_boxes or _time.monotonic() - t0 > budget:
-            raise cert.Unsupported(f"budget exhausted ({st['boxes'] - 1} boxes)")
-        box = cert._box(lo, hi)
-        if cert._constraints_exclude(cfun, box, clo, chi)[0]:
-            tree.append("x")
-            st["excluded"] += 1
-            return None
-        if leaf(box):
-            tree.append("0")
-            st["leaves"] += 1
-            return None
-        mid = lo + 0.5 * (hi - lo)
-        ce = refute(mid)
-        if ce is not None:
-            return ce
-        j = cert._split_dim(lo, hi, W)
-        if W[j] <= 0 or (hi[j] - lo[j]) <= 1e-7 * W[j]:
-            raise cert.Unsupported("boxes became too small without a decision")
-        tree.append("1")
-        m = lo[j] + 0.5 * (hi[j] - lo[j])
-        hi1, lo2 = hi.copy(), lo.copy()
-        hi1[j] = m
-        lo2[j] = m
-        return rec(lo, hi1, depth + 1) or rec(lo2, hi, depth + 1)
-
-    import flint
-
-    old = flint.ctx.prec
-    try:
-        ce = rec(lo0.copy(), hi0.copy(), 0)
-    except cert.Unsupported as exc:
-        return "open", f"interval branch-and-bound: {exc}"
-    finally:
-        flint.ctx.prec = old
-    if ce is not None:
-        return "refuted", ce
-    import base64
-    import zlib
-
-    data = {k: v for k, v in st.items()}
-    data.update(
-        strict=True,
-        frozen=[int(j) for j in frozen],
-        precision_bits=cert.BB_BITS,
-        recipe="depth-first bisection at the midpoint of the widest dimension relative to the domain box; leaf: interval LDL^T of s P (+ tol I for semidefinite senses) with positive pivots",
-        tree_zlib_b64=base64.b64encode(zlib.compress("".join(tree).encode(), 9)).decode(),
-        seconds=round(_time.monotonic() - t0, 3),
-    )
-    return "proven", {"method": "interval", "data": data}
 
 
 # ----------------------------------------------------------------------
