@@ -261,7 +261,7 @@ def split_mask(expr, domain):
 
 
 def interval_prove(gfun, domain, strict=False, max_boxes=6000, budget=3.0, refute=None, min_rel_width=1e-7, frozen=(), leaf=None):
-    """Branch-and-bound proof of :math:`g(x) \le 0` (``< 0`` if ``strict``) on the domain.
+    r"""Branch-and-bound proof of :math:`g(x) \le 0` (``< 0`` if ``strict``) on the domain.
 
     Best-first: the undecided box with the largest upper bound of ``g`` is split next
     (bisection of its widest dimension relative to the domain box), so a thin violating
@@ -425,7 +425,7 @@ def replay_tree(domain, tree, leaf_ok, frozen=()):
 
 
 def interval_matrix_pd(vals, n, shift=0.0):
-    """Is every symmetric matrix of the ``n x n`` enclosure ``vals`` (column-major arbs), plus ``shift I``, PD?
+    r"""Is every symmetric matrix of the ``n x n`` enclosure ``vals`` (column-major arbs), plus ``shift I``, PD?
 
     Two sufficient tests. First the midpoint test: with :math:`A_c` the (double) midpoints
     and :math:`r \ge \|A - A_c\|_\infty \ge \|A - A_c\|_2` a rigorous bound,

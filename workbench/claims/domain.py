@@ -1,4 +1,4 @@
-"""The domain of a claim: named variables in boxes, constraints, and fixed parameters.
+r"""The domain of a claim: named variables in boxes, constraints, and fixed parameters.
 
 Beyond boxes, a domain may carry constraints ``lo <= c(x) <= hi`` (SX expressions of its
 variables): :meth:`Domain.ball`, :meth:`Domain.annulus`, :meth:`Domain.sublevel`
@@ -84,23 +84,23 @@ class Domain:
         return self
 
     def ball(self, z, radius, center=None, label=None):
-        """:math:`\|z - z_0\|_2 \le r`."""
+        r""":math:`\|z - z_0\|_2 \le r`."""
         z = ca.vec(ca.SX(z))
         c = np.zeros(z.numel()) if center is None else np.asarray(center, float).ravel()
         return self.require(ca.sumsqr(z - c), -np.inf, float(radius) ** 2, label or f"||z - z0|| <= {radius:g}")
 
     def annulus(self, z, r_in, r_out, center=None, label=None):
-        """:math:`r_{in} \le \|z - z_0\|_2 \le r_{out}`."""
+        r""":math:`r_{in} \le \|z - z_0\|_2 \le r_{out}`."""
         z = ca.vec(ca.SX(z))
         c = np.zeros(z.numel()) if center is None else np.asarray(center, float).ravel()
         return self.require(ca.sumsqr(z - c), float(r_in) ** 2, float(r_out) ** 2, label or f"{r_in:g} <= ||z - z0|| <= {r_out:g}")
 
     def sublevel(self, V, c, label=None):
-        """The sublevel set :math:`\{V \le c\}`."""
+        r"""The sublevel set :math:`\{V \le c\}`."""
         return self.require(V, -np.inf, float(c), label or f"V <= {c:g}")
 
     def exclude_ball(self, z, radius, center=None, label=None):
-        """The box minus the open ball :math:`\|z - z_0\| < r`."""
+        r"""The box minus the open ball :math:`\|z - z_0\| < r`."""
         z = ca.vec(ca.SX(z))
         c = np.zeros(z.numel()) if center is None else np.asarray(center, float).ravel()
         return self.require(ca.sumsqr(z - c), float(radius) ** 2, np.inf, label or f"||z - z0|| >= {radius:g}")

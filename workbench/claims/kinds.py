@@ -346,7 +346,7 @@ def _hp_pair(claim, point):
 
 
 def _recheck(claim, f_unused, point, residual):
-    """Confirm a violation at ``point`` in 200-bit ball arithmetic; the counterexample or None.
+    r"""Confirm a violation at ``point`` in 200-bit ball arithmetic; the counterexample or None.
 
     For identities: :math:`\max_k |l_k - r_k| / (1 + \max(|l|, |r|)) > tol` rigorously;
     for inequalities: :math:`(l - r)/(1 + |l| + |r|) > tol` (``>= -tol`` when strict).
@@ -941,7 +941,7 @@ class Condition(Claim):
 
 # ----------------------------------------------------------------------
 class LyapunovLMI(Claim):
-    """Existence claim: there is :math:`P = P^T \succ 0` with :math:`A^T P + P A + 2 \mu P \prec 0`.
+    r"""Existence claim: there is :math:`P = P^T \succ 0` with :math:`A^T P + P A + 2 \mu P \prec 0`.
 
     .. math::
 
