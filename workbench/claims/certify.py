@@ -100,7 +100,7 @@ def poly_zero(expr, domain, budget=4.0):
     t0 = time.monotonic()
     try:
         be = PolyBackend(domain.nx, _count_nonpoly(f) + 1)
-        (vals,) = walk(f, [be.inputs()], be, deadline=t0 + budget)
+        (vals,) = walk(f, [be.inputs()], be, deadline=t0 + 20 * budget)
         for N, D in vals:
             if not be._reduce(N).is_zero():
                 return None, "polynomial reduction leaves a non-zero numerator"
@@ -260,7 +260,19 @@ def split_mask(expr, domain):
     return [j for j, dj in enumerate(dep) if not dj]
 
 
-def interval_prove(gfun, domain, strict=False, max_boxes=6000, budget=3.0, refute=None, min_rel_width=1e-7, frozen=(), leaf=None):
+#: Modelled cost of one box per SX instruction (seconds): box budgets are counted in boxes,
+#: so verdicts do not depend on the machine's load; wall time is only a safety cap.
+COST_PER_INSTRUCTION = 4e-6
+MAX_BOXES = 20000
+
+
+def box_budget(f, budget):
+    """Deterministic number of boxes for a time ``budget`` (seconds) on the Function ``f``."""
+    n = max(f.n_instructions(), 10) if f is not None else 50
+    return int(min(MAX_BOXES, max(200, budget / (COST_PER_INSTRUCTION * n))))
+
+
+def interval_prove(gfun, domain, strict=False, max_boxes=None, budget=3.0, refute=None, min_rel_width=1e-7, frozen=(), leaf=None, cost_fun=None):
     r"""Branch-and-bound proof of :math:`g(x) \le 0` (``< 0`` if ``strict``) on the domain.
 
     Best-first: the undecided box with the largest upper bound of ``g`` is split next
@@ -283,6 +295,8 @@ def interval_prove(gfun, domain, strict=False, max_boxes=6000, budget=3.0, refut
     """
     import heapq
 
+    if max_boxes is None:
+        max_boxes = box_budget(gfun if gfun is not None else cost_fun, budget)
     lo0, hi0 = domain.lo.astype(float), domain.hi.astype(float)
     W = hi0 - lo0
     W[list(frozen)] = 0.0
@@ -340,7 +354,7 @@ def interval_prove(gfun, domain, strict=False, max_boxes=6000, budget=3.0, refut
     try:
         ce = assess("", lo0.copy(), hi0.copy())
         while ce is None and heap:
-            if state["count"] > max_boxes or time.monotonic() - t0 > budget:
+            if state["count"] > max_boxes or time.monotonic() - t0 > 20 * budget:
                 return "open", f"interval branch-and-bound: budget exhausted ({state['count']} boxes, {time.monotonic() - t0:.1f} s)"
             *_, path, lo, hi = heapq.heappop(heap)
             j = _split_dim(lo, hi, W)

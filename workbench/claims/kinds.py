@@ -744,7 +744,7 @@ class Definiteness(Claim):
             try:
                 leaf = self.interval_leaf_test()
                 leaf([cert.arb_of((a, b)) for a, b in zip(d.lo, d.hi)])
-                status, data = cert.interval_prove(None, d, strict=True, budget=self.budget, refute=self._refute_at, frozen=frozen, leaf=lambda box: (leaf(box), 0.0))
+                status, data = cert.interval_prove(None, d, strict=True, budget=self.budget, refute=self._refute_at, frozen=frozen, leaf=lambda box: (leaf(box), 0.0), cost_fun=self._sym_fun())
             except cert.Unsupported as exc:
                 status, data = "open", f"interval arithmetic unsupported ({exc})"
             if status == "proven":
