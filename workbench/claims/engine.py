@@ -102,7 +102,7 @@ _IPOPT = {
 }
 
 
-def maximise(z, objective, lbz, ubz, starts, g=None, lbg=None, ubg=None):
+def maximise(z, objective, lbz, ubz, starts, g=None, lbg=None, ubg=None, cache=None):
     """Maximise ``objective(z)`` over ``lbz <= z <= ubz`` (and ``lbg <= g(z) <= ubg``).
 
     Parameters
@@ -113,6 +113,8 @@ def maximise(z, objective, lbz, ubz, starts, g=None, lbg=None, ubg=None):
         Scalar objective.
     starts : array (nz, k)
         Start points (clipped into the box).
+    cache : dict, optional
+        Keeps the built solver (same problem, e.g. the same claim under another seed).
 
     Returns
     -------
@@ -121,10 +123,15 @@ def maximise(z, objective, lbz, ubz, starts, g=None, lbg=None, ubg=None):
     """
     if z.numel() == 0:
         return []
-    nlp = {"x": z, "f": -objective}
-    if g is not None:
-        nlp["g"] = g
-    solver = ca.nlpsol("claim_max", "ipopt", nlp, dict(_IPOPT))
+    if cache is not None and "solver" in cache:
+        solver = cache["solver"]
+    else:
+        nlp = {"x": z, "f": -objective}
+        if g is not None:
+            nlp["g"] = g
+        solver = ca.nlpsol("claim_max", "ipopt", nlp, dict(_IPOPT))
+        if cache is not None:
+            cache["solver"] = solver
     out = []
     lbz = np.asarray(lbz, float)
     ubz = np.asarray(ubz, float)

@@ -155,6 +155,10 @@ class Claim:
         """The claim a certificate refers to (``self``; a Lyapunov step's Identity/Inequality)."""
         return self
 
+    def _cache(self, key):
+        """Per-claim cache (built solvers): re-evaluating a claim, e.g. under another seed, reuses them."""
+        return self.__dict__.setdefault("_caches", {}).setdefault(key, {})
+
     # helpers -----------------------------------------------------------
     def _fun(self, *exprs):
         d = self.domain
@@ -249,7 +253,7 @@ class Identity(Claim):
             l, rr = self.lhs, self.rhs
             obj = ca.sumsqr(l - rr) / (1 + ca.sumsqr(l) + ca.sumsqr(rr))
             g, lbg, ubg = _ipopt_constraints(d)
-            ends = maximise(d.x, obj, d.lo, d.hi, self._starts(X, np.where(finite, rel, -1)), g=g, lbg=lbg, ubg=ubg)
+            ends = maximise(d.x, obj, d.lo, d.hi, self._starts(X, np.where(finite, rel, -1)), g=g, lbg=lbg, ubg=ubg, cache=self._cache("ipopt"))
             ev["ipopt_starts"] = len(ends)
             if ends:
                 Xe = np.array([e for e, _ in ends]).T
@@ -504,7 +508,7 @@ class Inequality(Claim):
             ev["not_proven"] = "; ".join(n for n in notes if n)
         if d.nx and finite.any() and self.starts > 0:
             g, lbg, ubg = _ipopt_constraints(d)
-            ends = maximise(d.x, self.lhs - self.rhs, d.lo, d.hi, self._starts(X, np.where(finite, score, -np.inf)), g=g, lbg=lbg, ubg=ubg)
+            ends = maximise(d.x, self.lhs - self.rhs, d.lo, d.hi, self._starts(X, np.where(finite, score, -np.inf)), g=g, lbg=lbg, ubg=ubg, cache=self._cache("ipopt"))
             ev["ipopt_starts"] = len(ends)
             if ends:
                 Xe = np.array([e for e, _ in ends]).T
@@ -784,7 +788,7 @@ class Definiteness(Claim):
             obj = -s * ca.mtimes([u.T, P, u])
             order = np.argsort(np.where(finite, mins, np.inf))[: max(self.starts - 1, 1)]
             starts = np.vstack([X[:, order], vecs[:, order]])
-            ends = maximise(z, obj, np.r_[d.lo, -np.ones(n) * 1.5], np.r_[d.hi, np.ones(n) * 1.5], starts, g=ca.dot(u, u), lbg=1, ubg=1)
+            ends = maximise(z, obj, np.r_[d.lo, -np.ones(n) * 1.5], np.r_[d.hi, np.ones(n) * 1.5], starts, g=ca.dot(u, u), lbg=1, ubg=1, cache=self._cache("ipopt"))
             ev["ipopt_starts"] = len(ends)
             for zend, _ in ends:
                 xk = zend[: d.nx]
@@ -1007,8 +1011,11 @@ class LyapunovStep(Claim):
     def certificate_claim(self):
         kw = dict(samples=self.samples, starts=self.starts, seed=self.seed, tol=self.tol, budget=self.budget, prove=self.prove)
         if self.relation == "==":
-            return Identity(self.id, self.statement, self.Vdot, self.printed, self.domain, **kw)
-        return Inequality(self.id, self.statement, self.Vdot, self.printed, self.domain, strict=self.relation == "<", **kw)
+            sub = Identity(self.id, self.statement, self.Vdot, self.printed, self.domain, **kw)
+        else:
+            sub = Inequality(self.id, self.statement, self.Vdot, self.printed, self.domain, strict=self.relation == "<", **kw)
+        sub._caches = self.__dict__.setdefault("_caches", {})
+        return sub
 
     def _evaluate(self):
         v = self.certificate_claim().evaluate()
