@@ -125,3 +125,74 @@ def test_hilbert_counterexample_never_positive():
     assert v.verdict == "fails"
     u = np.asarray(v.counterexample["point"]["u"])
     assert u @ (-H) @ u < 0
+
+
+def _domain_cases():
+    out = []
+    d = Domain("ball")
+    x = d.var("x", 2, -2, 2)
+    d.ball(x, 1.0)
+    out.append((Inequality("ball-false", "x1 + x2 <= 1.4 on the unit ball (max sqrt 2)", x[0] + x[1], 1.4, d), False))
+    d = Domain("annulus")
+    x = d.var("x", 2, -1, 1)
+    d.annulus(x, 0.5, 1.0)
+    out.append((Inequality("annulus-false", "|x|^2 >= 0.3 on 0.5 <= |x| <= 1", 0.3, ca.sumsqr(x), d), False))
+    d = Domain("sublevel")
+    x = d.var("x", 2, -2, 2)
+    d.sublevel(x[0] ** 2 + 4 * x[1] ** 2, 1.0)
+    out.append((Inequality("sublevel-false", "x2^2 <= 0.2 on {V <= 1}", x[1] ** 2, 0.2, d), False))
+    d = Domain("excluded")
+    x = d.var("x", 2, -1, 1)
+    d.exclude_ball(x, 0.1)
+    out.append((Inequality("excluded-false", "|x|^2 >= 0.011 outside |x| < 0.1", 0.011, ca.sumsqr(x), d), False))
+    d = Domain("punctured")
+    x = d.var("x", 2, -1, 1)
+    d.punctured(x)
+    A = np.array([[-1.0, 3.0], [0.0, -1.0]])  # x^T A x = -x1^2 + 3 x1 x2 - x2^2 is indefinite
+    out.append((LyapunovStep("punctured-false", "Vdot < 0 for x != 0", ca.sumsqr(x), [(x, ca.mtimes(A, x))], 0, "<", d), False))
+    d = Domain("box")
+    x = d.var("x", 2, -1, 1)
+    out.append((LyapunovStep("box-strict-false", "Vdot < 0 on the box (fails at 0)", ca.sumsqr(x), [(x, -x)], 0, "<", d), False))
+    return out
+
+
+DCASES = _domain_cases()
+
+
+@pytest.mark.parametrize("claim,truth", DCASES, ids=[c.id for c, _ in DCASES])
+def test_domain_battery(claim, truth):
+    v = claim.evaluate()
+    assert v.verdict == ("holds" if truth else "fails"), f"{claim.id}: {v.verdict} {v.evidence} (seed {claim.seed})"
+    if v.verdict == "fails":
+        pt = v.counterexample["point"]
+        xv = claim.domain.flat(pt)
+        assert claim.domain.inside(xv[:, None])[0], f"{claim.id}: counterexample outside the domain"
+
+
+@pytest.mark.parametrize(
+    "name,expected",
+    [
+        ("claims_domains", {"dom/ball": True, "dom/annulus": True, "dom/sublevel": True, "dom/excluded": True, "dom/punctured": True, "dom/tolerance": True, "dom/tolerance-default": False}),
+        ("claims_lmi", {"lmi/hgo": True, "lmi/hgo-decay": True}),
+        ("claims_parametric", {"param/Q-nd": True, "param/det": True}),
+    ],
+)
+def test_examples(name, expected):
+    import json
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from workbench.check import check_command
+
+    path = Path(__file__).resolve().parents[1] / "derivations" / "examples" / f"{name}.py"
+    res = CliRunner().invoke(check_command, ["--source", str(path), "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.output)
+    got = {c["id"]: c for c in doc["claims"]}
+    assert set(got) == set(expected)
+    for cid, truth in expected.items():
+        c = got[cid]
+        assert c["verdict"] == ("holds" if truth else "fails"), (cid, c["verdict"], c["evidence"])
+        if truth:
+            assert c["proven"] and c["certificate"] is not None, cid

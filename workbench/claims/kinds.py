@@ -620,7 +620,7 @@ def _homogeneous_degree(expr, d, idx, budget):
     dn, dd = degs(be._reduce(N)), degs(D)
     if len(dn) != 1 or len(dd) != 1:
         return None
-    return dn.pop() - dd.pop()
+    return int(dn.pop()) - int(dd.pop())
 
 
 def _face_domain(d, j, side):

@@ -21,7 +21,12 @@ def _clean(obj):
             return _clean(obj)
     if isinstance(obj, float) and not math.isfinite(obj):
         return str(obj)
-    return obj
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    try:  # python-flint integers and rationals
+        return int(obj) if type(obj).__name__ == "fmpz" else str(obj)
+    except (TypeError, ValueError):  # pragma: no cover
+        return str(obj)
 
 
 def record(claim, verdict):
