@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 from workbench.check import run_check
-from workbench.claims import Cond, Condition, Definiteness, Domain, Identity, Inequality, LyapunovStep, derivative, load_claims
+from workbench.claims import Cond, Condition, Definiteness, Domain, Identity, Inequality, LyapunovStep, derivative, load_claims, verify_certificate
 from workbench.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,16 +48,19 @@ def test_identity_fails_with_reevaluated_counterexample():
 
 
 def test_inequality_small_region_found_by_ipopt_not_by_sampling():
-    def make(starts):
+    def make(starts, prove=True):
         d = Domain()
         x, y = d.var("x", 1, -2, 2), d.var("y", 1, -2, 2)
         # violated only in a disc of radius 0.01 around (1.3, -0.7): area 2e-5 of the box
-        return Inequality("toy/disc", "1e-4 - (x-1.3)^2 - (y+0.7)^2 <= 0", 1e-4 - (x - 1.3) ** 2 - (y + 0.7) ** 2, 0, d, samples=300, starts=starts)
+        return Inequality("toy/disc", "1e-4 - (x-1.3)^2 - (y+0.7)^2 <= 0", 1e-4 - (x - 1.3) ** 2 - (y + 0.7) ** 2, 0, d, samples=300, starts=starts, prove=prove)
 
-    sampled = make(0).evaluate()
-    assert sampled.verdict == "holds", f"sampling alone should miss the disc (seed {make(0).seed})"
-    v = make(4).evaluate()
+    sampled = make(0, prove=False).evaluate()
+    assert sampled.verdict == "holds" and not sampled.proven, f"sampling alone should miss the disc (seed {make(0).seed})"
+    v = make(4, prove=False).evaluate()
     assert v.verdict == "fails", v
+    # the interval branch-and-bound finds it without sampling or IPOPT
+    w = make(0).evaluate()
+    assert w.verdict == "fails" and w.method == "interval", w
     p = v.counterexample["point"]
     assert (p["x"] - 1.3) ** 2 + (p["y"] + 0.7) ** 2 < 1e-4
     assert v.counterexample["lhs"] > v.counterexample["rhs"]
@@ -66,9 +69,13 @@ def test_inequality_small_region_found_by_ipopt_not_by_sampling():
 def test_inequality_holds_with_evidence():
     d = Domain()
     a, b = d.var("a", 1, -3, 3), d.var("b", 1, -3, 3)
-    v = Inequality("toy/amgm", "2 a b <= a^2 + b^2", 2 * a * b, a**2 + b**2, d).evaluate()
-    assert v.verdict == "holds"
-    assert v.evidence["samples"] >= 300 and v.evidence["max_violation"] <= 1e-9 and "domain" in v.evidence
+    c = Inequality("toy/amgm", "2 a b <= a^2 + b^2", 2 * a * b, a**2 + b**2, d)
+    v = c.evaluate()
+    assert v.verdict == "holds" and v.proven and v.certificate["method"] == "sos" and "domain" in v.evidence
+    assert verify_certificate(c, v.certificate)
+    u = Inequality("toy/amgm", "2 a b <= a^2 + b^2", 2 * a * b, a**2 + b**2, d, prove=False).evaluate()
+    assert u.verdict == "holds" and not u.proven and u.certificate is None
+    assert u.evidence["samples"] >= 300 and u.evidence["max_violation"] <= 1e-9 and "domain" in u.evidence
 
 
 def test_inequality_undefined_is_inconclusive():
@@ -82,7 +89,9 @@ def test_definiteness_holds_and_fails():
     d = Domain()
     x = d.var("x", 1, -1, 1)
     ok = Definiteness("toy/pd", "[[2, x], [x, 2]] > 0", ca.blockcat([[2, x], [x, 2]]), "pd", d).evaluate()
-    assert ok.verdict == "holds" and ok.evidence["min_eigenvalue"] == pytest.approx(1.0, abs=1e-6)
+    assert ok.verdict == "holds" and ok.proven and ok.certificate["method"] == "interval"
+    ok = Definiteness("toy/pd", "[[2, x], [x, 2]] > 0", ca.blockcat([[2, x], [x, 2]]), "pd", d, prove=False).evaluate()
+    assert ok.verdict == "holds" and not ok.proven and ok.evidence["min_eigenvalue"] == pytest.approx(1.0, abs=1e-6)
     bad = Definiteness("toy/indef", "[[1, 2x], [2x, 1]] > 0", ca.blockcat([[1, 2 * x], [2 * x, 1]]), "pd", d).evaluate()
     assert bad.verdict == "fails"
     p = bad.counterexample["point"]
@@ -148,8 +157,10 @@ def test_cli_json_shape_and_exit_codes():
     assert res.exit_code == 0, res.output
     doc = json.loads(res.output)
     (rec,) = doc["claims"]
-    assert set(rec) == {"id", "statement", "kind", "reading", "verdict", "method", "evidence", "counterexample"}
-    assert set(rec["counterexample"]) >= {"point", "lhs", "rhs"} and "qd" in rec["counterexample"]["point"]
+    assert set(rec) == {"id", "statement", "kind", "reading", "verdict", "proven", "certificate", "method", "evidence", "counterexample"}
+    assert set(rec["counterexample"]) >= {"point", "lhs", "rhs", "high_precision"} and "qd" in rec["counterexample"]["point"]
+    assert rec["proven"] is False and rec["certificate"] is None
+    assert set(doc["counts"]) >= {"proven", "unrefuted", "fails", "inconclusive"}
     res = r.invoke(cli, ["check", "--source", str(EX / "wrong_bound.py"), "--fail-on-fails"])
     assert res.exit_code == 1
     res = r.invoke(cli, ["check", "--source", str(EX / "pd_gravity.py"), "--fail-on-fails"])

@@ -390,7 +390,8 @@ def _recheck(claim, f_unused, point, residual):
         return None
     v = (a - b) / (1 + abs(a) + abs(b))
     if getattr(claim, "strict", False):
-        if not v.lower() >= -tol:
+        # "lhs < rhs" is truly violated only where lhs - rhs >= 0 (rigorously)
+        if not (a - b).lower() >= 0:
             return None
     elif not v.lower() > tol:
         return None
@@ -417,9 +418,10 @@ class Inequality(Claim):
     def _gexpr(self, strict=None):
         """``g <= 0`` (``< 0`` if strict) is the claim with its tolerance."""
         l, r = self.lhs, self.rhs
-        sc = self.tol * (1 + ca.fabs(l) + ca.fabs(r))
         strict = self.strict if strict is None else strict
-        return (l - r + sc) if strict else (l - r - sc)
+        if strict:
+            return l - r  # a strict claim is proven with sup (l - r) < 0, no slack
+        return l - r - self.tol * (1 + ca.fabs(l) + ca.fabs(r))
 
     def interval_leaf_test(self, strict=False):
         import flint
