@@ -744,6 +744,7 @@ class Definiteness(Claim):
 
             u = [float(Fraction(x)) for x in info["witness_u"]]
             ce = {"point": {"u": u}, "lhs": float(Fraction(info["uPu"])) * s, "rhs": 0.0, "exact": {"u": info["witness_u"], "uPu": info["uPu"]}, "found_by": "ldl-exact"}
+            ce["high_precision"] = {"bits": "exact (rationals)", "uPu": info["uPu"]}
             return Verdict("fails", "ldl-exact", ev, ce)
         frozen = cert.split_mask(self.P, d) if d.nx else []
         if self.prove and d.nx - len(frozen) <= BB_MAX_DIM:
