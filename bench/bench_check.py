@@ -1,8 +1,9 @@
 """Benchmark of ``workbench check`` (issue 3): time of the full khan2015 check.
 
-Goal: the whole check (chapters 3 and 5, every claim evaluated: symbolic routes,
-seeded sampling, IPOPT from several starts) in <= 60 s on the 2-core machine.
-Writes ``bench/results/check.json``: total and per-claim times, verdict counts.
+Goal: the whole check (chapters 3, 5 and 6, every claim evaluated: proof search with
+certificates, seeded sampling, IPOPT from several starts, 200-bit confirmation of
+counterexamples) in <= 60 s on the 2-core machine. Writes ``bench/results/check.json``:
+total and per-claim times, verdict counts, proven / unrefuted split.
 
 Run: ``python bench/bench_check.py [--source khan2015]``.
 """
@@ -25,13 +26,15 @@ def run(out_dir=None, source="khan2015"):
 
     claims = load_claims(source)
     t_load = time.perf_counter() - t0
-    per, counts = [], {}
+    per, counts, proof = [], {}, {}
     for c in claims:
         t = time.perf_counter()
         v = c.evaluate()
         dt = time.perf_counter() - t
-        per.append({"id": c.id, "kind": c.kind, "verdict": v.verdict, "method": v.method, "seconds": round(dt, 4)})
+        per.append({"id": c.id, "kind": c.kind, "verdict": v.verdict, "proven": bool(v.proven), "method": (v.certificate or {}).get("method", v.method), "seconds": round(dt, 4)})
         counts[v.verdict] = counts.get(v.verdict, 0) + 1
+        split = "proven" if v.proven else ("unrefuted" if v.verdict == "holds" else v.verdict)
+        proof[split] = proof.get(split, 0) + 1
     total = time.perf_counter() - t0
     res = {
         "benchmark": "workbench check --source " + source,
@@ -41,11 +44,13 @@ def run(out_dir=None, source="khan2015"):
         "meets_goal": total <= GOAL_S,
         "claims": len(claims),
         "verdicts": counts,
+        "proof": proof,
+        "proven_share_of_holds": round(proof.get("proven", 0) / max(counts.get("holds", 0), 1), 4),
         "slowest": sorted(per, key=lambda r: -r["seconds"])[:10],
         "per_claim": per,
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
     }
-    res["summary"] = {"total_seconds": res["total_seconds"], "goal_seconds": GOAL_S, "claims": len(claims), **counts}
+    res["summary"] = {"total_seconds": res["total_seconds"], "goal_seconds": GOAL_S, "claims": len(claims), **counts, **{f"holds_{k}": n for k, n in proof.items() if k in ("proven", "unrefuted")}}
     out = Path(out_dir or HERE / "results") / "check.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=1))
@@ -58,7 +63,7 @@ def main(argv=None):
     ap.add_argument("--out", default=str(HERE / "results"))
     args = ap.parse_args(argv)
     res = run(args.out, args.source)
-    print(f"{res['claims']} claims in {res['total_seconds']:.1f} s (goal <= {GOAL_S:g} s): {res['verdicts']}")
+    print(f"{res['claims']} claims in {res['total_seconds']:.1f} s (goal <= {GOAL_S:g} s): {res['verdicts']}; {res['proof']}")
     return 0 if res["meets_goal"] else 1
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 
-from workbench.claims import load_claims
+from workbench.claims import counts, load_claims, verify_certificate
 
 SEEDS = [1, 2, 3, 5, 8, 13, 21, 34, 55, 89]
 
@@ -28,6 +28,21 @@ def test_deterministic_flag(baseline):
             assert v.certificate is not None, c.id
         else:
             assert v.certificate is None, c.id
+
+
+def test_every_khan2015_certificate_rechecks(baseline):
+    bad = [c.id for c, v in baseline if v.proven and not verify_certificate(c, v.certificate)]
+    assert not bad, bad
+    k = counts(baseline)
+    # the audit's goal: at least 80 % of the holds proven
+    assert k["proven"] >= 0.8 * k["holds"], k
+
+
+def test_every_khan2015_failure_is_confirmed(baseline):
+    for c, v in baseline:
+        if v.verdict == "fails":
+            hp = (v.counterexample or {}).get("high_precision")
+            assert hp, f"{c.id}: a failure without a high-precision confirmation"
 
 
 def test_same_verdict_under_ten_seeds(baseline):
