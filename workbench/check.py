@@ -4,8 +4,10 @@
 
     workbench check [--source khan2015] [--only ID[,ID...]] [--json] [--fail-on-fails]
 
-Prints a table (id, statement, verdict, one-line evidence) or, with ``--json``, the JSON
-document ``{"claims": [...]}`` on stdout. Exit status 0 when the run completed, whatever
+Prints a table (id, statement, verdict -- ``holds (proven: <method>)``, ``holds
+(unrefuted)``, ``fails`` or ``inconclusive`` -- and one-line evidence, then the counts
+proven / unrefuted / fails / inconclusive) or, with ``--json``, the JSON document
+``{"claims": [{..., "verdict", "proven", "certificate", ...}], "counts": {...}}`` on stdout. Exit status 0 when the run completed, whatever
 the verdicts; 1 with ``--fail-on-fails`` if any claim fails; 2 on errors (unknown source
 or id, broken derivation file).
 """
@@ -79,7 +81,7 @@ def run_check(source="khan2015", only=None, jobs=1):
 @click.option("--fail-on-fails", is_flag=True, help="exit 1 if any claim fails")
 @click.option("--jobs", default=1, show_default=True, type=click.IntRange(1, 64), help="worker processes (same verdicts)")
 def check_command(source, only, as_json, fail_on_fails, jobs):
-    """Compute a verdict (holds / fails / inconclusive) for every claim of a derivation."""
+    """Compute a verdict (holds / fails / inconclusive) for every claim of a derivation; holds are proven (with a certificate) or unrefuted."""
     from .claims import table, to_json
 
     pairs = run_check(source, only, jobs=jobs)
