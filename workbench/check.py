@@ -45,9 +45,10 @@ def run_check(source="khan2015", only=None, jobs=1):
 
     Parameters
     ----------
-    jobs : int
-        Worker processes. Every claim is seeded by its own id, so the verdicts and
-        their evidence do not depend on ``jobs``; only the wall time does.
+    jobs : int or None
+        Worker processes (None: 2 on a multi-core machine for 40 claims or more). Every
+        claim is seeded by its own id and proof budgets are counted in work, not time,
+        so the verdicts do not depend on ``jobs``; only the wall time does.
 
     Returns
     -------
@@ -63,6 +64,10 @@ def run_check(source="khan2015", only=None, jobs=1):
         if unknown:
             raise WorkbenchError(f"unknown claim id(s) {', '.join(unknown)}; known ids: {', '.join(known)}")
         claims = [c for c in claims if c.id in wanted]
+    if jobs is None:
+        import os
+
+        jobs = 2 if (os.cpu_count() or 1) >= 2 and len(claims) >= 40 else 1
     if jobs <= 1 or len(claims) < 2:
         return [(c, _evaluate(c)) for c in claims]
     import multiprocessing as mp
@@ -79,7 +84,7 @@ def run_check(source="khan2015", only=None, jobs=1):
 @click.option("--only", multiple=True, metavar="ID", help="check only these claim ids (repeat or comma-separate)")
 @click.option("--json", "as_json", is_flag=True, help="write the JSON document to stdout instead of the table")
 @click.option("--fail-on-fails", is_flag=True, help="exit 1 if any claim fails")
-@click.option("--jobs", default=1, show_default=True, type=click.IntRange(1, 64), help="worker processes (same verdicts)")
+@click.option("--jobs", default=None, type=click.IntRange(1, 64), help="worker processes (same verdicts); default: 2 on a multi-core machine for sources of 40 claims or more, else 1")
 def check_command(source, only, as_json, fail_on_fails, jobs):
     """Compute a verdict (holds / fails / inconclusive) for every claim of a derivation; holds are proven (with a certificate) or unrefuted."""
     from .claims import table, to_json
