@@ -166,6 +166,21 @@ def _anchor(claim_id):
     return "claim-" + re.sub(r"[^A-Za-z0-9_.-]", "_", claim_id)
 
 
+def _fmt_certificate(r):
+    """The proof method and a compact view of its certificate (the full data are in data/audit.json)."""
+    cert = r.get("certificate")
+    if not cert:
+        return f"{r.get('method', '')}: no certificate (sampling + IPOPT found no violation)" if r["verdict"] == "holds" else r.get("method", "")
+    data = cert.get("data") or {}
+    keys = ("pivots", "entries", "boxes", "leaves", "depth", "gram_size", "size", "relations")
+    bits = []
+    for k in keys:
+        if k in data:
+            v = data[k]
+            bits.append(f"{k} {len(v) if isinstance(v, (list, tuple)) else v}")
+    return cert["method"] + (f" ({', '.join(bits[:3])})" if bits else "")
+
+
 def _claims_table(name, pairs, caption, source):
     from workbench.claims.reporting import record
 
@@ -174,9 +189,11 @@ def _claims_table(name, pairs, caption, source):
         r = record(c, v)
         records.append(r)
         ids.append(_anchor(r["id"]))
-        rows.append([r["id"], pretty_statement(r["statement"]), r.get("reading") or "", r["verdict"], _fmt_evidence(r, v), _fmt_cex(r)])
-    t = Table(name, ["id", "printed statement", "reading", "verdict", "evidence", "counterexample (re-evaluated)"], rows, caption,
-              source, html_cols=(1,), row_ids=ids)
+        verdict = r["verdict"] + ((" (proven)" if r.get("proven") else " (unrefuted)") if r["verdict"] == "holds" else "")
+        rows.append([r["id"], pretty_statement(r["statement"]), r.get("reading") or "", verdict, _fmt_certificate(r),
+                     _fmt_evidence(r, v), _fmt_cex(r)])
+    t = Table(name, ["id", "printed statement", "reading", "verdict", "method and certificate", "evidence",
+                     "counterexample (re-evaluated)"], rows, caption, source, html_cols=(1,), row_ids=ids)
     return t, records
 
 
