@@ -498,9 +498,8 @@ def _layout_check(robot, design):
         if design.observer == "luenberger":
             Lused = np.asarray(design.p).reshape(2 * n, n, order="F")
     else:
-        F = _study("observers").chgo(robot)
-        out = F(xh1, xh2, x1, x2, tau, design.p)
-        fname = F.name()
+        out = _scalar_gain_observer(robot, xh1, xh2, x1, x2, tau, design.p)
+        fname = "scalar-gain observer measuring q and qd (L = [[L1 I, L2 I], [L3 I, L4 I]])"
         c = design.p
         I = np.eye(n)
         Lused, Cused = np.block([[c[0] * I, c[1] * I], [c[2] * I, c[3] * I]]), np.eye(2 * n)
@@ -927,34 +926,51 @@ def hinf_versus_eps(robot, alpha, eps_values=None, *, lin=None):
 
 
 # ---------------------------------------------------------------------------
-def _study(module):
-    """A module of the project's chapter-5 study whose controller this chapter-4 tool analyses
-    (``derivations/khan2015/<module>.py``, loaded by path; see the README)."""
-    from .files import load_module, project_root
+def _scalar_gain_observer(robot, xh1, xh2, y, y2, tau, p):
+    r"""The observer with scalar gains measuring position and velocity (C = I):
 
-    return load_module(project_root() / "derivations" / "khan2015" / f"{module}.py", what="study module")
+    .. math::
 
-
-def _controller_linearisation(robot, lin):
-    """``K = -d tau_c / d xhat`` of the chapter-5 controller (5.4)-(5.8) at the reference point.
-
-    ``xhat = x_ref``, ``ahat = 0.02`` (thesis), ``etahat = 0``, ``Thetahat = 0``, default gains.
+        \dot{\hat x}_1 = \hat x_2 + L_1 (y - \hat x_1) + L_2 (y_2 - \hat x_2),\qquad
+        \dot{\hat x}_2 = M_0^{-1}(\hat x_1)[\tau - h_0(\hat x_1, \hat x_2)] + L_3 (y - \hat x_1) + L_4 (y_2 - \hat x_2)
     """
-    ctl = _study("controller")
+    sym = robot.symbolic()
+    e1, e2 = y - xh1, y2 - xh2
+    acc = ca.solve(sym.M(xh1), tau - sym.h(xh1, xh2))
+    return [xh2 + p[0] * e1 + p[1] * e2, acc + p[2] * e1 + p[3] * e2]
 
+
+def _default_controller():
+    from .components import controllers
+
+    return controllers.computed_torque()
+
+
+def _controller_linearisation(robot, lin, controller=None, states=None):
+    """``K = -d tau_c / d xhat`` of ``controller`` (a :class:`workbench.Controller`, default the
+    library's computed torque) at the reference point ``xhat = x_ref``, its own states at their
+    initial values (or ``states``), default gains."""
+    from .closed_loop import build_closed_loop
+
+    controller = controller or _default_controller()
+    cl = build_closed_loop(robot, controller, reference=_reference_component())
+    f = cl.controller_fn
     n = lin.n
-    c = ctl.robust_adaptive_controller(robot)
-    nth = ctl.theta_size(robot)
-    pc = ctl.default_gains(robot)
+    rc = cl.components["controller"]
+    x0 = cl.initial_state(lin.q, lin.qd, states or {})
+    z = np.concatenate([cl.split_state(x0)[k] for k, _ in rc.state_layout] or [np.zeros(0)])
+    pc = np.concatenate([cl.p0[s] for k, s in cl.param_slices().items() if k.startswith("controller.")] or [np.zeros(0)])
     qh, qdh = ca.SX.sym("qh", n), ca.SX.sym("qdh", n)
     qr, qrd, qrdd = reference_point(n, lin.t_ref)
-    tau = c(lin.t_ref, qh, qdh, qr, qrd, qrdd, 0.02, 0.0, np.zeros(nth), pc)[0]
+    args = [lin.t_ref, qh, qdh, qr, qrd, qrdd] + ([z] if rc.state_layout else []) + [pc]
+    tau = f(*args)
+    tau = tau[0] if isinstance(tau, (tuple, list)) else tau
     F = ca.Function("ctrl_lin", [qh, qdh], [tau, ca.jacobian(tau, ca.vertcat(qh, qdh))])
     t0, J = (np.array(v) for v in F(lin.q, lin.qd))
     return -J, t0.ravel(), pc
 
 
-def separation_check(robot, design, *, theta=0.2, e0=0.05):
+def separation_check(robot, design, *, theta=0.2, e0=0.05, controller=None, controller_states=None):
     """Separation (4.26)-(4.28) for the linearised observer-based closed loop, and where it fails.
 
     Linear claim: with ``u = -K xhat`` (``K`` the jacobian of the chapter-5 controller at the
@@ -974,7 +990,7 @@ def separation_check(robot, design, *, theta=0.2, e0=0.05):
     n = lin.n
     # the linear block matrix uses the robot's linearisation A_lin and the design's L, C
     A, C, L = lin.A_lin, lin.C, design.L
-    K, tau_c, pc = _controller_linearisation(robot_obj, lin)
+    K, tau_c, pc = _controller_linearisation(robot_obj, lin, controller, controller_states)
     B = lin.B
     Acl_c, Acl_o = A - B @ K, A - L @ C
     Z = np.zeros_like(A)
@@ -1011,35 +1027,33 @@ def separation_check(robot, design, *, theta=0.2, e0=0.05):
     if design.observer is None:
         out["nonlinear"] = {"note": f"not evaluated: {design.layout_note}"}
         return out
-    out["nonlinear"] = _nonlinear_separation(robot_obj, design, Abar, union, theta, e0)
+    out["nonlinear"] = _nonlinear_separation(robot_obj, design, Abar, union, theta, e0, controller, controller_states)
     return out
 
 
-def _nonlinear_separation(robot, design, Abar, union, theta, e0):
+def _nonlinear_separation(robot, design, Abar, union, theta, e0, controller=None, controller_states=None):
     from .closed_loop import build_closed_loop
     from .components import observers as obs_lib
 
     lin = design.lin
     n = lin.n
-    comps = _study("components")
     pvals = list(design.p)
+    n_ = robot.nv
     if design.observer == "luenberger":
         observer, obs = obs_lib.luenberger(), {"L": pvals}
     elif design.observer == "hgo":  # no saturation in the linearisation
         observer, obs = obs_lib.high_gain(), {"alpha1": pvals[0], "alpha2": pvals[1], "eps": pvals[2]}
-    else:
-        observer, obs = comps.chgo(), dict(zip(("L1", "L2", "L3", "L4"), pvals))
-    frozen = {"gamma_a": [0.0], "gamma_eta": [0.0], "Gamma": [0.0]}
+    else:  # scalar gains measuring q and qd: the matrix-gain observer with L = [[L1, L2], [L3, L4]] (x) I
+        L = np.kron(np.array([[pvals[0], pvals[1]], [pvals[2], pvals[3]]]), np.eye(n_))
+        observer, obs = obs_lib.luenberger(measures=("q", "qd")), {"L": L.ravel(order="F").tolist()}
     T = np.block([[np.eye(2 * n), np.zeros((2 * n, 2 * n))], [np.eye(2 * n), -np.eye(2 * n)]])  # (x, xhat) -> (x, e)
     cases = {}
     for tag, th, off in (("nominal_plant_xhat_eq_x", 0.0, 0.0), (f"true_plant_theta_{theta:g}", theta, 0.0),
                          (f"nominal_plant_estimation_error_{e0:g}rad", 0.0, e0)):
-        cl = build_closed_loop(robot, comps.robust_adaptive(), observer=observer, reference=_reference_component(),
-                               uncertainty=th, params={"observer": obs, "controller": frozen})
+        cl = build_closed_loop(robot, controller or _default_controller(), observer=observer,
+                               reference=_reference_component(), uncertainty=th, params={"observer": obs})
         x1h = lin.q + off
-        nth = cl.components["controller"].state_size("Thetahat")
-        x0 = cl.initial_state(lin.q, lin.qd, {"qhat": x1h, "qdhat": lin.qd, "ahat": 0.02, "etahat": 0.0,
-                                              "Thetahat": np.zeros(nth)})
+        x0 = cl.initial_state(lin.q, lin.qd, {"qhat": x1h, "qdhat": lin.qd, **(controller_states or {})})
         J = np.array(cl.jac(lin.t_ref, x0, cl.p0))[: 4 * n, : 4 * n]
         Jt = T @ J @ T  # T^{-1} = T
         ll = Jt[2 * n :, : 2 * n]
@@ -1069,6 +1083,24 @@ def _nonlinear_separation(robot, design, Abar, union, theta, e0):
 
 
 # ---------------------------------------------------------------------------
+def _nv(robot):
+    from .robots import Robot, load_robot
+
+    return (robot if isinstance(robot, Robot) else load_robot(robot)).nv
+
+
+def _peaking_run(robot, controller, gains, u_max, horizon, dt, initial):
+    """One run of :func:`peaking_sweep` without a scenario: ``controller`` + high-gain observer."""
+    from .components import observers as obs_lib
+    from .designs import Design
+    from .simulation import simulate
+
+    g = {k: v for k, v in gains.items() if k != "kind"}
+    d = Design(robot, controller or _default_controller(), observer=obs_lib.high_gain(**g), reference=_reference_component(),
+               saturation=float(u_max), horizon=float(horizon), grid_step=dt, initial=initial, name="peaking")
+    return simulate(d, backend="vm")
+
+
 def _reference_component():
     """The reference of :func:`reference_point` as a component (0.5 sin(t + k pi/2) per joint)."""
     from .components import references
@@ -1077,10 +1109,12 @@ def _reference_component():
 
 
 def peaking_sweep(robot="thesis-arm", eps_values=(0.02, 0.01, 0.005), *, alpha=(2.0, 1.0), u_max_values=(0.0, 60.0),
-                  horizon=0.5, x1hat_offset=0.05, scenario="ch5-hgo-case4"):
+                  horizon=0.5, x1hat_offset=0.05, scenario=None, controller=None):
     """Peaking of the HGO (4.42)-(4.44): peaks of the estimation error and of the torque versus eps.
 
-    Each run is the chapter-5 closed loop (scenario ``scenario``, no external force) with the
+    Each run is a closed loop (the scenario ``scenario`` if given, else ``controller`` -- default
+    the library's computed torque -- on ``robot`` tracking the reference of
+    :func:`reference_point` from its value at t = 0; no external force) with the
     workbench HGO ``[alpha1, alpha2, eps, u_max]``, the observer started with a position error
     ``x1hat(0) = q(0) + x1hat_offset`` (so ``eta1(0) = x1tilde(0)/eps`` is ``O(1/eps)``), over
     ``horizon`` seconds, on a grid of ``min(eps)/20``. A baseline run without the observer error
@@ -1109,9 +1143,14 @@ def peaking_sweep(robot="thesis-arm", eps_values=(0.02, 0.01, 0.005), *, alpha=(
             kw = dict(backend="vm", robot=str(rname), horizon=float(horizon), grid_step=dt, observer=gains,
                       saturation={"u_max": float(um)}, disturbance={"amplitude": [0.0, 0.0, 0.0]})
             try:
-                r = run_scenario(scenario, initial={"qhat_offset": [float(x1hat_offset)] * 2, "qdhat_offset": [0.0, 0.0]},
-                                 **kw)
-                b = run_scenario(scenario, initial={"qhat_offset": [0.0, 0.0], "qdhat_offset": [0.0, 0.0]}, **kw)
+                n_ = len(reference_point(1 if rname is None else _nv(rname), 0.0)[0])
+                off = {"qhat_offset": [float(x1hat_offset)] * n_, "qdhat_offset": [0.0] * n_}
+                zero = {"qhat_offset": [0.0] * n_, "qdhat_offset": [0.0] * n_}
+                if scenario is not None:
+                    r = run_scenario(scenario, initial=off, **kw)
+                    b = run_scenario(scenario, initial=zero, **kw)
+                else:
+                    r, b = (_peaking_run(robot, controller, gains, um, horizon, dt, ini) for ini in (off, zero))
             except WorkbenchError as exc:
                 raise WorkbenchError(f"peaking run eps={e:g}, u_max={um:g}: {exc}") from None
             x, xb = r.x, b.x

@@ -20,45 +20,55 @@ def _acc(c):
     return ca.solve(c.model.M(x1), c.tau - c.model.h(x1, x2))
 
 
-def luenberger(L=None):
+def luenberger(L=None, measures=("q",)):
     r"""Matrix-gain Luenberger observer with the nominal dynamics.
 
     .. math::
 
         \dot{\hat q} = \hat{\dot q} + L_1 e,\qquad
         \dot{\hat{\dot q}} = M_0^{-1}(\hat q)[\tau - h_0(\hat q, \hat{\dot q})] + L_2 e,
-        \qquad e = y \ominus \hat q,
+        \qquad e = y \ominus \hat q \quad\text{or}\quad e = [y \ominus \hat q;\ y_d - \hat{\dot q}],
 
-    ``L = [L_1; L_2]`` is ``2n x n``, parameter ``L`` its column-major vector. Default:
-    ``L_1 = 200 I``, ``L_2 = 10^4 I`` (error poles at -100, -100 per joint). For a continuous
-    joint ``e`` is taken on the manifold and ``qhat`` integrates through ``T(qhat)``.
+    ``L = [L_1; L_2]`` is ``2n x n`` (position measured) or ``2n x 2n`` (``measures=("q", "qd")``:
+    position and velocity measured), parameter ``L`` its column-major vector. Default (position
+    only): ``L_1 = 200 I``, ``L_2 = 10^4 I`` (error poles at -100, -100 per joint); with the
+    velocity measured the default adds no velocity correction. For a continuous joint ``e`` is
+    taken on the manifold and ``qhat`` integrates through ``T(qhat)``.
 
     Parameters
     ----------
-    L : array_like, shape (2n, n), optional
+    L : array_like, shape (2n, n) or (2n, 2n), optional
         The gain matrix (checked against the robot when the closed loop is built).
+    measures : ("q",) or ("q", "qd")
 
     States
     ------
     qhat (starts at the plant's ``q``), qdhat (starts at the plant's ``qd``).
     """
+    measures = tuple(measures)
+    m = 2 if measures == ("q", "qd") else 1
 
     def default(robot):
         n = robot.nv
-        return np.vstack([200.0 * np.eye(n), 1e4 * np.eye(n)]).ravel(order="F") if L is None else np.asarray(L, float).ravel(order="F")
+        if L is not None:
+            return np.asarray(L, float).ravel(order="F")
+        base = np.vstack([200.0 * np.eye(n), 1e4 * np.eye(n)])
+        return (base if m == 1 else np.hstack([base, np.zeros((2 * n, n))])).ravel(order="F")
 
     def law(c):
         n = c.n
-        if c.p["L"].numel() != 2 * n * n:
-            raise WorkbenchError(f"observer luenberger: L must be 2n x n = {2 * n} x {n} ({2 * n * n} entries, "
-                                 f"column-major), got {c.p['L'].numel()} entries")
-        Lm = ca.reshape(c.p["L"], 2 * n, n)
+        if c.p["L"].numel() != 2 * n * n * m:
+            raise WorkbenchError(f"observer luenberger: L must be 2n x {'2n' if m == 2 else 'n'} = {2 * n} x {m * n} "
+                                 f"({2 * n * n * m} entries, column-major), got {c.p['L'].numel()} entries")
+        Lm = ca.reshape(c.p["L"], 2 * n, m * n)
         e = c.difference(c.z["qhat"], c.y)
+        if m == 2:
+            e = ca.vertcat(e, c.yd - c.z["qdhat"])
         corr = ca.mtimes(Lm, e)
         return {"qhat": c.qdot(c.z["qhat"], c.z["qdhat"] + corr[:n]), "qdhat": _acc(c) + corr[n:]}
 
-    return Observer("luenberger", law, params={"L": Param(default, doc="vec(L), L = [L1; L2] (2n x n)")},
-                    states={"qhat": "q", "qdhat": "qd"}, doc="Luenberger observer, full gain matrix")
+    return Observer("luenberger", law, params={"L": Param(default, doc=f"vec(L), L = [L1; L2] (2n x {'2n' if m == 2 else 'n'})")},
+                    states={"qhat": "q", "qdhat": "qd"}, measures=measures, doc="Luenberger observer, full gain matrix")
 
 
 def high_gain(alpha1=2.0, alpha2=1.0, eps=0.01):
