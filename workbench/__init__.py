@@ -16,6 +16,7 @@ The pipeline, one step per module or subpackage::
     codegen.py       C bundle and compiled() externals
     scenarios.py     TOML scenarios -> Design
     simulate.py      CVODES on the generated C (`workbench simulate`)
+    sweep.py         sweeps, Monte Carlo, Dask (`workbench sweep`); worst_case.py
     report.py        offline reports (`workbench report`)
     cli.py           the command line
 """
@@ -40,8 +41,19 @@ def simulate(design, out=None, **overrides):
     return _sim(design, out, **overrides)
 
 
+def __getattr__(name):
+    """Lazy ``workbench.sweep``: the module :mod:`workbench.sweep`, callable as
+    ``wb.sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client=None)``
+    (and holding ``wb.sweep.uniform``, ``wb.sweep.normal``, ...). Imported on first use."""
+    if name in ("sweep", "worst_case"):
+        import importlib
+
+        return importlib.import_module(f"workbench.{name}")
+    raise AttributeError(f"module 'workbench' has no attribute {name!r}")
+
+
 __all__ = [
-    "WorkbenchError", "Robot", "load_robot", "known_robots", "run_scenario", "simulate",
+    "WorkbenchError", "Robot", "load_robot", "known_robots", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
     "controllers", "observers", "references", "disturbances",
 ]

@@ -28,6 +28,7 @@ COMMANDS = {
     "design": "workbench.design:design_command",
     "report": "workbench.report:report_command",
     "bench": "workbench.bench:bench_command",
+    "sweep": "workbench.sweep:sweep_command",
 }
 
 
