@@ -610,9 +610,19 @@ def _ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _nominal_robot(robot, masses):
+    """The robot with nominal ``masses``, under a name of its own (components cache their
+    model functions by robot name)."""
+    from .designs import apply_nominal
+
+    r = apply_nominal(robot, {"masses": [float(m) for m in masses]})
+    r.name = f"{r.name}[m={','.join(f'{float(m):.17g}' for m in masses)}]"
+    return r
+
+
 def _recipe_design(recipe):
     """Rebuild a design on a worker from its recipe (source file, horizon, grid, solver, nominal)."""
-    from .designs import apply_nominal, design_from_scenario, load_design
+    from .designs import design_from_scenario, load_design
 
     src = recipe["source"]
     if src.endswith(".py"):
@@ -623,7 +633,7 @@ def _recipe_design(recipe):
 
         d = design_from_scenario(_resolve(scn.load_scenario(src), {}))
     if recipe.get("nominal") is not None:
-        d = d.with_changes(robot=apply_nominal(d.robot, {"masses": recipe["nominal"]}))
+        d = d.with_changes(robot=_nominal_robot(d.robot, recipe["nominal"]))
     return d.with_changes(horizon=recipe["horizon"], grid_step=recipe["grid_step"], solver=recipe["solver"])
 
 
@@ -788,7 +798,6 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     """
     import pandas as pd
 
-    from .designs import apply_nominal
     from .simulation import check_nominal_mass_matrix
 
     wall0 = time.perf_counter()
@@ -818,7 +827,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     rows = [dict() for _ in range(runs)]
     work = []  # (gid, design, runner, idx, P, X0)
     for gid, (nom, idx) in enumerate(groups.items()):
-        d = design if nom is None else design.with_changes(robot=apply_nominal(design.robot, {"masses": list(nom)}))
+        d = design if nom is None else design.with_changes(robot=_nominal_robot(design.robot, nom))
         plan = _Plan(d, columns, targets)
         check_nominal_mass_matrix(d, plan.cl, d.grid(), plan.p_base)
         runner = Runner(d, backend=backend)
