@@ -53,6 +53,7 @@ BENCHMARKS = {
     "closed_loop": bench_file("bench_closed_loop.py"),
     "check": bench_file("bench_check.py"),
     "sync": bench_file("bench_sync.py"),
+    "sweep": bench_file("bench_sweep.py"),
 }
 
 

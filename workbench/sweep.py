@@ -48,7 +48,7 @@ import numpy as np
 from .errors import WorkbenchError
 
 __all__ = [
-    "Distribution", "uniform", "normal", "parse_distribution", "parse_name", "Runner", "SweepResult",
+    "Distribution", "uniform", "normal", "parse_distribution", "parse_name", "Runner", "runner_for", "SweepResult",
     "sweep", "sweep_command", "metric_value", "MAX_NOMINAL_GROUPS", "SKIP_SUMMARY_KEYS",
 ]
 
@@ -294,6 +294,17 @@ def metric_value(row, metric):
     return max(vals)
 
 
+def runner_for(design, backend="auto"):
+    """The :class:`Runner` of ``design``, cached on its closed loop (per horizon, grid and solver)."""
+    cl = design.closed_loop()
+    cache = cl.__dict__.setdefault("_sweep_runners", {})
+    key = (design.horizon, design.grid_step, tuple(sorted(design.solver_options().items())), backend)
+    r = cache.get(key)
+    if r is None:
+        r = cache[key] = Runner(design, backend=backend)
+    return r
+
+
 class Runner:
     """One design built and compiled once; CVODES integrators reused across runs.
 
@@ -473,9 +484,14 @@ class Runner:
         import casadi as ca
 
         if self.outputs_fn is None:
-            from .simulation import rhs_backend
+            if self.backend == "c":
+                if getattr(self.cl, "_compiled_outputs", None) is None:
+                    from .simulation import rhs_backend
 
-            self.outputs_fn = rhs_backend(self.cl.outputs)[0] if self.backend == "c" else self.cl.outputs
+                    self.cl._compiled_outputs = rhs_backend(self.cl.outputs)[0]
+                self.outputs_fn = self.cl._compiled_outputs
+            else:
+                self.outputs_fn = self.cl.outputs
         i5 = int(np.argmax(grid >= grid[-1] - 5))
         f = self.metric_function(len(grid), i5)
         out = f(ca.DM(grid).T, X, p)
@@ -641,7 +657,7 @@ def _dask_chunk(recipe, idx, P, X0):
     key = repr(sorted((k, repr(v)) for k, v in recipe.items()))
     runner = _WORKER.get(key)
     if runner is None:
-        runner = Runner(_recipe_design(recipe), backend=recipe["backend"])
+        runner = runner_for(_recipe_design(recipe), recipe["backend"])
         t, x, p, f = recipe["probe"]
         got = np.array(runner.rhs(t, x, p)).ravel()
         if not np.allclose(got, f, rtol=1e-12, atol=1e-12):
@@ -830,7 +846,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
         d = design if nom is None else design.with_changes(robot=_nominal_robot(design.robot, nom))
         plan = _Plan(d, columns, targets)
         check_nominal_mass_matrix(d, plan.cl, d.grid(), plan.p_base)
-        runner = Runner(d, backend=backend)
+        runner = runner_for(d, backend)
         good, P, X0 = [], [], []
         for k in idx:
             try:

@@ -146,7 +146,7 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
     from scipy.optimize import minimize
 
     from .simulation import simulate_design
-    from .sweep import Runner, _as_design, _Plan, _targets, metric_value
+    from .sweep import _as_design, _Plan, _targets, metric_value, runner_for
 
     if method not in ("Nelder-Mead", "Powell"):
         raise WorkbenchError(f"unknown method {method!r}; known: Nelder-Mead, Powell")
@@ -159,7 +159,7 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
     lo = np.array([B[c][0] for c in cols])
     hi = np.array([B[c][1] for c in cols])
     plan = _Plan(design, cols, targets)
-    runner = Runner(design)
+    runner = runner_for(design)
     evals = []
     failures = []
 
