@@ -894,7 +894,14 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
 
             try:
                 for fut in as_completed(futures):
-                    take(fut.result())
+                    try:
+                        chunk = fut.result()
+                    except Exception as exc:  # a worker that cannot rebuild the design, a lost connection
+                        for f in futures:
+                            f.cancel()
+                        msg = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+                        raise WorkbenchError(f"Dask task failed: {type(exc).__name__}: {msg}") from None
+                    take(chunk)
             except KeyboardInterrupt:
                 for fut in futures:
                     fut.cancel()
