@@ -210,7 +210,9 @@ def run(out_dir=RESULTS):
         "cpu_count": os.cpu_count(),
         "load_average_before": load0,
         "load_average_after": load1,
-        "shared_machine_note": "load averages above the core count mean other processes shared the 2 cores while measuring",
+        "machine_shared_while_measuring": bool(load0 and load1 and max(load0[0], load1[0]) > (os.cpu_count() or 1)),
+        "shared_machine_note": "load averages above the core count mean other processes shared the cores while measuring: "
+                               "read the ratios measured side by side, not the absolute times",
         "design_build_s": build,
         "per_run": per,
         "big": big,
