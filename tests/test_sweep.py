@@ -173,6 +173,9 @@ def test_worst_case_certificate(design):
     ({"samples": {"plant.theta": [[0.1, 0.1]], "initial.q[0]": [0.1, 0.2]}}, "has 2 runs"),
     ({"grid": {"nosuch.x": [1.0]}}, "unknown parameter 'nosuch.x'"),
     ({"samples": {"plant.theta[0]": [-2.0]}}, "plant.theta must be > -1"),
+    ({"samples": {"plant.theta": "uniform(-1.5, 0.2)"}, "n": 2}, r"plant.theta = uniform\(-1.5, 0.2\): plant.theta must be > -1"),
+    ({"samples": {"plant.theta": "normal(0, -1)"}, "n": 2}, "sd >= 0"),
+    ({"samples": {"plant.theta": "triangle(0, 1)"}, "n": 2}, "cannot read distribution"),
     ({}, "needs samples=, grid="),
 ])
 def test_bad_input(design, kw, msg):

@@ -211,7 +211,14 @@ def _design_table(design, samples, grid, n, seed):
     for key, val in samples.items():
         t, idx = _resolve_name(key, targets)
         if isinstance(val, (Distribution, str)):
-            dists[key] = (t, idx, parse_distribution(val))
+            d = parse_distribution(val)
+            if d.bounded and t.kind == "p":  # a uniform box must lie inside the parameter's bounds
+                cl = design.closed_loop()
+                for v in (d.a, d.b):
+                    bad = cl.check_value(t.key, np.full(t.size, v))
+                    if bad:
+                        raise WorkbenchError(f"{key} = {d}: {bad}")
+            dists[key] = (t, idx, d)
         else:
             explicit[key] = (t, idx, val)
     if dists and n is None:
