@@ -286,7 +286,8 @@ def markdown(result):
         close = "-" if cl is None else (f"draw {cl['draw']}: {cl['peak_tau']:.1f} N m, {cl['vel_err']:.3g} rad/s; "
                                         + ", ".join(f"{k}={_fmt(v)}" for k, v in cl["choices"].items()))
         lines.append(f"| {case} | {c['target']['peak_tau']:g} | {pr[0]:.1f} - {pr[1]:.1f} | {vr[0]:.3g} - {vr[1]:.3g} | "
-                     f"{c['verdict']} ({len(c['reproducing_draws'])}/{c['runs']}) | {close} |" if pr else
+                     f"{c['verdict']} ({len(c['reproducing_draws'])}/{c['runs']}; torque alone {c['torque_matches']}, "
+                     f"velocity alone {c['vel_matches']}) | {close} |" if pr else
                      f"| {case} | {c['target']['peak_tau']:g} | - | - | all runs failed | - |")
     j = result["joint"]
     ref = [(case, c["refined"]) for case, c in result["cases"].items() if "refined" in c]
