@@ -226,3 +226,21 @@ def test_cli_writes_table_figures_summary(tmp_path):
     assert s["info"]["runs"] == 4 and s["worst_case"]["verdict"] == "fails"
     assert str(tmp_path) not in (out / "summary.json").read_text()
     assert "fails" in p.stdout
+
+
+def test_cli_ctrl_c_writes_the_finished_rows(tmp_path):
+    import signal
+
+    out = tmp_path / "o"
+    p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "sweep", "--scenario", SC, "--sample",
+                          "plant.theta=uniform(-0.2,0.4)", "--n", "2000", "--workers", "1", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(8)  # imports and the build take a few seconds; then runs of about 20 ms each
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    tab = pd.read_csv(out / "table.csv")
+    assert len(tab) == 2000
+    st = tab["status"]
+    assert (st == "ok").sum() >= 1 and (st == "not run (interrupted)").sum() >= 1, st.value_counts()
+    assert "finished rows were written" in err
