@@ -873,6 +873,15 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
         workers = 1 if total < 8 else (os.cpu_count() or 1)
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise WorkbenchError(f"workers must be a positive integer, got {workers!r}")
+    if workers > 1 and client is None:
+        import multiprocessing as mp
+
+        if "fork" not in mp.get_all_start_methods():  # workers inherit the compiled design by fork
+            import warnings
+
+            warnings.warn("local worker processes need the 'fork' start method; running serially (use client= for Dask)",
+                          stacklevel=2)
+            workers = 1
     show = sys.stderr.isatty() if progress is None else bool(progress)
     from tqdm import tqdm
 
