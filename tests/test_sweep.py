@@ -234,7 +234,8 @@ def test_cli_ctrl_c_writes_the_finished_rows(tmp_path):
     out = tmp_path / "o"
     p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "sweep", "--scenario", SC, "--sample",
                           "plant.theta=uniform(-0.2,0.4)", "--n", "2000", "--workers", "1", "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # CI may start us with SIGINT ignored
     time.sleep(8)  # imports and the build take a few seconds; then runs of about 20 ms each
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)

@@ -643,6 +643,41 @@ def _nominal_robot(robot, masses):
     return r
 
 
+class _StopOnSigint:
+    """Ctrl-C during a sweep: the run in flight finishes, then the sweep stops (a second Ctrl-C
+    interrupts at once). CasADi turns a KeyboardInterrupt inside a solver call into a solver
+    error, so the first Ctrl-C only sets :attr:`flag`."""
+
+    def __init__(self):
+        self.flag = False
+        self.old = None
+
+    def _handler(self, signum, frame):
+        if self.flag:
+            raise KeyboardInterrupt
+        self.flag = True
+
+    def __enter__(self):
+        import signal
+
+        try:
+            self.old = signal.signal(signal.SIGINT, self._handler)
+        except ValueError:  # not the main thread: Ctrl-C is not ours to handle
+            self.old = None
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGINT, self.old)
+        return False
+
+    def check(self):
+        if self.flag:
+            raise KeyboardInterrupt
+
+
 def _recipe_design(recipe):
     """Rebuild a design on a worker from its recipe (source file, horizon, grid, solver, nominal)."""
     from .designs import design_from_scenario, load_design
@@ -889,12 +924,16 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     interrupted = False
     mode = "serial"
 
+    stop = _StopOnSigint()
+
     def take(results):
         for k, row, st in results:
             rows[k], status[k] = row, st
             bar.update(1)
+        stop.check()
 
     try:
+        stop.__enter__()
         if client is not None:
             mode = "dask"
             futures = []
@@ -960,6 +999,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        stop.__exit__()
         bar.close()
     table, metrics = _table(columns, V, rows, status, pd)
     res = SweepResult(table, list(columns), metrics, worst_metric=worst_metric, design=design, interrupted=interrupted)
