@@ -24,10 +24,10 @@ def robust_adaptive(reading="qdd_r"):
     """The robust adaptive controller (5.4)-(5.11) (see :mod:`.controller` for the readings)."""
     cache = {}
 
-    def fun(robot):
-        if robot.name not in cache:
-            cache[robot.name] = ctl.robust_adaptive_controller(robot, reading=reading)
-        return cache[robot.name]
+    def fun(robot):  # one Function per robot object (two robots may share a name with other masses)
+        if id(robot) not in cache:
+            cache[id(robot)] = (robot, ctl.robust_adaptive_controller(robot, reading=reading))
+        return cache[id(robot)][1]
 
     def law(c):
         f = fun(c.robot)
@@ -74,9 +74,9 @@ def _observer(name, build, params, with_t, doc):
     cache = {}
 
     def law(c):
-        if c.robot.name not in cache:
-            cache[c.robot.name] = build(c.robot)
-        f = cache[c.robot.name]
+        if id(c.robot) not in cache:  # per robot object (keeps it alive, so the id stays its own)
+            cache[id(c.robot)] = (c.robot, build(c.robot))
+        f = cache[id(c.robot)][1]
         po = ca.vertcat(*[c.p[k] for k in params])
         args = ([c.t] if with_t else []) + [c.z["qhat"], c.z["qdhat"], c.y, c.yd, c.tau, po]
         x1d, x2d = f(*args)
