@@ -389,9 +389,9 @@ def _call(rc, ctx, p_parts, z_parts):
         args = []
         for nm in f.name_in():
             if nm == "p":
-                args.append(ca.vertcat(*p_parts.values()) if p_parts else ca.SX(0, 1))
+                args.append(ca.vertcat(*p_parts.values()) if p_parts else ca.DM(0, 1))
             elif nm == "z":
-                args.append(ca.vertcat(*z_parts.values()) if z_parts else ca.SX(0, 1))
+                args.append(ca.vertcat(*z_parts.values()) if z_parts else ca.DM(0, 1))
             elif nm in p_parts:
                 args.append(p_parts[nm])
             else:
@@ -418,7 +418,7 @@ def _call(rc, ctx, p_parts, z_parts):
 
 def _column(comp, what, expr, size):
     try:
-        e = ca.SX(expr) if not isinstance(expr, ca.SX) else expr
+        e = expr if isinstance(expr, (ca.SX, ca.MX)) else ca.DM(expr)
     except (NotImplementedError, TypeError, RuntimeError):
         raise WorkbenchError(f"{comp.role} {comp.name!r}: {what} must be a CasADi expression, got {type(expr).__name__}") from None
     if e.shape == (1, size) and size > 1:
@@ -459,7 +459,7 @@ def _reference_terms(rc, robot, t, p_parts, z_parts):
 
 
 def build_closed_loop(robot, controller, *, observer=None, reference=None, disturbance=None, saturation=False,
-                      uncertainty=None, payload=False, params=None):
+                      uncertainty=None, payload=False, params=None, symbolic="auto"):
     """Compose the closed loop (module docstring) as CasADi Functions.
 
     Parameters
@@ -480,6 +480,12 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         Add the parameter ``plant.payload`` (kg at the tip).
     params : dict, optional
         ``{block: {name: value}}`` values over the defaults.
+    symbolic : {"auto", "sx", "mx"}
+        ``"sx"``: one flat SX graph (every model function inlined: fastest to evaluate, but the
+        generated C of the Jacobian grows quickly with the joints); ``"mx"``: an MX graph whose
+        model functions (``M``, ``h``, ``aba``, ...) and components' casadi.Functions are *called*,
+        so each is generated once (small C that compiles in seconds for 6-20 joints);
+        ``"auto"``: SX up to 3 joints, MX above.
 
     Returns
     -------
@@ -523,9 +529,12 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
                 state_layout.append((k, s))
     nx = sum(s for _, s in state_layout)
 
-    t = ca.SX.sym("t")
-    x = ca.SX.sym("x", nx)
-    p = ca.SX.sym("p", npar)
+    if symbolic not in ("auto", "sx", "mx"):
+        raise WorkbenchError(f"symbolic must be 'auto', 'sx' or 'mx', got {symbolic!r}")
+    T = (ca.MX if robot.nv > 3 else ca.SX) if symbolic == "auto" else (ca.MX if symbolic == "mx" else ca.SX)
+    t = T.sym("t")
+    x = T.sym("x", nx)
+    p = T.sym("p", npar)
     xs, k = {}, 0
     for name, s in state_layout:
         xs[name] = x[k : k + s]
@@ -549,7 +558,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     qr_c, qrd, qrdd, rec = _reference_terms(comps["reference"], robot, t, pparts("reference"), zparts("reference"))
     records.update(rec)
     qr = from_coordinates(robot, qr_c)
-    zr_dot = ca.SX(0, 1)
+    zr_dot = T(0, 1)
 
     # observer estimate
     if "observer" in comps:
@@ -578,7 +587,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         if isinstance(out, (tuple, list)):
             raise WorkbenchError(f"controller {controller.name!r} has no states: its law must return tau only")
         tau_c = _column(controller, "tau", out, n)
-        zc_dot = ca.SX(0, 1)
+        zc_dot = T(0, 1)
     records.update(cctx._records)
 
     if saturation:
@@ -596,7 +605,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
                        z=zparts("disturbance"), robot=robot, n=n)
         F = _call(dc, dctx, pparts("disturbance"), zparts("disturbance"))
         records.update(dctx._records)
-        F = ca.SX(F) if not isinstance(F, ca.SX) else F
+        F = F if isinstance(F, (ca.SX, ca.MX)) else ca.DM(F)
         if F.shape[0] == 1 and F.shape[1] > 1:
             F = F.T
         if disturbance.target == "joint":
@@ -609,7 +618,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
             tau_ext = ca.mtimes(J.T, F)
         fext = F
     else:
-        fext = ca.SX.zeros(3, 1)
+        fext = T.zeros(3, 1)
         tau_ext = None
 
     pi_true = true_pi(robot, ps["plant.theta"], ps.get("plant.payload"))
@@ -619,7 +628,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         zo_dot = _state_dot(observer, oc, _call(oc, octx, pparts("observer"), zparts("observer")), zparts("observer"))
         records.update(octx._records)
     else:
-        zo_dot = ca.SX(0, 1)
+        zo_dot = T(0, 1)
 
     xdot = ca.vertcat(qdot_of(robot, q, qd), qdd, zo_dot, zc_dot, zr_dot)
     if "disturbance" in comps and comps["disturbance"].state_layout:

@@ -334,7 +334,7 @@ class Context:
         """Add the named output signal ``name`` (a column vector) to the results."""
         if not isinstance(name, str) or not name.isidentifier():
             raise WorkbenchError(f"record(): signal name must be an identifier, got {name!r}")
-        self._records[name] = ca.SX(expr) if not isinstance(expr, ca.SX) else expr
+        self._records[name] = expr if isinstance(expr, (ca.SX, ca.MX)) else ca.DM(expr)
 
     def __getattr__(self, name):  # only called for missing attributes
         if name.startswith("_"):
