@@ -18,6 +18,21 @@ name       inputs                      meaning
 ``tau``    ``q, v, a``                 inverse dynamics ``M a + h``
 =========  ==========================  ==========================================
 
+Forward dynamics and derivatives (built on first use, see
+:data:`DYNAMICS_FUNCTION_NAMES`):
+
+====================  ============  ===============================================
+name                  inputs        outputs
+====================  ============  ===============================================
+``aba``               ``q, v, tau``  ``qdd = M^{-1} (tau - h)`` (3.1), articulated-body
+``Minv``              ``q``          ``Minv``, by ABA on unit torques
+``rnea_derivatives``  ``q, v, a``    ``dtau_dq, dtau_dv, dtau_da``
+``aba_derivatives``   ``q, v, tau``  ``dqdd_dq, dqdd_dv, dqdd_dtau``
+====================  ============  ===============================================
+
+Derivatives with respect to ``q`` are on the tangent space (``nv`` columns,
+Pinocchio's convention): for a continuous joint, along ``integrate(q, e_k)``.
+
 With a parameterization, every Function takes the parameter inputs after its
 own (``M(q, m1, m2, l1, l2, g)`` for the thesis arm, or ``M(q, pi)``).
 ``pi`` is always the 10 standard dynamic parameters per body in Pinocchio's
@@ -33,9 +48,19 @@ import numpy as np
 from . import dynamics as dyn
 from .errors import WorkbenchError
 
-__all__ = ["SymbolicModel", "Parameterization", "inertial_parameterization", "CheckedFunction", "FUNCTION_NAMES"]
+__all__ = [
+    "SymbolicModel",
+    "Parameterization",
+    "inertial_parameterization",
+    "CheckedFunction",
+    "FUNCTION_NAMES",
+    "DYNAMICS_FUNCTION_NAMES",
+]
 
 FUNCTION_NAMES = ("M", "h", "g", "C", "Mdot", "J", "Y", "Ysl", "tau")
+
+#: Forward dynamics and derivative Functions, built lazily on first access.
+DYNAMICS_FUNCTION_NAMES = ("aba", "Minv", "rnea_derivatives", "aba_derivatives")
 
 PI_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
@@ -157,6 +182,9 @@ class SymbolicModel:
         def fn(name, ins, innames, outs, outnames):
             return CheckedFunction(ca.Function(name, ins + psyms, outs, innames + pnames, outnames))
 
+        self._fn = fn
+        self._lazy = {}
+
         M = dyn.crba(kin, q)
         g = dyn.rnea(kin, q, ca.DM.zeros(nv), ca.DM.zeros(nv))
         h = dyn.rnea(kin, q, v, ca.DM.zeros(nv))
@@ -190,6 +218,80 @@ class SymbolicModel:
         self._base = None
 
     # ------------------------------------------------------------------
+    # Forward dynamics and derivatives (lazy: most users of the model never need them)
+    def _dynamics(self, name):
+        if name not in self._lazy:
+            kin, fn, nq, nv = self.kinematics, self._fn, self.nq, self.nv
+            q = ca.SX.sym("q", nq)
+            v = ca.SX.sym("v", nv)
+            if name == "aba":
+                tau = ca.SX.sym("tau", nv)
+                f = fn("aba", [q, v, tau], ["q", "v", "tau"], [dyn.aba(kin, q, v, tau)], ["qdd"])
+            elif name == "Minv":
+                f = fn("Minv", [q], ["q"], [dyn.minv(kin, q)], ["Minv"])
+            elif name == "rnea_derivatives":
+                a = ca.SX.sym("a", nv)
+                f = fn(
+                    "rnea_derivatives", [q, v, a], ["q", "v", "a"],
+                    list(dyn.rnea_derivatives(kin, q, v, a)), ["dtau_dq", "dtau_dv", "dtau_da"],
+                )
+            else:
+                tau = ca.SX.sym("tau", nv)
+                _, dq, dv, dtau = dyn.aba_derivatives(kin, q, v, tau)
+                f = fn(
+                    "aba_derivatives", [q, v, tau], ["q", "v", "tau"],
+                    [dq, dv, dtau], ["dqdd_dq", "dqdd_dv", "dqdd_dtau"],
+                )
+            self._lazy[name] = f
+        return self._lazy[name]
+
+    @property
+    def aba(self):
+        r"""``aba(q, v, tau[, params]) -> qdd``: forward dynamics by the articulated-body
+        algorithm (O(n), no factorisation of ``M``).
+
+        .. math:: \ddot q = M(q)^{-1} \left(\tau - h(q, \dot q)\right)
+        """
+        return self._dynamics("aba")
+
+    @property
+    def Minv(self):
+        r"""``Minv(q[, params]) -> Minv``: the inverse joint-space inertia, by ABA on unit torques.
+
+        .. math:: M^{-1}(q) = [\mathrm{ABA}(q, 0, e_k)]_{k = 1..n},\ g = 0
+        """
+        return self._dynamics("Minv")
+
+    @property
+    def rnea_derivatives(self):
+        r"""``rnea_derivatives(q, v, a[, params]) -> dtau_dq, dtau_dv, dtau_da``.
+
+        .. math::
+
+            \frac{\partial \tau}{\partial q} T(q),\quad
+            \frac{\partial \tau}{\partial \dot q},\quad
+            \frac{\partial \tau}{\partial \ddot q} = M(q),\qquad
+            \tau = M(q) \ddot q + h(q, \dot q)
+        """
+        return self._dynamics("rnea_derivatives")
+
+    @property
+    def aba_derivatives(self):
+        r"""``aba_derivatives(q, v, tau[, params]) -> dqdd_dq, dqdd_dv, dqdd_dtau``.
+
+        .. math::
+
+            \frac{\partial \ddot q}{\partial (q, \dot q)} =
+            -M^{-1} \frac{\partial \tau}{\partial (q, \dot q)}\Big|_{\ddot q},\quad
+            \frac{\partial \ddot q}{\partial \tau} = M^{-1}
+        """
+        return self._dynamics("aba_derivatives")
+
+    @property
+    def dynamics_functions(self):
+        """``{name: casadi.Function}`` of :data:`DYNAMICS_FUNCTION_NAMES` (built on access)."""
+        return {n: getattr(self, n) for n in DYNAMICS_FUNCTION_NAMES}
+
     @property
     def functions(self):
         """``{name: casadi.Function}`` for every public Function."""
