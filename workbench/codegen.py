@@ -24,6 +24,10 @@ name                   what                                          equations
 ``gravity``            ``g(q)``                                      (3.20)
 ``coriolis_matrix``    Christoffel ``C(q, v)``                       (3.11)
 ``jacobian``           tip Jacobian, 6 x nv, LOCAL_WORLD_ALIGNED     (3.25)
+``forward_dynamics``   ``qdd = M^{-1}(tau - h)`` by ABA, O(n)        (3.1)
+``inverse_mass_matrix``  ``M^{-1}(q)`` by ABA on unit torques         (3.3)
+``rnea_derivatives``   ``dtau_dq, dtau_dv, dtau_da`` at ``(q, v, a)``
+``aba_derivatives``    ``dqdd_dq, dqdd_dv, dqdd_dtau`` at ``(q, v, tau)``
 ``controller``         robust adaptive controller                    (5.4)-(5.11)
 ``observer_chgo``      constant-gain high-gain observer              (5.28)-(5.29)
 ``observer_tvhgo``     time-varying-gain high-gain observer          (5.40)
@@ -70,6 +74,8 @@ __all__ = [
     "example_inputs",
     "generate_bundle",
     "compiled",
+    "ode_function",
+    "OPT_LEVELS",
     "cache_root",
     "codegen_command",
 ]
@@ -81,6 +87,10 @@ MODEL_FUNCTIONS = {
     "gravity": "g",
     "coriolis_matrix": "C",
     "jacobian": "J",
+    "forward_dynamics": "aba",
+    "inverse_mass_matrix": "Minv",
+    "rnea_derivatives": "rnea_derivatives",
+    "aba_derivatives": "aba_derivatives",
 }
 
 #: Names of the control-side Functions, in bundle order.
@@ -563,12 +573,19 @@ def _sha256(path):
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _generate_sources(funs, folder, name=BUNDLE_NAME, with_jacobians=False):
-    """Run CasADi's CodeGenerator on ``funs`` (dict) into ``folder``; return the .c path."""
+def _generate_sources(funs, folder, name=BUNDLE_NAME, with_jacobians=False, jac_wrt=None):
+    """Run CasADi's CodeGenerator on ``funs`` (dict) into ``folder``; return the .c path.
+
+    ``with_jacobians``: also ``jac_<f>`` (``f.jacobian()``, every output w.r.t. every
+    input). ``jac_wrt``: instead, ``<f>_jac_<wrt>`` (:func:`_jacobian_wrt`), the sparse
+    Jacobian of the first output w.r.t. the one input ``wrt``.
+    """
     cg = ca.CodeGenerator(name, dict(_CG_OPTIONS))
     for f in funs.values():
         cg.add(f)
-        if with_jacobians:
+        if jac_wrt is not None:
+            cg.add(_jacobian_wrt(f, jac_wrt))
+        elif with_jacobians:
             cg.add(f.jacobian())
     cg.generate(str(folder) + os.sep)  # the argument is a path prefix
     return Path(folder) / f"{name}.c"
@@ -645,7 +662,13 @@ def _eval_vm(fun, inputs):
 # ---------------------------------------------------------------------------
 # compiled()
 # ---------------------------------------------------------------------------
-_COMPILE_FLAGS = ("-O2", "-fPIC", "-shared")
+_COMPILE_FLAGS = ("-fPIC", "-shared")
+
+#: Optimisation levels :func:`compiled` accepts (argument ``opt`` or ``$WORKBENCH_OPT``).
+OPT_LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os")
+
+#: Default optimisation level.
+DEFAULT_OPT = "-O2"
 
 
 def cache_root(cache_dir=None):
@@ -663,13 +686,113 @@ def _compiler():
     return cc
 
 
-def compiled(fun, *, cache_dir=None):
-    """``fun`` as a ``casadi.external`` from generated, ``gcc -O2``-compiled C.
+def _opt_level(opt):
+    """``opt`` (``"-O1"``, ``"O1"``, ``1``), else ``$WORKBENCH_OPT``, else ``-O2``; checked."""
+    source = "opt"
+    if opt is None:
+        opt = os.environ.get("WORKBENCH_OPT")
+        source = "$WORKBENCH_OPT"
+        if not opt:
+            return DEFAULT_OPT
+    text = str(opt).strip()
+    if not text.startswith("-"):
+        text = "-" + (text if text.upper().startswith("O") else "O" + text)
+    text = "-O" + text[2:] if text[1:2] in ("o", "O") else text
+    if text not in OPT_LEVELS:
+        raise WorkbenchError(f"{source} must be one of {', '.join(OPT_LEVELS)}, got {opt!r}")
+    return text
 
-    The shared library holds ``<name>`` and ``jac_<name>`` (``fun.jacobian()``), so
-    derivatives requested by CasADi (CVODES's Newton iterations, Jacobians of
-    expressions built on the result) use the generated exact Jacobian; finite
-    differences stay disabled (CasADi's default ``enable_fd=False``).
+
+def _jacobian_wrt(fun, wrt):
+    """``<name>_jac_<wrt>(inputs...) -> jac_<out>_<wrt>``: the sparse Jacobian of the first
+    output of ``fun`` w.r.t. its input ``wrt`` only.
+
+    .. math:: J = \\frac{\\partial f_0}{\\partial \\mathrm{wrt}}(t, x, p)
+    """
+    names = fun.name_in()
+    if wrt not in names:
+        raise WorkbenchError(f"{fun.name()} has no input {wrt!r} to differentiate; inputs: {', '.join(names)}")
+    k = names.index(wrt)
+    ins = fun.sx_in() if fun.is_a("SXFunction") else fun.mx_in()
+    out = fun.call(ins)[0]
+    J = ca.jacobian(out, ins[k])
+    return ca.Function(f"{fun.name()}_jac_{wrt}", ins, [J], names, [f"jac_{fun.name_out(0)}_{wrt}"])
+
+
+def _progress_thread(name, nbytes, opt, stream):
+    """Start a thread printing ``compiling <name> (<size> C, <opt>) ... <s> s`` on ``stream``
+    (updated in place with ``\\r`` on a terminal, once otherwise). Returns ``stop(ok)``."""
+    import threading
+    import time
+
+    size = f"{nbytes / 1e6:.1f} MB" if nbytes >= 1e5 else f"{nbytes / 1e3:.0f} kB"
+    head = f"compiling {name} ({size} C, gcc {opt}) ..."
+    tty = hasattr(stream, "isatty") and stream.isatty()
+    t0 = time.monotonic()
+    done = threading.Event()
+
+    def run():
+        while not done.wait(1.0):
+            if tty:
+                stream.write(f"\r{head} {time.monotonic() - t0:.0f} s")
+                stream.flush()
+
+    if tty:
+        stream.write(f"\r{head} 0 s")
+    else:
+        stream.write(head + "\n")
+    stream.flush()
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+
+    def stop(ok):
+        done.set()
+        th.join()
+        if tty:
+            tail = f"{time.monotonic() - t0:.0f} s" if ok else "interrupted"
+            stream.write(f"\r{head} {tail}\n")
+            stream.flush()
+
+    return stop
+
+
+def _run_compiler(cmd, name, nbytes, opt, progress):
+    """Run gcc; on any interruption (KeyboardInterrupt included) kill it before re-raising."""
+    import sys
+
+    stop = _progress_thread(name, nbytes, opt, sys.stderr) if progress else None
+    ok = False
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _, err = proc.communicate()
+        ok = proc.returncode == 0
+    except BaseException:
+        proc.kill()
+        proc.wait()
+        raise
+    finally:
+        if stop is not None:
+            stop(ok)
+    if not ok:
+        first = (err.strip().splitlines() or ["?"])[0]
+        raise WorkbenchError(f"compiling {name} failed: {first}")
+
+
+def compiled(fun, *, cache_dir=None, opt=None, jac_wrt=None, progress=True):
+    """``fun`` as a ``casadi.external`` from generated C compiled with gcc (``-O2`` by default).
+
+    Without ``jac_wrt`` the shared library holds ``<name>`` and ``jac_<name>``
+    (``fun.jacobian()``, every output w.r.t. every input), so derivatives requested by
+    CasADi (CVODES's Newton iterations, Jacobians of expressions built on the result)
+    use the generated exact Jacobian; finite differences stay disabled (CasADi's default
+    ``enable_fd=False``).
+
+    With ``jac_wrt="x"`` the library holds ``<name>`` and ``<name>_jac_x`` only: the
+    sparse Jacobian of the first output w.r.t. that one input (for an ODE right-hand
+    side, what CVODES needs, without the columns of ``t`` and ``p``), and the result is
+    the pair ``(external, jacobian external)``; :func:`ode_function` wraps it into one
+    Function for ``casadi.integrator``. The external alone then has no derivatives
+    (asking for them raises CasADi's error, never zeros).
 
     Parameters
     ----------
@@ -677,17 +800,29 @@ def compiled(fun, *, cache_dir=None):
     cache_dir : path, optional
         Root of the cache (default :func:`cache_root`). The library lives in
         ``<root>/compiled/<name>-<hash>/`` where the hash covers the generated source,
-        the compiler and its flags; an existing library is reused.
+        the compiler and its flags; an existing library is reused. An interrupted build
+        (``KeyboardInterrupt``) kills gcc and leaves no temporary folder.
+    opt : str or int, optional
+        Optimisation level, one of :data:`OPT_LEVELS` (``"-O1"``, ``"O1"`` or ``1``);
+        default ``$WORKBENCH_OPT``, else ``-O2``.
+    jac_wrt : str, optional
+        Name of the one input to differentiate w.r.t. (see above).
+    progress : bool
+        Print a one-line progress message on stderr while gcc runs.
 
     Returns
     -------
-    casadi.Function
+    casadi.Function, or (casadi.Function, casadi.Function) with ``jac_wrt``
         Same name, inputs and outputs as ``fun``.
     """
     if not isinstance(fun, ca.Function):
         raise WorkbenchError(f"compiled() needs a casadi.Function, got {type(fun).__name__}")
     name = fun.name()
     cc = _compiler()
+    level = _opt_level(opt)
+    if jac_wrt is not None:
+        _jacobian_wrt(fun, jac_wrt)  # checks the input name before any work
+    flags = (level,) + _COMPILE_FLAGS
     root = cache_root(cache_dir) / "compiled"
     try:
         root.mkdir(parents=True, exist_ok=True)
@@ -695,18 +830,15 @@ def compiled(fun, *, cache_dir=None):
     except OSError as exc:
         raise WorkbenchError(f"cannot use cache folder {root}: {exc.strerror or exc}") from None
     try:
-        src = _generate_sources({name: fun}, work, name=name, with_jacobians=True)
+        src = _generate_sources({name: fun}, work, name=name, with_jacobians=jac_wrt is None, jac_wrt=jac_wrt)
         h = hashlib.sha256(src.read_bytes())
-        h.update(" ".join((cc,) + _COMPILE_FLAGS).encode())
+        h.update(" ".join((cc,) + flags).encode())
         h.update(ca.__version__.encode())
         final = root / f"{name}-{h.hexdigest()[:24]}"
         lib = final / f"lib{name}.so"
         if not lib.exists():
-            cmd = [cc, *_COMPILE_FLAGS, str(src), "-o", str(work / f"lib{name}.so"), "-lm"]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode != 0:
-                first = (proc.stderr.strip().splitlines() or ["?"])[0]
-                raise WorkbenchError(f"compiling {name} failed: {first}")
+            cmd = [cc, *flags, str(src), "-o", str(work / f"lib{name}.so"), "-lm"]
+            _run_compiler(cmd, name, src.stat().st_size, level, progress)
             try:
                 os.rename(work, final)
                 work = None
@@ -719,7 +851,156 @@ def compiled(fun, *, cache_dir=None):
     ext = ca.external(name, str(lib))
     if ext.name_in() != fun.name_in() or ext.name_out() != fun.name_out():
         raise WorkbenchError(f"compiled {name} does not match its source Function's inputs/outputs")
-    return ext
+    if jac_wrt is None:
+        return ext
+    return ext, ca.external(f"{name}_jac_{jac_wrt}", str(lib))
+
+
+class _ODEFunction(ca.Callback):
+    """``f(t, x, p)`` evaluated by compiled C, whose derivatives w.r.t. ``wrt`` come from
+    the compiled sparse Jacobian (see :func:`ode_function`)."""
+
+    def __init__(self, fun, ext, jac, wrt, opts):
+        ca.Callback.__init__(self)
+        self.fun, self.ext, self.jac = fun, ext, jac
+        self.k = fun.name_in().index(wrt)
+        self._keep = []
+        self.construct(fun.name(), {"enable_fd": False, **opts})
+
+    def get_n_in(self):
+        return self.fun.n_in()
+
+    def get_n_out(self):
+        return self.fun.n_out()
+
+    def get_name_in(self, i):
+        return self.fun.name_in(i)
+
+    def get_name_out(self, i):
+        return self.fun.name_out(i)
+
+    def get_sparsity_in(self, i):
+        return self.fun.sparsity_in(i)
+
+    def get_sparsity_out(self, i):
+        return self.fun.sparsity_out(i)
+
+    def eval(self, arg):
+        return list(self.ext.call(arg))
+
+    def has_jac_sparsity(self, oind, iind):
+        return True
+
+    def get_jac_sparsity(self, oind, iind, symmetric):
+        if oind == 0 and iind == self.k:
+            return self.jac.sparsity_out(0)
+        return self.fun.jac_sparsity(oind, iind)
+
+    def has_forward(self, nfwd):
+        return True
+
+    def get_forward(self, nfwd, name, inames, onames, opts):
+        fwd = _ODEForward(self, nfwd, name, inames, onames)
+        self._keep.append(fwd)
+        return fwd
+
+
+class _ODEForward(ca.Callback):
+    """Forward derivatives of :class:`_ODEFunction`: ``J_wrt seed_wrt`` by the compiled
+    Jacobian, plus, only where the other seeds are non-zero, the exact forward
+    derivative of the source Function in the CasADi VM (correct, never zero)."""
+
+    def __init__(self, ode, nfwd, name, inames, onames):
+        ca.Callback.__init__(self)
+        self.ode, self.nfwd = ode, nfwd
+        self.inames, self.onames = list(inames), list(onames)
+        self.vm = ode.fun.forward(nfwd)
+        self.calls = 0  # evaluations
+        self.vm_calls = 0  # evaluations that needed the VM (seeds outside ``wrt``)
+        self.construct(name, {"enable_fd": False})
+
+    def get_n_in(self):
+        return len(self.inames)
+
+    def get_n_out(self):
+        return len(self.onames)
+
+    def get_name_in(self, i):
+        return self.inames[i]
+
+    def get_name_out(self, i):
+        return self.onames[i]
+
+    def get_sparsity_in(self, i):
+        return self.vm.sparsity_in(i)
+
+    def get_sparsity_out(self, i):
+        return self.vm.sparsity_out(i)
+
+    def eval(self, arg):
+        f = self.ode.fun
+        self.calls += 1
+        nin, nout = f.n_in(), f.n_out()
+        nominal, seeds = arg[:nin], arg[nin + nout :]
+        k = self.ode.k
+        J = self.ode.jac(*nominal)
+        res = [ca.mtimes(J, ca.DM(seeds[k]))]  # column vectors: (r x n) (n x nfwd) + [ca.DM.zeros(f.sparsity_out(i).size1(), f.size2_out(i) * self.nfwd) for i in range(1, nout)]
+        others = [i for i in range(nin) if i != k and float(ca.norm_inf(ca.DM(seeds[i]))) != 0.0]
+        if others or nout > 1:
+            self.vm_calls += 1
+            vm_seeds = [ca.DM(seeds[i]) if i in others else ca.DM.zeros(self.vm.sparsity_in(nin + nout + i).shape)
+                        for i in range(nin)]
+            extra = self.vm.call(list(nominal) + list(arg[nin : nin + nout]) + vm_seeds)
+            res[0] = res[0] + ca.DM(extra[0])
+            for i in range(1, nout):  # outputs other than the first: exact, from the VM
+                full = self.vm.call(list(nominal) + list(arg[nin : nin + nout]) + [ca.DM(s) for s in seeds])
+                res[i] = ca.DM(full[i])
+        return res
+
+
+def ode_function(rhs_fun, wrt="x", **compile_kw):
+    """An ODE right-hand side for ``casadi.integrator`` evaluated by compiled C, whose
+    Jacobian w.r.t. ``wrt`` (the state) is the compiled sparse ``d f / d x`` only.
+
+    CVODES needs ``d xdot / d x`` for its Newton iterations; :func:`compiled` without
+    ``jac_wrt`` also generates the ``t`` and ``p`` columns (for a closed loop, 225k
+    operations against 74k for ``x``). This Function's forward derivatives are
+    ``J_x seed_x`` (compiled), and for seeds in other inputs (e.g. parameter
+    sensitivities) the exact forward derivative of ``rhs_fun`` in the CasADi VM: slower,
+    but never zero.
+
+    .. math:: \\dot x = f(t, x, p),\\qquad J_x = \\frac{\\partial f}{\\partial x}
+
+    Usage: ``F = ode_function(loop.rhs)``;
+    ``casadi.integrator("sim", "cvodes", {"t": t, "x": x, "p": p, "ode": F(t, x, p)}, ...)``.
+
+    Parameters
+    ----------
+    rhs_fun : casadi.Function
+        ``(t, x, p) -> xdot`` (any inputs; one of them named ``wrt``).
+    wrt : str
+        The input the Jacobian is compiled for.
+    **compile_kw
+        ``cache_dir``, ``opt``, ``progress`` of :func:`compiled`.
+
+    Returns
+    -------
+    casadi.Function
+        Same name, inputs and outputs as ``rhs_fun`` (a ``casadi.Callback``; keep a
+        reference while it is in use).
+    """
+    if not isinstance(rhs_fun, ca.Function):
+        raise WorkbenchError(f"ode_function() needs a casadi.Function, got {type(rhs_fun).__name__}")
+    names = rhs_fun.name_in()
+    if wrt not in names:
+        raise WorkbenchError(f"{rhs_fun.name()} has no input {wrt!r}; inputs: {', '.join(names)}")
+    if rhs_fun.size2_in(names.index(wrt)) != 1 or rhs_fun.size2_out(0) != 1:
+        raise WorkbenchError(
+            f"ode_function: input {wrt!r} and output {rhs_fun.name_out(0)!r} of {rhs_fun.name()} must be column "
+            f"vectors, got {rhs_fun.size_in(names.index(wrt))} and {rhs_fun.size_out(0)}"
+        )
+    ext, jac = compiled(rhs_fun, jac_wrt=wrt, **compile_kw)
+    return _ODEFunction(rhs_fun, ext, jac, wrt, {})
 
 
 # ---------------------------------------------------------------------------
