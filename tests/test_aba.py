@@ -252,3 +252,29 @@ def test_graphs_are_small():
         sym = wb.load_robot(name).symbolic()
         ratio = sym.aba.n_instructions() / sym.h.n_instructions()
         assert ratio < 3.0, f"{name}: aba has {sym.aba.n_instructions()} ops, h {sym.h.n_instructions()}"
+
+
+@pytest.mark.parametrize("seed", TREE_SEEDS[:40])
+def test_analytic_rnea_derivatives_equal_ad(seed):
+    """The world-frame analytic RNEA derivatives equal CasADi AD of the SX RNEA graph
+    (times the tangent map) on seeded random trees, symbolically evaluated at seeded states."""
+    import tempfile
+    from pathlib import Path
+
+    import casadi as ca
+
+    from workbench import dynamics as dyn
+
+    t = random_tree(seed)
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "t.urdf"
+        p.write_text(t.urdf)
+        robot = wb.load_robot(str(p), **t.load_kw)
+    kin = robot.symbolic().kinematics
+    q, v, a = ca.SX.sym("q", robot.nq), ca.SX.sym("v", robot.nv), ca.SX.sym("a", robot.nv)
+    F = ca.Function("an", [q, v, a], list(dyn.rnea_derivatives_analytic(kin, q, v, a)))
+    G = ca.Function("ad", [q, v, a], list(dyn.rnea_derivatives_ad(kin, q, v, a)))
+    S = random_states(robot.model, 10, seed + 400000)
+    got, want = mapped(F, S.n, S.Q, S.V, S.A), mapped(G, S.n, S.Q, S.V, S.A)
+    for name, x, y in zip(("dtau_dq", "dtau_dv", "dtau_da"), got, want):
+        assert_close(x, y, 1e-10, f"analytic {name} vs AD, tree seed {seed}", S.seed, S)

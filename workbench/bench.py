@@ -53,6 +53,8 @@ BENCHMARKS = {
     "closed_loop": bench_file("bench_closed_loop.py"),
     "check": bench_file("bench_check.py"),
     "sync": bench_file("bench_sync.py"),
+    "pinocchio_cpp": bench_file("bench_pinocchio_cpp.py"),
+    "growth": bench_file("bench_growth.py"),
 }
 
 
