@@ -49,7 +49,7 @@ def mapped(f, n, *cols):
 def pinocchio_values(model, S, taus):
     """Pinocchio's aba, Minv, RNEA derivatives (at a = S.A) and ABA derivatives (at taus)."""
     data = model.createData()
-    out = {k: [] for k in ("aba", "Minv", "rd_q", "rd_v", "rd_a", "ad_q", "ad_v", "ad_tau")}
+    out = {k: [] for k in ("aba", "Minv", "rd_q", "rd_v", "rd_a", "ad_q", "ad_v", "ad_tau", "C")}
     for k in range(S.n):
         q, v, a, tau = S.Q[:, k], S.V[:, k], S.A[:, k], taus[:, k]
         out["aba"].append(np.asarray(pin.aba(model, data, q, v, tau)).reshape(-1, 1))
@@ -62,6 +62,7 @@ def pinocchio_values(model, S, taus):
         out["ad_q"].append(np.array(dq))
         out["ad_v"].append(np.array(dv))
         out["ad_tau"].append(_sym2(dt))
+        out["C"].append(np.array(pin.computeCoriolisMatrix(model, data, q, v)))
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -72,7 +73,8 @@ def workbench_values(sym, S, taus, extra=()):
     (Mi,) = mapped(sym.Minv, n, S.Q, *ex)
     rq, rv, ra = mapped(sym.rnea_derivatives, n, S.Q, S.V, S.A, *ex)
     aq, av, at = mapped(sym.aba_derivatives, n, S.Q, S.V, taus, *ex)
-    return {"aba": qdd, "Minv": Mi, "rd_q": rq, "rd_v": rv, "rd_a": ra, "ad_q": aq, "ad_v": av, "ad_tau": at}
+    (C,) = mapped(sym.C_analytic, n, S.Q, S.V, *ex)
+    return {"aba": qdd, "Minv": Mi, "rd_q": rq, "rd_v": rv, "rd_a": ra, "ad_q": aq, "ad_v": av, "ad_tau": at, "C": C}
 
 
 def _taus(model, S):

@@ -85,7 +85,7 @@ MODEL_FUNCTIONS = {
     "mass_matrix": "M",
     "nonlinear_effects": "h",
     "gravity": "g",
-    "coriolis_matrix": "C",
+    "coriolis_matrix": "C_analytic",  # the same C, O(n^2): half the analytic d tau / d v
     "jacobian": "J",
     "forward_dynamics": "aba",
     "inverse_mass_matrix": "Minv",

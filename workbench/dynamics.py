@@ -572,7 +572,7 @@ def _tangent(kin, q, Jq):
 
 
 def rnea_derivatives(kin, q, v, a):
-    """Partial derivatives of inverse dynamics ``tau = RNEA(q, v, a)`` (3.1).
+    r"""Partial derivatives of inverse dynamics ``tau = RNEA(q, v, a)`` (3.1).
 
     Returns ``(dtau_dq, dtau_dv, dtau_da)``, each ``nv x nv``, by the analytic
     world-frame recursions of :func:`rnea_derivatives_analytic` (half the operations of
@@ -598,7 +598,7 @@ def rnea_derivatives_ad(kin, q, v, a):
 
 
 def aba_derivatives(kin, q, v, tau):
-    """Partial derivatives of forward dynamics ``qdd = ABA(q, v, tau)``.
+    r"""Partial derivatives of forward dynamics ``qdd = ABA(q, v, tau)``.
 
     From the RNEA derivatives at ``(q, v, qdd)`` (Carpentier and Mansard, 2018):
 
@@ -624,7 +624,7 @@ def aba_derivatives(kin, q, v, tau):
 # Analytic RNEA derivatives (world frame)
 # ---------------------------------------------------------------------------
 def _rigid_inertia_to(X, pi):
-    """Blocks ``(A, B, C)`` of the rigid-body inertia ``pi`` (10 parameters, frame ``b``)
+    r"""Blocks ``(A, B, C)`` of the rigid-body inertia ``pi`` (10 parameters, frame ``b``)
     expressed in frame ``a`` with ``X = aMb = (R, p)``; ``A = m I_3`` stays diagonal.
 
     .. math::

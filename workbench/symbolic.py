@@ -60,7 +60,7 @@ __all__ = [
 FUNCTION_NAMES = ("M", "h", "g", "C", "Mdot", "J", "Y", "Ysl", "tau")
 
 #: Forward dynamics and derivative Functions, built lazily on first access.
-DYNAMICS_FUNCTION_NAMES = ("aba", "Minv", "rnea_derivatives", "aba_derivatives")
+DYNAMICS_FUNCTION_NAMES = ("aba", "Minv", "rnea_derivatives", "aba_derivatives", "C_analytic")
 
 PI_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
@@ -227,6 +227,11 @@ class SymbolicModel:
             if name == "aba":
                 tau = ca.SX.sym("tau", nv)
                 f = fn("aba", [q, v, tau], ["q", "v", "tau"], [dyn.aba(kin, q, v, tau)], ["qdd"])
+            elif name == "C_analytic":
+                k0 = _copy_kin(kin)
+                k0.gravity = ca.DM.zeros(3)
+                _, dv, _ = dyn.rnea_derivatives_analytic(k0, q, v, ca.DM.zeros(nv))
+                f = fn("C", [q, v], ["q", "v"], [0.5 * dv], ["C"])
             elif name == "Minv":
                 f = fn("Minv", [q], ["q"], [dyn.minv(kin, q)], ["Minv"])
             elif name == "rnea_derivatives":
@@ -286,6 +291,19 @@ class SymbolicModel:
             \frac{\partial \ddot q}{\partial \tau} = M^{-1}
         """
         return self._dynamics("aba_derivatives")
+
+    @property
+    def C_analytic(self):
+        r"""``C(q, v[, params]) -> C``: the Christoffel form (3.11) in O(n^2), as half the
+        analytic velocity derivative of RNEA (numerically equal to :attr:`C`, whose
+        graph differentiates ``M``; used by code generation).
+
+        .. math::
+
+            \frac{\partial (C(q, \dot q) \dot q)}{\partial \dot q} = 2 C(q, \dot q)
+            \quad\text{(Christoffel symbols symmetric in the last two indices)}
+        """
+        return self._dynamics("C_analytic")
 
     @property
     def dynamics_functions(self):
