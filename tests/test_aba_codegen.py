@@ -199,3 +199,27 @@ def test_jac_wrt_and_ode_function_drive_cvodes(tmp_path):
 def _jx(loop, t, x):
     xs = ca.SX.sym("x", loop.nx)
     return np.asarray(ca.Function("j", [xs], [ca.jacobian(loop.rhs(t, xs, loop.p0), xs)])(x))
+
+
+def test_composed_aba_derivatives_equal_fused_in_c(tmp_path):
+    """Above the inlining limit, aba_derivatives calls the bundle's forward_dynamics,
+    inverse_mass_matrix and rnea_derivatives; generated C equals the fused SX graph."""
+    robot = wb.load_robot("ur5")
+    fused = cg.model_functions(robot)["aba_derivatives"]
+    funs = cg.model_functions(robot, inline_max_ops=10)
+    comp = funs["aba_derivatives"]
+    assert comp.class_name() == "MXFunction" and fused.class_name() == "SXFunction"
+    assert comp.name_in() == fused.name_in() and comp.name_out() == fused.name_out()
+    src = cg._generate_sources(funs, tmp_path, name="b")
+    text = src.read_text()
+    assert text.count("int rnea_derivatives(") == 1  # called, not duplicated
+    lib = tmp_path / "libb.so"
+    subprocess.run(["gcc", "-O1", "-fPIC", "-shared", str(src), "-o", str(lib), "-lm"], check=True)
+    ext = ca.external("aba_derivatives", str(lib))
+    rng = np.random.default_rng(SEED + 5)
+    model = robot.model
+    for k in range(10):
+        q = pin.integrate(model, pin.neutral(model), rng.uniform(-np.pi, np.pi, model.nv))
+        v, tau = rng.uniform(-2, 2, model.nv), rng.uniform(-20, 20, model.nv)
+        for a, b in zip(ext(q, v, tau), fused(q, v, tau)):
+            assert _relerr(a, b) <= 1e-12, f"seed {SEED + 5}, state {k}"

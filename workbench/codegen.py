@@ -36,6 +36,19 @@ name                   what                                          equations
 ``closed_loop_jac``    its Jacobian
 =====================  ============================================  ===========
 
+Compiling for the simulator: ``compiled(fun, opt="-O1")`` (or ``$WORKBENCH_OPT``;
+default ``-O2``) prints one progress line on stderr while gcc runs (updated in place on
+a terminal), and an interrupted build (Ctrl-C) kills gcc and leaves the cache clean.
+``compiled(rhs, jac_wrt="x")`` generates only ``d xdot / d x`` (sparse) instead of the
+Jacobian w.r.t. every input, and :func:`ode_function` wraps it for CVODES::
+
+    F = ode_function(loop.rhs)              # casadi.Function (t, x, p) -> xdot
+    integ = casadi.integrator("sim", "cvodes", {"t": t, "x": x, "p": p, "ode": F(t, x, p)}, t0, grid)
+
+CVODES's Newton Jacobian then runs the compiled ``d xdot / d x``; derivatives w.r.t. ``t``
+or ``p`` (e.g. parameter sensitivities) are computed exactly by the CasADi VM, never as
+zeros.
+
 The controller, observer and closed-loop Functions come from
 :mod:`workbench.control`, :mod:`workbench.observers` and :mod:`workbench.closed_loop`
 when those modules exist and support the robot; otherwise they are left out and
@@ -135,10 +148,42 @@ def _robot(robot):
     return robot
 
 
-def model_functions(robot):
-    """``{bundle name: casadi.Function}`` of the symbolic model (see :data:`MODEL_FUNCTIONS`)."""
+#: Above this many SX operations, ``aba_derivatives`` in the bundle is an MX Function
+#: calling the bundle's own ``forward_dynamics``, ``inverse_mass_matrix`` and
+#: ``rnea_derivatives`` (generated once, called, not inlined): the fused SX graph is
+#: faster at run time, but gcc's time grows faster than linearly with a function's size.
+INLINE_MAX_OPS = 40000
+
+
+def model_functions(robot, *, inline_max_ops=None):
+    r"""``{bundle name: casadi.Function}`` of the symbolic model (see :data:`MODEL_FUNCTIONS`).
+
+    ``aba_derivatives`` is the fused SX graph of
+    :attr:`~workbench.symbolic.SymbolicModel.aba_derivatives` up to ``inline_max_ops``
+    operations (default :data:`INLINE_MAX_OPS`), else the composition
+
+    .. math::
+
+        \ddot q = \mathrm{FD}(q, v, \tau),\; M^{-1} = \mathrm{Minv}(q),\;
+        (\partial_q \tau, \partial_v \tau) = \mathrm{RNEA}'(q, v, \ddot q),\;
+        \partial \ddot q = (-M^{-1} \partial_q \tau,\, -M^{-1} \partial_v \tau,\, M^{-1})
+
+    calling the bundle's other Functions.
+    """
     sym = _robot(robot).symbolic()
-    return {name: renamed(getattr(sym, attr), name) for name, attr in MODEL_FUNCTIONS.items()}
+    funs = {name: renamed(getattr(sym, attr), name) for name, attr in MODEL_FUNCTIONS.items()}
+    limit = INLINE_MAX_OPS if inline_max_ops is None else inline_max_ops
+    if funs["aba_derivatives"].n_instructions() > limit:
+        fused = funs["aba_derivatives"]
+        q, v, tau = (ca.MX.sym(n, fused.sparsity_in(i)) for i, n in enumerate(fused.name_in()))
+        qdd = funs["forward_dynamics"](q, v, tau)
+        Mi = funs["inverse_mass_matrix"](q)
+        dq, dv, _ = funs["rnea_derivatives"](q, v, qdd)
+        funs["aba_derivatives"] = ca.Function(
+            "aba_derivatives", [q, v, tau], [-ca.mtimes(Mi, dq), -ca.mtimes(Mi, dv), Mi],
+            fused.name_in(), fused.name_out(),
+        )
+    return funs
 
 
 def _module(name):
