@@ -53,6 +53,7 @@ SEED = 20261218
 CXXFLAGS = (
     "-std=c++17",
     "-O2",
+    "-DNDEBUG",  # no Eigen/Pinocchio run-time asserts in the timed code
     "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
     "-DBOOST_MPL_LIMIT_LIST_SIZE=30",
     "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",

@@ -223,3 +223,28 @@ def test_composed_aba_derivatives_equal_fused_in_c(tmp_path):
         v, tau = rng.uniform(-2, 2, model.nv), rng.uniform(-20, 20, model.nv)
         for a, b in zip(ext(q, v, tau), fused(q, v, tau)):
             assert _relerr(a, b) <= 1e-12, f"seed {SEED + 5}, state {k}"
+
+
+def test_pinocchio_cpp_bench_skips_with_its_reason(tmp_path, monkeypatch):
+    """Without the pin wheel's C++ files the benchmark writes its reason, not a failure."""
+    from workbench.bench import BENCHMARKS, load_bench_module
+
+    assert "pinocchio_cpp" in BENCHMARKS and "growth" in BENCHMARKS
+    mod = load_bench_module("bench_pinocchio_cpp.py")
+    monkeypatch.setattr(mod, "_prefix", lambda: None)
+    res = mod.run(tmp_path, log=lambda msg: None)
+    assert "pin wheel" in res["skipped"]
+    assert json.loads((tmp_path / "pinocchio_cpp.json").read_text())["skipped"] == res["skipped"]
+
+
+def test_growth_op_counts_and_exponent_fit(tmp_path):
+    """Op counts are deterministic: RNEA and ABA grow about linearly from 6 to 12 joints,
+    CRBA faster; the exponent fit recovers a known power law."""
+    from workbench.bench import load_bench_module
+
+    mod = load_bench_module("bench_growth.py")
+    assert abs(mod.fit_exponent([2, 4, 8], [3 * 2**2.5, 3 * 4**2.5, 3 * 8**2.5]) - 2.5) < 1e-12
+    c6, c12 = mod.op_counts(6, tmp_path), mod.op_counts(12, tmp_path)
+    k = {name: np.log(c12[name] / c6[name]) / np.log(2) for name in c6}
+    assert k["rnea"] < 1.3 and k["aba"] < 1.3, k
+    assert k["crba"] > k["rnea"], k
