@@ -5,7 +5,7 @@
    6 to 20 joints (``bench_derive.chain_urdf``), with the exponent ``k`` of a
    least-squares fit ``ops ~ c n^k`` (goals: RNEA and ABA ``k <= 1.2`` (O(n)), M
    ``k <= 2.2`` (O(n^2))).
-2. Generate + compile time (gcc, default ``-O2``) and C size of the model-function
+2. Generate + compile time (gcc ``-O2``, also ``-O1``) and C size of the model-function
    bundle (every Function of ``codegen.MODEL_FUNCTIONS``) for a 20-joint chain, panda
    and ur5; and of the whole bundle (``workbench codegen``: model plus control
    Functions) where it finishes within a time budget (each in a subprocess, stopped at
@@ -83,8 +83,10 @@ def fit_exponent(ns, counts):
     return float(k)
 
 
-def build_model_bundle(target, folder, opt="-O2"):
-    """Generate the model-function bundle of ``target`` and compile it; timings and size."""
+def build_model_bundle(target, folder, opts=("-O2", "-O1")):
+    """Generate the model-function bundle of ``target`` once and compile it at each
+    optimisation level of ``opts``; timings (``total_s`` = generate + gcc at ``opts[0]``)
+    and size."""
     from workbench import codegen as cg
 
     t0 = time.monotonic()
@@ -94,18 +96,22 @@ def build_model_bundle(target, folder, opt="-O2"):
     out.mkdir()
     src = cg._generate_sources(funs, out)
     t1 = time.monotonic()
-    p = subprocess.run(["gcc", opt, "-fPIC", "-shared", str(src), "-o", str(out / "lib.so"), "-lm"],
-                       capture_output=True, text=True)
-    t2 = time.monotonic()
-    if p.returncode != 0:
-        raise RuntimeError(f"gcc on the {target} bundle failed: {p.stderr.strip()[:200]}")
+    gcc = {}
+    for opt in opts:
+        t2 = time.monotonic()
+        p = subprocess.run(["gcc", opt, "-fPIC", "-shared", str(src), "-o", str(out / "lib.so"), "-lm"],
+                           capture_output=True, text=True)
+        if p.returncode != 0:
+            raise RuntimeError(f"gcc {opt} on the {target} bundle failed: {p.stderr.strip()[:200]}")
+        gcc[opt] = round(time.monotonic() - t2, 2)
     return {
         "generate_s": round(t1 - t0, 2),
-        "gcc_s": round(t2 - t1, 2),
-        "total_s": round(t2 - t0, 2),
+        "gcc_s": gcc,
+        "total_s": round(t1 - t0 + gcc[opts[0]], 2),
+        "total_s_by_opt": {o: round(t1 - t0 + g, 2) for o, g in gcc.items()},
         "c_bytes": src.stat().st_size,
-        "opt": opt,
         "ops": {n: int(f.n_instructions()) for n, f in funs.items()},
+        "classes": {n: f.class_name() for n, f in funs.items()},
     }
 
 
@@ -174,7 +180,7 @@ def run(out_dir=RESULTS, *, sizes=CHAIN_SIZES, targets=BUILD_TARGETS, whole=True
             if target == "panda":
                 b["meets_size_goal"] = bool(b["c_bytes"] <= GOAL_PANDA_BYTES)
             builds[target] = b
-            log(f"  {target} model bundle: generate {b['generate_s']} s, gcc {b['gcc_s']} s, {b['c_bytes'] / 1e6:.2f} MB")
+            log(f"  {target} model bundle: generate {b['generate_s']} s, gcc {b['gcc_s']}, {b['c_bytes'] / 1e6:.2f} MB")
         result["model_bundle"] = builds
         if whole:
             wholes = {}
