@@ -138,15 +138,24 @@ print(json.dumps({{"generate_s": round(t1 - t0, 2), "gcc_s": round(t2 - t1, 2), 
 def build_whole_bundle(target, folder, budget=WHOLE_BUDGET_S):
     """``workbench codegen`` (model + control Functions) plus gcc -O2, in a subprocess
     stopped at ``budget`` seconds."""
+    import signal
+
     code = _WHOLE.format(bench=str(HERE), target=target, folder=str(folder))
     t0 = time.monotonic()
+    # own process group: at the budget, gcc (a grandchild) is stopped too
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
     try:
-        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=budget)
-    except subprocess.TimeoutExpired:
-        return {"stopped_at_budget_s": budget}
-    if p.returncode != 0:
-        return {"error": (p.stderr.strip().splitlines() or ["?"])[-1], "after_s": round(time.monotonic() - t0, 1)}
-    return json.loads(p.stdout.strip().splitlines()[-1])
+        out, err = proc.communicate(timeout=budget)
+    except BaseException as exc:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        if isinstance(exc, subprocess.TimeoutExpired):
+            return {"stopped_at_budget_s": budget}
+        raise
+    if proc.returncode != 0:
+        return {"error": (err.strip().splitlines() or ["?"])[-1], "after_s": round(time.monotonic() - t0, 1)}
+    return json.loads(out.strip().splitlines()[-1])
 
 
 def run(out_dir=RESULTS, *, sizes=CHAIN_SIZES, targets=BUILD_TARGETS, whole=True, log=None):

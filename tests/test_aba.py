@@ -105,8 +105,10 @@ def test_known_robot_vs_pinocchio(loaded, ref):
     check_against_pinocchio(robot, sym, S, ref.name)
 
 
+# the same references (names, seeds, 20 states) as test_random_trees.py, so that one
+# session builds each tree's model once (conftest's ``loaded`` cache)
 TREES = [
-    Reference(f"tree{s}", random_tree(s).urdf, nstates=20, seed=s + 200000, urdf=True, load_kw=random_tree(s).load_kw)
+    Reference(f"tree{s}", random_tree(s).urdf, nstates=20, seed=s + 100000, urdf=True, load_kw=random_tree(s).load_kw)
     for s in TREE_SEEDS
 ]
 
