@@ -54,6 +54,8 @@ BENCHMARKS = {
     "check": bench_file("bench_check.py"),
     "sync": bench_file("bench_sync.py"),
     "sweep": bench_file("bench_sweep.py"),
+    "pinocchio_cpp": bench_file("bench_pinocchio_cpp.py"),
+    "growth": bench_file("bench_growth.py"),
 }
 
 
