@@ -484,8 +484,9 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         ``"sx"``: one flat SX graph (every model function inlined: fastest to evaluate, but the
         generated C of the Jacobian grows quickly with the joints); ``"mx"``: an MX graph whose
         model functions (``M``, ``h``, ``aba``, ...) and components' casadi.Functions are *called*,
-        so each is generated once (small C that compiles in seconds for 6-20 joints);
-        ``"auto"``: SX up to 3 joints, MX above.
+        so each is generated once (but CasADi then also generates the called functions'
+        derivatives, which for 6-7 joints makes more C than the flat SX graph);
+        ``"auto"``: SX (measured: UR5 rhs + d xdot/dx 0.94 MB of C as SX, 2.2 MB as MX).
 
     Returns
     -------
@@ -531,7 +532,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
 
     if symbolic not in ("auto", "sx", "mx"):
         raise WorkbenchError(f"symbolic must be 'auto', 'sx' or 'mx', got {symbolic!r}")
-    T = (ca.MX if robot.nv > 3 else ca.SX) if symbolic == "auto" else (ca.MX if symbolic == "mx" else ca.SX)
+    T = ca.MX if symbolic == "mx" else ca.SX
     t = T.sym("t")
     x = T.sym("x", nx)
     p = T.sym("p", npar)

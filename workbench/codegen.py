@@ -88,6 +88,7 @@ __all__ = [
     "generate_bundle",
     "compiled",
     "ode_function",
+    "ode_pair",
     "OPT_LEVELS",
     "cache_root",
     "codegen_command",
@@ -718,7 +719,7 @@ def _run_compiler(cmd, name, nbytes, opt, progress):
         raise WorkbenchError(f"compiling {name} failed: {first}")
 
 
-def compiled(fun, *, cache_dir=None, opt=None, jac_wrt=None, progress=True):
+def compiled(fun, *, cache_dir=None, opt=None, jac_wrt=None, progress=True, jacobian=True):
     """``fun`` as a ``casadi.external`` from generated C compiled with gcc (``-O2`` by default).
 
     Without ``jac_wrt`` the shared library holds ``<name>`` and ``jac_<name>``
@@ -749,6 +750,9 @@ def compiled(fun, *, cache_dir=None, opt=None, jac_wrt=None, progress=True):
         Name of the one input to differentiate w.r.t. (see above).
     progress : bool
         Print a one-line progress message on stderr while gcc runs.
+    jacobian : bool
+        ``False``: the library holds ``<name>`` only (no derivatives: asking CasADi for one
+        raises its error, never zeros).
 
     Returns
     -------
@@ -770,7 +774,7 @@ def compiled(fun, *, cache_dir=None, opt=None, jac_wrt=None, progress=True):
     except OSError as exc:
         raise WorkbenchError(f"cannot use cache folder {root}: {exc.strerror or exc}") from None
     try:
-        src = _generate_sources({name: fun}, work, name=name, with_jacobians=jac_wrt is None, jac_wrt=jac_wrt)
+        src = _generate_sources({name: fun}, work, name=name, with_jacobians=jac_wrt is None and jacobian, jac_wrt=jac_wrt)
         h = hashlib.sha256(src.read_bytes())
         h.update(" ".join((cc,) + flags).encode())
         h.update(ca.__version__.encode())
@@ -896,6 +900,21 @@ class _ODEForward(ca.Callback):
                 full = self.vm.call(list(nominal) + list(arg[nin : nin + nout]) + [ca.DM(s) for s in seeds])
                 res[i] = ca.DM(full[i])
         return res
+
+
+def ode_pair(rhs_fun, jac_fun, *, wrt="x", rhs_opt="-O2", jac_opt=None, **compile_kw):
+    """Like :func:`ode_function` from two Functions compiled separately: ``rhs_fun`` (small,
+    at ``rhs_opt``) and its Jacobian ``jac_fun`` w.r.t. ``wrt`` (large; ``jac_opt`` default:
+    ``-O1`` up to :data:`JAC_O1_MAX_OPS` operations, ``-O0`` above, where gcc's time grows
+    fastest and CVODES calls the Jacobian rarely)."""
+    level = jac_opt or ("-O1" if jac_fun.n_instructions() <= JAC_O1_MAX_OPS else "-O0")
+    ext = compiled(rhs_fun, opt=rhs_opt, jacobian=False, **compile_kw)
+    jac = compiled(jac_fun, opt=level, jacobian=False, **compile_kw)
+    return _ODEFunction(rhs_fun, ext, jac, wrt, {})
+
+
+#: Above this many operations a closed-loop Jacobian is compiled at -O0 (see :func:`ode_pair`).
+JAC_O1_MAX_OPS = 10_000
 
 
 def ode_function(rhs_fun, wrt="x", **compile_kw):

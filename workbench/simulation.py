@@ -69,13 +69,26 @@ class SimulationResult:
 
 
 # ---------------------------------------------------------------------------
-def rhs_backend(fun):
-    """``(Function, backend)``: the compiled C version of ``fun`` if possible, else ``fun``."""
+#: A right-hand side whose full Jacobian (w.r.t. t, x and p) has more operations than this is
+#: compiled as two libraries (rhs at -O2, d xdot/d x alone at -O1/-O0) behind
+#: :func:`workbench.codegen.ode_pair`; below, one library with the full generated Jacobian.
+FULL_JACOBIAN_MAX_OPS = 20_000
+
+
+def rhs_backend(fun, jac=None):
+    """``(Function, backend)``: the compiled C version of ``fun`` if possible, else ``fun``.
+
+    With ``jac`` (``d xdot / d x`` of ``fun``) and a large right-hand side, CVODES gets the pair
+    of :func:`workbench.codegen.ode_pair` (only the state Jacobian is generated, and gcc time stays
+    in seconds for 6-7 joints); backend ``"c"`` either way.
+    """
     try:
-        from .codegen import compiled
+        from .codegen import compiled, ode_pair
     except ImportError:
         return fun, "vm"
     try:
+        if jac is not None and fun.jacobian().n_instructions() > FULL_JACOBIAN_MAX_OPS:
+            return ode_pair(fun, jac), "c"
         return compiled(fun), "c"
     except WorkbenchError as exc:  # e.g. no C compiler: the VM computes the same Function
         import warnings
@@ -258,7 +271,7 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
         rhs, kind = cl.rhs, "vm"
     else:
         if getattr(cl, "_compiled", None) is None:
-            cl._compiled = rhs_backend(cl.rhs)
+            cl._compiled = rhs_backend(cl.rhs, cl.jac)
         rhs, kind = cl._compiled
     wall_build = time.perf_counter() - wall0
     wall1 = time.perf_counter()

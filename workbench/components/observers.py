@@ -1,7 +1,7 @@
 r"""Standard state observers on the nominal model ``M0, h0`` (position measured).
 
 Both observers estimate ``(qhat, qdhat)`` from the measured position ``y = q`` and the applied
-torque; ``M0^{-1}(.)`` is applied with ``casadi.solve`` (no explicit inverse). The position
+torque; ``M0^{-1}(tau - h0)`` is the nominal forward dynamics by the articulated-body algorithm. The position
 error is taken on the configuration manifold, ``e = difference(qhat, y)``.
 """
 from __future__ import annotations
@@ -16,8 +16,9 @@ __all__ = ["luenberger", "high_gain"]
 
 
 def _acc(c):
-    x1, x2 = c.z["qhat"], c.z["qdhat"]
-    return ca.solve(c.model.M(x1), c.tau - c.model.h(x1, x2))
+    """``M0^{-1}(qhat) [tau - h0(qhat, qdhat)]``: the nominal forward dynamics by the articulated-body
+    algorithm (O(n), no symbolic factorisation of ``M0``)."""
+    return c.model.aba(c.z["qhat"], c.z["qdhat"], c.tau)
 
 
 def luenberger(L=None, measures=("q",)):
