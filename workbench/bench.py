@@ -56,6 +56,7 @@ BENCHMARKS = {
     "sweep": bench_file("bench_sweep.py"),
     "pinocchio_cpp": bench_file("bench_pinocchio_cpp.py"),
     "growth": bench_file("bench_growth.py"),
+    "design": bench_file("bench_design.py"),
 }
 
 

@@ -1,0 +1,97 @@
+"""Benchmark: a user's own design through the CLI (issue 10's goals), side by side in one run.
+
+1. ``workbench simulate --design FILE`` for the two example designs (UR5 computed torque +
+   Luenberger, panda PD + gravity), wall time of the whole command in a fresh compile cache
+   (generate + gcc + integrate + figures). Goals: UR5 <= 15 s, panda <= 30 s.
+2. Per-run cost after the first build: ``wb.simulate(design)`` again in the same process, and
+   a ``wb.sweep`` of 20 runs, against the integration alone (the CVODES call, ``summary
+   ["wall_time_s"]``). Goal: <= 1.5x the integration time.
+
+Run: ``python bench/bench_design.py [out_dir]``; ``run(out_dir)`` is the entry point used by
+``workbench bench``. Results: ``bench/results/design.json``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "bench" / "results"
+EXAMPLES = {"ur5_computed_torque": 15.0, "panda_pd_gravity": 30.0}
+
+
+def _cli_time(design_file, cache, out):
+    env = dict(os.environ, MPLBACKEND="Agg", WORKBENCH_CACHE=str(cache))
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "workbench.cli", "simulate", "--design", str(design_file), "--out", str(out)],
+                       capture_output=True, text=True, env=env, timeout=1800)
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise RuntimeError(f"simulate --design {design_file.name} failed: {p.stderr.strip()[-300:]}")
+    return wall
+
+
+def _per_run(design_file, repeats=5):
+    import workbench as wb
+
+    d = wb.load_design(design_file)
+    wb.simulate(d)  # build + compile once
+    runs, integ = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = wb.simulate(d)
+        runs.append(time.perf_counter() - t0)
+        integ.append(r.summary["wall_time_s"])
+    out = {"simulate_per_run_s": float(np.median(runs)), "integration_s": float(np.median(integ))}
+    out["simulate_ratio"] = out["simulate_per_run_s"] / out["integration_s"]
+    try:
+        n = 20
+        t0 = time.perf_counter()
+        res = wb.sweep(d, samples={"plant.theta": np.full((n, d.robot.model.njoints - 1), 0.1)})
+        wall = time.perf_counter() - t0
+        ok = res.table["status"].eq("ok").sum() if "status" in res.table else n
+        out.update({"sweep_runs": n, "sweep_ok": int(ok), "sweep_per_run_s": wall / n,
+                    "sweep_ratio": wall / n / out["integration_s"]})
+    except Exception as exc:  # report, do not hide: the sweep route is optional here
+        out["sweep_error"] = f"{type(exc).__name__}: {exc}"
+    return out
+
+
+def run(out_dir=RESULTS):
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = {}
+    for name, goal in EXAMPLES.items():
+        f = ROOT / "derivations" / "examples" / f"{name}.py"
+        with tempfile.TemporaryDirectory(prefix="bench-design-") as tmp:
+            wall = _cli_time(f, Path(tmp) / "cache", Path(tmp) / "out")
+            os.environ["WORKBENCH_CACHE"] = str(Path(tmp) / "cache")
+            try:
+                per = _per_run(f)
+            finally:
+                os.environ.pop("WORKBENCH_CACHE", None)
+        rows[name] = {"cli_simulate_fresh_cache_s": wall, "goal_s": goal, "goal_met": wall <= goal, **per,
+                      "per_run_goal_ratio": 1.5, "per_run_goal_met": per["simulate_ratio"] <= 1.5}
+        print(name, json.dumps(rows[name]), flush=True)
+    result = {
+        "benchmark": "design",
+        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
+                    "cpus": os.cpu_count()},
+        "what": "workbench simulate --design (fresh compile cache, whole command) and the per-run cost after "
+                "the first build against the integration alone",
+        "designs": rows,
+    }
+    (out_dir / "design.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+if __name__ == "__main__":
+    run(sys.argv[1] if len(sys.argv) > 1 else RESULTS)
