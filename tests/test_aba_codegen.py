@@ -157,13 +157,13 @@ def test_interrupted_build_kills_gcc_and_leaves_the_cache_clean(tmp_path, monkey
 
 
 def test_jac_wrt_and_ode_function_drive_cvodes(tmp_path):
-    from workbench import closed_loop
+    from khan2015_study import thesis_loop
 
-    loop = closed_loop.build_closed_loop(wb.load_robot("thesis-arm"))
+    loop = thesis_loop(wb.load_robot("thesis-arm"))
     ext, jac = cg.compiled(loop.rhs, cache_dir=tmp_path, jac_wrt="x", progress=False)
     assert jac.name() == "closed_loop_rhs_jac_x" and jac.size_out(0) == (loop.nx, loop.nx)
     rng = np.random.default_rng(SEED)
-    x0 = loop.initial_state([0.5, 0.0], [0.0, 0.0], x1hat=[0.45, 0.05])
+    x0 = loop.initial_state([0.5, 0.0], [0.0, 0.0], {"qhat": [0.45, 0.05]})
     for k in range(3):
         x = x0 + 0.1 * rng.uniform(-1, 1, loop.nx)
         assert _relerr(jac(0.4, x, loop.p0), _jx(loop, 0.4, x)) <= 1e-12, f"seed {SEED}, trial {k}"

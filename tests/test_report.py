@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SECTIONS = ["summary", "model", "audit", "stability", "codegen", "simulations", "synchronization", "performance"]
+SECTIONS = ["summary", "model", "audit", "stability", "codegen", "simulations", "reproduction", "synchronization", "performance"]
 BUILD = {}
 
 

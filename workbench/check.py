@@ -32,15 +32,32 @@ def _evaluate(c):
 
 
 def _worker(args):
-    """Evaluate the claims with the given ids in a fresh process (claims hold SX, not picklable)."""
-    source, ids = args
+    """Evaluate the claims with the given ids in a fresh process (claims hold SX, not picklable);
+    each finished id is put on the queue ``q`` (progress)."""
+    source, ids, q = args
     from .claims import load_claims
 
     wanted = set(ids)
-    return [(c.id, _evaluate(c)) for c in load_claims(source) if c.id in wanted]
+    out = []
+    for c in load_claims(source):
+        if c.id in wanted:
+            out.append((c.id, _evaluate(c)))
+            if q is not None:
+                q.put(c.id)
+    return out
 
 
-def run_check(source="khan2015", only=None, jobs=1):
+def default_source():
+    """The project's default study (``[tool.workbench] study`` of ``pyproject.toml``)."""
+    from .report import default_study
+
+    s = default_study()
+    if not s:
+        raise WorkbenchError("give --source (no [tool.workbench] study in pyproject.toml)")
+    return s
+
+
+def run_check(source=None, only=None, jobs=1, progress=None):
     """Evaluate the claims of ``source`` (optionally only the ids in ``only``).
 
     Parameters
@@ -53,9 +70,12 @@ def run_check(source="khan2015", only=None, jobs=1):
     Returns
     -------
     list of (Claim, Verdict)
+
+    ``progress(done, total)`` is called after every claim (also from the worker processes).
     """
     from .claims import load_claims
 
+    source = source or default_source()
     claims = load_claims(source)
     if only:
         known = [c.id for c in claims]
@@ -68,19 +88,62 @@ def run_check(source="khan2015", only=None, jobs=1):
         import os
 
         jobs = 2 if (os.cpu_count() or 1) >= 2 and len(claims) >= 40 else 1
+    total = len(claims)
+    progress = progress or (lambda done, total: None)
     if jobs <= 1 or len(claims) < 2:
-        return [(c, _evaluate(c)) for c in claims]
+        out = []
+        for k, c in enumerate(claims):
+            out.append((c, _evaluate(c)))
+            progress(k + 1, total)
+        return out
     import multiprocessing as mp
+    import queue
 
     ids = [c.id for c in claims]
     chunks = [ids[k::jobs] for k in range(jobs)]
-    with mp.get_context("spawn").Pool(jobs) as pool:
-        done = dict(kv for part in pool.map(_worker, [(str(source), ch) for ch in chunks]) for kv in part)
+    ctx = mp.get_context("spawn")
+    with ctx.Manager() as mgr:
+        q = mgr.Queue()
+        with ctx.Pool(jobs) as pool:
+            res = pool.map_async(_worker, [(str(source), ch, q) for ch in chunks])
+            n = 0
+            while True:
+                try:
+                    q.get(timeout=0.2)
+                    n += 1
+                    progress(n, total)
+                except queue.Empty:
+                    if res.ready():
+                        break
+            done = dict(kv for part in res.get() for kv in part)
     return [(c, done[c.id]) for c in claims]
 
 
+class _CheckProgress:
+    """Terminal: a moving bar over the claims on stderr. Otherwise quiet (stdout stays the table or
+    the JSON document, and logs stay clean)."""
+
+    def __init__(self):
+        self.tty = sys.stderr.isatty()
+        self.bar = None
+        self.last = -1
+
+    def __call__(self, done, total):
+        if self.tty:
+            if self.bar is None:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, desc="check", unit="claim", file=sys.stderr, leave=False)
+            self.bar.n = done
+            self.bar.refresh()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
 @click.command("check")
-@click.option("--source", default="khan2015", show_default=True, help="derivations/<name>, a .py derivation file or a folder")
+@click.option("--source", default=None, help="derivations/<name>, a .py derivation file or a folder [default: the project's study, pyproject's [tool.workbench] study]")
 @click.option("--only", multiple=True, metavar="ID", help="check only these claim ids (repeat or comma-separate)")
 @click.option("--json", "as_json", is_flag=True, help="write the JSON document to stdout instead of the table")
 @click.option("--fail-on-fails", is_flag=True, help="exit 1 if any claim fails")
@@ -89,7 +152,11 @@ def check_command(source, only, as_json, fail_on_fails, jobs):
     """Compute a verdict (holds / fails / inconclusive) for every claim of a derivation; holds are proven (with a certificate) or unrefuted."""
     from .claims import table, to_json
 
-    pairs = run_check(source, only, jobs=jobs)
+    bar = _CheckProgress()
+    try:
+        pairs = run_check(source, only, jobs=jobs, progress=bar)
+    finally:
+        bar.close()
     click.echo(to_json(pairs) if as_json else table(pairs))
     if fail_on_fails and any(v.verdict == "fails" for _, v in pairs):
         sys.exit(1)

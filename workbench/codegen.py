@@ -996,7 +996,9 @@ def codegen_command(source, design_file, scenario, out_dir):
         from .designs import load_design
 
         design = load_design(design_file)
-    robot = design.robot if design is not None else load_robot(source or "thesis-arm")
+    if design is None and not source:
+        raise WorkbenchError("give --robot SOURCE, --design FILE or --scenario NAME")
+    robot = design.robot if design is not None else load_robot(source)
     manifest = generate_bundle(robot, out_dir, design=design)
     what = f"design '{design.name}'" if design is not None else f"robot '{robot.name}'"
     click.echo(f"wrote {out_dir} for {what} (casadi {manifest['casadi_version']})")

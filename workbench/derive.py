@@ -185,7 +185,7 @@ def _text(d):
 
 
 @click.command("derive")
-@click.option("--robot", "source", default="thesis-arm", show_default=True, help="URDF path or known robot name.")
+@click.option("--robot", "source", required=True, help="URDF path or known robot name (workbench derive --robot thesis-arm).")
 @click.option("--out", "out", type=click.Path(file_okay=False), default=None, help="Write derivation.json/.md and closed forms here.")
 @click.option("--json", "as_json", is_flag=True, help="Print the derivation as JSON on stdout.")
 @click.option("--closed-forms/--no-closed-forms", default=None, help="Default: on for nv <= 3.")

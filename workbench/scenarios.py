@@ -42,7 +42,18 @@ __all__ = [
     "runner_of",
 ]
 
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "derivations" / "khan2015" / "scenarios"
+def _study_scenarios():
+    """``derivations/<study>/scenarios`` of the project's default study (``[tool.workbench] study``)."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        study = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["workbench"]["study"]
+    except (OSError, KeyError, tomllib.TOMLDecodeError):
+        return root / "derivations" / "scenarios"
+    return root / "derivations" / study / "scenarios"
+
+
+#: Where scenario names are looked up: the default study's ``scenarios/`` folder.
+SCENARIO_DIR = _study_scenarios()
 
 COMPONENT_TABLES = ("controller", "observer", "reference", "disturbance")
 TOP_KEYS = {"title", "description", "extends", "robot", "horizon", "grid_step", "compare"}

@@ -511,7 +511,7 @@ def _write_run(res, folder):
     (folder / "summary.json").write_text(
         json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2, default=_json_default) + "\n"
     )
-    thesis_figures(res, folder)
+    run_figures(res, folder)
 
 
 # ---------------------------------------------------------------------------
@@ -581,7 +581,7 @@ def _transient(t, ys, frac=0.03):
     return None
 
 
-def thesis_figures(res, folder):
+def run_figures(res, folder):
     """PNG panels of a run (one file per figure group), drawn for the signals the design has.
 
     ``force.png`` (the disturbance, if any; cf. Fig. 5-3), ``positions.png`` (qhat_i, qr_i and
@@ -695,8 +695,8 @@ def _json_default(o):
               help="Output folder [default: simulations/<scenario or design>].")
 @click.option("--list", "list_only", is_flag=True, help="List the known scenarios and exit.")
 def simulate_command(scenario, design_file, out_dir, list_only):
-    """Simulate a scenario (any kind, ch6-sync included) or a design file with CVODES on the generated C;
-    write trajectory.csv, summary.json, figures."""
+    """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
+    generated C; write trajectory.csv, summary.json, figures."""
     if list_only:
         for nm in scn.list_scenarios():
             try:

@@ -331,7 +331,7 @@ class Runner:
             self.rhs, self.backend = cl.rhs, "vm"
         else:
             if getattr(cl, "_compiled", None) is None:
-                cl._compiled = rhs_backend(cl.rhs)
+                cl._compiled = rhs_backend(cl.rhs, cl.jac)
             self.rhs, self.backend = cl._compiled
         self.grid0 = design.grid()
         self.solver = design.solver_options()

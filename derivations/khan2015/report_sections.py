@@ -207,8 +207,9 @@ PROGRESS_SECTIONS = ("audit", "simulations")
 
 #: Section builders in build order (the summary is built last: it reads the audit's verdicts),
 #: and the order on the page; the report's title (the study protocol of workbench.report).
-SECTION_NAMES = ("audit", "model", "stability", "codegen", "simulations", "synchronization", "performance", "summary")
-ORDER = ("summary", "model", "audit", "stability", "codegen", "simulations", "synchronization", "performance")
+SECTION_NAMES = ("audit", "model", "stability", "codegen", "simulations", "reproduction", "synchronization", "performance",
+                 "summary")
+ORDER = ("summary", "model", "audit", "stability", "codegen", "simulations", "reproduction", "synchronization", "performance")
 META = {
     "title": "Khan (2015), audited: derivations, verdicts, generated code and simulations",
     "subtitle": "M. A. R. Khan, Observer based robust adaptive tracking for uncertain robot manipulators with "
@@ -554,7 +555,7 @@ def simulations_section(quick=False, progress=None):
     import tempfile
 
     from workbench.scenarios import list_scenarios
-    from workbench.simulation import comparison_figures, run_scenario, thesis_figures
+    from workbench.simulation import comparison_figures, run_figures, run_scenario
 
     s = Section(
         "simulations",
@@ -585,7 +586,7 @@ def simulations_section(quick=False, progress=None):
                 comparison_figures(res.runs, tmp)
                 files = ["comparison.png"]
             else:
-                thesis_figures(res, tmp)
+                run_figures(res, tmp)
                 files = ["positions.png", "estimation_errors.png", "torques.png"] if quick else sorted(
                     f.name for f in Path(tmp).glob("*.png"))
             for fn in files:
@@ -919,3 +920,41 @@ def pretty_statement(text):
             out.append(_h.escape(tok))
         prev = tok[-1:]
     return '<span class="stmt">' + "".join(out) + "</span>"
+
+
+def reproduction_section(quick=False):
+    """The search over the quantities the thesis leaves open (:mod:`.reproduction`, ``workbench sweep``)."""
+    from . import reproduction as rp
+
+    n, refine = (16, 0) if quick else (64, 20)
+    res = rp.search(n=n, seed=0, refine=refine, workers=1)
+    s = Section(
+        "reproduction",
+        "What reproduces the thesis's figures",
+        f"The quantities the thesis leaves open (the force waveform and amplitude within the figures' axes, what "
+        f"'initial error' means for the plant and the observer, gamma_eta, etahat(0), the TVHGO ramp) searched with "
+        f"workbench.sweep: {n} seeded draws, the same draw in every case"
+        + (", then a Nelder-Mead refinement of every case no draw reproduces" if refine else "")
+        + f". A case is reproduced when the peak |tau| is within {100 * rp.TORQUE_TOL:.0f} % of the figure's and the "
+        "velocity estimation error within the figure's range.",
+    )
+    rows = []
+    for case, c in res["cases"].items():
+        pr, vr, cl = c["peak_tau_range"], c["vel_err_range"], c["closest"]
+        ref = c.get("refined")
+        close = "-" if cl is None else f"{cl['peak_tau']:.1f} N m, {cl['vel_err']:.3g} rad/s"
+        if ref:
+            close += f"; refined: {ref['peak_tau']:.1f} N m, {ref['vel_err']:.3g} rad/s"
+        rows.append([case, f"{c['target']['peak_tau']:g}", "-" if not pr else f"{pr[0]:.1f} - {pr[1]:.1f}",
+                     "-" if not vr else f"{vr[0]:.3g} - {vr[1]:.3g}", c["verdict"], close])
+    s.blocks.append(Table("reproduction", ["case", "figure peak |tau| (N m)", "searched peaks (N m)",
+                                           "max |qd - qdhat| range (rad/s)", "verdict", "closest run"], rows,
+                          "Which choices reproduce which figure (derivations/khan2015/reproduction.py).",
+                          f"python derivations/khan2015/reproduction.py (n = {n})"))
+    j = res["joint"]
+    s.blocks.append(f"One consistent reading (the same draw in every case): draw {j['best_draw']} matches "
+                    f"{j['cases_matched']} of {len(res['cases'])} cases ({', '.join(j['cases']) or 'none'}).")
+    for k, v in res["not_searched"].items():
+        s.blocks.append(f"Not searched: {k}: {v}.")
+    s.data["reproduction"] = {k: v for k, v in res.items() if k not in ("wall_s",)}
+    return s

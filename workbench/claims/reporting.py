@@ -52,15 +52,24 @@ def _cut(s, n):
     return s if len(s) <= n else s[: n - 3] + "..."
 
 
-def table(pairs):
-    """Plain-text table: id, statement, verdict, one-line evidence."""
-    rows = [("id", "statement", "verdict", "evidence")]
+def _wrap(s, n):
+    import textwrap
+
+    return textwrap.wrap(" ".join(str(s).split()), n, break_long_words=True, break_on_hyphens=False) or [""]
+
+
+def table(pairs, width=(60, 100)):
+    """Plain-text table: id, statement, verdict, evidence; long statements and evidence
+    (counterexamples) wrap onto further lines of their column, never cut."""
+    rows = [(["id"], ["statement"], ["verdict"], ["evidence"])]
     for c, v in pairs:
-        rows.append((c.id, _cut(c.statement, 60), v.label, _cut(v.summary(), 110)))
-    w = [max(len(r[i]) for r in rows) for i in range(3)]
+        rows.append(([c.id], _wrap(c.statement, width[0]), [v.label], _wrap(v.summary(), width[1])))
+    w = [max(len(x) for r in rows for x in r[i]) for i in range(3)]
     lines = []
     for k, r in enumerate(rows):
-        lines.append(f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]}")
+        for j in range(max(len(col) for col in r)):
+            cell = [col[j] if j < len(col) else "" for col in r]
+            lines.append(f"{cell[0]:<{w[0]}}  {cell[1]:<{w[1]}}  {cell[2]:<{w[2]}}  {cell[3]}".rstrip())
         if k == 0:
             lines.append("-" * (sum(w) + 6 + 20))
     c = counts(pairs)
