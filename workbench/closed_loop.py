@@ -374,13 +374,6 @@ def difference_np(robot, q):
 
 
 # ---------------------------------------------------------------------------
-def _syms(prefix, layout):
-    """SX symbols of a layout and the stacked vector."""
-    parts = {k: ca.SX.sym(f"{prefix}{k}", s) for k, s in layout}
-    vec = ca.vertcat(*parts.values()) if parts else ca.SX(0, 1)
-    return parts, vec
-
-
 def _call(rc, ctx, p_parts, z_parts):
     """Evaluate a component's law in ``ctx``: a Python function or a casadi.Function."""
     comp = rc.component
@@ -678,24 +671,25 @@ def forward_dynamics(robot, q, qd, tau, pi):
     return ca.solve(symi.M(q, pi), tau - symi.h(q, qd, pi))
 
 
+def _stacked(name, layout):
+    """One SX vector ``name`` for a layout and ``{entry: slice of it}``."""
+    v = ca.SX.sym(name, sum(s for _, s in layout))
+    parts, k = {}, 0
+    for nm, s in layout:
+        parts[nm] = v[k : k + s]
+        k += s
+    return v, parts
+
+
 def _controller_function(robot, controller, cc, blocks):
     """``controller(t, q, qd, qr, qrd, qrdd, [z,] p) -> tau[, z_dot][, records]`` alone."""
     n, nq = robot.nv, robot.nq
     t = ca.SX.sym("t")
     q, qd, qr = ca.SX.sym("q", nq), ca.SX.sym("qd", n), ca.SX.sym("qr", nq)
     qrd, qrdd = ca.SX.sym("qrd", n), ca.SX.sym("qrdd", n)
-    lay = blocks["controller"]
-    p = ca.SX.sym("p", sum(s for _, s in lay))
-    pp, k = {}, 0
-    for nm, s in lay:
-        pp[nm] = p[k : k + s]
-        k += s
+    p, pp = _stacked("p", blocks["controller"])
     zl = cc.state_layout
-    z = ca.SX.sym("z", sum(s for _, s in zl))
-    zz, k = {}, 0
-    for nm, s in zl:
-        zz[nm] = z[k : k + s]
-        k += s
+    z, zz = _stacked("z", zl)
     ctx = Context(t=t, q=q, qd=qd, qr=qr, qrd=qrd, qrdd=qrdd, e=difference(robot, q, qr), ed=qrd - qd,
                   p=ParamDict(f"controller {controller.name!r}", pp), z=zz, model=robot.symbolic(), robot=robot, n=n,
                   difference=lambda a, b: difference(robot, a, b))
@@ -717,18 +711,9 @@ def _observer_function(robot, observer, oc, blocks):
     """``observer(t, y, [yd,] tau, z, p) -> z_dot, qhat, qdhat`` alone."""
     n, nq = robot.nv, robot.nq
     t, y, yd, tau = ca.SX.sym("t"), ca.SX.sym("y", nq), ca.SX.sym("yd", n), ca.SX.sym("tau", n)
-    lay = blocks["observer"]
-    p = ca.SX.sym("p", sum(s for _, s in lay))
-    pp, k = {}, 0
-    for nm, s in lay:
-        pp[nm] = p[k : k + s]
-        k += s
+    p, pp = _stacked("p", blocks["observer"])
     zl = oc.state_layout
-    z = ca.SX.sym("z", sum(s for _, s in zl))
-    zz, k = {}, 0
-    for nm, s in zl:
-        zz[nm] = z[k : k + s]
-        k += s
+    z, zz = _stacked("z", zl)
     has_yd = "qd" in observer.measures
     ctx = Context(t=t, y=y, yd=yd if has_yd else None, tau=tau, p=ParamDict(f"observer {observer.name!r}", pp), z=zz,
                   model=robot.symbolic(), robot=robot, n=n, difference=lambda a, b: difference(robot, a, b),
