@@ -43,11 +43,13 @@ def portable_path(path):
         p = p.resolve()
     except OSError:
         return p.name
-    try:
-        return p.relative_to(PROJECT_ROOT).as_posix()
-    except ValueError:
-        pass
     parts = p.parts
+    installed = "site-packages" in parts or "dist-packages" in parts  # a package's file, even in a venv inside the project
+    if not installed:
+        try:
+            return p.relative_to(PROJECT_ROOT).as_posix()
+        except ValueError:
+            pass
     for marker in ("robots", "share"):
         if marker in parts[:-1]:
             k = len(parts) - 1 - parts[::-1].index(marker)  # the last such folder
