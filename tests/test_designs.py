@@ -422,3 +422,10 @@ def test_design_report_cli(tmp_path):
     ex = json.loads((out / "data" / "design-example.json").read_text())
     assert ex["rows"][0][1] == "holds"
     assert html.count("<img") >= 4 and str(tmp_path) not in html
+
+
+def test_initial_scalars_broadcast():
+    d = wb.Design("ur5", wb.controllers.pd_gravity(), horizon=1.0)
+    cl = d.closed_loop()
+    x0 = cl.initial_state(0.1, 0.0)
+    assert np.allclose(cl.split_state(x0)["q"], 0.1) and np.allclose(cl.split_state(x0)["qd"], 0.0)
