@@ -429,3 +429,16 @@ def test_initial_scalars_broadcast():
     cl = d.closed_loop()
     x0 = cl.initial_state(0.1, 0.0)
     assert np.allclose(cl.split_state(x0)["q"], 0.1) and np.allclose(cl.split_state(x0)["qd"], 0.0)
+
+
+def test_thesis_scenario_moved_to_ur5_by_scalars():
+    """derivations/examples/ur5_thesis_controller.toml: extends a study scenario by a relative path."""
+    from workbench import scenarios as scn
+    from workbench.designs import design_from_scenario
+    from workbench.files import project_root
+
+    sc = scn.validate(scn.load_scenario(project_root() / "derivations" / "examples" / "ur5_thesis_controller.toml"))
+    d = design_from_scenario(sc)
+    v = d.closed_loop().unpack_params(d.parameter_values())
+    assert d.robot.name == "ur5" and v["controller"]["K"] == [2.0] * 6 and v["observer"]["L4"] == [1e4]
+    assert d.closed_loop().components["controller"].component.name == "robust_adaptive"

@@ -137,7 +137,12 @@ def load_scenario(name_or_path, directory=None, _seen=None):
         parent = data["extends"]
         if not isinstance(parent, str):
             raise WorkbenchError(f"scenario {path.stem}: 'extends' must be a scenario name")
-        here = path.parent if (path.parent / f"{parent}.toml").is_file() else None
+        if parent.endswith(".toml") or "/" in parent:  # a file: relative to this scenario's folder
+            pp = Path(parent)
+            parent = str(pp if pp.is_absolute() else (path.parent / pp).resolve())
+            here = None
+        else:
+            here = path.parent if (path.parent / f"{parent}.toml").is_file() else None
         base = load_scenario(parent, here, seen)
         base.pop("title", None)
         base.pop("description", None)
