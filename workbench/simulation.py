@@ -97,6 +97,19 @@ def rhs_backend(fun, jac=None):
         return fun, "vm"
 
 
+def compiled_outputs(cl):
+    """The closed loop's ``outputs`` Function as compiled C (no derivatives; cached on ``cl``),
+    or the Function itself when no compiler is available."""
+    if getattr(cl, "_compiled_outputs", None) is None:
+        try:
+            from .codegen import compiled
+
+            cl._compiled_outputs = compiled(cl.outputs, jacobian=False, opt="-O1", progress=False)
+        except WorkbenchError:
+            cl._compiled_outputs = cl.outputs
+    return cl._compiled_outputs
+
+
 def _dae(rhs, nx, npar):
     t = ca.MX.sym("t")
     x = ca.MX.sym("x", nx)
@@ -277,7 +290,7 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     wall1 = time.perf_counter()
     X, stats = integrate(rhs, x0, p, grid, breaks=breaks, solver=solver, progress=progress, split_state=cl.split_state)
     wall = time.perf_counter() - wall1
-    sig = _signals(cl, grid, X, p)
+    sig = _signals(cl, grid, X, p, outputs=compiled_outputs(cl) if kind == "c" else None)
     values = cl.unpack_params(p)
     truth = {}
     for role, rc in cl.components.items():
@@ -321,10 +334,10 @@ def check_nominal_mass_matrix(design, cl, grid, p, *, samples=101):
             )
 
 
-def _signals(cl, t, X, p):
+def _signals(cl, t, X, p, outputs=None):
     parts = cl.split_state(X)
     N = len(t)
-    outs = cl.outputs.map(N)(ca.DM(t).T, ca.DM(X).T, ca.repmat(ca.DM(p), 1, N))
+    outs = (outputs or cl.outputs).map(N)(ca.DM(t).T, ca.DM(X).T, ca.repmat(ca.DM(p), 1, N))
     names = cl.outputs.name_out()
     o = {nm: np.array(v).T for nm, v in zip(names, outs)}
     sig = {"q": parts["q"], "qd": parts["qd"]}

@@ -492,11 +492,9 @@ class Runner:
 
         if self.outputs_fn is None:
             if self.backend == "c":
-                if getattr(self.cl, "_compiled_outputs", None) is None:
-                    from .simulation import rhs_backend
+                from .simulation import compiled_outputs
 
-                    self.cl._compiled_outputs = rhs_backend(self.cl.outputs)[0]
-                self.outputs_fn = self.cl._compiled_outputs
+                self.outputs_fn = compiled_outputs(self.cl)  # compiled once per closed loop, no derivatives
             else:
                 self.outputs_fn = self.cl.outputs
         i5 = int(np.argmax(grid >= grid[-1] - 5))
