@@ -312,10 +312,10 @@ class ClosedLoop(ParameterVector):
         n, nq = self.robot.nv, self.robot.nq
         errors = []
         states = dict(states or {})
-        if np.size(q0) == 1 and nq == n:  # a scalar broadcasts to the joints
-            q0 = np.full(nq, float(np.ravel(q0)[0]))
-        if np.size(qd0) == 1:
-            qd0 = np.full(n, float(np.ravel(qd0)[0]))
+        if np.ndim(q0) == 0 and nq == n and _numeric(q0) is not None:  # a scalar (not a list) broadcasts
+            q0 = np.full(nq, float(q0))
+        if np.ndim(qd0) == 0 and _numeric(qd0) is not None:
+            qd0 = np.full(n, float(qd0))
         try:
             q0 = check_vector(f"{where} q", q0, nq)
         except WorkbenchError as exc:

@@ -346,7 +346,7 @@ def _vec(v, what):
     a = _numeric(v)
     if a is None:
         raise WorkbenchError(f"{what} must be numeric, got {v!r}")
-    return a.ravel()
+    return float(v) if np.ndim(v) == 0 else a.ravel()  # a scalar stays a scalar: it broadcasts
 
 
 def apply_nominal(robot, nominal):
