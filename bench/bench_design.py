@@ -55,7 +55,7 @@ def _per_run(design_file, repeats=5):
     try:
         n = 20
         t0 = time.perf_counter()
-        res = wb.sweep(d, samples={"plant.theta": np.full((n, d.robot.model.njoints - 1), 0.1)})
+        res = wb.sweep(d, samples={"plant.theta": np.full((n, d.robot.model.njoints - 1), 0.1)}, workers=1)
         wall = time.perf_counter() - t0
         ok = res.table["status"].eq("ok").sum() if "status" in res.table else n
         out.update({"sweep_runs": n, "sweep_ok": int(ok), "sweep_per_run_s": wall / n,

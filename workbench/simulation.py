@@ -317,6 +317,10 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
 def check_nominal_mass_matrix(design, cl, grid, p, *, samples=101):
     """Refuse a robot whose nominal ``M`` is singular on the reference (checked on samples of the
     reference's positions over the horizon: smallest eigenvalue ``<= 1e-12 * max(1, largest)``)."""
+    key = (float(grid[0]), float(grid[-1]), np.asarray(p, dtype=float).tobytes())
+    done = cl.__dict__.setdefault("_mass_checked", set())
+    if key in done:  # the same reference and horizon were checked for this closed loop
+        return
     ts = np.linspace(grid[0], grid[-1], min(samples, len(grid)))
     N = len(ts)
     outs = cl.outputs.map(N)(ca.DM(ts).T, ca.DM.zeros(cl.nx, N), ca.repmat(ca.DM(p), 1, N))
@@ -332,6 +336,7 @@ def check_nominal_mass_matrix(design, cl, grid, p, *, samples=101):
                 f"design {design.name}: the nominal mass matrix M(q) of robot '{design.robot.name}' is singular on the "
                 f"reference at t = {ts[k]:.4g} s (smallest eigenvalue {ev[0]:.3g}); check the URDF's inertias"
             )
+    done.add(key)
 
 
 def _signals(cl, t, X, p, outputs=None):
