@@ -355,7 +355,9 @@ def interval_prove(gfun, domain, strict=False, max_boxes=None, budget=3.0, refut
         ce = assess("", lo0.copy(), hi0.copy())
         while ce is None and heap:
             if state["count"] > max_boxes or time.monotonic() - t0 > 20 * budget:
-                return "open", f"interval branch-and-bound: budget exhausted ({state['count']} boxes, {time.monotonic() - t0:.1f} s)"
+                # the box count only: a wall time in the reason would make the report machine-dependent
+                why = "budget exhausted" if state["count"] > max_boxes else "wall-time safety cap reached"
+                return "open", f"interval branch-and-bound: {why} ({state['count']} boxes)"
             *_, path, lo, hi = heapq.heappop(heap)
             j = _split_dim(lo, hi, W)
             if W.size == 0 or W[j] <= 0 or (hi[j] - lo[j]) <= min_rel_width * W[j]:
