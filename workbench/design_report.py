@@ -93,9 +93,7 @@ def simulation_section(design, quick=False):
 
 
 def codegen_section(design):
-    import casadi as ca
-
-    from .codegen import _eval_vm, generate_bundle
+    from .codegen import generate_bundle
 
     s = Section("codegen", "Generated code", "The design's C bundle (workbench codegen --design): the example client "
                 "is built with make and run; its printed outputs are compared with the CasADi virtual machine.")
@@ -127,7 +125,6 @@ def codegen_section(design):
                           [["example.c (C) == CasADi VM at the design's default point", verdict, f"max rel. difference {worst:.2e}"]],
                           "Generated code against the virtual machine.", "make example && ./example"))
     s.data["design-codegen"] = {"functions": man["functions"], "example": ex, "sha256": man["sha256"], "max_rel_difference": worst}
-    _ = ca
     return s
 
 
