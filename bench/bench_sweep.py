@@ -70,13 +70,13 @@ def _per_run(design):
     p0 = design.parameter_values()
     x0 = design.initial_state(p=p0)
     sl = cl.param_slices()["plant.theta"]
-    runner.integrate(x0, p0, as_dm=True)  # warm: integrators built
+    runner.integrate(x0, p0)  # warm: integrators built
     t_int, t_fresh = [], []
     for k in range(R_PER_RUN):
         p = p0.copy()
         p[sl] = th[k]
         t0 = time.perf_counter()
-        runner.integrate(x0, p, as_dm=True)
+        runner.integrate(x0, p)
         t_int.append(time.perf_counter() - t0)
     grid, breaks = runner.grid(p0)
     for k in range(min(10, R_PER_RUN)):
@@ -85,7 +85,7 @@ def _per_run(design):
         t0 = time.perf_counter()
         integrate(runner.rhs, x0, p, grid, breaks=breaks, solver=runner.solver)
         t_fresh.append(time.perf_counter() - t0)
-    wb.sweep(design, samples={"plant.theta": th[:2]}, workers=1, worst=0, progress=False)  # warm (metric Function)
+    wb.sweep(design, samples={"plant.theta": th[:2]}, workers=1, worst=0, progress=False)  # warm (outputs compiled, maps built)
     t0 = time.perf_counter()
     res = wb.sweep(design, samples={"plant.theta": th}, workers=1, worst=0, progress=False)
     t_sweep = (time.perf_counter() - t0) / R_PER_RUN

@@ -889,7 +889,7 @@ class _ODEForward(ca.Callback):
         k = self.ode.k
         J = self.ode.jac(*nominal)
         res = [ca.mtimes(J, ca.DM(seeds[k]))]  # column vectors: (r x n) (n x nfwd) + [ca.DM.zeros(f.sparsity_out(i).size1(), f.size2_out(i) * self.nfwd) for i in range(1, nout)]
-        others = [i for i in range(nin) if i != k and float(ca.norm_inf(ca.DM(seeds[i]))) != 0.0]
+        others = [i for i in range(nin) if i != k and not seeds[i].is_zero()]  # is_zero: no false "zero"
         if others or nout > 1:
             self.vm_calls += 1
             vm_seeds = [ca.DM(seeds[i]) if i in others else ca.DM.zeros(self.vm.sparsity_in(nin + nout + i).shape)

@@ -148,43 +148,79 @@ def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, split_
     opts.update(solver or {})
     grid = np.asarray(grid, dtype=float)
     x0 = np.asarray(x0, dtype=float)
-    nx = x0.size
     p = np.asarray(p, dtype=float)
-    dae = _dae(rhs, nx, p.size)
+    iopts = cvodes_options(opts, linear_solver)
+    dae = _dae(rhs, x0.size, p.size)
+
+    def integrator(a, b):
+        return ca.integrator("closed_loop_sim", "cvodes", dae, float(grid[a]), [float(t) for t in grid[a + 1 : b + 1]], iopts)
+
+    def failure(a, b, xa, exc):
+        return _failure(rhs, xa, p, grid[a : b + 1], iopts, exc, split_state)
+
+    return integrate_segments(integrator, x0, p, grid, breaks, failure=failure, progress=progress, split_state=split_state)
+
+
+def cvodes_options(solver, linear_solver=None):
+    """The CVODES options of a design's ``solver`` table (BDF, Newton with the exact Jacobian)."""
+    iopts = {
+        "abstol": float(solver["abstol"]),
+        "reltol": float(solver["reltol"]),
+        "max_num_steps": int(solver["max_num_steps"]),
+        "linear_multistep_method": "bdf",
+        "newton_scheme": "direct",
+        "disable_internal_warnings": True,
+    }
+    if linear_solver:
+        iopts["linear_solver"] = linear_solver
+    return iopts
+
+
+def integrate_segments(integrator, x0, p, grid, breaks=(), *, failure, progress=None, split_state=None, counters=None):
+    """Integrate over ``grid`` in segments cut at ``breaks``; return ``(X, stats)``.
+
+    ``integrator(a, b)`` gives the CVODES Function from ``grid[a]`` to the output times
+    ``grid[a+1..b]``; ``failure(a, b, x_a, exc)`` the error to raise when CVODES fails.
+    Each segment is evaluated through a ``FunctionBuffer`` that writes its states straight
+    into the rows ``a+1..b`` of the C-ordered ``X`` (column-major ``nx x (b - a)`` block): no
+    DM conversion on the way in or out.
+
+    A reused integrator's ``n_call_*`` and ``t_wall_*`` statistics add up over its calls
+    (CVODES's own counts start afresh): pass one ``counters`` dict per set of reused
+    integrators and this run's share is reported.
+    """
+    x0 = np.ascontiguousarray(x0, dtype=float)
+    p = np.ascontiguousarray(p, dtype=float).reshape(-1)
+    nx = x0.size
     cuts = [0] + [int(np.searchsorted(grid, b)) for b in sorted(breaks) if grid[0] < b < grid[-1]] + [len(grid) - 1]
     X = np.empty((len(grid), nx))
     X[0] = x0
     stats = {"segments": 0}
-    xk = x0
     for a, b in zip(cuts[:-1], cuts[1:]):
         if b <= a:
             continue
-        tout = grid[a + 1 : b + 1]
-        iopts = {
-            "abstol": float(opts["abstol"]),
-            "reltol": float(opts["reltol"]),
-            "max_num_steps": int(opts["max_num_steps"]),
-            "linear_multistep_method": "bdf",
-            "newton_scheme": "direct",
-            "disable_internal_warnings": True,
-        }
-        if linear_solver:
-            iopts["linear_solver"] = linear_solver
-        integ = ca.integrator("closed_loop_sim", "cvodes", dae, float(grid[a]), list(tout), iopts)
+        integ = integrator(a, b)
+        xa = X[a].copy()
+        buf, run = integ.buffer()
+        buf.set_arg(integ.index_in("x0"), memoryview(xa))
+        buf.set_arg(integ.index_in("p"), memoryview(p))
+        buf.set_res(integ.index_out("xf"), memoryview(X[a + 1 : b + 1].reshape(-1)))
         try:
-            res = integ(x0=xk, p=p)
+            run()
         except RuntimeError as exc:
-            raise _failure(rhs, xk, p, grid[a : b + 1], iopts, exc, split_state) from None
-        Xs = np.array(res["xf"]).T.reshape(len(tout), nx)
+            raise failure(a, b, xa, exc) from None
+        Xs = X[a + 1 : b + 1]
         if not np.all(np.isfinite(Xs)):
             bad = int(np.argmax(~np.all(np.isfinite(Xs), axis=1)))
             raise WorkbenchError(
-                f"simulation produced non-finite states at t={tout[bad]:.6g} s (last finite state at "
-                f"t={grid[a + bad]:.6g} s: {_state_str(X[a + bad] if bad == 0 else Xs[bad - 1], split_state)})"
+                f"simulation produced non-finite states at t={grid[a + 1 + bad]:.6g} s (last finite state at "
+                f"t={grid[a + bad]:.6g} s: {_state_str(X[a + bad], split_state)})"
             )
-        X[a + 1 : b + 1] = Xs
-        xk = Xs[-1]
-        st = integ.stats()
+        st = buf.stats()
+        if counters is not None:
+            seen = counters.setdefault(id(integ), {})
+            for k in [k for k in st if k.startswith(("n_call_", "t_wall_"))]:
+                st[k], seen[k] = st[k] - seen.get(k, 0), st[k]
         for k, v in st.items():
             if k in _STAT_KEYS:
                 stats[k] = stats.get(k, 0) + v
@@ -342,9 +378,8 @@ def check_nominal_mass_matrix(design, cl, grid, p, *, samples=101):
 def _signals(cl, t, X, p, outputs=None):
     parts = cl.split_state(X)
     N = len(t)
-    outs = (outputs or cl.outputs).map(N)(ca.DM(t).T, ca.DM(X).T, ca.repmat(ca.DM(p), 1, N))
+    o = _mapped(cl, outputs or cl.outputs, N)(t, X, p)
     names = cl.outputs.name_out()
-    o = {nm: np.array(v).T for nm, v in zip(names, outs)}
     sig = {"q": parts["q"], "qd": parts["qd"]}
     for nm in ("qhat", "qdhat"):
         if cl.observer is not None:
@@ -371,6 +406,55 @@ def _signals(cl, t, X, p, outputs=None):
     if cl.observer is not None:
         sig["eqd"] = sig["qd"] - sig["qdhat"]
     return {k: np.asarray(v, dtype=float).reshape(N, -1) for k, v in sig.items()}
+
+
+def _mapped(cl, fun, N):
+    """``fun`` evaluated at ``N`` points (a :class:`PointMap`), cached on the closed loop
+    ``cl`` that owns ``fun`` (building a map costs milliseconds, as much as a short
+    integration; repeated runs on one grid reuse it)."""
+    cache = cl.__dict__.setdefault("_maps", {})
+    key = (id(fun), N)
+    if key not in cache:
+        cache[key] = (fun, PointMap(fun, N))  # keeps fun alive, so its id stays its own
+    return cache[key][1]
+
+
+class PointMap:
+    """``fun(t, x, p)`` at ``N`` points with one shared ``p``, on numpy arrays.
+
+    ``fun.map(N)`` with ``p`` not repeated, evaluated through CasADi's ``FunctionBuffer``
+    straight on the numpy arrays (CasADi is column-major, so an ``(N, nx)`` C-ordered state
+    history *is* the ``nx x N`` input, and each ``(N, r)`` output array the ``r x N`` result):
+    no DM conversion, which costs several times the evaluation itself. Falls back to an
+    ordinary call when an input or output is not dense.
+    """
+
+    def __init__(self, fun, N):
+        self.fun, self.N = fun, N
+        self.names = list(fun.name_out())
+        self.F = fun.map(f"{fun.name()}_map{N}", "serial", N, [fun.n_in() - 1], [])
+        self.dense = all(fun.sparsity_in(i).is_dense() for i in range(fun.n_in())) and all(
+            fun.sparsity_out(i).is_dense() and fun.size2_out(i) == 1 for i in range(fun.n_out()))
+
+    def __call__(self, t, X, p):
+        """``{output name: (N, size) array}``."""
+        t = np.ascontiguousarray(t, dtype=float).reshape(-1)
+        X = np.ascontiguousarray(X, dtype=float)
+        p = np.ascontiguousarray(p, dtype=float).reshape(-1)
+        if X.shape != (self.N, self.fun.size1_in(1)) or t.size != self.N or p.size != self.fun.size1_in(2):
+            raise WorkbenchError(f"{self.fun.name()}: expected t ({self.N},), X ({self.N}, {self.fun.size1_in(1)}) and "
+                                 f"p ({self.fun.size1_in(2)},); got {t.shape}, {X.shape}, {p.shape}")
+        if not self.dense:
+            outs = self.F(t[None, :], X.T, p)
+            return {nm: np.array(v).T for nm, v in zip(self.names, outs)}
+        res = {nm: np.empty((self.N, self.fun.size1_out(i))) for i, nm in enumerate(self.names)}
+        buf, run = self.F.buffer()  # one per call: thread-safe, costs microseconds
+        for i, a in enumerate((t, X, p)):
+            buf.set_arg(i, memoryview(a.reshape(-1)))
+        for i, nm in enumerate(self.names):
+            buf.set_res(i, memoryview(res[nm].reshape(-1)))
+        run()
+        return res
 
 
 def _difference_fn(robot):

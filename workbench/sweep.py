@@ -336,17 +336,15 @@ class Runner:
         self.grid0 = design.grid()
         self.solver = design.solver_options()
         self._integ = {}
+        self._counters = {}  # cumulative statistics of the reused integrators
         self._dae = None
-        self._metric_fns = {}
         self.outputs_fn = None
 
     # -- integrators -------------------------------------------------
     def _iopts(self):
-        s = self.solver
-        return {
-            "abstol": float(s["abstol"]), "reltol": float(s["reltol"]), "max_num_steps": int(s["max_num_steps"]),
-            "linear_multistep_method": "bdf", "newton_scheme": "direct", "disable_internal_warnings": True,
-        }
+        from .simulation import cvodes_options
+
+        return cvodes_options(self.solver)
 
     def integrator(self, t0, tout):
         """The CVODES integrator from ``t0`` to the output times ``tout`` (built once per layout)."""
@@ -369,44 +367,19 @@ class Runner:
         g = np.union1d(self.grid0, breaks) if breaks else self.grid0
         return g, breaks
 
-    def integrate(self, x0, p, *, as_dm=False):
-        """``(grid, X, stats)``, ``X`` (len(grid), nx) (a casadi.DM (nx, len(grid)) with ``as_dm``);
-        raises WorkbenchError with the failure's location."""
-        import casadi as ca
-
-        from .simulation import _STAT_KEYS, _failure, _state_str
+    def integrate(self, x0, p):
+        """``(grid, X, stats)``, ``X`` (len(grid), nx); raises WorkbenchError with the failure's location."""
+        from .simulation import _failure, integrate_segments
 
         grid, breaks = self.grid(p)
-        cuts = [0] + [int(np.searchsorted(grid, b)) for b in sorted(breaks)] + [len(grid) - 1]
-        xk = ca.DM(np.asarray(x0, dtype=float))
-        pieces = [xk]
-        stats = {"segments": 0}
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            if b <= a:
-                continue
-            tout = grid[a + 1 : b + 1]
-            integ = self.integrator(grid[a], tout)
-            try:
-                xf = integ(x0=xk, p=p)["xf"]
-            except RuntimeError as exc:
-                raise _failure(self.rhs, np.array(xk).ravel(), np.asarray(p, dtype=float), grid[a : b + 1], self._iopts(), exc,
-                               self.cl.split_state) from None
-            if not xf.is_regular():
-                Xs = np.array(xf).T
-                bad = int(np.argmax(~np.all(np.isfinite(Xs), axis=1)))
-                last = np.array(xk).ravel() if bad == 0 else Xs[bad - 1]
-                raise WorkbenchError(
-                    f"simulation produced non-finite states at t={tout[bad]:.6g} s (last finite state: "
-                    f"{_state_str(last, self.cl.split_state)})"
-                )
-            pieces.append(xf)
-            xk = xf[:, -1]
-            for k, v in integ.stats().items():
-                if k in _STAT_KEYS:
-                    stats[k] = stats.get(k, 0) + v
-            stats["segments"] += 1
-        X = ca.horzcat(*pieces)
-        return grid, (X if as_dm else np.array(X).T), stats
+        p = np.asarray(p, dtype=float)
+
+        def failure(a, b, xa, exc):
+            return _failure(self.rhs, xa, p, grid[a : b + 1], self._iopts(), exc, self.cl.split_state)
+
+        X, stats = integrate_segments(lambda a, b: self.integrator(grid[a], grid[a + 1 : b + 1]), x0, p, grid, breaks,
+                                      failure=failure, split_state=self.cl.split_state, counters=self._counters)
+        return grid, X, stats
 
     def truth(self, p):
         vals = self.cl.unpack_params(p)
@@ -416,99 +389,17 @@ class Runner:
                 truth.update({k: [float(x) for x in np.atleast_1d(v)] for k, v in rc.component.truth(self.design.robot, vals["plant"]).items()})
         return truth
 
-    # -- metrics in CasADi (no per-point numpy conversion) -------------
-    def _metric_layout(self):
-        cl, n = self.cl, self.cl.n
-        lay = [("peak_abs_tau", n), ("peak_abs_fext", 3), ("rms_tracking_error", n), ("final_tracking_error", n),
-               ("max_abs_tracking_error_last_5s", n)]
-        if cl.observer is not None:
-            lay += [(k, n) for k in ("rms_position_estimation_error", "rms_velocity_estimation_error",
-                                     "max_abs_position_estimation_error", "max_abs_velocity_estimation_error",
-                                     "final_position_estimation_error", "final_velocity_estimation_error")]
-        for role in ("controller", "reference", "disturbance"):
-            rc = cl.components.get(role)
-            for nm, size in (rc.state_layout if rc else []):
-                lay.append((f"final_{nm}", -1 if size == 1 else size))
-        lay.append(("saturated_fraction", -1))
-        return lay
-
-    def metric_function(self, N, i5):
-        r"""The run's summary metrics as one ``casadi.Function`` of the sampled trajectory.
-
-        .. math::
-
-            \mathrm{peak}_i = \max_k |\tau_i(t_k)|,\qquad
-            \mathrm{rms}_i = \sqrt{\tfrac1N \textstyle\sum_k e_i(t_k)^2},\quad e = q_r - q
-
-        (the keys of :func:`workbench.simulation._summary`), inputs ``t`` (1 x N), ``X`` (nx x N),
-        ``p``; ``i5`` is the first grid index of the last 5 s.
-        """
-        import casadi as ca
-
-        key = (N, i5)
-        f = self._metric_fns.get(key)
-        if f is not None:
-            return f
-        cl = self.cl
-        T, X, P = ca.MX.sym("t", 1, N), ca.MX.sym("X", cl.nx, N), ca.MX.sym("p", cl.np)
-        outs = dict(zip(self.outputs_fn.name_out(), self.outputs_fn.map(N)(T, X, ca.repmat(P, 1, N))))
-        sl = cl.state_slices()
-        q, qd = X[sl["q"].start : sl["q"].stop, :], X[sl["qd"].start : sl["qd"].stop, :]
-
-        def rowmax(A):
-            return ca.vertcat(*[ca.mmax(ca.fabs(A[i, :])) for i in range(A.size1())])
-
-        def rms(A):
-            return ca.sqrt(ca.sum2(A**2) / N)
-
-        e = outs["qr"] - q
-        vals = {"peak_abs_tau": rowmax(outs["tau"]), "peak_abs_fext": rowmax(outs["fext"]), "rms_tracking_error": rms(e),
-                "final_tracking_error": e[:, -1], "max_abs_tracking_error_last_5s": rowmax(e[:, i5:])}
-        if cl.observer is not None:
-            eq, eqd = q - outs["qhat"], qd - outs["qdhat"]
-            vals.update({"rms_position_estimation_error": rms(eq), "rms_velocity_estimation_error": rms(eqd),
-                         "max_abs_position_estimation_error": rowmax(eq), "max_abs_velocity_estimation_error": rowmax(eqd),
-                         "final_position_estimation_error": eq[:, -1], "final_velocity_estimation_error": eqd[:, -1]})
-        for k, _ in self._metric_layout():
-            if k.startswith("final_") and k not in vals:
-                s = sl[k[len("final_"):]]
-                vals[k] = X[s.start : s.stop, -1]
-        sat = ca.sum1(ca.fabs(outs["tau"] - outs["tau_c"]) > 1e-12) > 0
-        vals["saturated_fraction"] = ca.sum2(sat) / N
-        names = [k for k, _ in self._metric_layout()]
-        f = ca.Function("sweep_metrics", [T, X, P], [vals[k] for k in names], ["t", "X", "p"], names)
-        self._metric_fns[key] = f
-        return f
-
-    def _fast_ok(self):
-        cl = self.cl
-        names = cl.outputs.name_out()
-        return cl.robot.nq == cl.robot.nv and all(k in names for k in ("tau", "tau_c", "fext", "qr")) and (
-            cl.observer is None or all(k in names for k in ("qhat", "qdhat")))
-
-    def metrics(self, grid, X, p, stats):
-        """The flat metrics row of one run (``X`` a casadi.DM (nx, len(grid)))."""
-        import casadi as ca
-
+    def outputs(self):
+        """The closed loop's outputs Function: compiled once per closed loop (no derivatives)
+        on the C backend, the CasADi VM's otherwise."""
         if self.outputs_fn is None:
             if self.backend == "c":
                 from .simulation import compiled_outputs
 
-                self.outputs_fn = compiled_outputs(self.cl)  # compiled once per closed loop, no derivatives
+                self.outputs_fn = compiled_outputs(self.cl)
             else:
                 self.outputs_fn = self.cl.outputs
-        i5 = int(np.argmax(grid >= grid[-1] - 5))
-        f = self.metric_function(len(grid), i5)
-        out = f(ca.DM(grid).T, X, p)
-        row = {}
-        for (k, size), v in zip(self._metric_layout(), out):
-            a = np.array(v).ravel()
-            if size == -1:
-                row[k] = float(a[0])
-            else:
-                for i, x in enumerate(a):
-                    row[f"{k}[{i}]"] = float(x)
-        return row
+        return self.outputs_fn
 
     def run(self, x0, p, *, trajectory=False):
         """One run: ``(metrics dict, status, (t, signals) or None)``; never raises on solver failure."""
@@ -516,15 +407,11 @@ class Runner:
 
         t0 = time.perf_counter()
         try:
-            fast = self._fast_ok() and not trajectory
-            grid, X, stats = self.integrate(x0, p, as_dm=fast)
+            grid, X, stats = self.integrate(x0, p)
             wall = time.perf_counter() - t0
-            if fast:
-                row, traj = self.metrics(grid, X, p, stats), None
-            else:
-                sig = _signals(self.cl, grid, X, p)
-                row = _flatten(_summary(grid, sig, self.cl, self.truth(p), stats, self.backend, wall, 0.0))
-                traj = (grid, sig) if trajectory else None
+            sig = _signals(self.cl, grid, X, p, outputs=self.outputs())
+            row = _flatten(_summary(grid, sig, self.cl, self.truth(p), stats, self.backend, wall, 0.0))
+            traj = (grid, sig) if trajectory else None
         except WorkbenchError as exc:
             return {"wall_s": time.perf_counter() - t0}, str(exc), None
         except Exception as exc:  # a run never crashes the sweep
