@@ -4,8 +4,9 @@
    Luenberger, panda PD + gravity), wall time of the whole command in a fresh compile cache
    (generate + gcc + integrate + figures). Goals: UR5 <= 15 s, panda <= 30 s.
 2. Per-run cost after the first build: ``wb.simulate(design)`` again in the same process, and
-   a ``wb.sweep`` of 20 runs, against the integration alone (the CVODES call, ``summary
-   ["wall_time_s"]``). Goal: <= 1.5x the integration time.
+   a ``wb.sweep`` of 20 runs after a warm-up sweep of 2 (its integrators built; ``worst=0``: no
+   re-simulated worst runs), against the integration alone (the CVODES call, ``summary
+   ["wall_time_s"]``). Goal: both <= 1.5x the integration time.
 
 Run: ``python bench/bench_design.py [out_dir]``; ``run(out_dir)`` is the entry point used by
 ``workbench bench``. Results: ``bench/results/design.json``.
@@ -54,8 +55,10 @@ def _per_run(design_file, repeats=5):
     out["simulate_ratio"] = out["simulate_per_run_s"] / out["integration_s"]
     try:
         n = 20
+        k = d.robot.model.njoints - 1
+        wb.sweep(d, samples={"plant.theta": np.full((2, k), 0.1)}, workers=1, worst=0, progress=False)  # warm: integrators
         t0 = time.perf_counter()
-        res = wb.sweep(d, samples={"plant.theta": np.full((n, d.robot.model.njoints - 1), 0.1)}, workers=1)
+        res = wb.sweep(d, samples={"plant.theta": np.full((n, k), 0.1)}, workers=1, worst=0, progress=False)
         wall = time.perf_counter() - t0
         ok = res.table["status"].eq("ok").sum() if "status" in res.table else n
         out.update({"sweep_runs": n, "sweep_ok": int(ok), "sweep_per_run_s": wall / n,
@@ -79,7 +82,7 @@ def run(out_dir=RESULTS):
             finally:
                 os.environ.pop("WORKBENCH_CACHE", None)
         rows[name] = {"cli_simulate_fresh_cache_s": wall, "goal_s": goal, "goal_met": wall <= goal, **per,
-                      "per_run_goal_ratio": 1.5, "per_run_goal_met": per["simulate_ratio"] <= 1.5}
+                      "per_run_goal_ratio": 1.5, "per_run_goal_met": per["simulate_ratio"] <= 1.5 and per.get("sweep_ratio", 0.0) <= 1.5}
         print(name, json.dumps(rows[name]), flush=True)
     result = {
         "benchmark": "design",

@@ -11,9 +11,11 @@ All measured side by side in one run, one JSON file ``sweep.json`` (+ ``sweep_co
    Goals: sweep / integration <= 1.2, LSODA / sweep >= 20.
 2. ``big``: ``WB_BENCH_SWEEP_RUNS`` (default 10,000) runs on local worker processes (2 here).
    Goal <= 120 s on 2 cores.
-3. ``dask``: the same ``M`` runs on a ``dask.distributed.LocalCluster`` with 1, then 2 worker
-   processes (workers warmed up: the design is built once per worker), speed-up (goal >= 1.7),
-   and the scheduler's per-task overhead (no-op tasks).
+3. ``dask``: the same ``M`` runs (default 1200, about 10 s on one worker: long enough that the
+   fixed cost of one submission and gather, a few tenths of a second, does not hide the scaling)
+   on a ``dask.distributed.LocalCluster`` with 1, then 2 worker processes (workers warmed up:
+   the design is built once per worker), speed-up (goal >= 1.7), and the scheduler's per-task
+   overhead (no-op tasks).
 4. ``cost_model``: a 1e6-run study over N Dask workers from the measured per-run cost ``c`` and
    per-task overhead ``o`` (chunks of ``k`` runs, one build ``b`` per worker)::
 
@@ -39,7 +41,7 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 SCENARIO = "ch5-chgo-case4"
 R_PER_RUN = 60
-M_DASK = int(os.environ.get("WB_BENCH_SWEEP_DASK_RUNS", 240))
+M_DASK = int(os.environ.get("WB_BENCH_SWEEP_DASK_RUNS", 1200))
 BIG = int(os.environ.get("WB_BENCH_SWEEP_RUNS", 10000))
 STUDY = 1_000_000
 CHUNK = 64
@@ -104,7 +106,7 @@ def _per_run(design):
         "simulation_integrate_fresh_integrator_s": float(np.median(t_fresh)),
         "sweep_per_run_s": t_sweep,
         "sweep_run_in_loop_median_s": in_loop,
-        "sweep_over_integration": t_sweep / integ,
+        "sweep_over_integration": t_sweep / float(np.mean(t_int)),  # mean against mean (t_sweep = wall / R)
         "scipy_lsoda_one_run": lsoda,
         "lsoda_over_sweep_per_run": lsoda["wall_s"] / t_sweep,
         "goals": {"sweep_over_integration <=": 1.2, "lsoda_over_sweep_per_run >=": 20},
