@@ -77,3 +77,83 @@ def test_distance_zero_inside_the_tolerances(repro):
     row["max_abs_velocity_estimation_error[0]"] = 60.0
     assert math.isclose(repro._distance("ch5-tvhgo-case4", row), 1.0)
     assert np.isfinite(repro._distance("ch5-chgo-case2", row))
+
+
+# -- (5.5) as printed --------------------------------------------------------------
+@pytest.fixture(scope="module")
+def printed():
+    return load_module(SCENARIO_DIR.parent / "printed_reading.py", what="study module")
+
+
+@pytest.fixture(scope="module")
+def loop4(printed):
+    return printed._Loop(printed._design("ch5-chgo-case4"))
+
+
+def _f(loop):
+    import casadi as ca
+
+    t, x, z, p = loop.sym
+    return ca.Function("f", [t, x, z, p], [loop.xdot])
+
+
+def test_acc_loop_is_the_case_loop_at_the_reference_acceleration(loop4):
+    """With z = qrdd(t) the DAE's right-hand side is the scenario's closed loop (the route of every run)."""
+    seed = 11
+    rng = np.random.default_rng(seed)
+    f = _f(loop4)
+    x0 = loop4.design.initial_state(p=loop4.p)
+    for _ in range(5):
+        t = rng.uniform(0, 15)
+        x = x0 + 0.2 * rng.standard_normal(x0.size)
+        qrdd = -0.5 * np.sin(np.array([t, t + np.pi / 2]))
+        a = np.array(f(t, x, qrdd, loop4.p)).ravel()
+        b = np.array(loop4.base_rhs(t, x, loop4.p_base)).ravel()
+        assert np.allclose(a, b, rtol=1e-13, atol=1e-12), f"seed {seed}, t={t}"
+
+
+def test_loop_jacobians_against_closed_forms(printed, loop4):
+    """Measured reading with ahat = 0 (tau_a1 = 0) and qhat = q: I - M^-1 M0 = I/6 exactly (point masses
+    +20 %: M = 1.2 M0). Estimated reading: I - d(x2hat_dot)/dz keeps only tau_a1: rank <= 1 (two joints)."""
+    seed = 12
+    rng = np.random.default_rng(seed)
+    sl = loop4.cl.state_slices()
+    for _ in range(5):
+        x = loop4.design.initial_state(p=loop4.p).copy()
+        x[sl["q"]] = rng.uniform(-1, 1, 2)
+        x[sl["qhat"]] = x[sl["q"]]
+        x[sl["qd"]] = rng.uniform(-1, 1, 2)
+        x[sl["qdhat"]] = x[sl["qd"]] + 0.1 * rng.standard_normal(2)
+        z = rng.normal(0, 3, 2)
+        t = rng.uniform(0, 15)
+        x[sl["ahat"]] = 0.0
+        J = np.array(loop4.jac["measured"](t, x, z, loop4.p))
+        assert np.allclose(J, np.eye(2) / 6, atol=1e-12), f"seed {seed}: {J}"
+        x[sl["ahat"]] = rng.uniform(0.01, 0.5)
+        sv = np.linalg.svd(np.array(loop4.jac["estimated"](t, x, z, loop4.p)), compute_uv=False)
+        assert sv[-1] <= 1e-12 * max(1.0, sv[0]) and sv[0] > 1e-8, f"seed {seed}: {sv}"
+
+
+def test_measured_reading_dae_against_finite_differences(printed):
+    """The IDAS run of the measured reading (case 1, first 0.5 s): its algebraic variable z is the
+    plant's acceleration, checked against central differences of the integrated qd."""
+    base = printed._design("ch5-chgo-case1").with_changes(horizon=0.5, grid_step=0.0005)
+    loop = printed._Loop(base)
+    grid = base.grid()
+    X, Z, stats = printed._simulate_measured(loop, grid, base.initial_state(p=base.parameter_values()))
+    assert stats["max_loop_residual"] < 1e-6
+    qd = X[:, loop.cl.state_slices()["qd"]]
+    h = grid[1] - grid[0]
+    fd = (qd[2:] - qd[:-2]) / (2 * h)
+    assert np.abs(fd - Z[1:-1]).max() < 5e-3 * max(1.0, np.abs(Z).max()), np.abs(fd - Z[1:-1]).max()  # O(h^2) of fast dynamics
+
+
+def test_printed_reading_verdicts_are_computed(printed):
+    """Case 2 has no consistent initial acceleration (the least-squares residual is reported and is
+    not small); the estimated reading's loop Jacobian is singular on the case's run."""
+    res = printed.printed_reading(["ch5-chgo-case2"], simulate=False)
+    m = res["ch5-chgo-case2"]["measured"]
+    assert m["status"].startswith("no consistent acceleration at t = 0 s"), m["status"]
+    assert float(m["status"].split("at least ")[1].split()[0]) > 1.0
+    est = res["ch5-chgo-case2"]["estimated"]
+    assert est["verdict"].startswith("singular") and est["loop_jacobian"]["sv_min_max"] < 1e-12

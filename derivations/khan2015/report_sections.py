@@ -957,4 +957,33 @@ def reproduction_section(quick=False):
     for k, v in res["not_searched"].items():
         s.blocks.append(f"Not searched: {k}: {v}.")
     s.data["reproduction"] = {k: v for k, v in res.items() if k not in ("wall_s",)}
+    _printed_reading_blocks(s, quick)
     return s
+
+
+def _printed_reading_blocks(s, quick):
+    """(5.5) as printed, ``Sr = qdd + Lambda edot``: its two implementable readings per case (:mod:`.printed_reading`)."""
+    from . import printed_reading as pr
+
+    res = pr.printed_reading(simulate=not quick)
+    rows = []
+    for case, e in res.items():
+        est, m = e["estimated"]["loop_jacobian"], e["measured"]
+        if m["status"] == "ok":
+            meas = (f"{m['peak_tau']:.1f} N m, max |qd - qdhat| {m['vel_err']:.3g} rad/s: "
+                    + ("reproduces" if m["reproduces"] else "does not reproduce"))
+        else:
+            meas = m["status"]
+        rows.append([case, f"{pr._reproduction().TARGETS[case]['peak_tau']:g}", f"{est['sv_min_max']:.1e}", meas])
+    s.blocks.append(Table("printed_reading", ["case", "figure peak |tau| (N m)",
+                                              "estimated qdd (5.29): largest sampled min singular value of the loop Jacobian",
+                                              "measured qdd: IDAS run of the DAE"], rows,
+                          "(5.5) as printed, Sr = qdd + Lambda edot: with the observer's acceleration estimate the loop "
+                          "Jacobian I - d(x2hat_dot)/dz is singular at every sampled state (M0 Sr in (5.6) cancels "
+                          "M0^-1 tau in (5.29)): no unique acceleration, nothing to simulate. With the plant's acceleration "
+                          "measured, the closed loop is a DAE; IDAS runs it from a consistent acceleration (least squares) "
+                          "or the table says none was found (derivations/khan2015/printed_reading.py).",
+                          "python derivations/khan2015/printed_reading.py"))
+    s.data["printed_reading"] = {c: {"estimated": e["estimated"],
+                                     "measured": {k: v for k, v in e["measured"].items() if k != "solver"}}
+                                 for c, e in res.items()}

@@ -20,10 +20,10 @@ a bounded Nelder-Mead on the continuous quantities, and compares with the values
 1 and 6 rad/s (CHGO's of order 1e-7 / 1e-6: within a factor 10). The result says which draws
 reproduce which figure, or that none in the searched box does, with the closest run.
 
-The printed reading of (5.5) is **not searched**: with the plant's ``qdd`` in ``Sr`` the control
-law is an algebraic loop (``tau`` depends on ``qdd``, which depends on ``tau`` through the plant,
-and nonlinearly through ``tau_a1``), which no implementable controller and no explicit ODE of the
-closed loop resolve; the result records this.
+The printed reading of (5.5) (the plant's ``qdd`` in ``Sr``) makes the control law an algebraic
+loop, so it is not one more draw of this search: :mod:`.printed_reading` simulates its two
+implementable readings (the acceleration measured, as a DAE with IDAS; or estimated by the
+observer, whose loop is singular) case by case, and the report shows both next to this search.
 
 Run: ``python derivations/khan2015/reproduction.py [--n N] [--seed S] [--out DIR]``
 (default ``n = 128`` draws, 1024 simulations, then at most 40 refinement simulations per case not
@@ -263,9 +263,9 @@ def search(n=128, seed=0, *, cases=None, workers=None, progress=False, refine=40
                   "each case run with workbench.sweep (CVODES on the compiled closed loop)",
         "box": {k: {kk: vv for kk, vv in v.items()} for k, v in BOX.items()},
         "fixed": {"force_onset_s": 5.0, "lambda_max": 100.0, "(5.5) reading": "qdd_r (reference acceleration)"},
-        "not_searched": {"(5.5) printed reading": "Sr = qdd + Lambda edot with the plant's qdd makes the control law an "
-                                                   "algebraic loop (tau -> qdd -> tau, nonlinear through tau_a1): no explicit "
-                                                   "closed-loop ODE, not implementable; not simulated"},
+        "not_searched": {"(5.5) printed reading": "Sr = qdd + Lambda edot makes the control law an algebraic loop "
+                                                   "(tau -> qdd -> tau): not a draw of this search; its two implementable "
+                                                   "readings are simulated by printed_reading.py"},
         "tolerance": {"peak_tau_relative": TORQUE_TOL, "vel_err": "TVHGO 1 to 6 rad/s; CHGO within a factor 10 of the order read"},
         "seed": seed, "draws": n, "cases": per_case, "joint": joint, "choices": choices,
         "wall_s": time.perf_counter() - t0,
