@@ -164,6 +164,47 @@ def test_worst_case_certificate(design):
     assert high.verdict == "holds"
 
 
+def test_worst_case_gradients_are_cvodes_sensitivities(design):
+    """The gradient route's metric derivative (forward mode through CVODES) against central
+    differences of the same metric on the sweep's route (compiled C, fresh integrators)."""
+    import casadi as ca
+
+    from workbench.sweep import _Plan, _targets, runner_for
+    from workbench.worst_case import _SURROGATES, metric_graph
+
+    seed = 21
+    rng = np.random.default_rng(seed)
+    design = design.with_changes(solver={"abstol": 1e-12, "reltol": 1e-11})  # FD noise ~ tolerance / h
+    runner = runner_for(design)
+    cols = ["plant.theta[0]", "plant.theta[1]", "controller.gamma_a[0]"]
+    plan = _Plan(design, cols, _targets(design))
+    v, a = metric_graph(runner, plan, _SURROGATES["rms_tracking_error"], 0, runner.grid(plan.p_base)[1])
+    J = ca.Function("J", [v], [ca.jtimes(a, v, ca.DM.eye(len(cols)))])  # forward mode: CVODES forward sensitivities
+    x = np.array([rng.uniform(-0.1, 0.2), rng.uniform(-0.1, 0.2), 0.03])
+    g = np.array(J(x)).ravel()
+
+    def m(xx):
+        p, x0 = plan.point(xx)
+        return runner.run(x0, p)[0]["rms_tracking_error[0]"]
+
+    for j, h in enumerate((1e-3, 1e-3, 1e-4)):
+        e = np.eye(3)[j] * h
+        fd = (m(x + e) - m(x - e)) / (2 * h)
+        assert abs(g[j] - fd) <= 1e-5 * max(abs(fd), 1e-3), f"seed {seed}: d/d{cols[j]}: {g[j]} vs {fd}"
+
+
+def test_worst_case_ipopt_route(design):
+    box = {"plant.theta": (-0.2, 0.2)}
+    wc = wb.worst_case.worst_case(design, box, metric="peak_abs_tau", bound=0.0, budget=12, starts=1, method="ipopt")
+    assert wc.verdict == "fails" and "IPOPT" in wc.evidence["method"] and "CVODES forward sensitivities" in wc.evidence["method"]
+    ref = _ref_row(simulate_design(design, overrides={"plant": {"theta": [wc.point["plant.theta[0]"], wc.point["plant.theta[1]"]]}}))
+    assert abs(wc.value - max(ref["peak_abs_tau[0]"], ref["peak_abs_tau[1]"])) < 1e-9
+    st = wc.evidence["starts"][0]
+    assert wc.value >= st["start_value"] - 1e-12 and st["ipopt_status"]
+    with pytest.raises(WorkbenchError, match="method='ipopt' needs a box over parameters"):
+        wb.worst_case.worst_case(design, {"initial.q[0]": (0.4, 0.6)}, method="ipopt", budget=2)
+
+
 @pytest.mark.parametrize("kw, msg", [
     ({"samples": {"plant.thetaa": "uniform(0, 1)"}, "n": 2}, "unknown parameter 'plant.thetaa'"),
     ({"samples": {"plant.theta": "uniform(0.4, -0.2)"}, "n": 2}, "lo <= hi"),

@@ -1026,7 +1026,7 @@ def _kv(text, what):
     return k.strip(), v.strip()
 
 
-def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget):
+def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget, method="Nelder-Mead"):
     samples, grid = {}, {}
     for s in sample:
         k, v = _kv(s, "--sample")
@@ -1050,7 +1050,7 @@ def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, 
                 box[k] = d.bounds()
             for k, v in grid.items():
                 box[k] = (min(v), max(v))
-            wc = worst_case(res.design, box, metric=metric, bound=bound, start=res, budget=budget, seed=seed)
+            wc = worst_case(res.design, box, metric=metric, bound=bound, start=res, budget=budget, seed=seed, method=method)
     finally:
         if client is not None:
             client.close()
@@ -1074,10 +1074,13 @@ def _build_command():
     @click.option("--worst-case", "search", is_flag=True, help="Then maximise the metric over the box (worst_case.json).")
     @click.option("--bound", type=float, default=None, help="Claimed bound: metric <= BOUND over the box.")
     @click.option("--budget", type=int, default=60, show_default=True, help="Simulations of the worst-case search.")
+    @click.option("--method", type=click.Choice(["Nelder-Mead", "Powell", "ipopt"]), default="Nelder-Mead", show_default=True,
+                  help="Worst-case optimiser: derivative-free, or IPOPT on CVODES forward sensitivities.")
     @click.option("--out", required=True, type=click.Path(path_type=Path), help="Output folder.")
-    def sweep_command(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, search, bound, budget, out):
+    def sweep_command(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, search, bound, budget, method, out):
         """Sweep / Monte Carlo of a scenario: table, figures, summary (and a worst-case search)."""
-        res, wc = _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget)
+        res, wc = _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget,
+                             method)
         with atomic_output_dir(out) as tmp:
             write_outputs(res, tmp, worst_case=wc)
             if wc is not None:

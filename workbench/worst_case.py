@@ -7,8 +7,9 @@ r"""Worst-case search over an uncertainty box: a falsification certificate of a 
     \max_{v \in [lo, hi]} m(v), \qquad m = \text{e.g. } \max_{i,k} |\tau_i(t_k)|
 
 with a derivative-free optimiser (``scipy.optimize.minimize``, Nelder-Mead with bounds, or
-Powell) started from the worst samples of a sweep (:func:`workbench.sweep.sweep`) and the box
-centre. The worst point is then **re-simulated directly** with
+Powell), or with IPOPT on gradients from CVODES forward sensitivities (``method="ipopt"``, see
+:func:`_ipopt_search`), started from the worst samples of a sweep (:func:`workbench.sweep.sweep`)
+and the box centre. The worst point is then **re-simulated directly** with
 :func:`workbench.simulation.simulate_design` (fresh integrators, the full signal path) and
 that value is what is reported. With a claimed ``bound`` (``m <= bound over the box``) the
 verdict is ``fails`` when the re-simulated worst value exceeds it (the point is the
@@ -135,7 +136,9 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
         Number of optimiser starts.
     budget : int
         Total simulations of the search.
-    method : {"Nelder-Mead", "Powell"}
+    method : {"Nelder-Mead", "Powell", "ipopt"}
+        ``"ipopt"``: gradient-based (:func:`_ipopt_search`); the box must leave the initial
+        state and the integration breaks unchanged.
     seed : int
         Seed of the random start (when the sweep gives fewer than ``starts``).
 
@@ -148,8 +151,8 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
     from .simulation import simulate_design
     from .sweep import _as_design, _Plan, _targets, metric_value, runner_for
 
-    if method not in ("Nelder-Mead", "Powell"):
-        raise WorkbenchError(f"unknown method {method!r}; known: Nelder-Mead, Powell")
+    if method not in ("Nelder-Mead", "Powell", "ipopt"):
+        raise WorkbenchError(f"unknown method {method!r}; known: Nelder-Mead, Powell, ipopt")
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
         raise WorkbenchError(f"budget must be a positive integer, got {budget!r}")
     design = _as_design(scenario_or_design)
@@ -200,6 +203,9 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
     runs = []
     best_x, best_v = None, -np.inf
     span = np.where(hi > lo, hi - lo, 1.0)
+    if method == "ipopt":
+        best_x, best_v, runs = _ipopt_search(design, runner, plan, cols, lo, hi, metric, x_starts, per, value)
+        x_starts = []
     for x in x_starts:
         if len(evals) + len(failures) >= budget:
             break
@@ -244,9 +250,140 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
         verdict = "worst"
     else:
         verdict = "fails" if (status != "ok" or value_re > bound) else "holds"
-    evidence = {"method": f"scipy.optimize.minimize {method} (bounded, scaled to the unit box) from {len(runs)} start(s)",
+    how = ("IPOPT (L-BFGS Hessian) on a smooth surrogate of the metric, gradients by CVODES forward sensitivities"
+           if method == "ipopt" else f"scipy.optimize.minimize {method} (bounded, scaled to the unit box)")
+    evidence = {"method": f"{how} from {len(runs)} start(s)",
                 "evaluations": len(evals) + len(failures), "budget": budget, "starts": runs, "seed": seed,
                 "search_value": best_v, "resimulated_value": value_re, "failures": failures[:5],
                 "wall_s": time.perf_counter() - t0,
                 "note": "the value is re-simulated with workbench.simulation.simulate_design at the point"}
     return WorstCase(metric, B, point, float(value_re), bound, verdict, evidence, t, tau, e, status)
+
+
+#: Smooth surrogates of the metrics for the gradient route (``key`` -> (signal, reduction)).
+_SURROGATES = {
+    "peak_abs_tau": ("tau", "peak"), "peak_abs_fext": ("fext", "peak"), "rms_tracking_error": ("e", "rms"),
+    "final_tracking_error": ("e", "final"), "max_abs_tracking_error_last_5s": ("e_last5", "peak"),
+}
+
+
+def _ipopt_search(design, runner, plan, cols, lo, hi, metric, starts, iters, value):
+    r"""Gradient route of :func:`worst_case`: IPOPT maximises a smooth surrogate of ``metric``.
+
+    The varied values ``v`` enter the parameter vector ``p(v)``; the trajectory at the output
+    grid is CVODES's (``casadi.integrator``, one per segment between breaks) as an MX expression
+    of ``v``, and its derivative is taken in forward mode (the objective Function has
+    ``ad_weight = 0``), i.e. by CVODES forward sensitivities, one direction per varied value.
+    Maxima over time and joints are replaced by the log-sum-exp
+
+    .. math::
+
+        \widetilde{\max}_j\, a_j = \frac{1}{\beta} \log \sum_j e^{\beta\, |a_j|_\epsilon},
+        \qquad \max_j |a_j| \le \widetilde{\max}_j\, a_j \le \max_j |a_j| + \frac{\log m}{\beta}
+
+    (``|a|_eps = sqrt(a^2 + eps^2)``) with ``log(m) / beta`` 0.5 % of the metric at the start.
+    Every iterate IPOPT ends at is evaluated with the true metric by ``value`` (the sweep's route);
+    the caller re-simulates the best one directly.
+    """
+    import re
+
+    import casadi as ca
+
+    if plan.x0_fixed is None:
+        raise WorkbenchError("method='ipopt' needs a box over parameters that leave the initial state unchanged "
+                             "(initial states or reference parameters are varied); use Nelder-Mead")
+    if any(t.kind != "p" for t, _ in plan.cols):
+        raise WorkbenchError("method='ipopt' varies parameters only; use Nelder-Mead")
+    cl = runner.cl
+    if cl.robot.nq != cl.robot.nv:
+        raise WorkbenchError("method='ipopt' needs nq == nv (tracking errors as differences); use Nelder-Mead")
+    base = metric.split("[")[0]
+    if base not in _SURROGATES:
+        raise WorkbenchError(f"method='ipopt' supports the metrics {', '.join(_SURROGATES)}; got {metric!r}")
+    m_idx = re.match(r"^\w+\[(\d+)\]$", metric)
+    i_sel = int(m_idx.group(1)) if m_idx else None
+    grid0, breaks0 = runner.grid(plan.p_base)
+    for corner in (lo, hi):
+        if list(runner.grid(plan.point(corner)[0])[1]) != list(breaks0):
+            raise WorkbenchError("method='ipopt' needs the integration breaks fixed over the box; use Nelder-Mead")
+    v, a = metric_graph(runner, plan, _SURROGATES[base], i_sel, breaks0)
+    k = len(lo)
+    m_exact = ca.Function("wc_metric", [v], [ca.mmax(ca.fabs(a))])
+    results = []
+    best_x, best_v = None, -np.inf
+    for x in starts:
+        x = np.clip(np.asarray(x, dtype=float), lo, hi)
+        m0 = float(m_exact(x))
+        scale = max(abs(m0), 1e-9)
+        eps = 1e-6 * scale
+        beta = np.log(max(a.numel(), 2)) / (0.005 * scale)
+        absa = ca.sqrt(a**2 + eps**2)
+        smax = ca.mmax(absa) + ca.log(ca.sum1(ca.exp(beta * (absa - ca.mmax(absa))))) / beta  # stable log-sum-exp
+        fobj = ca.Function("wc_objective", [v], [-smax / scale], ["v"], ["f"], {"ad_weight": 0, "ad_weight_sp": 0})
+        vs = ca.MX.sym("v", k)
+        solver = ca.nlpsol("wc_ipopt", "ipopt", {"x": vs, "f": fobj(vs)},
+                           {"ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": int(iters),
+                            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-6,
+                            "error_on_fail": False})
+        sol = solver(x0=x, lbx=lo, ubx=hi)
+        st = solver.stats()
+        xv = np.clip(np.array(sol["x"]).ravel(), lo, hi)
+        fv = value(xv)  # the true metric on the sweep's route
+        f0 = value(x)
+        if f0 > fv:
+            xv, fv = x, f0
+        results.append({"start": dict(zip(cols, x.tolist())), "start_value": f0, "value": fv, "iterations": int(st.get("iter_count", 0)),
+                        "ipopt_status": str(st.get("return_status", "")), "surrogate_at_end": -float(sol["f"]) * scale})
+        if fv > best_v:
+            best_x, best_v = xv, fv
+        if fv == np.inf:
+            break
+    return best_x, best_v, results
+
+
+def metric_graph(runner, plan, surrogate, i_sel, breaks):
+    """``(v, a)``: the MX symbol of the varied values and the column of the metric's entries
+    (``max |a|`` is the metric) as an MX expression of ``v`` through CVODES (see
+    :func:`_ipopt_search`); ``surrogate`` is an entry of :data:`_SURROGATES`, ``i_sel`` the
+    joint index or None, ``breaks`` the integration breaks."""
+    import casadi as ca
+
+    from .simulation import _dae
+
+    cl = runner.cl
+    grid = runner.grid(plan.p_base)[0]
+    N = len(grid)
+    name, red = surrogate
+    v = ca.MX.sym("v", len(plan.cols))
+    idx = [t.start + i for t, i in plan.cols]
+    p = ca.MX(ca.DM(plan.p_base))
+    for j, ix in enumerate(idx):
+        p[ix] = v[j]
+    dae = _dae(cl.rhs, cl.nx, cl.np)  # the SX right-hand side: CVODES's sensitivities need its second derivatives
+    cuts = [0] + [int(np.searchsorted(grid, b)) for b in sorted(breaks)] + [N - 1]
+    xk = ca.MX(ca.DM(plan.x0_fixed))
+    pieces = [xk]
+    opts = runner._iopts()
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        if b <= a:
+            continue
+        F = ca.integrator(f"wc_seg{a}", "cvodes", dae, float(grid[a]), [float(t) for t in grid[a + 1 : b + 1]], opts)
+        xf = F(x0=xk, p=p)["xf"]
+        pieces.append(xf)
+        xk = xf[:, -1]
+    X = ca.horzcat(*pieces)
+    outs = dict(zip(cl.outputs.name_out(), cl.outputs.map(N)(ca.DM(grid).T, X, ca.repmat(p, 1, N))))
+    sl = cl.state_slices()
+    e = outs["qr"] - X[sl["q"].start : sl["q"].stop, :]
+    i5 = int(np.argmax(grid >= grid[-1] - 5))
+    sig = {"tau": outs["tau"], "fext": outs["fext"], "e": e, "e_last5": e[:, i5:]}
+    A = sig[name]
+    rows = [i_sel] if i_sel is not None else list(range(A.size1()))
+    if red == "rms":
+        entries = [ca.sqrt(ca.sum2(A[i, :] ** 2) / N) for i in rows]
+    elif red == "final":
+        entries = [A[i, -1] for i in rows]
+    else:
+        entries = [A[i, c] for i in rows for c in range(A.size2())]
+    a = ca.vertcat(*entries)
+    return v, a
