@@ -825,7 +825,9 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
             for gid, nom, d, runner, good, P, X0 in work:
                 rec = _recipe(d, runner, nom, backend)
                 nw = max(1, len(client.scheduler_info().get("workers", {})) or 1)
-                size = max(1, math.ceil(len(good) / (nw * 4)))
+                # about 16 tasks a worker: the last ones are short, so no worker idles long at the end
+                # (a task costs the scheduler ~2 ms, bench/bench_sweep.py)
+                size = max(1, min(math.ceil(len(good) / (nw * 16)), 256))
                 pos = {k: j for j, k in enumerate(good)}
                 for ch in _chunks(good, size):
                     sel = [pos[k] for k in ch]
@@ -858,7 +860,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
             _FORK.clear()
             for j, (gid, nom, d, runner, good, P, X0) in enumerate(work):
                 _FORK[gid] = runner
-                if good:  # warm up in the parent (integrators, metric Function): forked workers inherit them
+                if good:  # warm up in the parent (integrators, compiled outputs, maps): forked workers inherit them
                     take(_run_rows(runner, good[:1], P[:1], X0[:1]))
                     work[j] = (gid, nom, d, runner, good[1:], P[1:], X0[1:])
             ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork"), initializer=_ignore_sigint)
