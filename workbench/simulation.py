@@ -1,12 +1,12 @@
-"""Stiff simulation of the chapter-5 closed loop with CVODES, and ``workbench simulate``.
+"""Stiff simulation of a closed loop with CVODES, and ``workbench simulate``.
 
-:func:`run_scenario` loads a scenario (:mod:`workbench.scenarios`), builds the closed
-loop (:func:`workbench.closed_loop.build_closed_loop`) and integrates it with
-``casadi.integrator(..., "cvodes", ...)`` (BDF, Newton with the exact Jacobian of the
-right-hand side). The whole horizon is integrated inside the solver, one call per
-segment with the dense output grid; the force onset ``t_on`` is a break: ``[0, t_on]``
-and ``[t_on, T]`` are two integrator calls, so the discontinuity of ``Fext`` is a grid
-point and never inside a step.
+:func:`simulate_design` (``wb.simulate``) and :func:`run_scenario` (a scenario file,
+:mod:`workbench.scenarios`) build the closed loop (:func:`workbench.closed_loop.build_closed_loop`)
+and integrate it with ``casadi.integrator(..., "cvodes", ...)`` (BDF, Newton with the exact
+Jacobian of the right-hand side). The whole horizon is integrated inside the solver, one call
+per segment with the dense output grid; the components' breaks (e.g. a disturbance's onset
+``t_on``) cut the horizon into segments, so a discontinuity is a grid point and never inside
+a step.
 
 When :func:`workbench.codegen.compiled` is available the right-hand side is the generated
 C code (compiled with ``gcc``, its generated Jacobian included): ``summary["backend"] ==
@@ -14,10 +14,9 @@ C code (compiled with ``gcc``, its generated Jacobian included): ``summary["back
 
 Signals of a result (arrays ``(len(t), k)``): ``q, qd`` (plant), ``qhat, qdhat``
 (observer), ``qr, qrd`` (reference), ``tau`` (applied), ``tau_c`` (commanded, differs
-only with saturation), ``fext`` (3-D, world axes), ``ahat, etahat, Thetahat``, ``S``
-(5.4) as the controller sees it, and the errors ``e = qr - q`` (tracking), ``ehat = qr -
-qhat`` (the thesis's "robust convergence" ``Et``), ``eq = q - qhat`` and ``eqd = qd -
-qdhat`` (estimation errors, the thesis's ``Es``).
+only with saturation), ``fext`` (3-D, world axes), the components' states and recorded
+signals, and the errors ``e = qr - q`` (tracking), ``ehat = qr - qhat`` (tracking seen
+through the observer), ``eq = q - qhat`` and ``eqd = qd - qdhat`` (estimation errors).
 """
 from __future__ import annotations
 
