@@ -131,7 +131,7 @@ t2 = time.monotonic()
 print(json.dumps({{"generate_s": round(t1 - t0, 2), "gcc_s": round(t2 - t1, 2), "total_s": round(t2 - t0, 2),
                   "gcc_ok": p.returncode == 0,
                   "c_bytes": (Path({folder!r}) / "whole" / "workbench_gen.c").stat().st_size,
-                  "functions": [f["name"] for f in man["functions"]], "skipped": man["skipped"]}}))
+                  "functions": [f["name"] for f in man["functions"]]}}))
 """
 
 

@@ -158,7 +158,7 @@ def _bundle_library(robot, folder):
     """The generated C of :data:`FUNCTIONS` for ``robot`` as a shared library; (path, C bytes, s)."""
     from workbench import codegen as cg
 
-    funs, _ = cg.bundle_functions(robot, list(FUNCTIONS))
+    funs = cg.bundle_functions(robot, list(FUNCTIONS))
     src = cg._generate_sources(funs, folder, name="bundle")
     lib = folder / "libbundle.so"
     t0 = time.monotonic()
