@@ -2,9 +2,10 @@
 
 All measured side by side in one run, one JSON file ``sweep.json`` (+ ``sweep_cost_model.png``):
 
-1. ``per_run``: the cost of one run inside :func:`workbench.sweep.sweep` (serial, ``R`` runs of
-   ``plant.theta ~ U(-0.2, 0.4)``, wall / R) against the integration alone (the reused CVODES
-   integrators on the compiled C right-hand side, same draws, median), against
+1. ``per_run``: the cost of one run inside :func:`workbench.sweep.sweep` (serial, ``R = 120``
+   runs of ``plant.theta ~ U(-0.2, 0.4)``) against the integration alone (the reused CVODES
+   integrators on the compiled C right-hand side, same draws), measured in interleaved blocks of
+   30 runs (integration alone, then a sweep of the same 30 draws; ratio of the sums), against
    :func:`workbench.simulation.integrate` (a fresh integrator per call, what ``simulate`` does)
    and against one ``scipy.integrate.solve_ivp`` LSODA run on the independent numpy right-hand
    side of ``bench_closed_loop.py`` (same tolerances, the break at the force onset).
@@ -40,7 +41,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 SCENARIO = "ch5-chgo-case4"
-R_PER_RUN = 60
+R_PER_RUN = 120
 M_DASK = int(os.environ.get("WB_BENCH_SWEEP_DASK_RUNS", 1200))
 BIG = int(os.environ.get("WB_BENCH_SWEEP_RUNS", 10000))
 STUDY = 1_000_000
@@ -73,13 +74,27 @@ def _per_run(design):
     x0 = design.initial_state(p=p0)
     sl = cl.param_slices()["plant.theta"]
     runner.integrate(x0, p0)  # warm: integrators built
-    t_int, t_fresh = [], []
-    for k in range(R_PER_RUN):
-        p = p0.copy()
-        p[sl] = th[k]
+    wb.sweep(design, samples={"plant.theta": th[:2]}, workers=1, worst=0, progress=False)  # warm (outputs compiled, maps built)
+    # interleaved blocks: the integration alone of B draws, then a sweep of the same B draws, so that
+    # a change of the machine's load hits both sides alike
+    B = 30
+    t_int, t_blocks_int, t_blocks_sweep, rows = [], [], [], []
+    for k0 in range(0, R_PER_RUN, B):
+        blk = th[k0 : k0 + B]
+        tb = time.perf_counter()
+        for th_k in blk:
+            p = p0.copy()
+            p[sl] = th_k
+            t0 = time.perf_counter()
+            runner.integrate(x0, p)
+            t_int.append(time.perf_counter() - t0)
+        t_blocks_int.append(time.perf_counter() - tb)
         t0 = time.perf_counter()
-        runner.integrate(x0, p)
-        t_int.append(time.perf_counter() - t0)
+        res = wb.sweep(design, samples={"plant.theta": blk}, workers=1, worst=0, progress=False)
+        t_blocks_sweep.append(time.perf_counter() - t0)
+        assert (res.table["status"] == "ok").all()
+        rows.append(res.table)
+    t_fresh = []
     grid, breaks = runner.grid(p0)
     for k in range(min(10, R_PER_RUN)):
         p = p0.copy()
@@ -87,12 +102,11 @@ def _per_run(design):
         t0 = time.perf_counter()
         integrate(runner.rhs, x0, p, grid, breaks=breaks, solver=runner.solver)
         t_fresh.append(time.perf_counter() - t0)
-    wb.sweep(design, samples={"plant.theta": th[:2]}, workers=1, worst=0, progress=False)  # warm (outputs compiled, maps built)
-    t0 = time.perf_counter()
-    res = wb.sweep(design, samples={"plant.theta": th}, workers=1, worst=0, progress=False)
-    t_sweep = (time.perf_counter() - t0) / R_PER_RUN
-    assert (res.table["status"] == "ok").all()
-    in_loop = float(res.table["wall_s"].median())
+    t_sweep = sum(t_blocks_sweep) / R_PER_RUN
+    import pandas as pd
+
+    res_table = pd.concat(rows, ignore_index=True)
+    in_loop = float(res_table["wall_s"].median())
     # one LSODA run of the same closed loop on the numpy rhs (nominal theta = 0.2)
     bcl = _numpy_closed_loop()
     f = bcl.NumpyClosedLoop(cl, p0)
@@ -106,7 +120,9 @@ def _per_run(design):
         "simulation_integrate_fresh_integrator_s": float(np.median(t_fresh)),
         "sweep_per_run_s": t_sweep,
         "sweep_run_in_loop_median_s": in_loop,
-        "sweep_over_integration": t_sweep / float(np.mean(t_int)),  # mean against mean (t_sweep = wall / R)
+        "sweep_over_integration": sum(t_blocks_sweep) / sum(t_blocks_int),  # interleaved blocks, sum against sum
+        "blocks": {"runs_per_block": B, "integration_s": t_blocks_int, "sweep_s": t_blocks_sweep,
+                   "median_block_ratio": float(np.median(np.array(t_blocks_sweep) / np.array(t_blocks_int)))},
         "scipy_lsoda_one_run": lsoda,
         "lsoda_over_sweep_per_run": lsoda["wall_s"] / t_sweep,
         "goals": {"sweep_over_integration <=": 1.2, "lsoda_over_sweep_per_run >=": 20},

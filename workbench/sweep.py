@@ -337,6 +337,7 @@ class Runner:
         self.solver = design.solver_options()
         self._integ = {}
         self._counters = {}  # cumulative statistics of the reused integrators
+        self._metric_fns = {}
         self._dae = None
         self.outputs_fn = None
 
@@ -389,6 +390,107 @@ class Runner:
                 truth.update({k: [float(x) for x in np.atleast_1d(v)] for k, v in rc.component.truth(self.design.robot, vals["plant"]).items()})
         return truth
 
+    # -- metrics as one compiled Function of the trajectory ----------------
+    def _metric_layout(self):
+        cl, n = self.cl, self.cl.n
+        lay = [("peak_abs_tau", n), ("peak_abs_fext", 3), ("rms_tracking_error", n), ("final_tracking_error", n),
+               ("max_abs_tracking_error_last_5s", n)]
+        if cl.observer is not None:
+            lay += [(k, n) for k in ("rms_position_estimation_error", "rms_velocity_estimation_error",
+                                     "max_abs_position_estimation_error", "max_abs_velocity_estimation_error",
+                                     "final_position_estimation_error", "final_velocity_estimation_error")]
+        for role in ("controller", "reference", "disturbance"):
+            rc = cl.components.get(role)
+            for nm, size in (rc.state_layout if rc else []):
+                lay.append((f"final_{nm}", -1 if size == 1 else size))
+        lay.append(("saturated_fraction", -1))
+        return lay
+
+    def metric_function(self, N, i5):
+        r"""The run's summary metrics as one ``casadi.Function`` of the sampled trajectory.
+
+        .. math::
+
+            \mathrm{peak}_i = \max_k |\tau_i(t_k)|,\qquad
+            \mathrm{rms}_i = \sqrt{\tfrac1N \textstyle\sum_k e_i(t_k)^2},\quad e = q_r - q
+
+        (the keys of :func:`workbench.simulation._summary`), inputs ``t`` (1 x N), ``X`` (nx x N),
+        ``p``; ``i5`` is the first grid index of the last 5 s.
+        """
+        import casadi as ca
+
+        cl = self.cl
+        T, X, P = ca.MX.sym("t", 1, N), ca.MX.sym("X", cl.nx, N), ca.MX.sym("p", cl.np)
+        outs = dict(zip(cl.outputs.name_out(), cl.outputs.map(f"outputs_map{N}", "serial", N, [2], [])(T, X, P)))
+        sl = cl.state_slices()
+        q, qd = X[sl["q"].start : sl["q"].stop, :], X[sl["qd"].start : sl["qd"].stop, :]
+
+        def rowmax(A):
+            return ca.vertcat(*[ca.mmax(ca.fabs(A[i, :])) for i in range(A.size1())])
+
+        def rms(A):
+            return ca.sqrt(ca.sum2(A**2) / N)
+
+        e = outs["qr"] - q
+        vals = {"peak_abs_tau": rowmax(outs["tau"]), "peak_abs_fext": rowmax(outs["fext"]), "rms_tracking_error": rms(e),
+                "final_tracking_error": e[:, -1], "max_abs_tracking_error_last_5s": rowmax(e[:, i5:])}
+        if cl.observer is not None:
+            eq, eqd = q - outs["qhat"], qd - outs["qdhat"]
+            vals.update({"rms_position_estimation_error": rms(eq), "rms_velocity_estimation_error": rms(eqd),
+                         "max_abs_position_estimation_error": rowmax(eq), "max_abs_velocity_estimation_error": rowmax(eqd),
+                         "final_position_estimation_error": eq[:, -1], "final_velocity_estimation_error": eqd[:, -1]})
+        for k, _ in self._metric_layout():
+            if k.startswith("final_") and k not in vals:
+                s = sl[k[len("final_"):]]
+                vals[k] = X[s.start : s.stop, -1]
+        sat = ca.sum1(ca.fabs(outs["tau"] - outs["tau_c"]) > 1e-12) > 0
+        vals["saturated_fraction"] = ca.sum2(sat) / N
+        names = [k for k, _ in self._metric_layout()]
+        return ca.Function("sweep_metrics", [T, X, P], [vals[k] for k in names], ["t", "X", "p"], names)
+
+    def _fast_ok(self):
+        cl = self.cl
+        names = cl.outputs.name_out()
+        return cl.robot.nq == cl.robot.nv and all(k in names for k in ("tau", "tau_c", "fext", "qr")) and (
+            cl.observer is None or all(k in names for k in ("qhat", "qdhat")))
+
+    def metrics(self, grid, X, p):
+        """The flat metrics row of one run by the compiled metric Function of the design's own
+        output grid (``None`` when this run's grid is another one, e.g. a varied break adds a
+        point, or no compiler: then the numpy route of :func:`workbench.simulation._summary`)."""
+        N = len(grid)
+        i5 = int(np.argmax(grid >= grid[-1] - 5))
+        key = (N, i5)
+        if key not in self._metric_fns:
+            if self.backend != "c" or N != len(self.grid0) or not self._fast_ok() or self._metric_fns:
+                return None  # compiled once, for the design's grid only
+            from .codegen import compiled
+
+            try:
+                self._metric_fns[key] = compiled(self.metric_function(N, i5), jacobian=False, opt="-O1", progress=False)
+            except WorkbenchError:
+                self._metric_fns[key] = None
+        f = self._metric_fns.get(key)
+        if f is None:
+            return None
+        outs = [np.empty(f.nnz_out(i)) for i in range(f.n_out())]
+        buf, run = f.buffer()
+        ins = (np.ascontiguousarray(grid, dtype=float), np.ascontiguousarray(X, dtype=float),
+               np.ascontiguousarray(p, dtype=float).reshape(-1))
+        for i, a in enumerate(ins):
+            buf.set_arg(i, memoryview(a.reshape(-1)))
+        for i, a in enumerate(outs):
+            buf.set_res(i, memoryview(a))
+        run()
+        row = {}
+        for (k, size), a in zip(self._metric_layout(), outs):
+            if size == -1:
+                row[k] = float(a[0])
+            else:
+                for i, x in enumerate(a):
+                    row[f"{k}[{i}]"] = float(x)
+        return row
+
     def outputs(self):
         """The closed loop's outputs Function: compiled once per closed loop (no derivatives)
         on the C backend, the CasADi VM's otherwise."""
@@ -409,9 +511,12 @@ class Runner:
         try:
             grid, X, stats = self.integrate(x0, p)
             wall = time.perf_counter() - t0
-            sig = _signals(self.cl, grid, X, p, outputs=self.outputs())
-            row = _flatten(_summary(grid, sig, self.cl, self.truth(p), stats, self.backend, wall, 0.0))
-            traj = (grid, sig) if trajectory else None
+            row = None if trajectory else self.metrics(grid, X, p)
+            traj = None
+            if row is None:
+                sig = _signals(self.cl, grid, X, p, outputs=self.outputs())
+                row = _flatten(_summary(grid, sig, self.cl, self.truth(p), stats, self.backend, wall, 0.0))
+                traj = (grid, sig) if trajectory else None
         except WorkbenchError as exc:
             return {"wall_s": time.perf_counter() - t0}, str(exc), None
         except Exception as exc:  # a run never crashes the sweep
