@@ -190,7 +190,7 @@ def test_thesis_parameters_closed_form():
     from test_closed_forms_oracle import two_link
 
     robot = wb.load_robot("thesis-arm")
-    symt = robot.symbolic("thesis")
+    symt = robot.symbolic("point-masses")
     assert symt.aba.name_in() == ["q", "v", "tau", "m1", "m2", "l1", "l2", "g"]
     seed = 20261215
     rng = np.random.default_rng(seed)

@@ -36,7 +36,7 @@ def _ring():
 def _energy_big(prove=True):
     # kinetic energy of the thesis arm, entrywise expansion vs the URDF's M: an exact identity;
     # at the corner m = 1e3, l = 10, qd = 30 its terms are ~1e8 and cancel
-    sym = wb.load_robot("thesis-arm").symbolic("thesis")
+    sym = wb.load_robot("thesis-arm").symbolic("point-masses")
     d = Domain("large parameters")
     q, qd = d.var("q", 2, -np.pi, np.pi), d.var("qd", 2, -30, 30)
     m1, m2 = d.var("m1", 1, 1, 1e3), d.var("m2", 1, 1, 1e3)

@@ -28,7 +28,7 @@ import pytest
 from reference_models import _reference_values, assert_close, random_states
 
 import workbench as wb
-from workbench.thesis_arm import point_mass_pi, thesis_values
+from workbench.point_masses import point_mass_pi, point_mass_values
 
 TOL = 1e-10
 SEED_THESIS = 3300
@@ -90,7 +90,7 @@ def _worst(got, want):
 @pytest.fixture(scope="module")
 def thesis():
     robot = wb.load_robot("thesis-arm")
-    return robot, robot.symbolic("thesis")
+    return robot, robot.symbolic("point-masses")
 
 
 def test_thesis_parameterization_inputs(thesis):
@@ -101,7 +101,7 @@ def test_thesis_parameterization_inputs(thesis):
 
 @pytest.mark.parametrize("what", ["M", "C", "g", "Mdot", "J", "h", "tau", "Y"])
 def test_thesis_arm_closed_form(thesis, what):
-    """symbolic("thesis") equals the hand-derived formulas at random m1, m2, l1, l2, g, q, v, a."""
+    """symbolic("point-masses") equals the hand-derived formulas at random m1, m2, l1, l2, g, q, v, a."""
     _, symt = thesis
     seed = SEED_THESIS + ["M", "C", "g", "Mdot", "J", "h", "tau", "Y"].index(what)
     Q, V, A, P = _thesis_draws(seed, N)
@@ -166,10 +166,10 @@ def test_closed_form_catches_a_wrong_formula(thesis):
 @pytest.mark.parametrize("name", ["thesis-arm", "thesis-arm-horizontal"])
 @pytest.mark.parametrize("fname", ["M", "h", "g", "C", "Mdot", "J", "tau", "Y", "Ysl"])
 def test_thesis_values_reproduce_numeric_model(name, fname):
-    """symbolic("thesis") at thesis_values(robot) == symbolic() == Pinocchio."""
+    """symbolic("point-masses") at point_mass_values(robot) == symbolic() == Pinocchio."""
     robot = wb.load_robot(name)
-    sym, symt = robot.symbolic(), robot.symbolic("thesis")
-    vals = thesis_values(robot)
+    sym, symt = robot.symbolic(), robot.symbolic("point-masses")
+    vals = point_mass_values(robot)
     assert set(vals) == {"m1", "m2", "l1", "l2", "g"}
     seed = SEED_THESIS + 500 + len(fname) + (7 if name.endswith("horizontal") else 0)
     S = random_states(robot.model, 50, seed)
@@ -185,8 +185,8 @@ def test_thesis_values_reproduce_numeric_model(name, fname):
 
 
 def test_thesis_values_are_the_urdf_numbers():
-    assert thesis_values(wb.load_robot("thesis-arm")) == {"m1": 2.0, "m2": 1.0, "l1": 0.5, "l2": 0.5, "g": 9.8}
-    assert thesis_values(wb.load_robot("thesis-arm-horizontal")) == {"m1": 2.0, "m2": 1.0, "l1": 1.0, "l2": 1.0, "g": 9.8}
+    assert point_mass_values(wb.load_robot("thesis-arm")) == {"m1": 2.0, "m2": 1.0, "l1": 0.5, "l2": 0.5, "g": 9.8}
+    assert point_mass_values(wb.load_robot("thesis-arm-horizontal")) == {"m1": 2.0, "m2": 1.0, "l1": 1.0, "l2": 1.0, "g": 9.8}
 
 
 def test_thesis_arm_numeric_closed_form():
@@ -208,13 +208,13 @@ def test_horizontal_arm_gravity_is_exactly_zero():
     Q, V, A, P = _thesis_draws(seed, N)
     g_num = np.asarray(robot.symbolic().g.map(N)(Q))
     assert np.all(g_num == 0.0), f"max |g| = {np.abs(g_num).max():.3e} (seed {seed})"
-    g_thesis = np.asarray(robot.symbolic("thesis").g.map(N)(Q, *[P[i : i + 1] for i in range(5)]))
+    g_thesis = np.asarray(robot.symbolic("point-masses").g.map(N)(Q, *[P[i : i + 1] for i in range(5)]))
     assert np.all(g_thesis == 0.0), f"max |g| = {np.abs(g_thesis).max():.3e} (seed {seed})"
     model, data = robot.model, robot.model.createData()
     g_pin = max(np.abs(pin.computeGeneralizedGravity(model, data, Q[:, k])).max() for k in range(N))
     assert g_pin <= 1e-12, f"Pinocchio's gravity torque {g_pin:.3e} (seed {seed})"
     # and the horizontal arm's M, C are the same closed form (the plane does not matter)
-    symt = robot.symbolic("thesis")
+    symt = robot.symbolic("point-masses")
     got = _call(symt.M, N, Q, *[P[i : i + 1] for i in range(5)])
     want = np.array([two_link(Q[:, k], V[:, k], *P[:, k])[0] for k in range(N)])
     e, k = _worst(got, want)

@@ -374,13 +374,13 @@ def test_compiled_rejects_non_functions(tmp_path):
 def test_bench_registry_and_numpy_reference_step_equal_vm():
     """The benchmark's numpy step is the same computation as the Functions (seeded inputs)."""
     from workbench import bench
-    from workbench.thesis_arm import thesis_values
+    from workbench.point_masses import point_mass_values
 
     assert callable(bench.BENCHMARKS["codegen"])
     mod = bench.load_bench_module("bench_codegen.py")
     robot = wb.load_robot("thesis-arm")
     ctrl, obs = mod.study_functions(robot)
-    v = thesis_values(robot)
+    v = point_mass_values(robot)
     step = mod.numpy_step_factory(v["m1"], v["m2"], v["l1"], v["l2"], v["g"])
     for trial in range(3):
         seed = SEED + 7 + trial

@@ -121,7 +121,7 @@ def test_every_closed_form_the_report_shows_parses_back(report):
     from test_report_closed_forms import check_against_function, parse_latex_matrix
     from workbench.closed_form import mathml_to_sympy
 
-    sym = wb.load_robot("thesis-arm").symbolic("thesis")
+    sym = wb.load_robot("thesis-arm").symbolic("point-masses")
     html = (report / "index.html").read_text()
     blocks = re.findall(r'<div class="math">(.*?)</div>', html, re.S)
     assert len(blocks) >= 5

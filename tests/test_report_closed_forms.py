@@ -4,7 +4,7 @@ The MathML is read back by ``workbench.closed_form.mathml_to_sympy`` -- a reader
 that, like a person, sees no grouping in ``<mrow>``, only in written parentheses --
 and the LaTeX by SymPy's own LaTeX parser (``sympy.parsing.latex``, ANTLR). Both are
 compared, at seeded random points, with the CasADi Functions of the thesis arm
-(``robot.symbolic("thesis")``): an independent route, not the SymPy expression the
+(``robot.symbolic("point-masses")``): an independent route, not the SymPy expression the
 renderings were printed from.
 """
 from __future__ import annotations
@@ -77,7 +77,7 @@ def closed_forms():
 def thesis_functions():
     import workbench as wb
 
-    return wb.load_robot("thesis-arm").symbolic("thesis")
+    return wb.load_robot("thesis-arm").symbolic("point-masses")
 
 
 @pytest.mark.parametrize("name", NAMES)

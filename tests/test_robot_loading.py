@@ -195,8 +195,8 @@ def test_gravity_not_finite(gravity):
 
 
 def test_unknown_parameterization():
-    with pytest.raises(WorkbenchError, match="unknown parameterization 'thesis' for robot 'ur5'"):
-        wb.load_robot("ur5").symbolic("thesis")
+    with pytest.raises(WorkbenchError, match="unknown parameterization 'point-masses' for robot 'ur5'"):
+        wb.load_robot("ur5").symbolic("point-masses")
 
 
 # ----------------------------------------------------------------------------

@@ -2,7 +2,7 @@
 
 ::
 
-    workbench check [--source khan2015] [--only ID[,ID...]] [--json] [--fail-on-fails]
+    workbench check [--source NAME|FILE.py|FOLDER] [--only ID[,ID...]] [--json] [--fail-on-fails]
 
 Prints a table (id, statement, verdict -- ``holds (proven: <method>)``, ``holds
 (unrefuted)``, ``fails`` or ``inconclusive`` -- and one-line evidence, then the counts

@@ -68,7 +68,7 @@ class _Group(click.Group):
 @click.group(cls=_Group)
 @click.version_option(package_name="workbench")
 def cli():
-    """Design and check robot-manipulator controllers (Khan 2015 audit)."""
+    """Design and check robot-manipulator controllers: models, claims, C code, simulations, reports."""
     os.environ.setdefault("MPLBACKEND", "Agg")
 
 

@@ -4,8 +4,9 @@ For a robot: the sizes and operation counts of every symbolic Function, the
 derivation and check timings, the structural-property verdicts with evidence
 (:mod:`workbench.properties`), the base-parameter set
 (:mod:`workbench.regressor`), and for ``nv <= 3`` closed forms (SymPy, printed
-as LaTeX and MathML). For the thesis arms the closed forms use the symbolic
-masses, lengths and gravity (``robot.symbolic("thesis")``).
+as LaTeX and MathML). For a robot that declares a parameterization in its registry
+entry (:attr:`workbench.Robot.parameterization`, e.g. ``"point-masses"``) the closed
+forms use its symbols (masses, lengths and gravity: ``robot.symbolic("point-masses")``).
 
 Outputs: a text report on stdout (or JSON with ``--json``); with ``--out DIR``
 the files ``derivation.json``, ``derivation.md``, ``closed_forms.tex`` and
@@ -94,7 +95,7 @@ def derive(source, *, closed_forms=None, samples=200, seed=20150402, progress=No
     if closed_forms:
         step("closed forms")
         t0 = time.perf_counter()
-        psym = robot.symbolic("thesis") if "thesis" in robot.parameterizations() else sym
+        psym = robot.symbolic(robot.parameterization) if robot.parameterization else sym
         closed = {"parameters": list(psym.parameter_names), "functions": {}}
         for name in CLOSED_FORM_FUNCTIONS:
             expr = simplify_matrix(to_sympy(getattr(psym, name)))
@@ -185,7 +186,7 @@ def _text(d):
 
 
 @click.command("derive")
-@click.option("--robot", "source", required=True, help="URDF path or known robot name (workbench derive --robot thesis-arm).")
+@click.option("--robot", "source", required=True, help="URDF path or known robot name (workbench derive --robot ur5).")
 @click.option("--out", "out", type=click.Path(file_okay=False), default=None, help="Write derivation.json/.md and closed forms here.")
 @click.option("--json", "as_json", is_flag=True, help="Print the derivation as JSON on stdout.")
 @click.option("--closed-forms/--no-closed-forms", default=None, help="Default: on for nv <= 3.")

@@ -1,4 +1,4 @@
-"""Observer-gain design of Khan (2015), chapter 4, sections 4.3-4.6, and ``workbench design observer``.
+"""Observer-gain design (pole placement, Kalman/LQE, high gain; (4.16)-(4.44)) and ``workbench design observer``.
 
 Plant and linearisation
 -----------------------
@@ -57,8 +57,14 @@ full matrices in general, which the observers' scalar-gain layout cannot hold (`
 
 Separation (4.26)-(4.28) and peaking (4.42)-(4.44): :func:`separation_check`,
 :func:`peaking_sweep`. :func:`analyse_gains` gives the same evidence for given gains of the
-chapter-5 observers (e.g. the thesis's CHGO gains, or the TVHGO gains (5.40) frozen at a time).
+chapter-5 observers (e.g. CHGO gains (5.28)-(5.29), or the TVHGO gains (5.40) frozen at a time).
 The H-infinity-versus-eps table is computed for ``hgo`` only (``eps`` is its parameter).
+
+References
+----------
+The equation numbers (4.16)-(4.44), (5.25)-(5.29) and (5.40) are those of M. A. R. Khan,
+*Observer based robust adaptive tracking for uncertain robot manipulators with external
+force disturbance rejection*, MSc thesis, KFUPM, 2015, chapters 4 and 5.
 """
 from __future__ import annotations
 
@@ -156,7 +162,7 @@ class Linearisation:
 def reference_point(n, t_ref):
     """``qr, qrd, qrdd`` at ``t_ref`` of the workbench reference ``0.5 sin(t + phase)``.
 
-    ``phase = [0, pi/2]`` for two joints (the thesis's ``qr = 0.5 [sin t, cos t]``), zeros else,
+    ``phase = [0, pi/2]`` for two joints (``qr = 0.5 [sin t, cos t]``), zeros else,
     as the defaults of :mod:`workbench.closed_loop`.
     """
     ph = np.array([0.0, np.pi / 2]) if n == 2 else np.zeros(n)
@@ -462,7 +468,7 @@ def _map_layout(design):
         return
     if coef is None:
         design.layout_note = (
-            "L is a full matrix (its n x n blocks are not scalars times I); the thesis's observer "
+            "L is a full matrix (its n x n blocks are not scalars times I); observer_chgo "
             "(scalar gains L1..L4) cannot hold it and the matrix-gain observer_luenberger measures "
             "the position only: use L"
         )
@@ -1108,7 +1114,7 @@ def _reference_component():
     return references.sinusoid(amplitude=0.5, omega=1.0, phase=lambda r: [0.0, np.pi / 2] if r.nv == 2 else [0.0] * r.nv)
 
 
-def peaking_sweep(robot="thesis-arm", eps_values=(0.02, 0.01, 0.005), *, alpha=(2.0, 1.0), u_max_values=(0.0, 60.0),
+def peaking_sweep(robot, eps_values=(0.02, 0.01, 0.005), *, alpha=(2.0, 1.0), u_max_values=(0.0, 60.0),
                   horizon=0.5, x1hat_offset=0.05, scenario=None, controller=None):
     """Peaking of the HGO (4.42)-(4.44): peaks of the estimation error and of the torque versus eps.
 
@@ -1120,6 +1126,13 @@ def peaking_sweep(robot="thesis-arm", eps_values=(0.02, 0.01, 0.005), *, alpha=(
     ``horizon`` seconds, on a grid of ``min(eps)/20``. A baseline run without the observer error
     gives the torque peak that is not due to peaking. Fitted exponents ``peak ~ eps^(-k)``; the
     theory predicts ``k = 1`` for ``x2 - x2hat`` (and, unsaturated, for the torque excess).
+
+    Parameters
+    ----------
+    robot : str, pathlib.Path or Robot
+        The robot (a known name, a URDF path or a loaded :class:`~workbench.Robot`); required.
+    eps_values : sequence of float
+        At least two ``eps > 0``.
 
     Returns
     -------

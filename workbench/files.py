@@ -13,12 +13,45 @@ from pathlib import Path
 
 from .errors import WorkbenchError
 
-__all__ = ["load_module", "load_object", "project_root"]
+__all__ = ["load_module", "load_object", "project_root", "project_config"]
 
 
 def project_root():
     """The repository folder (the parent of the ``workbench`` package)."""
     return Path(__file__).resolve().parent.parent
+
+
+_CONFIG_CACHE = {}
+
+
+def project_config():
+    """The ``[tool.workbench]`` table of the project's ``pyproject.toml`` (``{}`` without one).
+
+    Read from :func:`project_root`; cached by the file's modification time. A file that
+    is not valid TOML is a :class:`WorkbenchError`.
+    """
+    import tomllib
+
+    path = project_root() / "pyproject.toml"
+    try:
+        stamp = path.stat().st_mtime_ns
+    except OSError:
+        return {}
+    hit = _CONFIG_CACHE.get(path)
+    if hit is not None and hit[0] == stamp:
+        return hit[1]
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError):
+        return {}
+    except tomllib.TOMLDecodeError as exc:
+        raise WorkbenchError(f"pyproject.toml is not valid TOML: {exc}") from None
+    tool = data.get("tool", {})
+    cfg = tool.get("workbench", {}) if isinstance(tool, dict) else {}
+    if not isinstance(cfg, dict):
+        raise WorkbenchError("pyproject.toml: [tool.workbench] must be a table")
+    _CONFIG_CACHE[path] = (stamp, cfg)
+    return cfg
 
 
 def _load_package(folder):

@@ -1,7 +1,7 @@
 """Portable names for files in outputs: no machine path in any report, manifest or summary.
 
 A file inside the project is named relative to the project root
-(``urdf/thesis_arm.urdf``); a URDF shipped by a ROS-style package (for example
+(``urdf/my_arm.urdf``); a URDF shipped by a ROS-style package (for example
 example-robot-data's ``.../share/example-robot-data/robots/ur_description/urdf/ur5.urdf``)
 is named by its package, ``package://ur_description/urdf/ur5.urdf``; anything
 else by its file name only.

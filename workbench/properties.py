@@ -10,7 +10,7 @@ Each check returns a :class:`PropertyCheck` whose verdict is computed:
 A violation found by sampling is re-evaluated at that point by a fresh call
 before it is reported as the counterexample.
 
-Properties (Khan 2015, chapter 3, and the standard ones):
+Properties (numbered like the equations of the textbook forms they check, and the standard ones):
 
 * ``M-spd`` -- ``M(q) = M(q)^T > 0``;
 * ``(3.21)`` -- ``Mdot - 2C`` skew-symmetric;

@@ -1,17 +1,23 @@
 """Robots: URDF (or a known name) -> validated Pinocchio model -> :class:`Robot`.
 
 >>> import workbench
->>> robot = workbench.load_robot("thesis-arm")
+>>> robot = workbench.load_robot("ur5")
 >>> robot.nq, robot.nv, robot.tip
-(2, 2, 'tip')
+(6, 6, 'tool0')
 >>> sym = robot.symbolic()
->>> sym.M([0.1, 0.2]).shape
-(2, 2)
+>>> sym.M([0.1] * 6).shape
+(6, 6)
 
-Known names are the two thesis arms (``urdf/``) and robots of
-example-robot-data 6, whose wheel ships URDFs under the cmeel prefix with no
-Python loader; :func:`example_robot_data_dir` finds them from the installed
-distribution's file list, then from ``sys.path``.
+Known names come from three places, looked up in this order:
+
+* robots registered at run time with :func:`register_robot`;
+* the project's robots, the table ``[tool.workbench.robots]`` of its ``pyproject.toml``
+  (one entry per name: ``urdf`` relative to the project root, and optionally ``gravity``
+  (a magnitude along -z or a 3-vector), ``parameterization`` (a name of
+  :data:`PARAMETERIZATIONS`), ``note`` and ``lock`` (joints locked at neutral));
+* robots of example-robot-data 6, whose wheel ships URDFs under the cmeel prefix with no
+  Python loader; :func:`example_robot_data_dir` finds them from the installed
+  distribution's file list, then from ``sys.path``.
 """
 from __future__ import annotations
 
@@ -26,28 +32,37 @@ import numpy as np
 
 from .errors import WorkbenchError
 
-__all__ = ["Robot", "load_robot", "known_robots", "example_robot_data_dir", "URDF_DIR"]
+__all__ = [
+    "Robot",
+    "load_robot",
+    "known_robots",
+    "register_robot",
+    "project_robots",
+    "example_robot_data_dir",
+    "PARAMETERIZATIONS",
+    "URDF_DIR",
+]
 
 URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
 
-#: The thesis's gravity, m/s^2 (section 5.6); Pinocchio's default is 9.81.
-THESIS_G = 9.8
+#: Named symbolic parameterizations a registry entry may declare: name -> "module:factory",
+#: ``factory(robot) -> Parameterization`` (besides ``"inertial"``, which every robot has).
+PARAMETERIZATIONS = {"point-masses": "workbench.point_masses:point_mass_parameterization"}
 
 
 @dataclass(frozen=True)
 class _Entry:
-    path: str  # relative to URDF_DIR ("thesis") or the example-robot-data robots folder
-    origin: str  # "thesis" or "erd"
-    gravity: float | None = None
+    path: str  # relative to the example-robot-data robots folder ("erd"), else absolute
+    origin: str  # "erd", "project", "registered" or "file"
+    gravity: object = None  # magnitude along -z or 3-vector; None: Pinocchio's default
     lock: tuple = ()  # joints locked at their neutral value (buildReducedModel)
     note: str = ""
+    parameterization: str | None = None
+    shown: str = ""  # the path as the user wrote it (messages name no machine-specific folder)
 
 
+#: The example-robot-data robots (paths relative to its ``robots`` folder).
 _REGISTRY = {
-    "thesis-arm": _Entry("thesis_arm.urdf", "thesis", THESIS_G, note="Khan (2015) ch. 3/5 arm, vertical plane"),
-    "thesis-arm-horizontal": _Entry(
-        "thesis_arm_horizontal.urdf", "thesis", THESIS_G, note="Khan (2015) 3.2.2 Form I, horizontal plane"
-    ),
     "ur3": _Entry("ur_description/urdf/ur3_robot.urdf", "erd"),
     "ur5": _Entry("ur_description/urdf/ur5_robot.urdf", "erd"),
     "ur10": _Entry("ur_description/urdf/ur10_robot.urdf", "erd"),
@@ -69,10 +84,155 @@ _REGISTRY = {
     "kinova": _Entry("kinova_description/robots/kinova.urdf", "erd"),
 }
 
+#: Robots registered at run time (:func:`register_robot`).
+_REGISTERED = {}
+
+_ENTRY_KEYS = ("urdf", "gravity", "parameterization", "note", "lock")
+
+
+def _norm(name):
+    return name.strip().lower().replace("_", "-")
+
+
+def _taken(name, table):
+    n = _norm(name)
+    return next((k for k in table if _norm(k) == n), None)
+
+
+def _check_gravity(gravity, what):
+    if gravity is None:
+        return None
+    _gravity_vector(gravity, what=what)
+    return tuple(float(x) for x in np.ravel(gravity)) if np.ndim(gravity) else float(gravity)
+
+
+def _check_parameterization(par, what):
+    if par is None:
+        return None
+    if not isinstance(par, str) or par not in PARAMETERIZATIONS:
+        raise WorkbenchError(
+            f"{what}: unknown parameterization {par!r}; known: {', '.join(sorted(PARAMETERIZATIONS))}"
+        )
+    return par
+
+
+def _check_name(name, what):
+    if not isinstance(name, str) or not name.strip() or "/" in name or name.endswith(".urdf"):
+        raise WorkbenchError(f"{what}: a robot name must be a non-empty string without '/' or '.urdf', got {name!r}")
+
+
+def project_robots():
+    """The project's named robots: ``[tool.workbench.robots]`` of ``pyproject.toml``.
+
+    Returns
+    -------
+    dict
+        name -> entry (URDF paths resolved against the project root). A malformed entry
+        is a :class:`WorkbenchError` naming its key.
+    """
+    from .files import project_config, project_root
+
+    table = project_config().get("robots", {})
+    where = "pyproject.toml [tool.workbench.robots]"
+    if not isinstance(table, dict):
+        raise WorkbenchError(f"{where} must be a table of robots, got {type(table).__name__}")
+    root = project_root()
+    out = {}
+    for name, e in table.items():
+        what = f"{where} '{name}'"
+        _check_name(name, where)
+        clash = _taken(name, _REGISTRY) or _taken(name, out)
+        if clash is not None:
+            raise WorkbenchError(f"{what}: the name is already taken by robot '{clash}'")
+        if not isinstance(e, dict):
+            raise WorkbenchError(f"{what} must be a table (urdf = \"...\", ...), got {type(e).__name__}")
+        bad = sorted(set(e) - set(_ENTRY_KEYS))
+        if bad:
+            raise WorkbenchError(f"{what}: unknown key(s) {', '.join(bad)}; known: {', '.join(_ENTRY_KEYS)}")
+        urdf = e.get("urdf")
+        if not isinstance(urdf, str) or not urdf.strip():
+            raise WorkbenchError(f"{what}: 'urdf' must be a path relative to the project root, got {urdf!r}")
+        if Path(urdf).is_absolute():
+            raise WorkbenchError(f"{what}: 'urdf' must be relative to the project root, got an absolute path")
+        note = e.get("note", "")
+        if not isinstance(note, str):
+            raise WorkbenchError(f"{what}: 'note' must be a string, got {note!r}")
+        lock = e.get("lock", [])
+        if not isinstance(lock, list) or not all(isinstance(j, str) for j in lock):
+            raise WorkbenchError(f"{what}: 'lock' must be a list of joint names, got {lock!r}")
+        out[name] = _Entry(
+            str(root / urdf),
+            "project",
+            _check_gravity(e.get("gravity"), f"{what}: 'gravity'"),
+            tuple(lock),
+            note,
+            _check_parameterization(e.get("parameterization"), f"{what}: 'parameterization'"),
+            shown=urdf,
+        )
+    return out
+
+
+def register_robot(name, urdf, *, gravity=None, parameterization=None, note=""):
+    """Give a URDF a name that :func:`load_robot` (and ``--robot``) accepts.
+
+    Parameters
+    ----------
+    name : str
+        The robot's name; names compare case-insensitively with ``_`` = ``-``. A name of
+        example-robot-data or of the project table ``[tool.workbench.robots]`` is refused;
+        registering a name again replaces the earlier registration.
+    urdf : str or pathlib.Path
+        Path of the URDF (relative to the current folder); it must exist.
+    gravity : float or array_like of 3, optional
+        Default gravity of the robot: a magnitude along -z or a vector
+        (default: Pinocchio's 9.81 along -z).
+    parameterization : str, optional
+        A symbolic parameterization the robot declares (a key of :data:`PARAMETERIZATIONS`),
+        then accepted by :meth:`Robot.symbolic` and used by ``workbench derive``.
+    note : str
+        One line about the robot (shown by ``workbench derive``).
+
+    Returns
+    -------
+    str
+        ``name``.
+    """
+    what = f"register_robot({name!r})"
+    _check_name(name, "register_robot")
+    for table in (_REGISTRY, project_robots()):
+        clash = _taken(name, table)
+        if clash is not None:
+            raise WorkbenchError(f"{what}: the name is already taken by robot '{clash}'")
+    if not isinstance(urdf, (str, Path)):
+        raise WorkbenchError(f"{what}: 'urdf' must be a path, got {type(urdf).__name__}")
+    path = Path(urdf)
+    if not path.is_file():
+        raise WorkbenchError(f"{what}: URDF file not found: {urdf}")
+    if not isinstance(note, str):
+        raise WorkbenchError(f"{what}: 'note' must be a string, got {note!r}")
+    entry = _Entry(
+        str(path.resolve()),
+        "registered",
+        _check_gravity(gravity, f"{what}: 'gravity'"),
+        (),
+        note,
+        _check_parameterization(parameterization, f"{what}: 'parameterization'"),
+        shown=str(urdf),
+    )
+    old = _taken(name, _REGISTERED)
+    if old is not None:
+        del _REGISTERED[old]
+    _REGISTERED[name] = entry
+    return name
+
+
+def _all_entries():
+    return {**_REGISTRY, **project_robots(), **_REGISTERED}
+
 
 def known_robots():
-    """Names accepted by :func:`load_robot`."""
-    return sorted(_REGISTRY)
+    """Names accepted by :func:`load_robot` (registered, project and example-robot-data robots)."""
+    return sorted(_all_entries())
 
 
 def example_robot_data_dir():
@@ -106,15 +266,19 @@ def _resolve(source):
         return path.stem, path, _Entry(str(path), "file")
     if not isinstance(source, str):
         raise WorkbenchError(f"robot source must be a URDF path or a name, got {type(source).__name__}")
-    key = source.strip().lower().replace("_", "-")
-    entry = _REGISTRY.get(source) or _REGISTRY.get(key) or _REGISTRY.get(key.replace("-", "_"))
-    if entry is None:
+    for table in (_REGISTERED, None, _REGISTRY):
+        table = project_robots() if table is None else table
+        name = source if source in table else _taken(source, table)
+        if name is not None:
+            break
+    else:
         raise WorkbenchError(f"unknown robot '{source}'; known robots: {', '.join(known_robots())}")
-    name = next(k for k, v in _REGISTRY.items() if v is entry)
-    base = URDF_DIR if entry.origin == "thesis" else example_robot_data_dir()
-    path = base / entry.path
+    entry = table[name]
+    path = example_robot_data_dir() / entry.path if entry.origin == "erd" else Path(entry.path)
     if not path.is_file():
-        raise WorkbenchError(f"URDF of robot '{name}' not found at {path}")
+        shown = entry.shown or entry.path
+        where = " (relative to the project root)" if entry.origin == "project" else ""
+        raise WorkbenchError(f"URDF of robot '{name}' not found: {shown}{where}")
     return name, path, entry
 
 
@@ -136,7 +300,7 @@ def validate_urdf(path, locked=()):
     mass, zero mass with a non-zero rotational inertia, and rotational inertias
     that are not positive semi-definite or break the triangle inequalities
     (physically impossible bodies). Zero rotational inertia about the centre of
-    mass is accepted: it is an exact point mass (see ``urdf/thesis_arm.urdf``).
+    mass is accepted: it is an exact point mass (:mod:`workbench.point_masses`).
     """
     try:
         text = Path(path).read_bytes()
@@ -267,21 +431,22 @@ def _tip_frame(model, tip):
     return ids[-1] if ids else len(model.frames) - 1
 
 
-def _gravity_vector(gravity, default):
+def _gravity_vector(gravity, what="gravity"):
+    """``gravity`` (None, a magnitude along -z or a 3-vector) -> None or a 3-vector; raise naming ``what``."""
     if gravity is None:
-        return None if default is None else np.array([0.0, 0.0, -default])
+        return None
     if isinstance(gravity, (bool, np.bool_, str, bytes, dict)):
-        raise WorkbenchError(f"gravity must be a magnitude or a 3-vector, got {gravity!r}")
+        raise WorkbenchError(f"{what} must be a magnitude or a 3-vector, got {gravity!r}")
     try:
         arr = np.asarray(gravity, dtype=float)
     except (TypeError, ValueError):
-        raise WorkbenchError(f"gravity must be a magnitude or a 3-vector, got {gravity!r}") from None
+        raise WorkbenchError(f"{what} must be a magnitude or a 3-vector, got {gravity!r}") from None
     if arr.shape == ():
         arr = np.array([0.0, 0.0, -float(arr)])
     if arr.shape != (3,):
-        raise WorkbenchError(f"gravity must be a magnitude or a 3-vector, got shape {arr.shape}")
+        raise WorkbenchError(f"{what} must be a magnitude or a 3-vector, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise WorkbenchError(f"gravity must be finite, got {arr.tolist()}")
+        raise WorkbenchError(f"{what} must be finite, got {arr.tolist()}")
     return arr
 
 
@@ -297,10 +462,15 @@ class Robot:
     nq, nv : int
     tip : str
         Name of the tip (end-effector) frame; ``tip_id`` its index.
+    note : str
+    parameterization : str or None
+        The symbolic parameterization the robot declares (its registry entry), accepted by
+        :meth:`symbolic` besides ``"inertial"``.
     """
 
-    def __init__(self, name, urdf, model, tip_id, note=""):
+    def __init__(self, name, urdf, model, tip_id, note="", *, parameterization=None):
         self.name = name
+        self.parameterization = _check_parameterization(parameterization, f"robot '{name}'")
         self.urdf = Path(urdf)
         self.model = model
         self.nq = model.nq
@@ -322,10 +492,10 @@ class Robot:
         return [self.model.names[i] for i in range(1, self.model.njoints)]
 
     def parameterizations(self):
-        """Names accepted by :meth:`symbolic` besides ``None``."""
+        """Names accepted by :meth:`symbolic` besides ``None``: ``"inertial"`` and the declared one."""
         names = ["inertial"]
-        if self.name in ("thesis-arm", "thesis-arm-horizontal"):
-            names.append("thesis")
+        if self.parameterization is not None:
+            names.append(self.parameterization)
         return names
 
     def symbolic(self, parameters=None):
@@ -333,11 +503,13 @@ class Robot:
 
         Parameters
         ----------
-        parameters : None, "inertial", "thesis" or Parameterization
+        parameters : None, "inertial", str or Parameterization
             ``None``: numeric inertial parameters from the URDF. ``"inertial"``:
-            all ``10 nb`` dynamic parameters as one input ``pi``. ``"thesis"``
-            (thesis arms only): the point masses, link lengths and gravity
-            ``m1, m2, l1, l2, g`` as inputs, so that e.g. ``M(q, m1, m2, l1, l2, g)``.
+            all ``10 nb`` dynamic parameters as one input ``pi``. The name of the robot's
+            declared parameterization (:attr:`parameterization`, e.g. ``"point-masses"``:
+            ``m1..mn, l1..ln, g`` as inputs, so that ``M(q, m1, m2, l1, l2, g)`` for two
+            joints, :mod:`workbench.point_masses`). A
+            :class:`~workbench.symbolic.Parameterization` is used as given.
         """
         from . import dynamics as dyn
         from .symbolic import Parameterization, SymbolicModel, inertial_parameterization
@@ -352,10 +524,11 @@ class Robot:
             par = parameters
         elif parameters == "inertial":
             par = inertial_parameterization(len(kin.joints))
-        elif parameters == "thesis" and "thesis" in self.parameterizations():
-            from .thesis_arm import thesis_parameterization
+        elif isinstance(parameters, str) and parameters == self.parameterization:
+            import importlib
 
-            par = thesis_parameterization(self)
+            module, _, factory = PARAMETERIZATIONS[parameters].partition(":")
+            par = getattr(importlib.import_module(module), factory)(self)
         else:
             raise WorkbenchError(
                 f"unknown parameterization {parameters!r} for robot '{self.name}'; known: None, "
@@ -378,11 +551,11 @@ def load_robot(source, *, gravity=None, tip=None):
     Parameters
     ----------
     source : str or pathlib.Path
-        A URDF path, ``"thesis-arm"``, ``"thesis-arm-horizontal"`` or an
-        example-robot-data name (:func:`known_robots`).
+        A URDF path or a known name (:func:`known_robots`: registered, project or
+        example-robot-data robots).
     gravity : float or array_like of 3, optional
-        A magnitude (acting along -z) or a vector. Default: 9.8 m/s^2 for the
-        thesis arms, Pinocchio's 9.81 otherwise.
+        A magnitude (acting along -z) or a vector. Default: the registry entry's
+        ``gravity``, else Pinocchio's 9.81 along -z.
     tip : str, optional
         Name of the tip frame. Default: the last frame attached to the last
         joint of the chain.
@@ -412,10 +585,10 @@ def load_robot(source, *, gravity=None, tip=None):
 
     joints_of(model)  # raises on unsupported joint types
     _check_masses(model, name)
-    g = _gravity_vector(gravity, entry.gravity)
+    g = _gravity_vector(gravity) if gravity is not None else _gravity_vector(entry.gravity)
     if g is not None:
         model.gravity = pin.Motion(np.asarray(g, dtype=float), np.zeros(3))
-    return Robot(name, path, model, _tip_frame(model, tip), entry.note)
+    return Robot(name, path, model, _tip_frame(model, tip), entry.note, parameterization=entry.parameterization)
 
 
 class _captured_stderr:

@@ -34,7 +34,7 @@ Derivatives with respect to ``q`` are on the tangent space (``nv`` columns,
 Pinocchio's convention): for a continuous joint, along ``integrate(q, e_k)``.
 
 With a parameterization, every Function takes the parameter inputs after its
-own (``M(q, m1, m2, l1, l2, g)`` for the thesis arm, or ``M(q, pi)``).
+own (``M(q, m1, m2, l1, l2, g)`` for a two-joint arm of point masses, or ``M(q, pi)``).
 ``pi`` is always the 10 standard dynamic parameters per body in Pinocchio's
 order (``Inertia.toDynamicParameters``), body after body.
 """
@@ -117,7 +117,7 @@ class Parameterization:
     Parameters
     ----------
     name : str
-        Short name (``"thesis"``, ``"inertial"``).
+        Short name (``"point-masses"``, ``"inertial"``).
     inputs : list of (str, casadi.SX)
         The Function inputs added after the state arguments, in order.
     apply : callable

@@ -2,7 +2,7 @@
 
 Every printed equation is written here *as printed* (see
 ``/work/shared/thesis/EQUATIONS.md``) and compared with the model derived from the URDF:
-``wb.load_robot("thesis-arm").symbolic("thesis")`` (symbolic ``m1, m2, l1, l2, g``,
+``wb.load_robot("thesis-arm").symbolic("point-masses")`` (symbolic ``m1, m2, l1, l2, g``,
 vertical plane with gravity) and, for (3.4)-(3.7) and (3.12)-(3.19), the horizontal arm
 ``thesis-arm-horizontal`` (no gravity; (3.5)-(3.7) with ``l1 = l2 = l = 1``). Where a
 printed equation fails, a ``-corrected`` claim states what the derivation supports.
@@ -22,7 +22,7 @@ PI = np.pi
 __all__ = ["claims"]
 
 def _arm(name):
-    return wb.load_robot(name).symbolic("thesis")
+    return wb.load_robot(name).symbolic("point-masses")
 
 
 def _dom(desc, vel=True, acc=False, fixed_l=None, gravity=True):

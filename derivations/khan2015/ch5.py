@@ -30,7 +30,7 @@ import workbench as wb
 from . import controller as control
 from . import observers
 from workbench.claims import Cond, Condition, Definiteness, Domain, Identity, Inequality, LyapunovStep, derivative
-from workbench.thesis_arm import thesis_values
+from workbench.point_masses import point_mass_values
 
 PI = np.pi
 nrm = control.norm
@@ -53,7 +53,7 @@ class _Loop:
         self.Gam = np.diag(g["Gamma"])
         self.gamma_a, self.gamma_eta = float(g["gamma_a"][0]), float(g["gamma_eta"][0])
         self.delta, self.sigma = float(g["delta"][0]), float(g["sigma"][0])
-        vals = thesis_values(r)
+        vals = point_mass_values(r)
         self.Theta = 0.2 * np.array([vals["m1"], vals["m2"]])
         d = self.d = Domain(desc)
         for k in ("K", "Lambda", "delta", "sigma", "gamma_a", "gamma_eta", "Gamma"):
@@ -65,7 +65,7 @@ class _Loop:
         self.qr = d.var("qr", 2, -0.5, 0.5)
         self.qrd = d.var("qrd", 2, -0.5, 0.5)
         self.qrdd = d.var("qrdd", 2, -0.5, 0.5)
-        symt = r.symbolic("thesis")
+        symt = r.symbolic("point-masses")
         mt = (vals["m1"] + self.Theta[0], vals["m2"] + self.Theta[1], vals["l1"], vals["l2"], vals["g"])
         self.M = symt.M(self.q, *mt)
         self.h = symt.h(self.q, self.qd, *mt)
@@ -190,8 +190,8 @@ def _theorem51_claims():
     d = Domain("q in [-pi, pi]^2, true masses")
     q = d.var("q", 2, -PI, PI)
     r = L.robot
-    vals = thesis_values(r)
-    M = r.symbolic("thesis").M(q, vals["m1"] + L.Theta[0], vals["m2"] + L.Theta[1], vals["l1"], vals["l2"], vals["g"])
+    vals = point_mass_values(r)
+    M = r.symbolic("point-masses").M(q, vals["m1"] + L.Theta[0], vals["m2"] + L.Theta[1], vals["l1"], vals["l2"], vals["g"])
     Lam, K = ca.DM(L.Lam), ca.DM(L.K)
     Hs = ca.blockcat([[2 * K + ca.mtimes([Lam, M, Lam]), ca.mtimes(Lam, M)], [ca.mtimes(M, Lam), M]])
     out.append(Definiteness("5.13", "V = e^T K e + 1/2 S^T M S is positive definite in (e, edot): its Hessian is PD", Hs, "pd", d, reading="Hessian of V in (e, edot) at fixed q"))
@@ -544,8 +544,8 @@ def _observer_claims():
     x1, x2 = d.var("x1", 2, -PI, PI), d.var("x2", 2, -3, 3)
     x1h, x2h = d.var("x1hat", 2, -PI, PI), d.var("x2hat", 2, -3, 3)
     tau, F = d.var("tau", 2, -30, 30), d.var("Fext", 3, [-2, 0, -2], [2, 0, 2])
-    vals = thesis_values(r)
-    symt, sym = r.symbolic("thesis"), r.symbolic()
+    vals = point_mass_values(r)
+    symt, sym = r.symbolic("point-masses"), r.symbolic()
     mt = (1.2 * vals["m1"], 1.2 * vals["m2"], vals["l1"], vals["l2"], vals["g"])
     J = control.force_jacobian(r)(x1)
     x2dot = ca.solve(symt.M(x1, *mt), tau + ca.mtimes(J.T, F) - symt.h(x1, x2, *mt))
@@ -907,8 +907,8 @@ def _model_claims():
     spec.loader.exec_module(ch3)
     out = []
     r = wb.load_robot("thesis-arm")
-    symt = r.symbolic("thesis")
-    vals = thesis_values(r)
+    symt = r.symbolic("point-masses")
+    vals = point_mass_values(r)
     d, s = ch3._dom("thesis arm, symbolic masses and lengths", gravity=True)
     args = (s["m1"], s["m2"], s["l1"], s["l2"], s["g"])
     out.append(Identity("5.49", "M0 as printed (lbar^2 = l1^2 + l1^2 + 2 l1 l2 c2) == M of the URDF", ch3._M_printed(s["q"], s["m1"], s["m2"], s["l1"], s["l2"]), symt.M(s["q"], *args), d, reading="as (3.3)"))

@@ -30,7 +30,7 @@ import workbench as wb
 from . import controller as control
 from . import observers, sync
 from workbench.claims import Cond, Condition, Definiteness, Domain, Identity, Inequality, LyapunovStep, derivative
-from workbench.thesis_arm import thesis_values
+from workbench.point_masses import point_mass_values
 
 PI = np.pi
 nrm = control.norm
@@ -56,7 +56,7 @@ class _Arm:
         self.Kp = self.Lam @ self.Kd  # (6.23): Kp = Lambda Kd
         self.Gam = np.diag(g["Gamma"])
         self.gamma_a, self.gamma_eta, self.delta, self.sigma = g["gamma_a"], g["gamma_eta"], g["delta"], g["sigma"]
-        vals = thesis_values(r)
+        vals = point_mass_values(r)
         self.Theta = 0.2 * np.array([vals["m1"], vals["m2"]])
         d = self.d = Domain(desc)
         for k, v in g.items():
@@ -68,7 +68,7 @@ class _Arm:
         self.qr = d.var("qr", 2, -1, 1)
         self.qrd = d.var("qrd", 2, -1, 1)
         self.qrdd = d.var("qrdd", 2, -2, 2)
-        symt = r.symbolic("thesis")
+        symt = r.symbolic("point-masses")
         mt = (vals["m1"] + self.Theta[0], vals["m2"] + self.Theta[1], vals["l1"], vals["l2"], vals["g"])
         self.M, self.h, self.Mdot = symt.M(self.q, *mt), symt.h(self.q, self.qd, *mt), symt.Mdot(self.q, self.qd, *mt)
         sym = r.symbolic()
@@ -273,8 +273,8 @@ def _theorem61_claims():
     L = _Arm("q box, true masses", controller=False)
     d = Domain("q in [-pi, pi]^2, true masses")
     q = d.var("q", 2, -PI, PI)
-    vals = thesis_values(L.robot)
-    M = L.robot.symbolic("thesis").M(q, vals["m1"] + L.Theta[0], vals["m2"] + L.Theta[1], vals["l1"], vals["l2"], vals["g"])
+    vals = point_mass_values(L.robot)
+    M = L.robot.symbolic("point-masses").M(q, vals["m1"] + L.Theta[0], vals["m2"] + L.Theta[1], vals["l1"], vals["l2"], vals["g"])
     Lam, Kd = ca.DM(L.Lam), ca.DM(L.Kd)
     Hs = ca.blockcat([[2 * Kd + ca.mtimes([Lam, M, Lam]), ca.mtimes(Lam, M)], [ca.mtimes(M, Lam), M]])
     out.append(Definiteness("6.30", "V_i = eps^T Kd eps + 1/2 S^T M S is positive definite in (eps, epsdot): Hessian PD", Hs, "pd", d,
@@ -464,8 +464,8 @@ def _observer_claims():
     obs = sync.tvhgo_ch6(r, "6.50")
     tg = TVHGO
     po = ca.DM([tg["lambda"], tg["lambda_max"], tg["varsigma"], tg["L3"]])
-    vals = thesis_values(r)
-    symt, sym = r.symbolic("thesis"), r.symbolic()
+    vals = point_mass_values(r)
+    symt, sym = r.symbolic("point-masses"), r.symbolic()
     mt = (1.2 * vals["m1"], 1.2 * vals["m2"], vals["l1"], vals["l2"], vals["g"])
     d = Domain("plant and observer states, section 6.8 TVHGO gains, true masses (+20 %)")
     for k, v in tg.items():

@@ -63,9 +63,9 @@ def _theta_true(robot, plant):
     """The true ``Theta`` of (5.3) for the plant's relative errors: kg (thesis arms) or body scalings."""
     th = list(plant["theta"])
     if ctl.uses_thesis_masses(robot):
-        from workbench.thesis_arm import thesis_values
+        from workbench.point_masses import point_mass_values
 
-        v = thesis_values(robot)
+        v = point_mass_values(robot)
         return {"Thetahat": [v["m1"] * th[0], v["m2"] * th[1]]}
     return {"Thetahat": th}
 

@@ -27,7 +27,7 @@ Choices (documented, not in the thesis):
   of the thesis arm (x-z plane) is ``Fext = [F1, 0, F2]``. ``||S^T J^T|| = ||J S||`` is
   the Euclidean norm of that 3-vector; all norms are Euclidean.
 * ``Phi(q, qd)`` (5.3) is *derived*, not copied from (5.52): for the thesis arms the
-  masses enter ``h`` linearly, so ``Phi = dh/d(m1, m2)`` of ``robot.symbolic("thesis")``
+  masses enter ``h`` linearly, so ``Phi = dh/d(m1, m2)`` of ``robot.symbolic("point-masses")``
   at the URDF's lengths and gravity, and ``Theta = (theta_m1, theta_m2)`` in kg, so that
   ``h(q, qd; m0 + Theta) = h0 + Phi Theta`` exactly. For any other robot ``Theta`` has one
   entry per body, a relative scaling of the body's 10 inertial parameters,
@@ -105,7 +105,7 @@ def split_gains(p, layout):
 
 def uses_thesis_masses(robot):
     """True if ``Theta`` is the thesis's mass offsets (thesis arms), else body scalings."""
-    return "thesis" in robot.parameterizations()
+    return "point-masses" in robot.parameterizations()
 
 
 def theta_size(robot):
@@ -135,10 +135,10 @@ def phi_function(robot):
     q = ca.SX.sym("q", robot.nq)
     qd = ca.SX.sym("qd", robot.nv)
     if uses_thesis_masses(robot):
-        from workbench.thesis_arm import thesis_values
+        from workbench.point_masses import point_mass_values
 
-        vals = thesis_values(robot)
-        symt = robot.symbolic("thesis")
+        vals = point_mass_values(robot)
+        symt = robot.symbolic("point-masses")
         m = ca.SX.sym("m", 2)
         h = symt.h(q, qd, m[0], m[1], vals["l1"], vals["l2"], vals["g"])
         Phi = ca.jacobian(h, m)

@@ -510,9 +510,9 @@ class SyncLoop(ParameterVector):
         """The true ``Theta`` of (5.3): kg offsets ``m_i0 theta_i`` (thesis arms) or body scalings."""
         th = ParameterVector.theta_true(self, p)
         if control.uses_thesis_masses(self.robot):
-            from workbench.thesis_arm import thesis_values
+            from workbench.point_masses import point_mass_values
 
-            v = thesis_values(self.robot)
+            v = point_mass_values(self.robot)
             return np.array([v["m1"], v["m2"]]) * th
         return th
 

@@ -7,10 +7,10 @@ point), :meth:`Domain.require` (any condition on the variables, e.g. gains
 :math:`\lambda_i \ge 1/2`), and :meth:`Domain.punctured` (a point, e.g. ``x = 0``, left
 out: "strict except at x = 0").
 
-A :class:`Domain` hands out CasADi SX symbols named like the thesis's quantities
+A :class:`Domain` hands out CasADi SX symbols named like the source's quantities
 (``e``, ``edot``, ``S``, ``ahat``, ``e1``, ...), each with a box ``[lo, hi]``
 (sign constraints such as ``ahat >= 0`` are boxes with ``lo = 0``). Fixed
-parameters (gains at the thesis's values) are recorded so that a verdict's
+parameters (gains at the source's values) are recorded so that a verdict's
 evidence states the domain completely.
 """
 from __future__ import annotations

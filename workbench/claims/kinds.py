@@ -111,7 +111,7 @@ class Claim:
     Parameters
     ----------
     id : str
-        The thesis's equation number (``"5.17"``), ``"T5.2/conditions"``, ``"5.23-corrected"``...
+        The source's equation number (``"5.17"``), ``"T5.2/conditions"``, ``"5.23-corrected"``...
     statement : str
         The claim in words/formula, as printed (or as corrected).
     domain : Domain

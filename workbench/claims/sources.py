@@ -1,8 +1,8 @@
-"""Loading derivation files: the thesis's (``derivations/<name>/``) or a user's own.
+"""Loading derivation files: a study's (``derivations/<name>/``) or a user's own.
 
 A derivation file is a Python module with a function ``claims()`` returning a list of
-:class:`~workbench.claims.kinds.Claim`. ``--source khan2015`` loads every ``*.py`` of
-``derivations/khan2015/`` (sorted); ``--source path/to/file.py`` loads that file;
+:class:`~workbench.claims.kinds.Claim`. ``--source NAME`` loads every ``*.py`` of
+``derivations/NAME/`` (sorted); ``--source path/to/file.py`` loads that file;
 ``--source path/to/folder`` every ``*.py`` in it.
 """
 from __future__ import annotations
