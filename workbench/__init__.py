@@ -24,7 +24,7 @@ from .components import Component, Context, Controller, Disturbance, Observer, P
 from .components import controllers, disturbances, observers, references
 from .designs import Design, load_design
 from .errors import WorkbenchError
-from .robots import Robot, known_robots, load_robot
+from .robots import Robot, known_robots, load_robot, register_robot
 
 
 def run_scenario(name_or_path, **kwargs):
@@ -53,7 +53,7 @@ def __getattr__(name):
 
 
 __all__ = [
-    "WorkbenchError", "Robot", "load_robot", "known_robots", "run_scenario", "simulate", "sweep",
+    "WorkbenchError", "Robot", "load_robot", "known_robots", "register_robot", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
     "controllers", "observers", "references", "disturbances",
 ]
