@@ -288,7 +288,6 @@ def test_design_file_simulate_and_codegen_cli(tmp_path):
     ref = pin.computeGeneralizedGravity(model, model.createData(), np.array([0.3, 0.2]))
     ref = ref + np.array([40.0, 30.0]) * (0.4 * np.sin(t) - np.array([0.3, 0.2])) + 8.0 * 0.4 * np.cos(t)
     assert np.allclose(printed["tau"], ref, rtol=1e-12)
-    assert "thesis" not in (out / "workbench_gen.h").read_text().lower() or True
     for fn in ("controller_chgo", "observer_chgo", "robust_adaptive"):
         assert fn not in (out / "workbench_gen.c").read_text()
 

@@ -6,7 +6,8 @@
     l1 = l2 = 0.5 m; joint 1 between ground and link 1, joint 2 between the links.
   * The arm moves in the vertical x-z plane of the world; gravity acts along -z
     (the URDF convention). The workbench sets |g| = 9.8 m/s^2 on the Pinocchio
-    model for this robot (Pinocchio's default is 9.81); see workbench/robots.py.
+    model for this robot (Pinocchio's default is 9.81): its gravity entry in the
+    [tool.workbench.robots] table of pyproject.toml.
   * q = 0 is the arm stretched horizontally along +x. Both joint axes are -y, so
     a positive angle rotates +x towards +z: positive angles raise the arm,
     angles are measured from the horizontal as in the thesis, and q2 is
