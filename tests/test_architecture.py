@@ -17,14 +17,8 @@ CORE = ROOT / "workbench"
 #: "thesis", "Thesis_arm", "khan2015", ... but not "hypothesis".
 PATTERN = re.compile(r"(?<![a-z])(thesis|khan)", re.IGNORECASE)
 
-#: Files excepted until they are reworded (edited elsewhere at the time of this test). Empty
-#: this set entry by entry as each file is fixed; the test then covers them too.
-ALLOWED = {
-    "workbench/simulation.py",  # module docstring: "the thesis's ... Et", "the thesis's Es"
-    "workbench/sweep.py",
-    "workbench/codegen.py",
-    "workbench/worst_case.py",
-}
+#: Files exempt from the check: none (the check covers the whole core).
+ALLOWED = set()
 
 
 def _is_header(lines, i):

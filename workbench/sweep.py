@@ -825,7 +825,9 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
             for gid, nom, d, runner, good, P, X0 in work:
                 rec = _recipe(d, runner, nom, backend)
                 nw = max(1, len(client.scheduler_info().get("workers", {})) or 1)
-                size = max(1, math.ceil(len(good) / (nw * 4)))
+                # about 16 tasks a worker: the last ones are short, so no worker idles long at the end
+                # (a task costs the scheduler ~2 ms, bench/bench_sweep.py)
+                size = max(1, min(math.ceil(len(good) / (nw * 16)), 256))
                 pos = {k: j for j, k in enumerate(good)}
                 for ch in _chunks(good, size):
                     sel = [pos[k] for k in ch]
@@ -858,7 +860,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
             _FORK.clear()
             for j, (gid, nom, d, runner, good, P, X0) in enumerate(work):
                 _FORK[gid] = runner
-                if good:  # warm up in the parent (integrators, metric Function): forked workers inherit them
+                if good:  # warm up in the parent (integrators, compiled outputs, maps): forked workers inherit them
                     take(_run_rows(runner, good[:1], P[:1], X0[:1]))
                     work[j] = (gid, nom, d, runner, good[1:], P[1:], X0[1:])
             ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork"), initializer=_ignore_sigint)
@@ -1026,7 +1028,7 @@ def _kv(text, what):
     return k.strip(), v.strip()
 
 
-def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget):
+def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget, method="Nelder-Mead"):
     samples, grid = {}, {}
     for s in sample:
         k, v = _kv(s, "--sample")
@@ -1050,7 +1052,7 @@ def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, 
                 box[k] = d.bounds()
             for k, v in grid.items():
                 box[k] = (min(v), max(v))
-            wc = worst_case(res.design, box, metric=metric, bound=bound, start=res, budget=budget, seed=seed)
+            wc = worst_case(res.design, box, metric=metric, bound=bound, start=res, budget=budget, seed=seed, method=method)
     finally:
         if client is not None:
             client.close()
@@ -1074,10 +1076,13 @@ def _build_command():
     @click.option("--worst-case", "search", is_flag=True, help="Then maximise the metric over the box (worst_case.json).")
     @click.option("--bound", type=float, default=None, help="Claimed bound: metric <= BOUND over the box.")
     @click.option("--budget", type=int, default=60, show_default=True, help="Simulations of the worst-case search.")
+    @click.option("--method", type=click.Choice(["Nelder-Mead", "Powell", "ipopt"]), default="Nelder-Mead", show_default=True,
+                  help="Worst-case optimiser: derivative-free, or IPOPT on CVODES forward sensitivities.")
     @click.option("--out", required=True, type=click.Path(path_type=Path), help="Output folder.")
-    def sweep_command(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, search, bound, budget, out):
+    def sweep_command(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, search, bound, budget, method, out):
         """Sweep / Monte Carlo of a scenario: table, figures, summary (and a worst-case search)."""
-        res, wc = _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget)
+        res, wc = _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget,
+                             method)
         with atomic_output_dir(out) as tmp:
             write_outputs(res, tmp, worst_case=wc)
             if wc is not None:
