@@ -262,7 +262,7 @@ def run(out_dir=RESULTS, *, n_c=N_C, n_py=N_PY, repeats=REPEATS):
     import workbench as wb
     from workbench import codegen as cg
     from workbench.errors import WorkbenchError
-    from workbench.point_masses import point_mass_values as thesis_values
+    from workbench.model.point_masses import point_mass_values as thesis_values
 
     robot = wb.load_robot("thesis-arm")
     ctrl, obs = study_functions(robot)

@@ -57,7 +57,7 @@ def op_counts(n, folder):
     """Op counts of the dynamics algorithms on an ``n``-joint chain (URDF values)."""
     import casadi as ca
 
-    from workbench import dynamics as dyn
+    from workbench.model import dynamics as dyn
 
     robot = _load(f"chain{n}", folder)
     kin = dyn.kinematics_of(robot.model, robot.tip_id)

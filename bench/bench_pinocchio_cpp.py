@@ -191,7 +191,7 @@ def run(out_dir=RESULTS, *, states=STATES, repeats=REPEATS, robots=ROBOTS, log=N
     import pinocchio
 
     import workbench as wb
-    from workbench import robots as wbrobots
+    from workbench.model import robots as wbrobots
 
     result["versions"] = {"pinocchio": pinocchio.__version__, "casadi": ca.__version__}
     result.update({"states": states, "repeats": repeats, "seed": SEED, "cxxflags": list(CXXFLAGS), "cflags": list(CFLAGS)})

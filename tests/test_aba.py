@@ -21,7 +21,7 @@ from reference_models import KNOWN, Reference, assert_close, random_states
 
 import workbench as wb
 from workbench.errors import WorkbenchError
-from workbench.symbolic import DYNAMICS_FUNCTION_NAMES
+from workbench.model.symbolic import DYNAMICS_FUNCTION_NAMES
 
 #: Relative tolerance against Pinocchio (issue 11: forward dynamics <= 1e-9).
 TOL = 1e-9
@@ -267,7 +267,7 @@ def test_analytic_rnea_derivatives_equal_ad(seed):
 
     import casadi as ca
 
-    from workbench import dynamics as dyn
+    from workbench.model import dynamics as dyn
 
     t = random_tree(seed)
     with tempfile.TemporaryDirectory() as d:

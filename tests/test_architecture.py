@@ -100,3 +100,12 @@ def f():
 '''
     got = [o.split(":")[1] for o in offenders(src, "x.py")]
     assert got == ["1", "9", "11", "21"], got
+
+
+def test_model_modules_keep_their_old_names():
+    """``workbench.model`` holds the model layer; the old flat names are the same module objects."""
+    import importlib
+
+    for name in ("robots", "spatial", "dynamics", "symbolic", "regressor", "properties", "closed_form", "point_masses"):
+        assert importlib.import_module(f"workbench.{name}") is importlib.import_module(f"workbench.model.{name}"), name
+    assert not any((CORE / f"{n}.py").exists() for n in ("robots", "dynamics", "symbolic")), "model modules at top level"

@@ -28,7 +28,7 @@ import pytest
 from reference_models import _reference_values, assert_close, random_states
 
 import workbench as wb
-from workbench.point_masses import point_mass_pi, point_mass_values
+from workbench.model.point_masses import point_mass_pi, point_mass_values
 
 TOL = 1e-10
 SEED_THESIS = 3300

@@ -374,7 +374,7 @@ def test_compiled_rejects_non_functions(tmp_path):
 def test_bench_registry_and_numpy_reference_step_equal_vm():
     """The benchmark's numpy step is the same computation as the Functions (seeded inputs)."""
     from workbench import bench
-    from workbench.point_masses import point_mass_values
+    from workbench.model.point_masses import point_mass_values
 
     assert callable(bench.BENCHMARKS["codegen"])
     mod = bench.load_bench_module("bench_codegen.py")

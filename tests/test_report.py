@@ -119,7 +119,7 @@ def test_every_closed_form_the_report_shows_parses_back(report):
     """The MathML of index.html and the LaTeX of README.md, read back, equal the CasADi Functions."""
     import workbench as wb
     from test_report_closed_forms import check_against_function, parse_latex_matrix
-    from workbench.closed_form import mathml_to_sympy
+    from workbench.model.closed_form import mathml_to_sympy
 
     sym = wb.load_robot("thesis-arm").symbolic("point-masses")
     html = (report / "index.html").read_text()

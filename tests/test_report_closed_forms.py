@@ -1,6 +1,6 @@
 """Every closed form the report shows parses back to its expression (issue 14).
 
-The MathML is read back by ``workbench.closed_form.mathml_to_sympy`` -- a reader
+The MathML is read back by ``workbench.model.closed_form.mathml_to_sympy`` -- a reader
 that, like a person, sees no grouping in ``<mrow>``, only in written parentheses --
 and the LaTeX by SymPy's own LaTeX parser (``sympy.parsing.latex``, ANTLR). Both are
 compared, at seeded random points, with the CasADi Functions of the thesis arm
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from workbench.closed_form import latex_of, mathml_of, mathml_to_sympy
+from workbench.model.closed_form import latex_of, mathml_of, mathml_to_sympy
 
 SEED = 20260414
 NAMES = ("M", "g", "h", "C", "J")

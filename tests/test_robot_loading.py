@@ -11,7 +11,7 @@ import pytest
 
 import workbench as wb
 from workbench import WorkbenchError
-from workbench.robots import example_robot_data_dir
+from workbench.model.robots import example_robot_data_dir
 
 THESIS = ("thesis-arm", "thesis-arm-horizontal")
 

@@ -14,9 +14,9 @@ from click.testing import CliRunner
 import workbench as wb
 from workbench import WorkbenchError
 from workbench import files as wbfiles
-from workbench import robots as wbrobots
+from workbench.model import robots as wbrobots
 from workbench.cli import cli
-from workbench.point_masses import point_mass_names, point_mass_values
+from workbench.model.point_masses import point_mass_names, point_mass_values
 
 SEED = 20260
 

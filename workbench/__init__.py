@@ -3,28 +3,49 @@ simulations.
 
 The pipeline, one step per module or subpackage::
 
-    robots.py        URDF / name  -> validated Pinocchio model (Robot)
-    dynamics.py      Pinocchio model -> CasADi SX RNEA / CRBA / Jacobian
-    symbolic.py      named casadi.Functions M, h, g, C, Mdot, J, Y, Ysl
-    regressor.py     base (identifiable) parameters
-    properties.py    structural checks with evidence
-    closed_form.py   SX -> SymPy -> LaTeX / MathML
+    model/           the robot model
+      robots.py        URDF / name -> validated Pinocchio model (Robot); the robot registry
+      spatial.py       spatial algebra on CasADi SX
+      dynamics.py      Pinocchio model -> SX RNEA / CRBA / ABA / Minv / derivatives / Jacobian
+      symbolic.py      named casadi.Functions M, h, g, C, Mdot, J, Y, Ysl, aba, ...
+      regressor.py     base (identifiable) parameters
+      properties.py    structural checks with evidence
+      closed_form.py   SX -> SymPy -> LaTeX / MathML
+      point_masses.py  the point-mass parameterization (symbolic masses and lengths)
     components/      Controller, Observer, Reference, Disturbance and the standard library
     designs.py       Design: robot + components + uncertainty; design files
     closed_loop.py   one builder: plant + measurement + observer + controller + disturbance
     claims/          the claims engine (`workbench check`)
-    codegen.py       C bundle and compiled() externals
+    codegen.py       C bundle and compiled() externals (`workbench codegen`)
     scenarios.py     TOML scenarios -> Design
-    simulate.py      CVODES on the generated C (`workbench simulate`)
+    simulation.py    CVODES on the generated C (`workbench simulate`)
     sweep.py         sweeps, Monte Carlo, Dask (`workbench sweep`); worst_case.py
-    report.py        offline reports (`workbench report`)
+    report.py        offline reports (`workbench report`); design_report.py, derive.py
     cli.py           the command line
+
+The model modules were top-level modules before ``workbench.model`` existed: their old names
+(``workbench.robots``, ``workbench.symbolic``, ...) stay importable as aliases of the same
+module objects.
 """
 from .components import Component, Context, Controller, Disturbance, Observer, Param, Reference
 from .components import controllers, disturbances, observers, references
 from .designs import Design, load_design
 from .errors import WorkbenchError
-from .robots import Robot, known_robots, load_robot, register_robot
+from .model.robots import Robot, known_robots, load_robot, register_robot
+
+
+def _alias_model_modules():
+    """``workbench.<name>`` -> ``workbench.model.<name>`` (the same module object)."""
+    import importlib
+    import sys
+
+    for name in ("robots", "spatial", "dynamics", "symbolic", "regressor", "properties", "closed_form", "point_masses"):
+        mod = importlib.import_module(f"{__name__}.model.{name}")
+        sys.modules.setdefault(f"{__name__}.{name}", mod)
+        globals().setdefault(name, mod)
+
+
+_alias_model_modules()
 
 
 def run_scenario(name_or_path, **kwargs):

@@ -94,7 +94,7 @@ __all__ = [
     "codegen_command",
 ]
 
-#: Bundle Function name -> attribute of :class:`~workbench.symbolic.SymbolicModel`.
+#: Bundle Function name -> attribute of :class:`~workbench.model.symbolic.SymbolicModel`.
 MODEL_FUNCTIONS = {
     "mass_matrix": "M",
     "nonlinear_effects": "h",
@@ -134,7 +134,7 @@ def renamed(fun, name):
 
 def _robot(robot):
     if isinstance(robot, (str, os.PathLike)):
-        from .robots import load_robot
+        from .model.robots import load_robot
 
         return load_robot(robot)
     return robot
@@ -151,7 +151,7 @@ def model_functions(robot, *, inline_max_ops=None):
     r"""``{bundle name: casadi.Function}`` of the symbolic model (see :data:`MODEL_FUNCTIONS`).
 
     ``aba_derivatives`` is the fused SX graph of
-    :attr:`~workbench.symbolic.SymbolicModel.aba_derivatives` up to ``inline_max_ops``
+    :attr:`~workbench.model.symbolic.SymbolicModel.aba_derivatives` up to ``inline_max_ops``
     operations (default :data:`INLINE_MAX_OPS`), else the composition
 
     .. math::
@@ -973,7 +973,7 @@ def ode_function(rhs_fun, wrt="x", **compile_kw):
 @click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path), help="Output folder.")
 def codegen_command(source, design_file, scenario, out_dir):
     """Generate the self-contained C bundle (sources, header, Makefile, example)."""
-    from .robots import load_robot
+    from .model.robots import load_robot
 
     given = [x for x in (source, design_file, scenario) if x]
     if len(given) > 1:

@@ -2,8 +2,8 @@
 
 For a robot: the sizes and operation counts of every symbolic Function, the
 derivation and check timings, the structural-property verdicts with evidence
-(:mod:`workbench.properties`), the base-parameter set
-(:mod:`workbench.regressor`), and for ``nv <= 3`` closed forms (SymPy, printed
+(:mod:`workbench.model.properties`), the base-parameter set
+(:mod:`workbench.model.regressor`), and for ``nv <= 3`` closed forms (SymPy, printed
 as LaTeX and MathML). For a robot that declares a parameterization in its registry
 entry (:attr:`workbench.Robot.parameterization`, e.g. ``"point-masses"``) the closed
 forms use its symbols (masses, lengths and gravity: ``robot.symbolic("point-masses")``).
@@ -47,9 +47,9 @@ def derive(source, *, closed_forms=None, samples=200, seed=20150402, progress=No
     samples, seed : int
         Seeded states of the property checks.
     """
-    from .closed_form import latex_of, mathml_of, simplify_matrix, to_sympy
-    from .properties import check_properties
-    from .robots import Robot, load_robot
+    from .model.closed_form import latex_of, mathml_of, simplify_matrix, to_sympy
+    from .model.properties import check_properties
+    from .model.robots import Robot, load_robot
 
     step = progress or (lambda msg: None)
     timings = {}
@@ -81,7 +81,7 @@ def derive(source, *, closed_forms=None, samples=200, seed=20150402, progress=No
     base = sym.base
     timings["base_parameters"] = time.perf_counter() - t0
     # evidence that the base set reproduces the full regressor at fresh states
-    from .regressor import random_states
+    from .model.regressor import random_states
 
     Q, V, A = random_states(robot, 20, seed + 1)
     beta = base.values(sym.pi)

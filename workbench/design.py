@@ -784,7 +784,7 @@ def design_observer(robot, method, *, poles=None, Q=None, R=None, alpha=(2.0, 1.
     -------
     ObserverDesign
     """
-    from .robots import load_robot
+    from .model.robots import load_robot
 
     if isinstance(robot, (str, Path)):
         robot = load_robot(robot)
@@ -827,7 +827,7 @@ def analyse_gains(robot, observer, p, *, t_ref=0.0, t_gain=None, model="linearis
     (5.40) frozen at ``t_gain`` (default ``t_ref``); ``"hgo"``: ``p = [alpha1, alpha2, eps, u_max]``,
     position output. Returns an :class:`ObserverDesign` with ``method = "given"``.
     """
-    from .robots import load_robot
+    from .model.robots import load_robot
 
     if isinstance(robot, (str, Path)):
         robot = load_robot(robot)
@@ -1090,7 +1090,7 @@ def _nonlinear_separation(robot, design, Abar, union, theta, e0, controller=None
 
 # ---------------------------------------------------------------------------
 def _nv(robot):
-    from .robots import Robot, load_robot
+    from .model.robots import Robot, load_robot
 
     return (robot if isinstance(robot, Robot) else load_robot(robot)).nv
 
@@ -1457,7 +1457,7 @@ design_command = design_group
 def observer_command(robot_src, method, poles, Q, R, alpha, eps, u_max, eps_sweep, output, model, t_ref, separation,
                      peaking, peaking_eps, peaking_u_max, horizon, out_dir, as_json):
     """Design observer gains: pole placement, Kalman/LQE or high-gain, with their evidence."""
-    from .robots import load_robot
+    from .model.robots import load_robot
 
     robot = load_robot(robot_src)
     d = design_observer(

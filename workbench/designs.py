@@ -81,7 +81,7 @@ class Design:
     source: str | None = None
 
     def __post_init__(self):
-        from .robots import Robot, load_robot
+        from .model.robots import Robot, load_robot
 
         if not isinstance(self.robot, Robot):
             self.robot = load_robot(self.robot)
@@ -279,7 +279,7 @@ def _call_factory(factory, table, base, what):
 
 def design_from_scenario(sc):
     """A :class:`Design` from a loaded, validated scenario dict (:mod:`workbench.scenarios`)."""
-    from .robots import load_robot
+    from .model.robots import load_robot
 
     name = sc.get("name", "scenario")
     where = f"scenario {name}: "
@@ -356,7 +356,7 @@ def apply_nominal(robot, nominal):
         return robot
     import pinocchio as pin
 
-    from .robots import Robot
+    from .model.robots import Robot
 
     bad = set(nominal) - {"masses", "payload"}
     if bad:

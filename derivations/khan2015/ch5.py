@@ -30,7 +30,7 @@ import workbench as wb
 from . import controller as control
 from . import observers
 from workbench.claims import Cond, Condition, Definiteness, Domain, Identity, Inequality, LyapunovStep, derivative
-from workbench.point_masses import point_mass_values
+from workbench.model.point_masses import point_mass_values
 
 PI = np.pi
 nrm = control.norm

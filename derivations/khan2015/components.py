@@ -63,7 +63,7 @@ def _theta_true(robot, plant):
     """The true ``Theta`` of (5.3) for the plant's relative errors: kg (thesis arms) or body scalings."""
     th = list(plant["theta"])
     if ctl.uses_thesis_masses(robot):
-        from workbench.point_masses import point_mass_values
+        from workbench.model.point_masses import point_mass_values
 
         v = point_mass_values(robot)
         return {"Thetahat": [v["m1"] * th[0], v["m2"] * th[1]]}

@@ -135,7 +135,7 @@ def phi_function(robot):
     q = ca.SX.sym("q", robot.nq)
     qd = ca.SX.sym("qd", robot.nv)
     if uses_thesis_masses(robot):
-        from workbench.point_masses import point_mass_values
+        from workbench.model.point_masses import point_mass_values
 
         vals = point_mass_values(robot)
         symt = robot.symbolic("point-masses")

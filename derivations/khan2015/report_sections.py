@@ -354,7 +354,7 @@ def stability_section(quick=False):
     import matplotlib.pyplot as plt
 
     from workbench.design import analyse_gains
-    from workbench.robots import load_robot
+    from workbench.model.robots import load_robot
 
     robot = load_robot("thesis-arm")
     s = Section(
@@ -429,7 +429,7 @@ def codegen_section(quick=False):
     import pinocchio as pin
 
     from workbench.codegen import generate_bundle
-    from workbench.robots import load_robot
+    from workbench.model.robots import load_robot
 
     s = Section(
         "codegen",

@@ -510,7 +510,7 @@ class SyncLoop(ParameterVector):
         """The true ``Theta`` of (5.3): kg offsets ``m_i0 theta_i`` (thesis arms) or body scalings."""
         th = ParameterVector.theta_true(self, p)
         if control.uses_thesis_masses(self.robot):
-            from workbench.point_masses import point_mass_values
+            from workbench.model.point_masses import point_mass_values
 
             v = point_mass_values(self.robot)
             return np.array([v["m1"], v["m2"]]) * th

@@ -192,7 +192,7 @@ def _resolve(sc, overrides):
 
 # ---------------------------------------------------------------------------
 def _build(sc):
-    from workbench.robots import load_robot
+    from workbench.model.robots import load_robot
     from .sync import build_sync_loop
 
     robot = load_robot(sc["robot"])

@@ -3,7 +3,7 @@
 * :func:`symbolic_zero` -- is an SX expression identically zero? First the SX graph
   (structural zero after CasADi's on-the-fly simplification), then, for small
   expressions, SymPy (``expand_trig`` + ``simplify``) through
-  :func:`workbench.closed_form.to_sympy`.
+  :func:`workbench.model.closed_form.to_sympy`.
 * :func:`evaluate` -- evaluate a Function at many points (``Function.map``).
 * :func:`maximise` -- maximise a scalar SX objective over a box (plus optional equality
   constraints) with IPOPT (``casadi.nlpsol``) from several starts.
@@ -52,7 +52,7 @@ def symbolic_zero(expr, domain):
         return None, f"SymPy route skipped ({f.n_instructions()} SX instructions)"
     import sympy as sp
 
-    from ..closed_form import to_sympy
+    from ..model.closed_form import to_sympy
 
     try:
         M = to_sympy(f)

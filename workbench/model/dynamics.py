@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 from .spatial import SE3, force_cross, motion_cross, rodrigues, spatial_inertia
 
 __all__ = [

@@ -46,7 +46,7 @@ import casadi as ca
 import numpy as np
 
 from . import dynamics as dyn
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = [
     "SymbolicModel",
@@ -122,7 +122,7 @@ class Parameterization:
         The Function inputs added after the state arguments, in order.
     apply : callable
         ``apply(kin) -> kin`` returning a copy of the numeric
-        :class:`~workbench.dynamics.Kinematics` with symbolic entries.
+        :class:`~workbench.model.dynamics.Kinematics` with symbolic entries.
     """
 
     name: str
@@ -333,7 +333,7 @@ class SymbolicModel:
 
     @property
     def base(self):
-        """The base (identifiable) parameters, see :mod:`workbench.regressor`."""
+        """The base (identifiable) parameters, see :mod:`workbench.model.regressor`."""
         if self._base is None:
             from .regressor import base_parameters
 
@@ -356,7 +356,7 @@ def _christoffel(kin, M, q, v):
         \\qquad \\dot M = \\sum_k \\frac{\\partial M}{\\partial q_k} \\dot q_k,
 
     with ``d/dq_k`` the derivative along the tangent direction ``k``
-    (:func:`~workbench.dynamics.tangent_map`).
+    (:func:`~workbench.model.dynamics.tangent_map`).
     """
     n = kin.nv
     T = dyn.tangent_map(kin, q)

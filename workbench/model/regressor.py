@@ -73,7 +73,7 @@ def random_states(robot, n, seed):
 
 
 def base_parameters(sym, *, samples=None, seed=20150401, tolerance=None):
-    """Compute the :class:`BaseParameters` of a :class:`~workbench.symbolic.SymbolicModel`."""
+    """Compute the :class:`BaseParameters` of a :class:`~workbench.model.symbolic.SymbolicModel`."""
     robot = sym.robot
     npar = sym.np
     nv = sym.nv
@@ -82,7 +82,7 @@ def base_parameters(sym, *, samples=None, seed=20150401, tolerance=None):
     Q, V, A = random_states(robot, samples, seed)
     Y = sym.Y
     if sym.parameter_names:
-        from .errors import WorkbenchError
+        from ..errors import WorkbenchError
 
         raise WorkbenchError("base parameters are computed on the numeric model (parameters=None)")
     Ym = Y.map(samples)

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = [
     "Robot",
@@ -47,7 +47,7 @@ URDF_DIR = Path(__file__).resolve().parent.parent / "urdf"
 
 #: Named symbolic parameterizations a registry entry may declare: name -> "module:factory",
 #: ``factory(robot) -> Parameterization`` (besides ``"inertial"``, which every robot has).
-PARAMETERIZATIONS = {"point-masses": "workbench.point_masses:point_mass_parameterization"}
+PARAMETERIZATIONS = {"point-masses": "workbench.model.point_masses:point_mass_parameterization"}
 
 
 @dataclass(frozen=True)
@@ -130,7 +130,7 @@ def project_robots():
         name -> entry (URDF paths resolved against the project root). A malformed entry
         is a :class:`WorkbenchError` naming its key.
     """
-    from .files import project_config, project_root
+    from ..files import project_config, project_root
 
     table = project_config().get("robots", {})
     where = "pyproject.toml [tool.workbench.robots]"
@@ -300,7 +300,7 @@ def validate_urdf(path, locked=()):
     mass, zero mass with a non-zero rotational inertia, and rotational inertias
     that are not positive semi-definite or break the triangle inequalities
     (physically impossible bodies). Zero rotational inertia about the centre of
-    mass is accepted: it is an exact point mass (:mod:`workbench.point_masses`).
+    mass is accepted: it is an exact point mass (:mod:`workbench.model.point_masses`).
     """
     try:
         text = Path(path).read_bytes()
@@ -499,7 +499,7 @@ class Robot:
         return names
 
     def symbolic(self, parameters=None):
-        """The :class:`~workbench.symbolic.SymbolicModel` of this robot.
+        """The :class:`~workbench.model.symbolic.SymbolicModel` of this robot.
 
         Parameters
         ----------
@@ -508,8 +508,8 @@ class Robot:
             all ``10 nb`` dynamic parameters as one input ``pi``. The name of the robot's
             declared parameterization (:attr:`parameterization`, e.g. ``"point-masses"``:
             ``m1..mn, l1..ln, g`` as inputs, so that ``M(q, m1, m2, l1, l2, g)`` for two
-            joints, :mod:`workbench.point_masses`). A
-            :class:`~workbench.symbolic.Parameterization` is used as given.
+            joints, :mod:`workbench.model.point_masses`). A
+            :class:`~workbench.model.symbolic.Parameterization` is used as given.
         """
         from . import dynamics as dyn
         from .symbolic import Parameterization, SymbolicModel, inertial_parameterization

@@ -22,7 +22,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 from .spatial import SE3
 
 __all__ = ["NAME", "point_mass_parameterization", "point_mass_values", "point_mass_names", "point_mass_pi"]
@@ -107,7 +107,7 @@ def point_mass_values(robot):
 
 
 def point_mass_parameterization(robot):
-    """:class:`~workbench.symbolic.Parameterization` with inputs ``m1..mn, l1..ln, g``.
+    """:class:`~workbench.model.symbolic.Parameterization` with inputs ``m1..mn, l1..ln, g``.
 
     For joint frames ``i = 1..n`` (rotations from the URDF):
 

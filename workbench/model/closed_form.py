@@ -4,7 +4,7 @@ The SX graph is replayed instruction by instruction on SymPy symbols named
 after the Function's inputs (``q1, q2, v1, ...``; scalar inputs keep their
 names, ``m1, l1, g``), then simplified. Used by ``workbench derive`` for robots
 with ``nv <= 3`` so that a reader sees, for a two-joint arm of point masses
-(:mod:`workbench.point_masses`), ``M11 = m1 l1^2 + m2 (l1^2 + l2^2 + 2 l1 l2 cos q2)``.
+(:mod:`workbench.model.point_masses`), ``M11 = m1 l1^2 + m2 (l1^2 + l2^2 + 2 l1 l2 cos q2)``.
 
 The MathML printer is SymPy's presentation printer with one correction: a
 negated sum is fenced, :math:`-(a + b)`, where SymPy writes ``- a + b``. A

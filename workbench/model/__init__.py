@@ -1,0 +1,8 @@
+"""The robot model: URDF -> Pinocchio model -> CasADi SX dynamics, checked against Pinocchio.
+
+:mod:`.robots` (``load_robot``, the registry), :mod:`.spatial`, :mod:`.dynamics` (RNEA,
+CRBA, ABA, Minv and their derivatives walked on SX from the Pinocchio model),
+:mod:`.symbolic` (the named Functions of a robot, ``robot.symbolic()``), :mod:`.regressor`,
+:mod:`.properties`, :mod:`.closed_form`, :mod:`.point_masses`.
+"""
+__all__ = ["robots", "spatial", "dynamics", "symbolic", "regressor", "properties", "closed_form", "point_masses"]
