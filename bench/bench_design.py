@@ -7,6 +7,9 @@
    a ``wb.sweep`` of 20 runs after a warm-up sweep of 2 (its integrators built; ``worst=0``: no
    re-simulated worst runs), against the integration alone (the CVODES call, ``summary
    ["wall_time_s"]``). Goal: both <= 1.5x the integration time.
+3. ``workbench simulate --scenario derivations/examples/ur5_thesis_controller.toml`` (the
+   chapter-5 controller and CHGO on a UR5) in a fresh compile cache, whole command (issue 11's
+   goal: <= 20 s).
 
 Run: ``python bench/bench_design.py [out_dir]``; ``run(out_dir)`` is the entry point used by
 ``workbench bench``. Results: ``bench/results/design.json``.
@@ -27,16 +30,17 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "bench" / "results"
 EXAMPLES = {"ur5_computed_torque": 15.0, "panda_pd_gravity": 30.0}
+UR5_THESIS_GOAL_S = 20.0
 
 
-def _cli_time(design_file, cache, out):
+def _cli_time(design_file, cache, out, flag="--design"):
     env = dict(os.environ, MPLBACKEND="Agg", WORKBENCH_CACHE=str(cache))
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-m", "workbench.cli", "simulate", "--design", str(design_file), "--out", str(out)],
+    p = subprocess.run([sys.executable, "-m", "workbench.cli", "simulate", flag, str(design_file), "--out", str(out)],
                        capture_output=True, text=True, env=env, timeout=1800)
     wall = time.perf_counter() - t0
     if p.returncode != 0:
-        raise RuntimeError(f"simulate --design {design_file.name} failed: {p.stderr.strip()[-300:]}")
+        raise RuntimeError(f"simulate {flag} {design_file.name} failed: {p.stderr.strip()[-300:]}")
     return wall
 
 
@@ -84,6 +88,13 @@ def run(out_dir=RESULTS):
         rows[name] = {"cli_simulate_fresh_cache_s": wall, "goal_s": goal, "goal_met": wall <= goal, **per,
                       "per_run_goal_ratio": 1.5, "per_run_goal_met": per["simulate_ratio"] <= 1.5 and per.get("sweep_ratio", 0.0) <= 1.5}
         print(name, json.dumps(rows[name]), flush=True)
+    # issue 11's goal: the chapter-5 controller + CHGO on a UR5 through the CLI, compile included
+    scen = ROOT / "derivations" / "examples" / "ur5_thesis_controller.toml"
+    with tempfile.TemporaryDirectory(prefix="bench-design-") as tmp:
+        wall = _cli_time(scen, Path(tmp) / "cache", Path(tmp) / "out", flag="--scenario")
+    scenario_rows = {"ur5_thesis_controller": {"cli_simulate_fresh_cache_s": wall, "goal_s": UR5_THESIS_GOAL_S,
+                                               "goal_met": wall <= UR5_THESIS_GOAL_S}}
+    print("ur5_thesis_controller", json.dumps(scenario_rows["ur5_thesis_controller"]), flush=True)
     result = {
         "benchmark": "design",
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
@@ -91,6 +102,7 @@ def run(out_dir=RESULTS):
         "what": "workbench simulate --design (fresh compile cache, whole command) and the per-run cost after "
                 "the first build against the integration alone",
         "designs": rows,
+        "scenarios": scenario_rows,
     }
     (out_dir / "design.json").write_text(json.dumps(result, indent=2) + "\n")
     return result

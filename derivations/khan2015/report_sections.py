@@ -831,6 +831,58 @@ def _bench_rows(name, d):
             rows.append([f"time ratio {rl.get(k, k.replace('_', ' '))}", _fmt(v), goal])
         if "c_vs_vm_relerr" in d.get("correctness", {}):
             rows.append(["max relative |C - VM| at the benchmark state", _fmt(d["correctness"]["c_vs_vm_relerr"]), "0 (round-off)"])
+    elif name == "design":
+        for k, v in d.get("designs", {}).items():
+            rows.append([f"workbench simulate --design {k} (fresh compile cache, all in): s", _fmt(v["cli_simulate_fresh_cache_s"]),
+                         f"<= {v['goal_s']:g}"])
+            g = v.get("per_run_goal_ratio", 1.5)
+            rows.append([f"{k}: wb.simulate per run / integration alone", _fmt(v["simulate_ratio"]), f"<= {g:g}"])
+            if "sweep_ratio" in v:
+                rows.append([f"{k}: wb.sweep per run / integration alone", _fmt(v["sweep_ratio"]), f"<= {g:g}"])
+        for k, v in d.get("scenarios", {}).items():
+            rows.append([f"workbench simulate --scenario {k} (fresh compile cache, all in): s", _fmt(v["cli_simulate_fresh_cache_s"]),
+                         f"<= {v['goal_s']:g}"])
+    elif name == "growth":
+        ex, goals = d.get("exponents", {}), d.get("goals", {})
+        for k, v in ex.items():
+            g = goals.get("exponent_max", {}).get(k)
+            rows.append([f"SX operations ~ n^k, 6-20 joints: k of {k}", _fmt(v), f"<= {g:g}" if g else ""])
+        for t, w in d.get("whole_bundle", {}).items():
+            g = goals.get("build_s_max", {}).get(t)
+            if "total_s" in w:
+                rows.append([f"{t}: whole bundle, generate + gcc -O2: s", _fmt(w["total_s"]), f"<= {g:g}" if g else ""])
+                if t == "panda":
+                    rows.append([f"{t}: whole bundle C: bytes", str(w["c_bytes"]), f"<= {goals.get('panda_c_bytes_max', 1e6):g}"])
+            else:
+                rows.append([f"{t}: whole bundle", "; ".join(f"{a}: {b}" for a, b in w.items()), ""])
+    elif name == "pinocchio_cpp":
+        for r in d.get("rows", []):
+            rows.append([f"{r['robot']}: generated {r['generated']} / Pinocchio {r['pinocchio']} (ns {r['ns_generated']:.4g} / "
+                         f"{r['ns_pinocchio']:.4g}; outputs agree: {'yes' if r.get('agree') else 'no'})", _fmt(r["ratio"]),
+                         f"<= {r['goal']:g}"])
+    elif name == "sweep":
+        pr, big, dk = d.get("per_run", {}), d.get("big", {}), d.get("dask", {})
+        goals = pr.get("goals", {})
+        if "sweep_over_integration" in pr:
+            rows.append([f"{d.get('scenario', '')}: sweep per run / integration alone (interleaved blocks)",
+                         _fmt(pr["sweep_over_integration"]), f"<= {goals.get('sweep_over_integration <=', 1.2):g}"])
+        if "lsoda_over_sweep_per_run" in pr:
+            rows.append(["one SciPy LSODA run (numpy rhs) / sweep per run", _fmt(pr["lsoda_over_sweep_per_run"]),
+                         f">= {goals.get('lsoda_over_sweep_per_run >=', 20):g}"])
+        if "wall_s" in big:
+            rows.append([f"{big.get('runs')} runs, {big.get('mode', '')}: wall s", _fmt(big["wall_s"]),
+                         f"<= {big['goal_wall_s <=']:g}" if big.get("goal_wall_s <=") else ""])
+        if "speedup_2_over_1" in dk:
+            rows.append([f"Dask LocalCluster, {dk.get('runs')} runs: 2 workers / 1 worker speed-up", _fmt(dk["speedup_2_over_1"]),
+                         f">= {dk.get('goal_speedup >=', 1.7):g}"])
+        if "load_average_before" in d:
+            rows.append(["machine load average before / after (1 min)",
+                         f"{d['load_average_before'][0]:.2f} / {d['load_average_after'][0]:.2f}", ""])
+        cm = d.get("cost_model", {})
+        if cm.get("table"):
+            t64 = next((r["total_s"] for r in cm["table"] if r["workers"] == 64), None)
+            if t64 is not None:
+                rows.append(["1e6-run study on 64 Dask workers (cost model from the measured c and o): hours", _fmt(t64 / 3600), ""])
     else:
         summ = d.get("summary")
         src = summ if isinstance(summ, dict) else {k: v for k, v in d.items() if isinstance(v, (int, float, str))}
