@@ -9,7 +9,6 @@ configuration error from ``pin.difference``. Robots: the thesis arm (2 joints), 
 """
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -80,9 +79,7 @@ def controller_params(cl, rng, names, lo=0.5, hi=20.0):
     n = cl.n
     vals = {k: rng.uniform(lo, hi, n) for k in names}
     p = cl.pack_params({"controller": vals})
-    sl = cl.param_slices()
-    block = np.concatenate([p[sl[f"controller.{k}"]] for k, _ in cl.blocks["controller"]])
-    return vals, block
+    return vals, cl.block_vector("controller", p)
 
 
 def call_controller(cl, t, q, qd, qr, qrd, qrdd, p, z=None):

@@ -48,6 +48,12 @@ def test_controller_contract_and_numpy_pd(tmp_path):
     assert f.name() == "controller" and f.name_in() == ["t", "q", "qd", "qr", "qrd", "qrdd", "p"]
     assert f.name_out()[0] == "tau"
     assert cl.blocks["controller"] == [("Kp", 2), ("Kd", 1)]
+    assert np.array_equal(cl.block_vector("controller"), [30.0, 20.0, 5.0])  # declaration order, flattened
+    p = cl.pack_params({"controller": {"Kd": 7.0}})
+    assert np.array_equal(cl.block_vector("controller", p), [30.0, 20.0, 7.0])
+    assert {k: v.tolist() for k, v in cl.block_values("controller", p).items()} == {"Kp": [30.0, 20.0], "Kd": [7.0]}
+    with pytest.raises(wb.WorkbenchError, match="unknown parameter block .ctrl."):
+        cl.block_vector("ctrl")
     rng = np.random.default_rng(SEED)
     model, data = robot.model, robot.model.createData()
     for k in range(10):

@@ -108,6 +108,24 @@ class ParameterVector:
             raise WorkbenchError((where + ": " if where else "") + "; ".join(errors))
         return p
 
+    def block_vector(self, block, p=None):
+        """The entries of ``block`` in declaration order, flattened: the ``p`` input of
+        ``controller_fn`` / ``observer_fn`` (and of the bundle's ``controller`` / ``observer``),
+        taken from the closed loop's vector ``p`` (default :attr:`p0`)."""
+        if block not in self.blocks:
+            raise WorkbenchError(f"unknown parameter block {block!r} (known: {', '.join(self.blocks)})")
+        p = self.p0 if p is None else np.asarray(p, dtype=float)
+        sl = self.param_slices()
+        return np.concatenate([p[sl[f"{block}.{k}"]] for k, _ in self.blocks[block]] or [np.zeros(0)])
+
+    def block_values(self, block, p=None):
+        """``{name: numpy array}`` of ``block`` in ``p`` (default :attr:`p0`)."""
+        if block not in self.blocks:
+            raise WorkbenchError(f"unknown parameter block {block!r} (known: {', '.join(self.blocks)})")
+        p = self.p0 if p is None else np.asarray(p, dtype=float)
+        sl = self.param_slices()
+        return {k: p[sl[f"{block}.{k}"]].copy() for k, _ in self.blocks[block]}
+
     def unpack_params(self, p):
         """Nested dict ``{block: {name: list}}`` of a parameter vector."""
         out = {}

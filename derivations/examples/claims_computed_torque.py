@@ -32,10 +32,7 @@ def controller_law(robot, controller):
     """``(f, p, gains)``: the component's ``controller_fn``, its default parameter block, and
     ``{name: default}``."""
     cl = build_closed_loop(robot, controller)
-    sl = cl.param_slices()
-    names = [k for k, _ in cl.blocks["controller"]]
-    gains = {k: cl.p0[sl[f"controller.{k}"]] for k in names}
-    return cl.controller_fn, np.concatenate([gains[k] for k in names]), gains
+    return cl.controller_fn, cl.block_vector("controller"), cl.block_values("controller")
 
 
 def _state_domain(robot, d, qr_free=True):

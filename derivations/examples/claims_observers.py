@@ -38,8 +38,7 @@ def linearised_error_spectrum(robot, observer, samples=SAMPLES, seed=0, points=N
     import pinocchio as pin
 
     cl = build_closed_loop(robot, controllers.pd_gravity(), observer=observer)
-    sl = cl.param_slices()
-    p = np.concatenate([cl.p0[sl[f"observer.{k}"]] for k, _ in cl.blocks["observer"]])
+    p = cl.block_vector("observer")
     n, nq = robot.nv, robot.nq
     y, tau = ca.SX.sym("y", nq), ca.SX.sym("tau", n)
     z = ca.SX.sym("z", nq + n)

@@ -30,10 +30,8 @@ def claims():
     robot = wb.load_robot(ROBOT)
     n, nb = robot.nv, robot.model.njoints - 1
     cl = build_closed_loop(robot, controllers.passivity_based())
-    sl = cl.param_slices()
-    names = [k for k, _ in cl.blocks["controller"]]
-    k = {nm: cl.p0[sl[f"controller.{nm}"]] for nm in names}
-    p = np.concatenate([k[nm] for nm in names])
+    k = cl.block_values("controller")
+    p = cl.block_vector("controller")
     d = Domain(f"{ROBOT}: q, qr in [-pi, pi]^n, qd, qrd in [-2, 2]^n, qrdd in [-4, 4]^n; nominal plant; default gains")
     for nm, v in k.items():
         d.param(nm, v)

@@ -30,10 +30,7 @@ __all__ = ["claims"]
 
 def _law(robot, comp):
     cl = build_closed_loop(robot, comp)
-    sl = cl.param_slices()
-    names = [k for k, _ in cl.blocks["controller"]]
-    k = {nm: cl.p0[sl[f"controller.{nm}"]] for nm in names}
-    return cl.controller_fn, np.concatenate([k[nm] for nm in names]), k
+    return cl.controller_fn, cl.block_vector("controller"), cl.block_values("controller")
 
 
 def claims():

@@ -34,16 +34,14 @@ def claims():
     sym = robot.symbolic()
     base = sym.base
     cl = build_closed_loop(robot, controllers.slotine_li())
-    sl = cl.param_slices()
-    names = [k for k, _ in cl.blocks["controller"]]
-    k = {nm: cl.p0[sl[f"controller.{nm}"]] for nm in names}
-    p = np.concatenate([k[nm] for nm in names])
+    k = cl.block_values("controller")
+    p = cl.block_vector("controller")
     beta0 = base.values(sym.pi)
 
     d = Domain(f"{ROBOT}: q, qr in [-pi, pi]^n, qd, qrd in [-2, 2]^n, qrdd in [-4, 4]^n, "
                f"plant theta in [-0.3, 0.3]^nb, thetahat in beta0 +- (0.5 |beta0| + 0.1); default gains")
-    for nm in names:
-        d.param(nm, k[nm])
+    for nm, v in k.items():
+        d.param(nm, v)
     q = d.var("q", n, -np.pi, np.pi)
     qd = d.var("qd", n, -2, 2)
     qr = d.var("qr", n, -np.pi, np.pi)

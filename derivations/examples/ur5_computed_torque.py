@@ -42,9 +42,9 @@ def claims():
     cl = d0.closed_loop()
     robot = d0.robot
     n, nb = robot.nv, robot.model.njoints - 1
-    sl = cl.param_slices()
-    p = np.concatenate([cl.p0[sl[f"controller.{k}"]] for k, _ in cl.blocks["controller"]])
-    Kp, Kd = cl.p0[sl["controller.Kp"]], cl.p0[sl["controller.Kd"]]
+    p = cl.block_vector("controller")  # the controller's p input: its parameters in declaration order
+    gains = cl.block_values("controller")
+    Kp, Kd = gains["Kp"], gains["Kd"]
 
     d = Domain("ur5: q, qr in [-pi, pi]^6, qd, qrd in [-2, 2]^6, qrdd in [-4, 4]^6; nominal plant; design gains")
     d.param("Kp", Kp)
