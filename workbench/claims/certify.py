@@ -208,7 +208,7 @@ def _witness(orig, M, j, active, L, done, strict):
             e[jj] = Fraction(1)
             if extra is not None:
                 # direction mixing two active coordinates: pick t minimising the 2x2 form
-                a, b, c = M[jj][jj], M[jj][extra], M[extra][extra]
+                b, c = M[jj][extra], M[extra][extra]
                 if c > 0:
                     e[extra] = -b / c
                 else:
@@ -654,6 +654,17 @@ def _psd_frac(M):
     return True
 
 
+def _denominator_ball(D, off, domain):
+    """Ball enclosure of the denominator polynomial ``D`` over the domain's box, in arb at
+    :data:`BB_BITS` bits (the sign the SOS certificate and its verification rest on)."""
+    old = flint.ctx.prec
+    flint.ctx.prec = BB_BITS
+    try:
+        return _mpoly_arb(D, off, _box(domain.lo, domain.hi))
+    finally:
+        flint.ctx.prec = old
+
+
 def _mpoly_arb(P, off, box):
     """Enclosure of the fmpq_mpoly ``P`` (variables ``x`` from index ``off``) on an arb box."""
     tot = flint.arb(0)
@@ -697,12 +708,7 @@ def sos_nonneg(expr, domain, max_basis=40):
     if be.atoms or be.used_trig:
         return None, "SOS: expression has trig or non-polynomial atoms"
     off = be.natoms + 2 * be.nin
-    old = flint.ctx.prec
-    flint.ctx.prec = BB_BITS
-    try:
-        Dv = _mpoly_arb(D, off, _box(domain.lo, domain.hi))
-    finally:
-        flint.ctx.prec = old
+    Dv = _denominator_ball(D, off, domain)
     if Dv.lower() > 0:
         sign = 1
     elif Dv.upper() < 0:
@@ -808,10 +814,5 @@ def check_sos(expr, domain, data):
     sign = data["denominator_sign"]
     if q != N * sign:
         return False
-    old = flint.ctx.prec
-    flint.ctx.prec = BB_BITS
-    try:
-        Dv = _mpoly_arb(D, off, _box(domain.lo, domain.hi))
-    finally:
-        flint.ctx.prec = old
+    Dv = _denominator_ball(D, off, domain)
     return bool(Dv.lower() > 0) if sign > 0 else bool(Dv.upper() < 0)
