@@ -682,6 +682,78 @@ def _transient(t, ys, frac=0.03):
     return None
 
 
+def observer_label(parameters):
+    """The observer's name for a figure title, or ``"no observer"``."""
+    obs = (parameters or {}).get("observer")
+    return obs if obs and obs != "none" else "no observer"
+
+
+def _joint_kind(joint):
+    """``"prismatic"`` or ``"revolute"`` (also helical, and anything not prismatic) of a 1-DoF Pinocchio joint model."""
+    s = joint.shortname()
+    if "Prismatic" in s or s in ("JointModelPX", "JointModelPY", "JointModelPZ"):
+        return "prismatic"
+    return "revolute"
+
+
+def joint_positions(model, Q, *, anchor=None):
+    """Configurations ``Q`` (``(N, nq)``, rows over time) as the joints' positions for figures.
+
+    Walks the Pinocchio ``model``'s joints: a joint with ``nq == nv`` keeps its coordinates
+    (rad or m); a continuous joint (``nq = 2, nv = 1``, Pinocchio's ``(cos, sin)``) becomes its
+    angle ``atan2(sin, cos)`` in rad, unwrapped over time; any other joint (``nq != nv``, e.g.
+    a quaternion) keeps its raw coordinates, labelled as such. ``anchor`` (the angles of another
+    signal at the first time, e.g. the true ``q``): unwrapped angles start on the branch nearest
+    to it (so an estimate or a reference is not drawn 2 pi away from the truth).
+
+    Returns ``{"values": (N, m) array, "labels": [y label with unit, ...], "columns": [(kind,
+    joint index, coordinate index), ...]}``; without a model, ``Q`` as it is.
+    """
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    if model is None:
+        return {"values": Q, "labels": [f"coordinate {i + 1}" for i in range(Q.shape[1])],
+                "columns": [("coordinate", None, i) for i in range(Q.shape[1])]}
+    cols, labels, kinds = [], [], []
+    dof = 0
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        iq, nq_j, nv_j = jm.idx_q, jm.nq, jm.nv
+        if nq_j == nv_j:
+            for c in range(nq_j):
+                dof += 1
+                unit = "m" if nq_j == 1 and _joint_kind(jm) == "prismatic" else "rad"
+                cols.append(Q[:, iq + c])
+                labels.append(f"joint {dof} position ({unit})" if nq_j == 1 else f"joint {dof} coordinate ({unit})")
+                kinds.append(("joint", j, iq + c))
+        elif nq_j == 2 and nv_j == 1:  # continuous: (cos, sin)
+            dof += 1
+            a = np.unwrap(np.arctan2(Q[:, iq + 1], Q[:, iq]))
+            if anchor is not None and len(a):
+                k = len(cols)
+                a = a + 2 * np.pi * np.round((float(anchor[k]) - a[0]) / (2 * np.pi))
+            cols.append(a)
+            labels.append(f"joint {dof} position (rad)")
+            kinds.append(("angle", j, iq))
+        else:
+            for c in range(nq_j):
+                cols.append(Q[:, iq + c])
+                labels.append(f"coordinate {iq + c + 1} of joint {model.names[j]} (1)")
+                kinds.append(("coordinate", j, iq + c))
+            dof += nv_j
+    return {"values": np.column_stack(cols) if cols else Q[:, :0], "labels": labels, "columns": kinds}
+
+
+def joint_velocity_units(model, nv):
+    """Units of the ``nv`` velocity coordinates (rad/s, or m/s for a prismatic joint)."""
+    if model is None:
+        return ["rad/s"] * nv
+    units = []
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        units += ["m/s" if jm.nv == 1 and jm.nq == 1 and _joint_kind(jm) == "prismatic" else "rad/s"] * jm.nv
+    return units
+
+
 def run_figures(res, folder):
     """PNG panels of a run (one file per figure group), drawn for the signals the design has.
 
@@ -696,7 +768,7 @@ def run_figures(res, folder):
     plt = _plt()
     t, x, n = res.t, res.x, res.x["e"].shape[1]
     obs = "qhat" in x
-    tag = f"{res.name} ({res.parameters.get('observer', '')})"
+    tag = f"{res.name} ({observer_label(res.parameters)})"
 
     def save(fig, name, title):
         fig.suptitle(title, fontsize=10)
@@ -712,14 +784,22 @@ def run_figures(res, folder):
         _panel(ax, t, [(f[:, i], f"F{lab[i]}(t)", "-") for i in range(f.shape[1]) if np.any(f[:, i])]
                or [(f[:, 0], "F = 0", "-")], "Fext (N)")
         save(fig, "force.png", f"external force, {tag}")
-    nq = x["q"].shape[1]
-    for key, ref, true, unit, nm, what, m in (("qhat", "qr", "q", "rad", "positions", "position", nq),
-                                              ("qdhat", "qrd", "qd", "rad/s", "velocities", "velocity", n)):
+    model = cl.robot.model if cl is not None else None
+    pos = joint_positions(model, x["q"])  # angles of continuous joints, not their (cos, sin)
+    shown = {"q": pos["values"]}
+    for k in ("qr", "qhat"):
+        if k in x:  # unwrapped from the branch of the true angle at t = 0
+            shown[k] = joint_positions(model, x[k], anchor=pos["values"][0])["values"]
+    vel_labels = [f"joint {i + 1} velocity ({u})" for i, u in enumerate(joint_velocity_units(model, n))]
+    for key, ref, true, nm, what, sig, labels in (
+            ("qhat", "qr", "q", "positions", "position", shown, pos["labels"]),
+            ("qdhat", "qrd", "qd", "velocities", "velocity", x, vel_labels)):
+        m = len(labels)
         fig, axs = plt.subplots(m, 1, figsize=(6.4, 2.6 * m), squeeze=False)
         for i in range(m):
-            cur = ([(x[key][:, i], f"{key}{i + 1}", "-")] if obs else []) + [
-                (x[ref][:, i], f"{ref}{i + 1}", "--"), (x[true][:, i], f"{true}{i + 1} (true)", ":")]
-            _panel(axs[i, 0], t, cur, f"coordinate {i + 1} ({unit})" if m != n else f"joint {i + 1} {what} ({unit})")
+            cur = ([(sig[key][:, i], f"{key}{i + 1}", "-")] if obs else []) + [
+                (sig[ref][:, i], f"{ref}{i + 1}", "--"), (sig[true][:, i], f"{true}{i + 1} (true)", ":")]
+            _panel(axs[i, 0], t, cur, labels[i])
         save(fig, f"{nm}.png", f"{'estimated and ' if obs else ''}reference {what}s, {tag}")
     if obs:
         eq = [(x["eq"][:, i], f"q{i + 1} - qhat{i + 1}", "-") for i in range(n)]
