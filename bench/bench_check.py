@@ -62,7 +62,9 @@ def main(argv=None):
     ap.add_argument("--source", default="khan2015")
     ap.add_argument("--out", default=str(HERE / "results"))
     args = ap.parse_args(argv)
-    res = run(args.out, args.source)
+    from workbench.bench import run_into
+
+    res = run_into(run, args.out, args.source, name="check")
     print(f"{res['claims']} claims in {res['total_seconds']:.1f} s (goal <= {GOAL_S:g} s): {res['verdicts']}; {res['proof']}")
     return 0 if res["meets_goal"] else 1
 

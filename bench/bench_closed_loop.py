@@ -237,7 +237,9 @@ def run(out_dir=RESULTS):
 
 
 if __name__ == "__main__":
-    res = run(sys.argv[1] if len(sys.argv) > 1 else RESULTS)
+    from workbench.bench import run_into
+
+    res = run_into(run, sys.argv[1] if len(sys.argv) > 1 else RESULTS)
     for nm, r in res["case4"]["runs"].items():
         print(f"{nm:14s} wall {r['wall_s']:.3f} s steps {r.get('nsteps')} nfev {r.get('nfev')} "
               f"diff {r.get('max_rel_diff_final_vs_cvodes', float('nan')):.2e}")

@@ -380,5 +380,7 @@ def run(out_dir=RESULTS, *, n_c=N_C, n_py=N_PY, repeats=REPEATS):
 
 
 if __name__ == "__main__":
-    res = run(Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)
+    from workbench.bench import run_into
+
+    res = run_into(run, Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)
     print(json.dumps(res["summary"], indent=2))

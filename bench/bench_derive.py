@@ -152,4 +152,6 @@ if __name__ == "__main__":
     budget = 600.0
     if "--budget" in sys.argv:
         budget = float(sys.argv[sys.argv.index("--budget") + 1])
-    print(json.dumps(run(sympy_budget_s=budget), indent=2))
+    from workbench.bench import run_into
+
+    print(json.dumps(run_into(run, RESULTS, sympy_budget_s=budget, name="derive"), indent=2))

@@ -207,4 +207,6 @@ def run(out_dir=RESULTS, *, sizes=CHAIN_SIZES, targets=BUILD_TARGETS, whole=True
 
 
 if __name__ == "__main__":
-    run(Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)
+    from workbench.bench import run_into
+
+    run_into(run, Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)

@@ -240,4 +240,6 @@ def run(out_dir=RESULTS, *, states=STATES, repeats=REPEATS, robots=ROBOTS, log=N
 
 
 if __name__ == "__main__":
-    run(Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)
+    from workbench.bench import run_into
+
+    run_into(run, Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)

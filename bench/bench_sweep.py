@@ -249,5 +249,7 @@ def run(out_dir=RESULTS):
 
 
 if __name__ == "__main__":
-    res = run(sys.argv[1] if len(sys.argv) > 1 else RESULTS)
+    from workbench.bench import run_into
+
+    res = run_into(run, sys.argv[1] if len(sys.argv) > 1 else RESULTS)
     print(json.dumps(res["summary"], indent=2))

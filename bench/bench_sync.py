@@ -209,7 +209,9 @@ def run(out_dir=RESULTS):
 
 
 if __name__ == "__main__":
-    r = run(Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)
+    from workbench.bench import run_into
+
+    r = run_into(run, Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)
     print(json.dumps({k: r[k] for k in ("growth_exponent_block", "goal_met", "growth_exponent_exact", "correctness")}, indent=1))
     for row in r["scaling_block_jacobian"]:
         print(f"p={row['p']:3d}  wall {row['wall_s']:.3f} s  steps {row['nsteps']}  rhs ops {row['rhs_operations']}")

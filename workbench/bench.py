@@ -17,8 +17,9 @@ import click
 import workbench
 
 from .errors import WorkbenchError
+from .output import check_output_dir, output_dir
 
-__all__ = ["BENCH_DIR", "BENCHMARKS", "load_bench_module", "bench_file", "run_benchmarks", "bench_command"]
+__all__ = ["BENCH_DIR", "BENCHMARKS", "load_bench_module", "bench_file", "run_benchmarks", "run_into", "bench_command"]
 
 #: The repository's ``bench/`` folder.
 BENCH_DIR = Path(workbench.__file__).resolve().parent.parent / "bench"
@@ -73,11 +74,24 @@ def run_benchmarks(out_dir, only=None):
     if unknown:
         raise WorkbenchError(f"unknown benchmark {unknown[0]!r}; known: {', '.join(sorted(BENCHMARKS))}")
     out_dir = Path(out_dir)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise WorkbenchError(f"cannot write benchmark results to {out_dir}: {exc.strerror or exc}") from None
-    return {n: BENCHMARKS[n](out_dir) for n in names}
+    check_output_dir(out_dir)  # refuse before the work, not after
+    return {n: run_into(BENCHMARKS[n], out_dir, name=n) for n in names}
+
+
+def run_into(run, out_dir, *args, name=None, **kwargs):
+    """Run one benchmark ``run(folder, *args, **kwargs)`` into ``out_dir`` by the output rules.
+
+    The benchmark writes into a staging folder; its files are then added to ``out_dir``
+    (:func:`workbench.output.output_dir` with ``merge=True``: the other benchmarks'
+    results stay, a user's files are never overwritten, a failed run changes nothing).
+    The ``__main__`` of every ``bench/bench_<name>.py`` goes through here too.
+    """
+    if name is None:
+        import inspect
+
+        name = Path(inspect.getsourcefile(run) or "bench").stem.removeprefix("bench_")
+    with output_dir(out_dir, command=f"workbench bench --only {name}", merge=True) as tmp:
+        return run(tmp, *args, **kwargs)
 
 
 @click.command("bench")
@@ -92,7 +106,7 @@ def run_benchmarks(out_dir, only=None):
 )
 def bench_command(only, out_dir):
     """Run the benchmarks and write their JSON results."""
-    results = run_benchmarks(out_dir, only)
+    results = run_benchmarks(out_dir, only)  # one line and exit 2 on a refused --out
     for name, res in results.items():
         summary = res.get("summary") if isinstance(res, dict) else None
         click.echo(f"{name}: {json.dumps(summary) if summary is not None else 'done'} -> {out_dir}/{name}.json")

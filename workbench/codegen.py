@@ -71,6 +71,7 @@ import click
 import numpy as np
 
 from .errors import WorkbenchError, atomic_output_dir
+from .output import check_output_dir
 from .paths import portable_path
 
 __all__ = [
@@ -528,7 +529,8 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
     robot : workbench.Robot or str
         A robot or a source accepted by :func:`workbench.load_robot` (with a design: its robot).
     out_dir : path
-        Target folder; replaced as a whole on success, untouched on failure.
+        Target folder: new, empty, or written by the workbench before (its earlier files
+        are replaced, a user's files kept; :mod:`workbench.output`); untouched on failure.
     functions : None or sequence
         See :func:`bundle_functions`.
     design : workbench.Design, optional
@@ -542,8 +544,7 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
     """
     robot = design.robot if design is not None else _robot(robot)
     out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise WorkbenchError(f"output {out_dir} exists and is not a folder")
+    check_output_dir(out_dir)  # refuse before the work, not after
     if design is not None:  # a singular nominal M on the reference is bad input here too
         from .simulation import check_nominal_mass_matrix
 
@@ -551,9 +552,8 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
     funs = bundle_functions(robot, functions, design)
     example_fun = funs.get("controller") or next(iter(funs.values()))
     inputs, defaulted = _example(robot, example_fun, design)
-    with atomic_output_dir(out_dir) as tmp:
+    with atomic_output_dir(out_dir, command="workbench codegen") as tmp:
         try:
-            os.chmod(tmp, 0o755)  # mkdtemp's 0700 is not what a build folder should have
             _generate_sources(funs, tmp)
             example = _example_c(example_fun, inputs, robot.name, f"{BUNDLE_NAME}.h",
                                  "the design's default point" if design is not None else "the documented model state")

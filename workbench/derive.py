@@ -187,17 +187,21 @@ def _text(d):
 
 @click.command("derive")
 @click.option("--robot", "source", required=True, help="URDF path or known robot name (workbench derive --robot ur5).")
-@click.option("--out", "out", type=click.Path(file_okay=False), default=None, help="Write derivation.json/.md and closed forms here.")
+@click.option("--out", "out", type=click.Path(), default=None, help="Write derivation.json/.md and closed forms here (a new, empty or workbench-written folder).")
 @click.option("--json", "as_json", is_flag=True, help="Print the derivation as JSON on stdout.")
 @click.option("--closed-forms/--no-closed-forms", default=None, help="Default: on for nv <= 3.")
 def derive_command(source, out, as_json, closed_forms):
     """Derive the symbolic model of a robot, with property checks and evidence."""
     import sys
 
+    if out:
+        from .output import check_output_dir
+
+        check_output_dir(out)  # refuse before the work, not after
     tty = sys.stderr.isatty()
     d = derive(source, closed_forms=closed_forms, progress=(lambda m: click.echo(f"... {m}", err=True)) if tty else None)
     if out:
-        with atomic_output_dir(out) as tmp:
+        with atomic_output_dir(out, command="workbench derive") as tmp:
             try:
                 (tmp / "derivation.json").write_text(json.dumps(d, indent=2))
                 (tmp / "derivation.md").write_text(render_markdown(d))

@@ -1482,7 +1482,7 @@ def observer_command(robot_src, method, poles, Q, R, alpha, eps, u_max, eps_swee
         rep["peaking"] = peak
     rep = _finite_json(rep)
     if out_dir is not None:
-        with atomic_output_dir(out_dir) as tmp:
+        with atomic_output_dir(out_dir, command="workbench design observer") as tmp:
             (Path(tmp) / "design.json").write_text(json.dumps(_worded(rep), indent=2, default=_json_default) + "\n")
             plot_design(d, Path(tmp) / "design.png")
             if peak is not None:

@@ -144,6 +144,9 @@ def build_design_report(design_file, out, *, quick=False, progress=None):
     from .designs import load_design
     from .report import write_report
 
+    from .output import check_output_dir
+
+    check_output_dir(out)  # refuse before the work, not after
     design = load_design(design_file)
     sections = design_sections(design, quick=quick, progress=progress)
     meta = {"title": f"Design report: {design.name}", "subtitle": design.title or f"{design.name} on robot '{design.robot.name}'",

@@ -5,11 +5,6 @@ command line prints its message as one line on stderr and exits non-zero.
 """
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
-from contextlib import contextmanager
-from pathlib import Path
 
 __all__ = ["WorkbenchError", "atomic_output_dir", "check_vector"]
 
@@ -36,29 +31,13 @@ def check_vector(name, value, size):
     return arr
 
 
-@contextmanager
-def atomic_output_dir(target):
-    """Yield a temporary folder beside ``target``; move it into place on success.
+def atomic_output_dir(target, *, command=None, merge=False):
+    """Yield a staging folder; move it into ``target`` on success (see :mod:`workbench.output`).
 
-    Nothing half-written is left: on any exception the temporary folder is removed
-    and ``target`` is untouched.
+    The name of earlier releases, kept: the folder follows the rules of
+    :func:`workbench.output.output_dir` (a user's files are never deleted or
+    overwritten; every written folder holds a ``.workbench-output.json`` manifest).
     """
-    target = Path(target).resolve()
-    parent = target.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=parent))
-    except OSError as exc:
-        raise WorkbenchError(f"cannot write output folder {target}: {exc.strerror or exc}") from None
-    try:
-        yield tmp
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=parent))
-            os.rename(target, old / "x")
-            os.rename(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    from .output import output_dir
+
+    return output_dir(target, command=command, merge=merge)

@@ -33,6 +33,7 @@ from pathlib import Path
 import click
 
 from .errors import WorkbenchError, atomic_output_dir
+from .output import check_output_dir
 
 __all__ = ["build_report", "write_report", "compare_reports", "report_command", "render_html", "render_markdown", "Section", "Figure", "Table", "default_study", "study_module"]
 
@@ -338,10 +339,12 @@ def build_report(out=None, *, study=None, quick=False, progress=None):
         raise WorkbenchError("no study given and no [tool.workbench] study in pyproject.toml")
     rs = study_module(study)
     progress = progress or (lambda name, label, x: None)
+    target = Path("reports") / study if out is None else out
+    check_output_dir(target)  # refuse before the work, not after
     sections = _sections(quick, progress, rs)
     cmd = "workbench report" + (" --quick" if quick else "")
     meta = dict(rs.META, command=cmd)
-    return write_report(Path("reports") / study if out is None else out, sections, meta)
+    return write_report(target, sections, meta)
 
 
 def write_report(out, sections, meta):
@@ -355,7 +358,7 @@ def write_report(out, sections, meta):
     cmd = meta.get("command", "workbench report")
     timings = {"command": cmd, "total_seconds": None, "values": {}}
     out = Path(out)
-    with atomic_output_dir(out) as tmp:
+    with atomic_output_dir(out, command=cmd) as tmp:
         try:
             (tmp / "figures").mkdir()
             (tmp / "data").mkdir()
@@ -475,7 +478,7 @@ class _Progress:
 
 
 @click.command("report")
-@click.option("--out", "out", type=click.Path(file_okay=False), default=None,
+@click.option("--out", "out", type=click.Path(), default=None,
               help="Output folder [default: reports/<study>, or reports/<design> with --design].")
 @click.option("--study", "study", default=None, help="A study under derivations/ [default: pyproject's [tool.workbench] study].")
 @click.option("--design", "design_file", default=None, type=click.Path(path_type=Path),
@@ -493,6 +496,7 @@ def report_command(out, study, design_file, quick, check):
         from .design_report import build_design_report
 
         target = out or (Path("reports") / Path(design_file).stem)
+        check_output_dir(target)  # refuse before the work, not after
         path = build_design_report(design_file, target, quick=quick,
                                    progress=lambda name: print(f"report: {name}", file=sys.stderr, flush=True))
         click.echo(f"wrote {Path(path) / 'index.html'}")
@@ -519,6 +523,7 @@ def report_command(out, study, design_file, quick, check):
                 sys.exit(1)
             click.echo(f"{out}: data/*.json match a fresh build")
             return
+        check_output_dir(out)
         path = build_report(out, study=study, quick=quick, progress=bar)
     finally:
         bar.close()

@@ -32,6 +32,7 @@ import numpy as np
 
 from . import scenarios as scn
 from .errors import WorkbenchError, atomic_output_dir
+from .output import check_output_dir
 
 __all__ = ["SimulationResult", "run_scenario", "simulate", "simulate_design", "simulate_scenario", "integrate", "simulate_command", "rhs_backend"]
 
@@ -517,7 +518,8 @@ def simulate(design, out=None, *, progress=None, backend="auto", **overrides):
     ----------
     design : workbench.Design
     out : path, optional
-        Folder for ``trajectory.csv``, ``summary.json`` and the figures (atomic).
+        Folder for ``trajectory.csv``, ``summary.json`` and the figures (atomic; a new, empty or
+        workbench-written folder, see :mod:`workbench.output`).
     **overrides
         ``horizon``, ``grid_step``, ``q0``, ``qd0``, ``initial`` (component states),
         ``solver`` and parameter blocks, e.g. ``controller={"Kp": 50.0}``.
@@ -529,9 +531,11 @@ def simulate(design, out=None, *, progress=None, backend="auto", **overrides):
         observer, the components' states and recorded signals, errors ``e`` (and ``eq, eqd,
         ehat``)), ``.parameters``, ``.summary``.
     """
+    if out is not None:
+        check_output_dir(out)  # refuse before the work, not after
     res = simulate_design(design, progress=progress, backend=backend, overrides=overrides)
     if out is not None:
-        with atomic_output_dir(out) as tmp:
+        with atomic_output_dir(out, command="workbench simulate") as tmp:
             _write(res, tmp)
         res.out = Path(out).resolve()
     return res
@@ -562,6 +566,8 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **ove
     runner = scn.runner_of(name_or_path)  # a scenario run by its own module (runner = "file.py")
     if runner is not None:
         return runner.run_scenario(name_or_path, out=out, progress=progress, backend=backend, **overrides)
+    if out is not None:
+        check_output_dir(out)  # refuse before the work, not after
     sc = scn.load_scenario(name_or_path)
     sc = _resolve(sc, overrides)
     if "compare" in sc:
@@ -577,7 +583,7 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **ove
     else:
         res = simulate_scenario(sc, progress=progress, backend=backend)
     if out is not None:
-        with atomic_output_dir(out) as tmp:
+        with atomic_output_dir(out, command="workbench simulate") as tmp:
             _write(res, tmp)
         res.out = Path(out).resolve()
     return res
@@ -903,6 +909,7 @@ def simulate_command(scenario, design_file, out_dir, list_only):
         subs = sc.get("compare")
         total = sum(float(scn.load_scenario(s).get("horizon", 0.0)) for s in subs) if subs else float(sc.get("horizon", 0.0))
     out = out_dir if out_dir is not None else Path("simulations") / name
+    check_output_dir(out)  # refuse before the work, not after
     state = {"done": 0.0, "last": 0.0}
     with tqdm(total=total, unit="s", desc=name, file=sys.stderr, leave=False, disable=None,
               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}]") as bar:

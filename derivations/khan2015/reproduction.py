@@ -313,7 +313,7 @@ def write(result, folder):
     """``reproduction.json`` and ``reproduction.md`` in ``folder`` (atomic)."""
     from workbench.errors import atomic_output_dir
 
-    with atomic_output_dir(folder) as tmp:
+    with atomic_output_dir(folder, command="python derivations/khan2015/reproduction.py") as tmp:
         (tmp / "reproduction.json").write_text(json.dumps(result, indent=2, default=float) + "\n")
         (tmp / "reproduction.md").write_text(markdown(result))
     return Path(folder)
@@ -334,6 +334,9 @@ def main(argv=None):
     try:
         if a.n < 1:
             raise WorkbenchError(f"--n must be >= 1, got {a.n}")
+        from workbench.output import check_output_dir
+
+        check_output_dir(a.out)  # refuse before the search, not after
         res = search(a.n, a.seed, workers=a.workers, progress=sys.stderr.isatty(), refine=a.refine)
         write(res, a.out)
     except WorkbenchError as exc:

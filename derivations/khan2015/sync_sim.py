@@ -464,6 +464,10 @@ def run_sync_scenario(name_or_path, *, out=None, progress=None, backend="auto", 
     **overrides
         Top-level keys (``arms=5`` or ``robots=5``, ``horizon=1.0``, ``loop="estimated"``) or tables.
     """
+    if out is not None:
+        from workbench.output import check_output_dir
+
+        check_output_dir(out)  # refuse before the work, not after
     sc = _resolve(load_sync_scenario(name_or_path), overrides)
     res = simulate_sync(sc, progress=progress, backend=backend)
     if compare_loops is None:
@@ -476,7 +480,7 @@ def run_sync_scenario(name_or_path, *, out=None, progress=None, backend="auto", 
         res.summary["loop_comparison"] = {"other": other, "difference": loop_difference(res, res2),
                                           "other_summary": res2.summary}
     if out is not None:
-        with atomic_output_dir(out) as tmp:
+        with atomic_output_dir(out, command="workbench simulate") as tmp:
             write(res, tmp, animation=animation)
         res.out = Path(out).resolve()
     return res
