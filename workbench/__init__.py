@@ -30,6 +30,7 @@ module objects.
 from .components import Component, Context, Controller, Disturbance, Observer, Param, Reference
 from .components import controllers, disturbances, observers, references
 from .designs import Design, load_design
+from .discrete import DiscreteController
 from .errors import WorkbenchError
 from .model.robots import Robot, known_robots, load_robot, register_robot
 
@@ -76,6 +77,6 @@ def __getattr__(name):
 __all__ = [
     "WorkbenchError", "Robot", "load_robot", "known_robots", "register_robot", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
-    "controllers", "observers", "references", "disturbances",
+    "controllers", "observers", "references", "disturbances", "DiscreteController",
 ]
 __version__ = "0.1.0"

@@ -157,6 +157,13 @@ class Design:
 
         return dataclasses.replace(self, **kw)
 
+    def discretize(self, method="euler", *, substeps=1):
+        """The controller and observer as a fixed-rate ``controller_step``
+        (:func:`workbench.discrete.discretize`; a :class:`workbench.DiscreteController`)."""
+        from .discrete import discretize
+
+        return discretize(self, method, substeps=substeps)
+
     def solver_options(self):
         s = dict(DEFAULT_SOLVER)
         s.update(self.solver)

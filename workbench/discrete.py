@@ -1,0 +1,256 @@
+r"""Discrete-time controller steps: what a robot runs at a fixed rate.
+
+:func:`discretize` turns a design's controller and observer (continuous-time right-hand
+sides) into one ``casadi.Function`` named ``controller_step``::
+
+    controller_step(dt, t, y, yd, qr, qrd, qrdd, z, p) -> (tau, z_next)
+
+with ``y`` the measured configuration (nq), ``yd`` the measured velocity (nv; an input
+always, unused when nothing measures it), ``qr`` in configuration coordinates (nq, as the
+bundle's ``controller``), ``z`` the observer's states then the controller's own states
+(:attr:`DiscreteController.z_layout`) and ``p`` the controller's parameter block then the
+observer's (:attr:`DiscreteController.p_layout`). One call
+
+1. computes :math:`\tau_k` from the controller, fed by the estimates in :math:`z_k`
+   (by :math:`y_k, \dot y_k` when there is no observer);
+2. integrates :math:`\dot z = f(t, z, y_k, \tau_k)` (the observer's and the controller's
+   state derivatives) over one period with :math:`y_k, \tau_k` and the reference samples held:
+
+   * ``"euler"``: :math:`z_{k+1} = z_k + \Delta t\, f(t_k, z_k)`;
+   * ``"rk4"``: ``substeps`` classic Runge-Kutta steps of :math:`\Delta t / N`, ``t``
+     advancing through the stages;
+   * ``"zoh"``: the exact solution of a state equation linear in ``z``,
+     :math:`f = A z + b`, with :math:`A, b` taken at :math:`t_k`:
+     :math:`z_{k+1} = e^{A \Delta t} z_k + \int_0^{\Delta t} e^{A s}\,ds\; b`
+     (exact for time-invariant ``A, b``; a zero-order hold of their time dependence
+     otherwise). The exponential of the augmented matrix
+     :math:`\begin{bmatrix} A & b \\ 0 & 0 \end{bmatrix}\Delta t` is computed inside the
+     Function by scaling and squaring in the form :math:`W = e^{X} - I`
+     (:math:`W \leftarrow 2W + W^2`, no cancellation for small :math:`\|X\|`) with
+     :data:`ZOH_SQUARINGS` squarings of a degree-:data:`ZOH_TAYLOR` Taylor polynomial,
+     accurate for :math:`\|A\|\Delta t \lesssim 10^{10}`. A state equation that is not
+     linear in ``z`` is refused.
+
+The estimates of an observer must not depend on ``tau`` (they are read before the torque
+is computed); an observer whose estimates do is refused.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from .errors import WorkbenchError
+
+__all__ = ["DiscreteController", "discretize", "METHODS", "STEP_INPUTS", "STEP_OUTPUTS", "ZOH_SQUARINGS", "ZOH_TAYLOR"]
+
+#: The discretization methods.
+METHODS = ("euler", "rk4", "zoh")
+#: ``controller_step`` inputs and outputs (the public C and Python contract).
+STEP_INPUTS = ("dt", "t", "y", "yd", "qr", "qrd", "qrdd", "z", "p")
+STEP_OUTPUTS = ("tau", "z_next")
+#: Scaling and squaring of the ``zoh`` matrix exponential: ``2**-ZOH_SQUARINGS`` scaling.
+ZOH_SQUARINGS = 40
+#: Degree of the Taylor polynomial of the scaled exponential.
+ZOH_TAYLOR = 8
+
+
+class DiscreteController:
+    """A design's controller and observer as one fixed-rate step (module docstring).
+
+    Attributes
+    ----------
+    function : casadi.Function
+        ``controller_step(dt, t, y, yd, qr, qrd, qrdd, z, p) -> (tau, z_next)``.
+    p0 : numpy.ndarray
+        The design's default ``p`` (controller block, then observer block).
+    z0 : numpy.ndarray
+        ``z`` at the design's ``q0``/``qd0`` (and initial component states).
+    z_layout : list of (str, int)
+        Names and sizes of the entries of ``z``, in order (observer's, then controller's).
+    p_layout : list of (str, int)
+        Names (``"block.name"``) and sizes of the entries of ``p``.
+    method : str
+    substeps : int
+    nq, nv, nz : int
+    measures_qd : bool
+        Whether ``yd`` is used.
+    """
+
+    def __init__(self, function, p0, z0, z_layout, p_layout, method, substeps, nq, nv, measures_qd, design=None,
+                 f=None, estimates=None):
+        self.function = function
+        self.p0 = np.asarray(p0, dtype=float)
+        self.z0 = np.asarray(z0, dtype=float)
+        self.z_layout = list(z_layout)
+        self.p_layout = list(p_layout)
+        self.method = method
+        self.substeps = int(substeps)
+        self.nq, self.nv = int(nq), int(nv)
+        self.nz = int(sum(s for _, s in self.z_layout))
+        self.measures_qd = bool(measures_qd)
+        self.design = design
+        #: ``f(t, z, y, yd, tau, qr, qrd, qrdd, p) -> z_dot``: the continuous state equation.
+        self.f = f
+        #: ``estimates(t, z, y, yd, p) -> (q_c, qd_c)``: what feeds the controller.
+        self.estimates = estimates
+
+    def __repr__(self):
+        return (f"DiscreteController({self.method}{'' if self.substeps == 1 else f' x{self.substeps}'}, "
+                f"nz={self.nz}, np={self.p0.size}, z_layout={self.z_layout})")
+
+    def step(self, dt, t, y, yd, qr, qrd, qrdd, z, p=None):
+        """One call of :attr:`function` on numpy values: ``(tau, z_next)`` as 1-D arrays."""
+        out = self.function(dt, t, y, yd, qr, qrd, qrdd, z, self.p0 if p is None else p)
+        return np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()
+
+
+def _check_period(dt, what="dt"):
+    try:
+        v = float(dt)
+    except (TypeError, ValueError):
+        raise WorkbenchError(f"{what} must be a number, got {dt!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise WorkbenchError(f"{what} must be > 0 and finite, got {v:g}")
+    return v
+
+
+def _expm_minus_identity(X):
+    """``exp(X) - I`` of a square SX matrix by scaling and squaring in the ``W`` form."""
+    n = X.shape[0]
+    Y = X / (2.0**ZOH_SQUARINGS)
+    # W = Y + Y^2/2! + ... + Y^m/m!  (Horner: Y (I + Y/2 (I + Y/3 (...))))
+    W = ca.SX.eye(n)
+    for k in range(ZOH_TAYLOR, 1, -1):
+        W = ca.SX.eye(n) + ca.mtimes(Y, W) / k
+    W = ca.mtimes(Y, W)
+    for _ in range(ZOH_SQUARINGS):
+        W = 2 * W + ca.mtimes(W, W)
+    return W
+
+
+def discretize(design, method="euler", *, substeps=1):
+    """The design's controller (and observer) as a fixed-rate ``controller_step``.
+
+    Parameters
+    ----------
+    design : workbench.Design
+    method : {"euler", "rk4", "zoh"}
+        See the module docstring.
+    substeps : int
+        RK4 steps per period (``method="rk4"`` only; ``>= 1``).
+
+    Returns
+    -------
+    DiscreteController
+
+    Raises
+    ------
+    WorkbenchError
+        An unknown method, ``substeps`` that is not a positive whole number (or given with
+        another method than ``rk4``), ``zoh`` on a state equation not linear in ``z``, or an
+        observer whose estimates depend on ``tau``.
+    """
+    if method not in METHODS:
+        raise WorkbenchError(f"unknown step method {method!r}; known: {', '.join(METHODS)}")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise WorkbenchError(f"substeps must be a whole number >= 1, got {substeps!r}")
+    if substeps != 1 and method != "rk4":
+        raise WorkbenchError(f"substeps is for method 'rk4', not {method!r}")
+    cl = design.closed_loop()
+    robot = cl.robot
+    nq, nv = robot.nq, robot.nv
+    cfn, ofn = cl.controller_fn, cl.observer_fn
+    obs = cl.components.get("observer")
+    ctrl = cl.components["controller"]
+    zo_layout = list(obs.state_layout) if obs is not None else []
+    zc_layout = list(ctrl.state_layout)
+    nzo, nzc = sum(s for _, s in zo_layout), sum(s for _, s in zc_layout)
+    pc_layout = [(f"controller.{k}", s) for k, s in cl.blocks["controller"]]
+    po_layout = [(f"observer.{k}", s) for k, s in cl.blocks.get("observer", [])] if obs is not None else []
+    npc, npo = sum(s for _, s in pc_layout), sum(s for _, s in po_layout)
+
+    dt, t = ca.SX.sym("dt"), ca.SX.sym("t")
+    y, yd = ca.SX.sym("y", nq), ca.SX.sym("yd", nv)
+    qr, qrd, qrdd = ca.SX.sym("qr", nq), ca.SX.sym("qrd", nv), ca.SX.sym("qrdd", nv)
+    z, p = ca.SX.sym("z", nzo + nzc), ca.SX.sym("p", npc + npo)
+    tau_s = ca.SX.sym("tau", nv)
+    pc, po = p[:npc], p[npc:]
+    measures_qd = obs is None or "yd" in ofn.name_in()
+
+    def estimates(s, zz, u):
+        """(qc, qdc) from the state ``zz`` (and the torque ``u`` the observer Function takes)."""
+        if obs is None:
+            return y, yd
+        zo = zz[:nzo]
+        args = [s, y] + ([yd] if "yd" in ofn.name_in() else []) + [u, zo, po]
+        out = ofn(*args)
+        return out[1], out[2]
+
+    def controller(s, zz):
+        qc, qdc = estimates(s, zz, tau_s)
+        args = [s, qc, qdc, qr, qrd, qrdd] + ([zz[nzo:]] if nzc else []) + [pc]
+        out = cfn(*args)
+        tau = out[0]
+        zc_dot = out[1] if nzc else ca.SX(0, 1)
+        return tau, zc_dot
+
+    qc0, qdc0 = estimates(t, z, tau_s)
+    if obs is not None and (ca.depends_on(qc0, tau_s) or ca.depends_on(qdc0, tau_s)):
+        raise WorkbenchError(f"observer {design.observer.name!r}: its estimates depend on tau; a step reads them before "
+                             "the torque is computed")
+    tau_k, _ = controller(t, z)
+    tau_k = ca.substitute(tau_k, tau_s, ca.SX.zeros(nv))  # no dependence (checked above)
+
+    def f(s, zz, u):
+        parts = []
+        if obs is not None:
+            args = [s, y] + ([yd] if "yd" in ofn.name_in() else []) + [u, zz[:nzo], po]
+            parts.append(ofn(*args)[0])
+        if nzc:
+            qc, qdc = estimates(s, zz, u)
+            args = [s, qc, qdc, qr, qrd, qrdd, zz[nzo:], pc]
+            parts.append(cfn(*args)[1])
+        return ca.vertcat(*parts) if parts else ca.SX(0, 1)
+
+    nz = nzo + nzc
+    if nz == 0:
+        z_next = ca.SX(0, 1)
+    elif method == "euler":
+        z_next = z + dt * f(t, z, tau_k)
+    elif method == "rk4":
+        h = dt / substeps
+        zz, s = z, t
+        for _ in range(substeps):
+            k1 = f(s, zz, tau_k)
+            k2 = f(s + h / 2, zz + h / 2 * k1, tau_k)
+            k3 = f(s + h / 2, zz + h / 2 * k2, tau_k)
+            k4 = f(s + h, zz + h * k3, tau_k)
+            zz = zz + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            s = s + h
+        z_next = zz
+    else:  # zoh
+        fz = f(t, z, tau_k)
+        A = ca.jacobian(fz, z)
+        if ca.depends_on(A, z):
+            raise WorkbenchError(f"design {design.name}: step method 'zoh' needs a state equation linear in z; "
+                                 "this one is not (use 'euler' or 'rk4')")
+        b = ca.substitute(fz, z, ca.SX.zeros(nz))
+        X = ca.vertcat(ca.horzcat(A, b), ca.SX.zeros(1, nz + 1)) * dt
+        W = _expm_minus_identity(X)
+        z_next = z + ca.mtimes(W[:nz, :nz], z) + W[:nz, nz]
+    fun = ca.Function("controller_step", [dt, t, y, yd, qr, qrd, qrdd, z, p], [tau_k, z_next],
+                      list(STEP_INPUTS), list(STEP_OUTPUTS))
+    f_fun = ca.Function("z_dot", [t, z, y, yd, tau_s, qr, qrd, qrdd, p], [f(t, z, tau_s)],
+                        ["t", "z", "y", "yd", "tau", "qr", "qrd", "qrdd", "p"], ["z_dot"])
+    qe, qde = estimates(t, z, ca.SX.zeros(nv))
+    est_fun = ca.Function("estimates", [t, z, y, yd, p], [qe, qde], ["t", "z", "y", "yd", "p"], ["qc", "qdc"])
+
+    pfull = design.parameter_values()
+    p0 = np.concatenate([cl.block_vector("controller", pfull)] + ([cl.block_vector("observer", pfull)] if obs else []))
+    x0 = design.initial_state(p=pfull)
+    sl = cl.state_slices()
+    z0 = np.concatenate([np.asarray(x0[sl[k]], dtype=float) for k, _ in zo_layout + zc_layout]) if nz else np.zeros(0)
+    return DiscreteController(fun, p0, z0, zo_layout + zc_layout, pc_layout + po_layout, method, substeps, nq, nv,
+                              measures_qd, design=design, f=f_fun, estimates=est_fun)
