@@ -131,7 +131,7 @@ def _flat_names(domain):
 
 # ----------------------------------------------------------------------
 def _frac(v):
-    return Fraction(float(v))
+    return v if isinstance(v, Fraction) else Fraction(float(v))
 
 
 def ldl_exact(P, sense="pd"):
@@ -139,8 +139,9 @@ def ldl_exact(P, sense="pd"):
 
     Parameters
     ----------
-    P : array (n, n)
-        Doubles (read as the exact rationals they are); must be symmetric.
+    P : array (n, n) or list of lists of Fraction
+        Doubles (read as the exact rationals they are), or exact rationals (a matrix
+        evaluated exactly at a rational point, :mod:`.strict`); must be symmetric.
     sense : {"pd", "psd", "nd", "nsd"}
 
     Returns
@@ -150,11 +151,11 @@ def ldl_exact(P, sense="pd"):
         ``"p/q"`` strings) or, when it fails, the exact witness vector ``u`` with
         :math:`u^T s P u` (``s = -1`` for the negative senses).
     """
-    A = np.asarray(P, dtype=float)
-    n = A.shape[0]
+    A = P if isinstance(P, list) else np.asarray(P, dtype=float)
+    n = len(A)
     s = 1 if sense in ("pd", "psd") else -1
     strict = sense in ("pd", "nd")
-    M = [[s * _frac(A[i, j]) for j in range(n)] for i in range(n)]
+    M = [[s * _frac(A[i][j]) for j in range(n)] for i in range(n)]
     orig = [row[:] for row in M]
     for i in range(n):
         for j in range(n):

@@ -25,6 +25,7 @@ import numpy as np
 from ..errors import WorkbenchError
 from .domain import Domain, Var
 from . import certify as cert
+from . import strict as zm
 from .engine import evaluate, maximise, seed_of, symbolic_zero
 
 __all__ = [
@@ -329,6 +330,10 @@ def _conclude(claim, f, X, L, R, score, finite, ev, residual):
                 return Verdict("fails", method, ev, ce)
         ev["rounding"] = f"{int(over.sum())} double-precision violation(s) (largest {worst:.3g}) vanished in {cert.HP_BITS}-bit ball arithmetic"
         ev[key] = float(np.nanmax(np.where(finite & ~over, score, -np.inf))) if (finite & ~over).any() else 0.0
+    if strict:
+        v = _strict_margin(claim, X, L, R, score, finite, ev, method)
+        if v is not None:
+            return v
     if bad.any():
         j = int(np.nonzero(bad)[0][0])
         ev["undefined_points"] = int(bad.sum())
@@ -339,6 +344,35 @@ def _conclude(claim, f, X, L, R, score, finite, ev, residual):
         return Verdict("holds", "evaluation", ev)
     ev.setdefault("not_proven", "no proof method applied")
     return Verdict("holds", method, ev)
+
+
+def _strict_margin(claim, X, L, R, score, finite, ev, method):
+    r"""A strict inequality not proven: fails at an exact touching point, or everywhere, or
+    is inconclusive at a margin within the tolerance of 0 (:mod:`.strict`); None to go on.
+
+    The candidates are the points of largest ``(l - r) / (1 + |l| + |r|)``; their snapped
+    exact neighbours are tried whatever the margin (a touching square's double margin
+    ``(x - x^*)^2`` may exceed the tolerance). ``l - r = 0`` identically is tried only
+    when the margin found is within the tolerance of 0.
+    """
+    d = claim.domain
+    if not finite.any():
+        return None
+    order = np.argsort(-np.where(finite, score, -np.inf))
+    order = order[finite[order]][:4]
+    ce, tried = zm.touching_inequality(claim, X[:, order])
+    if ce is not None:
+        ev["note"] = "the two sides meet at an exact point of the (closed) domain: the strict inequality fails there"
+        return Verdict("fails", "exact-point", ev, ce)
+    i = int(order[0])
+    if score[i] < -claim.tol:
+        return None
+    if claim.prove:
+        ce = zm.zero_everywhere(claim, X[:, i], min(claim.budget, 1.0))
+        if ce is not None:
+            return Verdict("fails", "polynomial-reduction", ev, ce)
+    ev["margin"] = zm.margin_evidence(d, -float(score[i]), d.point(X[:, i]) if d.nx else {}, claim.tol, tried, value=float(R[0, i] - L[0, i]))
+    return Verdict("inconclusive", method if d.nx else "evaluation", ev)
 
 
 def _hp_pair(claim, point):
@@ -721,6 +755,30 @@ class Definiteness(Claim):
         pt["u"] = u.tolist()
         return {"point": pt, "lhs": float(s * qf.mid()), "rhs": 0.0, "high_precision": {"bits": cert.HP_BITS, "uPu": cert.arb_str(s * qf)}}
 
+    def _strict_margin(self, X, mins, finite, ev, method):
+        r"""``pd``/``nd`` not proven: fails at an exact point (exact :math:`LDL^T`) or everywhere
+        (:math:`(P + P^T)/2` or its determinant identically 0), or is inconclusive when the
+        smallest relative eigenvalue found is within the tolerance of 0 (:mod:`.strict`)."""
+        d = self.domain
+        order = np.argsort(np.where(finite, mins, np.inf))
+        order = order[finite[order]][:4]
+        if order.size == 0:
+            return None
+        ce, tried = zm.touching_matrix(self, X[:, order])
+        if ce is not None:
+            ev["note"] = "the exact LDL^T of the symmetric part fails at an exact point of the (closed) domain"
+            return Verdict("fails", "exact-point", ev, ce)
+        i = int(order[0])
+        if mins[i] > self.tol:
+            return None
+        if self.prove:
+            ce = zm.singular_everywhere(self, X[:, i], self.budget)
+            if ce is not None:
+                return Verdict("fails", "polynomial-reduction", ev, ce)
+        value = ev.get("min_eigenvalue", ev.get("max_eigenvalue"))
+        ev["margin"] = zm.margin_evidence(d, float(mins[i]), d.point(X[:, i]), self.tol, tried, value=value)
+        return Verdict("inconclusive", method, ev)
+
     def _evaluate(self):
         d = self.domain
         self._check_free(self.P)
@@ -825,6 +883,10 @@ class Definiteness(Claim):
                 return Verdict("fails", method, ev, ce)
         if finite[cand[0]] and mins[cand[0]] <= (0.0 if strict else -self.tol):
             ev["rounding"] = "double-precision eigenvalue tests below 0 not confirmed by u^T P u in ball arithmetic"
+        if strict:
+            v = self._strict_margin(X, mins, finite, ev, method)
+            if v is not None:
+                return v
         if np.any(~finite):
             ev["undefined_points"] = int((~finite).sum())
             return Verdict("inconclusive", method, ev)
@@ -920,7 +982,8 @@ class Condition(Claim):
                 ce = v.counterexample
                 pt = ce["point"]
                 fa = ca.Function("c", [self.domain.x], [ca.densify(a), ca.densify(b)])(ca.DM(self.domain.flat(pt)))
-                ce = {"point": pt, "lhs": _fin(float(fa[0])), "rhs": _fin(float(fa[1])), "condition": c.label, "high_precision": ce.get("high_precision")}
+                ce = dict({"point": pt, "lhs": _fin(float(fa[0])), "rhs": _fin(float(fa[1])), "condition": c.label, "high_precision": ce.get("high_precision")},
+                          **{k: ce[k] for k in ("exact", "proof") if k in ce})
                 item["counterexample"] = ce
                 if first_fail is None:
                     first_fail = ce
