@@ -7,7 +7,9 @@ Two entry points:
   inputs and outputs with shapes, parameter-vector layouts, hashes), a ``Makefile``
   building ``libworkbench_gen.a``, ``libworkbench_gen.so`` and ``example``, and
   ``example.c``, a client that evaluates the controller (5.6)-(5.11) at a documented
-  state and prints ``tau``.
+  state and prints ``tau``. Functions above :data:`BUNDLE_O2_MAX_OPS` operations (a
+  design's ``closed_loop_jac``) are in ``workbench_gen_large.c``, compiled at ``-O0``
+  (``LARGE_CFLAGS``), declared in the one header ``workbench_gen.h``.
 * :func:`compiled` turns one ``casadi.Function`` into a ``casadi.external`` loaded from
   a shared library compiled with ``gcc -O2`` (cached by a hash of the generated source).
   The library also holds ``jac_<name>``, the Function's generated Jacobian, so that
@@ -114,6 +116,16 @@ BUNDLE_NAME = "workbench_gen"
 
 #: Flags the bundle must compile with (the Makefile's default CFLAGS).
 STRICT_CFLAGS = ("-std=c99", "-pedantic", "-Wall", "-Werror")
+
+#: A bundle function with more operations than this goes into ``workbench_gen_large.c``, which
+#: the Makefile compiles at ``-O0`` (``LARGE_CFLAGS``): gcc's time at -O2 grows fastest on these
+#: (a UR5 design's 30k-operation ``closed_loop_jac`` takes 18 s at -O2, 13 s at -O1, 2.5 s at -O0,
+#: the rest of the bundle 6 s at -O2). The simulator makes the same choice (:func:`ode_pair`).
+BUNDLE_O2_MAX_OPS = 20_000
+#: Base name of the source holding the functions above :data:`BUNDLE_O2_MAX_OPS`.
+LARGE_NAME = BUNDLE_NAME + "_large"
+#: Optimisation level of ``LARGE_NAME.c`` (the Makefile's ``LARGE_CFLAGS``).
+LARGE_OPT = "-O0"
 
 _CG_OPTIONS = {"with_header": True, "casadi_real": "double", "casadi_int": "long long int", "verbose": False}
 
@@ -471,20 +483,23 @@ ifeq ($(origin CC),default)
 CC = gcc
 endif
 CFLAGS ?= {cflags} -O2
+# {large}.c holds the functions too large for -O2 to pay (gcc's time; see functions.json "sources")
+LARGE_CFLAGS ?= {cflags} {large_opt}
 PICFLAGS = -fPIC
 AR ?= ar
 LDLIBS = -lm
+OBJS = {objs}
 
 all: lib{name}.a lib{name}.so example
 
 {name}.o: {name}.c {name}.h
 \t$(CC) $(CFLAGS) $(PICFLAGS) -c {name}.c -o {name}.o
+{large_rule}
+lib{name}.a: $(OBJS)
+\t$(AR) rcs lib{name}.a $(OBJS)
 
-lib{name}.a: {name}.o
-\t$(AR) rcs lib{name}.a {name}.o
-
-lib{name}.so: {name}.o
-\t$(CC) -shared {name}.o -o lib{name}.so $(LDLIBS)
+lib{name}.so: $(OBJS)
+\t$(CC) -shared $(OBJS) -o lib{name}.so $(LDLIBS)
 
 example: example.c {name}.h lib{name}.a
 \t$(CC) $(CFLAGS) example.c lib{name}.a $(LDLIBS) -o example
@@ -493,7 +508,7 @@ check: example
 \t./example
 
 clean:
-\trm -f {name}.o lib{name}.a lib{name}.so example
+\trm -f $(OBJS) lib{name}.a lib{name}.so example
 
 .PHONY: all check clean
 """
@@ -519,6 +534,39 @@ def _generate_sources(funs, folder, name=BUNDLE_NAME, with_jacobians=False, jac_
             cg.add(f.jacobian())
     cg.generate(str(folder) + os.sep)  # the argument is a path prefix
     return Path(folder) / f"{name}.c"
+
+
+def _bundle_sources(funs, folder):
+    """Generate the bundle's C into ``folder``: ``workbench_gen.c`` (functions up to
+    :data:`BUNDLE_O2_MAX_OPS` operations), ``workbench_gen_large.c`` (those above, if any) and
+    one header ``workbench_gen.h`` declaring all of them. Returns ``[{"file", "functions",
+    "opt"}, ...]`` (each source, its functions and the Makefile's optimisation level)."""
+    small = {k: f for k, f in funs.items() if f.n_instructions() <= BUNDLE_O2_MAX_OPS}
+    large = {k: f for k, f in funs.items() if k not in small}
+    if not small:  # the main source and header always exist
+        small, large = large, {}
+    _generate_sources(small, folder)
+    sources = [{"file": f"{BUNDLE_NAME}.c", "functions": list(small), "opt": "-O2"}]
+    if large:
+        _generate_sources(large, folder, name=LARGE_NAME)
+        folder = Path(folder)
+        extra = (folder / f"{LARGE_NAME}.h").read_text()
+        decls = extra.split("#define casadi_int long long int\n#endif\n", 1)[1].rsplit("#ifdef __cplusplus", 1)[0]
+        header = (folder / f"{BUNDLE_NAME}.h").read_text()
+        head, tail = header.rsplit("#ifdef __cplusplus", 1)
+        (folder / f"{BUNDLE_NAME}.h").write_text(f"{head}/* in {LARGE_NAME}.c: */\n{decls.lstrip()}#ifdef __cplusplus{tail}")
+        (folder / f"{LARGE_NAME}.h").unlink()
+        sources.append({"file": f"{LARGE_NAME}.c", "functions": list(large), "opt": LARGE_OPT})
+    return sources
+
+
+def _makefile(sources):
+    large = len(sources) > 1
+    rule = (f"\n{LARGE_NAME}.o: {LARGE_NAME}.c\n\t$(CC) $(LARGE_CFLAGS) $(PICFLAGS) -c {LARGE_NAME}.c -o {LARGE_NAME}.o\n"
+            if large else "")
+    objs = " ".join(s["file"][:-2] + ".o" for s in sources)
+    return _MAKEFILE.format(name=BUNDLE_NAME, cflags=" ".join(STRICT_CFLAGS), large=LARGE_NAME, large_opt=LARGE_OPT,
+                            objs=objs, large_rule=rule)
 
 
 def generate_bundle(robot, out_dir, *, functions=None, design=None):
@@ -554,11 +602,11 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
     inputs, defaulted = _example(robot, example_fun, design)
     with atomic_output_dir(out_dir, command="workbench codegen") as tmp:
         try:
-            _generate_sources(funs, tmp)
+            sources = _bundle_sources(funs, tmp)
             example = _example_c(example_fun, inputs, robot.name, f"{BUNDLE_NAME}.h",
                                  "the design's default point" if design is not None else "the documented model state")
             (tmp / "example.c").write_text(example)
-            (tmp / "Makefile").write_text(_MAKEFILE.format(name=BUNDLE_NAME, cflags=" ".join(STRICT_CFLAGS)))
+            (tmp / "Makefile").write_text(_makefile(sources))
         except OSError as exc:
             raise WorkbenchError(f"cannot write the bundle into {out_dir}: {exc.strerror or exc}") from None
         manifest = {
@@ -573,6 +621,7 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
             "casadi_version": ca.__version__,
             "codegen_options": _CG_OPTIONS,
             "cflags": list(STRICT_CFLAGS),
+            "sources": sources,
             "functions": [_describe(f) for f in funs.values()],
             "parameter_layouts": parameter_layouts(design, list(funs)),
             "state_layouts": state_layouts(design, list(funs)),
@@ -586,7 +635,7 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
                 },
             },
             "sha256": {
-                fn: _sha256(tmp / fn) for fn in (f"{BUNDLE_NAME}.c", f"{BUNDLE_NAME}.h", "example.c")
+                fn: _sha256(tmp / fn) for fn in [s["file"] for s in sources] + [f"{BUNDLE_NAME}.h", "example.c"]
             },
         }
         (tmp / "functions.json").write_text(json.dumps(manifest, indent=2) + "\n")

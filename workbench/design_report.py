@@ -8,11 +8,18 @@ Sections, each built from a live computation (nothing typed):
 * **simulation** -- the design simulated with CVODES on the generated C (figures, summary);
 * **generated code** -- the C bundle of the design: its functions, the example client built
   with ``make`` and run, its output compared with the CasADi virtual machine, and the hashes.
+  The bundle is generated right after the model section and gcc compiles it in the background
+  while the claims and the simulation are built (:class:`BundleBuild`); the section comes last.
+
+``timings.json`` records each section's wall time (``codegen``: generating the bundle plus
+waiting for gcc and running the example) and the whole command's.
 """
 from __future__ import annotations
 
+import os
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -92,22 +99,59 @@ def simulation_section(design, quick=False):
     return s
 
 
-def codegen_section(design):
-    from .codegen import generate_bundle
+class BundleBuild:
+    """The design's C bundle generated into a temporary folder and ``make -jN example`` started
+    in the background: gcc (the report's longest step) runs while the other sections are built.
+    :meth:`finish` waits for it and runs ``./example``; :meth:`close` stops it and removes the folder."""
 
+    def __init__(self, design):
+        from .codegen import generate_bundle
+
+        self.proc = None
+        self._tmp = tempfile.TemporaryDirectory(prefix="wb-design-bundle-")
+        try:
+            self.out = Path(self._tmp.name) / "bundle"
+            self.manifest = generate_bundle(design.robot, self.out, design=design)
+            self._log = Path(self._tmp.name) / "make.log"
+            with open(self._log, "w") as log:  # a file, not a pipe: nobody reads it while make runs
+                self.proc = subprocess.Popen(["make", f"-j{max(1, os.cpu_count() or 1)}", "example"], cwd=self.out,
+                                             stdout=log, stderr=subprocess.STDOUT, text=True)
+        except BaseException:
+            self.close()
+            raise
+
+    def finish(self):
+        """(the bundle's functions.json, what ./example printed); the folder is removed."""
+        try:
+            if self.proc.wait() != 0:
+                last = (self._log.read_text().strip().splitlines() or ["?"])[-1]
+                raise WorkbenchError(f"the design's bundle does not build: {last}")
+            run = subprocess.run(["./example"], cwd=self.out, capture_output=True, text=True, timeout=60)
+            if run.returncode != 0:
+                raise WorkbenchError(f"the design's example client failed: {run.stderr.strip()[:200]}")
+            return self.manifest, run.stdout
+        finally:
+            self.close()
+
+    def close(self):
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        self._tmp.cleanup()
+
+
+def start_codegen(design):
+    """Generate the design's bundle and start compiling it (:class:`BundleBuild`)."""
+    return BundleBuild(design)
+
+
+def codegen_section(design, build=None):
+    """The generated-code section; ``build``: a :class:`BundleBuild` started earlier (default: start one now)."""
     s = Section("codegen", "Generated code", "The design's C bundle (workbench codegen --design): the example client "
                 "is built with make and run; its printed outputs are compared with the CasADi virtual machine.")
-    with tempfile.TemporaryDirectory(prefix="wb-design-bundle-") as tmp:
-        out = Path(tmp) / "bundle"
-        man = generate_bundle(design.robot, out, design=design)
-        mk = subprocess.run(["make", "example"], cwd=out, capture_output=True, text=True)
-        if mk.returncode != 0:
-            raise WorkbenchError(f"the design's bundle does not build: {(mk.stderr.strip().splitlines() or ['?'])[-1]}")
-        run = subprocess.run(["./example"], cwd=out, capture_output=True, text=True, timeout=60)
-        if run.returncode != 0:
-            raise WorkbenchError(f"the design's example client failed: {run.stderr.strip()[:200]}")
+    man, stdout = (build if build is not None else start_codegen(design)).finish()
     printed = {}
-    for line in run.stdout.splitlines():
+    for line in stdout.splitlines():
         k, _, v = line.partition(" = ")
         printed[k] = np.array([float(x) for x in v.split()])
     ex = man["example"]
@@ -128,14 +172,35 @@ def codegen_section(design):
     return s
 
 
-def design_sections(design, *, quick=False, progress=None):
-    """The report's sections for ``design`` (module docstring)."""
+def design_sections(design, *, quick=False, progress=None, times=None):
+    """The report's sections for ``design`` (module docstring); ``times`` (a dict) receives each
+    section's wall time, s."""
     progress = progress or (lambda name: None)
-    out = []
-    for name, build in (("model", lambda: model_section(design)), ("claims", lambda: claims_section(design)),
-                        ("simulation", lambda: simulation_section(design, quick)), ("codegen", lambda: codegen_section(design))):
-        progress(name)
-        out.append(build())
+    times = {} if times is None else times
+    out, bundle = [], {}
+
+    def timed(name, build):
+        t0 = time.perf_counter()
+        value = build()
+        times[name] = times.get(name, 0.0) + time.perf_counter() - t0
+        return value
+
+    def start():  # generate the C now; gcc compiles it while claims and simulation are built
+        progress("codegen (generating; compiling in the background)")
+        bundle["build"] = start_codegen(design)
+
+    try:
+        for name, build in (("model", lambda: model_section(design)), ("codegen", start),
+                            ("claims", lambda: claims_section(design)), ("simulation", lambda: simulation_section(design, quick)),
+                            ("codegen", lambda: codegen_section(design, bundle.pop("build")))):
+            if build is not start:
+                progress(name)
+            section = timed(name, build)
+            if section is not None:
+                out.append(section)
+    finally:
+        if bundle.get("build") is not None:  # an earlier section failed: stop gcc, remove the folder
+            bundle.pop("build").close()
     return out
 
 
@@ -147,8 +212,10 @@ def build_design_report(design_file, out, *, quick=False, progress=None):
     from .output import check_output_dir
 
     check_output_dir(out)  # refuse before the work, not after
+    started = time.perf_counter()
     design = load_design(design_file)
-    sections = design_sections(design, quick=quick, progress=progress)
+    times = {"load design": time.perf_counter() - started}
+    sections = design_sections(design, quick=quick, progress=progress, times=times)
     meta = {"title": f"Design report: {design.name}", "subtitle": design.title or f"{design.name} on robot '{design.robot.name}'",
             "command": f"workbench report --design {Path(design_file).name}" + (" --quick" if quick else "")}
-    return write_report(out, sections, meta)
+    return write_report(out, sections, meta, section_seconds=times, started=started)

@@ -289,7 +289,8 @@ DIGITS = 10
 CHECK_RTOL, CHECK_ATOL = 1e-6, 1e-9
 
 
-def _sections(quick, progress, rs):
+def _sections(quick, progress, rs, times=None):
+    """Build the study's sections; ``times`` (a dict) receives each section's wall time, s."""
     built = {}
     for name in rs.SECTION_NAMES:
         build = getattr(rs, f"{name}_section")
@@ -297,7 +298,10 @@ def _sections(quick, progress, rs):
         progress(name, "start", 0.0)
         kwargs = {"progress": (lambda frac, label, _n=name: progress(_n, label, frac))} if name in rs.PROGRESS_SECTIONS else {}
         built[name] = build(quick=quick, **kwargs)
-        progress(name, "done", time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        if times is not None:
+            times[name] = dt
+        progress(name, "done", dt)
     return [built[n] for n in rs.ORDER]
 
 
@@ -337,26 +341,35 @@ def build_report(out=None, *, study=None, quick=False, progress=None):
     study = study or default_study()
     if not study:
         raise WorkbenchError("no study given and no [tool.workbench] study in pyproject.toml")
+    started = time.perf_counter()
     rs = study_module(study)
     progress = progress or (lambda name, label, x: None)
     target = Path("reports") / study if out is None else out
     check_output_dir(target)  # refuse before the work, not after
-    sections = _sections(quick, progress, rs)
+    times = {}
+    sections = _sections(quick, progress, rs, times)
     cmd = "workbench report" + (" --quick" if quick else "")
     meta = dict(rs.META, command=cmd)
-    return write_report(target, sections, meta)
+    return write_report(target, sections, meta, section_seconds=times, started=started)
 
 
-def write_report(out, sections, meta):
-    """Write ``sections`` as ``index.html``, ``README.md``, ``data/`` and ``figures/`` into ``out`` (atomically)."""
+def write_report(out, sections, meta, *, section_seconds=None, started=None):
+    """Write ``sections`` as ``index.html``, ``README.md``, ``data/`` and ``figures/`` into ``out`` (atomically).
+
+    ``timings.json`` (machine-dependent, not committed) records the wall time of each section
+    (``section_seconds``: {name: s}, measured by the caller while building them), of writing the
+    folder, and ``total_seconds``: from ``started`` (a ``time.perf_counter()`` reading taken when
+    the build began) to the end of writing; without ``started``, the sections' sum plus the writing.
+    """
     from . import __version__
 
     t0 = time.perf_counter()
+    section_seconds = {k: round(float(v), 3) for k, v in (section_seconds or {}).items()}
     meta = dict(meta)
     meta.setdefault("version", __version__)
     meta.setdefault("subtitle", "")
     cmd = meta.get("command", "workbench report")
-    timings = {"command": cmd, "total_seconds": None, "values": {}}
+    timings = {"command": cmd, "total_seconds": None, "sections": section_seconds, "write_seconds": None, "values": {}}
     out = Path(out)
     with atomic_output_dir(out, command=cmd) as tmp:
         try:
@@ -380,7 +393,10 @@ def write_report(out, sections, meta):
                         (tmp / "data" / f"{b.name}.json").write_text(json.dumps(d, indent=2, default=_jsonable) + "\n")
             (tmp / "index.html").write_text(render_html(sections, meta))
             (tmp / "README.md").write_text(render_markdown(sections, meta))
-            timings["total_seconds"] = round(time.perf_counter() - t0, 1)
+            t1 = time.perf_counter()
+            timings["write_seconds"] = round(t1 - t0, 3)
+            total = t1 - started if started is not None else sum(section_seconds.values()) + (t1 - t0)
+            timings["total_seconds"] = round(total, 3)
             (tmp / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")
         except OSError as exc:
             raise WorkbenchError(f"cannot write report folder {out}: {exc.strerror or exc}") from None
