@@ -9,7 +9,10 @@ Two entry points:
   ``example.c``, a client that evaluates the controller (5.6)-(5.11) at a documented
   state and prints ``tau``. Functions above :data:`BUNDLE_O2_MAX_OPS` operations (a
   design's ``closed_loop_jac``) are in ``workbench_gen_large.c``, compiled at ``-O0``
-  (``LARGE_CFLAGS``), declared in the one header ``workbench_gen.h``.
+  (``LARGE_CFLAGS``), declared in the one header ``workbench_gen.h``. With a design the
+  bundle also holds the design's fixed-rate step ``controller_step`` in its own
+  ``controller_step.c/.h`` (``--step-method``, default euler), its ``"controller_step"``
+  section in ``functions.json``, and ``deploy.c`` (``make deploy``; :mod:`workbench.codegen_step`).
 * :func:`compiled` turns one ``casadi.Function`` into a ``casadi.external`` loaded from
   a shared library compiled with ``gcc -O2`` (cached by a hash of the generated source).
   The library also holds ``jac_<name>``, the Function's generated Jacobian, so that
@@ -569,7 +572,7 @@ def _makefile(sources):
                             objs=objs, large_rule=rule)
 
 
-def generate_bundle(robot, out_dir, *, functions=None, design=None):
+def generate_bundle(robot, out_dir, *, functions=None, design=None, step_method=None, substeps=None):
     """Write the self-contained C bundle of ``robot`` (and ``design``) into ``out_dir`` (atomically).
 
     Parameters
@@ -583,7 +586,17 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
         See :func:`bundle_functions`.
     design : workbench.Design, optional
         Adds ``controller``, ``observer`` (if any), ``closed_loop_rhs`` and ``closed_loop_jac``;
-        ``example.c`` then calls ``controller`` at the design's default point.
+        ``example.c`` then calls ``controller`` at the design's default point. The bundle also
+        gets the design's fixed-rate step ``controller_step`` (``controller_step.c/.h``, in the
+        libraries), its ``"controller_step"`` section in ``functions.json``, ``deploy.c`` and
+        ``make deploy`` (:mod:`workbench.codegen_step`).
+    step_method : {"euler", "rk4", "zoh"}, optional
+        How ``controller_step`` integrates the observer's and controller's states over one
+        period (:func:`workbench.discrete.discretize`). Default ``"euler"``; a design that has
+        no euler step (an observer whose estimates depend on ``tau``) then gets none and
+        ``functions.json`` says why (``"controller_step": {"skipped": ...}``). Needs a design.
+    substeps : int, optional
+        RK4 steps per period (``step_method="rk4"`` only).
 
     Returns
     -------
@@ -598,6 +611,13 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
 
         check_nominal_mass_matrix(design, design.closed_loop(), design.grid(), design.parameter_values())
     funs = bundle_functions(robot, functions, design)
+    step = None
+    if design is not None:  # the fixed-rate step, checked (zoh on a nonlinear design...) before writing
+        from .codegen_step import prepare_step
+
+        step = prepare_step(design, step_method, substeps)
+    elif step_method is not None or substeps is not None:
+        raise WorkbenchError("a step method needs a design (--design or --scenario), not a robot alone")
     example_fun = funs.get("controller") or next(iter(funs.values()))
     inputs, defaulted = _example(robot, example_fun, design)
     with atomic_output_dir(out_dir, command="workbench codegen") as tmp:
@@ -607,6 +627,9 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
                                  "the design's default point" if design is not None else "the documented model state")
             (tmp / "example.c").write_text(example)
             (tmp / "Makefile").write_text(_makefile(sources))
+            if step is not None and not isinstance(step, str):
+                step.write(tmp)
+                (tmp / "Makefile").write_text(step.makefile((tmp / "Makefile").read_text(), BUNDLE_NAME))
         except OSError as exc:
             raise WorkbenchError(f"cannot write the bundle into {out_dir}: {exc.strerror or exc}") from None
         manifest = {
@@ -638,6 +661,11 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None):
                 fn: _sha256(tmp / fn) for fn in [s["file"] for s in sources] + [f"{BUNDLE_NAME}.h", "example.c"]
             },
         }
+        if isinstance(step, str):
+            manifest["controller_step"] = {"skipped": step}
+        elif step is not None:
+            manifest["controller_step"] = step.section()
+            manifest["sha256"].update({fn: _sha256(tmp / fn) for fn in step.files()})
         (tmp / "functions.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
 
@@ -1020,7 +1048,10 @@ def ode_function(rhs_fun, wrt="x", **compile_kw):
               help="A design file (design() -> workbench.Design): its controller, observer and closed loop too.")
 @click.option("--scenario", default=None, help="A scenario (name or TOML): its design's functions.")
 @click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path), help="Output folder.")
-def codegen_command(source, design_file, scenario, out_dir):
+@click.option("--step-method", type=click.Choice(["euler", "rk4", "zoh"]), default=None,
+              help="How controller_step integrates the observer/controller states over a period (default: euler).")
+@click.option("--substeps", type=click.IntRange(min=1), default=None, help="RK4 steps per period (--step-method rk4).")
+def codegen_command(source, design_file, scenario, out_dir, step_method, substeps):
     """Generate the self-contained C bundle (sources, header, Makefile, example)."""
     from .model.robots import load_robot
 
@@ -1035,6 +1066,9 @@ def codegen_command(source, design_file, scenario, out_dir):
         if runner is not None:
             if not hasattr(runner, "codegen_scenario"):
                 raise WorkbenchError(f"scenario {scenario}: its runner has no codegen_scenario()")
+            if step_method is not None or substeps is not None:
+                raise WorkbenchError(f"scenario {scenario}: its runner writes its own bundle; --step-method and "
+                                     "--substeps are for a design (--design FILE, or a scenario that resolves to one)")
             runner.codegen_scenario(scenario, out_dir, echo=click.echo)
             return
         sc = scn.load_scenario(scenario)
@@ -1048,10 +1082,17 @@ def codegen_command(source, design_file, scenario, out_dir):
     if design is None and not source:
         raise WorkbenchError("give --robot SOURCE, --design FILE or --scenario NAME")
     robot = design.robot if design is not None else load_robot(source)
-    manifest = generate_bundle(robot, out_dir, design=design)
+    manifest = generate_bundle(robot, out_dir, design=design, step_method=step_method, substeps=substeps)
     what = f"design '{design.name}'" if design is not None else f"robot '{robot.name}'"
     click.echo(f"wrote {out_dir} for {what} (casadi {manifest['casadi_version']})")
     width = max(len(f["name"]) for f in manifest["functions"])
     for f in manifest["functions"]:
         ins = ", ".join(i["name"] for i in f["inputs"])
         click.echo(f"  {f['name']:<{width}}  {f['instructions']:>7d} operations  ({ins})")
+    st = manifest.get("controller_step")
+    if st and "skipped" not in st:
+        sub = f", {st['substeps']} substeps" if st["substeps"] != 1 else ""
+        click.echo(f"  controller_step ({st['method']}{sub}) {st['instructions']:>7d} operations  "
+                   f"(dt, t, y, yd, qr, qrd, qrdd, z, p); deploy.c: make deploy")
+    elif st:
+        click.echo(f"  controller_step skipped: {st['skipped']}")

@@ -192,7 +192,7 @@ def discretize(design, method="euler", *, substeps=1):
         qc, qdc = estimates(s, zz, tau_s)
         args = [s, qc, qdc, qr, qrd, qrdd] + ([zz[nzo:]] if nzc else []) + [pc]
         out = cfn(*args)
-        tau = out[0]
+        tau = out[0] if cfn.n_out() > 1 else out  # a one-output Function returns the SX itself
         zc_dot = out[1] if nzc else ca.SX(0, 1)
         return tau, zc_dot
 
