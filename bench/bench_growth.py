@@ -125,18 +125,26 @@ t0 = time.monotonic()
 robot = bg._load({target!r}, {folder!r})
 man = cg.generate_bundle(robot, Path({folder!r}) / "whole")
 t1 = time.monotonic()
-p = subprocess.run(["gcc", "-O2", "-fPIC", "-shared", str(Path({folder!r}) / "whole" / "workbench_gen.c"),
-                    "-o", str(Path({folder!r}) / "whole" / "lib.so"), "-lm"], capture_output=True, text=True)
+whole = Path({folder!r}) / "whole"
+ok, objs = True, []
+for s in man["sources"]:  # each source at the Makefile's level (-O2; functions above BUNDLE_O2_MAX_OPS at -O0)
+    o = whole / (s["file"][:-2] + ".o")
+    p = subprocess.run(["gcc", s["opt"], "-fPIC", "-c", str(whole / s["file"]), "-o", str(o)], capture_output=True, text=True)
+    ok, objs = ok and p.returncode == 0, objs + [str(o)]
+if ok:
+    p = subprocess.run(["gcc", "-shared", *objs, "-o", str(whole / "lib.so"), "-lm"], capture_output=True, text=True)
+    ok = p.returncode == 0
 t2 = time.monotonic()
 print(json.dumps({{"generate_s": round(t1 - t0, 2), "gcc_s": round(t2 - t1, 2), "total_s": round(t2 - t0, 2),
-                  "gcc_ok": p.returncode == 0,
-                  "c_bytes": (Path({folder!r}) / "whole" / "workbench_gen.c").stat().st_size,
+                  "gcc_ok": ok,
+                  "c_bytes": sum((whole / s["file"]).stat().st_size for s in man["sources"]),
+                  "sources": {{s["file"]: s["opt"] for s in man["sources"]}},
                   "functions": [f["name"] for f in man["functions"]]}}))
 """
 
 
 def build_whole_bundle(target, folder, budget=WHOLE_BUDGET_S):
-    """``workbench codegen`` (model + control Functions) plus gcc -O2, in a subprocess
+    """``workbench codegen`` (model + control Functions) plus gcc (each source at its Makefile level), in a subprocess
     stopped at ``budget`` seconds."""
     import signal
 
