@@ -58,6 +58,9 @@ class Design:
         Output grid (default ``horizon / 2000``).
     solver : dict, optional
         CVODES ``abstol``, ``reltol``, ``max_num_steps``.
+    sampling, sensor, actuator : dict, optional
+        Sampled-data settings (:mod:`workbench.sampled`): with any of them, ``wb.simulate``
+        runs the controller at a fixed rate on the continuous plant.
     name, title : str
     """
 
@@ -79,6 +82,9 @@ class Design:
     name: str = "design"
     title: str = ""
     source: str | None = None
+    sampling: dict | None = None
+    sensor: dict | None = None
+    actuator: dict | None = None
 
     def __post_init__(self):
         from .model.robots import Robot, load_robot
@@ -102,6 +108,12 @@ class Design:
         bad = set(self.solver) - set(DEFAULT_SOLVER)
         if bad:
             raise WorkbenchError(f"design {self.name}: unknown solver key(s) {', '.join(sorted(bad))}")
+        if self.sampling is not None or self.sensor is not None or self.actuator is not None:
+            from .sampled import table_errors
+
+            errors = table_errors({"sampling": self.sampling, "sensor": self.sensor, "actuator": self.actuator}, self.robot.nv)
+            if errors:
+                raise WorkbenchError(f"design {self.name}: " + "; ".join(errors))
         self._cl = None
 
     # ------------------------------------------------------------------
@@ -163,6 +175,20 @@ class Design:
         from .discrete import discretize
 
         return discretize(self, method, substeps=substeps)
+
+    def rate_limits(self, rate=None, *, samples=None, substeps=1):
+        """The largest stable period per step method, of the observer and of the sampled-data
+        loop (and the noise gain at ``rate``): :func:`workbench.rates.rate_limits`."""
+        from .rates import rate_limits
+
+        return rate_limits(self, rate, samples=samples, substeps=substeps)
+
+    def linearize(self, t=0.0, x=None):
+        """The closed loop linearized about the reference at ``t`` (or about ``x``) as a
+        ``control.StateSpace``: :func:`workbench.rates.linearize`."""
+        from .rates import linearize
+
+        return linearize(self, t, x)
 
     def solver_options(self):
         s = dict(DEFAULT_SOLVER)
@@ -322,6 +348,7 @@ def design_from_scenario(sc):
         saturation=sat.get("u_max") if sat else None, payload=plant.get("payload"), initial={},
         params={}, grid_step=sc.get("grid_step"), solver=dict(sc.get("solver", {})), name=name,
         title=sc.get("title", ""), source=sc.get("path"),
+        sampling=sc.get("sampling"), sensor=sc.get("sensor"), actuator=sc.get("actuator"),
     )
     # every wrong key, size and value of the file in one message
     cl = d.closed_loop()

@@ -15,6 +15,8 @@ A scenario file (``tomllib``) has the top-level keys ``title``, ``description``,
 * ``[initial]``: ``q``, ``qd`` (plant) and component states by name (``ahat = 0.02``), or
   ``<state>_offset`` for an observer state that starts at the plant's value;
 * ``[solver]``: ``abstol``, ``reltol``, ``max_num_steps`` (CVODES, BDF);
+* ``[sampling]``, ``[sensor]``, ``[actuator]``: a sampled-data run (the controller at a fixed
+  rate, encoder quantization and noise, delay, actuator limits; :mod:`workbench.sampled`);
 
 or, for a comparison, ``compare = ["scenario-a", "scenario-b"]``. ``extends = "name"`` starts
 from another scenario (looked up beside the file, then in :data:`SCENARIO_DIR`) and overrides
@@ -57,7 +59,7 @@ SCENARIO_DIR = _study_scenarios()
 
 COMPONENT_TABLES = ("controller", "observer", "reference", "disturbance")
 TOP_KEYS = {"title", "description", "extends", "robot", "horizon", "grid_step", "compare"}
-TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver"}
+TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver", "sampling", "sensor", "actuator"}
 SOLVER_KEYS = {"abstol", "reltol", "max_num_steps"}
 PLANT_KEYS = {"theta", "payload"}
 
@@ -253,6 +255,9 @@ def validate(sc):
     bad = set(sat) - {"u_max"}
     if bad:
         errors.append(f"unknown [saturation] key(s) {', '.join(sorted(bad))} (known: u_max)")
+    from .sampled import table_errors
+
+    errors += table_errors({k: sc.get(k) for k in ("sampling", "sensor", "actuator") if isinstance(sc.get(k), dict)})
     if errors:
         raise WorkbenchError(f"scenario {name}: " + "; ".join(errors))
     return sc

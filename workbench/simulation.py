@@ -66,6 +66,7 @@ class SimulationResult:
     runs: dict = field(default_factory=dict)
     closed_loop: object = None
     out: object = None
+    samples: dict = None
 
 
 # ---------------------------------------------------------------------------
@@ -289,6 +290,9 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     if not isinstance(design, Design):
         raise WorkbenchError(f"simulate() needs a workbench.Design, got {type(design).__name__}")
     ov = dict(overrides or {})
+    from .sampled import TABLES as SAMPLED_TABLES, resolve_settings
+
+    sampled = {k: ov.pop(k) for k in SAMPLED_TABLES if k in ov}
     bad = set(ov) - DESIGN_OVERRIDES - BLOCK_OVERRIDES
     if bad:
         raise WorkbenchError(f"design {design.name}: unknown override(s) {', '.join(sorted(bad))}; known: "
@@ -315,6 +319,9 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     if breaks:
         grid = np.union1d(grid, breaks)
     check_nominal_mass_matrix(design, cl, grid, p)
+    settings = resolve_settings(design, **sampled)  # None: a continuous run
+    if settings is not None:
+        return _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress, backend)
     wall0 = time.perf_counter()
     if backend == "vm":
         rhs, kind = cl.rhs, "vm"
@@ -327,6 +334,34 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     X, stats = integrate(rhs, x0, p, grid, breaks=breaks, solver=solver, progress=progress, split_state=cl.split_state)
     wall = time.perf_counter() - wall1
     sig = _signals(cl, grid, X, p, outputs=compiled_outputs(cl) if kind == "c" else None)
+    parameters, truth = _parameters(design, cl, p, x0, grid, breaks, solver)
+    summary = _summary(grid, sig, cl, truth, stats, kind, wall, wall_build)
+    return SimulationResult(design.name, grid, sig, parameters, summary, closed_loop=cl)
+
+
+def _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress, backend):
+    """A sampled-data run (:mod:`workbench.sampled`) as a :class:`SimulationResult` with ``samples``."""
+    from .sampled import run_sampled, sampled_summary, settings_record
+
+    sig, samples, info = run_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress=progress, backend=backend)
+    parameters, truth = _parameters(design, cl, p, x0, grid, breaks, solver)
+    rec = settings_record(settings)
+    parameters["sampling"] = {k: rec[k] for k in ("rate", "dt", "method", "substeps", "delay", "plant_solver")}
+    parameters["sensor"] = {k: rec[k] for k in ("encoder_counts", "linear_resolution", "noise_std", "velocity_noise_std", "seed")}
+    parameters["actuator"] = {k: rec[k] for k in ("u_max", "rate_limit")}
+    parameters["solver"]["method"] = (f"cvodes {'Adams, functional iteration' if settings['plant_solver'] == 'adams' else 'BDF, Newton (direct), exact Jacobian'}"
+                                      " between events (torque held)")
+    with np.errstate(invalid="ignore"):
+        summary = _summary(grid, sig, cl, truth, info["stats"], info["backend"], info["wall"], info["wall_build"])
+    summary = sampled_summary(summary, samples, info, settings)
+    res = SimulationResult(design.name, grid, sig, parameters, summary, closed_loop=cl)
+    res.samples = samples
+    return res
+
+
+def _parameters(design, cl, p, x0, grid, breaks, solver):
+    """``(res.parameters, true values)`` of a run."""
+    T = float(grid[-1])
     values = cl.unpack_params(p)
     truth = {}
     for role, rc in cl.components.items():
@@ -346,8 +381,7 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
         "solver": {**solver, "method": "cvodes BDF, Newton (direct), exact Jacobian"},
         "breaks": [float(b) for b in breaks],
     }
-    summary = _summary(grid, sig, cl, truth, stats, kind, wall, wall_build)
-    return SimulationResult(design.name, grid, sig, parameters, summary, closed_loop=cl)
+    return parameters, truth
 
 
 def check_nominal_mass_matrix(design, cl, grid, p, *, samples=101):
@@ -615,6 +649,13 @@ def _write_run(res, folder):
         cols += [f"{k}{i + 1}" if a.shape[1] > 1 else k for i in range(a.shape[1])]
         data.append(a)
     np.savetxt(folder / "trajectory.csv", np.hstack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+    if res.samples is not None:  # a sampled-data run: what the controller read, computed and applied
+        cols, data = ["t"], [res.samples["t"][:, None]]
+        for k in ("y", "yd", "tau_c", "tau", "z"):
+            a = res.samples[k]
+            cols += [f"{k}{i + 1}" for i in range(a.shape[1])]
+            data.append(a)
+        np.savetxt(folder / "samples.csv", np.hstack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
     (folder / "summary.json").write_text(
         json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2, default=_json_default) + "\n"
     )
@@ -881,9 +922,28 @@ def _json_default(o):
 @click.option("--out", "out_dir", default=None, type=click.Path(path_type=Path),
               help="Output folder [default: simulations/<scenario or design>].")
 @click.option("--list", "list_only", is_flag=True, help="List the known scenarios and exit.")
-def simulate_command(scenario, design_file, out_dir, list_only):
+@click.option("--rate", type=float, default=None, help="Sampled-data run: the controller's rate (Hz) [sampling.rate].")
+@click.option("--step-method", type=click.Choice(["euler", "rk4", "zoh"]), default=None,
+              help="Discretization of the controller and observer [sampling.method, default rk4].")
+@click.option("--substeps", type=int, default=None, help="RK4 steps per period [sampling.substeps].")
+@click.option("--delay", type=float, default=None, help="Computation delay in whole samples [sampling.delay].")
+@click.option("--encoder-counts", type=float, default=None, help="Encoder counts per revolution, 0 = exact [sensor.encoder_counts].")
+@click.option("--noise-std", type=float, default=None, help="Position noise std (rad) [sensor.noise_std].")
+@click.option("--velocity-noise-std", type=float, default=None, help="Velocity noise std (rad/s) [sensor.velocity_noise_std].")
+@click.option("--seed", type=int, default=None, help="Seed of the sensor noise [sensor.seed].")
+@click.option("--u-max", default=None, help="Actuator saturation (N m): V or V1,V2,... [actuator.u_max].")
+@click.option("--rate-limit", default=None, help="Actuator rate limit (N m/s): V or V1,V2,... [actuator.rate_limit].")
+def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, encoder_counts,
+                     noise_std, velocity_noise_std, seed, u_max, rate_limit):
     """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
-    generated C; write trajectory.csv, summary.json, figures."""
+    generated C; write trajectory.csv, summary.json, figures.
+
+    Any of --rate, --step-method, --delay, --encoder-counts, --noise-std, --seed, --u-max, --rate-limit
+    makes it a sampled-data run (the discrete controller at a fixed rate on the continuous plant; see
+    workbench.sampled); they go over the scenario's [sampling], [sensor], [actuator] tables."""
+    sampled = _sampled_options(rate=rate, method=step_method, substeps=substeps, delay=delay,
+                               encoder_counts=encoder_counts, noise_std=noise_std,
+                               velocity_noise_std=velocity_noise_std, seed=seed, u_max=u_max, rate_limit=rate_limit)
     if list_only:
         for nm in scn.list_scenarios():
             try:
@@ -920,20 +980,61 @@ def simulate_command(scenario, design_file, out_dir, list_only):
             bar.n = min(total, state["done"] + t)
             bar.refresh()
 
-        if design_file:
-            res = simulate(design, out, progress=progress)
+        import warnings
+
+        from .sampled import SampledDataWarning
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", SampledDataWarning)
+            if design_file:
+                res = simulate(design, out, progress=progress, **sampled)
+            else:
+                res = run_scenario(scenario, out=out, progress=progress, **sampled)
+    for w in caught:
+        if issubclass(w.category, SampledDataWarning):
+            click.echo(f"workbench: warning: {w.message}", err=True)
         else:
-            res = run_scenario(scenario, out=out, progress=progress)
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     s = res.summary
     if res.runs:
         for nm, r in res.runs.items():
             click.echo(f"{nm}: peak |tau| = {_fmtv(r.summary['peak_abs_tau'])} N m, "
                        f"rms tracking error = {_fmtv(r.summary['rms_tracking_error'])} rad")
     else:
-        click.echo(f"{res.name}: backend {s['backend']}, {s['solver_stats'].get('nsteps', '?')} steps, "
-                   f"{s['wall_time_s']:.2f} s wall; peak |tau| = {_fmtv(s['peak_abs_tau'])} N m; "
-                   f"rms tracking error = {_fmtv(s['rms_tracking_error'])} rad")
+        if res.samples is not None:
+            sp = s["sampling"]
+            click.echo(f"{res.name}: sampled at {sp['rate']:g} Hz ({sp['method']}, delay {sp['delay']}), "
+                       f"{s['n_samples']} samples, backend {s['backend']}, {s['wall_time_s']:.2f} s wall; status {s['status']}; "
+                       f"peak |tau| = {_fmtv(s['peak_abs_tau'])} N m; rms tracking error = {_fmtv(s['rms_tracking_error'])} rad")
+        else:
+            click.echo(f"{res.name}: backend {s['backend']}, {s['solver_stats'].get('nsteps', '?')} steps, "
+                       f"{s['wall_time_s']:.2f} s wall; peak |tau| = {_fmtv(s['peak_abs_tau'])} N m; "
+                       f"rms tracking error = {_fmtv(s['rms_tracking_error'])} rad")
     click.echo(f"wrote {out}")
+
+
+def _sampled_options(**kw):
+    """The CLI's sampled-data flags as ``{"sampling": {...}, "sensor": {...}, "actuator": {...}}``
+    (only the tables with a flag given)."""
+    def vec(text, what):
+        if text is None:
+            return None
+        try:
+            v = [float(x) for x in str(text).split(",")]
+        except ValueError:
+            raise WorkbenchError(f"--{what} must be a number or comma-separated numbers, got {text!r}") from None
+        return v[0] if len(v) == 1 else v
+
+    tabs = {"sampling": {"rate": kw["rate"], "method": kw["method"], "substeps": kw["substeps"], "delay": kw["delay"]},
+            "sensor": {"encoder_counts": kw["encoder_counts"], "noise_std": kw["noise_std"],
+                       "velocity_noise_std": kw["velocity_noise_std"], "seed": kw["seed"]},
+            "actuator": {"u_max": vec(kw["u_max"], "u-max"), "rate_limit": vec(kw["rate_limit"], "rate-limit")}}
+    out = {}
+    for name, tab in tabs.items():
+        tab = {k: v for k, v in tab.items() if v is not None}
+        if tab:
+            out[name] = tab
+    return out
 
 
 def _fmtv(v):

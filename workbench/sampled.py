@@ -1,0 +1,684 @@
+r"""Sampled-data simulation: the controller at a fixed rate on a continuous plant.
+
+``wb.simulate(design, sampling={...}, sensor={...}, actuator={...})`` (any of the three
+tables given, or the design's / scenario's ``[sampling]``, ``[sensor]``, ``[actuator]``)
+runs the loop a robot runs::
+
+    t_k = k dt,  k = 0, 1, ..., K - 1  (t_k < horizon)
+    y_k      = Q(q(t_k)) + v_k,     yd_k = qd(t_k) + w_k          (sensor)
+    tau_c_k, z_{k+1} = controller_step(dt, t_k, y_k, yd_k, qr(t_k), qrd(t_k), qrdd(t_k), z_k, p)
+    tau_k    = A(tau_c_{k-d})   (tau_c_0 while k < d)                (delay d, actuator A)
+    plant    qdd = M_true^{-1}(q) [tau_k + tau_ext(t, q, qd) - h_true(q, qd)]  on [t_k, t_{k+1}]
+
+``controller_step`` is :func:`workbench.discrete.discretize` of the design (``method``,
+``substeps``), compiled to C (:func:`workbench.codegen.compiled`) and called through a
+``casadi.FunctionBuffer`` on numpy buffers. The plant stays continuous: one plant-only ODE
+Function (the design's true plant, its disturbance and parameters, the torque a parameter)
+integrated by CVODES over every interval between consecutive event times (sample instants,
+output grid points, the components' breaks) with the torque held. It is written in local
+time :math:`\sigma \in [0, 1]`, :math:`t = t_0 + h\sigma`, so one integrator object serves
+every interval; the integrator restarts at each sample (the torque jumps there).
+
+Keys (defaults in brackets; every table optional, unknown keys refused):
+
+``[sampling]``
+    ``rate`` (Hz) [1000] or ``dt`` (s), not both; ``method`` ``"euler" | "rk4" | "zoh"``
+    ["rk4"]; ``substeps`` (RK4 steps per period) [1]; ``delay`` (whole samples >= 0) [0];
+    ``plant_solver`` ``"adams" | "bdf"`` ["adams"]: the CVODES method of the plant between
+    samples (the plant alone with a held torque is not stiff; the stiff parts of a loop, a
+    high-gain observer, are in the discrete step; ``"bdf"`` is BDF with the exact Jacobian,
+    for a stiff plant).
+``[sensor]``
+    ``encoder_counts`` (per revolution, whole >= 0; 0 = no quantization) [0];
+    ``linear_resolution`` (m, prismatic joints; 0 = none) [0]; ``noise_std`` (position
+    noise, rad or m) [0]; ``velocity_noise_std`` (rad/s or m/s) [0]; ``seed`` [0].
+``[actuator]``
+    ``u_max`` (N m, a scalar or one per joint; ``<= 0``: no limit on that joint) [none;
+    the design's ``saturation`` when it has one]; ``rate_limit`` (N m/s, a scalar or one per
+    joint) [none].
+
+**Quantization** ``Q``: a revolute (or continuous) joint angle is rounded to the nearest
+multiple of :math:`2\pi/\mathrm{counts}` (a continuous joint's angle
+:math:`\mathrm{atan2}(s, c)`, then measured as :math:`(\cos, \sin)` of the rounded angle);
+a prismatic joint's position to the nearest multiple of ``linear_resolution`` (the
+``encoder_counts`` are per revolution and say nothing about a linear encoder: without
+``linear_resolution`` a prismatic joint is read exactly). **Noise**: ``v_k`` and ``w_k`` are
+``noise_std`` and ``velocity_noise_std`` times standard normal draws of
+``numpy.random.default_rng(seed)``: all position draws ``(K, nv)`` first, then all velocity
+draws ``(K, nv)``, added after the quantization (so a noisy reading is not on the encoder
+grid); the velocity is not quantized. **Delay**: with ``delay = d`` the torque computed at
+:math:`t_k` is applied from :math:`t_{k+d}`; before the first one arrives, :math:`\tau_{c,0}`
+is applied. **Actuator** ``A``: saturation ``|tau_i| <= u_max_i``, then the rate limit
+:math:`|\tau_k - \tau_{k-1}| \le \mathrm{rate\_limit}\,\Delta t` per sample (the first
+applied torque is not rate limited: the actuator starts at it).
+
+Results: ``res.x`` holds the continuous signals on the output grid (``q, qd, qr, qrd, fext``,
+the errors, as a continuous run; ``tau`` the torque actually applied and ``tau_c`` the
+commanded one, held between samples; ``qhat, qdhat`` the estimates the controller used at the
+last sample, held; the controller's states ``z_k`` held); the components' recorded signals
+are not kept (they are the continuous law's). ``res.samples``: ``t`` (K), ``y`` (K x nq),
+``yd`` (K x nv), ``tau`` (K x nv, applied), ``tau_c`` (K x nv, commanded), ``z`` (K x nz,
+``z_k`` before the update). ``res.summary``: as a continuous run (``peak_abs_tau`` over the
+applied samples, ``saturated_fraction`` the fraction of samples where the actuator changed the
+command), plus ``status`` (``"ok"`` or ``"diverged at t = ... s: ..."``), ``sampling`` (the
+settings), ``n_samples`` and ``warnings``.
+
+A period at which :func:`workbench.rates.rate_limits` finds the discretized observer or the
+sampled loop unstable gives a :class:`SampledDataWarning` naming the largest stable period
+(the run goes on). A run that diverges -- CVODES fails, or a state or torque is non-finite
+or beyond :data:`DIVERGED` -- stops there: the rest of ``res.x`` and ``res.samples`` is NaN
+and ``summary["status"]`` says where and why.
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import casadi as ca
+import numpy as np
+
+from .errors import WorkbenchError
+
+__all__ = ["SampledDataWarning", "TABLES", "KEYS", "DEFAULTS", "resolve_settings", "table_errors", "settings_given",
+           "run_sampled", "SETTING_TARGETS", "DIVERGED"]
+
+#: The sampled-data tables and their keys.
+KEYS = {
+    "sampling": ("rate", "dt", "method", "substeps", "delay", "plant_solver"),
+    "sensor": ("encoder_counts", "linear_resolution", "noise_std", "velocity_noise_std", "seed"),
+    "actuator": ("u_max", "rate_limit"),
+}
+TABLES = tuple(KEYS)
+DEFAULTS = {"rate": 1000.0, "method": "rk4", "substeps": 1, "delay": 0, "plant_solver": "adams",
+            "encoder_counts": 0, "linear_resolution": 0.0, "noise_std": 0.0, "velocity_noise_std": 0.0, "seed": 0,
+            "u_max": None, "rate_limit": None}
+PLANT_SOLVERS = ("adams", "bdf")
+#: A run has diverged when a plant state, a controller state or a torque exceeds this (or is not finite).
+DIVERGED = 1e10
+#: Largest CVODES step count per interval between events.
+MAX_STEPS_PER_INTERVAL = 20000
+#: The numeric settings a sweep may vary: ``"table.key"`` -> size (``"n"``: one per joint).
+SETTING_TARGETS = {"sampling.rate": 1, "sampling.dt": 1, "sampling.delay": 1, "sampling.substeps": 1,
+                   "sensor.encoder_counts": 1, "sensor.linear_resolution": 1, "sensor.noise_std": 1,
+                   "sensor.velocity_noise_std": 1, "sensor.seed": 1, "actuator.u_max": "n", "actuator.rate_limit": "n"}
+
+
+class SampledDataWarning(UserWarning):
+    """A sample period at which the discretized observer or loop is unstable."""
+
+
+# ---------------------------------------------------------------------------
+# settings
+# ---------------------------------------------------------------------------
+def settings_given(*tables):
+    """Whether any of the tables is given (not None)."""
+    return any(t is not None for t in tables)
+
+
+def _merge(base, over):
+    """``over`` over ``base``, key by key; a ``rate`` given drops the base's ``dt`` and back."""
+    if base is None and over is None:
+        return None
+    out = dict(base or {})
+    over = dict(over or {})
+    if "rate" in over:
+        out.pop("dt", None)
+    if "dt" in over:
+        out.pop("rate", None)
+    out.update(over)
+    return out
+
+
+def _number(v):
+    return not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, float, np.integer, np.floating))
+
+
+def _whole(v):
+    """``int(v)`` when ``v`` is a whole number (an int or an integral float), else None."""
+    if not _number(v) or not math.isfinite(float(v)) or float(v) != math.floor(float(v)):
+        return None
+    return int(v)
+
+
+def table_errors(tables, nv=None):
+    """The problems of sampled-data tables ``{"sampling": {...}, "sensor": ..., "actuator": ...}``
+    (absent or None tables are fine), as a list of strings."""
+    errors = []
+    for name in TABLES:
+        tab = tables.get(name)
+        if tab is None:
+            continue
+        if not isinstance(tab, dict):
+            errors.append(f"[{name}] must be a table")
+            continue
+        bad = set(tab) - set(KEYS[name])
+        if bad:
+            errors.append(f"unknown [{name}] key(s) {', '.join(sorted(bad))} (known: {', '.join(KEYS[name])})")
+    s = tables.get("sampling") if isinstance(tables.get("sampling"), dict) else {}
+    if "rate" in s and "dt" in s:
+        errors.append("[sampling]: give rate or dt, not both")
+    for k, what in (("rate", "sampling.rate (Hz)"), ("dt", "sampling.dt (s)")):
+        if k in s:
+            v = s[k]
+            if not _number(v) or not math.isfinite(float(v)) or float(v) <= 0:
+                errors.append(f"{what} must be > 0 and finite, got {v!r}")
+    if "method" in s:
+        from .discrete import METHODS
+
+        if s["method"] not in METHODS:
+            errors.append(f"sampling.method must be one of {', '.join(METHODS)}, got {s['method']!r}")
+    if "substeps" in s and (_whole(s["substeps"]) is None or s["substeps"] < 1):
+        errors.append(f"sampling.substeps must be a whole number >= 1, got {s['substeps']!r}")
+    if "delay" in s and (_whole(s["delay"]) is None or s["delay"] < 0):
+        errors.append(f"sampling.delay must be a whole number of samples >= 0, got {s['delay']!r}")
+    if "plant_solver" in s and s["plant_solver"] not in PLANT_SOLVERS:
+        errors.append(f"sampling.plant_solver must be one of {', '.join(PLANT_SOLVERS)}, got {s['plant_solver']!r}")
+    se = tables.get("sensor") if isinstance(tables.get("sensor"), dict) else {}
+    for k in ("encoder_counts", "seed"):
+        if k in se and (_whole(se[k]) is None or se[k] < 0):
+            errors.append(f"sensor.{k} must be a whole number >= 0, got {se[k]!r}")
+    for k in ("linear_resolution", "noise_std", "velocity_noise_std"):
+        if k in se and (not _number(se[k]) or not math.isfinite(float(se[k])) or float(se[k]) < 0):
+            errors.append(f"sensor.{k} must be >= 0 and finite, got {se[k]!r}")
+    a = tables.get("actuator") if isinstance(tables.get("actuator"), dict) else {}
+    for k in ("u_max", "rate_limit"):
+        if a.get(k) is None:
+            continue
+        v = a[k]
+        vals = v if isinstance(v, (list, tuple, np.ndarray)) else [v]
+        if not all(_number(x) and math.isfinite(float(x)) for x in np.ravel(vals)) or np.size(vals) == 0:
+            errors.append(f"actuator.{k} must be a finite number or one per joint, got {v!r}")
+            continue
+        if nv is not None and np.size(vals) not in (1, nv):
+            errors.append(f"actuator.{k} must be a scalar or have {nv} entries (one per joint), got {np.size(vals)}")
+        if k == "rate_limit" and np.any(np.asarray(vals, dtype=float) <= 0):
+            errors.append(f"actuator.rate_limit must be > 0 (N m/s), got {v!r}")
+    return errors
+
+
+def resolve_settings(design, sampling=None, sensor=None, actuator=None):
+    """The run's sampled-data settings (the design's tables, then these over them, key by key),
+    or None for a continuous run. Raises a one-line :class:`WorkbenchError` on bad input."""
+    tabs = {name: _merge(getattr(design, name, None), over) for name, over in
+            (("sampling", sampling), ("sensor", sensor), ("actuator", actuator))}
+    if not settings_given(*tabs.values()):
+        return None
+    errors = table_errors(tabs, design.robot.nv)
+    if errors:
+        raise WorkbenchError(f"design {design.name}: " + "; ".join(errors))
+    out = dict(DEFAULTS)
+    for tab in tabs.values():
+        out.update(tab or {})
+    if "dt" in (tabs["sampling"] or {}):
+        out["dt"] = float(out["dt"])
+        out["rate"] = 1.0 / out["dt"]
+    else:
+        out["rate"] = float(out["rate"])
+        out["dt"] = 1.0 / out["rate"]
+    for k in ("substeps", "delay", "encoder_counts", "seed"):
+        out[k] = int(out[k])
+    for k in ("linear_resolution", "noise_std", "velocity_noise_std"):
+        out[k] = float(out[k])
+    nv = design.robot.nv
+    for k in ("u_max", "rate_limit"):
+        if out[k] is not None:
+            out[k] = np.broadcast_to(np.atleast_1d(np.asarray(out[k], dtype=float)).ravel(), (nv,)).copy()
+    if out["dt"] > design.horizon:
+        raise WorkbenchError(f"design {design.name}: the sample period {out['dt']:g} s is longer than the horizon "
+                             f"{design.horizon:g} s")
+    if out["substeps"] != 1 and out["method"] != "rk4":
+        raise WorkbenchError(f"design {design.name}: sampling.substeps is for method 'rk4', not {out['method']!r}")
+    return out
+
+
+def settings_record(s):
+    """The settings as plain JSON values (``res.parameters`` / ``res.summary``)."""
+    out = {}
+    for k in ("rate", "dt", "method", "substeps", "delay", "plant_solver", "encoder_counts", "linear_resolution",
+              "noise_std", "velocity_noise_std", "seed", "u_max", "rate_limit"):
+        v = s[k]
+        out[k] = None if v is None else ([float(x) for x in v] if isinstance(v, np.ndarray) else v)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# the plant alone and the compiled step (built once per closed loop)
+# ---------------------------------------------------------------------------
+def _held_torque():
+    from .components.base import Controller, Param
+
+    return Controller("held_torque", lambda c: c.p["tau"], params={"tau": Param(0.0, size="n")},
+                      doc="tau = the held torque (a parameter): the plant alone")
+
+
+def plant_loop(design):
+    """The design's plant alone: a closed loop whose controller is a parameter ``controller.tau``
+    (the same builder, so the same true plant, disturbance and breaks as the design's loop)."""
+    cl = design.closed_loop()
+    if getattr(cl, "_sampled_plant_loop", None) is None:
+        from .closed_loop import build_closed_loop
+
+        cl._sampled_plant_loop = build_closed_loop(
+            design.robot, _held_torque(), reference=design.reference, disturbance=design.disturbance,
+            saturation=False, uncertainty=design.uncertainty, payload=design.payload is not None)
+    return cl._sampled_plant_loop
+
+
+def plant_functions(pl):
+    """``(f, J)``: the plant ODE in local time, ``f(s, x, P) = h xdot(t0 + h s, x, p)`` with
+    ``P = [t0, h, p]`` (``p`` the plant loop's parameters), and ``J = df/dx``."""
+    s, x, P = ca.SX.sym("s"), ca.SX.sym("x", pl.nx), ca.SX.sym("P", 2 + pl.np)
+    t0, h = P[0], P[1]
+    xd = h * pl.rhs(t0 + h * s, x, P[2:])
+    f = ca.Function("sampled_plant", [s, x, P], [xd], ["t", "x", "p"], ["xdot"])
+    J = ca.Function("sampled_plant_jac", [s, x, P], [ca.jacobian(xd, x)], ["t", "x", "p"], ["J"])
+    return f, J
+
+
+def _compiled_plant(cl, pl, plant_solver, backend):
+    """The plant's right-hand side for CVODES: compiled C with its generated Jacobian
+    (CasADi builds the Jacobian even for Adams with functional iteration)."""
+    cache = cl.__dict__.setdefault("_sampled_plant_fn", {})
+    key = backend
+    if key not in cache:
+        f, J = plant_functions(pl)
+        fun, kind = f, "vm"
+        if backend != "vm":
+            try:
+                from .codegen import compiled
+
+                fun = compiled(f)  # one library with the generated Jacobian (no Python callback in the loop)
+                kind = "c"
+            except (ImportError, WorkbenchError) as exc:
+                warnings.warn(f"compiled backend unavailable ({exc}); using the CasADi VM", stacklevel=3)
+        cache[key] = (fun, kind)
+    return cache[key]
+
+
+def _plant_integrator(cl, pl, solver, plant_solver, backend):
+    from .simulation import cvodes_options
+
+    fun, kind = _compiled_plant(cl, pl, plant_solver, backend)
+    opts = cvodes_options(solver)
+    opts["max_num_steps"] = min(int(opts["max_num_steps"]), MAX_STEPS_PER_INTERVAL)
+    if plant_solver == "adams":
+        opts["linear_multistep_method"] = "adams"
+        opts["nonlinear_solver_iteration"] = "functional"
+        opts.pop("newton_scheme", None)
+    key = (plant_solver, backend, tuple(sorted(opts.items())))
+    cache = cl.__dict__.setdefault("_sampled_integrators", {})
+    if key not in cache:
+        t, x, p = ca.MX.sym("t"), ca.MX.sym("x", pl.nx), ca.MX.sym("p", 2 + pl.np)
+        cache[key] = ca.integrator("sampled_plant_interval", "cvodes", {"t": t, "x": x, "p": p, "ode": fun(t, x, p)},
+                                   0.0, [1.0], opts)
+    return cache[key], kind
+
+
+def _compiled_step(design, method, substeps, backend):
+    cl = design.closed_loop()
+    cache = cl.__dict__.setdefault("_sampled_steps", {})
+    key = (method, substeps, backend)
+    if key not in cache:
+        step = design.discretize(method, substeps=substeps)
+        fun = step.function
+        if backend != "vm":
+            try:
+                from .codegen import compiled
+
+                fun = compiled(step.function, jacobian=False)
+            except (ImportError, WorkbenchError):
+                fun = step.function
+        cache[key] = (step, fun)
+    return cache[key]
+
+
+def _reference_function(cl):
+    """``reference(t, p) -> (qr, qrd, qrdd)`` of the closed loop (its outputs, pruned)."""
+    if getattr(cl, "_sampled_reference", None) is None:
+        sym = ca.SX if cl.outputs.is_a("SXFunction") else ca.MX
+        t, x, p = sym.sym("t"), sym.sym("x", cl.nx), sym.sym("p", cl.np)
+        outs = dict(zip(cl.outputs.name_out(), cl.outputs(t, x, p)))
+        ref = [outs["qr"], outs["qrd"], outs["qrdd"]]
+        if any(ca.depends_on(r, x) for r in ref):
+            raise WorkbenchError("internal: the reference depends on the closed-loop state")
+        cl._sampled_reference = ca.Function("sampled_reference", [t, p], ref, ["t", "p"], ["qr", "qrd", "qrdd"])
+    return cl._sampled_reference
+
+
+_MAPS = {}
+
+
+def _mapped(fun, args, N):
+    """``fun`` at ``N`` points: ``args`` are arrays (N, k) (per point) or 1-D (shared); returns
+    the outputs as arrays (N, size). One DM conversion per input, none per point; the mapped
+    Function is built once per (function, N, shared inputs)."""
+    per = [i for i, a in enumerate(args) if np.ndim(a) == 2]
+    shared = [i for i in range(len(args)) if i not in per]
+    key = (id(fun), N, tuple(shared))
+    if key not in _MAPS or _MAPS[key][0] is not fun:
+        if len(_MAPS) > 64:
+            _MAPS.clear()
+        _MAPS[key] = (fun, fun.map(f"{fun.name()}_map", "serial", N, shared, []))
+    F = _MAPS[key][1]
+    ins = [ca.DM(np.asarray(a, dtype=float).T) if i in per else ca.DM(np.asarray(a, dtype=float)) for i, a in enumerate(args)]
+    outs = F(*ins)
+    outs = outs if isinstance(outs, (list, tuple)) else [outs]
+    return [np.asarray(o, dtype=float).T.reshape(N, -1) for o in outs]
+
+
+# ---------------------------------------------------------------------------
+# stability warning
+# ---------------------------------------------------------------------------
+def _stability_warnings(design, cl, s):
+    """Warning lines for a period at which the discretized observer or loop is unstable
+    (:func:`workbench.rates.rate_limits`, cached per design and settings)."""
+    cache = cl.__dict__.setdefault("_sampled_rate_limits", {})
+    key = (s["method"], s["substeps"])
+    if key not in cache:
+        try:
+            from .rates import rate_limits
+        except ImportError:
+            cache[key] = None
+        else:
+            try:
+                cache[key] = rate_limits(design, substeps=s["substeps"])
+            except WorkbenchError as exc:
+                cache[key] = f"sample-rate limits unavailable: {exc}"
+    lim = cache[key]
+    if lim is None:
+        return []
+    if isinstance(lim, str):
+        return [lim]
+    dt, m, out = s["dt"], s["method"], []
+    for part, label in (("observer", "discretized observer"), ("closed_loop", "sampled-data loop")):
+        v = (lim.get(part) or {}).get(m)
+        if v is not None and dt > v:
+            out.append(f"design {design.name}: at {s['rate']:g} Hz (dt = {dt:.6g} s) the {label} ({m}) is unstable; "
+                       + (f"the largest stable period is {v:.6g} s ({1 / v:.6g} Hz)" if v > 0 else "it is unstable at every period"))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# the run
+# ---------------------------------------------------------------------------
+def _events(T, dt, grid, breaks):
+    """Sample times and the sorted event times with, per event, its sample index (or -1) and grid index (or -1)."""
+    tol = 1e-9 * dt
+    K = int(math.ceil(T / dt - 1e-9))
+    ts = np.arange(K) * dt
+    ev = np.concatenate([ts, np.asarray(grid, dtype=float), np.asarray(breaks, dtype=float)])
+    kind = np.concatenate([np.arange(K), np.full(len(grid), -1), np.full(len(breaks), -1)])
+    gi = np.concatenate([np.full(K, -1), np.arange(len(grid)), np.full(len(breaks), -1)])
+    order = np.lexsort((-kind, ev))  # by time; at equal times a sample first
+    ev, kind, gi = ev[order], kind[order], gi[order]
+    times, samp, gidx = [], [], []
+    for t, k, g in zip(ev, kind, gi):
+        if times and t - times[-1] <= tol:  # the same instant: merge
+            if k >= 0:
+                samp[-1] = k
+            if g >= 0:
+                gidx[-1] = g
+            continue
+        times.append(float(t))
+        samp.append(int(k))
+        gidx.append(int(g))
+    return ts, np.array(times), np.array(samp, dtype=np.int64), np.array(gidx, dtype=np.int64)
+
+
+class _Sensor:
+    """``y_k``, ``yd_k`` of the plant state (module docstring: quantization, then noise)."""
+
+    def __init__(self, robot, s, K):
+        nq, nv = robot.nq, robot.nv
+        self.nq, self.nv = nq, nv
+        kin = robot.symbolic().kinematics
+        counts, lin = s["encoder_counts"], s["linear_resolution"]
+        self.res = np.zeros(nv)  # per joint coordinate (tangent index)
+        self.cont = []  # (idx_q, idx_v) of continuous joints
+        self.iq = np.zeros(nv, dtype=np.int64)
+        for j in kin.joints:
+            self.iq[j.idx_v] = j.idx_q
+            if j.kind == "continuous":
+                self.cont.append((j.idx_q, j.idx_v))
+            if j.kind == "prismatic":
+                self.res[j.idx_v] = lin
+            else:
+                self.res[j.idx_v] = 2 * np.pi / counts if counts > 0 else 0.0
+        self.simple = not self.cont  # nq == nv: coordinate i is joint i
+        self.qmask = self.res > 0
+        self.quantize = bool(self.qmask.any())
+        rng = np.random.default_rng(s["seed"])
+        noisy = s["noise_std"] > 0 or s["velocity_noise_std"] > 0
+        self.Npos = rng.standard_normal((K, nv)) * s["noise_std"] if noisy else None
+        self.Nvel = rng.standard_normal((K, nv)) * s["velocity_noise_std"] if noisy else None
+        self.pos_noise = s["noise_std"] > 0
+        self.vel_noise = s["velocity_noise_std"] > 0
+        self.ares = self.res[self.qmask]
+
+    def read(self, k, q, qd, y, yd):
+        """Write ``y_k`` into ``y`` (nq) and ``yd_k`` into ``yd`` (nv)."""
+        if self.simple:
+            y[:] = q
+            if self.quantize:
+                m = self.qmask
+                y[m] = np.rint(q[m] / self.ares) * self.ares
+            if self.pos_noise:
+                y += self.Npos[k]
+        else:
+            y[:] = q
+            for i in range(self.nv):
+                iq = self.iq[i]
+                cont = any(c == (iq, i) for c in self.cont)
+                a = math.atan2(q[iq + 1], q[iq]) if cont else float(q[iq])
+                r = self.res[i]
+                if r > 0:
+                    a = round(a / r) * r
+                if self.pos_noise:
+                    a += float(self.Npos[k, i])
+                if cont:
+                    y[iq], y[iq + 1] = math.cos(a), math.sin(a)
+                else:
+                    y[iq] = a
+        yd[:] = qd
+        if self.vel_noise:
+            yd += self.Nvel[k]
+
+
+def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, backend="auto"):
+    """Integrate the sampled-data loop (module docstring) on the output ``grid``.
+
+    Returns ``(sig, samples, info)``: the signals on the grid, the per-sample arrays and
+    ``{"status", "stats", "backend", "wall", "wall_build", "warnings", "n_samples"}``.
+    """
+    from .simulation import _signals, compiled_outputs
+
+    robot = design.robot
+    nq, nv = robot.nq, robot.nv
+    nxp = nq + nv
+    T = float(grid[-1])
+    dt = s["dt"]
+    wall0 = time.perf_counter()
+    warn = _stability_warnings(design, cl, s)
+    for w in warn:
+        warnings.warn(w, SampledDataWarning, stacklevel=4)
+    step, stepf = _compiled_step(design, s["method"], s["substeps"], backend)
+    pl = plant_loop(design)
+    integ, kind = _plant_integrator(cl, pl, solver, s["plant_solver"], backend)
+    wall_build = time.perf_counter() - wall0
+    wall1 = time.perf_counter()
+
+    # plant parameters: the held torque, then the design's values by name
+    psl, clsl = pl.param_slices(), cl.param_slices()
+    P = np.zeros(2 + pl.np)
+    for key, sl in psl.items():
+        if key != "controller.tau":
+            P[2 + sl.start : 2 + sl.stop] = p[clsl[key]]
+    tsl = psl["controller.tau"]
+    Ptau = P[2 + tsl.start : 2 + tsl.stop]
+    # controller step parameters and initial state
+    pstep = np.concatenate([cl.block_vector("controller", p)] + ([cl.block_vector("observer", p)] if cl.observer else []))
+    nz = step.nz
+    ts, ev, ev_k, ev_g = _events(T, dt, grid, breaks)
+    K = len(ts)
+    QR = _mapped(_reference_function(cl), [ts[:, None], p], K)
+    sensor = _Sensor(robot, s, K)
+    umax = None
+    if s["u_max"] is not None:
+        umax = np.where(s["u_max"] > 0, s["u_max"], np.inf)
+    elif cl.saturation:
+        u = np.asarray(p[clsl["saturation.u_max"]], dtype=float)
+        umax = np.where(u > 0, u, np.inf)
+    rl = None if s["rate_limit"] is None else s["rate_limit"] * dt
+    d = s["delay"]
+
+    Y = np.full((K, nq), np.nan)
+    YD = np.full((K, nv), np.nan)
+    TC = np.full((K, nv), np.nan)
+    TA = np.full((K, nv), np.nan)
+    Z = np.full((K + 1, nz), np.nan)
+    Z[0] = np.asarray(x0, dtype=float)[nxp : nxp + nz]
+    XG = np.full((len(grid), nxp), np.nan)
+    x = np.ascontiguousarray(np.asarray(x0, dtype=float)[:nxp]).copy()
+    xf = np.zeros(nxp)
+
+    # buffers of the compiled step: dt, t, y, yd, qr, qrd, qrdd, z, p -> tau, z_next
+    sb, srun = stepf.buffer()
+    dt_a, t_a = np.array([dt]), np.zeros(1)
+    y_a, yd_a = np.zeros(nq), np.zeros(nv)
+    qr_a, qrd_a, qrdd_a = np.zeros(nq), np.zeros(nv), np.zeros(nv)
+    tau_a, z_a, zn_a = np.zeros(nv), np.zeros(nz), np.zeros(nz)
+    for i, a in enumerate((dt_a, t_a, y_a, yd_a, qr_a, qrd_a, qrdd_a, z_a, pstep)):
+        sb.set_arg(i, memoryview(a))
+    sb.set_res(0, memoryview(tau_a))
+    sb.set_res(1, memoryview(zn_a))
+    ib, irun = integ.buffer()
+    ib.set_arg(integ.index_in("x0"), memoryview(x))
+    ib.set_arg(integ.index_in("p"), memoryview(P))
+    ib.set_res(integ.index_out("xf"), memoryview(xf))
+
+    status = "ok"
+    n_int = 0
+    st0 = _counts(ib)
+    bound2 = DIVERGED * DIVERGED
+    last_prog, prog_every = 0.0, T / 20
+    k_cur = -1
+    n_ev = len(ev)
+    qv, qdv = x[:nq], x[nq:]
+    try:
+        for i in range(n_ev):
+            g = ev_g[i]
+            if g >= 0:
+                XG[g] = x
+            k = ev_k[i]
+            if k >= 0:  # a sample: sensor, controller step, delay, actuator
+                k_cur = k
+                sensor.read(k, qv, qdv, y_a, yd_a)
+                Y[k], YD[k] = y_a, yd_a
+                t_a[0] = ts[k]
+                qr_a[:], qrd_a[:], qrdd_a[:] = QR[0][k], QR[1][k], QR[2][k]
+                z_a[:] = Z[k]
+                srun()
+                TC[k] = tau_a
+                Z[k + 1] = zn_a
+                src = TC[k - d] if k >= d else TC[0]
+                a = TA[k]
+                if umax is not None:
+                    np.clip(src, -umax, umax, out=a)
+                else:
+                    a[:] = src
+                if rl is not None and k > 0:
+                    np.clip(a, TA[k - 1] - rl, TA[k - 1] + rl, out=a)
+                v = float(np.dot(a, a)) + float(np.dot(zn_a, zn_a))
+                if not v <= bound2:
+                    raise _Diverged(ts[k], "the torque or the controller state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
+                Ptau[:] = a
+            if i + 1 == n_ev:
+                break
+            P[0], P[1] = ev[i], ev[i + 1] - ev[i]
+            try:
+                irun()
+            except RuntimeError as exc:
+                import re
+
+                m = re.search(r"(CV_[A-Z_]+)", str(exc))
+                raise _Diverged(ev[i], f"CVODES failed ({m.group(1) if m else 'integrator error'})") from None
+            v = float(np.dot(xf, xf))
+            if not v <= bound2:
+                raise _Diverged(ev[i + 1], "the plant state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
+            x[:] = xf
+            n_int += 1
+            if progress is not None and ev[i + 1] - last_prog >= prog_every:
+                last_prog = ev[i + 1]
+                progress(float(last_prog))
+    except _Diverged as exc:
+        status = f"diverged at t = {exc.t:.6g} s: {exc.why}"
+        warn.append(f"design {design.name}: the sampled-data run {status}")
+    wall = time.perf_counter() - wall1
+    st1 = _counts(ib)
+    stats = {"intervals": n_int, **{k: st1.get(k, 0) - st0.get(k, 0) for k in st1}}
+    # held signals on the grid: the sample at or before each grid time
+    kg = np.clip(np.searchsorted(ts, np.asarray(grid) + 1e-9 * dt, side="right") - 1, 0, K - 1)
+    ZH = Z[kg]
+    XF = np.hstack([XG, ZH])
+    outputs = compiled_outputs(cl) if kind == "c" else None
+    with np.errstate(invalid="ignore"):
+        sig = _signals(cl, np.asarray(grid, dtype=float), XF, p, outputs=outputs)
+    for nm in cl.outputs.name_out()[8:]:
+        if nm not in dict(cl.state_layout):
+            sig.pop(nm, None)  # recorded signals of the continuous law: not kept
+    sig["tau"], sig["tau_c"] = TA[kg], TC[kg]
+    if cl.observer is not None:
+        ok = np.all(np.isfinite(Y), axis=1) & np.all(np.isfinite(Z[:K]), axis=1)
+        QH, QDH = np.full((K, nq), np.nan), np.full((K, nv), np.nan)
+        if ok.any():
+            idx = np.flatnonzero(ok)
+            qh, qdh = _mapped(step.estimates, [ts[idx][:, None], Z[idx], Y[idx], YD[idx], pstep], len(idx))
+            QH[idx], QDH[idx] = qh, qdh
+        sig["qhat"], sig["qdhat"] = QH[kg], QDH[kg]
+        q = sig["q"]
+        if nq == nv:
+            sig["ehat"] = sig["qr"] - sig["qhat"]
+            sig["eq"] = q - sig["qhat"]
+        else:
+            from .simulation import _difference_fn
+
+            diff = _difference_fn(robot)
+            N = len(grid)
+            sig["ehat"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(sig["qr"]).T)).T
+            sig["eq"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(q).T)).T
+        sig["eqd"] = sig["qd"] - sig["qdhat"]
+    samples = {"t": ts, "y": Y, "yd": YD, "tau": TA, "tau_c": TC, "z": Z[:K]}
+    info = {"status": status, "stats": stats, "backend": kind, "wall": wall, "wall_build": wall_build,
+            "warnings": warn, "n_samples": K, "last_sample": k_cur}
+    return sig, samples, info
+
+
+def _counts(buf):
+    """The integrator's cumulative evaluation counts (``n_call_daeF``, ``n_call_jacF``): read once
+    before and once after the run (a stats call per interval costs as much as the interval)."""
+    try:
+        st = buf.stats()
+    except RuntimeError:
+        return {}
+    return {k: st[k] for k in ("n_call_daeF", "n_call_jacF") if k in st}
+
+
+class _Diverged(Exception):
+    def __init__(self, t, why):
+        super().__init__(why)
+        self.t, self.why = float(t), why
+
+
+def sampled_summary(summary, samples, info, s):
+    """A continuous run's summary updated for a sampled-data run (module docstring)."""
+    TA, TC = samples["tau"], samples["tau_c"]
+    ok = np.all(np.isfinite(TA), axis=1)
+    if ok.any():
+        summary["peak_abs_tau"] = [float(v) for v in np.max(np.abs(TA[ok]), axis=0)]
+        summary["saturated_fraction"] = float(np.mean(np.any(np.abs(TA[ok] - TC[ok]) > 1e-12, axis=1)))
+    summary["status"] = info["status"]
+    summary["sampling"] = settings_record(s)
+    summary["n_samples"] = int(info["n_samples"])
+    summary["warnings"] = list(info["warnings"])
+    return summary
