@@ -1559,3 +1559,32 @@ def _echo_summary(d, rep):
                     e(f"  fit {k} {key}: exponent k = {v['k']:.3f} (theory 1 for the estimation error)")
                 else:
                     e(f"  {k} {key}: {v}")
+
+
+@design_command.command("rate")
+@click.option("--design", "design_file", default=None, type=click.Path(path_type=Path), help="A design file (design()).")
+@click.option("--scenario", default=None, help="A scenario (name or TOML path).")
+@click.option("--rate", default=None, help="A sample rate (Hz): adds the noise gain and a warning per unstable method.")
+@click.option("--samples", default=None, type=int, help="Reference samples over the horizon [default: 61].")
+@click.option("--substeps", default=1, type=int, show_default=True, help="RK4 steps per period.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (inf as the string \"inf\").")
+def rate_command(design_file, scenario, rate, samples, substeps, as_json):
+    """Largest stable sample period per step method (euler, rk4, zoh), observer and sampled-data loop."""
+    from . import rates
+
+    if rate is not None:
+        try:
+            rate = float(rate)
+        except ValueError:
+            raise WorkbenchError(f"--rate must be a number (Hz), got {rate!r}") from None
+        rates.check_rate(rate)  # bad input is refused before any work
+    if samples is not None and samples < 1:
+        raise WorkbenchError(f"--samples must be >= 1, got {samples}")
+    if substeps < 1:
+        raise WorkbenchError(f"--substeps must be >= 1, got {substeps}")
+    design = rates.design_of(design_file, scenario)
+    res = rates.rate_limits(design, rate, samples=samples, substeps=substeps)
+    if as_json:
+        click.echo(json.dumps(rates.json_ready(res), indent=2))
+    else:
+        click.echo(rates.format_table(design, res))
