@@ -313,6 +313,16 @@ def _sigma(A, B, C, w):
     return float(np.linalg.svd(G, compute_uv=False)[0])
 
 
+#: The peak frequency of ``||G||_inf`` is determined only to the band of frequencies where
+#: ``sigma_max(G(jw))`` is within this relative distance of the maximum (the check's tolerance,
+#: :data:`workbench.report.CHECK_RTOL`: values closer than that are the same result).
+PEAK_RTOL = 1e-6
+#: A band reaching ``w = 0`` or wider than this factor is a flat response: no peak frequency.
+FLAT_RATIO = 2.0
+#: ``omega_peak`` of a peaked response: the centre of the (narrower) band within this of the maximum.
+PEAK_CENTRE_RTOL = 1e-9
+
+
 def hinf_norm(A, B, C, *, n_grid=600):
     """H-infinity norm of ``C (sI - A)^{-1} B`` (``A`` Hurwitz) by a frequency sweep.
 
@@ -320,19 +330,28 @@ def hinf_norm(A, B, C, *, n_grid=600):
     frequencies ``|Im p|``, ``|p|``; the maximum is refined by a bounded scalar search in
     ``log10 w`` between its grid neighbours. Confirmed by the Hamiltonian test.
 
+    Where the maximum lies is only known to the band ``omega_band = [w_lo, w_hi]`` in which
+    ``sigma_max >= value (1 - PEAK_RTOL)`` (its edges are crossings of a sloped curve, found by
+    root bracketing, so they are reproducible; the argmax of a flat curve is round-off). A band
+    that reaches ``w = 0`` or spans more than :data:`FLAT_RATIO` (or holds two separate peaks)
+    is ``flat``: ``omega_peak`` is then ``None``. Otherwise ``omega_peak`` is the centre
+    ``sqrt(a b)`` of the narrower band ``[a, b]`` within :data:`PEAK_CENTRE_RTOL` of the maximum
+    (again crossings found by bracketing; the bias of the centre is of the order of that band's
+    relative width squared).
+
     Returns
     -------
     dict
-        ``value``, ``omega_peak``, ``method``, ``hamiltonian_check`` (``below`` has imaginary
-        eigenvalues, ``above`` has none, ``confirmed``).
+        ``value``, ``omega_peak``, ``omega_band``, ``flat``, ``method``, ``hamiltonian_check``
+        (``below`` has imaginary eigenvalues, ``above`` has none, ``confirmed``).
     """
-    from scipy.optimize import minimize_scalar
+    from scipy.optimize import brentq, minimize_scalar
 
     A, B, C = (np.asarray(M, dtype=float) for M in (A, B, C))
     p = np.linalg.eigvals(A)
     if np.max(p.real) >= 0:
-        return {"value": float("inf"), "omega_peak": None, "method": "not Hurwitz: norm is infinite",
-                "hamiltonian_check": None}
+        return {"value": float("inf"), "omega_peak": None, "omega_band": None, "flat": None,
+                "method": "not Hurwitz: norm is infinite", "hamiltonian_check": None}
     mags = np.abs(p)
     lo, hi = max(mags.min(), 1e-12) / 1e3, mags.max() * 1e3
     grid = np.unique(np.concatenate([np.logspace(np.log10(lo), np.log10(hi), n_grid), np.abs(p.imag), mags]))
@@ -349,10 +368,63 @@ def hinf_norm(A, B, C, *, n_grid=600):
                                 options={"xatol": 1e-10})
             if -r.fun > best:
                 best, wbest = float(-r.fun), float(10.0**r.x)
+    band, one_run = _peak_band(A, B, C, grid, vals, s0, best, brentq)
+    flat = bool(not one_run or band[0] == 0.0 or band[1] > FLAT_RATIO * band[0])
     check = _hamiltonian_check(A, B, C, best)
-    return {"value": float(best), "omega_peak": float(wbest),
+    peak = None
+    if not flat:
+        thr = best * (1.0 - PEAK_CENTRE_RTOL)
+        g = lambda u: _sigma(A, B, C, 10.0**u) - thr  # noqa: E731
+        um = np.log10(min(max(wbest, band[0]), band[1]))
+        ends = [brentq(g, *sorted((um, np.log10(e))), xtol=1e-14) if g(np.log10(e)) < 0 < g(um) else um for e in band]
+        peak = float(10.0 ** (0.5 * (ends[0] + ends[1])))
+    return {"value": float(best), "omega_peak": peak,
+            "omega_band": band, "flat": flat,
             "method": "frequency sweep (log grid + bounded refinement) with a Hamiltonian check",
             "hamiltonian_check": check}
+
+
+def _peak_band(A, B, C, grid, vals, s0, best, brentq):
+    """``([w_lo, w_hi], one_run)``: the outermost frequencies with ``sigma_max >= best (1 - PEAK_RTOL)``,
+    and whether the grid points above that level are one run (else two peaks tie: no peak).
+
+    Grid points above that level bound the band; each edge is then refined by ``brentq``
+    between the outermost grid point above and its neighbour below (in ``log10 w``; between
+    ``0`` and the first grid point in ``w``). ``w_lo = 0`` where ``sigma_max(0)`` is above.
+    """
+    thr = best * (1.0 - PEAK_RTOL)
+    above = np.nonzero(vals >= thr)[0]
+    g = lambda w: _sigma(A, B, C, w) - thr  # noqa: E731
+    i, j = (int(above[0]), int(above[-1])) if above.size else (None, None)
+    if s0 >= thr:
+        w_lo = 0.0
+    elif i is None:  # only the refined maximum is above: a band narrower than the grid
+        return [float(x) for x in _narrow_band(g, grid, vals, brentq)], True
+    elif i == 0:
+        w_lo = brentq(g, 0.0, grid[0], xtol=1e-14 * grid[0], rtol=1e-13)
+    else:
+        w_lo = 10.0 ** brentq(lambda u: g(10.0**u), np.log10(grid[i - 1]), np.log10(grid[i]), xtol=1e-13)
+    if j is None:  # w = 0 is the only point above
+        w_hi = brentq(g, 0.0, grid[0], xtol=1e-14 * grid[0], rtol=1e-13) if g(grid[0]) < 0 else float(grid[0])
+    elif j == len(grid) - 1:
+        w_hi = float(grid[j])
+    else:
+        w_hi = 10.0 ** brentq(lambda u: g(10.0**u), np.log10(grid[j]), np.log10(grid[j + 1]), xtol=1e-13)
+    one_run = above.size == 0 or (bool(np.all(np.diff(above) == 1)) and (s0 < thr or above[0] == 0))
+    return [float(w_lo), float(w_hi)], one_run
+
+
+def _narrow_band(g, grid, vals, brentq):
+    """Edges of a peak that falls between two grid points (no grid point within PEAK_RTOL)."""
+    from scipy.optimize import minimize_scalar
+
+    k = int(np.argmax(vals))
+    a, b = np.log10(grid[max(k - 1, 0)]), np.log10(grid[min(k + 1, len(grid) - 1)])
+    r = minimize_scalar(lambda u: -g(10.0**u), bounds=(a, b), method="bounded", options={"xatol": 1e-12})
+    um = float(r.x)
+    lo = brentq(lambda u: g(10.0**u), a, um, xtol=1e-13) if g(10.0**a) < 0 < g(10.0**um) else um
+    hi = brentq(lambda u: g(10.0**u), um, b, xtol=1e-13) if g(10.0**b) < 0 < g(10.0**um) else um
+    return 10.0**lo, 10.0**hi
 
 
 def _hamiltonian_check(A, B, C, gamma, rel=1e-3):
@@ -1246,7 +1318,7 @@ def plot_design(design, path):
             axs[1].set_title("delta -> e singular values (4.40)")
         axs[1].set_title("singular values of delta -> e, G(jw) (4.40)", fontsize=10)
         hn = design.report["hinf"]
-        if hn.get("omega_peak") is not None:
+        if np.isfinite(hn.get("value", np.inf)):
             axs[1].axhline(hn["value"], ls=":", color="k", lw=0.8)
     if hv:
         e = [r["eps"] for r in hv["rows"]]
@@ -1329,6 +1401,14 @@ def _fmt_c(a, tol=None):
 #: Relative size below which a printed number is round-off of the computation and shown as 0
 #: (e.g. 0.5 cos(pi/2) = 3.062e-17): 100 machine epsilons of the vector's largest entry.
 ZERO_REL = 100 * np.finfo(float).eps
+
+
+def _peak_words(hn):
+    """Where ``||G||_inf`` is attained: ``at w = ...`` or, for a flat response, its band."""
+    band = hn.get("omega_band")
+    if hn.get("flat") and band:
+        return f"(flat: within {PEAK_RTOL:g} of it for w in [{_fmt_small(band[0])}, {band[1]:.4g}] rad/s)"
+    return f"at w = {_fmt_small(hn.get('omega_peak'))} rad/s"
 
 
 def _fmt_small(v, scale=1.0):
@@ -1520,7 +1600,7 @@ def _echo_summary(d, rep):
     hn = rep["hinf"]
     hc = hn.get("hamiltonian_check") or {}
     hv_ = hn["value"]
-    e(f"||delta -> e||_inf = {hv_:.6g} at w = {_fmt_small(hn.get('omega_peak'))} rad/s ({hn['method']}: "
+    e(f"||delta -> e||_inf = {hv_:.6g} {_peak_words(hn)} ({hn['method']}: "
       + ("confirmed" if hc.get("confirmed") else "not confirmed" if hc else "not run") + ")"
       if isinstance(hv_, float) and np.isfinite(hv_) else f"||delta -> e||_inf = {hv_} ({hn['method']})")
     lc = rep.get("layout_check")

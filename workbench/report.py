@@ -436,14 +436,42 @@ def _diff(a, b, path=""):
         if a == b or abs(a - b) <= CHECK_ATOL + CHECK_RTOL * max(abs(a), abs(b)):
             return None
         return f"{path}: {a!r} vs {b!r}"
+    if isinstance(a, str) and isinstance(b, str) and _same_text(a, b):
+        return None
     return None if a == b else f"{path}: {str(a)[:60]!r} vs {str(b)[:60]!r}"
+
+
+_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def _last_place(s):
+    """The value of one unit in the last printed digit of the number ``s`` (``None``: an integer)."""
+    m = re.fullmatch(r"[-+]?(\d*)(?:\.(\d*))?(?:[eE]([-+]?\d+))?", s)
+    if not m or (m.group(2) is None and m.group(3) is None):
+        return None
+    return 10.0 ** (int(m.group(3) or 0) - len(m.group(2) or ""))
+
+
+def _same_text(a, b):
+    """Texts equal but for numbers printed at a fixed precision that differ by one unit in their
+    last digit (a value within round-off of a rounding boundary); integers must be equal."""
+    if _NUMBER.split(a) != _NUMBER.split(b):
+        return False
+    for x, y in zip(_NUMBER.findall(a), _NUMBER.findall(b)):
+        if x == y:
+            continue
+        px, py = _last_place(x), _last_place(y)
+        if px is None or py is None or abs(float(x) - float(y)) > max(px, py) * (1 + 1e-9):
+            return False
+    return True
 
 
 def compare_reports(committed, fresh):
     """Differences between the ``data/*.json`` of two report folders: ``[(file, what), ...]``.
 
     Numbers agree within ``CHECK_RTOL`` relative plus ``CHECK_ATOL`` absolute (round-off
-    differs between machines); everything else must be equal.
+    differs between machines); numbers printed inside texts (table cells) to within one unit
+    of their last printed digit (a value at a rounding boundary); everything else must be equal.
     """
     committed, fresh = Path(committed), Path(fresh)
     a = {p.name for p in (committed / "data").glob("*.json")}

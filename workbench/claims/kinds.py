@@ -27,6 +27,7 @@ from .domain import Domain, Var
 from . import certify as cert
 from . import strict as zm
 from .engine import evaluate, maximise, seed_of, symbolic_zero
+from .ties import canonical_eigvec, rank
 
 __all__ = [
     "Verdict",
@@ -180,7 +181,7 @@ class Claim:
     def _starts(self, X, scores, extra=1):
         """Best ``starts - extra`` samples plus ``extra`` random ones."""
         rng = np.random.default_rng(self.seed + 1)
-        order = np.argsort(-np.nan_to_num(scores, nan=-np.inf))
+        order = rank(np.nan_to_num(scores, nan=-np.inf), X)  # ties: by the point, not by round-off
         k = max(self.starts - extra, 1)
         cols = [X[:, i] for i in order[:k]]
         lo, hi = self.domain.lo, self.domain.hi
@@ -313,7 +314,7 @@ def _conclude(claim, f, X, L, R, score, finite, ev, residual):
     key = "max_residual" if residual else "max_violation"
     bad = ~finite
     if finite.any():
-        i = int(np.nanargmax(np.where(finite, score, -np.inf)))
+        i = int(rank(np.where(finite, score, -np.inf), X)[0])
         worst = float(score[i])
     else:
         i, worst = 0, float("nan")
@@ -323,7 +324,7 @@ def _conclude(claim, f, X, L, R, score, finite, ev, residual):
     over = finite & ((score > tol) if not strict else (score >= -tol))
     method = "sampling+IPOPT" if ev.get("ipopt_starts") else "sampling"
     if over.any():
-        order = np.argsort(-np.where(over, score, -np.inf))[: min(int(over.sum()), 8)]
+        order = rank(np.where(over, score, -np.inf), X)[: min(int(over.sum()), 8)]  # ties: by the point
         for j in order:
             ce = _recheck(claim, f, d.point(X[:, j]), residual)
             if ce is not None:
@@ -358,7 +359,7 @@ def _strict_margin(claim, X, L, R, score, finite, ev, method):
     d = claim.domain
     if not finite.any():
         return None
-    order = np.argsort(-np.where(finite, score, -np.inf))
+    order = rank(np.where(finite, score, -np.inf), X)  # ties: by the point, not by round-off
     order = order[finite[order]][:4]
     ce, tried = zm.touching_inequality(claim, X[:, order])
     if ce is not None:
@@ -742,7 +743,7 @@ class Definiteness(Claim):
         w, U = np.linalg.eigh(s * Pk)
         if w[0] > 1e-6 * (1 + np.max(np.abs(w))):
             return None  # clearly definite in doubles: nothing to confirm
-        u = U[:, 0]
+        u = canonical_eigvec(w, U)  # not LAPACK's sign / basis of a repeated eigenvalue
         (vals,) = cert.hp_eval(f, x)
         flint.ctx.prec = cert.HP_BITS
         ua = [flint.arb(float(a)) for a in u]
@@ -760,7 +761,7 @@ class Definiteness(Claim):
         (:math:`(P + P^T)/2` or its determinant identically 0), or is inconclusive when the
         smallest relative eigenvalue found is within the tolerance of 0 (:mod:`.strict`)."""
         d = self.domain
-        order = np.argsort(np.where(finite, mins, np.inf))
+        order = rank(np.where(finite, mins, np.inf), X, descending=False)  # ties: by the point
         order = order[finite[order]][:4]
         if order.size == 0:
             return None
@@ -847,7 +848,7 @@ class Definiteness(Claim):
             u = ca.SX.sym("u", n)
             z = ca.vertcat(d.x, u)
             obj = -s * ca.mtimes([u.T, P, u])
-            order = np.argsort(np.where(finite, mins, np.inf))[: max(self.starts - 1, 1)]
+            order = rank(np.where(finite, mins, np.inf), X, descending=False)[: max(self.starts - 1, 1)]
             starts = np.vstack([X[:, order], vecs[:, order]])
             ends = maximise(z, obj, np.r_[d.lo, -np.ones(n) * 1.5], np.r_[d.hi, np.ones(n) * 1.5], starts, g=ca.dot(u, u), lbg=1, ubg=1, cache=self._cache("ipopt"))
             ev["ipopt_starts"] = len(ends)
@@ -863,7 +864,7 @@ class Definiteness(Claim):
             finite = np.isfinite(mins)
         if not finite.any():
             return Verdict("inconclusive", "sampling", dict(ev, note="matrix undefined on the domain"))
-        i = int(np.nanargmin(np.where(finite, mins, np.inf)))
+        i = int(rank(np.where(finite, mins, np.inf), X, descending=False)[0])  # ties: by the point
         if s > 0:
             ev["min_eigenvalue"] = float(min(eigs[i]))
         else:
@@ -874,7 +875,7 @@ class Definiteness(Claim):
         if notes:
             ev["not_proven"] = "; ".join(notes)
         # candidates: the smallest (relative) eigenvalues; confirmed in ball arithmetic
-        cand = np.argsort(np.where(finite, mins, np.inf))[:8]
+        cand = rank(np.where(finite, mins, np.inf), X, descending=False)[:8]
         for j in cand:
             if not finite[j] or mins[j] > (0.0 if strict else -self.tol):
                 break
