@@ -682,3 +682,94 @@ def sampled_summary(summary, samples, info, s):
     summary["n_samples"] = int(info["n_samples"])
     summary["warnings"] = list(info["warnings"])
     return summary
+
+
+# ---------------------------------------------------------------------------
+# sweeps
+# ---------------------------------------------------------------------------
+def setting_layout(nv):
+    """``[("table.key", size), ...]``: the settings a sweep may vary, in the order they are appended
+    to a run's parameter vector (NaN: not varied)."""
+    return [(k, nv if s == "n" else 1) for k, s in SETTING_TARGETS.items()]
+
+
+def settings_tables(design, values):
+    """Sampled-data tables from ``{"table.key": value or array}`` (a sweep row's varied settings)."""
+    tabs = {}
+    for key, v in values.items():
+        table, name = key.split(".", 1)
+        a = np.atleast_1d(np.asarray(v, dtype=float))
+        val = float(a[0]) if a.size == 1 else [float(x) for x in a]
+        if name in ("delay", "substeps", "encoder_counts", "seed") and _whole(val) is not None:
+            val = int(val)
+        tabs.setdefault(table, {})[name] = val
+    return tabs
+
+
+class SampledRunner:
+    """A sweep's runner for sampled-data runs: ``run(x0, p_ext)`` with ``p_ext`` the closed loop's
+    parameters followed by :func:`setting_layout` (NaN where a setting is not varied)."""
+
+    def __init__(self, design, *, backend="auto"):
+        self.design = design
+        self.cl = design.closed_loop()
+        self.rhs = self.cl.rhs  # for the Dask recipe's probe
+        self.backend = backend
+        self.layout = setting_layout(design.robot.nv)
+
+    def split(self, p_ext):
+        p_ext = np.asarray(p_ext, dtype=float)
+        npar = self.cl.np
+        p, sv = p_ext[:npar], p_ext[npar:]
+        vals, k = {}, 0
+        for key, size in self.layout:
+            v = sv[k : k + size]
+            k += size
+            if not np.all(np.isnan(v)):
+                vals[key] = v
+        return p, settings_tables(self.design, vals)
+
+    def run(self, x0, p_ext, *, trajectory=False):
+        """One run: ``(metrics dict, status, (t, signals) or None)``; never raises on a failed run."""
+        from .simulation import _parameters, _summary
+        from .sweep import _flatten
+
+        t0 = time.perf_counter()
+        d, cl = self.design, self.cl
+        try:
+            p, tabs = self.split(p_ext)
+            s = resolve_settings(d, **tabs)
+            if s is None:
+                s = resolve_settings(d, sampling={})
+            T = d.horizon
+            grid = d.grid()
+            breaks = [b for b in cl.breaks(p) if 0 < b < T]
+            if breaks:
+                grid = np.union1d(grid, breaks)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", SampledDataWarning)  # the status column says it
+                sig, samples, info = run_sampled(d, cl, p, x0, grid, breaks, d.solver_options(), s, backend=self.backend)
+            _, truth = _parameters(d, cl, p, x0, grid, breaks, d.solver_options())
+            with np.errstate(invalid="ignore"):
+                summary = _summary(grid, sig, cl, truth, info["stats"], info["backend"], info["wall"], info["wall_build"])
+            summary = sampled_summary(summary, samples, info, s)
+        except WorkbenchError as exc:
+            return {"wall_s": time.perf_counter() - t0}, str(exc), None
+        except Exception as exc:  # a run never crashes the sweep
+            msg = (str(exc).strip().splitlines() or [""])[-1][:200]
+            return {"wall_s": time.perf_counter() - t0}, f"{type(exc).__name__}: {msg}", None
+        row = _flatten({k: v for k, v in summary.items() if k not in ("status", "sampling", "warnings")})
+        row["nsteps"] = int(info["stats"].get("intervals", 0))
+        row["wall_s"] = time.perf_counter() - t0
+        return row, info["status"], ((grid, sig) if trajectory else None)
+
+
+def runner_for(design, backend="auto"):
+    """The :class:`SampledRunner` of ``design`` (cached on its closed loop, per horizon, grid and solver)."""
+    cl = design.closed_loop()
+    cache = cl.__dict__.setdefault("_sampled_runners", {})
+    key = (design.horizon, design.grid_step, tuple(sorted(design.solver_options().items())), backend,
+           repr(design.sampling), repr(design.sensor), repr(design.actuator))
+    if key not in cache:
+        cache[key] = SampledRunner(design, backend=backend)
+    return cache[key]

@@ -22,6 +22,11 @@ Varied quantities are named
   ``controller.gamma_eta``, ``disturbance.amplitude[2]``);
 * ``"initial.q[i]"``, ``"initial.qd[i]"``, ``"initial.<state>[i]"`` (a component state, e.g.
   ``initial.ahat``) and ``"initial.<obs>_offset[i]"`` (an observer state's offset from the plant);
+* ``"sampling.rate"``, ``"sampling.delay"``, ``"sensor.noise_std"``, ``"sensor.encoder_counts"``, ...
+  (:data:`workbench.sampled.SETTING_TARGETS`) -- the settings of a sampled-data run
+  (:mod:`workbench.sampled`): with one of them varied (or a design with ``[sampling]``,
+  ``[sensor]`` or ``[actuator]``) every run is a sampled-data run, whose ``status`` is
+  ``"ok"`` or ``"diverged at t = ..."``;
 * ``"nominal.masses[i]"`` -- the nominal body masses. This changes the *model* (controller and
   observer use the nominal robot; the true plant is ``(1 + plant.theta)`` times the nominal), so
   the runs are grouped by distinct nominal masses and the design is rebuilt and compiled once per
@@ -57,6 +62,10 @@ MAX_NOMINAL_GROUPS = 16
 #: Summary keys that are not per-run metrics (backend, timing, nested data).
 SKIP_SUMMARY_KEYS = ("backend", "wall_time_s", "build_time_s", "n_points", "true_values", "solver_stats")
 INTERRUPTED = "not run (interrupted)"
+#: Sampled-data settings a sweep may vary (top-level tables of workbench.sampled).
+_SETTING_KEYS = ("sampling.rate", "sampling.dt", "sampling.delay", "sampling.substeps", "sensor.encoder_counts",
+                 "sensor.linear_resolution", "sensor.noise_std", "sensor.velocity_noise_std", "sensor.seed",
+                 "actuator.u_max", "actuator.rate_limit")
 
 
 # ---------------------------------------------------------------------------
@@ -174,6 +183,10 @@ def _targets(design):
             if isinstance(d, str):
                 out[f"initial.{nm}_offset"] = _Target(f"initial.{nm}_offset", "offset", nm + "_offset", rc.state_size(nm))
     out["nominal.masses"] = _Target("nominal.masses", "nominal", "masses", design.robot.model.njoints - 1)
+    from .sampled import setting_layout
+
+    for key, size in setting_layout(cl.n):  # sampled-data settings: top-level table overrides
+        out[key] = _Target(key, "setting", key, size)
     return out
 
 
@@ -546,7 +559,7 @@ def _flatten(summary):
 class _Plan:
     """Turns the varied columns into ``(p, x0)`` of each run, for one design (one nominal group)."""
 
-    def __init__(self, design, columns, targets):
+    def __init__(self, design, columns, targets, sampled=False):
         self.design = design
         self.cl = design.closed_loop()
         self.p_base = design.parameter_values()
@@ -554,6 +567,15 @@ class _Plan:
         for c in columns:
             block, name, i = parse_name(c)
             self.cols.append((targets[f"{block}.{name}"], i))
+        self.sampled = None
+        if sampled:  # settings appended to p (workbench.sampled.SampledRunner), NaN where not varied
+            from .sampled import setting_layout
+
+            self.sampled, k = {}, self.cl.np
+            for key, size in setting_layout(self.cl.n):
+                self.sampled[key] = (k, size)
+                k += size
+            self.n_ext = k
         self.x0_fixed = None
         if not any(t.kind in ("q", "qd", "state", "offset") for t, _ in self.cols) and not any(
             t.kind == "p" and t.key.startswith("reference.") for t, _ in self.cols
@@ -565,9 +587,15 @@ class _Plan:
         cl = self.cl
         p = self.p_base.copy()
         ini = {}
+        ext = None
+        if self.sampled is not None:
+            ext = np.full(self.n_ext - cl.np, np.nan)
         for (t, i), val in zip(self.cols, v):
             if t.kind == "p":
                 p[t.start + i] = val
+            elif t.kind == "setting":
+                start, size = self.sampled[t.key]
+                ext[start - cl.np + i] = val
             elif t.kind != "nominal":
                 ini.setdefault(t.key, (t, []))[1].append((i, val))
         errs = []
@@ -575,8 +603,31 @@ class _Plan:
             bad = cl.check_value(key, p[s])
             if bad:
                 errs.append(bad)
+        if ext is not None:
+            from .sampled import resolve_settings, setting_layout, settings_tables
+
+            vals, k = {}, 0
+            for key, size in setting_layout(cl.n):
+                part = ext[k : k + size]
+                k += size
+                if not np.all(np.isnan(part)):
+                    if np.any(np.isnan(part)):  # one entry of a per-joint setting varied: the others at the design's
+                        base = resolve_settings(self.design, sampling={})[key.split(".", 1)[1]]
+                        none = 0.0 if key == "actuator.u_max" else 1e300  # u_max <= 0: no limit; a rate limit never reached
+                        part = np.where(np.isnan(part), none if base is None else base, part)
+                    vals[key] = part
+            try:
+                resolve_settings(self.design, **settings_tables(self.design, vals))
+            except WorkbenchError as exc:
+                errs.append(str(exc).replace(f"design {self.design.name}: ", ""))
+            for key, size in setting_layout(cl.n):
+                if key in vals:
+                    start, _ = self.sampled[key]
+                    ext[start - cl.np : start - cl.np + size] = vals[key]
         if errs:
             raise WorkbenchError("; ".join(errs))
+        if ext is not None:
+            p = np.concatenate([p, ext])
         if self.x0_fixed is not None:
             return p, self.x0_fixed.copy()
         d = self.design
@@ -595,7 +646,7 @@ class _Plan:
                 vec = states.setdefault(t.name, np.broadcast_to(dflt, (t.size,)).copy())
             for i, val in entries:
                 vec[i] = val
-        return p, d.initial_state(q0, qd0, states, p=p)
+        return p, d.initial_state(q0, qd0, states, p=p[: cl.np])
 
 
 # ---------------------------------------------------------------------------
@@ -689,7 +740,12 @@ def _dask_chunk(recipe, idx, P, X0):
     key = repr(sorted((k, repr(v)) for k, v in recipe.items()))
     runner = _WORKER.get(key)
     if runner is None:
-        runner = runner_for(_recipe_design(recipe), recipe["backend"])
+        if recipe.get("sampled"):
+            from .sampled import runner_for as sampled_runner_for
+
+            runner = sampled_runner_for(_recipe_design(recipe), recipe["backend"])
+        else:
+            runner = runner_for(_recipe_design(recipe), recipe["backend"])
         t, x, p, f = recipe["probe"]
         got = np.array(runner.rhs(t, x, p)).ravel()
         if not np.allclose(got, f, rtol=1e-12, atol=1e-12):
@@ -710,9 +766,11 @@ def _recipe(design, runner, nominal, backend):
     x = design.initial_state(p=design.parameter_values()) + 1e-3 * rng.standard_normal(cl.nx)
     p = design.parameter_values()
     f = np.array(runner.rhs(0.3, x, p)).ravel()
+    from .sampled import SampledRunner
+
     return {"source": str(src), "horizon": design.horizon, "grid_step": design.grid_step, "solver": dict(design.solver),
             "nominal": None if nominal is None else [float(v) for v in nominal], "backend": backend,
-            "probe": (0.3, x, p, f)}
+            "probe": (0.3, x, p, f), "sampled": isinstance(runner, SampledRunner)}
 
 
 def _chunks(idx, size):
@@ -874,11 +932,19 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     status = [INTERRUPTED] * runs
     rows = [dict() for _ in range(runs)]
     work = []  # (gid, design, runner, idx, P, X0)
+    # sampled-data runs (workbench.sampled) when a setting is varied or the design has sampled-data tables
+    sampled = any(c.split("[", 1)[0] in _SETTING_KEYS for c in columns) or any(
+        getattr(design, k, None) is not None for k in ("sampling", "sensor", "actuator"))
     for gid, (nom, idx) in enumerate(groups.items()):
         d = design if nom is None else design.with_changes(robot=_nominal_robot(design.robot, nom))
-        plan = _Plan(d, columns, targets)
+        plan = _Plan(d, columns, targets, sampled=sampled)
         check_nominal_mass_matrix(d, plan.cl, d.grid(), plan.p_base)
-        runner = runner_for(d, backend)
+        if sampled:
+            from .sampled import runner_for as sampled_runner_for
+
+            runner = sampled_runner_for(d, backend)
+        else:
+            runner = runner_for(d, backend)
         good, P, X0 = [], [], []
         for k in idx:
             try:
