@@ -11,7 +11,16 @@ Every claim computes its own verdict with :meth:`Claim.evaluate`:
   confirmed in 200-bit ball arithmetic (the SX graph walked with python-flint ``arb``)
   to violate the claim by more than its tolerance;
 * ``inconclusive`` -- the expressions are undefined (NaN/inf) somewhere on the domain and
-  nothing was refuted, or the worst point found did not survive direct re-evaluation.
+  nothing was refuted, or the worst point found did not survive direct re-evaluation, or
+  a strict claim (``<``, ``>``, ``pd``, ``nd``) is unproven and its smallest margin found is
+  within the tolerance of 0 (evidence ``margin``: the margin and where it was found).
+
+A strict claim never holds at a zero margin (:mod:`.strict`): before ``holds (unrefuted)``
+it is tried at exact points near its worst samples (rational or algebraic, evaluated
+exactly; an exact :math:`LDL^T` for matrices) and, at a margin within the tolerance, for
+failing everywhere (:math:`l - r`, :math:`(P + P^T)/2` or its determinant identically 0);
+either gives ``fails`` with the exact point or the proof. Non-strict claims keep their
+tolerance and their proofs.
 
 No verdict is typed by hand: derivation files only state expressions and domains.
 """
@@ -92,6 +101,10 @@ class Verdict:
         for key in ("samples", "max_residual", "max_violation", "min_eigenvalue", "max_eigenvalue", "note"):
             if key in ev:
                 bits.append(f"{key}={_short(ev[key])}")
+        if isinstance(ev.get("margin"), dict):
+            m = ev["margin"]
+            at = ", ".join(f"{k}={_short(v)}" for k, v in list(m.get("at", {}).items())[:6])
+            bits.append(f"strict margin {m['relative']:.3g} (tolerance {m['tolerance']:.3g}) at {at or 'the given values'}")
         return "; ".join(bits)
 
 
@@ -352,26 +365,38 @@ def _strict_margin(claim, X, L, R, score, finite, ev, method):
     is inconclusive at a margin within the tolerance of 0 (:mod:`.strict`); None to go on.
 
     The candidates are the points of largest ``(l - r) / (1 + |l| + |r|)``; their snapped
-    exact neighbours are tried whatever the margin (a touching square's double margin
-    ``(x - x^*)^2`` may exceed the tolerance). ``l - r = 0`` identically is tried only
-    when the margin found is within the tolerance of 0.
+    exact rational neighbours are tried whatever the margin (a touching square's double
+    margin ``(x - x^*)^2`` may exceed the tolerance), algebraic neighbours (SymPy) at a
+    margin below ``1e-6``, and ``l - r = 0`` identically when the margin found is within
+    the tolerance of 0.
     """
     d = claim.domain
     if not finite.any():
         return None
     order = rank(np.where(finite, score, -np.inf), X)  # ties: by the point, not by round-off
     order = order[finite[order]][:4]
+    note = "the two sides meet at an exact point of the (closed) domain: the strict inequality fails there"
     ce, tried = zm.touching_inequality(claim, X[:, order])
     if ce is not None:
-        ev["note"] = "the two sides meet at an exact point of the (closed) domain: the strict inequality fails there"
+        ev["note"] = note
         return Verdict("fails", "exact-point", ev, ce)
     i = int(order[0])
     if score[i] < -claim.tol:
+        if -score[i] <= 1e-6:  # a touching point at an irrational coordinate (sqrt 2, pi/2)?
+            ce, more = zm.touching_algebraic(claim, X[:, order])
+            if ce is not None:
+                ev["note"] = note
+                return Verdict("fails", "exact-point", ev, ce)
         return None
     if claim.prove:
         ce = zm.zero_everywhere(claim, X[:, i], min(claim.budget, 1.0))
         if ce is not None:
             return Verdict("fails", "polynomial-reduction", ev, ce)
+    ce, more = zm.touching_algebraic(claim, X[:, order])
+    tried += more
+    if ce is not None:
+        ev["note"] = note
+        return Verdict("fails", "exact-point", ev, ce)
     ev["margin"] = zm.margin_evidence(d, -float(score[i]), d.point(X[:, i]) if d.nx else {}, claim.tol, tried, value=float(R[0, i] - L[0, i]))
     return Verdict("inconclusive", method if d.nx else "evaluation", ev)
 

@@ -50,6 +50,7 @@ __all__ = [
     "snap_points",
     "exact_inside",
     "touching_inequality",
+    "touching_algebraic",
     "touching_matrix",
     "singular_everywhere",
     "zero_everywhere",
@@ -253,6 +254,136 @@ def touching_inequality(claim, X):
             "high_precision": {"bits": cert.HP_BITS, "lhs": cert.arb_str(bl), "rhs": cert.arb_str(br), "contains_exact": True},
             "found_by": "exact",
         }, tried
+    return None, tried
+
+
+class _SympyBackend:
+    """SymPy expressions for :func:`.walk.walk`; constants are the exact rationals of the doubles."""
+
+    _UN = {"sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "log", "sqrt": "sqrt", "fabs": "Abs",
+           "atan": "atan", "tanh": "tanh", "sinh": "sinh", "cosh": "cosh", "asin": "asin", "acos": "acos", "sign": "sign"}
+
+    def __init__(self):
+        import sympy
+
+        self.sp = sympy
+
+    def const(self, v):
+        v = float(v)
+        if not math.isfinite(v):
+            raise Unsupported("non-finite constant")
+        return self.sp.Rational(*Fraction(v).as_integer_ratio())
+
+    def __getattr__(self, op):
+        sp = self.__dict__["sp"]
+        if op in _SympyBackend._UN:
+            return getattr(sp, _SympyBackend._UN[op])
+        table = {
+            "neg": lambda a: -a, "sq": lambda a: a**2, "twice": lambda a: 2 * a, "inv": lambda a: 1 / a,
+            "add": lambda a, b: a + b, "sub": lambda a, b: a - b, "mul": lambda a, b: a * b, "div": lambda a, b: a / b,
+            "pow": lambda a, b: a**b, "fmin": sp.Min, "fmax": sp.Max, "atan2": sp.atan2,
+        }
+        if op in table:
+            return table[op]
+        raise Unsupported(f"no SymPy counterpart for {op}")
+
+
+def _algebraic_options(v, lo, hi, width):
+    """Exact algebraic numbers (SymPy ``nsimplify``, with and without pi) near ``v`` in ``[lo, hi]``."""
+    import sympy as sp
+
+    out = []
+    for tol in (1e-4, 1e-7, 1e-10):
+        for consts in ([], [sp.pi]):
+            try:
+                a = sp.nsimplify(v, consts, tolerance=tol * max(width, 1e-300))
+            except Exception:  # pragma: no cover - nsimplify failure
+                continue
+            if a.is_Rational or sp.count_ops(a) > 8 or a in out:
+                continue  # rationals are covered by the exact rational snapping
+            if bool(sp.Rational(*Fraction(lo).as_integer_ratio()) <= a) and bool(a <= sp.Rational(*Fraction(hi).as_integer_ratio())):
+                out.append(a)
+    return out
+
+
+def touching_algebraic(claim, X, max_points=16):
+    r"""An algebraic point (e.g. :math:`\sqrt 2`, :math:`\pi/2`) where the strict ``lhs < rhs``
+    fails, or ``(None, tried)``.
+
+    For small expressions (at most :data:`.engine.SYMPY_MAX_INSTRUCTIONS` instructions):
+    coordinates that are not near a simple rational are identified as algebraic numbers
+    (SymPy ``nsimplify``), the SX graph is walked into SymPy with every constant as the
+    exact rational of its double, and :math:`l - r` at the point must simplify to exactly 0
+    (SymPy evaluates trigonometric functions at rational multiples of :math:`\pi`
+    exactly). The point must lie in the box exactly (SymPy comparison); domains with
+    constraints or punctures are not handled here. The counterexample is re-evaluated in
+    200-bit ball arithmetic at the point's 80-digit decimal expansion (a ball of radius
+    :math:`10^{-75}` around it).
+    """
+    from .engine import SYMPY_MAX_INSTRUCTIONS
+
+    d = claim.domain
+    if not d.nx or d.constraints or d.punctures or d.nx > 4:
+        return None, 0
+    f = ca.Function("lr", [d.x], [ca.densify(claim.lhs - claim.rhs), ca.densify(claim.lhs), ca.densify(claim.rhs)], ["x"], ["g", "l", "r"])
+    if f.n_instructions() > SYMPY_MAX_INSTRUCTIONS:
+        return None, 0
+    import sympy as sp
+
+    syms = [sp.Symbol(f"x{k}", real=True) for k in range(d.nx)]
+    try:
+        (g,), (l,), (r,) = walk(f, [syms], _SympyBackend())
+    except Unsupported:
+        return None, 0
+    lo, hi = d.lo.astype(float), d.hi.astype(float)
+    tried, seen = 0, set()
+    for k in range(X.shape[1]):
+        x = np.clip(X[:, k], lo, hi)
+        opts = [_algebraic_options(float(v), a, b, b - a) if b > a else [] for v, a, b in zip(x, lo, hi)]
+        if not any(opts):
+            continue
+        for level in range(max(len(o) for o in opts)):
+            pt = []
+            for j, o in enumerate(opts):
+                if o:
+                    pt.append(o[min(level, len(o) - 1)])
+                else:
+                    pt.append(sp.Rational(*simplest_between(Fraction(max(lo[j], x[j] - 1e-7 * (hi[j] - lo[j]))), Fraction(min(hi[j], x[j] + 1e-7 * (hi[j] - lo[j])))).as_integer_ratio()))
+            key = tuple(pt)
+            if key in seen:
+                continue
+            seen.add(key)
+            tried += 1
+            if tried > max_points:
+                return None, tried
+            sub = dict(zip(syms, pt))
+            z = g.subs(sub)
+            try:
+                if abs(complex(sp.N(z, 40))) > 1e-30:
+                    continue  # clearly not 0: no simplification needed
+            except (TypeError, ValueError):
+                continue
+            if sp.simplify(z) != 0:
+                continue
+            xd = np.array([float(a) for a in pt])
+            old = flint.ctx.prec
+            try:
+                flint.ctx.prec = cert.HP_BITS
+                balls = [flint.arb(sp.N(a, 80).__str__(), rad=flint.arb(10) ** -75 * (1 + abs(float(a)))) for a in pt]
+                (bg,), (bl,), (br,) = walk(f, [balls], ArbBackend(cert.HP_BITS))
+            finally:
+                flint.ctx.prec = old
+            if not bg.contains(0):  # pragma: no cover - SymPy and the balls disagree
+                continue
+            names = _exact_point(d, [str(a) for a in pt])
+            return {
+                "point": d.point(xd),
+                "lhs": _fin(bl.mid()),
+                "rhs": _fin(br.mid()),
+                "exact": {"point": names, "lhs": str(sp.nsimplify(l.subs(sub))), "rhs": str(sp.nsimplify(r.subs(sub))), "lhs - rhs": "0", "arithmetic": "SymPy exact algebraic numbers (constants as the exact rationals of their doubles)"},
+                "high_precision": {"bits": cert.HP_BITS, "lhs": cert.arb_str(bl), "rhs": cert.arb_str(br), "lhs - rhs": cert.arb_str(bg), "contains_exact": True},
+                "found_by": "exact",
+            }, tried
     return None, tried
 
 
