@@ -226,3 +226,14 @@ def test_sweep_over_sampling_names():
     assert np.isclose(row["rms_tracking_error[0]"].iloc[0], one.summary["rms_tracking_error"][0], rtol=1e-12)
     with pytest.raises(wb.WorkbenchError, match="whole number"):
         wb.sweep(d, grid={"sampling.delay": [0.5]}, workers=1, worst=0)
+
+
+def test_fixed_step_plant_agrees_with_cvodes():
+    """plant_solver = "rk4" (fixed RK4 steps between events, no error control) against the CVODES plant."""
+    d = _pd(horizon=0.2)
+    a = wb.simulate(d, sampling={"rate": 500.0})
+    b = wb.simulate(d, sampling={"rate": 500.0, "plant_solver": "rk4", "plant_substeps": 2})
+    assert b.summary["status"] == "ok" and "RK4" in b.parameters["solver"]["method"]
+    assert np.max(np.abs(a.x["q"] - b.x["q"])) < 1e-6
+    with pytest.raises(wb.WorkbenchError, match="plant_substeps"):
+        wb.simulate(d, sampling={"plant_solver": "rk4", "plant_substeps": 0})

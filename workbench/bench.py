@@ -58,6 +58,7 @@ BENCHMARKS = {
     "pinocchio_cpp": bench_file("bench_pinocchio_cpp.py"),
     "growth": bench_file("bench_growth.py"),
     "design": bench_file("bench_design.py"),
+    "sampled": bench_file("bench_sampled.py"),
 }
 
 

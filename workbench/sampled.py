@@ -24,10 +24,12 @@ Keys (defaults in brackets; every table optional, unknown keys refused):
 ``[sampling]``
     ``rate`` (Hz) [1000] or ``dt`` (s), not both; ``method`` ``"euler" | "rk4" | "zoh"``
     ["rk4"]; ``substeps`` (RK4 steps per period) [1]; ``delay`` (whole samples >= 0) [0];
-    ``plant_solver`` ``"adams" | "bdf"`` ["adams"]: the CVODES method of the plant between
-    samples (the plant alone with a held torque is not stiff; the stiff parts of a loop, a
-    high-gain observer, are in the discrete step; ``"bdf"`` is BDF with the exact Jacobian,
-    for a stiff plant).
+    ``plant_solver`` ``"adams" | "bdf" | "rk4"`` ["adams"]: how the plant is integrated between
+    events. ``"adams"`` and ``"bdf"`` are CVODES with the design's tolerances (the plant alone
+    with a held torque is not stiff: the stiff parts of a loop, a high-gain observer, are in
+    the discrete step; ``"bdf"``, with the exact Jacobian, is for a stiff plant). ``"rk4"`` is
+    not CVODES: ``plant_substeps`` [4] fixed classic RK4 steps per interval, in one compiled
+    call, with no error control (an opt-in for speed; check it against ``"adams"``).
 ``[sensor]``
     ``encoder_counts`` (per revolution, whole >= 0; 0 = no quantization) [0];
     ``linear_resolution`` (m, prismatic joints; 0 = none) [0]; ``noise_std`` (position
@@ -85,19 +87,21 @@ __all__ = ["SampledDataWarning", "TABLES", "KEYS", "DEFAULTS", "resolve_settings
 
 #: The sampled-data tables and their keys.
 KEYS = {
-    "sampling": ("rate", "dt", "method", "substeps", "delay", "plant_solver"),
+    "sampling": ("rate", "dt", "method", "substeps", "delay", "plant_solver", "plant_substeps"),
     "sensor": ("encoder_counts", "linear_resolution", "noise_std", "velocity_noise_std", "seed"),
     "actuator": ("u_max", "rate_limit"),
 }
 TABLES = tuple(KEYS)
-DEFAULTS = {"rate": 1000.0, "method": "rk4", "substeps": 1, "delay": 0, "plant_solver": "adams",
+DEFAULTS = {"rate": 1000.0, "method": "rk4", "substeps": 1, "delay": 0, "plant_solver": "adams", "plant_substeps": 4,
             "encoder_counts": 0, "linear_resolution": 0.0, "noise_std": 0.0, "velocity_noise_std": 0.0, "seed": 0,
             "u_max": None, "rate_limit": None}
-PLANT_SOLVERS = ("adams", "bdf")
+PLANT_SOLVERS = ("adams", "bdf", "rk4")
 #: A run has diverged when a plant state, a controller state or a torque exceeds this (or is not finite).
 DIVERGED = 1e10
 #: Largest CVODES step count per interval between events.
 MAX_STEPS_PER_INTERVAL = 20000
+#: CVODES's first step in an interval, as a fraction of the interval.
+STEP0 = 1e-3
 #: The numeric settings a sweep may vary: ``"table.key"`` -> size (``"n"``: one per joint).
 SETTING_TARGETS = {"sampling.rate": 1, "sampling.dt": 1, "sampling.delay": 1, "sampling.substeps": 1,
                    "sensor.encoder_counts": 1, "sensor.linear_resolution": 1, "sensor.noise_std": 1,
@@ -172,6 +176,8 @@ def table_errors(tables, nv=None):
         errors.append(f"sampling.substeps must be a whole number >= 1, got {s['substeps']!r}")
     if "delay" in s and (_whole(s["delay"]) is None or s["delay"] < 0):
         errors.append(f"sampling.delay must be a whole number of samples >= 0, got {s['delay']!r}")
+    if "plant_substeps" in s and (_whole(s["plant_substeps"]) is None or s["plant_substeps"] < 1):
+        errors.append(f"sampling.plant_substeps must be a whole number >= 1, got {s['plant_substeps']!r}")
     if "plant_solver" in s and s["plant_solver"] not in PLANT_SOLVERS:
         errors.append(f"sampling.plant_solver must be one of {', '.join(PLANT_SOLVERS)}, got {s['plant_solver']!r}")
     se = tables.get("sensor") if isinstance(tables.get("sensor"), dict) else {}
@@ -216,7 +222,7 @@ def resolve_settings(design, sampling=None, sensor=None, actuator=None):
     else:
         out["rate"] = float(out["rate"])
         out["dt"] = 1.0 / out["rate"]
-    for k in ("substeps", "delay", "encoder_counts", "seed"):
+    for k in ("substeps", "delay", "encoder_counts", "seed", "plant_substeps"):
         out[k] = int(out[k])
     for k in ("linear_resolution", "noise_std", "velocity_noise_std"):
         out[k] = float(out[k])
@@ -235,7 +241,7 @@ def resolve_settings(design, sampling=None, sensor=None, actuator=None):
 def settings_record(s):
     """The settings as plain JSON values (``res.parameters`` / ``res.summary``)."""
     out = {}
-    for k in ("rate", "dt", "method", "substeps", "delay", "plant_solver", "encoder_counts", "linear_resolution",
+    for k in ("rate", "dt", "method", "substeps", "delay", "plant_solver", "plant_substeps", "encoder_counts", "linear_resolution",
               "noise_std", "velocity_noise_std", "seed", "u_max", "rate_limit"):
         v = s[k]
         out[k] = None if v is None else ([float(x) for x in v] if isinstance(v, np.ndarray) else v)
@@ -306,6 +312,10 @@ def _plant_integrator(cl, pl, solver, plant_solver, backend):
         opts["linear_multistep_method"] = "adams"
         opts["nonlinear_solver_iteration"] = "functional"
         opts.pop("newton_scheme", None)
+    # the first step, in local time (a thousandth of the interval): CVODES's own estimate costs right-hand
+    # side calls at every restart (measured on the UR5 example at 1 kHz: 13 calls an interval without, 10 with;
+    # the step is error-controlled like any other)
+    opts["step0"] = STEP0
     key = (plant_solver, backend, tuple(sorted(opts.items())))
     cache = cl.__dict__.setdefault("_sampled_integrators", {})
     if key not in cache:
@@ -313,6 +323,36 @@ def _plant_integrator(cl, pl, solver, plant_solver, backend):
         cache[key] = ca.integrator("sampled_plant_interval", "cvodes", {"t": t, "x": x, "p": p, "ode": fun(t, x, p)},
                                    0.0, [1.0], opts)
     return cache[key], kind
+
+
+def _plant_rk4(cl, pl, substeps, backend):
+    """``plant_rk4(x0, p) -> xf``: ``substeps`` classic RK4 steps of the plant ODE in local time over one
+    interval (``p = [t0, h, plant parameters]``), compiled; the fixed-step alternative to CVODES."""
+    cache = cl.__dict__.setdefault("_sampled_plant_rk4", {})
+    key = (substeps, backend)
+    if key not in cache:
+        f, _ = plant_functions(pl)
+        x0, P = ca.SX.sym("x0", pl.nx), ca.SX.sym("p", 2 + pl.np)
+        h = 1.0 / substeps
+        x, s = x0, 0.0
+        for _ in range(substeps):
+            k1 = f(s, x, P)
+            k2 = f(s + h / 2, x + h / 2 * k1, P)
+            k3 = f(s + h / 2, x + h / 2 * k2, P)
+            k4 = f(s + h, x + h * k3, P)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            s = s + h
+        fun = ca.Function("sampled_plant_rk4", [x0, P], [x], ["x0", "p"], ["xf"])
+        kind = "vm"
+        if backend != "vm":
+            try:
+                from .codegen import compiled
+
+                fun, kind = compiled(fun, jacobian=False), "c"
+            except (ImportError, WorkbenchError) as exc:
+                warnings.warn(f"compiled backend unavailable ({exc}); using the CasADi VM", stacklevel=3)
+        cache[key] = (fun, kind)
+    return cache[key]
 
 
 def _compiled_step(design, method, substeps, backend):
@@ -364,7 +404,7 @@ def _mapped(fun, args, N):
     ins = [ca.DM(np.asarray(a, dtype=float).T) if i in per else ca.DM(np.asarray(a, dtype=float)) for i, a in enumerate(args)]
     outs = F(*ins)
     outs = outs if isinstance(outs, (list, tuple)) else [outs]
-    return [np.asarray(o, dtype=float).T.reshape(N, -1) for o in outs]
+    return [np.ascontiguousarray(np.asarray(o, dtype=float).T.reshape(N, -1)) for o in outs]
 
 
 # ---------------------------------------------------------------------------
@@ -455,14 +495,21 @@ class _Sensor:
         self.pos_noise = s["noise_std"] > 0
         self.vel_noise = s["velocity_noise_std"] > 0
         self.ares = self.res[self.qmask]
+        self.all_quantized = bool(self.qmask.all())
+        self.inv = np.where(self.qmask, 1.0 / np.where(self.qmask, self.res, 1.0), 0.0)
 
     def read(self, k, q, qd, y, yd):
         """Write ``y_k`` into ``y`` (nq) and ``yd_k`` into ``yd`` (nv)."""
         if self.simple:
-            y[:] = q
-            if self.quantize:
-                m = self.qmask
-                y[m] = np.rint(q[m] / self.ares) * self.ares
+            if self.all_quantized:  # round(q / res) res, in place
+                np.multiply(q, self.inv, out=y)
+                np.rint(y, out=y)
+                np.multiply(y, self.res, out=y)
+            else:
+                y[:] = q
+                if self.quantize:
+                    m = self.qmask
+                    y[m] = np.rint(q[m] / self.ares) * self.ares
             if self.pos_noise:
                 y += self.Npos[k]
         else:
@@ -504,7 +551,10 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
         warnings.warn(w, SampledDataWarning, stacklevel=4)
     step, stepf = _compiled_step(design, s["method"], s["substeps"], backend)
     pl = plant_loop(design)
-    integ, kind = _plant_integrator(cl, pl, solver, s["plant_solver"], backend)
+    if s["plant_solver"] == "rk4":
+        integ, kind = _plant_rk4(cl, pl, s["plant_substeps"], backend)
+    else:
+        integ, kind = _plant_integrator(cl, pl, solver, s["plant_solver"], backend)
     wall_build = time.perf_counter() - wall0
     wall1 = time.perf_counter()
 
@@ -565,22 +615,27 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
     k_cur = -1
     n_ev = len(ev)
     qv, qdv = x[:nq], x[nq:]
+    evl, hl = ev.tolist(), np.diff(ev).tolist() + [0.0]
+    ev_gl, ev_kl, tsl = ev_g.tolist(), ev_k.tolist(), ts.tolist()
+    QR0, QR1, QR2 = QR
+    read = sensor.read
     try:
         for i in range(n_ev):
-            g = ev_g[i]
+            g = ev_gl[i]
             if g >= 0:
                 XG[g] = x
-            k = ev_k[i]
+            k = ev_kl[i]
             if k >= 0:  # a sample: sensor, controller step, delay, actuator
                 k_cur = k
-                sensor.read(k, qv, qdv, y_a, yd_a)
-                Y[k], YD[k] = y_a, yd_a
-                t_a[0] = ts[k]
-                qr_a[:], qrd_a[:], qrdd_a[:] = QR[0][k], QR[1][k], QR[2][k]
-                z_a[:] = Z[k]
+                y_a, yd_a = Y[k], YD[k]  # the sensor writes the sample's rows, the step reads them
+                read(k, qv, qdv, y_a, yd_a)
+                t_a[0] = tsl[k]
+                for j, a in ((2, y_a), (3, yd_a), (4, QR0[k]), (5, QR1[k]), (6, QR2[k]), (7, Z[k])):
+                    sb.set_arg(j, memoryview(a))
+                sb.set_res(0, memoryview(TC[k]))
+                sb.set_res(1, memoryview(Z[k + 1]))
                 srun()
-                TC[k] = tau_a
-                Z[k + 1] = zn_a
+                zn_a = Z[k + 1]
                 src = TC[k - d] if k >= d else TC[0]
                 a = TA[k]
                 if umax is not None:
@@ -595,7 +650,8 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
                 Ptau[:] = a
             if i + 1 == n_ev:
                 break
-            P[0], P[1] = ev[i], ev[i + 1] - ev[i]
+            P[0] = evl[i]
+            P[1] = hl[i]
             try:
                 irun()
             except RuntimeError as exc:
@@ -605,11 +661,11 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
                 raise _Diverged(ev[i], f"CVODES failed ({m.group(1) if m else 'integrator error'})") from None
             v = float(np.dot(xf, xf))
             if not v <= bound2:
-                raise _Diverged(ev[i + 1], "the plant state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
+                raise _Diverged(evl[i + 1], "the plant state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
             x[:] = xf
             n_int += 1
-            if progress is not None and ev[i + 1] - last_prog >= prog_every:
-                last_prog = ev[i + 1]
+            if progress is not None and evl[i + 1] - last_prog >= prog_every:
+                last_prog = evl[i + 1]
                 progress(float(last_prog))
     except _Diverged as exc:
         status = f"diverged at t = {exc.t:.6g} s: {exc.why}"

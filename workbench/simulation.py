@@ -346,11 +346,14 @@ def _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progres
     sig, samples, info = run_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress=progress, backend=backend)
     parameters, truth = _parameters(design, cl, p, x0, grid, breaks, solver)
     rec = settings_record(settings)
-    parameters["sampling"] = {k: rec[k] for k in ("rate", "dt", "method", "substeps", "delay", "plant_solver")}
+    parameters["sampling"] = {k: rec[k] for k in ("rate", "dt", "method", "substeps", "delay", "plant_solver", "plant_substeps")}
     parameters["sensor"] = {k: rec[k] for k in ("encoder_counts", "linear_resolution", "noise_std", "velocity_noise_std", "seed")}
     parameters["actuator"] = {k: rec[k] for k in ("u_max", "rate_limit")}
-    parameters["solver"]["method"] = (f"cvodes {'Adams, functional iteration' if settings['plant_solver'] == 'adams' else 'BDF, Newton (direct), exact Jacobian'}"
-                                      " between events (torque held)")
+    parameters["solver"]["method"] = {
+        "adams": "cvodes Adams, functional iteration, between events (torque held)",
+        "bdf": "cvodes BDF, Newton (direct), exact Jacobian, between events (torque held)",
+        "rk4": f"{settings['plant_substeps']} fixed RK4 steps per interval between events (torque held; no error control)",
+    }[settings["plant_solver"]]
     with np.errstate(invalid="ignore"):
         summary = _summary(grid, sig, cl, truth, info["stats"], info["backend"], info["wall"], info["wall_build"])
     summary = sampled_summary(summary, samples, info, settings)
@@ -927,21 +930,23 @@ def _json_default(o):
               help="Discretization of the controller and observer [sampling.method, default rk4].")
 @click.option("--substeps", type=int, default=None, help="RK4 steps per period [sampling.substeps].")
 @click.option("--delay", type=float, default=None, help="Computation delay in whole samples [sampling.delay].")
+@click.option("--plant-solver", type=click.Choice(["adams", "bdf", "rk4"]), default=None,
+              help="The plant between samples: CVODES adams (default) or bdf, or fixed-step rk4 [sampling.plant_solver].")
 @click.option("--encoder-counts", type=float, default=None, help="Encoder counts per revolution, 0 = exact [sensor.encoder_counts].")
 @click.option("--noise-std", type=float, default=None, help="Position noise std (rad) [sensor.noise_std].")
 @click.option("--velocity-noise-std", type=float, default=None, help="Velocity noise std (rad/s) [sensor.velocity_noise_std].")
 @click.option("--seed", type=int, default=None, help="Seed of the sensor noise [sensor.seed].")
 @click.option("--u-max", default=None, help="Actuator saturation (N m): V or V1,V2,... [actuator.u_max].")
 @click.option("--rate-limit", default=None, help="Actuator rate limit (N m/s): V or V1,V2,... [actuator.rate_limit].")
-def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, encoder_counts,
-                     noise_std, velocity_noise_std, seed, u_max, rate_limit):
+def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, plant_solver,
+                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit):
     """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
     generated C; write trajectory.csv, summary.json, figures.
 
-    Any of --rate, --step-method, --delay, --encoder-counts, --noise-std, --seed, --u-max, --rate-limit
+    Any of --rate, --step-method, --delay, --plant-solver, --encoder-counts, --noise-std, --seed, --u-max, --rate-limit
     makes it a sampled-data run (the discrete controller at a fixed rate on the continuous plant; see
     workbench.sampled); they go over the scenario's [sampling], [sensor], [actuator] tables."""
-    sampled = _sampled_options(rate=rate, method=step_method, substeps=substeps, delay=delay,
+    sampled = _sampled_options(rate=rate, method=step_method, substeps=substeps, delay=delay, plant_solver=plant_solver,
                                encoder_counts=encoder_counts, noise_std=noise_std,
                                velocity_noise_std=velocity_noise_std, seed=seed, u_max=u_max, rate_limit=rate_limit)
     if list_only:
@@ -1025,7 +1030,8 @@ def _sampled_options(**kw):
             raise WorkbenchError(f"--{what} must be a number or comma-separated numbers, got {text!r}") from None
         return v[0] if len(v) == 1 else v
 
-    tabs = {"sampling": {"rate": kw["rate"], "method": kw["method"], "substeps": kw["substeps"], "delay": kw["delay"]},
+    tabs = {"sampling": {"rate": kw["rate"], "method": kw["method"], "substeps": kw["substeps"], "delay": kw["delay"],
+                         "plant_solver": kw["plant_solver"]},
             "sensor": {"encoder_counts": kw["encoder_counts"], "noise_std": kw["noise_std"],
                        "velocity_noise_std": kw["velocity_noise_std"], "seed": kw["seed"]},
             "actuator": {"u_max": vec(kw["u_max"], "u-max"), "rate_limit": vec(kw["rate_limit"], "rate-limit")}}
