@@ -56,6 +56,10 @@ class SimulationResult:
         Peaks, RMS and final errors, solver statistics, backend, wall time.
     runs : dict
         For a comparison scenario, ``{name: SimulationResult}`` (``t``/``x`` are the first's).
+    samples : dict or None
+        A sampled-data run's per-sample arrays (:mod:`workbench.sampled`): ``t`` (K), ``y``
+        (K x nq), ``yd``, ``tau_c``, ``tau`` (K x nv), ``z`` (K x nz, before the update); None
+        for a continuous run.
     """
 
     name: str
@@ -559,7 +563,10 @@ def simulate(design, out=None, *, progress=None, backend="auto", **overrides):
         workbench-written folder, see :mod:`workbench.output`).
     **overrides
         ``horizon``, ``grid_step``, ``q0``, ``qd0``, ``initial`` (component states),
-        ``solver`` and parameter blocks, e.g. ``controller={"Kp": 50.0}``.
+        ``solver`` and parameter blocks, e.g. ``controller={"Kp": 50.0}``; ``sampling``,
+        ``sensor``, ``actuator`` (tables over the design's own, key by key): a sampled-data
+        run, the discrete controller at a fixed rate on the continuous plant
+        (:mod:`workbench.sampled`; ``.samples`` and ``summary["status"]``).
 
     Returns
     -------
