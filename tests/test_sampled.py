@@ -237,3 +237,25 @@ def test_fixed_step_plant_agrees_with_cvodes():
     assert np.max(np.abs(a.x["q"] - b.x["q"])) < 1e-6
     with pytest.raises(wb.WorkbenchError, match="plant_substeps"):
         wb.simulate(d, sampling={"plant_solver": "rk4", "plant_substeps": 0})
+
+
+def test_continuous_joints_are_read_as_quantized_angles():
+    """A continuous joint (Pinocchio's (cos, sin)) is measured as (cos, sin) of its angle rounded to the
+    encoder grid; revolute joints on the grid directly (kinova: 3 continuous joints, nq = 9, nv = 6)."""
+    r = wb.load_robot("kinova")
+    d = wb.Design(r, wb.controllers.pd_gravity(Kp=30.0, Kd=5.0), horizon=0.004, grid_step=0.0002, name="kinova_sampled")
+    counts = 4096
+    res = wb.simulate(d, sampling={"rate": 50000.0, "method": "euler"}, sensor={"encoder_counts": counts})
+    assert res.summary["status"] == "ok", res.summary["status"]
+    y, step = res.samples["y"], 2 * np.pi / counts
+    kinds = set()
+    for j in r.symbolic().kinematics.joints:
+        kinds.add(j.kind)
+        if j.kind == "continuous":
+            c, s = y[:, j.idx_q], y[:, j.idx_q + 1]
+            assert np.allclose(c**2 + s**2, 1.0, atol=1e-15)
+            a = np.arctan2(s, c) / step
+        else:
+            a = y[:, j.idx_q] / step
+        assert np.allclose(a, np.round(a), rtol=0, atol=1e-9), j.kind
+    assert kinds == {"continuous", "revolute"}
