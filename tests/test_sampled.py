@@ -211,6 +211,13 @@ def test_scenario_tables_and_cli_flags(tmp_path):
     assert s["summary"]["status"] == "ok"
     head = (out / "samples.csv").read_text().splitlines()[0].split(",")
     assert head[:3] == ["t", "y1", "y2"] and "tau1" in head
+    # --rate over a file's dt replaces it
+    g = tmp_path / "dt.toml"
+    g.write_text(SCENARIO.replace("rate = 500.0", "dt = 0.004").format(extra=""))
+    r = CliRunner().invoke(cli, ["simulate", "--scenario", str(g), "--out", str(tmp_path / "o2"), "--rate", "1000"])
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "o2" / "summary.json").read_text())
+    assert s["parameters"]["sampling"]["rate"] == 1000.0 and s["summary"]["n_samples"] == 100
 
 
 def test_sweep_over_sampling_names():

@@ -274,6 +274,10 @@ def _resolve(sc, overrides):
     ``function = "file.py:name"`` in an override is relative to the working directory)."""
     over = {k: v for k, v in overrides.items() if v is not None}
     over = scn._absolute_functions({k: (dict(v) if isinstance(v, dict) else v) for k, v in over.items()}, Path.cwd())
+    smp = over.get("sampling")
+    if isinstance(smp, dict) and isinstance(sc.get("sampling"), dict) and ({"rate", "dt"} & set(smp)):
+        # a rate given over a file's dt (or back) replaces it
+        sc = dict(sc, sampling={k: v for k, v in sc["sampling"].items() if k not in ({"rate", "dt"} - set(smp))})
     return scn.validate(scn.merge(sc, over)) if over else scn.validate(sc)
 
 
