@@ -100,7 +100,7 @@ def poly_zero(expr, domain, budget=4.0):
     t0 = time.monotonic()
     try:
         be = PolyBackend(domain.nx, _count_nonpoly(f) + 1)
-        (vals,) = walk(f, [be.inputs()], be, deadline=t0 + 20 * budget)
+        (vals,) = walk(f, [be.inputs()], be, deadline=t0 + RUNAWAY_FACTOR * budget)
         for N, D in vals:
             if not be._reduce(N).is_zero():
                 return None, "polynomial reduction leaves a non-zero numerator"
@@ -262,9 +262,15 @@ def split_mask(expr, domain):
 
 
 #: Modelled cost of one box per SX instruction (seconds): box budgets are counted in boxes,
-#: so verdicts do not depend on the machine's load; wall time is only a safety cap.
+#: so verdicts do not depend on the machine's load; wall time is only a runaway guard (RUNAWAY_FACTOR).
 COST_PER_INSTRUCTION = 4e-6
 MAX_BOXES = 20000
+#: Wall-time guard against a runaway search, as a multiple of its modelled budget. It is not a
+#: budget: the box count and the polynomial-size caps decide where a search stops, so the
+#: verdicts and their evidence are the same on a loaded or a slow machine (a search of the
+#: study stops at its box count well before; at 20x, a machine at load 10 on 2 cores changed
+#: the reported evidence of one claim).
+RUNAWAY_FACTOR = 1000
 
 
 def box_budget(f, budget):
@@ -355,10 +361,10 @@ def interval_prove(gfun, domain, strict=False, max_boxes=None, budget=3.0, refut
     try:
         ce = assess("", lo0.copy(), hi0.copy())
         while ce is None and heap:
-            if state["count"] > max_boxes or time.monotonic() - t0 > 20 * budget:
-                # the box count only: a wall time in the reason would make the report machine-dependent
-                why = "budget exhausted" if state["count"] > max_boxes else "wall-time safety cap reached"
-                return "open", f"interval branch-and-bound: {why} ({state['count']} boxes)"
+            if state["count"] > max_boxes:
+                return "open", f"interval branch-and-bound: budget exhausted ({state['count']} boxes)"
+            if time.monotonic() - t0 > RUNAWAY_FACTOR * budget:  # a runaway guard, not a budget
+                return "open", "interval branch-and-bound: runaway guard (wall time) reached"
             *_, path, lo, hi = heapq.heappop(heap)
             j = _split_dim(lo, hi, W)
             if W.size == 0 or W[j] <= 0 or (hi[j] - lo[j]) <= min_rel_width * W[j]:

@@ -77,7 +77,7 @@ def walk(f, inputs, backend, deadline=None):
     outs = [[backend.const(0.0)] * f.nnz_out(i) for i in range(f.n_out())]
     for k in range(f.n_instructions()):
         if deadline is not None and (k & 63) == 0 and time.monotonic() > deadline:
-            raise Unsupported("time budget exhausted")
+            raise Unsupported("runaway guard (wall time) reached")
         op = f.instruction_id(k)
         o = f.instruction_output(k)
         i = f.instruction_input(k)
