@@ -178,9 +178,6 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
             failures.append((v.tolist(), status))
             return np.inf  # a solver failure inside the box falsifies any bound
         m = metric_value(row, metric)
-        # the optimiser compares values at 10 significant digits: its path (and the point it
-        # reports) must not follow round-off, which differs between BLAS kernels and CPUs
-        m = float(f"{m:.10g}") if np.isfinite(m) else m
         evals.append((v.tolist(), m))
         return m
 
