@@ -43,7 +43,7 @@ import numpy as np
 
 from .errors import WorkbenchError
 
-__all__ = ["DiscreteController", "discretize", "METHODS", "STEP_INPUTS", "STEP_OUTPUTS", "ZOH_SQUARINGS", "ZOH_TAYLOR"]
+__all__ = ["DiscreteController", "discretize", "rk4", "METHODS", "STEP_INPUTS", "STEP_OUTPUTS", "ZOH_SQUARINGS", "ZOH_TAYLOR"]
 
 #: The discretization methods.
 METHODS = ("euler", "rk4", "zoh")
@@ -128,6 +128,28 @@ def _expm_minus_identity(X):
     for _ in range(ZOH_SQUARINGS):
         W = 2 * W + ca.mtimes(W, W)
     return W
+
+
+def rk4(f, t, x, h, steps, *args):
+    r"""``steps`` classic Runge-Kutta steps of size ``h`` of :math:`\dot x = f(t, x, *args)` from ``(t, x)``.
+
+    .. math::
+
+        x \leftarrow x + \tfrac{h}{6}(k_1 + 2k_2 + 2k_3 + k_4),\quad
+        k_1 = f(t, x),\ k_2 = f(t + \tfrac h2, x + \tfrac h2 k_1),\ k_3 = f(t + \tfrac h2, x + \tfrac h2 k_2),\
+        k_4 = f(t + h, x + h k_3)
+
+    (``args`` held); works on CasADi expressions and on numpy values alike.
+    """
+    s = t
+    for _ in range(steps):
+        k1 = f(s, x, *args)
+        k2 = f(s + h / 2, x + h / 2 * k1, *args)
+        k3 = f(s + h / 2, x + h / 2 * k2, *args)
+        k4 = f(s + h, x + h * k3, *args)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        s = s + h
+    return x
 
 
 def discretize(design, method="euler", *, substeps=1):
@@ -220,16 +242,7 @@ def discretize(design, method="euler", *, substeps=1):
     elif method == "euler":
         z_next = z + dt * f(t, z, tau_k)
     elif method == "rk4":
-        h = dt / substeps
-        zz, s = z, t
-        for _ in range(substeps):
-            k1 = f(s, zz, tau_k)
-            k2 = f(s + h / 2, zz + h / 2 * k1, tau_k)
-            k3 = f(s + h / 2, zz + h / 2 * k2, tau_k)
-            k4 = f(s + h, zz + h * k3, tau_k)
-            zz = zz + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            s = s + h
-        z_next = zz
+        z_next = rk4(f, t, z, dt / substeps, substeps, tau_k)
     else:  # zoh
         fz = f(t, z, tau_k)
         A = ca.jacobian(fz, z)

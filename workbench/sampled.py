@@ -333,15 +333,9 @@ def _plant_rk4(cl, pl, substeps, backend):
     if key not in cache:
         f, _ = plant_functions(pl)
         x0, P = ca.SX.sym("x0", pl.nx), ca.SX.sym("p", 2 + pl.np)
-        h = 1.0 / substeps
-        x, s = x0, 0.0
-        for _ in range(substeps):
-            k1 = f(s, x, P)
-            k2 = f(s + h / 2, x + h / 2 * k1, P)
-            k3 = f(s + h / 2, x + h / 2 * k2, P)
-            k4 = f(s + h, x + h * k3, P)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            s = s + h
+        from .discrete import rk4
+
+        x = rk4(f, 0.0, x0, 1.0 / substeps, substeps, P)
         fun = ca.Function("sampled_plant_rk4", [x0, P], [x], ["x0", "p"], ["xf"])
         kind = "vm"
         if backend != "vm":
