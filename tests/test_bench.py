@@ -38,3 +38,27 @@ def test_benchmarks_follow_the_api(tmp_path):
     pcpp = load_bench_module("bench_pinocchio_cpp.py")
     lib, size, secs, ops = pcpp._bundle_library(wb.load_robot("thesis-arm"), tmp_path)
     assert lib.exists() and size > 0 and set(ops) == set(pcpp.FUNCTIONS)
+
+
+def test_bench_step_code_path(tmp_path):
+    """bench_step's Python side on the 2-joint thesis arm (seconds): the bundle's controller_step.o at
+    the bundle's flags, the gains read from its p layout, the states file; the C++ side (minutes to
+    build once against Pinocchio) runs only in `workbench bench --only step`."""
+    import numpy as np
+
+    import workbench as wb
+
+    step = load_bench_module("bench_step.py")
+    d = wb.Design("thesis-arm", wb.controllers.pd_gravity(Kp=60.0, Kd=12.0), observer=wb.observers.luenberger(),
+                  horizon=1.0, name="thesis_arm_pd_gravity_luenberger")
+    obj, sec, (Kp, Kd, L), facts = step.step_object(d, tmp_path)
+    assert obj.exists() and facts["controller_step_c_bytes"] > 0
+    assert np.allclose(Kp, 60.0) and np.allclose(Kd, 12.0) and L.shape == (4, 2)
+    assert np.allclose(L, np.vstack([200.0 * np.eye(2), 1e4 * np.eye(2)]))
+    rows = step._states(d, 5, step.SEED)
+    assert rows.shape == (5, 1 + 2 + 2 + 2 + 2 + 2 + 4)
+    step._write_states(tmp_path / "states.txt", rows, np.asarray(sec["p0"]), Kp, Kd, L, 2, 2)
+    lines = (tmp_path / "states.txt").read_text().splitlines()
+    assert lines[0].split()[:4] == ["5", "2", "2", str(len(sec["p0"]))] and len(lines) == 1 + 4 + 5
+    with pytest.raises(RuntimeError, match="hand-written law"):
+        step.step_object(d.with_changes(controller=wb.controllers.computed_torque()), tmp_path / "ct")

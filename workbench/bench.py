@@ -59,6 +59,7 @@ BENCHMARKS = {
     "growth": bench_file("bench_growth.py"),
     "design": bench_file("bench_design.py"),
     "sampled": bench_file("bench_sampled.py"),
+    "step": bench_file("bench_step.py"),
 }
 
 
