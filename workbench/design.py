@@ -323,6 +323,33 @@ FLAT_RATIO = 2.0
 PEAK_CENTRE_RTOL = 1e-9
 
 
+#: Significant digits of the H-infinity band edges (crossings of a nearly flat curve).
+BAND_DIGITS = 4
+
+
+def clustered_eigenvalues(ev, A):
+    """Eigenvalues with every cluster closer than ``sqrt(eps) max(1, ||A||_2)`` replaced by its mean.
+
+    A multiple (defective) eigenvalue comes out of ``eigvals`` split by round-off into a cluster of
+    radius about ``(eps ||A||)^(1/m)``, which moves with the BLAS kernel; the cluster's mean is as
+    accurate as a simple eigenvalue. Order and count are kept (a double pole is listed twice).
+    """
+    ev = np.asarray(ev, dtype=complex).ravel()
+    tol = np.sqrt(np.finfo(float).eps) * max(1.0, float(np.linalg.norm(np.asarray(A, dtype=float), 2)))
+    label = list(range(ev.size))
+    for i in range(ev.size):  # single linkage
+        for j in range(i):
+            if abs(ev[i] - ev[j]) < tol and label[i] != label[j]:
+                old, new = label[i], label[j]
+                label = [new if x == old else x for x in label]
+    out = ev.copy()
+    for g in set(label):
+        idx = [k for k, x in enumerate(label) if x == g]
+        if len(idx) > 1:
+            out[idx] = ev[idx].mean()
+    return out
+
+
 def hinf_norm(A, B, C, *, n_grid=600):
     """H-infinity norm of ``C (sI - A)^{-1} B`` (``A`` Hurwitz) by a frequency sweep.
 
@@ -378,8 +405,11 @@ def hinf_norm(A, B, C, *, n_grid=600):
         um = np.log10(min(max(wbest, band[0]), band[1]))
         ends = [brentq(g, *sorted((um, np.log10(e))), xtol=1e-14) if g(np.log10(e)) < 0 < g(um) else um for e in band]
         peak = float(10.0 ** (0.5 * (ends[0] + ends[1])))
+    # the edges are crossings of a nearly flat curve: reported to BAND_DIGITS (round-off moves them
+    # in the 8th digit between BLAS kernels)
+    band_out = None if band is None else [float(f"{e:.{BAND_DIGITS}g}") for e in band]
     return {"value": float(best), "omega_peak": peak,
-            "omega_band": band, "flat": flat,
+            "omega_band": band_out, "flat": flat,
             "method": "frequency sweep (log grid + bounded refinement) with a Hamiltonian check",
             "hamiltonian_check": check}
 
@@ -603,7 +633,7 @@ def _analyse(robot, design):
     Aobs = design.A_obs
     poles = np.linalg.eigvals(Aobs)
     rep = {}
-    rep["poles"] = _cplx(_sorted(poles))
+    rep["poles"] = _cplx(_sorted(clustered_eigenvalues(poles, Aobs)))
     mr = float(np.max(poles.real))
     acc = float((design.report.get("design") or {}).get("pole_accuracy") or 0.0)
     rep["hurwitz"] = {"verdict": bool(mr + acc < 0), "max_real_part": mr,

@@ -305,8 +305,72 @@ def _sections(quick, progress, rs, times=None):
     return [built[n] for n in rs.ORDER]
 
 
+def _is_num(x):
+    import math
+
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _array_scale(obj):
+    """The largest magnitude of a numeric vector (list of numbers) or matrix (list of such rows), else 0."""
+    if len(obj) < 2:
+        return 0.0
+    if all(_is_num(x) for x in obj):
+        return max(abs(float(x)) for x in obj)
+    if all(isinstance(r, (list, tuple)) and r and all(_is_num(x) for x in r) for r in obj):
+        return max(abs(float(x)) for r in obj for x in r)
+    return 0.0
+
+
+def _below_scale(v, scale):
+    """``v`` (an entry of an array whose largest magnitude is ``scale``) to DIGITS digits of ``scale``:
+    an absolute quantum ``10^(floor(log10 scale) - DIGITS + 1)``, so an entry far smaller than the
+    largest (round-off of the others: 1e-20 in a matrix of 1) is 0, not its noise."""
+    import math
+
+    if isinstance(v, (list, tuple)):
+        return [_below_scale(x, scale) for x in v]
+    if isinstance(v, float) and math.isfinite(v):
+        q = 10.0 ** (math.floor(math.log10(scale)) - DIGITS + 1)
+        r = round(v / q) * q
+        return float(f"{r:.{DIGITS}g}") if r != 0 else 0.0
+    return v
+
+
+_BALL = re.compile(r"^\[([-+0-9.eE]+) \+/- ([0-9.eE+-]+)\]$")
+
+
+def _residual_bound(v):
+    """A residual (a round-off measure: its digits are noise) as its power-of-ten upper bound."""
+    import math
+
+    if not (isinstance(v, float) and math.isfinite(v)) or v == 0.0:
+        return v
+    return math.copysign(10.0 ** math.ceil(math.log10(abs(v)) - 1e-12), v)
+
+
+def _ball_text(v):
+    """An arb ball ``[mid +/- rad]`` with ``mid`` to DIGITS digits and ``rad`` up to one digit."""
+    import math
+
+    m = _BALL.match(v)
+    if not m:
+        return v
+    mid, rad = float(m.group(1)), float(m.group(2))
+    if rad > 0:
+        rad = 10.0 ** math.ceil(math.log10(rad) - 1e-12)
+    return f"[{mid:.{DIGITS}g} +/- {rad:.0e}]"
+
+
 def _split_machine(obj, path="", out=None):
-    """(deterministic copy of ``obj`` with floats rounded to DIGITS, {path: machine-dependent value})."""
+    """(deterministic copy of ``obj``, {path: machine-dependent value}).
+
+    What another CPU or BLAS kernel changes is not written: floats to DIGITS significant digits;
+    a vector or matrix to DIGITS digits of its largest entry (an entry far below it is 0, not
+    round-off); a ``*residual*`` value as its power-of-ten upper bound; an arb ball
+    ``[mid +/- rad]`` with ``mid`` to DIGITS digits and ``rad`` rounded up to a power of ten;
+    wall times (``*_seconds``, ``wall``, ``timings``) go to ``timings.json``.
+    """
     import math
 
     out = {} if out is None else out
@@ -319,9 +383,17 @@ def _split_machine(obj, path="", out=None):
             if isinstance(k, str) and _MACHINE_TREE.match(k) and isinstance(v, dict):  # e.g. derive's "timings_s"
                 out[f"{path}/{k}"] = v
                 continue
+            if isinstance(k, str) and "residual" in k and isinstance(v, float):
+                keep[k] = _residual_bound(v)
+                continue
             keep[k] = _split_machine(v, f"{path}/{k}", out)[0]
         return keep, out
+    if isinstance(obj, str) and obj.startswith("[") and " +/- " in obj:
+        return _ball_text(obj), out
     if isinstance(obj, (list, tuple)):
+        scale = _array_scale(obj)
+        if scale:  # a vector or matrix: an entry below 10^-DIGITS of its largest is round-off of the others
+            obj = [_below_scale(v, scale) for v in obj]
         return [_split_machine(v, f"{path}/{i}", out)[0] for i, v in enumerate(obj)], out
     if isinstance(obj, float) and math.isfinite(obj) and obj != 0.0:
         return float(f"{obj:.{DIGITS}g}"), out

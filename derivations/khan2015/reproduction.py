@@ -54,6 +54,10 @@ TARGETS = {
     "ch5-tvhgo-case3": {"peak_tau": 30.0, "vel_err": (1.0, 6.0)},
     "ch5-tvhgo-case4": {"peak_tau": 80.0, "vel_err": (1.0, 6.0)},
 }
+#: The refinement's grid in its unit-box coordinates (its xatol) and the digits its distances are
+#: compared at: far above the runs' round-off (about 1e-8 relative between BLAS kernels).
+REFINE_GRID = 1e-3
+REFINE_DIGITS = 4
 #: Relative tolerance on a figure's peak torque (the figures are read to about +-15 %).
 TORQUE_TOL = 0.15
 CASES = list(TARGETS)
@@ -182,11 +186,16 @@ def _refine(case, design, start, budget):
     best = [math.inf, None, None]
 
     def obj(u):
+        # the search's path must not depend on round-off (another BLAS kernel changes the runs'
+        # last digits): the point is snapped to the xatol grid and the distance compared at
+        # REFINE_DIGITS significant digits, so the simplex moves, and the run reported, are the same
+        u = np.round(np.clip(np.asarray(u, dtype=float), 0, 1) / REFINE_GRID) * REFINE_GRID
         c = from_u(u)
         r = wb.sweep(design, samples=_samples(case, [c]), workers=1, worst=0, progress=False).table.iloc[0].to_dict()
         if r["status"] != "ok":
             return 1e3
         d = _distance(case, r)
+        d = float(f"{d:.{REFINE_DIGITS}g}")
         if d < best[0]:
             best[:] = [d, c, r]
         return d
