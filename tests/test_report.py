@@ -20,7 +20,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SECTIONS = ["summary", "model", "audit", "stability", "codegen", "simulations", "reproduction", "synchronization", "performance"]
+SECTIONS = ["summary", "model", "audit", "stability", "codegen", "simulations", "rates", "reproduction", "synchronization",
+            "performance"]
 BUILD = {}
 
 

@@ -96,7 +96,123 @@ def simulation_section(design, quick=False):
             rows.append([k.replace("_", " "), _fmt(sm[k])])
     s.blocks.insert(0, Table("design-simulation", ["quantity", "value"], rows, "Simulation summary.", "workbench simulate --design"))
     s.data["design-simulation"] = {"parameters": res.parameters, "summary": {k: v for k, v in sm.items() if k != "solver_stats"}}
+    blocks, data = deployment_blocks(design, res)
+    s.blocks += blocks
+    s.data["design-deployment-run"] = data
     return s
+
+
+#: The deployment run: rate (Hz), step method, sensor, and its longest horizon (s).
+DEPLOY_RATE = 1000.0
+DEPLOY_METHOD = "rk4"
+DEPLOY_SENSOR = {"encoder_counts": 2 ** 17}
+DEPLOY_HORIZON = 2.0
+
+
+def _sig(x, digits):
+    """``x`` to ``digits`` significant digits; None for NaN, inf kept (the data are independent of round-off)."""
+    import math
+
+    x = float(x)
+    if math.isnan(x):
+        return None
+    return x if not math.isfinite(x) or x == 0 else float(f"{x:.{digits}g}")
+
+
+def _period(v):
+    return "inf" if v == float("inf") else f"{v:.4g}"
+
+
+def deployment_blocks(design, cont):
+    """The design as a robot runs it: the controller step at :data:`DEPLOY_RATE` Hz (:data:`DEPLOY_METHOD`,
+    17-bit encoders) on the continuous plant, against the continuous run ``cont`` (the simulation
+    section's, over its first :data:`DEPLOY_HORIZON` s), and the largest stable period per step method
+    over the sampled run's horizon.
+
+    ``([heading, table, figure], data)``. The limits are those :func:`workbench.simulate` computed for
+    its stability warning (``workbench.rates.rate_limits`` of the design over the run's horizon, cached on
+    the closed loop); computed here only when that cache is absent.
+    """
+    import math
+    import warnings
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .sampled import SampledDataWarning
+    from .simulation import simulate
+
+    T = min(float(design.horizon), DEPLOY_HORIZON, float(cont.t[-1]))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", SampledDataWarning)
+        res = simulate(design, horizon=T, sampling={"rate": DEPLOY_RATE, "method": DEPLOY_METHOD}, sensor=dict(DEPLOY_SENSOR))
+    cl = design.closed_loop()
+    lim = getattr(cl, "_sampled_rate_limits", {}).get((DEPLOY_METHOD, 1))
+    if not isinstance(lim, dict):  # the simulation did not leave its limits: compute them
+        d = design.with_changes(horizon=T)
+        d._cl = cl
+        lim = d.rate_limits()
+    status = res.summary.get("status", "ok")
+    keep = cont.t <= T + 1e-12
+    tc, ec = cont.t[keep], cont.x["e"][keep]
+    es = np.column_stack([np.interp(tc, res.t, res.x["e"][:, j]) for j in range(ec.shape[1])])
+    diff = float(np.max(np.abs(es - ec))) if status == "ok" else math.nan
+    src = (f"workbench simulate --design {Path(design.source).name if design.source else design.name} --rate "
+           f"{DEPLOY_RATE:g} --step-method {DEPLOY_METHOD} --encoder-counts {DEPLOY_SENSOR['encoder_counts']}")
+    bits = int(math.log2(DEPLOY_SENSOR["encoder_counts"]))
+    row = [f"{DEPLOY_RATE:g}", DEPLOY_METHOD] + [_period(lim["observer"][m]) for m in ("euler", "rk4", "zoh")] \
+        + [_period(lim["closed_loop"][m]) for m in ("euler", "rk4", "zoh")] \
+        + ["-" if math.isnan(diff) else f"{diff:.3g}", status]
+    table = Table("design-deployment", ["rate (Hz)", "step", "observer: euler (s)", "observer: rk4 (s)", "observer: zoh (s)",
+                                        "closed loop: euler (s)", "closed loop: rk4 (s)", "closed loop: zoh (s)",
+                                        "max |e - e continuous| (rad)", "status"], [row],
+                  f"Largest stable period per step method of the observer and of the sampled-data loop (workbench.rates, "
+                  f"worst over {lim['samples']} reference samples of the {T:g} s run; inf: every period), and the "
+                  f"{DEPLOY_RATE:g} Hz run ({DEPLOY_METHOD} step, {bits}-bit encoders) against the continuous one.",
+                  src)
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j in range(ec.shape[1]):
+        c = colors[j % len(colors)]
+        axes[0].plot(tc, ec[:, j], color=c, lw=1.5, label=f"joint {j + 1}, continuous")
+        axes[0].plot(tc, es[:, j], "--", color=c, lw=1.0, label=f"joint {j + 1}, {DEPLOY_RATE / 1000:g} kHz")
+        if status == "ok":
+            axes[1].semilogy(tc, np.maximum(np.abs(es[:, j] - ec[:, j]), 1e-12), color=c, lw=1.0, label=f"joint {j + 1}")
+    axes[0].set_ylabel("qr - q")
+    axes[0].set_title(f"{design.name}: sampled at {DEPLOY_RATE:g} Hz ({DEPLOY_METHOD}, {bits}-bit encoders) vs continuous"
+                      + ("" if status == "ok" else f"\n{status}"), fontsize=9)
+    axes[1].set_ylabel("|e sampled - e continuous|")
+    axes[1].set_xlabel("t (s)")
+    if status != "ok":
+        axes[1].text(0.5, 0.5, status, transform=axes[1].transAxes, ha="center", va="center", fontsize=8, wrap=True)
+    if status == "ok" and diff > 0:
+        axes[1].set_ylim(bottom=1e-4 * diff)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6, ncol=3 if ec.shape[1] > 3 else 2, loc="best", framealpha=0.6)
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight", metadata={"Software": None})
+    plt.close(fig)
+    figure = Figure(f"{design.name}-deployment.png", buf.getvalue(),
+                    f"{design.name}: joint errors qr - q sampled at {DEPLOY_RATE:g} Hz ({DEPLOY_METHOD} step, {bits}-bit "
+                    f"encoders) against the continuous run, first {T:g} s"
+                    + ("." if status == "ok" else f"; the sampled run {status}."), src)
+    data = {"rate": DEPLOY_RATE, "method": DEPLOY_METHOD, "sensor": dict(DEPLOY_SENSOR), "horizon": T,
+            "observer": {m: _sig(v, 4) for m, v in lim["observer"].items()},
+            "closed_loop": {m: _sig(v, 4) for m, v in lim["closed_loop"].items()},
+            "rate_limit_samples": lim["samples"], "status": status,
+            "max_abs_tracking_difference": _sig(diff, 3),
+            "rms_tracking_error": [_sig(v, 4) for v in res.summary["rms_tracking_error"]] if status == "ok" else None,
+            "warned_unstable": any(issubclass(w.category, SampledDataWarning) for w in caught)}
+    from .rates import json_ready
+
+    return [("heading", "deployment", f"Deployment: sampled at {DEPLOY_RATE:g} Hz"), table, figure], json_ready(data)
 
 
 class BundleBuild:
