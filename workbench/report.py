@@ -466,9 +466,9 @@ def write_report(out, sections, meta, *, section_seconds=None, started=None):
             (tmp / "index.html").write_text(render_html(sections, meta))
             (tmp / "README.md").write_text(render_markdown(sections, meta))
             t1 = time.perf_counter()
-            timings["write_seconds"] = round(t1 - t0, 3)
+            timings["write_seconds"] = float(f"{t1 - t0:.4g}")  # significant digits: a fast write is not 0
             total = t1 - started if started is not None else sum(section_seconds.values()) + (t1 - t0)
-            timings["total_seconds"] = round(total, 3)
+            timings["total_seconds"] = float(f"{total:.4g}")
             (tmp / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")
         except OSError as exc:
             raise WorkbenchError(f"cannot write report folder {out}: {exc.strerror or exc}") from None
