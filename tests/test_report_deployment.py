@@ -20,6 +20,7 @@ import pytest
 import workbench as wb
 from workbench import scenarios as scn
 from workbench.designs import design_from_scenario
+from workbench.sampled import WARNING_SAMPLES
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc (compiled controller_step)")
 
@@ -214,7 +215,7 @@ def test_design_report_has_the_deployment_figure(eps, tmp_path):
     # independent route: a fresh design, the limits over the run's horizon, and the sampled run itself
     fresh = _design(eps)
     T = min(fresh.horizon, dr.DEPLOY_HORIZON)
-    lim = fresh.with_changes(horizon=T).rate_limits()
+    lim = fresh.with_changes(horizon=T).rate_limits(samples=WARNING_SAMPLES)
     want = [lim["observer"][m] for m in ("euler", "rk4", "zoh")] + [lim["closed_loop"][m] for m in ("euler", "rk4", "zoh")]
     for g, w_ in zip(row[2:8], want):
         assert (math.isinf(w_) and g == "inf") or float(g) == pytest.approx(w_, rel=6e-4), (row, want)

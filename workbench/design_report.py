@@ -130,8 +130,9 @@ def deployment_blocks(design, cont):
     over the sampled run's horizon.
 
     ``([heading, table, figure], data)``. The limits are those :func:`workbench.simulate` computed for
-    its stability warning (``workbench.rates.rate_limits`` of the design over the run's horizon, cached on
-    the closed loop); computed here only when that cache is absent.
+    its stability warning (``workbench.rates.rate_limits`` of the design over the run's horizon at
+    :data:`workbench.sampled.WARNING_SAMPLES` reference samples, cached on the closed loop); computed
+    here only when that cache is absent.
     """
     import math
     import warnings
@@ -153,7 +154,9 @@ def deployment_blocks(design, cont):
     if not isinstance(lim, dict):  # the simulation did not leave its limits: compute them
         d = design.with_changes(horizon=T)
         d._cl = cl
-        lim = d.rate_limits()
+        from .sampled import WARNING_SAMPLES
+
+        lim = d.rate_limits(samples=WARNING_SAMPLES)
     status = res.summary.get("status", "ok")
     keep = cont.t <= T + 1e-12
     tc, ec = cont.t[keep], cont.x["e"][keep]

@@ -404,6 +404,12 @@ def _mapped(fun, args, N):
 # ---------------------------------------------------------------------------
 # stability warning
 # ---------------------------------------------------------------------------
+#: Reference samples of the limits behind the stability warning (``rate_limits(samples=...)``; the
+#: warning is advice before the run, which reports its own divergence; 61 samples cost about 7 s
+#: on a UR5 design, 21 a third of that).
+WARNING_SAMPLES = 21
+
+
 def _stability_warnings(design, cl, s):
     """Warning lines for a period at which the discretized observer or loop is unstable
     (:func:`workbench.rates.rate_limits`, cached per design and settings)."""
@@ -416,7 +422,7 @@ def _stability_warnings(design, cl, s):
             cache[key] = None
         else:
             try:
-                cache[key] = rate_limits(design, substeps=s["substeps"])
+                cache[key] = rate_limits(design, substeps=s["substeps"], samples=WARNING_SAMPLES)
             except WorkbenchError as exc:
                 cache[key] = f"sample-rate limits unavailable: {exc}"
     lim = cache[key]

@@ -896,7 +896,7 @@ def performance_section(quick=False):
         "The report reads the recorded files; it does not re-run the benchmarks.",
     )
     res_dir = ROOT / "bench" / "results"
-    files = sorted(res_dir.glob("*.json")) if res_dir.is_dir() else []
+    files = sorted(f for f in res_dir.glob("*.json") if not f.name.startswith(".")) if res_dir.is_dir() else []  # not the output manifest
     if not files:
         s.blocks.append("No benchmark results recorded yet: run `workbench bench`.")
         return s
