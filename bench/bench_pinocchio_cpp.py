@@ -117,27 +117,37 @@ def build_program(log=print):
     exe = folder / "pinocchio_bench"
     if exe.exists():
         return exe
+    cmd = ["g++", *CXXFLAGS, *cmd_tail, str(SOURCE), "-o", "{out}", *libs]
+    return build_once(folder, exe.name, cmd, SOURCE, log)
+
+
+def build_once(folder, name, cmd, source, log=print):
+    """Run the compiler command ``cmd`` (its ``"{out}"`` is the output file) into a temporary
+    folder beside ``folder``, then rename it to ``folder`` (a cache entry keyed by its hash):
+    a concurrent or interrupted build never leaves a half-written entry. Returns ``folder / name``."""
+    import pinocchio
+
+    out = Path(folder) / name
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=folder.parent))
     try:
         t0 = time.monotonic()
-        log(f"building {SOURCE.name} against pinocchio {pinocchio.__version__} (takes minutes once) ...")
-        cmd = ["g++", *CXXFLAGS, *cmd_tail, str(SOURCE), "-o", str(tmp / "pinocchio_bench"), *libs]
-        p = subprocess.run(cmd, capture_output=True, text=True)
+        log(f"building {source.name} against pinocchio {pinocchio.__version__} (takes minutes once) ...")
+        p = subprocess.run([str(tmp / name) if a == "{out}" else a for a in cmd], capture_output=True, text=True)
         if p.returncode != 0:
-            first = next((l for l in p.stderr.splitlines() if "error" in l), p.stderr.strip()[:300])
+            first = next((ln for ln in p.stderr.splitlines() if "error" in ln), p.stderr.strip()[:300])
             raise RuntimeError(f"building the C++ benchmark failed: {first}")
         log(f"  built in {time.monotonic() - t0:.0f} s")
         try:
             os.rename(tmp, folder)
             tmp = None
         except OSError:
-            if not exe.exists():
+            if not out.exists():
                 raise
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
-    return exe
+    return out
 
 
 def _states(robot, n, seed):

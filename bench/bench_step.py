@@ -50,7 +50,6 @@ import importlib.util
 import json
 import os
 import platform
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -122,26 +121,8 @@ def build_object(log=print):
     obj = folder / "step_bench.o"
     if obj.exists():
         return obj, flags
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=folder.parent))
-    try:
-        t0 = time.monotonic()
-        log(f"building {SOURCE.name} against pinocchio {pinocchio.__version__} (takes minutes once) ...")
-        p = subprocess.run(["g++", *flags, "-c", str(SOURCE), "-o", str(tmp / "step_bench.o")], capture_output=True, text=True)
-        if p.returncode != 0:
-            first = next((ln for ln in p.stderr.splitlines() if "error" in ln), p.stderr.strip()[:300])
-            raise RuntimeError(f"building the C++ benchmark failed: {first}")
-        log(f"  built in {time.monotonic() - t0:.0f} s")
-        try:
-            os.rename(tmp, folder)
-            tmp = None
-        except OSError:
-            if not obj.exists():
-                raise
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-    return obj, flags
+    cmd = ["g++", *flags, "-c", str(SOURCE), "-o", "{out}"]
+    return pcpp.build_once(folder, obj.name, cmd, SOURCE, log), flags
 
 
 def bench_design():
