@@ -117,7 +117,9 @@ def test_runs_equal_direct_simulations(section):
                 row = next(r for r in mine if r[1].startswith(f"{rate / 1000:g} kHz") and
                            (("encoders" in r[1]) == (skey == "encoders")))
                 status = res.summary["status"]
-                assert row[6] == status
+                assert row[6] == status.split(":", 1)[0]  # the reason is in the caption
+                if ":" in status:
+                    assert status.split(":", 1)[1].strip() in _table(sec, "rates-runs").caption, status
                 if status == "ok":
                     assert row[2] == ", ".join(f"{v:.4g}" for v in res.summary["rms_tracking_error"])
                     assert float(row[5]) == pytest.approx(max(res.summary["max_abs_velocity_estimation_error"]), rel=6e-3)

@@ -705,7 +705,7 @@ def rates_section(quick=False):
         + (f" zoh is refused as a step for {', '.join(refused)} (the state equation is not linear in its state): "
            "those zoh columns are the exact discretization of the frozen linearization." if refused else ""),
         "workbench design rate --scenario NAME --rate R --json", row_ids=ids))
-    rows, cls = [], {}
+    rows, cls, reasons = [], {}, {}
     for key, e in O.items():
         for r in e["runs"]:
             ok = r["status"] == "ok"
@@ -718,9 +718,11 @@ def rates_section(quick=False):
                          ", ".join(f"{v:.4g}" for v in r["rms_tracking_error"]) if ok else "-",
                          "" if r["rate"] is None else cell(r.get("max_abs_tracking_difference")),
                          cell(r["max_abs_position_estimation_error"]), cell(r["max_abs_velocity_estimation_error"]),
-                         r["status"]])
+                         r["status"].split(":", 1)[0]])  # the reason goes into the caption (a narrow column)
             if not ok:
                 cls[(len(rows) - 1, 6)] = "fails"
+                if ":" in r["status"]:
+                    reasons.setdefault(r["status"].split(":", 1)[1].strip(), None)
     s.blocks.append(Table(
         "rates-runs",
         ["observer", "run", "rms |qr - q| per joint (rad)", "max |e - e continuous| (rad)", "max |q - qhat| (rad)",
@@ -728,7 +730,8 @@ def rates_section(quick=False):
         rows,
         f"Sampled-data runs ({st['method']} step, no delay) against the continuous run, {st['horizon']:g} s of each "
         "case-4 scenario. A sampled run's estimates are those of the last sample, held, against the continuous "
-        "plant (so they include up to one period of motion); e = qr - q. A diverged run shows its status.",
+        "plant (so they include up to one period of motion); e = qr - q. A diverged run shows its status"
+        + (f" (diverged: {'; '.join(reasons)})." if reasons else "."),
         f"wb.simulate(design, horizon={st['horizon']:g}, sampling={{'rate': R, 'method': '{st['method']}'}}, sensor=...)",
         cell_classes=cls))
     fig = dp.hgo_figure(res)
