@@ -136,7 +136,8 @@ def test_diverged_runs_are_reported_as_diverged(section):
         sampled = [(i, r) for i, r in enumerate(t.rows) if r[0] == label and r[1] != "continuous (CVODES)"]
         assert sampled
         for i, r in sampled:
-            assert re.match(r"diverged at t = [0-9.e+-]+ s: ", r[6]), r
+            assert re.match(r"diverged at t = [0-9.e+-]+ s$", r[6]), r  # the reason is in the caption
+            assert "(diverged: " in t.caption, t.caption
             assert r[2:6] == ["-"] * 4, r  # no numbers for a diverged run
             assert t.cell_classes.get((i, 6)) == "fails"
     hgo = [r for r in t.rows if r[0] == data["hgo"]["label"]]
