@@ -361,10 +361,8 @@ def _rmdirs(dirs):
 
 def _commit_into(plan, staging, command, merge, shown):
     """Move the staged files into an existing target (rolled back on any error)."""
-    t, owned = plan.target, plan.owned
-    # the target may have changed since the check: read it again
-    now = check_output_dir(t)
-    owned = now.owned
+    t = plan.target
+    owned = check_output_dir(t).owned  # the target may have changed since the first check: read it again
     new = [f for f in _walk_files(staging) if f != MANIFEST]
     removed = set() if merge else owned - set(new)
     in_way = []

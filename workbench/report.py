@@ -611,8 +611,7 @@ def report_command(out, study, design_file, quick, check):
             raise WorkbenchError("--design builds a design's report: do not combine it with --study or --check")
         from .design_report import build_design_report
 
-        target = out or (Path("reports") / Path(design_file).stem)
-        check_output_dir(target)  # refuse before the work, not after
+        target = out or (Path("reports") / Path(design_file).stem)  # build_design_report refuses a bad one first
         path = build_design_report(design_file, target, quick=quick,
                                    progress=lambda name: print(f"report: {name}", file=sys.stderr, flush=True))
         click.echo(f"wrote {Path(path) / 'index.html'}")
@@ -639,8 +638,7 @@ def report_command(out, study, design_file, quick, check):
                 sys.exit(1)
             click.echo(f"{out}: data/*.json match a fresh build")
             return
-        check_output_dir(out)
-        path = build_report(out, study=study, quick=quick, progress=bar)
+        path = build_report(out, study=study, quick=quick, progress=bar)  # refuses a bad --out before the work
     finally:
         bar.close()
     click.echo(f"wrote {Path(path) / 'index.html'}")

@@ -984,8 +984,7 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
         name = sc["name"]
         subs = sc.get("compare")
         total = sum(float(scn.load_scenario(s).get("horizon", 0.0)) for s in subs) if subs else float(sc.get("horizon", 0.0))
-    out = out_dir if out_dir is not None else Path("simulations") / name
-    check_output_dir(out)  # refuse before the work, not after
+    out = out_dir if out_dir is not None else Path("simulations") / name  # simulate / run_scenario refuse a bad one first
     state = {"done": 0.0, "last": 0.0}
     with tqdm(total=total, unit="s", desc=name, file=sys.stderr, leave=False, disable=None,
               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}]") as bar:
