@@ -30,6 +30,12 @@ Keys (defaults in brackets; every table optional, unknown keys refused):
     the discrete step; ``"bdf"``, with the exact Jacobian, is for a stiff plant). ``"rk4"`` is
     not CVODES: ``plant_substeps`` [4] fixed classic RK4 steps per interval, in one compiled
     call, with no error control (an opt-in for speed; check it against ``"adams"``).
+    ``"dopri5"`` runs the whole loop (sensor, step, delay, actuator, plant) in one compiled C
+    call, the plant integrated by Dormand-Prince 5(4) with error control to the design's
+    tolerances (:mod:`workbench.sampled_loop`): the fast route for long runs and sweeps (on the
+    UR5 example at 1 kHz, 5-10x faster than ``"adams"``, and within the tolerances of it).
+    CVODES stays the default: CasADi's CVODES costs tens of microseconds per restart (every
+    sample), which bounds a CVODES sampled run from below at about 10-30x a continuous one.
 ``[sensor]``
     ``encoder_counts`` (per revolution, whole >= 0; 0 = no quantization) [0];
     ``linear_resolution`` (m, prismatic joints; 0 = none) [0]; ``noise_std`` (position
@@ -95,7 +101,7 @@ TABLES = tuple(KEYS)
 DEFAULTS = {"rate": 1000.0, "method": "rk4", "substeps": 1, "delay": 0, "plant_solver": "adams", "plant_substeps": 4,
             "encoder_counts": 0, "linear_resolution": 0.0, "noise_std": 0.0, "velocity_noise_std": 0.0, "seed": 0,
             "u_max": None, "rate_limit": None}
-PLANT_SOLVERS = ("adams", "bdf", "rk4")
+PLANT_SOLVERS = ("adams", "bdf", "rk4", "dopri5")
 #: A run has diverged when a plant state, a controller state or a torque exceeds this (or is not finite).
 DIVERGED = 1e10
 #: Largest CVODES step count per interval between events.
@@ -385,8 +391,10 @@ _MAPS = {}
 
 def _mapped(fun, args, N):
     """``fun`` at ``N`` points: ``args`` are arrays (N, k) (per point) or 1-D (shared); returns
-    the outputs as arrays (N, size). One DM conversion per input, none per point; the mapped
-    Function is built once per (function, N, shared inputs)."""
+    the outputs as arrays (N, size). The mapped Function is built once per (function, N, shared
+    inputs) and evaluated through a ``FunctionBuffer`` on the numpy arrays themselves (a C-ordered
+    (N, k) array is the column-major k x N matrix the map reads; its dense outputs are written
+    straight into (N, size) arrays): no DM conversion."""
     per = [i for i, a in enumerate(args) if np.ndim(a) == 2]
     shared = [i for i in range(len(args)) if i not in per]
     key = (id(fun), N, tuple(shared))
@@ -395,10 +403,23 @@ def _mapped(fun, args, N):
             _MAPS.clear()
         _MAPS[key] = (fun, fun.map(f"{fun.name()}_map", "serial", N, shared, []))
     F = _MAPS[key][1]
-    ins = [ca.DM(np.asarray(a, dtype=float).T) if i in per else ca.DM(np.asarray(a, dtype=float)) for i, a in enumerate(args)]
-    outs = F(*ins)
-    outs = outs if isinstance(outs, (list, tuple)) else [outs]
-    return [np.ascontiguousarray(np.asarray(o, dtype=float).T.reshape(N, -1)) for o in outs]
+    ins = [np.ascontiguousarray(a, dtype=float) for a in args]
+    dense = all(F.sparsity_in(i).is_dense() for i in range(F.n_in())) and all(
+        F.sparsity_out(i).is_dense() for i in range(F.n_out()))
+    if not dense:
+        outs = F(*[ca.DM(a.T) if i in per else ca.DM(a) for i, a in enumerate(ins)])
+        outs = outs if isinstance(outs, (list, tuple)) else [outs]
+        return [np.ascontiguousarray(np.asarray(o, dtype=float).T.reshape(N, -1)) for o in outs]
+    outs = [np.empty((N, F.size1_out(i) * F.size2_out(i) // N)) for i in range(F.n_out())]
+    buf, run = F.buffer()
+    for i, a in enumerate(ins):
+        if a.size != F.nnz_in(i):
+            raise WorkbenchError(f"internal: {fun.name()} input {i} has {a.size} values, the map expects {F.nnz_in(i)}")
+        buf.set_arg(i, memoryview(a))
+    for i, o in enumerate(outs):
+        buf.set_res(i, memoryview(o))
+    run()
+    return outs
 
 
 # ---------------------------------------------------------------------------
@@ -452,18 +473,16 @@ def _events(T, dt, grid, breaks):
     gi = np.concatenate([np.full(K, -1), np.arange(len(grid)), np.full(len(breaks), -1)])
     order = np.lexsort((-kind, ev))  # by time; at equal times a sample first
     ev, kind, gi = ev[order], kind[order], gi[order]
-    times, samp, gidx = [], [], []
-    for t, k, g in zip(ev, kind, gi):
-        if times and t - times[-1] <= tol:  # the same instant: merge
-            if k >= 0:
-                samp[-1] = k
-            if g >= 0:
-                gidx[-1] = g
-            continue
-        times.append(float(t))
-        samp.append(int(k))
-        gidx.append(int(g))
-    return ts, np.array(times), np.array(samp, dtype=np.int64), np.array(gidx, dtype=np.int64)
+    # the same instant (within tol of the previous event kept): merged into it. A group starts where the
+    # gap to the previous event exceeds tol (events closer than tol are at most a sample, a grid point
+    # and a break: the group's time is its first event's, its sample and grid index the ones it holds)
+    new = np.ones(len(ev), dtype=bool)
+    new[1:] = np.diff(ev) > tol
+    starts = np.flatnonzero(new)
+    times = ev[starts]
+    samp = np.maximum.reduceat(kind, starts) if len(ev) else kind
+    gidx = np.maximum.reduceat(gi, starts) if len(ev) else gi
+    return ts, times.astype(float), samp.astype(np.int64), gidx.astype(np.int64)
 
 
 class _Sensor:
@@ -551,7 +570,12 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
         warnings.warn(w, SampledDataWarning, stacklevel=4)
     step, stepf = _compiled_step(design, s["method"], s["substeps"], backend)
     pl = plant_loop(design)
-    if s["plant_solver"] == "rk4":
+    fused = s["plant_solver"] == "dopri5"
+    if fused:
+        from .sampled_loop import fused_loop
+
+        integ, kind = fused_loop(design, step.function, pl), "c"
+    elif s["plant_solver"] == "rk4":
         integ, kind = _plant_rk4(cl, pl, s["plant_substeps"], backend)
     else:
         integ, kind = _plant_integrator(cl, pl, solver, s["plant_solver"], backend)
@@ -602,77 +626,84 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
         sb.set_arg(i, memoryview(a))
     sb.set_res(0, memoryview(tau_a))
     sb.set_res(1, memoryview(zn_a))
-    ib, irun = integ.buffer()
-    ib.set_arg(integ.index_in("x0"), memoryview(x))
-    ib.set_arg(integ.index_in("p"), memoryview(P))
-    ib.set_res(integ.index_out("xf"), memoryview(xf))
+    if fused:
+        status, k_cur, stats = _run_fused(integ, robot, s, sensor, ev, ev_k, ev_g, QR, umax, rl, pstep, P, tsl.start,
+                                          x, Z, Y, YD, TC, TA, XG, solver, dt)
+        if status != "ok":
+            warn.append(f"design {design.name}: the sampled-data run {status}")
+        wall = time.perf_counter() - wall1
+    else:
+        ib, irun = integ.buffer()
+        ib.set_arg(integ.index_in("x0"), memoryview(x))
+        ib.set_arg(integ.index_in("p"), memoryview(P))
+        ib.set_res(integ.index_out("xf"), memoryview(xf))
 
-    status = "ok"
-    n_int = 0
-    st0 = _counts(ib)
-    bound2 = DIVERGED * DIVERGED
-    last_prog, prog_every = 0.0, T / 20
-    k_cur = -1
-    n_ev = len(ev)
-    qv, qdv = x[:nq], x[nq:]
-    evl, hl = ev.tolist(), np.diff(ev).tolist() + [0.0]
-    ev_gl, ev_kl, tsl = ev_g.tolist(), ev_k.tolist(), ts.tolist()
-    QR0, QR1, QR2 = QR
-    read = sensor.read
-    try:
-        for i in range(n_ev):
-            g = ev_gl[i]
-            if g >= 0:
-                XG[g] = x
-            k = ev_kl[i]
-            if k >= 0:  # a sample: sensor, controller step, delay, actuator
-                k_cur = k
-                y_a, yd_a = Y[k], YD[k]  # the sensor writes the sample's rows, the step reads them
-                read(k, qv, qdv, y_a, yd_a)
-                t_a[0] = tsl[k]
-                for j, a in ((2, y_a), (3, yd_a), (4, QR0[k]), (5, QR1[k]), (6, QR2[k]), (7, Z[k])):
-                    sb.set_arg(j, memoryview(a))
-                sb.set_res(0, memoryview(TC[k]))
-                sb.set_res(1, memoryview(Z[k + 1]))
-                srun()
-                zn_a = Z[k + 1]
-                src = TC[k - d] if k >= d else TC[0]
-                a = TA[k]
-                if umax is not None:
-                    np.clip(src, -umax, umax, out=a)
-                else:
-                    a[:] = src
-                if rl is not None and k > 0:
-                    np.clip(a, TA[k - 1] - rl, TA[k - 1] + rl, out=a)
-                v = float(np.dot(a, a)) + float(np.dot(zn_a, zn_a))
+        status = "ok"
+        n_int = 0
+        st0 = _counts(ib)
+        bound2 = DIVERGED * DIVERGED
+        last_prog, prog_every = 0.0, T / 20
+        k_cur = -1
+        n_ev = len(ev)
+        qv, qdv = x[:nq], x[nq:]
+        evl, hl = ev.tolist(), np.diff(ev).tolist() + [0.0]
+        ev_gl, ev_kl, tsl = ev_g.tolist(), ev_k.tolist(), ts.tolist()
+        QR0, QR1, QR2 = QR
+        read = sensor.read
+        try:
+            for i in range(n_ev):
+                g = ev_gl[i]
+                if g >= 0:
+                    XG[g] = x
+                k = ev_kl[i]
+                if k >= 0:  # a sample: sensor, controller step, delay, actuator
+                    k_cur = k
+                    y_a, yd_a = Y[k], YD[k]  # the sensor writes the sample's rows, the step reads them
+                    read(k, qv, qdv, y_a, yd_a)
+                    t_a[0] = tsl[k]
+                    for j, a in ((2, y_a), (3, yd_a), (4, QR0[k]), (5, QR1[k]), (6, QR2[k]), (7, Z[k])):
+                        sb.set_arg(j, memoryview(a))
+                    sb.set_res(0, memoryview(TC[k]))
+                    sb.set_res(1, memoryview(Z[k + 1]))
+                    srun()
+                    zn_a = Z[k + 1]
+                    src = TC[k - d] if k >= d else TC[0]
+                    a = TA[k]
+                    if umax is not None:
+                        np.clip(src, -umax, umax, out=a)
+                    else:
+                        a[:] = src
+                    if rl is not None and k > 0:
+                        np.clip(a, TA[k - 1] - rl, TA[k - 1] + rl, out=a)
+                    v = float(np.dot(a, a)) + float(np.dot(zn_a, zn_a))
+                    if not v <= bound2:
+                        raise _Diverged(ts[k], "the torque or the controller state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
+                    Ptau[:] = a
+                if i + 1 == n_ev:
+                    break
+                P[0] = evl[i]
+                P[1] = hl[i]
+                try:
+                    irun()
+                except RuntimeError as exc:
+                    import re
+
+                    m = re.search(r"(CV_[A-Z_]+)", str(exc))
+                    raise _Diverged(ev[i], f"CVODES failed ({m.group(1) if m else 'integrator error'})") from None
+                v = float(np.dot(xf, xf))
                 if not v <= bound2:
-                    raise _Diverged(ts[k], "the torque or the controller state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
-                Ptau[:] = a
-            if i + 1 == n_ev:
-                break
-            P[0] = evl[i]
-            P[1] = hl[i]
-            try:
-                irun()
-            except RuntimeError as exc:
-                import re
-
-                m = re.search(r"(CV_[A-Z_]+)", str(exc))
-                raise _Diverged(ev[i], f"CVODES failed ({m.group(1) if m else 'integrator error'})") from None
-            v = float(np.dot(xf, xf))
-            if not v <= bound2:
-                raise _Diverged(evl[i + 1], "the plant state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
-            x[:] = xf
-            n_int += 1
-            if progress is not None and evl[i + 1] - last_prog >= prog_every:
-                last_prog = evl[i + 1]
-                progress(float(last_prog))
-    except _Diverged as exc:
-        status = f"diverged at t = {exc.t:.6g} s: {exc.why}"
-        warn.append(f"design {design.name}: the sampled-data run {status}")
-    wall = time.perf_counter() - wall1
-    st1 = _counts(ib)
-    stats = {"intervals": n_int, **{k: st1.get(k, 0) - st0.get(k, 0) for k in st1}}
+                    raise _Diverged(evl[i + 1], "the plant state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
+                x[:] = xf
+                n_int += 1
+                if progress is not None and evl[i + 1] - last_prog >= prog_every:
+                    last_prog = evl[i + 1]
+                    progress(float(last_prog))
+        except _Diverged as exc:
+            status = f"diverged at t = {exc.t:.6g} s: {exc.why}"
+            warn.append(f"design {design.name}: the sampled-data run {status}")
+        wall = time.perf_counter() - wall1
+        st1 = _counts(ib)
+        stats = {"intervals": n_int, **{k: st1.get(k, 0) - st0.get(k, 0) for k in st1}}
     # held signals on the grid: the sample at or before each grid time
     kg = np.clip(np.searchsorted(ts, np.asarray(grid) + 1e-9 * dt, side="right") - 1, 0, K - 1)
     ZH = Z[kg]
@@ -708,6 +739,38 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
     info = {"status": status, "stats": stats, "backend": kind, "wall": wall, "wall_build": wall_build,
             "warnings": warn, "n_samples": K, "last_sample": k_cur}
     return sig, samples, info
+
+
+def _run_fused(loop, robot, s, sensor, ev, ev_k, ev_g, QR, umax, rl, pstep, P, tau_off, x, Z, Y, YD, TC, TA, XG,
+               solver, dt):
+    """The loop of :func:`run_sampled` in one compiled call (:mod:`workbench.sampled_loop`):
+    ``(status, last sample, stats)``; the arrays are written in place."""
+    nq, nv = robot.nq, robot.nv
+    jcont = np.zeros(nv, dtype=np.int32)
+    for iq, iv in sensor.cont:
+        jcont[iv] = 1
+    Pp = P[2:]
+    code, t_fail, stats = loop.run(
+        nq=nq, nv=nv, nz=Z.shape[1], nx=x.size, ev=ev, ev_k=ev_k, ev_g=ev_g, dt=dt, delay=s["delay"], QR=QR,
+        NP=np.ascontiguousarray(sensor.Npos) if sensor.pos_noise else None,
+        NV=np.ascontiguousarray(sensor.Nvel) if sensor.vel_noise else None,
+        res=sensor.res, jcont=jcont, jiq=sensor.iq, umax=None if umax is None else np.ascontiguousarray(umax, dtype=float),
+        rl=None if rl is None else np.ascontiguousarray(rl, dtype=float), pstep=pstep, P=Pp, tau_off=tau_off, x=x, Z=Z,
+        Y=Y, YD=YD, TC=TC, TA=TA, XG=XG, rtol=float(solver["reltol"]), atol=float(solver["abstol"]),
+        h0=dt * STEP0, bound=DIVERGED, max_steps=MAX_STEPS_PER_INTERVAL)
+    K = TA.shape[0]
+    if code == 0:
+        return "ok", K - 1, stats
+    k_cur = min(K - 1, int(math.floor(t_fail / dt + 1e-9)))
+    from .sampled_loop import STATUS
+
+    what = STATUS.get(code, f"the compiled loop (code {code})")
+    if code == 1:
+        v = np.concatenate([TA[k_cur], Z[k_cur + 1]]) if k_cur >= 0 else np.array([np.nan])
+        what += " is " + ("not finite" if not np.all(np.isfinite(v)) else f"beyond {DIVERGED:g}")
+    elif code == 2:
+        what += " is " + ("not finite" if not np.all(np.isfinite(x)) else f"beyond {DIVERGED:g}")
+    return f"diverged at t = {t_fail:.6g} s: {what}", k_cur, stats
 
 
 def _counts(buf):

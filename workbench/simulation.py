@@ -361,6 +361,7 @@ def _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progres
         "adams": "cvodes Adams, functional iteration, between events (torque held)",
         "bdf": "cvodes BDF, Newton (direct), exact Jacobian, between events (torque held)",
         "rk4": f"{settings['plant_substeps']} fixed RK4 steps per interval between events (torque held; no error control)",
+        "dopri5": "Dormand-Prince 5(4), error control, between events (torque held), the whole loop in one compiled call",
     }[settings["plant_solver"]]
     with np.errstate(invalid="ignore"):
         summary = _summary(grid, sig, cl, truth, info["stats"], info["backend"], info["wall"], info["wall_build"])
@@ -941,8 +942,9 @@ def _json_default(o):
               help="Discretization of the controller and observer [sampling.method, default rk4].")
 @click.option("--substeps", type=int, default=None, help="RK4 steps per period [sampling.substeps].")
 @click.option("--delay", type=float, default=None, help="Computation delay in whole samples [sampling.delay].")
-@click.option("--plant-solver", type=click.Choice(["adams", "bdf", "rk4"]), default=None,
-              help="The plant between samples: CVODES adams (default) or bdf, or fixed-step rk4 [sampling.plant_solver].")
+@click.option("--plant-solver", type=click.Choice(["adams", "bdf", "rk4", "dopri5"]), default=None,
+              help="The plant between samples: CVODES adams (default) or bdf, fixed-step rk4, or dopri5 (error "
+                   "controlled, the whole loop compiled) [sampling.plant_solver].")
 @click.option("--encoder-counts", type=float, default=None, help="Encoder counts per revolution, 0 = exact [sensor.encoder_counts].")
 @click.option("--noise-std", type=float, default=None, help="Position noise std (rad) [sensor.noise_std].")
 @click.option("--velocity-noise-std", type=float, default=None, help="Velocity noise std (rad/s) [sensor.velocity_noise_std].")
