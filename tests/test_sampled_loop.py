@@ -155,3 +155,33 @@ def test_cli_flag(tmp_path):
     res = CliRunner().invoke(cli, ["simulate", "--design", str(path), "--out", str(tmp_path / "o2"), "--rate", "1000",
                                    "--plant-solver", "dopri"])
     assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1, res.output
+
+
+def test_sampled_sweeps_equal_serial_on_processes_and_dask():
+    """A sweep over sampled-data settings of a design whose own [sampling] table picks the compiled loop:
+    local processes and a Dask LocalCluster give the serial table (the tables travel to the workers:
+    they do not show in the right-hand side probe)."""
+    import pandas as pd
+
+    from workbench.sweep import _as_design
+
+    d = _as_design("ch5-hgo-case4").with_changes(horizon=0.1, sampling={"rate": 1000.0, **FUSED})
+    kw = dict(grid={"sampling.rate": [1000.0, 5000.0], "sampling.delay": [0, 1]}, samples={"sensor.noise_std": [0.0, 1e-4]},
+              worst=0)
+    serial = wb.sweep(d, workers=1, **kw)
+    assert (serial.table["status"] == "ok").all(), serial.table["status"].tolist()
+    cols = serial.varied + serial.metrics + ["nsteps", "status"]
+    # the compiled loop ran: a row equals the single run with the same settings on "dopri5", not on "adams"
+    one = wb.simulate(d, sampling={"rate": 5000.0, "delay": 1}, sensor={"noise_std": 1e-4})
+    row = serial.table[(serial.table["sampling.rate[0]"] == 5000.0) & (serial.table["sampling.delay[0]"] == 1)
+                       & (serial.table["sensor.noise_std[0]"] == 1e-4)]
+    assert row["rms_tracking_error[0]"].iloc[0] == one.summary["rms_tracking_error"][0]
+    assert "Dormand-Prince" in one.parameters["solver"]["method"]
+    procs = wb.sweep(d, workers=2, **kw)
+    pd.testing.assert_frame_equal(serial.table[cols], procs.table[cols])
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        res = wb.sweep(d, client=client, **kw)
+        assert res.info["mode"] == "dask"
+    pd.testing.assert_frame_equal(serial.table[cols], res.table[cols])

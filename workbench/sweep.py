@@ -720,7 +720,8 @@ class _StopOnSigint:
 
 
 def _recipe_design(recipe):
-    """Rebuild a design on a worker from its recipe (source file, horizon, grid, solver, nominal)."""
+    """Rebuild a design on a worker from its recipe (source file, horizon, grid, solver, nominal, and the
+    sampled-data tables)."""
     from .designs import design_from_scenario, load_design
 
     src = recipe["source"]
@@ -733,7 +734,9 @@ def _recipe_design(recipe):
         d = design_from_scenario(_resolve(scn.load_scenario(src), {}))
     if recipe.get("nominal") is not None:
         d = d.with_changes(robot=_nominal_robot(d.robot, recipe["nominal"]))
-    return d.with_changes(horizon=recipe["horizon"], grid_step=recipe["grid_step"], solver=recipe["solver"])
+    # the sampled-data tables do not show in the right-hand side probe: carried explicitly
+    tables = {k: recipe[k] for k in ("sampling", "sensor", "actuator") if k in recipe}
+    return d.with_changes(horizon=recipe["horizon"], grid_step=recipe["grid_step"], solver=recipe["solver"], **tables)
 
 
 def _dask_chunk(recipe, idx, P, X0):
@@ -770,7 +773,8 @@ def _recipe(design, runner, nominal, backend):
 
     return {"source": str(src), "horizon": design.horizon, "grid_step": design.grid_step, "solver": dict(design.solver),
             "nominal": None if nominal is None else [float(v) for v in nominal], "backend": backend,
-            "probe": (0.3, x, p, f), "sampled": isinstance(runner, SampledRunner)}
+            "probe": (0.3, x, p, f), "sampled": isinstance(runner, SampledRunner),
+            **{k: getattr(design, k, None) for k in ("sampling", "sensor", "actuator")}}
 
 
 def _chunks(idx, size):
