@@ -307,3 +307,34 @@ def test_cli_rate_json_and_bad_input(tmp_path):
         r = _cli(*bad)
         assert r.returncode == 2, (bad, r.stdout, r.stderr)
         assert r.stdout == "" and len(r.stderr.strip().splitlines()) == 1, (bad, r.stderr)
+
+
+def test_delay_shrinks_the_closed_loop_limit_and_simulation_agrees():
+    """A computation delay of d samples (the loop map carries the last d commanded torques): the
+    largest stable period falls with d, and sampled-data runs (the compiled loop, another route)
+    stay on the reference below it and leave it above it."""
+    import warnings
+
+    d = wb.Design("thesis-arm", wb.controllers.pd_gravity(Kp=300.0, Kd=30.0),
+                  reference=wb.references.sinusoid(amplitude=0.3, omega=2.0), horizon=2.0, grid_step=0.01,
+                  name="pd_delay_limits")
+    lims = [d.rate_limits(samples=5, delay=k)["closed_loop"]["euler"] for k in (0, 1, 2)]
+    assert lims[0] > 1.5 * lims[1] > 1.5 * 1.2 * lims[2] > 0, lims
+    for k, lim in ((1, lims[1]), (2, lims[2])):
+        errs = []
+        for f in (0.8, 1.25):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                r = wb.simulate(d, sampling={"dt": f * lim, "delay": k, "method": "euler", "plant_solver": "dopri5"})
+            errs.append(float(np.nanmax(np.abs(r.x["q"] - r.x["qr"]))))
+        assert errs[0] < 0.05 and errs[1] > 20 * errs[0], (k, lim, errs)
+    with pytest.raises(wb.WorkbenchError, match="whole number"):
+        d.rate_limits(samples=3, delay=1.5)
+    # delay 1: the buffer holds the commanded torque, so feeding it straight through (tau applied now)
+    # gives the delay-0 map: Phi0 = A + B Mt with A, B the delay-1 map's plant blocks and Mt its buffer row
+    m0 = rates.sampled_loop_map(d, 0.5, 1e-3, "euler")
+    m1 = rates.sampled_loop_map(d, 0.5, 1e-3, "euler", delay=1)
+    n = m0.shape[0]
+    assert m1.shape == (n + 2, n + 2)
+    assert np.allclose(m0, m1[:n, :n] + m1[:n, n:] @ m1[n:, :n], rtol=0, atol=1e-14)
+    assert np.all(m1[n:, n:] == 0)

@@ -1677,8 +1677,10 @@ def _echo_summary(d, rep):
 @click.option("--rate", default=None, help="A sample rate (Hz): adds the noise gain and a warning per unstable method.")
 @click.option("--samples", default=None, type=int, help="Reference samples over the horizon [default: 61].")
 @click.option("--substeps", default=1, type=int, show_default=True, help="RK4 steps per period.")
+@click.option("--delay", default=0, type=int, show_default=True,
+              help="Computation delay in whole samples (the closed-loop limits only).")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (inf as the string \"inf\").")
-def rate_command(design_file, scenario, rate, samples, substeps, as_json):
+def rate_command(design_file, scenario, rate, samples, substeps, delay, as_json):
     """Largest stable sample period per step method (euler, rk4, zoh), observer and sampled-data loop."""
     from . import rates
 
@@ -1692,8 +1694,10 @@ def rate_command(design_file, scenario, rate, samples, substeps, as_json):
         raise WorkbenchError(f"--samples must be >= 1, got {samples}")
     if substeps < 1:
         raise WorkbenchError(f"--substeps must be >= 1, got {substeps}")
+    if delay < 0:
+        raise WorkbenchError(f"--delay must be a whole number of samples >= 0, got {delay}")
     design = rates.design_of(design_file, scenario)
-    res = rates.rate_limits(design, rate, samples=samples, substeps=substeps)
+    res = rates.rate_limits(design, rate, samples=samples, substeps=substeps, delay=delay)
     if as_json:
         click.echo(json.dumps(rates.json_ready(res), indent=2))
     else:

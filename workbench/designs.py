@@ -176,12 +176,12 @@ class Design:
 
         return discretize(self, method, substeps=substeps)
 
-    def rate_limits(self, rate=None, *, samples=None, substeps=1):
+    def rate_limits(self, rate=None, *, samples=None, substeps=1, delay=0):
         """The largest stable period per step method, of the observer and of the sampled-data
         loop (and the noise gain at ``rate``): :func:`workbench.rates.rate_limits`."""
         from .rates import rate_limits
 
-        return rate_limits(self, rate, samples=samples, substeps=substeps)
+        return rate_limits(self, rate, samples=samples, substeps=substeps, delay=delay)
 
     def linearize(self, t=0.0, x=None):
         """The closed loop linearized about the reference at ``t`` (or about ``x``) as a

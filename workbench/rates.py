@@ -36,7 +36,10 @@ and the observer and controller states stepped by the method with :math:`y_k = q
 (``euler``: :math:`S = I`; ``rk4``: :math:`S(X) = I + X/2 + X^2/6 + X^3/24`; ``zoh``:
 :math:`R = e^X`, :math:`\Delta t\,S = \int_0^{\Delta t} e^{Fs}ds`), with
 :math:`\delta\tau_k = T_z\delta z_k + T_y\delta y_k + T_{\dot y}\delta\dot y_k` the
-linearized ``controller_step`` torque and no delay. Here :math:`A_p, B_p` are the plant's
+linearized ``controller_step`` torque. With a delay of ``d`` samples (``delay=``) the state
+carries the last ``d`` commanded torques :math:`b_j = \tau_{c,k-j}`: the plant takes
+:math:`b_d`, :math:`b_1 \leftarrow \tau_{c,k}`, :math:`b_j \leftarrow b_{j-1}` (the observer
+is fed the step's own torque, as :func:`workbench.discrete.discretize` does). Here :math:`A_p, B_p` are the plant's
 Jacobians at a fixed torque (:math:`B_p = [0; M_\mathrm{true}(q)^{-1}]`), :math:`F, G` those
 of :attr:`DiscreteController.f`. So ``closed_loop["zoh"]`` is finite in general: holding
 the torque for a period destabilizes a loop at some period even when every update is exact.
@@ -347,16 +350,17 @@ def observer_map(design, t, dt, method="euler", *, substeps=1):
     return Phi[0], Gam[0] @ m["Fy"][:no, :], m["Ez"][:, :no], m["Ey"]
 
 
-def sampled_loop_map(design, t, dt, method="euler", *, substeps=1):
-    """The frozen one-period map of the sampled-data loop at sample ``t`` over ``(q, qd, z)``
-    (module docstring)."""
+def sampled_loop_map(design, t, dt, method="euler", *, substeps=1, delay=0):
+    """The frozen one-period map of the sampled-data loop at sample ``t`` over ``(q, qd, z)``,
+    then with ``delay = d`` the last ``d`` commanded torques, newest first (module docstring)."""
     _check_method(method)
     lz = _lin(design)
-    return _loop_phi(lz, lz.at(float(t)), float(dt), method, _check_substeps(substeps))[0]
+    return _loop_phi(lz, lz.at(float(t)), float(dt), method, _check_substeps(substeps), int(delay))[0]
 
 
-def _loop_phi(lz, m, dts, method, substeps):
-    """The sampled-data one-period maps for the periods ``dts``, stacked ``(K, ns, ns)``."""
+def _loop_phi(lz, m, dts, method, substeps, delay=0):
+    """The sampled-data one-period maps for the periods ``dts``, stacked ``(K, ns, ns)``; with
+    ``delay = d`` the state carries the last ``d`` commanded torques (module docstring)."""
     dts = np.atleast_1d(np.asarray(dts, dtype=float))
     npl, nz = lz.npl, lz.nz
     Ap, Bp = m["Ap"], m["Bp"]
@@ -371,22 +375,35 @@ def _loop_phi(lz, m, dts, method, substeps):
     W = np.stack([cache[d] for d in dts.tolist()])
     Ad, Bd = W[:, :npl, :npl], W[:, :npl, npl:]
     Mt = np.hstack([m["Ty"], m["Tyd"], m["Tz"]])  # delta tau over (q, qd, z)
-    top = np.concatenate([Ad, np.zeros((dts.size, npl, nz))], axis=2) + Bd @ Mt
-    if nz == 0:
-        return top
-    Phiz, Gam = _io_maps(method, m["Fz"], dts, substeps)
-    U = np.hstack([m["Fy"], m["Fyd"], np.zeros((nz, nz))]) + m["Ft"] @ Mt
-    bot = Gam @ U + np.concatenate([np.zeros((dts.size, nz, npl)), Phiz], axis=2)
-    return np.concatenate([top, bot], axis=1)
+    K, nb = dts.size, nv * delay
+    if delay:  # the plant takes the torque commanded d samples ago (the last buffer block)
+        top = np.concatenate([Ad, np.zeros((K, npl, nz + nb - nv)), Bd], axis=2)
+    else:
+        top = np.concatenate([Ad, np.zeros((K, npl, nz))], axis=2) + Bd @ Mt
+    rows = [top]
+    if nz:
+        Phiz, Gam = _io_maps(method, m["Fz"], dts, substeps)
+        U = np.hstack([m["Fy"], m["Fyd"], np.zeros((nz, nz))]) + m["Ft"] @ Mt  # the step's own torque
+        bot = Gam @ U + np.concatenate([np.zeros((K, nz, npl)), Phiz], axis=2)
+        rows.append(np.concatenate([bot, np.zeros((K, nz, nb))], axis=2))
+    if delay:  # buffer: b_1' = tau_c,k = Mt (q, qd, z); b_j' = b_{j-1}
+        shift = np.zeros((nb, npl + nz + nb))
+        shift[:nv, : npl + nz] = Mt
+        for j in range(1, delay):
+            shift[j * nv : (j + 1) * nv, npl + nz + (j - 1) * nv : npl + nz + j * nv] = np.eye(nv)
+        rows.append(np.broadcast_to(shift, (K, nb, npl + nz + nb)))
+    return np.concatenate(rows, axis=1) if len(rows) > 1 else top
 
 
-def _loop_keep(lz, m):
-    """Loop states left after neutral controller/observer states are removed (plant states stay)."""
+def _loop_keep(lz, m, delay=0):
+    """Loop states left after neutral controller/observer states are removed (plant states and the
+    delay buffer stay)."""
     nz, npl = lz.nz, lz.npl
+    buf = list(range(npl + nz, npl + nz + delay * lz.nv))
     if nz == 0:
-        return list(range(npl))
+        return list(range(npl)) + buf
     keep_z = _neutral_keep(m["Fz"], rows=[m["Fy"], m["Fyd"], m["Ft"]], cols=[m["Tz"]])
-    return list(range(npl)) + [npl + i for i in keep_z]
+    return list(range(npl)) + [npl + i for i in keep_z] + buf
 
 
 # ---------------------------------------------------------------------------
@@ -480,9 +497,10 @@ def _observer_limits(lz, mats, substeps, notes):
     return _min_over_samples(per_sample, mats, "observer", notes)
 
 
-def _loop_limits(lz, mats, substeps, notes):
+def _loop_limits(lz, mats, substeps, notes, delay=0):
     def per_sample(m, out):
         keep = _loop_keep(lz, m)
+        keep_d = _loop_keep(lz, m, delay)
         lam = np.linalg.eigvals(m["J"][np.ix_(keep, keep)])
         big, ok = _decaying(lam)
         if not ok:
@@ -492,7 +510,7 @@ def _loop_limits(lz, mats, substeps, notes):
         res = {}
         for meth in METHODS:
             def rho(dts, meth=meth):
-                P = _loop_phi(lz, m, dts, meth, substeps)[:, keep][:, :, keep]
+                P = _loop_phi(lz, m, dts, meth, substeps, delay)[:, keep_d][:, :, keep_d]
                 fin = np.all(np.isfinite(P), axis=(1, 2))
                 r = np.full(dts.size, np.inf)
                 if np.any(fin):
@@ -556,7 +574,7 @@ def check_rate(rate):
     return r
 
 
-def rate_limits(design, rate=None, *, samples=None, substeps=1):
+def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0):
     """The largest stable period per method, of the observer and of the sampled-data loop.
 
     Parameters
@@ -569,17 +587,24 @@ def rate_limits(design, rate=None, *, samples=None, substeps=1):
         Reference samples: a count over ``[0, horizon]`` (default :data:`DEFAULT_SAMPLES`) or times.
     substeps : int
         RK4 steps per period (``rk4`` only).
+    delay : int
+        Computation delay in whole samples (the torque computed at :math:`t_k` applied from
+        :math:`t_{k+d}`, as ``sampling.delay``): the closed-loop map carries the last ``d``
+        commanded torques. The observer's limits do not depend on it.
 
     Returns
     -------
     dict
         ``{"observer": {"euler": s, "rk4": s, "zoh": s}, "closed_loop": {...}, "at": {...},
-        "samples": K, "substeps": N, "notes": [...]}`` (+ ``"rate"``, ``"noise_gain"``,
+        "samples": K, "substeps": N, "delay": d, "notes": [...]}`` (+ ``"rate"``, ``"noise_gain"``,
         ``"warnings"`` with ``rate``); periods in seconds, ``inf`` where every period is
         stable. Definitions: the module docstring.
     """
     r = check_rate(rate)
     substeps = _check_substeps(substeps)
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer, float)) or delay != int(delay) or delay < 0:
+        raise WorkbenchError(f"delay must be a whole number of samples >= 0, got {delay!r}")
+    delay = int(delay)
     ts = _sample_times(design, samples)
     lz = _lin(design)
     mats = [lz.at(float(t)) for t in ts]
@@ -593,9 +618,9 @@ def rate_limits(design, rate=None, *, samples=None, substeps=1):
             notes.append("zoh: the step method 'zoh' is refused for this design (its state equation is not linear "
                          "in z); the zoh columns are those of the exact discretization of the frozen linearization")
     obs, at_o = _observer_limits(lz, mats, substeps, notes)
-    loop, at_l = _loop_limits(lz, mats, substeps, notes)
+    loop, at_l = _loop_limits(lz, mats, substeps, notes, delay)
     out = {"observer": obs, "closed_loop": loop, "at": {"observer": at_o, "closed_loop": at_l},
-           "samples": int(ts.size), "substeps": substeps, "notes": notes}
+           "samples": int(ts.size), "substeps": substeps, "delay": delay, "notes": notes}
     if r is not None:
         dt = 1.0 / r
         out["rate"] = r
@@ -686,7 +711,8 @@ def _fmt_dt(v):
 def format_table(design, res):
     """The text table of :func:`rate_limits`'s result."""
     lines = [f"largest stable period of design {design.name} ({res['samples']} reference samples over "
-             f"0..{design.horizon:g} s; rk4 with {res['substeps']} step(s) per period)"]
+             f"0..{design.horizon:g} s; rk4 with {res['substeps']} step(s) per period"
+             + (f"; closed loop with a delay of {res['delay']} sample(s)" if res.get("delay") else "") + ")"]
     w = max(len(_fmt_dt(v)) for part in ("observer", "closed_loop") for v in res[part].values())
     w = max(w, 6)
     lines.append(f"  {'':<12}" + "".join(f"  {m:<{w}}" for m in METHODS))

@@ -435,7 +435,7 @@ def _stability_warnings(design, cl, s):
     """Warning lines for a period at which the discretized observer or loop is unstable
     (:func:`workbench.rates.rate_limits`, cached per design and settings)."""
     cache = cl.__dict__.setdefault("_sampled_rate_limits", {})
-    key = (s["method"], s["substeps"])
+    key = (s["method"], s["substeps"], s["delay"])
     if key not in cache:
         try:
             from .rates import rate_limits
@@ -443,7 +443,7 @@ def _stability_warnings(design, cl, s):
             cache[key] = None
         else:
             try:
-                cache[key] = rate_limits(design, substeps=s["substeps"], samples=WARNING_SAMPLES)
+                cache[key] = rate_limits(design, substeps=s["substeps"], samples=WARNING_SAMPLES, delay=s["delay"])
             except WorkbenchError as exc:
                 cache[key] = f"sample-rate limits unavailable: {exc}"
     lim = cache[key]
@@ -455,7 +455,8 @@ def _stability_warnings(design, cl, s):
     for part, label in (("observer", "discretized observer"), ("closed_loop", "sampled-data loop")):
         v = (lim.get(part) or {}).get(m)
         if v is not None and dt > v:
-            out.append(f"design {design.name}: at {s['rate']:g} Hz (dt = {dt:.6g} s) the {label} ({m}) is unstable; "
+            what = f"{m}, delay {s['delay']}" if s["delay"] and part == "closed_loop" else m
+            out.append(f"design {design.name}: at {s['rate']:g} Hz (dt = {dt:.6g} s) the {label} ({what}) is unstable; "
                        + (f"the largest stable period is {v:.6g} s ({1 / v:.6g} Hz)" if v > 0 else "it is unstable at every period"))
     return out
 
