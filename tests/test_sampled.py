@@ -246,13 +246,15 @@ def test_fixed_step_plant_agrees_with_cvodes():
         wb.simulate(d, sampling={"plant_solver": "rk4", "plant_substeps": 0})
 
 
-def test_continuous_joints_are_read_as_quantized_angles():
+@pytest.mark.parametrize("plant_solver", ["adams", "dopri5"])
+def test_continuous_joints_are_read_as_quantized_angles(plant_solver):
     """A continuous joint (Pinocchio's (cos, sin)) is measured as (cos, sin) of its angle rounded to the
     encoder grid; revolute joints on the grid directly (kinova: 3 continuous joints, nq = 9, nv = 6)."""
     r = wb.load_robot("kinova")
     d = wb.Design(r, wb.controllers.pd_gravity(Kp=30.0, Kd=5.0), horizon=0.004, grid_step=0.0002, name="kinova_sampled")
     counts = 4096
-    res = wb.simulate(d, sampling={"rate": 50000.0, "method": "euler"}, sensor={"encoder_counts": counts})
+    res = wb.simulate(d, sampling={"rate": 50000.0, "method": "euler", "plant_solver": plant_solver},
+                      sensor={"encoder_counts": counts})
     assert res.summary["status"] == "ok", res.summary["status"]
     y, step = res.samples["y"], 2 * np.pi / counts
     kinds = set()

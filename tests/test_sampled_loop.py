@@ -108,8 +108,8 @@ def test_quantization_noise_delay_and_actuator_rules():
 
 
 def test_continuous_joints_read_through_atan2():
-    """kinova (3 continuous joints, nq = 9, nv = 6): (cos, sin) of the angle on the encoder grid, as the
-    Python loop reads them."""
+    """kinova (3 continuous joints, nq = 9, nv = 6): the compiled loop reads (cos, sin) of the quantized
+    angle as the Python loop does."""
     r = wb.load_robot("kinova")
     d = wb.Design(r, wb.controllers.pd_gravity(Kp=30.0, Kd=5.0), horizon=0.004, grid_step=0.0002, name="kinova_fused")
     counts = 4096
@@ -117,15 +117,7 @@ def test_continuous_joints_read_through_atan2():
     a = wb.simulate(d, sampling={"rate": 50000.0, "method": "euler"}, **kw)
     b = wb.simulate(d, sampling={"rate": 50000.0, "method": "euler", **FUSED}, **kw)
     assert b.summary["status"] == "ok", b.summary["status"]
-    y, step = b.samples["y"], 2 * np.pi / counts
-    for j in r.symbolic().kinematics.joints:
-        if j.kind == "continuous":
-            c, s = y[:, j.idx_q], y[:, j.idx_q + 1]
-            assert np.allclose(c**2 + s**2, 1.0, atol=1e-15)
-            ang = np.arctan2(s, c) / step
-        else:
-            ang = y[:, j.idx_q] / step
-        assert np.allclose(ang, np.round(ang), rtol=0, atol=1e-9), j.kind
+    # (the encoder grid itself: tests/test_sampled.py, on both plant solvers)
     assert np.allclose(a.samples["y"], b.samples["y"], rtol=0, atol=1e-12)
     assert np.max(np.abs(a.x["q"] - b.x["q"])) < 1e-7
 
