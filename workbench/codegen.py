@@ -21,25 +21,25 @@ Two entry points:
 
 Functions of the bundle (all with named inputs and outputs):
 
-=====================  ============================================  ===========
-name                   what                                          equations
-=====================  ============================================  ===========
-``mass_matrix``        ``M(q)``                                      (3.3)
-``nonlinear_effects``  ``h(q, v) = C v + g``                         (3.4), (3.20)
-``gravity``            ``g(q)``                                      (3.20)
-``coriolis_matrix``    Christoffel ``C(q, v)``                       (3.11)
-``jacobian``           tip Jacobian, 6 x nv, LOCAL_WORLD_ALIGNED     (3.25)
-``forward_dynamics``   ``qdd = M^{-1}(tau - h)`` by ABA, O(n)        (3.1)
-``inverse_mass_matrix``  ``M^{-1}(q)`` by ABA on unit torques         (3.3)
-``rnea_derivatives``   ``dtau_dq, dtau_dv, dtau_da`` at ``(q, v, a)``
-``aba_derivatives``    ``dqdd_dq, dqdd_dv, dqdd_dtau`` at ``(q, v, tau)``
-``controller``         robust adaptive controller                    (5.4)-(5.11)
-``observer_chgo``      constant-gain high-gain observer              (5.28)-(5.29)
-``observer_tvhgo``     time-varying-gain high-gain observer          (5.40)
-``observer_hgo``       plain high-gain observer
-``closed_loop_rhs``    plant + controller + observer right-hand side (5.1)
-``closed_loop_jac``    its Jacobian
-=====================  ============================================  ===========
+=======================  ============================================  ===========
+name                     what                                          equations
+=======================  ============================================  ===========
+``mass_matrix``          ``M(q)``                                      (3.3)
+``nonlinear_effects``    ``h(q, v) = C v + g``                         (3.4), (3.20)
+``gravity``              ``g(q)``                                      (3.20)
+``coriolis_matrix``      Christoffel ``C(q, v)``                       (3.11)
+``jacobian``             tip Jacobian, 6 x nv, LOCAL_WORLD_ALIGNED     (3.25)
+``forward_dynamics``     ``qdd = M^{-1}(tau - h)`` by ABA, O(n)        (3.1)
+``inverse_mass_matrix``  ``M^{-1}(q)`` by ABA on unit torques          (3.3)
+``rnea_derivatives``     ``dtau_dq, dtau_dv, dtau_da``                 at ``(q, v, a)``
+``aba_derivatives``      ``dqdd_dq, dqdd_dv, dqdd_dtau``               at ``(q, v, tau)``
+``controller``           robust adaptive controller                    (5.4)-(5.11)
+``observer_chgo``        constant-gain high-gain observer              (5.28)-(5.29)
+``observer_tvhgo``       time-varying-gain high-gain observer          (5.40)
+``observer_hgo``         plain high-gain observer
+``closed_loop_rhs``      plant + controller + observer rhs             (5.1)
+``closed_loop_jac``      its Jacobian
+=======================  ============================================  ===========
 
 Compiling for the simulator: ``compiled(fun, opt="-O1")`` (or ``$WORKBENCH_OPT``;
 default ``-O2``) prints one progress line on stderr while gcc runs (updated in place on

@@ -230,7 +230,7 @@ def linearise(robot, t_ref=0.0, output="position", model="linearised"):
 # ---------------------------------------------------------------------------
 # small linear-algebra verdicts
 def routh_hurwitz(coeffs):
-    """Hurwitz test of ``s^k + c1 s^(k-1) + ... + ck`` by the Routh array.
+    """Hurwitz test of the monic polynomial with coefficients ``[1, c1, ..., ck]`` by the Routh array.
 
     Returns
     -------
@@ -1550,7 +1550,7 @@ design_command = design_group
 @click.option("--R", "R", default=None, help="lqe: measurement noise: scalar, comma list or JSON matrix.")
 @click.option("--alpha", default="2,1", show_default=True, help="hgo: alpha1,alpha2 of (4.41).")
 @click.option("--eps", default=0.01, type=float, show_default=True, help="hgo: eps of (4.41), > 0.")
-@click.option("--u-max", default=0.0, type=float, show_default=True, help="hgo: saturation |tau_i| <= u_max (0: none).")
+@click.option("--u-max", default=0.0, type=float, show_default=True, help="hgo: saturation abs(tau_i) <= u_max (0: none).")
 @click.option("--eps-sweep", default=None, help="hgo: eps values of the H-infinity table [default: 6 in 1e-3..1e-1].")
 @click.option("--output", type=click.Choice(OUTPUTS), default="position", show_default=True,
               help="Measured signal: position (y = x1), full (y = (x1, x2), as printed (5.28)-(5.29)), velocity.")

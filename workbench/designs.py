@@ -190,6 +190,11 @@ class Design:
 
         return linearize(self, t, x)
 
+    def _repr_html_(self):
+        from .display import design_html
+
+        return design_html(self)
+
     def solver_options(self):
         s = dict(DEFAULT_SOLVER)
         s.update(self.solver)

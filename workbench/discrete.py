@@ -100,6 +100,16 @@ class DiscreteController:
         return (f"DiscreteController({self.method}{'' if self.substeps == 1 else f' x{self.substeps}'}, "
                 f"nz={self.nz}, np={self.p0.size}, z_layout={self.z_layout})")
 
+    def _repr_html_(self):
+        from .display import discrete_html
+
+        return discrete_html(self)
+
+    def _repr_latex_(self):
+        from .display import discrete_latex
+
+        return discrete_latex(self)
+
     def step(self, dt, t, y, yd, qr, qrd, qrdd, z, p=None):
         """One call of :attr:`function` on numpy values: ``(tau, z_next)`` as 1-D arrays."""
         out = self.function(dt, t, y, yd, qr, qrd, qrdd, z, self.p0 if p is None else p)

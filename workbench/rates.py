@@ -106,7 +106,7 @@ DEFAULT_SAMPLES = 61
 DT_MAX = 1e4
 #: Relative tolerance on Re(lambda) of "the continuous linearization is asymptotically stable".
 CONT_TOL = 1e-9
-#: The real-axis RK4 stability limit: |R(-x)| = 1 at x = RK4_REAL_LIMIT.
+#: The real-axis RK4 stability limit: ``|R(-x)| = 1`` at ``x = RK4_REAL_LIMIT``.
 RK4_REAL_LIMIT = 2.785293563405282
 
 

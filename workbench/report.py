@@ -601,7 +601,7 @@ class _Progress:
               help="A design file (design() -> workbench.Design): its own report (model, claims, simulation, C code).")
 @click.option("--quick", is_flag=True, help="Cases 1 and 4, shorter horizons, fewer samples (about half the time).")
 @click.option("--check", "check", is_flag=True,
-              help="Build into a temporary folder and compare its data/*.json with OUT; exit 1 if OUT is stale.")
+              help="Build into a temporary folder and compare its JSON files under data/ with OUT; exit 1 if OUT is stale.")
 def report_command(out, study, design_file, quick, check):
     """Build an offline report (index.html, README.md, data/, figures/): a study's, or a design file's."""
     import tempfile

@@ -72,6 +72,11 @@ class SimulationResult:
     out: object = None
     samples: dict = None
 
+    def _repr_html_(self):
+        from .display import simulation_html
+
+        return simulation_html(self)
+
 
 # ---------------------------------------------------------------------------
 #: A right-hand side whose full Jacobian (w.r.t. t, x and p) has more operations than this is

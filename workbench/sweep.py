@@ -829,6 +829,11 @@ class SweepResult:
     def to_csv(self, path):
         self.table.to_csv(path, index=False)
 
+    def _repr_html_(self):
+        from .display import sweep_html
+
+        return sweep_html(self)
+
     def to_parquet(self, path):
         self.table.to_parquet(path, index=False)
 

@@ -63,6 +63,11 @@ class WorstCase:
     e: object = None
     status: str = "ok"
 
+    def _repr_html_(self):
+        from .display import worst_case_html
+
+        return worst_case_html(self)
+
     def statement(self):
         """One line: the claim and its verdict."""
         box = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in self.box.items())

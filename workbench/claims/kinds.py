@@ -71,6 +71,11 @@ class Verdict:
     proven: bool = False
     certificate: dict | None = None
 
+    def _repr_html_(self):
+        from ..display import verdict_html
+
+        return verdict_html(self)
+
     @property
     def label(self):
         """``holds (proven: interval)``, ``holds (unrefuted)``, ``fails`` or ``inconclusive``."""

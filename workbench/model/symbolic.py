@@ -21,14 +21,14 @@ name       inputs                      meaning
 Forward dynamics and derivatives (built on first use, see
 :data:`DYNAMICS_FUNCTION_NAMES`):
 
-====================  ============  ===============================================
-name                  inputs        outputs
-====================  ============  ===============================================
+====================  =============  ===============================================
+name                  inputs         outputs
+====================  =============  ===============================================
 ``aba``               ``q, v, tau``  ``qdd = M^{-1} (tau - h)`` (3.1), articulated-body
 ``Minv``              ``q``          ``Minv``, by ABA on unit torques
 ``rnea_derivatives``  ``q, v, a``    ``dtau_dq, dtau_dv, dtau_da``
 ``aba_derivatives``   ``q, v, tau``  ``dqdd_dq, dqdd_dv, dqdd_dtau``
-====================  ============  ===============================================
+====================  =============  ===============================================
 
 Derivatives with respect to ``q`` are on the tangent space (``nv`` columns,
 Pinocchio's convention): for a continuous joint, along ``integrate(q, e_k)``.
@@ -73,6 +73,16 @@ class CheckedFunction(ca.Function):
     error. Everything else (``map``, code generation, derivatives) is the
     plain ``casadi.Function``.
     """
+
+    def _repr_html_(self):
+        from ..display import function_html
+
+        return function_html(self)
+
+    def _repr_latex_(self):
+        from ..display import function_latex
+
+        return function_latex(self)
 
     def __call__(self, *args, **kwargs):
         if args and not kwargs:
@@ -339,6 +349,16 @@ class SymbolicModel:
 
             self._base = base_parameters(self)
         return self._base
+
+    def _repr_html_(self):
+        from ..display import model_html
+
+        return model_html(self)
+
+    def _repr_latex_(self):
+        from ..display import model_latex
+
+        return model_latex(self)
 
     def operation_counts(self):
         """``{name: number of SX instructions}`` of every Function."""
