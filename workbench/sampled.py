@@ -35,7 +35,8 @@ Keys (defaults in brackets; every table optional, unknown keys refused):
     tolerances (:mod:`workbench.sampled_loop`): the fast route for long runs and sweeps (on the
     UR5 example at 1 kHz, 5-10x faster than ``"adams"``, and within the tolerances of it).
     CVODES stays the default: CasADi's CVODES costs tens of microseconds per restart (every
-    sample), which bounds a CVODES sampled run from below at about 10-30x a continuous one.
+    sample), which bounds a CVODES sampled run of the UR5 example at 1 kHz from below at about
+    16x its continuous run (``bench/bench_sampled.py``).
 ``[sensor]``
     ``encoder_counts`` (per revolution, whole >= 0; 0 = no quantization) [0];
     ``linear_resolution`` (m, prismatic joints; 0 = none) [0]; ``noise_std`` (position

@@ -2,9 +2,10 @@ r"""The sampled-data loop in one compiled C call: ``sampling.plant_solver = "dop
 
 :func:`workbench.sampled.run_sampled` runs the loop of :mod:`workbench.sampled` sample by sample
 from Python, with CVODES between events. CasADi's CVODES costs tens of microseconds per
-restart however small the ODE (measured: 114 us per one-millisecond interval of
-:math:`\dot x = -x`, Adams, functional iteration), and the plant restarts at every sample: at
-1 kHz that alone is 10-30x a continuous run of the same design. This module runs the same
+restart however small the ODE (``bench/bench_sampled.py`` measures it on
+:math:`\dot x = -x` over one millisecond, Adams, functional iteration: about 33 us), and the
+plant restarts at every sample: at 1 kHz that alone is about 16x a continuous run of the UR5
+example. This module runs the same
 loop -- sensor, ``controller_step``, delay, actuator, plant -- as one C function compiled
 from
 
