@@ -63,6 +63,13 @@ def simulate(design, out=None, **overrides):
     return _sim(design, out, **overrides)
 
 
+def mujoco_check(robot, **kwargs):
+    """MuJoCo's ``M`` and bias forces against the model's; see :func:`workbench.mujoco_plant.mujoco_check`."""
+    from .mujoco_plant import mujoco_check as _check
+
+    return _check(robot, **kwargs)
+
+
 def __getattr__(name):
     """Lazy ``workbench.sweep``: the module :mod:`workbench.sweep`, callable as
     ``wb.sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client=None)``
@@ -77,6 +84,6 @@ def __getattr__(name):
 __all__ = [
     "WorkbenchError", "Robot", "load_robot", "known_robots", "register_robot", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
-    "controllers", "observers", "references", "disturbances", "DiscreteController",
+    "controllers", "observers", "references", "disturbances", "DiscreteController", "mujoco_check",
 ]
 __version__ = "0.1.0"

@@ -190,7 +190,8 @@ def _text(d):
 @click.option("--out", "out", type=click.Path(), default=None, help="Write derivation.json/.md and closed forms here (a new, empty or workbench-written folder).")
 @click.option("--json", "as_json", is_flag=True, help="Print the derivation as JSON on stdout.")
 @click.option("--closed-forms/--no-closed-forms", default=None, help="Default: on for nv <= 3.")
-def derive_command(source, out, as_json, closed_forms):
+@click.option("--mujoco", "mujoco", is_flag=True, help="Also compare MuJoCo's M and bias forces with the model's (wb.mujoco_check).")
+def derive_command(source, out, as_json, closed_forms, mujoco):
     """Derive the symbolic model of a robot, with property checks and evidence."""
     import sys
 
@@ -200,6 +201,10 @@ def derive_command(source, out, as_json, closed_forms):
         check_output_dir(out)  # refuse before the work, not after
     tty = sys.stderr.isatty()
     d = derive(source, closed_forms=closed_forms, progress=(lambda m: click.echo(f"... {m}", err=True)) if tty else None)
+    if mujoco:
+        from .mujoco_plant import mujoco_check
+
+        d["mujoco_check"] = mujoco_check(source)
     if out:
         with atomic_output_dir(out, command="workbench derive") as tmp:
             try:
@@ -218,5 +223,10 @@ def derive_command(source, out, as_json, closed_forms):
         click.echo(json.dumps(d, indent=2))
     else:
         click.echo(_text(d))
+        if mujoco:
+            c = d["mujoco_check"]
+            click.echo(f"MuJoCo {c['mujoco']} check: max relative difference of M, h = {c['max_rel_diff']:.3g} "
+                       f"(M {c['M_max_rel_diff']:.3g}, h {c['h_max_rel_diff']:.3g}) on {c['n']} seeded states (seed {c['seed']}); "
+                       + ("passes" if c["passes"] else "FAILS") + f" the tolerance {c['tolerance']:g}")
         if out:
             click.echo(f"\nwrote {Path(out).resolve()}")

@@ -61,6 +61,10 @@ class Design:
     sampling, sensor, actuator : dict, optional
         Sampled-data settings (:mod:`workbench.sampled`): with any of them, ``wb.simulate``
         runs the controller at a fixed rate on the continuous plant.
+    plant : {None, "model", "mujoco"}, optional
+        The plant of a sampled-data run: the workbench's own model (default) or MuJoCo's
+        physics (:mod:`workbench.mujoco_plant`), with the options ``mujoco`` (a dict).
+    mujoco : dict, optional
     name, title : str
     """
 
@@ -85,6 +89,8 @@ class Design:
     sampling: dict | None = None
     sensor: dict | None = None
     actuator: dict | None = None
+    plant: str | None = None
+    mujoco: dict | None = None
 
     def __post_init__(self):
         from .model.robots import Robot, load_robot
@@ -114,6 +120,10 @@ class Design:
             errors = table_errors({"sampling": self.sampling, "sensor": self.sensor, "actuator": self.actuator}, self.robot.nv)
             if errors:
                 raise WorkbenchError(f"design {self.name}: " + "; ".join(errors))
+        if self.plant is not None or self.mujoco is not None:
+            from .mujoco_plant import plant_kind
+
+            plant_kind(self, {})  # one line on a wrong kind or option
         self._cl = None
 
     # ------------------------------------------------------------------
@@ -344,6 +354,7 @@ def design_from_scenario(sc):
     if errors:
         raise WorkbenchError(where + "; ".join(errors))
     plant = dict(sc.get("plant", {}))
+    kind = plant.pop("kind", None)
     sat = sc.get("saturation", {})
     ini = dict(sc.get("initial", {}))
     q0, qd0 = ini.pop("q", None), ini.pop("qd", None)
@@ -354,6 +365,7 @@ def design_from_scenario(sc):
         params={}, grid_step=sc.get("grid_step"), solver=dict(sc.get("solver", {})), name=name,
         title=sc.get("title", ""), source=sc.get("path"),
         sampling=sc.get("sampling"), sensor=sc.get("sensor"), actuator=sc.get("actuator"),
+        plant=kind, mujoco=sc.get("mujoco"),
     )
     # every wrong key, size and value of the file in one message
     cl = d.closed_loop()

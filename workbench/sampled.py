@@ -90,7 +90,8 @@ import numpy as np
 from .errors import WorkbenchError
 
 __all__ = ["SampledDataWarning", "TABLES", "KEYS", "DEFAULTS", "resolve_settings", "table_errors", "settings_given",
-           "run_sampled", "SETTING_TARGETS", "DIVERGED"]
+           "run_sampled", "SETTING_TARGETS", "DIVERGED", "held_signals", "actuator_limits", "sample_events", "Sensor",
+           "compiled_step", "reference_function", "mapped", "stability_warnings", "Diverged"]
 
 #: The sampled-data tables and their keys.
 KEYS = {
@@ -559,7 +560,6 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
     Returns ``(sig, samples, info)``: the signals on the grid, the per-sample arrays and
     ``{"status", "stats", "backend", "wall", "wall_build", "warnings", "n_samples"}``.
     """
-    from .simulation import _signals, compiled_outputs
 
     robot = design.robot
     nq, nv = robot.nq, robot.nv
@@ -706,38 +706,8 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
         wall = time.perf_counter() - wall1
         st1 = _counts(ib)
         stats = {"intervals": n_int, **{k: st1.get(k, 0) - st0.get(k, 0) for k in st1}}
-    # held signals on the grid: the sample at or before each grid time
-    kg = np.clip(np.searchsorted(ts, np.asarray(grid) + 1e-9 * dt, side="right") - 1, 0, K - 1)
-    ZH = Z[kg]
-    XF = np.hstack([XG, ZH])
-    outputs = compiled_outputs(cl) if kind == "c" else None
-    with np.errstate(invalid="ignore"):
-        sig = _signals(cl, np.asarray(grid, dtype=float), XF, p, outputs=outputs)
-    for nm in cl.outputs.name_out()[8:]:
-        if nm not in dict(cl.state_layout):
-            sig.pop(nm, None)  # recorded signals of the continuous law: not kept
-    sig["tau"], sig["tau_c"] = TA[kg], TC[kg]
-    if cl.observer is not None:
-        ok = np.all(np.isfinite(Y), axis=1) & np.all(np.isfinite(Z[:K]), axis=1)
-        QH, QDH = np.full((K, nq), np.nan), np.full((K, nv), np.nan)
-        if ok.any():
-            idx = np.flatnonzero(ok)
-            qh, qdh = _mapped(step.estimates, [ts[idx][:, None], Z[idx], Y[idx], YD[idx], pstep], len(idx))
-            QH[idx], QDH[idx] = qh, qdh
-        sig["qhat"], sig["qdhat"] = QH[kg], QDH[kg]
-        q = sig["q"]
-        if nq == nv:
-            sig["ehat"] = sig["qr"] - sig["qhat"]
-            sig["eq"] = q - sig["qhat"]
-        else:
-            from .simulation import _difference_fn
-
-            diff = _difference_fn(robot)
-            N = len(grid)
-            sig["ehat"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(sig["qr"]).T)).T
-            sig["eq"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(q).T)).T
-        sig["eqd"] = sig["qd"] - sig["qdhat"]
     samples = {"t": ts, "y": Y, "yd": YD, "tau": TA, "tau_c": TC, "z": Z[:K]}
+    sig = held_signals(cl, p, grid, XG, samples, step, pstep, dt, compiled=kind == "c")
     info = {"status": status, "stats": stats, "backend": kind, "wall": wall, "wall_build": wall_build,
             "warnings": warn, "n_samples": K, "last_sample": k_cur}
     return sig, samples, info
@@ -894,3 +864,72 @@ def runner_for(design, backend="auto"):
     if key not in cache:
         cache[key] = SampledRunner(design, backend=backend)
     return cache[key]
+
+
+# ---------------------------------------------------------------------------
+# the controller side, for another plant (workbench.mujoco_plant)
+# ---------------------------------------------------------------------------
+def held_signals(cl, p, grid, XG, samples, step, pstep, dt, *, compiled=False):
+    """The signals on the output ``grid`` of a sampled-data run: the plant states ``XG``
+    (``len(grid) x (nq + nv)``) with the sample at or before each grid time held
+    (controller states, torques, estimates; module docstring, "Results")."""
+    from .simulation import _signals, compiled_outputs
+
+    robot = cl.robot
+    nq, nv = robot.nq, robot.nv
+    ts, Y, YD, TA, TC, Z = (samples[k] for k in ("t", "y", "yd", "tau", "tau_c", "z"))
+    K = len(ts)
+    kg = np.clip(np.searchsorted(ts, np.asarray(grid) + 1e-9 * dt, side="right") - 1, 0, K - 1)
+    XF = np.hstack([XG, Z[kg]])
+    outputs = compiled_outputs(cl) if compiled else None
+    with np.errstate(invalid="ignore"):
+        sig = _signals(cl, np.asarray(grid, dtype=float), XF, p, outputs=outputs)
+    for nm in cl.outputs.name_out()[8:]:
+        if nm not in dict(cl.state_layout):
+            sig.pop(nm, None)  # recorded signals of the continuous law: not kept
+    sig["tau"], sig["tau_c"] = TA[kg], TC[kg]
+    if cl.observer is not None:
+        ok = np.all(np.isfinite(Y), axis=1) & np.all(np.isfinite(Z), axis=1)
+        QH, QDH = np.full((K, nq), np.nan), np.full((K, nv), np.nan)
+        if ok.any():
+            idx = np.flatnonzero(ok)
+            qh, qdh = _mapped(step.estimates, [ts[idx][:, None], Z[idx], Y[idx], YD[idx], pstep], len(idx))
+            QH[idx], QDH[idx] = qh, qdh
+        sig["qhat"], sig["qdhat"] = QH[kg], QDH[kg]
+        q = sig["q"]
+        if nq == nv:
+            sig["ehat"] = sig["qr"] - sig["qhat"]
+            sig["eq"] = q - sig["qhat"]
+        else:
+            from .simulation import _difference_fn
+
+            diff = _difference_fn(robot)
+            N = len(grid)
+            sig["ehat"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(sig["qr"]).T)).T
+            sig["eq"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(q).T)).T
+        sig["eqd"] = sig["qd"] - sig["qdhat"]
+    return sig
+
+
+def actuator_limits(cl, p, s):
+    """``(u_max, rate_step)``: the per-joint saturation (``inf`` = none; the settings' ``u_max``,
+    else the design's ``saturation``) or None, and the largest torque change per sample
+    (``rate_limit * dt``) or None."""
+    umax = None
+    if s["u_max"] is not None:
+        umax = np.where(s["u_max"] > 0, s["u_max"], np.inf)
+    elif cl.saturation:
+        u = np.asarray(p[cl.param_slices()["saturation.u_max"]], dtype=float)
+        umax = np.where(u > 0, u, np.inf)
+    return umax, (None if s["rate_limit"] is None else s["rate_limit"] * s["dt"])
+
+
+#: Public names of the controller side for another plant: the sample and event times, the sensor,
+#: the compiled step, the reference, the mapped evaluation, the stability warning, a divergence.
+sample_events = _events
+Sensor = _Sensor
+compiled_step = _compiled_step
+reference_function = _reference_function
+mapped = _mapped
+stability_warnings = _stability_warnings
+Diverged = _Diverged

@@ -8,7 +8,9 @@ A scenario file (``tomllib``) has the top-level keys ``title``, ``description``,
   ``function = "file.py:name"`` (relative to the TOML file: a component, a factory returning
   one, or a plain law), the other entries being its parameter values. Scalars broadcast to a
   parameter's size;
-* ``[plant]``: ``theta`` (relative error of every body of the true plant), ``payload`` (kg);
+* ``[plant]``: ``theta`` (relative error of every body of the true plant), ``payload`` (kg),
+  ``kind`` (``"model"``, the workbench's own, or ``"mujoco"``: :mod:`workbench.mujoco_plant`);
+* ``[mujoco]``: the MuJoCo plant's options (``timestep``, ``integrator``, ``armature``, ...);
 * ``[nominal]``: ``masses`` (one per body) and ``payload`` (kg at the tip) override the nominal
   model (what the controller and observer know);
 * ``[saturation]``: ``u_max`` (N m per joint);
@@ -59,9 +61,9 @@ SCENARIO_DIR = _study_scenarios()
 
 COMPONENT_TABLES = ("controller", "observer", "reference", "disturbance")
 TOP_KEYS = {"title", "description", "extends", "robot", "horizon", "grid_step", "compare"}
-TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver", "sampling", "sensor", "actuator"}
+TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver", "sampling", "sensor", "actuator", "mujoco"}
 SOLVER_KEYS = {"abstol", "reltol", "max_num_steps"}
-PLANT_KEYS = {"theta", "payload"}
+PLANT_KEYS = {"theta", "payload", "kind"}
 
 
 def list_scenarios(directory=None):
@@ -258,6 +260,11 @@ def validate(sc):
     from .sampled import table_errors
 
     errors += table_errors({k: sc.get(k) for k in ("sampling", "sensor", "actuator") if isinstance(sc.get(k), dict)})
+    from .mujoco_plant import KINDS as PLANT_KINDS, table_errors as mujoco_errors
+
+    if plant.get("kind", "model") not in PLANT_KINDS:
+        errors.append(f"plant.kind must be one of {', '.join(PLANT_KINDS)}, got {plant['kind']!r}")
+    errors += mujoco_errors(sc.get("mujoco"))
     if errors:
         raise WorkbenchError(f"scenario {name}: " + "; ".join(errors))
     return sc

@@ -306,6 +306,9 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     from .sampled import TABLES as SAMPLED_TABLES, resolve_settings
 
     sampled = {k: ov.pop(k) for k in SAMPLED_TABLES if k in ov}
+    from .mujoco_plant import plant_kind
+
+    plant = plant_kind(design, ov)  # (kind, mujoco options): pops plant="mujoco" and mujoco={...}
     bad = set(ov) - DESIGN_OVERRIDES - BLOCK_OVERRIDES
     if bad:
         raise WorkbenchError(f"design {design.name}: unknown override(s) {', '.join(sorted(bad))}; known: "
@@ -333,8 +336,10 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
         grid = np.union1d(grid, breaks)
     check_nominal_mass_matrix(design, cl, grid, p)
     settings = resolve_settings(design, **sampled)  # None: a continuous run
+    if settings is None and plant[0] == "mujoco":
+        settings = resolve_settings(design, sampling={})
     if settings is not None:
-        return _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress, backend)
+        return _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress, backend, plant)
     wall0 = time.perf_counter()
     if backend == "vm":
         rhs, kind = cl.rhs, "vm"
@@ -352,11 +357,17 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     return SimulationResult(design.name, grid, sig, parameters, summary, closed_loop=cl)
 
 
-def _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress, backend):
-    """A sampled-data run (:mod:`workbench.sampled`) as a :class:`SimulationResult` with ``samples``."""
+def _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress, backend, plant=("model", {})):
+    """A sampled-data run (:mod:`workbench.sampled`; on MuJoCo, :mod:`workbench.mujoco_plant`) as a
+    :class:`SimulationResult` with ``samples``."""
     from .sampled import run_sampled, sampled_summary, settings_record
 
-    sig, samples, info = run_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress=progress, backend=backend)
+    if plant[0] == "mujoco":
+        from .mujoco_plant import run_mujoco
+
+        sig, samples, info = run_mujoco(design, cl, p, x0, grid, settings, plant[1], progress=progress, backend=backend)
+    else:
+        sig, samples, info = run_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress=progress, backend=backend)
     parameters, truth = _parameters(design, cl, p, x0, grid, breaks, solver)
     rec = settings_record(settings)
     parameters["sampling"] = {k: rec[k] for k in ("rate", "dt", "method", "substeps", "delay", "plant_solver", "plant_substeps")}
@@ -368,6 +379,9 @@ def _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progres
         "rk4": f"{settings['plant_substeps']} fixed RK4 steps per interval between events (torque held; no error control)",
         "dopri5": "Dormand-Prince 5(4), error control, between events (torque held), the whole loop in one compiled call",
     }[settings["plant_solver"]]
+    if "plant" in info:
+        parameters["plant"] = info["plant"]
+        parameters["solver"]["method"] = f"MuJoCo {info['plant']['integrator']}, {info['plant']['timestep']:g} s steps (torque held)"
     with np.errstate(invalid="ignore"):
         summary = _summary(grid, sig, cl, truth, info["stats"], info["backend"], info["wall"], info["wall_build"])
     summary = sampled_summary(summary, samples, info, settings)
@@ -956,8 +970,10 @@ def _json_default(o):
 @click.option("--seed", type=int, default=None, help="Seed of the sensor noise [sensor.seed].")
 @click.option("--u-max", default=None, help="Actuator saturation (N m): V or V1,V2,... [actuator.u_max].")
 @click.option("--rate-limit", default=None, help="Actuator rate limit (N m/s): V or V1,V2,... [actuator.rate_limit].")
+@click.option("--plant", "plant_kind", type=click.Choice(["model", "mujoco"]), default=None,
+              help="The plant of a sampled-data run: the workbench's model or MuJoCo's physics [plant.kind; options in [mujoco]].")
 def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, plant_solver,
-                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit):
+                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, plant_kind):
     """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
     generated C; write trajectory.csv, summary.json, figures.
 
@@ -967,6 +983,8 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
     sampled = _sampled_options(rate=rate, method=step_method, substeps=substeps, delay=delay, plant_solver=plant_solver,
                                encoder_counts=encoder_counts, noise_std=noise_std,
                                velocity_noise_std=velocity_noise_std, seed=seed, u_max=u_max, rate_limit=rate_limit)
+    if plant_kind is not None:
+        sampled["plant"] = {"kind": plant_kind}
     if list_only:
         for nm in scn.list_scenarios():
             try:
@@ -1025,7 +1043,8 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
     else:
         if res.samples is not None:
             sp = s["sampling"]
-            click.echo(f"{res.name}: sampled at {sp['rate']:g} Hz ({sp['method']}, delay {sp['delay']}), "
+            on = f" on MuJoCo {res.parameters['plant']['integrator']}" if "plant" in res.parameters else ""
+            click.echo(f"{res.name}: sampled at {sp['rate']:g} Hz ({sp['method']}, delay {sp['delay']}){on}, "
                        f"{s['n_samples']} samples, backend {s['backend']}, {s['wall_time_s']:.2f} s wall; status {s['status']}; "
                        f"peak |tau| = {_fmtv(s['peak_abs_tau'])} N m; rms tracking error = {_fmtv(s['rms_tracking_error'])} rad")
         else:

@@ -1,0 +1,550 @@
+r"""MuJoCo as an independent plant for the design's compiled ``controller_step``.
+
+``wb.simulate(design, plant="mujoco", sampling={...}, mujoco={...})`` (or ``[plant] kind =
+"mujoco"`` and a ``[mujoco]`` table in TOML, ``--plant mujoco`` on the CLI) runs the sampled-data
+loop of :mod:`workbench.sampled` -- the same sensor, ``controller_step``, delay and actuator --
+with MuJoCo's physics in place of the workbench's own plant::
+
+    y_k, yd_k = sensor(q(t_k), qd(t_k));  tau_c_k, z_{k+1} = controller_step(dt, t_k, y_k, ...)
+    qfrc_applied = A(tau_c_{k-d})   held for the n = dt / timestep physics steps of [t_k, t_{k+1}]
+
+**Model import.** The robot's URDF, loaded by MuJoCo's own URDF importer, with every
+``<visual>`` and ``<collision>`` element dropped (so no meshes are read and there are no
+contacts) and the compiler options ``discardvisual="true" fusestatic="false"
+balanceinertia="false" inertiafromgeom="false"``: the URDF's inertials are used as written and
+fixed joints keep their links as bodies (the joint set is the URDF's moving joints). A moving
+joint that the workbench's model locks (the panda's fingers) becomes a fixed joint at its
+neutral value 0. Joint ``<dynamics damping friction>`` are kept (MuJoCo's ``damping`` and
+``frictionloss``; the workbench's own plant has neither). Joint limits are dropped (the
+workbench's plant has none). Gravity is the robot's. Joints are matched by name; a MuJoCo
+joint with no workbench joint, or one of another type, is refused.
+
+**Continuous joints** are mapped: MuJoCo's hinge angle :math:`\theta` is the workbench's
+:math:`(\cos\theta, \sin\theta)` (initial state: :math:`\theta = \mathrm{atan2}(s, c)`), their
+velocities are the same.
+
+**Equivalence first.** :func:`mujoco_check` compares MuJoCo's mass matrix (``mj_fullM``) and bias
+forces (``qfrc_bias``: Coriolis, centrifugal and gravity) with the workbench's ``M(q)`` and
+``h(q, qd)`` on seeded states: the relative difference of a state is
+:math:`\max_{ij}|M^{mj}_{ij} - M_{ij}| / \max_{ij}|M_{ij}|`, and the same for ``h``.
+A simulation runs the check once per robot and refuses a model above :data:`CHECK_TOL`.
+
+**True-plant error.** ``plant.theta`` scales every body of the true plant, ``pi_b -> (1 +
+theta_b) pi_b`` (:func:`workbench.closed_loop.true_pi`): here every MuJoCo body moved by the
+workbench's body ``b`` (its own joint's body and the links fixed to it) gets its mass and
+rotational inertia times ``1 + theta_b`` (the centre of mass does not move). ``plant.payload``
+(kg) is a point mass at the tip frame, folded into the tip's MuJoCo body (mass, centre of mass,
+principal inertia re-derived).
+
+**Options** (``mujoco={...}`` / ``[mujoco]``; unknown keys refused): ``timestep`` (s) [the smaller
+of 1 ms and half the control period; the period must be a whole number of steps];
+``integrator`` ``"Euler" | "RK4" | "implicit" | "implicitfast"`` ["implicitfast"];
+``armature``, ``damping``, ``frictionloss`` (a scalar or one per joint, added to the URDF's) [0].
+
+**Output grid.** MuJoCo's state exists at its steps only: a grid time is read at the nearest
+physics step. A design with a disturbance is refused (it acts on the workbench's plant only).
+``res.parameters["plant"]`` records the MuJoCo version, every option and the check.
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from .errors import WorkbenchError
+
+__all__ = ["KEYS", "KINDS", "INTEGRATORS", "CHECK_TOL", "mujoco_check", "mujoco_model", "import_urdf", "table_errors",
+           "plant_kind", "resolve_options", "run_mujoco", "MujocoPlant"]
+
+KINDS = ("model", "mujoco")
+KEYS = ("timestep", "integrator", "armature", "damping", "frictionloss")
+INTEGRATORS = {"euler": "mjINT_EULER", "rk4": "mjINT_RK4", "implicit": "mjINT_IMPLICIT", "implicitfast": "mjINT_IMPLICITFAST"}
+#: The largest relative difference of ``M`` and ``h`` a MuJoCo model may have to be simulated.
+CHECK_TOL = 1e-8
+COMPILER = {"discardvisual": "true", "fusestatic": "false", "balanceinertia": "false", "inertiafromgeom": "false"}
+MOVING = ("revolute", "continuous", "prismatic")
+
+
+def _mujoco():
+    try:
+        import mujoco
+    except ImportError:
+        raise WorkbenchError("MuJoCo is not installed: pip install mujoco") from None
+    return mujoco
+
+
+# ---------------------------------------------------------------------------
+# options
+# ---------------------------------------------------------------------------
+def _number(v):
+    return not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(float(v))
+
+
+def table_errors(tab, nv=None):
+    """The problems of a ``mujoco`` table (None is fine), as a list of strings."""
+    if tab is None:
+        return []
+    if not isinstance(tab, dict):
+        return ["[mujoco] must be a table"]
+    errors = []
+    bad = set(tab) - set(KEYS)
+    if bad:
+        errors.append(f"unknown [mujoco] key(s) {', '.join(sorted(bad))} (known: {', '.join(KEYS)})")
+    if "timestep" in tab and not (_number(tab["timestep"]) and float(tab["timestep"]) > 0):
+        errors.append(f"mujoco.timestep must be > 0 and finite (s), got {tab['timestep']!r}")
+    if "integrator" in tab and str(tab["integrator"]).lower() not in INTEGRATORS:
+        errors.append(f"mujoco.integrator must be one of Euler, RK4, implicit, implicitfast, got {tab['integrator']!r}")
+    for k in ("armature", "damping", "frictionloss"):
+        if k in tab:
+            v = np.ravel(np.asarray(tab[k], dtype=object))
+            if v.size == 0 or not all(_number(x) and float(x) >= 0 for x in v):
+                errors.append(f"mujoco.{k} must be >= 0 (a scalar or one per joint), got {tab[k]!r}")
+            elif nv is not None and v.size not in (1, nv):
+                errors.append(f"mujoco.{k} must be a scalar or have {nv} entries (one per joint), got {v.size}")
+    return errors
+
+
+def plant_kind(design, ov):
+    """``(kind, mujoco table)`` of a run: pops ``mujoco`` and a plant kind (``plant="mujoco"`` or
+    ``plant={"kind": ...}``) from the overrides ``ov``, over the design's ``plant`` and ``mujoco``."""
+    kind = getattr(design, "plant", None) or "model"
+    pl = ov.get("plant")
+    if isinstance(pl, str):
+        kind = ov.pop("plant")
+    elif isinstance(pl, dict) and "kind" in pl:
+        pl = dict(pl)
+        kind = pl.pop("kind")
+        if pl:
+            ov["plant"] = pl
+        else:
+            ov.pop("plant")
+    if kind not in KINDS:
+        raise WorkbenchError(f"design {design.name}: plant kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    tab = dict(getattr(design, "mujoco", None) or {})
+    over = ov.pop("mujoco", None)
+    if over is not None and not isinstance(over, dict):
+        raise WorkbenchError(f"design {design.name}: mujoco= must be a dict of options, got {over!r}")
+    tab.update(over or {})
+    errors = table_errors(tab, design.robot.nv)
+    if errors:
+        raise WorkbenchError(f"design {design.name}: " + "; ".join(errors))
+    if tab and kind != "mujoco":
+        raise WorkbenchError(f"design {design.name}: mujoco options are for plant 'mujoco', not {kind!r}")
+    return kind, tab
+
+
+def resolve_options(design, tab, s):
+    """The run's MuJoCo options (defaults filled in), with ``substeps`` = physics steps per sample."""
+    nv, dt = design.robot.nv, s["dt"]
+    out = {"timestep": min(1e-3, dt / 2), "integrator": "implicitfast", "armature": 0.0, "damping": 0.0, "frictionloss": 0.0}
+    out.update(tab)
+    out["timestep"] = float(out["timestep"])
+    out["integrator"] = next(k for k in ("Euler", "RK4", "implicit", "implicitfast") if k.lower() == str(out["integrator"]).lower())
+    for k in ("armature", "damping", "frictionloss"):
+        out[k] = np.broadcast_to(np.atleast_1d(np.asarray(out[k], dtype=float)).ravel(), (nv,)).copy()
+    n = round(dt / out["timestep"])
+    if n < 1 or abs(n * out["timestep"] - dt) > 1e-9 * dt:
+        raise WorkbenchError(f"design {design.name}: the control period {dt:.9g} s ({s['rate']:g} Hz) is not a whole number of "
+                             f"MuJoCo steps of {out['timestep']:.9g} s (ratio {dt / out['timestep']:.6g})")
+    out["substeps"] = int(n)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# the model
+# ---------------------------------------------------------------------------
+def import_urdf(robot):
+    """``(urdf text, notes)``: the robot's URDF as MuJoCo's importer gets it (module docstring)."""
+    try:
+        root = ET.parse(robot.urdf).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise WorkbenchError(f"cannot read the URDF of robot '{robot.name}' for MuJoCo: {exc}") from None
+    dropped = 0
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for e in link.findall(tag):
+                link.remove(e)
+                dropped += 1
+    names = set(robot.joint_names)
+    locked = []
+    for j in root.iter("joint"):
+        for e in j.findall("limit"):
+            j.remove(e)  # dropped: the workbench's plant has no joint limits
+        if j.get("type") in MOVING and j.get("name") not in names:
+            j.set("type", "fixed")  # locked at its neutral value 0 (the workbench's reduced model)
+            for tag in ("mimic", "axis", "dynamics"):
+                for e in j.findall(tag):
+                    j.remove(e)
+            locked.append(j.get("name"))
+    for e in root.findall("mujoco"):
+        root.remove(e)
+    ET.SubElement(ET.SubElement(root, "mujoco"), "compiler", COMPILER)
+    notes = {"dropped_visual_collision": dropped, "locked_joints": locked, "compiler": dict(COMPILER),
+             "joint_limits": "dropped", "contacts": "none (no collision geometry)"}
+    return ET.tostring(root, encoding="unicode"), notes
+
+
+_MODELS = {}
+
+
+class MujocoPlant:
+    """A robot's MuJoCo model and its map to the workbench's coordinates.
+
+    Attributes
+    ----------
+    model : mujoco.MjModel
+        The model as imported (nominal; a run changes a copy).
+    qadr, vadr : ndarray of int
+        Per workbench joint: MuJoCo's ``qpos`` and ``qvel`` addresses.
+    owner : ndarray of int
+        Per MuJoCo body: the workbench body (0-based) that moves it, or -1 (fixed to the world).
+    """
+
+    def __init__(self, robot):
+        mj = _mujoco()
+        self.robot = robot
+        text, self.notes = import_urdf(robot)
+        try:
+            m = mj.MjModel.from_xml_string(text)
+        except ValueError as exc:
+            msg = " ".join(str(exc).split())
+            raise WorkbenchError(f"MuJoCo refuses the URDF of robot '{robot.name}': {msg}") from None
+        m.opt.gravity[:] = robot.gravity
+        m.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_LIMIT) | int(mj.mjtDisableBit.mjDSBL_CONTACT)
+        kin = robot.symbolic().kinematics
+        names = [m.joint(i).name for i in range(m.njnt)]
+        extra = sorted(set(names) - {j.name for j in kin.joints})
+        if extra:
+            raise WorkbenchError(f"MuJoCo's model of robot '{robot.name}' has joint(s) the workbench's has not: {', '.join(extra)}")
+        want = {"revolute": mj.mjtJoint.mjJNT_HINGE, "continuous": mj.mjtJoint.mjJNT_HINGE, "prismatic": mj.mjtJoint.mjJNT_SLIDE}
+        self.qadr, self.vadr, self.cont = np.zeros(robot.nv, int), np.zeros(robot.nv, int), []
+        self.iq = np.zeros(robot.nv, int)
+        jid_of = {}
+        for j in kin.joints:
+            if j.name not in names:
+                raise WorkbenchError(f"MuJoCo's model of robot '{robot.name}' has no joint '{j.name}'")
+            i = names.index(j.name)
+            if m.jnt_type[i] != want[j.kind]:
+                raise WorkbenchError(f"joint '{j.name}' of robot '{robot.name}' is {j.kind} but MuJoCo made it "
+                                     f"{mj.mjtJoint(m.jnt_type[i]).name}")
+            self.qadr[j.idx_v], self.vadr[j.idx_v], self.iq[j.idx_v] = m.jnt_qposadr[i], m.jnt_dofadr[i], j.idx_q
+            if j.kind == "continuous":
+                self.cont.append(j.idx_v)
+            jid_of[i] = robot.model.getJointId(j.name) - 1
+        self.owner = np.full(m.nbody, -1)
+        for b in range(1, m.nbody):
+            a = b
+            while a > 0 and m.body_jntnum[a] == 0:
+                a = m.body_parentid[a]
+            if a > 0:
+                self.owner[b] = jid_of[int(m.body_jntadr[a])]
+        self.identity = not self.cont and np.array_equal(self.qadr, np.arange(robot.nv)) and np.array_equal(self.vadr, np.arange(robot.nv))
+        self.model = m
+        self.version = mj.__version__
+        self._check = None
+
+    # coordinates ------------------------------------------------------------
+    def to_qpos(self, q, qpos):
+        """Write the workbench's ``q`` (nq) into MuJoCo's ``qpos``."""
+        for i in range(self.robot.nv):
+            iq = self.iq[i]
+            qpos[self.qadr[i]] = math.atan2(q[iq + 1], q[iq]) if i in self.cont else q[iq]
+
+    def from_qpos(self, qpos, q):
+        """Write MuJoCo's ``qpos`` into the workbench's ``q`` (nq)."""
+        for i in range(self.robot.nv):
+            iq, a = self.iq[i], qpos[self.qadr[i]]
+            if i in self.cont:
+                q[iq], q[iq + 1] = math.cos(a), math.sin(a)
+            else:
+                q[iq] = a
+
+    # the true plant ---------------------------------------------------------
+    def true_model(self, theta=None, payload=None, options=None):
+        """A copy of the model with the true-plant error (module docstring) and the options applied."""
+        import copy
+
+        mj = _mujoco()
+        m = copy.copy(self.model)
+        if theta is not None:
+            th = np.broadcast_to(np.atleast_1d(np.asarray(theta, dtype=float)), (self.robot.model.njoints - 1,))
+            for b in range(1, m.nbody):
+                if self.owner[b] >= 0:
+                    m.body_mass[b] *= 1.0 + th[self.owner[b]]
+                    m.body_inertia[b] *= 1.0 + th[self.owner[b]]
+        if payload:
+            self._add_point_mass(m, float(payload))
+        if options is not None:
+            m.opt.timestep = options["timestep"]
+            m.opt.integrator = int(getattr(mj.mjtIntegrator, INTEGRATORS[options["integrator"].lower()]))
+            m.dof_armature[self.vadr] += options["armature"]
+            m.dof_damping[self.vadr] += options["damping"]
+            m.dof_frictionloss[self.vadr] += options["frictionloss"]
+        return m
+
+    def _add_point_mass(self, m, mp):
+        """Fold a point mass ``mp`` at the tip frame into the MuJoCo body of the tip's joint."""
+        mj = _mujoco()
+        fr = self.robot.model.frames[self.robot.tip_id]
+        jname = self.robot.model.names[fr.parentJoint]
+        b = int(m.jnt_bodyid[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, jname)])
+        r = np.asarray(fr.placement.translation, dtype=float)  # in the joint's frame = the MuJoCo body's frame
+        m0, c = float(m.body_mass[b]), m.body_ipos[b].copy()
+        R = np.zeros(9)
+        mj.mju_quat2Mat(R, m.body_iquat[b])
+        R = R.reshape(3, 3)
+        Ic = R @ np.diag(m.body_inertia[b]) @ R.T
+        M = m0 + mp
+        cn = (m0 * c + mp * r) / M
+        par = lambda mass, d: mass * (np.dot(d, d) * np.eye(3) - np.outer(d, d))  # noqa: E731
+        I = Ic + par(m0, c - cn) + par(mp, r - cn)
+        w, V = np.linalg.eigh(0.5 * (I + I.T))
+        if np.linalg.det(V) < 0:
+            V[:, 0] = -V[:, 0]
+        qt = np.zeros(4)
+        mj.mju_mat2Quat(qt, V.ravel())
+        m.body_mass[b], m.body_ipos[b], m.body_iquat[b], m.body_inertia[b] = M, cn, qt, np.maximum(w, 0.0)
+
+    def check(self, *, n=8, seed=0):
+        """:func:`mujoco_check` of this model (computed once per seed and count)."""
+        if self._check is None or self._check["seed"] != seed or self._check["n"] != n:
+            self._check = _check(self, n, seed)
+        return self._check
+
+
+def mujoco_model(robot):
+    """The :class:`MujocoPlant` of a robot (a :class:`workbench.Robot` or a name), built once."""
+    from .model.robots import Robot, load_robot
+
+    if not isinstance(robot, Robot):
+        robot = load_robot(robot)
+    key = (str(robot.urdf), tuple(robot.joint_names), tuple(robot.gravity), tuple(np.asarray(robot.symbolic().pi).ravel()))
+    if key not in _MODELS:
+        _MODELS[key] = MujocoPlant(robot)
+    return _MODELS[key]
+
+
+def _check(pl, n, seed):
+    mj = _mujoco()
+    robot, m = pl.robot, pl.model
+    d = mj.MjData(m)
+    sym = robot.symbolic()
+    Q, V, _ = robot.random_state(seed, n)
+    Mf = np.zeros((m.nv, m.nv))
+    states, dM, dh = [], [], []
+    for k in range(n):
+        q, v = np.asarray(Q[:, k], dtype=float), np.asarray(V[:, k], dtype=float)
+        pl.to_qpos(q, d.qpos)
+        d.qvel[pl.vadr] = v
+        mj.mj_forward(m, d)
+        try:
+            mj.mj_fullM(m, d, Mf)  # MuJoCo >= 3.4
+        except TypeError:
+            mj.mj_fullM(m, Mf, d.qM)
+        Mmj = Mf[np.ix_(pl.vadr, pl.vadr)]
+        hmj = d.qfrc_bias[pl.vadr]
+        Mwb = np.asarray(sym.M(q), dtype=float)
+        hwb = np.asarray(sym.h(q, v), dtype=float).ravel()
+        dM.append(float(np.max(np.abs(Mmj - Mwb)) / max(float(np.max(np.abs(Mwb))), 1e-300)))
+        dh.append(float(np.max(np.abs(hmj - hwb)) / max(float(np.max(np.abs(hwb))), 1e-12)))
+        states.append({"q": [float(x) for x in q], "qd": [float(x) for x in v], "M_rel_diff": dM[-1], "h_rel_diff": dh[-1]})
+    mx = max(max(dM), max(dh))
+    return {"robot": robot.name, "mujoco": pl.version, "seed": seed, "n": n, "max_rel_diff": mx,
+            "M_max_rel_diff": max(dM), "h_max_rel_diff": max(dh), "tolerance": CHECK_TOL, "passes": bool(mx <= CHECK_TOL),
+            "states": states, "joints": {j: int(i) for j, i in zip(robot.joint_names, pl.vadr)}, "import": pl.notes}
+
+
+def mujoco_check(robot, *, n=8, seed=0):
+    """Compare MuJoCo's ``M`` (``mj_fullM``) and bias forces (``qfrc_bias``) with the workbench's
+    ``M(q)`` and ``h(q, qd)`` on ``n`` seeded states (:meth:`workbench.Robot.random_state`).
+
+    Returns
+    -------
+    dict
+        ``max_rel_diff`` (the largest relative difference over the states, of ``M`` and of ``h``:
+        :math:`\\max|X^{mj} - X| / \\max|X|`), ``M_max_rel_diff``, ``h_max_rel_diff``, ``states``
+        (``q``, ``qd`` and the two differences of each), ``passes`` (``max_rel_diff <=``
+        :data:`CHECK_TOL`), ``seed``, ``n``, the MuJoCo version, the joint map and the import notes.
+    """
+    return mujoco_model(robot).check(n=n, seed=seed)
+
+
+# ---------------------------------------------------------------------------
+# the run
+# ---------------------------------------------------------------------------
+def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"):
+    """The sampled-data loop on MuJoCo's physics (module docstring), on the output ``grid``.
+
+    Returns ``(sig, samples, info)`` as :func:`workbench.sampled.run_sampled`, with ``info["plant"]``
+    the record for ``res.parameters["plant"]``.
+    """
+    from . import sampled as sp
+
+    mj = _mujoco()
+    robot = design.robot
+    nq, nv, nxp = robot.nq, robot.nv, robot.nq + robot.nv
+    if design.disturbance is not None:
+        raise WorkbenchError(f"design {design.name}: plant 'mujoco' takes no disturbance yet (the design's disturbance "
+                             f"'{design.disturbance.name}' acts on the workbench's own plant only)")
+    opts = resolve_options(design, tab, s)
+    wall0 = time.perf_counter()
+    plant = mujoco_model(robot)
+    chk = plant.check()
+    if not chk["passes"]:
+        raise WorkbenchError(f"design {design.name}: MuJoCo's model of robot '{robot.name}' differs from the workbench's "
+                             f"(max relative difference of M, h {chk['max_rel_diff']:.3g} > {CHECK_TOL:g}; "
+                             "inertias MuJoCo re-derives or joints it cannot map)")
+    sl = cl.param_slices()
+    theta = p[sl["plant.theta"]]
+    payload = float(p[sl["plant.payload"]][0]) if "plant.payload" in sl else None
+    m = plant.true_model(theta, payload, opts)
+    d = mj.MjData(m)
+    warn = sp.stability_warnings(design, cl, s)
+    for w in warn:
+        warnings.warn(w, sp.SampledDataWarning, stacklevel=4)
+    step, stepf = sp.compiled_step(design, s["method"], s["substeps"], backend)
+    dt, T, nsub, h = s["dt"], float(grid[-1]), opts["substeps"], opts["timestep"]
+    ts = np.arange(int(math.ceil(T / dt - 1e-9))) * dt
+    K = len(ts)
+    QR0, QR1, QR2 = sp.mapped(sp.reference_function(cl), [ts[:, None], p], K)
+    sensor = sp.Sensor(robot, s, K)
+    umax, rl = sp.actuator_limits(cl, p, s)
+    dl = s["delay"]
+    pstep = np.concatenate([cl.block_vector("controller", p)] + ([cl.block_vector("observer", p)] if cl.observer else []))
+    nz = step.nz
+    Y, YD = np.full((K, nq), np.nan), np.full((K, nv), np.nan)
+    TC, TA = np.full((K, nv), np.nan), np.full((K, nv), np.nan)
+    Z = np.full((K + 1, nz), np.nan)
+    x0 = np.asarray(x0, dtype=float)
+    Z[0] = x0[nxp : nxp + nz]
+    # a grid time t = (a + f) h between physics steps a and a + 1: MuJoCo's state there, interpolated
+    gt = np.asarray(grid, dtype=float) / h
+    ga = np.floor(gt + 1e-9).astype(np.int64)
+    gf = np.where(gt - ga > 1e-9, gt - ga, 0.0)
+    stops = np.unique(np.concatenate([ga, ga[gf > 0] + 1]))
+    snaps = {}
+    plant.to_qpos(x0[:nq], d.qpos)
+    d.qvel[plant.vadr] = x0[nq:nxp]
+    mj.mj_forward(m, d)
+    if plant.identity:
+        qv, qdv = d.qpos, d.qvel  # views: MuJoCo's coordinates are the workbench's
+    else:
+        qv, qdv = np.zeros(nq), np.zeros(nv)
+    sb, srun = stepf.buffer()
+    dt_a, t_a = np.array([dt]), np.zeros(1)
+    for i, a in enumerate((dt_a, t_a, Y[0], YD[0], QR0[0], QR1[0], QR2[0], Z[0], pstep)):
+        sb.set_arg(i, memoryview(a))
+    frc = d.qfrc_applied
+    vadr = plant.vadr
+    bound2 = sp.DIVERGED * sp.DIVERGED
+    status, g, NS, cur, k_cur = "ok", 0, len(stops), 0, -1
+    bad = [int(getattr(mj.mjtWarning, f"mjWARN_BAD{w}")) for w in ("QPOS", "QVEL", "QACC")]
+    said = []  # MuJoCo's own warnings (it resets the state on a bad one): into the status, not on stdout
+    prev = mj.get_mju_user_warning()
+    mj.set_mju_user_warning(lambda msg: said.append(" ".join(str(msg).split())))
+    tsl = ts.tolist()
+    last_prog, prog_every = 0.0, T / 20
+    wall_build = time.perf_counter() - wall0
+    wall1 = time.perf_counter()
+
+    def state():
+        if not plant.identity:
+            plant.from_qpos(d.qpos, qv)
+            qdv[:] = d.qvel[vadr]
+
+    def record(upto):
+        nonlocal g
+        while g < NS and stops[g] <= upto:
+            if stops[g] == upto:
+                snaps[upto] = (d.qpos.copy(), d.qvel.copy())
+            g += 1
+
+    try:
+        state()
+        for k in range(K):
+            k_cur = k
+            record(cur)
+            sensor.read(k, qv, qdv, Y[k], YD[k])
+            t_a[0] = tsl[k]
+            for j, a in ((2, Y[k]), (3, YD[k]), (4, QR0[k]), (5, QR1[k]), (6, QR2[k]), (7, Z[k])):
+                sb.set_arg(j, memoryview(a))
+            sb.set_res(0, memoryview(TC[k]))
+            sb.set_res(1, memoryview(Z[k + 1]))
+            srun()
+            a = TA[k]
+            src = TC[k - dl] if k >= dl else TC[0]
+            if umax is not None:
+                np.clip(src, -umax, umax, out=a)
+            else:
+                a[:] = src
+            if rl is not None and k > 0:
+                np.clip(a, TA[k - 1] - rl, TA[k - 1] + rl, out=a)
+            v = float(np.dot(a, a)) + float(np.dot(Z[k + 1], Z[k + 1]))
+            if not v <= bound2:
+                raise sp.Diverged(ts[k], "the torque or the controller state is " + ("not finite" if not math.isfinite(v) else f"beyond {sp.DIVERGED:g}"))
+            if plant.identity:
+                frc[:] = a
+            else:
+                frc[vadr] = a
+            end = cur + nsub
+            while cur < end:  # up to the next grid point inside the period, then on
+                nxt = min(end, int(stops[g])) if g < NS and stops[g] > cur else end
+                mj.mj_step(m, d, nxt - cur)
+                cur = nxt
+                if d.warning[bad[0]].number or d.warning[bad[1]].number or d.warning[bad[2]].number:
+                    raise sp.Diverged(cur * h, "MuJoCo: " + (said[0] if said else "a bad position, velocity or acceleration"))
+                state()
+                record(cur)
+            v = float(np.dot(qv, qv)) + float(np.dot(qdv, qdv))
+            if not v <= bound2:
+                raise sp.Diverged(cur * h, "the plant state is " + ("not finite" if not math.isfinite(v) else f"beyond {sp.DIVERGED:g}"))
+            if progress is not None and cur * h - last_prog >= prog_every:
+                last_prog = cur * h
+                progress(float(last_prog))
+        record(cur)
+    except sp.Diverged as exc:
+        status = f"diverged at t = {exc.t:.6g} s: {exc.why}"
+        warn.append(f"design {design.name}: the sampled-data run {status}")
+    finally:
+        mj.set_mju_user_warning(prev)
+    wall = time.perf_counter() - wall1
+    samples = {"t": ts, "y": Y, "yd": YD, "tau": TA, "tau_c": TC, "z": Z[:K]}
+    XG = _grid_states(plant, ga, gf, h, snaps)
+    sig = sp.held_signals(cl, p, grid, XG, samples, step, pstep, dt, compiled=backend != "vm")
+    rec = {"kind": "mujoco", "mujoco_version": plant.version, "timestep": opts["timestep"], "integrator": opts["integrator"],
+           "physics_steps_per_sample": nsub, **{k: [float(x) for x in opts[k]] for k in ("armature", "damping", "frictionloss")},
+           "urdf_damping": [float(x) for x in plant.model.dof_damping[vadr]],
+           "urdf_frictionloss": [float(x) for x in plant.model.dof_frictionloss[vadr]],
+           "gravity": [float(x) for x in m.opt.gravity], "import": plant.notes,
+           "check": {k: chk[k] for k in ("max_rel_diff", "M_max_rel_diff", "h_max_rel_diff", "seed", "n", "tolerance")},
+           "output_grid": "each grid time read at its nearest physics step"}
+    info = {"status": status, "stats": {"physics_steps": int(cur), "samples": int(k_cur + 1)}, "backend": "mujoco",
+            "wall": wall, "wall_build": wall_build, "warnings": warn, "n_samples": K, "last_sample": k_cur, "plant": rec}
+    return sig, samples, info
+
+
+def _grid_states(plant, ga, gf, h, snaps):
+    """The plant state ``[q, qd]`` at the grid times ``(a + f) h``: MuJoCo's state at step ``a``, or
+    between steps ``a`` and ``a + 1`` the cubic Hermite interpolant of ``qpos`` (with ``qvel`` as its
+    slope; error O(h^4)) and the linear one of ``qvel`` (NaN after a divergence)."""
+    robot = plant.robot
+    nq, nv = robot.nq, robot.nv
+    XG = np.full((len(ga), nq + nv), np.nan)
+    q = np.zeros(nq)
+    for i, (a, f) in enumerate(zip(ga.tolist(), gf.tolist())):
+        if a not in snaps or (f > 0 and a + 1 not in snaps):
+            continue
+        p0, v0 = snaps[a]
+        if f > 0:
+            p1, v1 = snaps[a + 1]
+            h00, h10, h01, h11 = 2 * f**3 - 3 * f**2 + 1, f**3 - 2 * f**2 + f, -2 * f**3 + 3 * f**2, f**3 - f**2
+            pos = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1  # hinge and slide joints: qpos' = qvel
+            vel = (1 - f) * v0 + f * v1
+        else:
+            pos, vel = p0, v0
+        plant.from_qpos(pos, q)
+        XG[i, :nq], XG[i, nq:] = q, vel[plant.vadr]
+    return XG
