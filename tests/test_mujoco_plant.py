@@ -14,6 +14,7 @@ from click.testing import CliRunner
 import workbench as wb
 from workbench.cli import cli
 from workbench.errors import WorkbenchError
+from workbench.sampled import SampledDataWarning
 
 pytest.importorskip("mujoco")
 
@@ -200,3 +201,48 @@ def test_cli_plant_flag_and_toml_table(tmp_path):
     assert s["summary"]["status"] == "ok" and (out / "samples.csv").is_file()
     r = CliRunner().invoke(cli, ["derive", "--robot", "ur5", "--mujoco", "--no-closed-forms"])
     assert r.exit_code == 0 and "MuJoCo" in r.output and "passes" in r.output, r.output
+
+
+SENSOR = {"noise_std": 1e-4, "velocity_noise_std": 1e-3, "seed": 7}
+ACTUATOR = {"u_max": [40.0, 40.0, 30.0, 10.0, 10.0, 10.0], "rate_limit": 2000.0}
+
+
+def test_sensor_delay_actuator_as_in_sampled_runs():
+    """The sensor noise (seeded), the delay and the actuator limits are the sampled-data run's: MuJoCo and the
+    workbench's plant see the same readings and apply the same torques."""
+    d = _ur5()
+    kw = {**ACCURATE, "sampling": {**ACCURATE["sampling"], "delay": 1}, "sensor": SENSOR, "actuator": ACTUATOR}
+    own = wb.simulate(d, **kw)
+    mj = wb.simulate(d, plant="mujoco", mujoco=RK4, **kw)
+    assert own.summary["saturated_fraction"] > 0.01, "the actuator limits are not exercised"
+    noise = own.samples["y"] - own.x["q"][np.searchsorted(own.t, own.samples["t"] - 1e-12)]
+    assert np.std(noise) > 5e-5, "seed 7: no noise in the readings"
+    for k in ("y", "yd", "tau"):
+        diff = np.max(np.abs(mj.samples[k] - own.samples[k]))
+        assert diff < 1e-5, (k, diff)
+    assert mj.parameters["sensor"] == own.parameters["sensor"] and mj.parameters["actuator"] == own.parameters["actuator"]
+
+
+def test_compiled_loop_equals_the_python_loop():
+    """workbench.mujoco_loop (C) and the Python loop (backend="vm") compute the same run, with quantization,
+    noise, delay and actuator limits."""
+    d = _ur5()
+    kw = {"sampling": {"rate": 1000.0, "method": "rk4", "delay": 2}, "sensor": {**SENSOR, "encoder_counts": 2**16},
+          "actuator": ACTUATOR}
+    c = wb.simulate(d, plant="mujoco", **kw)
+    py = wb.simulate(d, plant="mujoco", backend="vm", **kw)
+    assert c.parameters["plant"]["loop"].startswith("compiled C") and py.parameters["plant"]["loop"].startswith("python")
+    for k in ("y", "yd", "tau", "tau_c"):
+        assert np.max(np.abs(c.samples[k] - py.samples[k])) < 1e-9, k
+    assert np.max(np.abs(c.x["q"] - py.x["q"])) < 1e-9
+
+
+@pytest.mark.parametrize("backend", ["auto", "vm"])
+def test_divergence_has_a_status(backend):
+    """An unstable rate diverges on MuJoCo too: the status says where and why, the rest is NaN."""
+    d = wb.Design("panda", wb.controllers.pd_gravity(Kp=60.0, Kd=12.0), horizon=0.5, name="panda_fast")
+    with pytest.warns(SampledDataWarning, match="unstable"):
+        res = wb.simulate(d, plant="mujoco", sampling={"rate": 250.0, "method": "euler"}, backend=backend)
+    st = res.summary["status"]
+    assert st.startswith("diverged at t = "), st
+    assert np.isnan(res.x["q"][-1]).all() and np.isnan(res.samples["tau"][-1]).all()

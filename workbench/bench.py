@@ -60,6 +60,7 @@ BENCHMARKS = {
     "design": bench_file("bench_design.py"),
     "sampled": bench_file("bench_sampled.py"),
     "step": bench_file("bench_step.py"),
+    "mujoco": bench_file("bench_mujoco.py"),
 }
 
 

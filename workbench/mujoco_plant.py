@@ -41,8 +41,12 @@ of 1 ms and half the control period; the period must be a whole number of steps]
 ``integrator`` ``"Euler" | "RK4" | "implicit" | "implicitfast"`` ["implicitfast"];
 ``armature``, ``damping``, ``frictionloss`` (a scalar or one per joint, added to the URDF's) [0].
 
-**Output grid.** MuJoCo's state exists at its steps only: a grid time is read at the nearest
-physics step. A design with a disturbance is refused (it acts on the workbench's plant only).
+**Output grid.** MuJoCo's state exists at its steps only: between two steps a grid time's ``qpos``
+is their cubic Hermite interpolant (``qvel`` the slopes) and ``qvel`` the linear one.
+
+**The loop** is compiled C (:mod:`workbench.mujoco_loop`: the generated ``controller_step`` and
+the loop linked against the wheel's ``libmujoco``) for robots without continuous joints; the
+Python loop (the same arithmetic) serves the rest and ``backend="vm"``. A design with a disturbance is refused (it acts on the workbench's plant only).
 ``res.parameters["plant"]`` records the MuJoCo version, every option and the check.
 """
 from __future__ import annotations
@@ -462,7 +466,13 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
                 snaps[upto] = (d.qpos.copy(), d.qvel.copy())
             g += 1
 
+    from .mujoco_loop import fused_for, run_fused
+
+    fused = fused_for(step, plant, sensor, backend)
     try:
+        if not isinstance(fused, str):  # the compiled loop (workbench.mujoco_loop)
+            k_cur, cur = run_fused(fused, m, d, plant, sensor, locals(), snaps, said)
+            raise _Done
         state()
         for k in range(K):
             k_cur = k
@@ -505,11 +515,16 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
                 last_prog = cur * h
                 progress(float(last_prog))
         record(cur)
+    except _Done:
+        pass
     except sp.Diverged as exc:
+        k_cur, cur = exc.k_cur if hasattr(exc, "k_cur") else (k_cur, cur)
         status = f"diverged at t = {exc.t:.6g} s: {exc.why}"
         warn.append(f"design {design.name}: the sampled-data run {status}")
     finally:
         mj.set_mju_user_warning(prev)
+    if progress is not None:
+        progress(float(cur * h))
     wall = time.perf_counter() - wall1
     samples = {"t": ts, "y": Y, "yd": YD, "tau": TA, "tau_c": TC, "z": Z[:K]}
     XG = _grid_states(plant, ga, gf, h, snaps)
@@ -520,7 +535,8 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
            "urdf_frictionloss": [float(x) for x in plant.model.dof_frictionloss[vadr]],
            "gravity": [float(x) for x in m.opt.gravity], "import": plant.notes,
            "check": {k: chk[k] for k in ("max_rel_diff", "M_max_rel_diff", "h_max_rel_diff", "seed", "n", "tolerance")},
-           "output_grid": "each grid time read at its nearest physics step"}
+           "output_grid": "between physics steps: cubic Hermite of qpos, linear of qvel",
+           "loop": "python: " + fused if isinstance(fused, str) else "compiled C (workbench.mujoco_loop)"}
     info = {"status": status, "stats": {"physics_steps": int(cur), "samples": int(k_cur + 1)}, "backend": "mujoco",
             "wall": wall, "wall_build": wall_build, "warnings": warn, "n_samples": K, "last_sample": k_cur, "plant": rec}
     return sig, samples, info
@@ -548,3 +564,8 @@ def _grid_states(plant, ga, gf, h, snaps):
         plant.from_qpos(pos, q)
         XG[i, :nq], XG[i, nq:] = q, vel[plant.vadr]
     return XG
+
+
+class _Done(Exception):
+    """The compiled loop ran to its end."""
+

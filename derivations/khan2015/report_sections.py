@@ -1059,6 +1059,14 @@ def _bench_rows(name, d):
             t64 = next((r["total_s"] for r in cm["table"] if r["workers"] == 64), None)
             if t64 is not None:
                 rows.append(["1e6-run study on 64 Dask workers (cost model from the measured c and o): hours", _fmt(t64 / 3600), ""])
+    elif name == "mujoco":
+        m = d.get("mujoco", {})
+        rows.append([f"{d.get('horizon_s', 10):g} s of the panda example, {d.get('rate_hz', 1000):g} Hz control on MuJoCo "
+                     f"({m.get('integrator', '')}, {m.get('timestep', 0) * 1e3:g} ms steps): run loop / mj_step in a Python loop",
+                     _fmt(d["ratio"]), f"<= {d.get('goal_ratio', 2):g}"])
+        rows.append(["whole wb.simulate call / mj_step in a Python loop", _fmt(d["whole_call_ratio"]), ""])
+        rows.append(["run loop / mj_step(m, d, n) in C", _fmt(d["ratio_vs_c_stepping"]), ""])
+        rows.append(["overhead per control sample (sensor, controller_step, actuator): us", _fmt(d["overhead_per_sample_us"]), ""])
     else:
         summ = d.get("summary")
         src = summ if isinstance(summ, dict) else {k: v for k, v in d.items() if isinstance(v, (int, float, str))}

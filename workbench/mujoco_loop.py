@@ -1,0 +1,229 @@
+r"""The MuJoCo plant's sampled-data loop in C: sensor, ``controller_step``, actuator and ``mj_step``.
+
+:func:`workbench.mujoco_plant.run_mujoco` runs one of two loops with the same arithmetic: this
+compiled one when it can, else its Python loop. Here the design's ``controller_step`` (CasADi's
+generated C) and the loop of :mod:`workbench.mujoco_plant` are one C file linked against the
+``libmujoco`` of the installed ``mujoco`` wheel (its headers ship in ``mujoco/include``), called
+once per run on the Python objects' ``mjModel*`` and ``mjData*`` (``._address``). Per sample::
+
+    y_i  = Q(qpos[qadr_i]) + v_ki          (round(q / r) r, or round(q (1/r)) r when every joint is quantized,
+    yd_i = qvel[vadr_i] + w_ki              as workbench.sampled's sensor does)
+    controller_step(dt, t_k, y, yd, qr_k, qrd_k, qrdd_k, z_k, p) -> tau_c_k, z_{k+1}
+    tau_k = clip(clip(tau_c_{k-d}, -u_max, u_max), tau_{k-1} - r dt, tau_{k-1} + r dt)
+    qfrc_applied[vadr] = tau_k;  mj_step x n  (stopping at the output grid's steps to copy qpos, qvel)
+
+with the same divergence tests (torque and controller state, MuJoCo's bad-state warnings, the plant
+state). It serves robots without continuous joints and with the sensor's simple case (``nq == nv``);
+the Python loop serves the rest. The library is built once per generated source, MuJoCo version
+and compiler into :func:`workbench.codegen.cache_root` ``/compiled/mujoco_loop-<hash>/``.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["LOOP_C", "build_loop", "FusedLoop", "fused_for", "run_fused"]
+
+LOOP_C = r"""
+#include <math.h>
+#include <string.h>
+#include <mujoco/mujoco.h>
+#include "wb_mujoco_step.c"
+
+typedef long long ll;
+
+static void snap(const mjModel* m, const mjData* d, double* SQ, double* SV, ll s) {
+  memcpy(SQ + s * m->nq, d->qpos, sizeof(double) * m->nq);
+  memcpy(SV + s * m->nv, d->qvel, sizeof(double) * m->nv);
+}
+
+/* out = [samples done, physics steps done, status]; status 0 ok, 1 torque or controller state,
+   2 MuJoCo's bad qpos/qvel/qacc warning, 3 plant state, 4 controller_step failed */
+int wb_mujoco_loop(const mjModel* m, mjData* d, ll K, ll nsub, ll n, ll nz, double dt, const double* ts,
+                   const ll* qadr, const ll* vadr, const double* res, const double* inv, ll all_q,
+                   const double* NP, const double* NV, const double* QR0, const double* QR1, const double* QR2,
+                   const double* pstep, double* Y, double* YD, double* TC, double* TA, double* Z,
+                   const double* umax, const double* rl, ll delay, const ll* stops, ll nstops,
+                   double* SQ, double* SV, double bound2, ll* out, const double** arg, double** resv, ll* iw, double* w) {
+  ll cur = 0, s = 0, k = 0, i, status = 0;
+  double dtv = dt, tk;
+  while (s < nstops && stops[s] <= 0) { if (stops[s] == 0) snap(m, d, SQ, SV, s); s++; }
+  for (k = 0; k < K; k++) {
+    double *y = Y + k * n, *yd = YD + k * n, *tc = TC + k * n, *ta = TA + k * n, *z = Z + k * nz, *zn = Z + (k + 1) * nz;
+    for (i = 0; i < n; i++) {
+      double q = d->qpos[qadr[i]], v = d->qvel[vadr[i]];
+      if (res[i] > 0) q = all_q ? rint(q * inv[i]) * res[i] : rint(q / res[i]) * res[i];
+      if (NP) q += NP[k * n + i];
+      if (NV) v += NV[k * n + i];
+      y[i] = q; yd[i] = v;
+    }
+    tk = ts[k];
+    arg[0] = &dtv; arg[1] = &tk; arg[2] = y; arg[3] = yd; arg[4] = QR0 + k * n; arg[5] = QR1 + k * n;
+    arg[6] = QR2 + k * n; arg[7] = z; arg[8] = pstep; resv[0] = tc; resv[1] = zn;
+    if (controller_step(arg, resv, iw, w, 0)) { status = 4; break; }
+    const double* src = k >= delay ? TC + (k - delay) * n : TC;
+    double v2 = 0;
+    for (i = 0; i < n; i++) {
+      double a = src[i];
+      if (umax) { if (a < -umax[i]) a = -umax[i]; if (a > umax[i]) a = umax[i]; }
+      if (rl && k > 0) { double p = TA[(k - 1) * n + i]; if (a < p - rl[i]) a = p - rl[i]; if (a > p + rl[i]) a = p + rl[i]; }
+      ta[i] = a; v2 += a * a;
+    }
+    for (i = 0; i < nz; i++) v2 += zn[i] * zn[i];
+    if (!(v2 <= bound2)) { status = 1; break; }
+    for (i = 0; i < n; i++) d->qfrc_applied[vadr[i]] = ta[i];
+    ll end = cur + nsub;
+    while (cur < end) {
+      ll nxt = (s < nstops && stops[s] > cur && stops[s] < end) ? stops[s] : end;
+      for (; cur < nxt; cur++) mj_step(m, d);
+      if (d->warning[mjWARN_BADQPOS].number || d->warning[mjWARN_BADQVEL].number || d->warning[mjWARN_BADQACC].number) {
+        status = 2; goto done;
+      }
+      while (s < nstops && stops[s] <= cur) { if (stops[s] == cur) snap(m, d, SQ, SV, s); s++; }
+    }
+    v2 = 0;
+    for (i = 0; i < n; i++) v2 += d->qpos[qadr[i]] * d->qpos[qadr[i]] + d->qvel[vadr[i]] * d->qvel[vadr[i]];
+    if (!(v2 <= bound2)) { status = 3; break; }
+  }
+done:
+  out[0] = k; out[1] = cur; out[2] = status;
+  return 0;
+}
+"""
+
+_LIBS = {}
+
+
+def build_loop(step_fun):
+    """The loop's shared library for ``step_fun`` (the design's ``controller_step`` Function), or a
+    string saying why there is none (no compiler, no MuJoCo headers, a failed build)."""
+    import casadi as ca
+    import mujoco
+
+    from .codegen import cache_root
+
+    cc = shutil.which(os.environ.get("CC", "gcc"))
+    pkg = Path(mujoco.__file__).resolve().parent
+    inc = pkg / "include"
+    libs = sorted(pkg.glob("libmujoco.so*"))
+    if cc is None or not (inc / "mujoco" / "mujoco.h").is_file() or not libs:
+        return "no C compiler or no MuJoCo headers and library in the mujoco package"
+    root = cache_root() / "compiled"
+    root.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=".mujoco_loop-", dir=root))
+    try:
+        cg = ca.CodeGenerator("wb_mujoco_step.c", {"with_header": False})
+        cg.add(step_fun)
+        cg.generate(str(work) + os.sep)
+        (work / "loop.c").write_text(LOOP_C)
+        h = hashlib.sha256((work / "wb_mujoco_step.c").read_bytes() + LOOP_C.encode())
+        h.update(f"{cc} {mujoco.__version__} {ca.__version__} {libs[-1].name}".encode())
+        final = root / f"mujoco_loop-{h.hexdigest()[:24]}"
+        lib = final / "libwb_mujoco_loop.so"
+        if lib in _LIBS:
+            return _LIBS[lib]
+        if not lib.exists():
+            cmd = [cc, "-O2", "-fPIC", "-shared", str(work / "loop.c"), "-I", str(inc), "-I", str(work), "-o",
+                   str(work / lib.name), str(libs[-1]), f"-Wl,-rpath,{pkg}", "-lm"]
+            r = subprocess.run(cmd, capture_output=True, text=True)
+            if r.returncode != 0:
+                return f"the loop's C did not compile: {(r.stderr.strip().splitlines() or ['?'])[0]}"
+            try:
+                os.rename(work, final)
+                work = None
+            except OSError:
+                if not lib.exists():
+                    raise
+        _LIBS[lib] = FusedLoop(lib)
+        return _LIBS[lib]
+    finally:
+        if work is not None:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def _p(a):
+    """The data pointer of a C-contiguous array (None for None)."""
+    if a is None:
+        return None
+    assert a.flags.c_contiguous, "internal: a loop buffer is not contiguous"
+    return a.ctypes.data
+
+
+class FusedLoop:
+    """The compiled loop (module docstring): ``run(...)`` returns ``(samples done, steps done, status)``."""
+
+    def __init__(self, lib):
+        self.lib = ctypes.PyDLL(str(lib))  # the GIL stays held: MuJoCo's warning callback is Python
+        self.fn = self.lib.wb_mujoco_loop
+        self.fn.restype = ctypes.c_int
+        work = self.lib.controller_step_work
+        n = [ctypes.c_longlong() for _ in range(4)]
+        work(*[ctypes.byref(x) for x in n])
+        self.sz = [max(1, int(x.value)) for x in n]
+
+    def run(self, m, d, *, K, nsub, n, nz, dt, ts, qadr, vadr, res, inv, all_q, NP, NV, QR, pstep, Y, YD, TC, TA, Z,
+            umax, rl, delay, stops, SQ, SV, bound2):
+        arg = (ctypes.c_void_p * self.sz[0])()
+        resv = (ctypes.c_void_p * self.sz[1])()
+        iw = np.zeros(self.sz[2], dtype=np.int64)
+        w = np.zeros(self.sz[3])
+        out = np.zeros(3, dtype=np.int64)
+        ll, dbl = ctypes.c_longlong, ctypes.c_double
+        ints = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
+        qadr, vadr, stops = ints(qadr), ints(vadr), ints(stops)
+        P = ctypes.c_void_p
+        args = [P(m._address), P(d._address), ll(K), ll(nsub), ll(n), ll(nz), dbl(dt), P(_p(ts)), P(_p(qadr)), P(_p(vadr)),
+                P(_p(res)), P(_p(inv)), ll(int(all_q)), P(_p(NP)), P(_p(NV)), P(_p(QR[0])), P(_p(QR[1])), P(_p(QR[2])),
+                P(_p(pstep)), P(_p(Y)), P(_p(YD)), P(_p(TC)), P(_p(TA)), P(_p(Z)), P(_p(umax)), P(_p(rl)), ll(delay),
+                P(_p(stops)), ll(len(stops)), P(_p(SQ)), P(_p(SV)), dbl(bound2), P(_p(out)), arg, resv, P(_p(iw)), P(_p(w))]
+        self.fn(*args)
+        return int(out[0]), int(out[1]), int(out[2])
+
+
+def fused_for(step, plant, sensor, backend):
+    """The compiled loop for this run, or a string saying why the Python loop runs."""
+    if backend == "vm":
+        return "backend 'vm'"
+    if plant.cont or not sensor.simple:
+        return "continuous joints"
+    return build_loop(step.function)
+
+
+def run_fused(fused, m, d, plant, sensor, v, snaps, said):
+    """Run the compiled loop on the run's buffers ``v`` (:func:`workbench.mujoco_plant.run_mujoco`'s locals); returns
+    ``(last sample, physics steps)`` or raises :class:`workbench.sampled.Diverged` (with ``k_cur``)."""
+    from . import sampled as sp
+
+    stops, K, ts, h = v["stops"], v["K"], v["ts"], v["h"]
+    SQ, SV = np.full((len(stops), m.nq), np.nan), np.full((len(stops), m.nv), np.nan)
+    k, cur, code = fused.run(m, d, K=K, nsub=v["nsub"], n=plant.robot.nv, nz=v["nz"], dt=v["dt"], ts=ts,
+                             qadr=plant.qadr, vadr=plant.vadr, res=sensor.res, inv=sensor.inv, all_q=sensor.all_quantized,
+                             NP=sensor.Npos if sensor.pos_noise else None, NV=sensor.Nvel if sensor.vel_noise else None,
+                             QR=(v["QR0"], v["QR1"], v["QR2"]), pstep=v["pstep"], Y=v["Y"], YD=v["YD"], TC=v["TC"], TA=v["TA"],
+                             Z=v["Z"], umax=v["umax"], rl=v["rl"], delay=v["dl"], stops=stops, SQ=SQ, SV=SV, bound2=v["bound2"])
+    for i in range(len(stops)):
+        if stops[i] <= cur and np.all(np.isfinite(SQ[i])):
+            snaps[int(stops[i])] = (SQ[i], SV[i])
+    if code == 0:
+        return K - 1, cur
+    if code in (1, 4):
+        a, z = v["TA"][k], v["Z"][k + 1]
+        x = float(np.dot(a, a) + np.dot(z, z))
+        why = "controller_step failed" if code == 4 else "the torque or the controller state is " + (
+            "not finite" if not math.isfinite(x) else f"beyond {sp.DIVERGED:g}")
+        exc = sp.Diverged(ts[k], why)
+    elif code == 2:
+        exc = sp.Diverged(cur * h, "MuJoCo: " + (said[0] if said else "a bad position, velocity or acceleration"))
+    else:
+        x = float(np.sum(d.qpos[plant.qadr] ** 2) + np.sum(d.qvel[plant.vadr] ** 2))
+        exc = sp.Diverged(cur * h, "the plant state is " + ("not finite" if not math.isfinite(x) else f"beyond {sp.DIVERGED:g}"))
+    exc.k_cur = (k, cur)
+    raise exc
