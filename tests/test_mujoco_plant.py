@@ -246,3 +246,20 @@ def test_divergence_has_a_status(backend):
     st = res.summary["status"]
     assert st.startswith("diverged at t = "), st
     assert np.isnan(res.x["q"][-1]).all() and np.isnan(res.samples["tau"][-1]).all()
+
+
+def test_sweep_on_mujoco_serial_and_local_workers_agree():
+    """wb.sweep(..., plant="mujoco"): local worker processes (one MuJoCo model each, forked) give the serial
+    table, and a row equals the single wb.simulate on MuJoCo at its point."""
+    d = _ur5(sampling={"rate": 1000.0})
+    thetas = [0.0, 0.15, -0.1, 0.3]
+    a = wb.sweep(d, grid={"plant.theta": thetas}, workers=1, plant="mujoco", worst=1)
+    b = wb.sweep(d, grid={"plant.theta": thetas}, workers=2, plant="mujoco", worst=1)
+    cols = [c for c in a.table.columns if c.startswith(("peak_abs_tau", "rms_tracking_error"))]
+    assert a.table["status"].tolist() == ["ok"] * 4
+    assert np.array_equal(a.table[cols].to_numpy(), b.table[cols].to_numpy())
+    one = wb.simulate(d, plant={"kind": "mujoco", "theta": 0.15})
+    row = a.table.iloc[1]
+    assert np.allclose([row[f"peak_abs_tau[{i}]"] for i in range(6)], one.summary["peak_abs_tau"], rtol=1e-12, atol=0)
+    own = wb.sweep(d, grid={"plant.theta": thetas}, workers=1, worst=0)
+    assert not np.array_equal(own.table[cols].to_numpy(), a.table[cols].to_numpy()), "the sweep did not run on MuJoCo"

@@ -839,7 +839,12 @@ class SampledRunner:
                 grid = np.union1d(grid, breaks)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", SampledDataWarning)  # the status column says it
-                sig, samples, info = run_sampled(d, cl, p, x0, grid, breaks, d.solver_options(), s, backend=self.backend)
+                if getattr(d, "plant", None) == "mujoco":  # workbench.mujoco_plant: one MuJoCo model per process
+                    from .mujoco_plant import run_mujoco
+
+                    sig, samples, info = run_mujoco(d, cl, p, x0, grid, s, d.mujoco or {}, backend=self.backend)
+                else:
+                    sig, samples, info = run_sampled(d, cl, p, x0, grid, breaks, d.solver_options(), s, backend=self.backend)
             _, truth = _parameters(d, cl, p, x0, grid, breaks, d.solver_options())
             with np.errstate(invalid="ignore"):
                 summary = _summary(grid, sig, cl, truth, info["stats"], info["backend"], info["wall"], info["wall_build"])
@@ -860,7 +865,7 @@ def runner_for(design, backend="auto"):
     cl = design.closed_loop()
     cache = cl.__dict__.setdefault("_sampled_runners", {})
     key = (design.horizon, design.grid_step, tuple(sorted(design.solver_options().items())), backend,
-           repr(design.sampling), repr(design.sensor), repr(design.actuator))
+           repr(design.sampling), repr(design.sensor), repr(design.actuator), design.plant, repr(design.mujoco))
     if key not in cache:
         cache[key] = SampledRunner(design, backend=backend)
     return cache[key]

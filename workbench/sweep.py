@@ -735,7 +735,7 @@ def _recipe_design(recipe):
     if recipe.get("nominal") is not None:
         d = d.with_changes(robot=_nominal_robot(d.robot, recipe["nominal"]))
     # the sampled-data tables do not show in the right-hand side probe: carried explicitly
-    tables = {k: recipe[k] for k in ("sampling", "sensor", "actuator") if k in recipe}
+    tables = {k: recipe[k] for k in ("sampling", "sensor", "actuator", "plant", "mujoco") if k in recipe}
     return d.with_changes(horizon=recipe["horizon"], grid_step=recipe["grid_step"], solver=recipe["solver"], **tables)
 
 
@@ -774,7 +774,7 @@ def _recipe(design, runner, nominal, backend):
     return {"source": str(src), "horizon": design.horizon, "grid_step": design.grid_step, "solver": dict(design.solver),
             "nominal": None if nominal is None else [float(v) for v in nominal], "backend": backend,
             "probe": (0.3, x, p, f), "sampled": isinstance(runner, SampledRunner),
-            **{k: getattr(design, k, None) for k in ("sampling", "sensor", "actuator")}}
+            **{k: getattr(design, k, None) for k in ("sampling", "sensor", "actuator", "plant", "mujoco")}}
 
 
 def _chunks(idx, size):
@@ -881,7 +881,7 @@ def _as_design(scenario_or_design):
 
 
 def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client=None, workers=None, progress=None,
-          worst=3, worst_metric="peak_abs_tau", backend="auto"):
+          worst=3, worst_metric="peak_abs_tau", backend="auto", plant=None, mujoco=None):
     """Run a design over many parameter values and initial states (module docstring).
 
     Parameters
@@ -906,6 +906,9 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
         Number of worst runs whose trajectories are kept (re-simulated in this process).
     worst_metric : str
         ``"key[i]"`` or ``"key"`` (largest ``|key[i]|``) ranking the worst runs.
+    plant, mujoco : optional
+        ``plant="mujoco"`` (and its options): every run on MuJoCo's physics
+        (:mod:`workbench.mujoco_plant`, a sampled-data run), over the design's ``plant`` and ``mujoco``.
 
     Returns
     -------
@@ -917,6 +920,8 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
 
     wall0 = time.perf_counter()
     design = _as_design(scenario_or_design)
+    if plant is not None or mujoco is not None:
+        design = design.with_changes(plant=plant or design.plant, mujoco={**(design.mujoco or {}), **(mujoco or {})})
     columns, V, random_cols, targets = _design_table(design, samples, grid, n, seed)
     runs = len(V)
     # groups of distinct nominal masses (one design each)
@@ -943,7 +948,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     work = []  # (gid, design, runner, idx, P, X0)
     # sampled-data runs (workbench.sampled) when a setting is varied or the design has sampled-data tables
     sampled = any(c.split("[", 1)[0] in _SETTING_KEYS for c in columns) or any(
-        getattr(design, k, None) is not None for k in ("sampling", "sensor", "actuator"))
+        getattr(design, k, None) is not None for k in ("sampling", "sensor", "actuator")) or design.plant == "mujoco"
     for gid, (nom, idx) in enumerate(groups.items()):
         d = design if nom is None else design.with_changes(robot=_nominal_robot(design.robot, nom))
         plan = _Plan(d, columns, targets, sampled=sampled)
@@ -988,6 +993,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     bar = tqdm(total=total, desc=f"sweep {design.name}", unit="run", disable=not show, file=sys.stderr)
     interrupted = False
     mode = "serial"
+    planned = list(work)  # every run's (runner, point), before the local workers' warm-up takes the first
 
     stop = _StopOnSigint()
 
@@ -1072,7 +1078,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     res = SweepResult(table, list(columns), metrics, worst_metric=worst_metric, design=design, interrupted=interrupted)
     if metrics and worst and not interrupted:
         metric_value({m: 0.0 for m in metrics}, worst_metric)  # unknown metric: one clear error
-        by_run = {k: (w, j) for w in work for j, k in enumerate(w[4])}
+        by_run = {k: (w, j) for w in planned for j, k in enumerate(w[4])}
         for k in res.worst(worst):
             w, j = by_run[k]
             row, st, traj = w[3].run(w[6][j], w[5][j], trajectory=True)
