@@ -227,7 +227,7 @@ def test_compiled_loop_equals_the_python_loop():
     """workbench.mujoco_loop (C) and the Python loop (backend="vm") compute the same run, with quantization,
     noise, delay and actuator limits."""
     d = _ur5()
-    kw = {"sampling": {"rate": 1000.0, "method": "rk4", "delay": 2}, "sensor": {**SENSOR, "encoder_counts": 2**16},
+    kw = {"sampling": {"rate": 1000.0, "method": "rk4", "delay": 1}, "sensor": {**SENSOR, "encoder_counts": 2**16},
           "actuator": ACTUATOR}
     c = wb.simulate(d, plant="mujoco", **kw)
     py = wb.simulate(d, plant="mujoco", backend="vm", **kw)
@@ -238,14 +238,17 @@ def test_compiled_loop_equals_the_python_loop():
 
 
 @pytest.mark.parametrize("backend", ["auto", "vm"])
-def test_divergence_has_a_status(backend):
-    """An unstable rate diverges on MuJoCo too: the status says where and why, the rest is NaN."""
+def test_divergence_has_a_status(backend, tmp_path, monkeypatch):
+    """An unstable rate diverges on MuJoCo too: the status says where and why (MuJoCo's own words), the rest
+    is NaN, and MuJoCo writes no MUJOCO_LOG.TXT into the working directory."""
+    monkeypatch.chdir(tmp_path)
     d = wb.Design("panda", wb.controllers.pd_gravity(Kp=60.0, Kd=12.0), horizon=0.5, name="panda_fast")
     with pytest.warns(SampledDataWarning, match="unstable"):
         res = wb.simulate(d, plant="mujoco", sampling={"rate": 250.0, "method": "euler"}, backend=backend)
     st = res.summary["status"]
     assert st.startswith("diverged at t = "), st
     assert np.isnan(res.x["q"][-1]).all() and np.isnan(res.samples["tau"][-1]).all()
+    assert "MuJoCo: " in st and list(tmp_path.iterdir()) == []
 
 
 def test_sweep_on_mujoco_serial_and_local_workers_agree():
@@ -263,3 +266,31 @@ def test_sweep_on_mujoco_serial_and_local_workers_agree():
     assert np.allclose([row[f"peak_abs_tau[{i}]"] for i in range(6)], one.summary["peak_abs_tau"], rtol=1e-12, atol=0)
     own = wb.sweep(d, grid={"plant.theta": thetas}, workers=1, worst=0)
     assert not np.array_equal(own.table[cols].to_numpy(), a.table[cols].to_numpy()), "the sweep did not run on MuJoCo"
+
+
+def test_design_report_shows_the_mujoco_run():
+    """workbench report --design: the deployment run on MuJoCo against the same loop on the workbench's plant and
+    the continuous ideal (largest joint difference, peak torque), recomputed here by wb.simulate."""
+    import warnings
+
+    from workbench import design_report as dr
+    from workbench.report import Table
+
+    d = _ur5()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        s = dr.simulation_section(d, quick=True)
+    t = next(b for b in s.blocks if isinstance(b, Table) and b.name == "design-mujoco")
+    assert [r[-1] for r in t.rows] == ["ok"] * 3 and t.rows[0][0].startswith("MuJoCo ")
+    kw = {"horizon": d.horizon, "sampling": {"rate": dr.DEPLOY_RATE, "method": dr.DEPLOY_METHOD}, "sensor": dict(dr.DEPLOY_SENSOR)}
+    mj = wb.simulate(d, plant="mujoco", **kw)
+    own = wb.simulate(d, **kw)
+    want = np.max(np.abs(own.x["q"] - mj.x["q"]))
+    got = s.data["design-mujoco-run"]["runs"]
+    assert got["sampled"]["max_abs_q_difference"] == pytest.approx(want, rel=2e-3)
+    assert got["mujoco"]["peak_abs_tau"] == pytest.approx(np.max(np.abs(mj.x["tau"]), axis=0), rel=1e-3)
+    d2 = wb.Design("thesis-arm", wb.controllers.pd_gravity(Kp=50.0, Kd=10.0), horizon=0.2, name="arm_mj")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t2 = next(b for b in dr.simulation_section(d2, quick=True).blocks if isinstance(b, Table) and b.name == "design-mujoco")
+    assert len(t2.rows) == 1 and "not run: MuJoCo refuses the URDF of robot 'thesis-arm'" in t2.rows[0][-1]

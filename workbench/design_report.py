@@ -99,7 +99,58 @@ def simulation_section(design, quick=False):
     blocks, data = deployment_blocks(design, res)
     s.blocks += blocks
     s.data["design-deployment-run"] = data
+    table, data = mujoco_block(design, res, data.pop("_sampled", None))
+    s.blocks.append(table)
+    s.data["design-mujoco-run"] = data
     return s
+
+
+def mujoco_block(design, cont, sampled):
+    """The deployment run on MuJoCo's physics (:mod:`workbench.mujoco_plant`, default options) against
+    the same sampled-data run on the workbench's plant (``sampled``) and the continuous ideal (``cont``):
+    per run the largest joint difference from the MuJoCo run and the peak torque. A robot MuJoCo
+    refuses is one row saying why. ``(table, data)``."""
+    import math
+    import warnings
+
+    from .errors import WorkbenchError
+    from .sampled import SampledDataWarning
+    from .simulation import simulate
+
+    T = float(sampled.t[-1]) if sampled is not None else min(float(design.horizon), DEPLOY_HORIZON)
+    src = (f"workbench simulate --design {Path(design.source).name if design.source else design.name} --plant mujoco "
+           f"--rate {DEPLOY_RATE:g} --step-method {DEPLOY_METHOD} --encoder-counts {DEPLOY_SENSOR['encoder_counts']}")
+    head = ["run", "max |q - q MuJoCo| (rad)", "peak |tau| (N m)", "status"]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SampledDataWarning)  # the deployment table names the limits
+            mj = simulate(design, horizon=T, sampling={"rate": DEPLOY_RATE, "method": DEPLOY_METHOD},
+                          sensor=dict(DEPLOY_SENSOR), plant="mujoco")
+    except WorkbenchError as exc:
+        return (Table("design-mujoco", head, [["MuJoCo", "-", "-", f"not run: {exc}"]],
+                      "The deployment run on MuJoCo's physics: not run.", src), {"status": f"not run: {exc}"})
+    pl = mj.parameters["plant"]
+    ok = mj.summary["status"] == "ok"
+    data = {"mujoco_version": pl["mujoco_version"], "integrator": pl["integrator"], "timestep": pl["timestep"],
+            "check": f"M, h within {pl['check']['tolerance']:g} of the model's", "status": mj.summary["status"], "runs": {}}
+    rows = []
+    for key, label, r in (("mujoco", f"MuJoCo {pl['mujoco_version']} ({pl['integrator']}, {pl['timestep'] * 1e3:g} ms)", mj),
+                          ("sampled", "workbench plant, same loop", sampled), ("continuous", "continuous ideal", cont)):
+        if r is None:
+            continue
+        keep = r.t <= T + 1e-12
+        qm = np.column_stack([np.interp(r.t[keep], mj.t, mj.x["q"][:, j]) for j in range(mj.x["q"].shape[1])])
+        st = r.summary.get("status", "ok")
+        diff = float(np.max(np.abs(r.x["q"][keep] - qm))) if ok and st == "ok" else math.nan
+        peak = np.max(np.abs(r.x["tau"][keep]), axis=0) if st == "ok" else None
+        rows.append([label, "0" if key == "mujoco" and ok else ("-" if math.isnan(diff) else f"{diff:.3g}"),
+                     "-" if peak is None else _fmt(peak), st])
+        data["runs"][key] = {"max_abs_q_difference": 0.0 if key == "mujoco" and ok else _sig(diff, 3),
+                             "peak_abs_tau": None if peak is None else [_sig(v, 4) for v in peak], "status": st}
+    cap = (f"The {DEPLOY_RATE:g} Hz deployment run on MuJoCo's physics (the robot's URDF through MuJoCo's importer; "
+           f"its M and h within {pl['check']['tolerance']:g} of the model's on seeded states) against the same loop on the workbench's "
+           f"plant and the continuous ideal, first {T:g} s.")
+    return Table("design-mujoco", head, rows, cap, src), data
 
 
 #: The deployment run: rate (Hz), step method, sensor, and its longest horizon (s).
@@ -215,7 +266,9 @@ def deployment_blocks(design, cont):
             "warned_unstable": any(issubclass(w.category, SampledDataWarning) for w in caught)}
     from .rates import json_ready
 
-    return [("heading", "deployment", f"Deployment: sampled at {DEPLOY_RATE:g} Hz"), table, figure], json_ready(data)
+    data = json_ready(data)
+    data["_sampled"] = res  # for mujoco_block (not data: simulation_section takes it out)
+    return [("heading", "deployment", f"Deployment: sampled at {DEPLOY_RATE:g} Hz"), table, figure], data
 
 
 class BundleBuild:

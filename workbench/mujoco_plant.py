@@ -80,6 +80,20 @@ def _mujoco():
     return mujoco
 
 
+class _Quiet:
+    """MuJoCo's warnings into ``.said`` while inside (its default handler prints them and appends them
+    to ``MUJOCO_LOG.TXT`` in the working directory: the user's folder is not MuJoCo's log)."""
+
+    def __enter__(self):
+        mj = _mujoco()
+        self.said, self.prev = [], mj.get_mju_user_warning()
+        mj.set_mju_user_warning(lambda msg: self.said.append(" ".join(str(msg).split())))
+        return self
+
+    def __exit__(self, *exc):
+        _mujoco().set_mju_user_warning(self.prev)
+
+
 # ---------------------------------------------------------------------------
 # options
 # ---------------------------------------------------------------------------
@@ -212,7 +226,9 @@ class MujocoPlant:
         self.robot = robot
         text, self.notes = import_urdf(robot)
         try:
-            m = mj.MjModel.from_xml_string(text)
+            with _Quiet() as q:
+                m = mj.MjModel.from_xml_string(text)
+            self.notes["mujoco_warnings"] = q.said
         except ValueError as exc:
             msg = " ".join(str(exc).split())
             raise WorkbenchError(f"MuJoCo refuses the URDF of robot '{robot.name}': {msg}") from None
@@ -343,7 +359,8 @@ def _check(pl, n, seed):
         q, v = np.asarray(Q[:, k], dtype=float), np.asarray(V[:, k], dtype=float)
         pl.to_qpos(q, d.qpos)
         d.qvel[pl.vadr] = v
-        mj.mj_forward(m, d)
+        with _Quiet():
+            mj.mj_forward(m, d)
         try:
             mj.mj_fullM(m, d, Mf)  # MuJoCo >= 3.4
         except TypeError:
@@ -432,7 +449,8 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     snaps = {}
     plant.to_qpos(x0[:nq], d.qpos)
     d.qvel[plant.vadr] = x0[nq:nxp]
-    mj.mj_forward(m, d)
+    with _Quiet():
+        mj.mj_forward(m, d)
     if plant.identity:
         qv, qdv = d.qpos, d.qvel  # views: MuJoCo's coordinates are the workbench's
     else:
@@ -446,9 +464,8 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     bound2 = sp.DIVERGED * sp.DIVERGED
     status, g, NS, cur, k_cur = "ok", 0, len(stops), 0, -1
     bad = [int(getattr(mj.mjtWarning, f"mjWARN_BAD{w}")) for w in ("QPOS", "QVEL", "QACC")]
-    said = []  # MuJoCo's own warnings (it resets the state on a bad one): into the status, not on stdout
-    prev = mj.get_mju_user_warning()
-    mj.set_mju_user_warning(lambda msg: said.append(" ".join(str(msg).split())))
+    quiet = _Quiet().__enter__()  # MuJoCo's own warnings (it resets the state on a bad one): into the status
+    said = quiet.said
     tsl = ts.tolist()
     last_prog, prog_every = 0.0, T / 20
     wall_build = time.perf_counter() - wall0
@@ -522,7 +539,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
         status = f"diverged at t = {exc.t:.6g} s: {exc.why}"
         warn.append(f"design {design.name}: the sampled-data run {status}")
     finally:
-        mj.set_mju_user_warning(prev)
+        quiet.__exit__()
     if progress is not None:
         progress(float(cur * h))
     wall = time.perf_counter() - wall1

@@ -25,7 +25,7 @@ import warnings
 import numpy as np
 
 __all__ = ["OBSERVERS", "RATES", "QUICK_RATES", "SENSORS", "METHOD", "HORIZON", "QUICK_SAMPLES", "study", "design",
-           "sensor_label", "round_sig", "rate_key", "hgo_figure"]
+           "sensor_label", "round_sig", "rate_key", "hgo_figure", "mujoco_comparison"]
 
 #: (key, scenario, label): the observers studied, each on its case-4 scenario.
 OBSERVERS = (
@@ -181,8 +181,45 @@ def study(quick=False):
                 traj[okey][(r, skey)] = res
         entry["runs"] = runs
         out["observers"][okey] = entry
+    out["mujoco"] = mujoco_comparison(design("ch5-hgo-case4"), traj["hgo"]["continuous"],
+                                      traj["hgo"][(rates[0], SENSORS[0][0])], rates[0], SENSORS[0][1])
     out["_trajectories"] = traj
     _CACHE[key] = out
+    return out
+
+
+def mujoco_comparison(d, cont, sampled, rate, sensor):
+    """The sampled run ``sampled`` (at ``rate`` with ``sensor``) repeated on MuJoCo's physics
+    (:mod:`workbench.mujoco_plant`, default options), against it and the continuous run ``cont``:
+    ``{"status", "max_abs_q_difference": {"sampled", "continuous"}, "peak_abs_tau": {...}}``, or
+    ``{"refused": [messages]}`` when the run is refused (the refusal, then the robot's own
+    :func:`workbench.mujoco_check` result or refusal)."""
+    import workbench as wb
+    from workbench.errors import WorkbenchError
+    from workbench.sampled import SampledDataWarning
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SampledDataWarning)
+            mj = wb.simulate(d, horizon=float(sampled.t[-1]), sampling={"rate": rate, "method": METHOD},
+                             sensor=dict(sensor), plant="mujoco")
+    except WorkbenchError as exc:
+        why = [str(exc)]
+        try:  # the robot on its own
+            c = wb.mujoco_check(d.robot)
+            why.append(f"MuJoCo's model of robot '{d.robot.name}' "
+                       + ("passes" if c["passes"] else "fails") + f" the equivalence check (tolerance {c['tolerance']:g})")
+        except WorkbenchError as exc2:
+            if str(exc2) != str(exc):
+                why.append(str(exc2))
+        return {"robot": d.robot.name, "refused": why}
+    out = {"robot": d.robot.name, "rate": rate, "status": mj.summary["status"], "plant": mj.parameters["plant"]["integrator"],
+           "max_abs_q_difference": {}, "peak_abs_tau": {"mujoco": [round_sig(float(v)) for v in np.max(np.abs(mj.x["tau"]), axis=0)]}}
+    for key, r in (("sampled", sampled), ("continuous", cont)):
+        keep = r.t <= mj.t[-1] + 1e-12
+        qm = np.column_stack([np.interp(r.t[keep], mj.t, mj.x["q"][:, j]) for j in range(mj.x["q"].shape[1])])
+        out["max_abs_q_difference"][key] = round_sig(float(np.max(np.abs(r.x["q"][keep] - qm))))
+        out["peak_abs_tau"][key] = [round_sig(float(v)) for v in np.max(np.abs(r.x["tau"][keep]), axis=0)]
     return out
 
 

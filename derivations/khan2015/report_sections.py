@@ -739,11 +739,26 @@ def rates_section(quick=False):
                            f"The workbench HGO (ch5-hgo-case4) sampled at {khz} against the continuous run: tracking "
                            "errors, their difference from the continuous run, and the velocity-estimation errors.",
                            "workbench report (rates section: wb.simulate with sampling= and sensor=)"))
+    s.blocks.append(_mujoco_paragraph(res["mujoco"]))
+    s.data["rates-mujoco"] = json_ready(res["mujoco"])
     s.blocks.append(("heading", "rates-5.28-5.29", "What this means for (5.28)-(5.29) as printed"))
     for text in _rates_paragraphs(O, rates, RK4_REAL_LIMIT, st):
         s.blocks.append(text)
     s.data["observer-rates"] = json_ready({"settings": st, "observers": O})
     return s
+
+
+def _mujoco_paragraph(m):
+    """The HGO's sampled run on MuJoCo's physics (workbench.mujoco_plant), from the study's numbers."""
+    if "refused" in m:
+        return ("On MuJoCo's physics (plant = \"mujoco\", an independent plant for the same controller_step): not run "
+                "for these scenarios. " + "; ".join(w.rstrip(".") for w in m["refused"]) + ".")
+    d = m["max_abs_q_difference"]
+    return (f"On MuJoCo's physics (plant = \"mujoco\", {m['plant']}), the workbench HGO's {m['rate'] / 1000:g} kHz run: "
+            f"status {m['status']}; the largest joint difference from the same loop on the workbench's plant is "
+            f"{d['sampled']:.3g} rad and from the continuous run {d['continuous']:.3g} rad; peak |tau| "
+            + ", ".join(f"{v:.4g}" for v in m["peak_abs_tau"]["mujoco"]) + " N m on MuJoCo against "
+            + ", ".join(f"{v:.4g}" for v in m["peak_abs_tau"]["sampled"]) + " N m on the workbench's plant.")
 
 
 def _fmt_times(runs, rate):
