@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import WorkbenchError
+
 __all__ = ["LOOP_C", "build_loop", "FusedLoop", "fused_for", "run_fused"]
 
 LOOP_C = r"""
@@ -116,9 +118,12 @@ def build_loop(step_fun):
     libs = sorted(pkg.glob("libmujoco.so*"))
     if cc is None or not (inc / "mujoco" / "mujoco.h").is_file() or not libs:
         return "no C compiler or no MuJoCo headers and library in the mujoco package"
-    root = cache_root() / "compiled"
-    root.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=".mujoco_loop-", dir=root))
+    try:
+        root = cache_root() / "compiled"
+        root.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(prefix=".mujoco_loop-", dir=root))
+    except (OSError, WorkbenchError) as exc:
+        return f"no compile cache ({exc})"
     try:
         cg = ca.CodeGenerator("wb_mujoco_step.c", {"with_header": False})
         cg.add(step_fun)
@@ -142,7 +147,10 @@ def build_loop(step_fun):
             except OSError:
                 if not lib.exists():
                     raise
-        _LIBS[lib] = FusedLoop(lib)
+        try:
+            _LIBS[lib] = FusedLoop(lib)
+        except (OSError, AttributeError) as exc:
+            return f"the loop's library did not load ({exc})"
         return _LIBS[lib]
     finally:
         if work is not None:
