@@ -294,3 +294,15 @@ def test_design_report_shows_the_mujoco_run():
         warnings.simplefilter("ignore")
         t2 = next(b for b in dr.simulation_section(d2, quick=True).blocks if isinstance(b, Table) and b.name == "design-mujoco")
     assert len(t2.rows) == 1 and "not run: MuJoCo refuses the URDF of robot 'thesis-arm'" in t2.rows[0][-1]
+
+
+def test_mujoco_missing_is_one_line(monkeypatch):
+    """Without the mujoco package: one line saying how to install it."""
+    import sys
+
+    from workbench.mujoco_plant import MujocoPlant
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco raises ImportError
+    with pytest.raises(WorkbenchError, match="MuJoCo is not installed: pip install mujoco") as ei:
+        MujocoPlant(wb.load_robot("ur5"))
+    assert "\n" not in str(ei.value)
