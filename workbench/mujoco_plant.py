@@ -46,8 +46,12 @@ is their cubic Hermite interpolant (``qvel`` the slopes) and ``qvel`` the linear
 
 **The loop** is compiled C (:mod:`workbench.mujoco_loop`: the generated ``controller_step`` and
 the loop linked against the wheel's ``libmujoco``) for robots without continuous joints; the
-Python loop (the same arithmetic) serves the rest and ``backend="vm"``. A design with a disturbance is refused (it acts on the workbench's plant only).
-``res.parameters["plant"]`` records the MuJoCo version, every option and the check.
+Python loop (the same arithmetic) serves the rest and ``backend="vm"``. MuJoCo's own warnings (a
+bad state, after which it would reset) end the run with a ``diverged`` status quoting them.
+
+**Not covered.** A design with a disturbance is refused (it acts on the workbench's plant only);
+contacts and joint limits are dropped by design. ``res.parameters["plant"]`` records the MuJoCo
+version, every option, the import notes, the check and which loop ran.
 """
 from __future__ import annotations
 
