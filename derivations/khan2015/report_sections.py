@@ -739,11 +739,26 @@ def rates_section(quick=False):
                            f"The workbench HGO (ch5-hgo-case4) sampled at {khz} against the continuous run: tracking "
                            "errors, their difference from the continuous run, and the velocity-estimation errors.",
                            "workbench report (rates section: wb.simulate with sampling= and sensor=)"))
+    s.blocks.append(_mujoco_paragraph(res["mujoco"]))
+    s.data["rates-mujoco"] = json_ready(res["mujoco"])
     s.blocks.append(("heading", "rates-5.28-5.29", "What this means for (5.28)-(5.29) as printed"))
     for text in _rates_paragraphs(O, rates, RK4_REAL_LIMIT, st):
         s.blocks.append(text)
     s.data["observer-rates"] = json_ready({"settings": st, "observers": O})
     return s
+
+
+def _mujoco_paragraph(m):
+    """The HGO's sampled run on MuJoCo's physics (workbench.mujoco_plant), from the study's numbers."""
+    if "refused" in m:
+        return ("On MuJoCo's physics (plant = \"mujoco\", an independent plant for the same controller_step): not run "
+                "for these scenarios. " + "; ".join(w.rstrip(".") for w in m["refused"]) + ".")
+    d = m["max_abs_q_difference"]
+    return (f"On MuJoCo's physics (plant = \"mujoco\", {m['plant']}), the workbench HGO's {m['rate'] / 1000:g} kHz run: "
+            f"status {m['status']}; the largest joint difference from the same loop on the workbench's plant is "
+            f"{d['sampled']:.3g} rad and from the continuous run {d['continuous']:.3g} rad; peak |tau| "
+            + ", ".join(f"{v:.4g}" for v in m["peak_abs_tau"]["mujoco"]) + " N m on MuJoCo against "
+            + ", ".join(f"{v:.4g}" for v in m["peak_abs_tau"]["sampled"]) + " N m on the workbench's plant.")
 
 
 def _fmt_times(runs, rate):
@@ -1059,6 +1074,14 @@ def _bench_rows(name, d):
             t64 = next((r["total_s"] for r in cm["table"] if r["workers"] == 64), None)
             if t64 is not None:
                 rows.append(["1e6-run study on 64 Dask workers (cost model from the measured c and o): hours", _fmt(t64 / 3600), ""])
+    elif name == "mujoco":
+        m = d.get("mujoco", {})
+        rows.append([f"{d.get('horizon_s', 10):g} s of the panda example, {d.get('rate_hz', 1000):g} Hz control on MuJoCo "
+                     f"({m.get('integrator', '')}, {m.get('timestep', 0) * 1e3:g} ms steps): run loop / mj_step in a Python loop",
+                     _fmt(d["ratio"]), f"<= {d.get('goal_ratio', 2):g}"])
+        rows.append(["whole wb.simulate call / mj_step in a Python loop", _fmt(d["whole_call_ratio"]), ""])
+        rows.append(["run loop / mj_step(m, d, n) in C", _fmt(d["ratio_vs_c_stepping"]), ""])
+        rows.append(["overhead per control sample (sensor, controller_step, actuator): us", _fmt(d["overhead_per_sample_us"]), ""])
     else:
         summ = d.get("summary")
         src = summ if isinstance(summ, dict) else {k: v for k, v in d.items() if isinstance(v, (int, float, str))}
