@@ -72,7 +72,7 @@ def claims():
                  edd + ca.mtimes(Kd, ed) + ca.mtimes(Kp, e), ca.DM.zeros(n), d,
                  reading="e = qr - q (revolute/prismatic joints); tau from the library's computed_torque()", starts=2),
         Condition("computed_torque/companion-Hurwitz", "A = [[0, I], [-Kp, -Kd]] is Hurwitz",
-                  [Cond("max Re eig(A) < 0", lambda: hurwitz(A, "[[0, I], [-Kp, -Kd]]"), "<", 0.0)],
+                  [Cond("max Re eig(A) < 0", lambda: hurwitz(A, "[[0, I], [-Kp, -Kd]]"), "<", 0.0, hurwitz=A)],
                   Domain("computed_torque default gains"), reading="the error (e, ed) obeys d/dt (e, ed) = A (e, ed)"),
     ]
 

@@ -27,7 +27,7 @@ from workbench.components import controllers, observers
 ROBOT = os.environ.get("WB_CLAIMS_ROBOT", "thesis-arm")
 SAMPLES = 200
 
-__all__ = ["claims", "linearised_error_spectrum"]
+__all__ = ["claims", "linearised_error_spectrum", "linearised_error_matrices", "spectrum_of"]
 
 
 def linearised_error_spectrum(robot, observer, samples=SAMPLES, seed=0, points=None):
@@ -35,6 +35,27 @@ def linearised_error_spectrum(robot, observer, samples=SAMPLES, seed=0, points=N
 
     ``points``: optional list of ``(q, qd, tau)`` to add (e.g. along a design's reference).
     """
+    return spectrum_of(*linearised_error_matrices(robot, observer, samples, seed, points), seed=seed)
+
+
+def spectrum_of(mats, pts, seed=0):
+    """``(max Re eig, evidence)`` of the matrices ``mats`` at the operating points ``pts``."""
+    worst, wpt, weig = -np.inf, None, None
+    for Am, (q, qd, u) in zip(mats, pts):
+        ev = np.linalg.eigvals(Am)
+        m = float(np.max(ev.real))
+        if m > worst:
+            worst, wpt, weig = m, (q, qd, u), ev
+    return worst, {"operating_points": len(pts), "seed": seed,
+                   "worst_point": {"q": [float(v) for v in wpt[0]], "qd": [float(v) for v in wpt[1]],
+                                   "tau": [float(v) for v in wpt[2]]},
+                   "worst_eigenvalues": sorted(f"{v.real:.6g}{v.imag:+.6g}j" for v in weig)}
+
+
+def linearised_error_matrices(robot, observer, samples=SAMPLES, seed=0, points=None):
+    """``(matrices, points)``: ``A = d zdot / d z`` (doubles) at the seeded operating points
+    (module docstring) and at ``points``; the exact Hurwitz test reads these doubles as
+    the rationals they are."""
     import pinocchio as pin
 
     cl = build_closed_loop(robot, controllers.pd_gravity(), observer=observer)
@@ -59,17 +80,8 @@ def linearised_error_spectrum(robot, observer, samples=SAMPLES, seed=0, points=N
         q = pin.integrate(model, pin.neutral(model), rng.uniform(-np.pi, np.pi, n))
         pts.append((q, rng.uniform(-2, 2, n), pin.computeGeneralizedGravity(model, data, q) + rng.uniform(-5, 5, n)))
     pts += list(points or [])
-    worst, wpt, weig = -np.inf, None, None
-    for q, qd, u in pts:
-        Am = np.asarray(fA(q, np.concatenate([q, qd]), u, np.zeros(n), np.zeros(n)))
-        ev = np.linalg.eigvals(Am)
-        m = float(np.max(ev.real))
-        if m > worst:
-            worst, wpt, weig = m, (q, qd, u), ev
-    return worst, {"operating_points": len(pts), "seed": seed,
-                   "worst_point": {"q": [float(v) for v in wpt[0]], "qd": [float(v) for v in wpt[1]],
-                                   "tau": [float(v) for v in wpt[2]]},
-                   "worst_eigenvalues": sorted(f"{v.real:.6g}{v.imag:+.6g}j" for v in weig)}
+    mats = [np.asarray(fA(q, np.concatenate([q, qd]), u, np.zeros(n), np.zeros(n))) for q, qd, u in pts]
+    return mats, pts
 
 
 def _retract(robot, y, dq):
@@ -105,8 +117,9 @@ def claims():
     out = []
     for name, obs in (("luenberger", observers.luenberger()), ("high_gain", observers.high_gain())):
         d = Domain(f"{ROBOT}: {SAMPLES} seeded operating points + rest; {name} default gains")
+        mats, pts = linearised_error_matrices(robot, obs)
         out.append(Condition(
             f"{name}/linearised-Hurwitz", "the linearised estimation-error dynamics are Hurwitz at the default gains",
-            [Cond("max Re eig(dz'/dz) < 0", (lambda o=obs: linearised_error_spectrum(robot, o)), "<", 0.0)], d,
-            reading="A = d zdot / d z at z = x (y = q), eigenvalues at seeded points (not a proof for every state)"))
+            [Cond("max Re eig(dz'/dz) < 0", (lambda m=mats, p=pts: spectrum_of(m, p)), "<", 0.0, hurwitz=mats)], d,
+            reading="A = d zdot / d z at z = x (y = q), decided exactly at each seeded point (not a proof for every state)"))
     return out

@@ -56,7 +56,7 @@ def claims():
     residual = (qrdd - qdd) + Kd * (qrd - qd) + Kp * (qr - q)
 
     def along_reference():
-        """max Re eig of the observer's error Jacobian at points of the design's reference."""
+        """(matrices, points): the observer's error Jacobian at points of the design's reference."""
         import importlib.util
         from pathlib import Path
 
@@ -71,15 +71,16 @@ def claims():
             qr_, qrd_, qrdd_ = (np.asarray(o[names.index(k)]).ravel() for k in ("qr", "qrd", "qrdd"))
             tau_ = np.asarray(cl.controller_fn(t, qr_, qrd_, qr_, qrd_, qrdd_, p)).ravel()
             pts.append((qr_, qrd_, tau_))
-        return mod.linearised_error_spectrum(robot, d0.observer, samples=0, points=pts)
+        return mod.linearised_error_matrices(robot, d0.observer, samples=0, points=pts), mod.spectrum_of
 
+    (mats, pts), spectrum_of = along_reference()
     return [
         Identity("ur5_computed_torque/error-dynamics", "edd + Kd ed + Kp e = 0 (nominal plant, true state)",
                  residual, ca.DM.zeros(n), d, reading="e = qr - q; tau from the design's controller_fn",
                  samples=100, starts=1),
         Condition("ur5_computed_torque/observer-Hurwitz",
                   "the Luenberger observer's linearised error dynamics are Hurwitz along the reference",
-                  [Cond("max Re eig(dz'/dz) < 0", along_reference, "<", 0.0)],
+                  [Cond("max Re eig(dz'/dz) < 0", lambda: spectrum_of(mats, pts), "<", 0.0, hurwitz=mats)],
                   Domain("ur5: 51 points of the reference over the horizon (plus the rest point)"),
                   reading="A = d zdot / d z at z = x = (qr, qrd), tau = the controller's torque there"),
     ]

@@ -584,6 +584,9 @@ def verify_certificate(claim, cert):
     * ``interval``: the stored bisection tree is replayed leaf by leaf (fresh enclosures).
     * ``lmi``: the stored ``P`` is re-checked exactly against the claim's ``A``.
     * ``polynomial-reduction``: the reduction is re-run (it is deterministic).
+    * ``identity-test``: the points are regenerated from the seed and compared with the
+      recorded ones, the degree bounds recomputed, every evaluation mod p replayed
+      (:func:`.identity_test.verify_identity_test`).
     * ``exact-comparison``: the constants are re-compared as rationals.
     """
     if cert is None:
@@ -600,6 +603,12 @@ def verify_certificate(claim, cert):
     if m == "polynomial-reduction":
         ok, _ = poly_zero(claim.residual_expr(), claim.domain, budget=60.0)
         return bool(ok)
+    if m == "routh-hurwitz":
+        return bool(claim.verify(data))
+    if m == "identity-test":
+        from .identity_test import verify_identity_test
+
+        return bool(verify_identity_test(claim.residual_expr(), claim.domain, cert))
     if m == "ldl-exact":
         P = np.asarray(claim.constant_matrix(), float)
         s = 1 if claim.sense in ("pd", "psd") else -1

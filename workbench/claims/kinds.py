@@ -36,6 +36,8 @@ from .domain import Domain, Var
 from . import certify as cert
 from . import strict as zm
 from .engine import evaluate, maximise, seed_of, symbolic_zero
+from .identity_test import identity_test
+from .hurwitz import HurwitzMatrices, as_matrices, hurwitz_exact
 from .ties import canonical_eigvec, rank
 
 __all__ = [
@@ -255,9 +257,12 @@ class Identity(Claim):
         # counterexample is confirmed in ball arithmetic below)
         gross = bool(np.any(np.isfinite(rel) & (rel > 1e3 * self.tol + 1e-6)))
         if self.prove and not gross:
-            ok, how, c = _prove_zero(r, d, self.budget, sympy=self.exact)
+            ok, how, c = _prove_zero(r, d, self.budget, sympy=self.exact, seed=self.seed)
             if ok:
-                return Verdict("holds", "symbolic", {"exact": how}, proven=True, certificate=c)
+                ev = {"exact": how}
+                if c.get("probabilistic"):
+                    ev["proof_kind"] = "probabilistic (randomized identity test; error probability in the certificate)"
+                return Verdict("holds", "symbolic", ev, proven=True, certificate=c)
             note = how
         ev = {"samples": int(X.shape[1])}
         if note:
@@ -281,8 +286,11 @@ class Identity(Claim):
         return _conclude(self, f, X, L, R, rel, finite, ev, residual=True)
 
 
-def _prove_zero(r, d, budget, sympy=True):
-    """(True, how, certificate) if the residual ``r`` is shown identically zero, else (None, why, None)."""
+def _prove_zero(r, d, budget, sympy=True, seed=0, randomized=True):
+    """(True, how, certificate) if the residual ``r`` is shown identically zero, else (None, why, None).
+
+    ``randomized=False`` leaves out the randomized identity test (a ``fails`` verdict never
+    rests on a probabilistic proof)."""
     r = ca.SX(r)
     if r.numel() == 0 or r.is_zero() or r.nnz() == 0:
         return True, "SX structural zero", {"method": "structural-zero", "data": {"entries": int(r.numel())}}
@@ -291,10 +299,22 @@ def _prove_zero(r, d, budget, sympy=True):
             return True, "SX structural zero after casadi.simplify", {"method": "structural-zero", "data": {"entries": int(r.numel()), "after": "casadi.simplify"}}
     except Exception:  # pragma: no cover
         pass
-    ok, c = cert.poly_zero(r, d, budget=budget)
-    if ok:
-        return True, "polynomial reduction (s^2 + c^2 = 1) gives 0", c
-    why = c
+    # the randomized identity test (cost: the SX graph's size) first: a non-zero evaluation
+    # mod p shows that no exact reduction can succeed (same generalisation of sin/cos)
+    import time as _time
+
+    t0 = _time.monotonic()
+    it_ok, it_c = identity_test(r, d, seed=seed, deadline=t0 + 20.0 * budget) if randomized else (None, "identity test not used")
+    if it_ok is False:
+        why = it_c  # no exact reduction can give 0 either
+    else:
+        ok, c = cert.poly_zero(r, d, budget=budget)
+        if ok:
+            return True, "polynomial reduction (s^2 + c^2 = 1) gives 0", c
+        if it_ok:
+            b = it_c["data"]
+            return True, f"identity test mod {len(b['primes'])} random {b['prime_bits']}-bit primes gives 0 (error probability {b['error_bound']})", it_c
+        why = f"{c}; {it_c}"
     if not sympy:
         return None, why + " (SymPy route disabled: exact=False)", None
     ok, how = symbolic_zero(r, d)
@@ -542,7 +562,7 @@ class Inequality(Claim):
         score = _viol(L, R)
         gross = bool(np.any(np.isfinite(score) & (score > 1e3 * self.tol + 1e-6)))
         if not self.strict and self.prove and d.nx and not gross:
-            ok, how, c = _prove_zero(self.lhs - self.rhs, d, min(self.budget, 1.0))
+            ok, how, c = _prove_zero(self.lhs - self.rhs, d, min(self.budget, 1.0), seed=self.seed)
             if ok:
                 return Verdict("holds", "symbolic", {"exact": f"lhs - rhs = 0 ({how})"}, proven=True, certificate=c)
         notes = []
@@ -921,6 +941,41 @@ class Definiteness(Claim):
 
 
 # ----------------------------------------------------------------------
+def _hurwitz_item(c):
+    """Decide ``Cond(..., hurwitz=A)`` exactly (:mod:`.hurwitz`): (item, counterexample or None, certificate or None).
+
+    ``A`` is one constant matrix or a list of them (the claim's operating points); each is
+    decided by its exact characteristic polynomial and the Liénard--Chipart conditions.
+    """
+    reading = "equivalent to: A is Hurwitz (exact characteristic polynomial, Lienard-Chipart conditions in rationals)"
+    try:
+        mats = as_matrices(c.hurwitz)
+        recs = []
+        for k, A in enumerate(mats):
+            ok, rec = hurwitz_exact(A)
+            recs.append(rec)
+            if not ok:
+                eig = np.linalg.eigvals(A)
+                ce = {"point": {"matrix": k} if len(mats) > 1 else {}, "lhs": float(np.max(eig.real)), "rhs": 0.0, "condition": c.label,
+                      "exact": {"violated": rec["violated"], "value": next(x["value_float"] for x in rec["conditions"] if x["label"] == rec["violated"]),
+                                "reading": "a Lienard-Chipart condition is <= 0 exactly: A is not Hurwitz (the criterion is an equivalence)"},
+                      "high_precision": {"bits": "exact (rationals)", "violated": rec["violated"]}, "found_by": "routh-hurwitz"}
+                bad = cert.hurwitz_refute(A)
+                if bad is not None:
+                    ce["high_precision"]["eigenvalue_enclosure"] = bad
+                item = {"condition": c.label, "op": c.op, "verdict": "fails", "method": "routh-hurwitz", "proven": False, "reading": reading, "counterexample": ce}
+                return item, ce, None
+    except ValueError as exc:
+        return {"condition": c.label, "op": c.op, "verdict": "inconclusive", "method": "routh-hurwitz", "proven": False, "reading": reading, "note": str(exc)}, None, None
+    item = {"condition": c.label, "op": c.op, "verdict": "holds", "method": "routh-hurwitz", "proven": True, "reading": reading, "matrices": len(mats)}
+    if len(mats) > 1:
+        item["scope"] = (f"proven exactly at each of the {len(mats)} matrices given (the claim's points); no interval version over a state box: "
+                         "the Jacobian's entries (through M(q)^-1) would need an interval characteristic polynomial whose Hurwitz minors "
+                         "(degree up to n^2/4 in the coefficients) lose their sign under interval overestimation")
+    certificate = {"method": "routh-hurwitz", "data": {"matrices": recs, "statement": "every matrix: all Lienard-Chipart conditions > 0 exactly"}}
+    return item, None, certificate
+
+
 @dataclass
 class Cond:
     """One condition ``lhs op rhs`` of a theorem.
@@ -935,8 +990,9 @@ class Cond:
     op: str
     rhs: object
     factor: float = 10.0
-    #: optional matrix ``A``: the condition is equivalent to "A is Hurwitz" (poles in the open
-    #: left half-plane, or a positive definite Lyapunov solution); proven by an LMI certificate
+    #: optional matrix ``A`` (or a list of matrices: operating points): the condition is
+    #: equivalent to "A is Hurwitz" (poles in the open left half-plane, or a positive definite
+    #: Lyapunov solution); decided exactly (characteristic polynomial + Lienard-Chipart)
     hurwitz: object = None
 
 
@@ -968,7 +1024,7 @@ class Condition(Claim):
         """The sub-claim that decides condition ``i`` (for :func:`certify.verify_certificate`)."""
         c = self.conds[i]
         if c.hurwitz is not None:
-            return LyapunovLMI(self.id, c.label, c.hurwitz)
+            return HurwitzMatrices(as_matrices(c.hurwitz))
         return self._sub(c, ca.SX(c.lhs), ca.SX(c.rhs))
 
     def _evaluate(self):
@@ -983,14 +1039,12 @@ class Condition(Claim):
                 rhs, ev_r = rhs()
                 extra[c.label + " (rhs)"] = ev_r
             if c.hurwitz is not None:
-                v = LyapunovLMI(self.id, c.label, c.hurwitz).evaluate()
-                item = {"condition": c.label, "op": c.op, "verdict": v.verdict, "method": v.method, "proven": v.proven, "reading": "equivalent to: A is Hurwitz (LMI P > 0, A^T P + P A < 0)"}
-                if v.counterexample is not None:
-                    item["counterexample"] = v.counterexample
-                    first_fail = first_fail or dict(v.counterexample, condition=c.label)
-                if v.verdict == "inconclusive":
+                item, ce, cert_h = _hurwitz_item(c)
+                if ce is not None:
+                    first_fail = first_fail or ce
+                if item["verdict"] == "inconclusive":
                     undefined = True
-                (certs if v.proven else unproven).append(v.certificate if v.proven else c.label)
+                (certs if cert_h is not None else unproven).append(cert_h if cert_h is not None else c.label)
                 items.append(item)
                 continue
             a, b = ca.SX(lhs), ca.SX(rhs)

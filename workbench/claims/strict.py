@@ -498,7 +498,7 @@ def zero_everywhere(claim, x, budget=1.0):
     """
     from .kinds import _prove_zero
 
-    ok, how, c = _prove_zero(claim.lhs - claim.rhs, claim.domain, budget)
+    ok, how, c = _prove_zero(claim.lhs - claim.rhs, claim.domain, budget, randomized=False)
     if not ok:
         return None
     d = claim.domain
