@@ -58,6 +58,9 @@ VERDICTS = ("holds", "fails", "inconclusive")
 
 #: Default relative tolerance: residual / (1 + |lhs| + |rhs|) above this is a failure.
 RTOL = 1e-9
+#: An identity proven by the identity test with more sin/cos angles than this skips the
+#: polynomial reduction (its expanded polynomial grows with the product of the angles' degrees).
+POLY_MAX_ANGLES = 4
 #: Interval branch-and-bound is tried up to this many scalar variables.
 BB_MAX_DIM = 8
 
@@ -307,6 +310,10 @@ def _prove_zero(r, d, budget, sympy=True, seed=0, randomized=True):
     it_ok, it_c = identity_test(r, d, seed=seed, deadline=t0 + 20.0 * budget) if randomized else (None, "identity test not used")
     if it_ok is False:
         why = it_c  # no exact reduction can give 0 either
+    elif it_ok and len(it_c["data"]["angles"]) > POLY_MAX_ANGLES:
+        b = it_c["data"]
+        return True, (f"identity test mod {len(b['primes'])} random {b['prime_bits']}-bit primes gives 0 (error probability {b['error_bound']}); "
+                      f"polynomial reduction not tried ({len(b['angles'])} > {POLY_MAX_ANGLES} angles)"), it_c
     else:
         ok, c = cert.poly_zero(r, d, budget=budget)
         if ok:

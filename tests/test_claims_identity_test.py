@@ -1,0 +1,155 @@
+"""The randomized identity test (Schwartz-Zippel mod large primes) and its certificates.
+
+True identities (trig, rational, 6-7-DoF dynamics built twice from the same M and h) are
+proven with ``identity-test`` certificates that replay; tampered certificates are rejected;
+false identities on the panda and the UR5 (a term left out, gains swapped) come out ``fails``
+with a counterexample confirmed in 200-bit ball arithmetic.
+"""
+import copy
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import workbench as wb
+from workbench.claims import Domain, Identity, verify_certificate
+from workbench.claims.identity_test import identity_test, verify_identity_test
+
+
+def _dom(n=2):
+    d = Domain("test box")
+    x = d.var("x", n, -2.0, 2.0)
+    return d, x
+
+
+@pytest.mark.parametrize("name", ["double-angle", "addition", "offset", "rational", "negative-multiple"])
+def test_true_identities_pass_and_replay(name):
+    d, x = _dom(2)
+    a, b = x[0], x[1]
+    r = {
+        "double-angle": ca.sin(2 * a) - 2 * ca.sin(a) * ca.cos(a),
+        "addition": ca.cos(a + b) - (ca.cos(a) * ca.cos(b) - ca.sin(a) * ca.sin(b)),
+        "offset": ca.sin(a + 0.5) ** 2 + ca.cos(a + 0.5) ** 2 - 1,
+        "rational": (a**2 - b**2) / (a - b + 3) - (a + b) * (a - b) / (a - b + 3),
+        "negative-multiple": ca.sin(-3 * a) + 3 * ca.sin(a) - 4 * ca.sin(a) ** 3,
+    }[name]
+    ok, c = identity_test(r, d, seed=7)
+    assert ok is True, (name, c)
+    assert c["method"] == "identity-test" and c["probabilistic"] is True
+    assert c["data"]["error_probability"] < 2.0**-60, c["data"]["error_bound"]
+    assert verify_identity_test(r, d, c)
+
+
+@pytest.mark.parametrize("name", ["sign", "missing-term", "float-constant"])
+def test_non_identities_are_non_zero(name):
+    d, x = _dom(2)
+    a, b = x[0], x[1]
+    r = {
+        "sign": ca.sin(2 * a) + 2 * ca.sin(a) * ca.cos(a),
+        "missing-term": ca.cos(a + b) - ca.cos(a) * ca.cos(b),
+        # 0.1 * 3 != 0.3 in binary: not a formal identity (the engine then samples it)
+        "float-constant": 0.1 * 3 * a - 0.3 * a,
+    }[name]
+    ok, why = identity_test(r, d, seed=3)
+    assert ok is False, (name, why)
+    assert "not a counterexample" in why
+
+
+def test_unsupported_operations_fall_back():
+    d, x = _dom(2)
+    for r in (ca.fabs(x[0]) - x[1], ca.fmin(x[0], x[1]) * x[0], ca.sqrt(x[0] ** 2 + 1) - x[1], ca.atan2(x[0], x[1]) + x[0],
+              ca.if_else(x[0] > 0, x[0], x[1]) - x[1], ca.sin(x[0] * x[1]) - x[0]):
+        ok, why = identity_test(r, d, seed=1)
+        assert ok is None and "not applicable" in why, why
+
+
+def test_tampered_certificate_rejected():
+    d, x = _dom(2)
+    r = ca.sin(x[0] + x[1]) - ca.sin(x[0]) * ca.cos(x[1]) - ca.cos(x[0]) * ca.sin(x[1])
+    ok, c = identity_test(r, d, seed=11)
+    assert ok and verify_identity_test(r, d, c)
+    t = copy.deepcopy(c)
+    t["data"]["points"][0]["x"][0] = str(int(t["data"]["points"][0]["x"][0]) + 1)
+    assert not verify_identity_test(r, d, t), "a changed point must be rejected"
+    t = copy.deepcopy(c)
+    t["data"]["bounds"]["degree_numerator"] = 1
+    assert not verify_identity_test(r, d, t), "a smaller degree bound must be rejected"
+    t = copy.deepcopy(c)
+    t["data"]["error_probability"] = 1e-300
+    assert not verify_identity_test(r, d, t), "a smaller error probability must be rejected"
+    t = copy.deepcopy(c)
+    t["data"]["points"], t["data"]["primes"] = t["data"]["points"][:1], t["data"]["primes"][:1]
+    assert not verify_identity_test(r, d, t), "dropping points must be rejected"
+    wrong = r + 1e-3 * x[0] * x[1]
+    assert not verify_identity_test(wrong, d, c), "the certificate of a true identity must not verify a false one"
+
+
+def _arm(name):
+    robot = wb.load_robot(name)
+    sym, n = robot.symbolic(), robot.nv
+    d = Domain(f"{name}: q in [-pi, pi]^n, qd, v in [-2, 2]^n")
+    q, qd, v = d.var("q", n, -np.pi, np.pi), d.var("qd", n, -2, 2), d.var("v", n, -2, 2)
+    return sym, n, d, q, qd, v
+
+
+def _eliminate(M, b):
+    """M^-1 b by Gaussian elimination without pivoting (M positive definite), in SX: no sqrt
+    (``casadi.solve`` on SX is a QR with square roots, which the identity test leaves out)."""
+    n = M.shape[0]
+    A = [[M[i, j] for j in range(n)] for i in range(n)]
+    y = [b[i] for i in range(n)]
+    for k in range(n):
+        for i in range(k + 1, n):
+            f = A[i][k] / A[k][k]
+            A[i] = [A[i][j] - f * A[k][j] for j in range(n)]
+            y[i] = y[i] - f * y[k]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum((A[i][j] * x[j] for j in range(i + 1, n)), ca.SX(0))) / A[i][i]
+    return ca.vertcat(*x)
+
+
+def test_sqrt_falls_back():
+    sym, n, d, q, qd, v = _arm("ur5")
+    M = sym.M(q)
+    ok, why = identity_test(ca.solve(M, ca.mtimes(M, v)) - v, d)
+    assert ok is None and "sqrt" in why, why
+
+
+@pytest.mark.parametrize("robot", ["ur5", "panda"])
+def test_large_arm_identity_proven_by_identity_test(robot):
+    """M^-1 (M v + h - h) = v on a 6-7-DoF arm: beyond the polynomial reduction, proven at graph size."""
+    sym, n, d, q, qd, v = _arm(robot)
+    M, h = sym.M(q), sym.h(q, qd)
+    qdd = _eliminate(M, ca.mtimes(M, v) + h - h)
+    c = Identity(f"{robot}/inverse", "M^-1 (M v + h - h) = v", qdd, v, d, samples=20, starts=0, budget=0.5)
+    out = c.evaluate()
+    assert out.verdict == "holds" and out.proven, out.evidence
+    assert out.certificate["method"] in ("identity-test", "polynomial-reduction"), out.certificate["method"]
+    if out.certificate["method"] == "identity-test":
+        assert out.label == "holds (proven: identity-test)"
+        assert out.certificate["probabilistic"] is True
+        assert "probabilistic" in out.evidence["proof_kind"]
+    assert verify_certificate(c, out.certificate)
+
+
+@pytest.mark.parametrize("robot", ["ur5", "panda"])
+@pytest.mark.parametrize("mistake", ["gravity-left-out", "gains-swapped"])
+def test_false_identity_on_large_arm_fails_confirmed(robot, mistake):
+    """Computed torque with a mistake: the error-dynamics identity fails, confirmed in 200 bits."""
+    sym, n, d, q, qd, v = _arm(robot)
+    qr, qrd, qrdd = d.var("qr", n, -np.pi, np.pi), d.var("qrd", n, -2, 2), d.var("qrdd", n, -4, 4)
+    Kp, Kd = 100.0 * np.eye(n), 20.0 * np.eye(n)
+    e, ed = qr - q, qrd - qd
+    M, h = sym.M(q), sym.h(q, qd)
+    if mistake == "gains-swapped":
+        tau = ca.mtimes(M, qrdd + ca.mtimes(Kp, ed) + ca.mtimes(Kd, e)) + h
+    else:
+        tau = ca.mtimes(M, qrdd + ca.mtimes(Kd, ed) + ca.mtimes(Kp, e)) + h - sym.g(q)
+    qdd = _eliminate(M, tau - h)
+    res = (qrdd - qdd) + ca.mtimes(Kd, ed) + ca.mtimes(Kp, e)
+    c = Identity(f"{robot}/{mistake}", "edd + Kd ed + Kp e = 0", res, ca.DM.zeros(n), d, samples=30, starts=1, budget=0.5)
+    out = c.evaluate()
+    assert out.verdict == "fails", (robot, mistake, out.evidence)
+    ce = out.counterexample
+    assert ce["high_precision"]["bits"] == 200 and ce["high_precision"]["relative_residual_lower_bound"] > c.tol, ce
