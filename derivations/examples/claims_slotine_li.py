@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 import workbench as wb
-from workbench.claims import Domain, LyapunovStep
+from workbench.claims import Quadratic, Domain, LyapunovStep
 from workbench.closed_loop import build_closed_loop, forward_dynamics, true_pi
 from workbench.components import controllers
 
@@ -68,5 +68,6 @@ def claims():
     return [
         LyapunovStep("slotine_li/Vdot", "Vdot = -s^T K s, V = 1/2 s^T M s + 1/2 btilde^T Gamma^-1 btilde", V, flow,
                      Vdot_printed, "==", d, reading=reading, starts=2),
-        LyapunovStep("slotine_li/decrease", "Vdot <= 0", V, flow, 0, "<=", d, reading=reading + "; K > 0", starts=2),
+        LyapunovStep("slotine_li/decrease", "Vdot <= 0", V, flow, 0, "<=", d, reading=reading + "; K > 0", starts=2,
+                     via=Quadratic(s, K)),
     ]

@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 import workbench as wb
-from workbench.claims import Definiteness, Domain, LyapunovStep
+from workbench.claims import Quadratic, Definiteness, Domain, LyapunovStep
 
 import os
 
@@ -49,6 +49,7 @@ def claims():
             d,
             reading="e = q_des - q, q_des constant",
         ),
-        LyapunovStep("pd/decrease", "Vdot <= 0", V, flow, 0, "<=", d, reading="follows from pd/Vdot, Kd > 0"),
+        LyapunovStep("pd/decrease", "Vdot <= 0", V, flow, 0, "<=", d, reading="follows from pd/Vdot, Kd > 0",
+                     via=Quadratic(qd, Kd)),
         Definiteness("pd/Kd", "Kd is positive definite", ca.DM(Kd), "pd", Domain("gains"), reading=""),
     ]

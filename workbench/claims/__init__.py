@@ -21,6 +21,7 @@ from .kinds import (
     Verdict,
     derivative,
 )
+from .quadratic import Quadratic
 from .certify import verify_certificate
 from .reporting import counts, record, table, to_json
 from .sources import load_claims, source_files
@@ -36,6 +37,7 @@ __all__ = [
     "Inequality",
     "LyapunovStep",
     "LyapunovLMI",
+    "Quadratic",
     "Verdict",
     "verify_certificate",
     "counts",

@@ -591,6 +591,10 @@ def verify_certificate(claim, cert):
     """
     if cert is None:
         return False
+    if cert.get("method") == "composition":
+        from .quadratic import verify_composition
+
+        return verify_composition(claim, cert)
     claim = claim.certificate_claim()
     m, data = cert["method"], cert["data"]
     if m == "structural-zero":

@@ -1140,13 +1140,16 @@ class LyapunovStep(Claim):
     (``relation="<="``, ``"<"`` strict) on the domain. ``constants`` is a list of
     ``(symbol, expression)``: symbols held constant in the derivative (not in ``flow``),
     replaced afterwards by expressions of the domain variables (e.g. an admissible bound
-    ``alpha >= ||MDelta(q)||`` chosen per point).
+    ``alpha >= ||MDelta(q)||`` chosen per point). ``via=Quadratic(z, P)`` proves a ``"<="``
+    step by composition (:mod:`.quadratic`): ``Vdot - printed = -z^T P z`` identically and
+    ``P >= 0`` exactly.
     """
 
     kind = "lyapunov"
 
-    def __init__(self, id, statement, V, flow, printed, relation="<=", domain=None, reading="", t=None, constants=None, **kw):
+    def __init__(self, id, statement, V, flow, printed, relation="<=", domain=None, reading="", t=None, constants=None, via=None, **kw):
         super().__init__(id, statement, domain, reading, **kw)
+        self.via = via
         self.V = ca.SX(V)
         self.Vdot = derivative(V, flow, t)
         self.printed = ca.SX(printed)
@@ -1171,7 +1174,20 @@ class LyapunovStep(Claim):
         return sub
 
     def _evaluate(self):
+        note = None
+        if self.via is not None and self.prove:
+            from .quadratic import compose
+
+            v, note = compose(self)
+            if v is not None:
+                v.evidence["derivative"] = "Vdot = grad V . f (+ dV/dt) computed by the engine"
+                v.evidence["relation"] = f"Vdot {self.relation} printed"
+                return v
         v = self.certificate_claim().evaluate()
+        if note:
+            v.evidence["composition"] = note
+            if v.verdict == "holds" and not v.proven:
+                v.evidence["not_proven"] = f"{note}; {v.evidence.get('not_proven', '')}"
         v.evidence["derivative"] = "Vdot = grad V . f (+ dV/dt) computed by the engine"
         v.evidence["relation"] = f"Vdot {self.relation} printed"
         return v

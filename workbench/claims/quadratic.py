@@ -1,0 +1,131 @@
+r"""Decrease claims by composition: an identity followed by an exact sign.
+
+``LyapunovStep(..., "<=", printed, via=Quadratic(z, P))`` proves
+
+.. math::
+
+   \dot V \le b \quad\Longleftarrow\quad
+   \dot V - b \equiv -z^T P z \ \text{(identity)} \quad\text{and}\quad P \succeq 0
+   \ \text{(exact } LDL^T\text{)},
+
+with ``z`` a named sub-expression of the domain's variables (``s``, ``ed``, ``e``, ...) and
+``P`` a constant matrix (its doubles read as exact rationals). The identity is proven by the
+engine's identity routes (structural zero, polynomial reduction, the randomized identity
+test, SymPy); :math:`P \succeq 0` by the exact rational :math:`LDL^T` with symmetric
+pivoting (:func:`.certify.ldl_exact`). The certificate ``composition`` names both parts and
+:func:`.certify.verify_certificate` re-checks both.
+
+A strict claim (``"<"``) would need :math:`P \succ 0` *and* :math:`z \ne 0` on the whole
+domain (at :math:`z = 0` the margin is 0); the composition does not decide the second part, so
+a strict step falls back to the other routes and the evidence says so.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["Quadratic", "compose", "verify_composition"]
+
+
+@dataclass
+class Quadratic:
+    """The quadratic form :math:`z^T P z` a decrease claim is bounded through.
+
+    Parameters
+    ----------
+    z : casadi.SX
+        A column of expressions of the domain's variables (``m`` entries).
+    P : array_like (m, m)
+        A constant matrix; its symmetric part is used.
+    """
+
+    z: object
+    P: object
+
+    def parts(self):
+        z = ca.vec(ca.SX(self.z))
+        try:
+            P = np.asarray(ca.DM(self.P) if isinstance(self.P, (ca.SX, ca.DM)) else self.P, dtype=float)
+        except Exception:  # symbolic P
+            return z, None
+        if P.ndim != 2 or P.shape != (z.numel(), z.numel()):
+            from ..errors import WorkbenchError
+
+            raise WorkbenchError(f"Quadratic: P must be {z.numel()} x {z.numel()} (z has {z.numel()} entries), got shape {P.shape}")
+        return z, P
+
+    def form(self):
+        """The SX expression :math:`z^T P z` (symmetric part of ``P``)."""
+        z, P = self.parts()
+        Ps = 0.5 * (P + P.T)
+        return ca.mtimes([z.T, ca.DM(Ps), z])
+
+
+def _identity(step):
+    """The identity claim ``Vdot - printed == -z^T P z`` of the composition."""
+    from .kinds import Identity
+
+    q = step.via
+    kw = dict(samples=step.samples, starts=step.starts, seed=step.seed, tol=step.tol, budget=step.budget, prove=step.prove)
+    return Identity(step.id, f"{step.statement} (identity part: Vdot - printed = -z^T P z)", step.Vdot - step.printed, -q.form(), step.domain, **kw)
+
+
+def _psd(P):
+    from .certify import ldl_exact
+
+    return ldl_exact(0.5 * (P + P.T), "psd")
+
+
+def compose(step):
+    """Try the composition for the Lyapunov step ``step``: ``(Verdict or None, note)``."""
+    from .kinds import Verdict, _prove_zero
+
+    q = step.via
+    if step.relation == "<":
+        return None, "composition via Quadratic not applicable to a strict step (needs z != 0 on the whole domain)"
+    if step.relation != "<=":
+        return None, "composition via Quadratic applies to '<=' steps"
+    z, P = q.parts()
+    if P is None:
+        return None, "composition via Quadratic needs a constant P"
+    ok_psd, info = _psd(P)
+    if not ok_psd:
+        return None, f"composition: P is not positive semidefinite (exact witness u with u^T P u = {info['uPu']})"
+    ident = _identity(step)
+    step._check_free(ident.lhs, ident.rhs)
+    ok, how, cert = _prove_zero(ident.lhs - ident.rhs, step.domain, step.budget, seed=step.seed)
+    if not ok:
+        return None, f"composition: identity Vdot - printed = -z^T P z not proven ({how})"
+    data = {
+        "identity": cert,
+        "psd": {"method": "ldl-exact", "data": info},
+        "z_entries": int(z.numel()),
+        "P": P.tolist(),
+        "statement": "Vdot - printed = -z^T P z identically (identity part) and P >= 0 exactly (LDL^T): Vdot <= printed everywhere",
+    }
+    c = {"method": "composition", "data": data}
+    if cert.get("probabilistic"):
+        c["probabilistic"] = True
+    ev = {"composition": {"identity": how, "psd": "exact LDL^T, pivots >= 0 (zero pivots with zero rows)"}}
+    if cert.get("probabilistic"):
+        ev["proof_kind"] = "probabilistic (identity part by the randomized identity test)"
+    return Verdict("holds", "composition", ev, proven=True, certificate=c), ""
+
+
+def verify_composition(step, cert):
+    """Re-check both parts of a ``composition`` certificate for the Lyapunov step ``step``."""
+    from .certify import _psd_frac, verify_certificate
+    from fractions import Fraction
+
+    if getattr(step, "via", None) is None:
+        return False
+    z, P = step.via.parts()
+    data = cert["data"]
+    if P is None or not np.array_equal(np.asarray(data.get("P"), float), P):
+        return False
+    Ps = 0.5 * (P + P.T)
+    if not _psd_frac([[Fraction(float(v)) for v in row] for row in Ps]):
+        return False
+    return bool(verify_certificate(_identity(step), data["identity"]))
