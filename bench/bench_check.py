@@ -5,7 +5,12 @@ certificates, seeded sampling, IPOPT from several starts, 200-bit confirmation o
 counterexamples) in <= 60 s on the 2-core machine. Writes ``bench/results/check.json``:
 total and per-claim times, verdict counts, proven / unrefuted split.
 
-Run: ``python bench/bench_check.py [--source khan2015]``.
+Issue 22 adds ``examples``: ``workbench check --source derivations/examples`` (the 6-7-DoF
+panda and UR5 designs among them) timed as the CLI runs it (:func:`workbench.check.run_check`),
+goal <= 120 s on two cores and >= 90 % of its holds proven; the proof kinds (deterministic /
+probabilistic) of both sources are counted.
+
+Run: ``python bench/bench_check.py [--source khan2015] [--no-examples]``.
 """
 from __future__ import annotations
 
@@ -17,16 +22,62 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 GOAL_S = 60.0
+#: Issue 22: derivations/examples in <= 2 minutes, >= 90 % of its holds proven.
+EXAMPLES_GOAL_S = 120.0
+EXAMPLES_GOAL_SHARE = 0.90
 
 
-def run(out_dir=None, source="khan2015"):
+def _kind(v):
+    if not v.proven:
+        return None
+    c = v.certificate or {}
+    return "probabilistic" if c.get("probabilistic") else "deterministic"
+
+
+def examples(source=None):
+    """Time ``workbench check --source derivations/examples`` (as the CLI runs it)."""
+    from workbench.check import run_check
+
+    source = source or str(HERE.parent / "derivations" / "examples")
+    t0 = time.perf_counter()
+    pairs = run_check(source, jobs=None)
+    total = time.perf_counter() - t0
+    counts, proof, kinds, methods = {}, {}, {}, {}
+    for c, v in pairs:
+        counts[v.verdict] = counts.get(v.verdict, 0) + 1
+        split = "proven" if v.proven else ("unrefuted" if v.verdict == "holds" else v.verdict)
+        proof[split] = proof.get(split, 0) + 1
+        if v.proven:
+            k = _kind(v)
+            kinds[k] = kinds.get(k, 0) + 1
+            m = v.certificate["method"]
+            methods[m] = methods.get(m, 0) + 1
+    share = proof.get("proven", 0) / max(counts.get("holds", 0), 1)
+    return {
+        "benchmark": "workbench check --source derivations/examples",
+        "goal_seconds": EXAMPLES_GOAL_S,
+        "goal_proven_share": EXAMPLES_GOAL_SHARE,
+        "total_seconds": round(total, 3),
+        "claims": len(pairs),
+        "verdicts": counts,
+        "proof": proof,
+        "proof_kinds": kinds,
+        "methods": dict(sorted(methods.items())),
+        "proven_share_of_holds": round(share, 4),
+        "meets_goal": total <= EXAMPLES_GOAL_S,
+        "meets_share_goal": share >= EXAMPLES_GOAL_SHARE,
+        "unrefuted": [{"id": c.id, "not_proven": str(v.evidence.get("not_proven", ""))[:300]} for c, v in pairs if v.verdict == "holds" and not v.proven],
+    }
+
+
+def run(out_dir=None, source="khan2015", with_examples=True):
     """Time the full check of ``source``; write ``<out_dir>/check.json`` and return it."""
     t0 = time.perf_counter()
     from workbench.claims import load_claims
 
     claims = load_claims(source)
     t_load = time.perf_counter() - t0
-    per, counts, proof = [], {}, {}
+    per, counts, proof, kinds = [], {}, {}, {}
     for c in claims:
         t = time.perf_counter()
         v = c.evaluate()
@@ -35,6 +86,8 @@ def run(out_dir=None, source="khan2015"):
         counts[v.verdict] = counts.get(v.verdict, 0) + 1
         split = "proven" if v.proven else ("unrefuted" if v.verdict == "holds" else v.verdict)
         proof[split] = proof.get(split, 0) + 1
+        if v.proven:
+            kinds[_kind(v)] = kinds.get(_kind(v), 0) + 1
     total = time.perf_counter() - t0
     res = {
         "benchmark": "workbench check --source " + source,
@@ -46,10 +99,13 @@ def run(out_dir=None, source="khan2015"):
         "verdicts": counts,
         "proof": proof,
         "proven_share_of_holds": round(proof.get("proven", 0) / max(counts.get("holds", 0), 1), 4),
+        "proof_kinds": kinds,
         "slowest": sorted(per, key=lambda r: -r["seconds"])[:10],
         "per_claim": per,
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
     }
+    if with_examples:
+        res["examples"] = examples()
     res["summary"] = {"total_seconds": res["total_seconds"], "goal_seconds": GOAL_S, "claims": len(claims), **counts, **{f"holds_{k}": n for k, n in proof.items() if k in ("proven", "unrefuted")}}
     out = Path(out_dir or HERE / "results") / "check.json"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -61,11 +117,16 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--source", default="khan2015")
     ap.add_argument("--out", default=str(HERE / "results"))
+    ap.add_argument("--no-examples", action="store_true", help="skip the derivations/examples run")
     args = ap.parse_args(argv)
     from workbench.bench import run_into
 
-    res = run_into(run, args.out, args.source, name="check")
+    res = run_into(run, args.out, args.source, not args.no_examples, name="check")
     print(f"{res['claims']} claims in {res['total_seconds']:.1f} s (goal <= {GOAL_S:g} s): {res['verdicts']}; {res['proof']}")
+    if "examples" in res:
+        e = res["examples"]
+        print(f"examples: {e['claims']} claims in {e['total_seconds']:.1f} s (goal <= {EXAMPLES_GOAL_S:g} s): {e['proof']}, "
+              f"{e['proven_share_of_holds']:.0%} of holds proven (goal >= {EXAMPLES_GOAL_SHARE:.0%}); {e['proof_kinds']}")
     return 0 if res["meets_goal"] else 1
 
 

@@ -57,7 +57,7 @@ def test_non_identities_are_non_zero(name):
 
 def test_unsupported_operations_fall_back():
     d, x = _dom(2)
-    for r in (ca.fabs(x[0]) - x[1], ca.fmin(x[0], x[1]) * x[0], ca.sqrt(x[0] ** 2 + 1) - x[1], ca.atan2(x[0], x[1]) + x[0],
+    for r in (ca.fabs(x[0]) - x[1], ca.fmin(x[0], x[1]) * x[0],  # undecided on the box [-2, 2]^2 ca.sqrt(x[0] ** 2 + 1) - x[1], ca.atan2(x[0], x[1]) + x[0],
               ca.if_else(x[0] > 0, x[0], x[1]) - x[1], ca.sin(x[0] * x[1]) - x[0]):
         ok, why = identity_test(r, d, seed=1)
         assert ok is None and "not applicable" in why, why
@@ -153,3 +153,20 @@ def test_false_identity_on_large_arm_fails_confirmed(robot, mistake):
     assert out.verdict == "fails", (robot, mistake, out.evidence)
     ce = out.counterexample
     assert ce["high_precision"]["bits"] == 200 and ce["high_precision"]["relative_residual_lower_bound"] > c.tol, ce
+
+
+def test_piecewise_decided_on_the_box():
+    """fmin/fmax/fabs/if_else whose branch is fixed on the domain box are replaced by it (the
+    identity holds on the domain, touching at a bound included)."""
+    d = Domain("t in [2, 7]")
+    t = d.var("t", 1, 2.0, 7.0)
+    r = ca.fmin(1, ca.fmax(0, t / 2)) - 1 + ca.fabs(t) - t + ca.if_else(t >= 2, 0, 5)
+    ok, c = identity_test(r, d, seed=5)
+    assert ok is True and c["data"]["piecewise_decided_on_box"] >= 3, c
+    assert verify_identity_test(r, d, c)
+    ok, why = identity_test(ca.fmin(1, t / 2) - 1 + 1e-3 * t, d, seed=5)
+    assert ok is False, why
+    d2 = Domain("t in [1, 7]")
+    t2 = d2.var("t", 1, 1.0, 7.0)
+    ok, why = identity_test(ca.fmin(1, ca.fmax(0, t2 / 2)) - 1, d2, seed=5)
+    assert ok is None and "not decided" in why, why

@@ -992,6 +992,17 @@ def _bench_rows(name, d):
             rows.append([f"claims that {k}", str(n), ""])
         for e in d.get("slowest", [])[:3]:
             rows.append([f"slowest claim {e['id']} ({e['kind']}, {e['method']}), s", _fmt(e["seconds"]), ""])
+        if "proven_share_of_holds" in d:
+            rows.append(["khan2015: share of holds proven", _fmt(d["proven_share_of_holds"]), ">= 0.85"])
+        for k, n in sorted(d.get("proof_kinds", {}).items()):
+            rows.append([f"khan2015: {k} proofs", str(n), ""])
+        ex = d.get("examples")
+        if ex:
+            rows.append([f"workbench check --source derivations/examples: wall s ({ex.get('claims', '?')} claims)", _fmt(ex.get("total_seconds")),
+                         f"<= {ex['goal_seconds']:g}"])
+            rows.append(["derivations/examples: share of holds proven", _fmt(ex.get("proven_share_of_holds")), f">= {ex['goal_proven_share']:g}"])
+            for k, n in sorted(ex.get("proof_kinds", {}).items()):
+                rows.append([f"derivations/examples: {k} proofs", str(n), ""])
     elif name == "codegen":
         ns = d.get("ns_per_step", {})
         labels = {"c": "generated C", "vm": "CasADi VM (per call from Python)", "numpy": "NumPy reference"}
