@@ -77,3 +77,29 @@ def test_psd_singular_vs_strict():
     assert v.verdict == "holds" and v.proven
     v = Definiteness("P/pd", "P pd", P, "pd").evaluate()
     assert v.verdict == "fails", "a strict claim never holds at a zero margin"
+
+
+def test_slow_observer_fails_exactly_on_ur5():
+    """The UR5 observer claim's matrices: a slow high-gain observer (eps = 5 s) fails with a
+    violated Lienard-Chipart condition, the default one holds; both agree with numpy."""
+    import importlib.util
+    from pathlib import Path
+
+    import workbench as wb
+    from workbench.components import observers
+
+    path = Path(__file__).resolve().parents[1] / "derivations" / "examples" / "claims_observers.py"
+    spec = importlib.util.spec_from_file_location("wb_test_claims_observers", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    robot = wb.load_robot("ur5")
+    for obs, stable in ((observers.high_gain(eps=5.0), False), (observers.high_gain(), True)):
+        mats, _ = mod.linearised_error_matrices(robot, obs, samples=5, seed=3)
+        assert (max(float(np.max(np.linalg.eigvals(A).real)) for A in mats) < 0) == stable
+        c = Condition("obs", "Hurwitz", [Cond("max Re eig < 0", 0.0, "<", 0.0, hurwitz=mats)], Domain("5 points, seed 3"))
+        v = c.evaluate()
+        assert v.verdict == ("holds" if stable else "fails"), (stable, v.evidence)
+        if stable:
+            assert v.proven and verify_certificate(c, v.certificate)
+        else:
+            assert v.counterexample["exact"]["violated"]

@@ -80,6 +80,14 @@ def test_tampered_certificate_rejected():
     t = copy.deepcopy(c)
     t["data"]["points"], t["data"]["primes"] = t["data"]["points"][:1], t["data"]["primes"][:1]
     assert not verify_identity_test(r, d, t), "dropping points must be rejected"
+    t = copy.deepcopy(c)
+    from workbench.claims.identity_test import _draw
+
+    pt = t["data"]["points"][1]
+    p, xs, ts = _draw(11, pt["index"] + 1, d.nx, t["data"]["angles"], t["data"]["prime_bits"])
+    t["data"]["points"][1] = {"index": pt["index"] + 1, "x": [str(v) for v in xs], "t": {k: str(v) for k, v in ts.items()}}
+    t["data"]["primes"][1] = str(p)
+    assert not verify_identity_test(r, d, t), "points picked past a defined one must be rejected"
     wrong = r + 1e-3 * x[0] * x[1]
     assert not verify_identity_test(wrong, d, c), "the certificate of a true identity must not verify a false one"
 

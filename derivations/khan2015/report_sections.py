@@ -168,6 +168,17 @@ def _anchor(claim_id):
     return "claim-" + re.sub(r"[^A-Za-z0-9_.-]", "_", claim_id)
 
 
+def _probabilistic(cert):
+    """True when the proof rests on a randomized test (identity-test), also inside items/compositions."""
+    if not isinstance(cert, dict):
+        return False
+    if cert.get("probabilistic"):
+        return True
+    data = cert.get("data") or {}
+    subs = list(data.get("certificates", [])) + [data.get("identity")]
+    return any(_probabilistic(c) for c in subs if c)
+
+
 def _fmt_certificate(r):
     """The proof method and a compact view of its certificate (the full data are in data/audit.json)."""
     cert = r.get("certificate")
@@ -180,7 +191,8 @@ def _fmt_certificate(r):
         if k in data:
             v = data[k]
             bits.append(f"{k} {len(v) if isinstance(v, (list, tuple)) else v}")
-    return cert["method"] + (f" ({', '.join(bits[:3])})" if bits else "")
+    kind = "; probabilistic proof, error probability in the certificate" if _probabilistic(cert) else "; deterministic proof"
+    return cert["method"] + (f" ({', '.join(bits[:3])})" if bits else "") + kind
 
 
 def _claims_table(name, pairs, caption, source):
@@ -191,7 +203,8 @@ def _claims_table(name, pairs, caption, source):
         r = record(c, v)
         records.append(r)
         ids.append(_anchor(r["id"]))
-        verdict = r["verdict"] + ((" (proven)" if r.get("proven") else " (unrefuted)") if r["verdict"] == "holds" else "")
+        proven = " (proven, probabilistic)" if _probabilistic(r.get("certificate")) else " (proven)"
+        verdict = r["verdict"] + ((proven if r.get("proven") else " (unrefuted)") if r["verdict"] == "holds" else "")
         rows.append([r["id"], pretty_statement(r["statement"]), r.get("reading") or "", verdict, _fmt_certificate(r),
                      _fmt_evidence(r, v), _fmt_cex(r)])
     t = Table(name, ["id", "printed statement", "reading", "verdict", "method and certificate", "evidence",

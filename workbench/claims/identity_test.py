@@ -656,8 +656,9 @@ def identity_test(expr, domain, seed=0, deadline=None):
 
 
 def verify_identity_test(expr, domain, cert):
-    """Replay an ``identity-test`` certificate: the points are those of the seed, the bounds are
-    recomputed, every evaluation gives 0 and the error probability follows from them."""
+    """Replay an ``identity-test`` certificate: the points are the first defined points of the
+    seed (a skipped index must be one where a divisor vanishes), the bounds are recomputed,
+    every evaluation gives 0 and the error probability follows from them."""
     data = cert.get("data", {})
     f = _function(expr, domain)
     try:
@@ -678,12 +679,21 @@ def verify_identity_test(expr, domain, cert):
         return False
     if not math.isclose(eps ** len(points), float(data.get("error_probability", -1)), rel_tol=1e-9, abs_tol=0.0):
         return False
-    seen = set()
+    indices = [int(pt["index"]) for pt in points]
+    if indices != sorted(set(indices)):
+        return False
+    # no cherry-picking: every index skipped before the last one is a point where a divisor vanishes
+    for idx in sorted(set(range(indices[-1])) - set(indices)):
+        p, xs, ts = _draw(int(data["seed"]), idx, domain.nx, angles, b)
+        try:
+            _evaluate(f, p, xs, ts, dec)
+            return False
+        except BadPoint:
+            pass
+        except Unsupported:
+            return False
     for p_s, pt in zip(primes, points):
         idx = int(pt["index"])
-        if idx in seen:
-            return False
-        seen.add(idx)
         p, xs, ts = _draw(int(data["seed"]), idx, domain.nx, angles, b)
         if str(p) != p_s or [str(v) for v in xs] != pt["x"] or {k: str(v) for k, v in ts.items()} != pt["t"]:
             return False
