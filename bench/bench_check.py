@@ -126,7 +126,7 @@ def main(argv=None):
     if "examples" in res:
         e = res["examples"]
         print(f"examples: {e['claims']} claims in {e['total_seconds']:.1f} s (goal <= {EXAMPLES_GOAL_S:g} s): {e['proof']}, "
-              f"{e['proven_share_of_holds']:.0%} of holds proven (goal >= {EXAMPLES_GOAL_SHARE:.0%}); {e['proof_kinds']}")
+              f"{e['proven_share_of_holds']:.1%} of holds proven (goal >= {EXAMPLES_GOAL_SHARE:.0%}, met: {e['meets_share_goal']}); {e['proof_kinds']}")
     return 0 if res["meets_goal"] else 1
 
 
