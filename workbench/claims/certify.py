@@ -50,6 +50,7 @@ __all__ = [
     "check_sos",
     "hurwitz_refute",
     "verify_certificate",
+    "psd_exact",
     "HP_BITS",
 ]
 
@@ -672,6 +673,11 @@ def _psd_frac(M):
                 for b in active:
                     A[a][b] -= l * A[j][b]
     return True
+
+
+def psd_exact(M):
+    """Exact PSD test of a symmetric matrix of Fractions (symmetric pivoting; zero pivots need zero rows)."""
+    return _psd_frac(M)
 
 
 def _denominator_ball(D, off, domain):

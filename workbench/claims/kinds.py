@@ -330,6 +330,11 @@ def _prove_zero(r, d, budget, sympy=True, seed=0, randomized=True):
     return None, f"{why}; {how}", None
 
 
+def prove_zero(r, d, budget, sympy=True, seed=0, randomized=True):
+    """Public name of the identity routes (:func:`_prove_zero`): ``(True, how, certificate)`` or ``(None, why, None)``."""
+    return _prove_zero(r, d, budget, sympy=sympy, seed=seed, randomized=randomized)
+
+
 def _ipopt_constraints(d):
     if not d.constraints:
         return None, None, None

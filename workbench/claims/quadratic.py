@@ -80,7 +80,7 @@ def _psd(P):
 
 def compose(step):
     """Try the composition for the Lyapunov step ``step``: ``(Verdict or None, note)``."""
-    from .kinds import Verdict, _prove_zero
+    from .kinds import Verdict, prove_zero
 
     q = step.via
     if step.relation == "<":
@@ -95,7 +95,7 @@ def compose(step):
         return None, f"composition: P is not positive semidefinite (exact witness u with u^T P u = {info['uPu']})"
     ident = _identity(step)
     step._check_free(ident.lhs, ident.rhs)
-    ok, how, cert = _prove_zero(ident.lhs - ident.rhs, step.domain, step.budget, seed=step.seed)
+    ok, how, cert = prove_zero(ident.lhs - ident.rhs, step.domain, step.budget, seed=step.seed)
     if not ok:
         return None, f"composition: identity Vdot - printed = -z^T P z not proven ({how})"
     data = {
@@ -116,7 +116,7 @@ def compose(step):
 
 def verify_composition(step, cert):
     """Re-check both parts of a ``composition`` certificate for the Lyapunov step ``step``."""
-    from .certify import _psd_frac, verify_certificate
+    from .certify import psd_exact, verify_certificate
     from fractions import Fraction
 
     if getattr(step, "via", None) is None:
@@ -126,6 +126,6 @@ def verify_composition(step, cert):
     if P is None or not np.array_equal(np.asarray(data.get("P"), float), P):
         return False
     Ps = 0.5 * (P + P.T)
-    if not _psd_frac([[Fraction(float(v)) for v in row] for row in Ps]):
+    if not psd_exact([[Fraction(float(v)) for v in row] for row in Ps]):
         return False
     return bool(verify_certificate(_identity(step), data["identity"]))

@@ -32,7 +32,7 @@ from fractions import Fraction
 import casadi as ca
 import flint
 
-__all__ = ["walk", "ArbBackend", "PolyBackend", "ExactBackend", "Unsupported", "arb_of"]
+__all__ = ["walk", "ArbBackend", "PolyBackend", "ExactBackend", "Unsupported", "arb_of", "UNARY_OPS", "BINARY_OPS"]
 
 
 class Unsupported(Exception):
@@ -51,6 +51,9 @@ _BIN = {
     ca.OP_EQ: "eq", ca.OP_NE: "ne", ca.OP_AND: "and_", ca.OP_OR: "or_", ca.OP_IF_ELSE_ZERO: "if_else_zero",
     ca.OP_ATAN2: "atan2", ca.OP_COPYSIGN: "copysign",
 }
+
+#: CasADi unary / binary operation codes -> backend method names.
+UNARY_OPS, BINARY_OPS = _UN, _BIN
 
 
 def walk(f, inputs, backend, deadline=None):
