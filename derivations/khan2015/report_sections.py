@@ -168,6 +168,17 @@ def _anchor(claim_id):
     return "claim-" + re.sub(r"[^A-Za-z0-9_.-]", "_", claim_id)
 
 
+def _probabilistic(cert):
+    """True when the proof rests on a randomized test (identity-test), also inside items/compositions."""
+    if not isinstance(cert, dict):
+        return False
+    if cert.get("probabilistic"):
+        return True
+    data = cert.get("data") or {}
+    subs = list(data.get("certificates", [])) + [data.get("identity")]
+    return any(_probabilistic(c) for c in subs if c)
+
+
 def _fmt_certificate(r):
     """The proof method and a compact view of its certificate (the full data are in data/audit.json)."""
     cert = r.get("certificate")
@@ -180,7 +191,8 @@ def _fmt_certificate(r):
         if k in data:
             v = data[k]
             bits.append(f"{k} {len(v) if isinstance(v, (list, tuple)) else v}")
-    return cert["method"] + (f" ({', '.join(bits[:3])})" if bits else "")
+    kind = "; probabilistic proof, error probability in the certificate" if _probabilistic(cert) else "; deterministic proof"
+    return cert["method"] + (f" ({', '.join(bits[:3])})" if bits else "") + kind
 
 
 def _claims_table(name, pairs, caption, source):
@@ -191,7 +203,8 @@ def _claims_table(name, pairs, caption, source):
         r = record(c, v)
         records.append(r)
         ids.append(_anchor(r["id"]))
-        verdict = r["verdict"] + ((" (proven)" if r.get("proven") else " (unrefuted)") if r["verdict"] == "holds" else "")
+        proven = " (proven, probabilistic)" if _probabilistic(r.get("certificate")) else " (proven)"
+        verdict = r["verdict"] + ((proven if r.get("proven") else " (unrefuted)") if r["verdict"] == "holds" else "")
         rows.append([r["id"], pretty_statement(r["statement"]), r.get("reading") or "", verdict, _fmt_certificate(r),
                      _fmt_evidence(r, v), _fmt_cex(r)])
     t = Table(name, ["id", "printed statement", "reading", "verdict", "method and certificate", "evidence",
@@ -1007,6 +1020,17 @@ def _bench_rows(name, d):
             rows.append([f"claims that {k}", str(n), ""])
         for e in d.get("slowest", [])[:3]:
             rows.append([f"slowest claim {e['id']} ({e['kind']}, {e['method']}), s", _fmt(e["seconds"]), ""])
+        if "proven_share_of_holds" in d:
+            rows.append(["khan2015: share of holds proven", _fmt(d["proven_share_of_holds"]), ">= 0.85"])
+        for k, n in sorted(d.get("proof_kinds", {}).items()):
+            rows.append([f"khan2015: {k} proofs", str(n), ""])
+        ex = d.get("examples")
+        if ex:
+            rows.append([f"workbench check --source derivations/examples: wall s ({ex.get('claims', '?')} claims)", _fmt(ex.get("total_seconds")),
+                         f"<= {ex['goal_seconds']:g}"])
+            rows.append(["derivations/examples: share of holds proven", _fmt(ex.get("proven_share_of_holds")), f">= {ex['goal_proven_share']:g}"])
+            for k, n in sorted(ex.get("proof_kinds", {}).items()):
+                rows.append([f"derivations/examples: {k} proofs", str(n), ""])
     elif name == "codegen":
         ns = d.get("ns_per_step", {})
         labels = {"c": "generated C", "vm": "CasADi VM (per call from Python)", "numpy": "NumPy reference"}

@@ -50,6 +50,7 @@ __all__ = [
     "check_sos",
     "hurwitz_refute",
     "verify_certificate",
+    "psd_exact",
     "HP_BITS",
 ]
 
@@ -584,10 +585,17 @@ def verify_certificate(claim, cert):
     * ``interval``: the stored bisection tree is replayed leaf by leaf (fresh enclosures).
     * ``lmi``: the stored ``P`` is re-checked exactly against the claim's ``A``.
     * ``polynomial-reduction``: the reduction is re-run (it is deterministic).
+    * ``identity-test``: the points are regenerated from the seed and compared with the
+      recorded ones, the degree bounds recomputed, every evaluation mod p replayed
+      (:func:`.identity_test.verify_identity_test`).
     * ``exact-comparison``: the constants are re-compared as rationals.
     """
     if cert is None:
         return False
+    if cert.get("method") == "composition":
+        from .quadratic import verify_composition
+
+        return verify_composition(claim, cert)
     claim = claim.certificate_claim()
     m, data = cert["method"], cert["data"]
     if m == "structural-zero":
@@ -600,6 +608,12 @@ def verify_certificate(claim, cert):
     if m == "polynomial-reduction":
         ok, _ = poly_zero(claim.residual_expr(), claim.domain, budget=60.0)
         return bool(ok)
+    if m == "routh-hurwitz":
+        return bool(claim.verify(data))
+    if m == "identity-test":
+        from .identity_test import verify_identity_test
+
+        return bool(verify_identity_test(claim.residual_expr(), claim.domain, cert))
     if m == "ldl-exact":
         P = np.asarray(claim.constant_matrix(), float)
         s = 1 if claim.sense in ("pd", "psd") else -1
@@ -659,6 +673,11 @@ def _psd_frac(M):
                 for b in active:
                     A[a][b] -= l * A[j][b]
     return True
+
+
+def psd_exact(M):
+    """Exact PSD test of a symmetric matrix of Fractions (symmetric pivoting; zero pivots need zero rows)."""
+    return _psd_frac(M)
 
 
 def _denominator_ball(D, off, domain):
