@@ -221,20 +221,6 @@ def rnea(kin, q, v, a, *, gravity=True):
     return ca.vertcat(*tau)
 
 
-def _act_inv_matrix(M):
-    """6 x 6 matrix of ``actInv(M)`` on motions (parent -> child coordinates)."""
-    Rt = M.R.T
-    top = ca.horzcat(Rt, -ca.mtimes(Rt, _skew(M.p)))
-    bot = ca.horzcat(ca.DM.zeros(3, 3), Rt)
-    return ca.vertcat(top, bot)
-
-
-def _skew(p):
-    from .spatial import skew
-
-    return skew(p)
-
-
 def crba(kin, q):
     """Composite rigid body algorithm: the joint-space inertia ``M(q)`` (3.3).
 
@@ -242,27 +228,13 @@ def crba(kin, q):
 
         \\mathcal{I}^c_{\\lambda(i)} \\mathrel{+}= {}^iX_{\\lambda(i)}^T \\mathcal{I}^c_i\\, {}^iX_{\\lambda(i)},\\qquad
         M_{ij} = S_i^T\\, {}^iX_j^*\\, \\mathcal{I}^c_j S_j .
+
+    Built by :func:`workbench.model.composite.crba_local` (inertias as 10 numbers, the
+    transforms as elementary steps, structural zeros of unit joint axes kept out of the graph).
     """
-    n = len(kin.joints)
-    liMi, _ = forward_kinematics(kin, q)
-    Ic = [None] + [spatial_inertia(kin.pis[k]) for k in range(n)]
-    for j in reversed(kin.joints):
-        if j.parent > 0:
-            X = _act_inv_matrix(liMi[j.id])
-            Ic[j.parent] = Ic[j.parent] + ca.mtimes([X.T, Ic[j.id], X])
-    M = ca.SX.zeros(kin.nv, kin.nv)
-    byid = {j.id: j for j in kin.joints}
-    for j in kin.joints:
-        F = ca.mtimes(Ic[j.id], j.S)
-        M[j.idx_v, j.idx_v] = ca.dot(j.S, F)
-        k = j
-        while k.parent > 0:
-            F = liMi[k.id].act_force(F)
-            k = byid[k.parent]
-            val = ca.dot(k.S, F)
-            M[k.idx_v, j.idx_v] = val
-            M[j.idx_v, k.idx_v] = val
-    return M
+    from .composite import crba_local
+
+    return crba_local(kin, q)
 
 
 def frame_jacobian(kin, q):
