@@ -98,7 +98,17 @@ def _load():
 
 def missing():
     """Why the benchmark cannot run here (``None`` if it can)."""
-    return _pcpp().missing()
+    pcpp = _pcpp()
+    reason = pcpp.missing()
+    if reason is not None:
+        return reason
+    if not (pcpp._prefix() / "lib" / "libpinocchio_parsers.so").exists():
+        return "the pin wheel has no libpinocchio_parsers"
+    if not Path("/usr/include/eigen3/Eigen/Core").is_file():
+        return "needs Eigen headers (Debian: apt-get install libeigen3-dev)"
+    if not Path("/usr/include/urdf_model/model.h").is_file():
+        return "needs urdfdom headers (Debian: apt-get install liburdfdom-headers-dev)"
+    return None
 
 
 def _link_flags(prefix):

@@ -36,8 +36,12 @@ def test_benchmarks_follow_the_api(tmp_path):
     b = growth.build_model_bundle("chain2", tmp_path, opts=("-O1",))
     assert b["c_bytes"] > 0 and "aba_derivatives" in b["ops"]
     pcpp = load_bench_module("bench_pinocchio_cpp.py")
-    lib, size, secs, ops = pcpp._bundle_library(wb.load_robot("thesis-arm"), tmp_path)
-    assert lib.exists() and size > 0 and set(ops) == set(pcpp.FUNCTIONS)
+    robot = wb.load_robot("thesis-arm")
+    libs, size, secs, ops = pcpp._bundle_libraries(robot, tmp_path)
+    assert all(lib.exists() for lib in libs.values()) and size > 0 and set(ops) == set(pcpp.FUNCTIONS)
+    pcpp._write_model(robot.model, tmp_path / "model.txt")
+    lines = (tmp_path / "model.txt").read_text().splitlines()
+    assert len(lines) == robot.model.njoints and all(len(ln.split()) == 1 + 1 + 3 + 9 + 3 + 1 + 3 + 9 for ln in lines[1:])
 
 
 def test_bench_step_code_path(tmp_path):

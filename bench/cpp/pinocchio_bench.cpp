@@ -1,15 +1,24 @@
 // pinocchio_bench.cpp -- time Pinocchio's C++ algorithms and the workbench's generated C
 // side by side, in one process, on the same model and the same states.
 //
-// Built by bench/bench_pinocchio_cpp.py against the pin wheel (cmeel.prefix include/lib,
-// libpinocchio_default, libpinocchio_parsers). The generated C bundle is a shared library
-// loaded with dlopen.
+// Built by bench/bench_pinocchio_cpp.py in two ways from this one source:
+//   * header-compiled (the default): Pinocchio's header-only templates compiled into this
+//     program, as Pinocchio's C++ users build it (-O3 -DNDEBUG, with or without -march=native);
+//   * -DPINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION: calls into the pin wheel's precompiled
+//     libpinocchio_default.
+// The model is read from a text file written from the Python side (the same pinocchio.Model
+// the workbench loads, locked joints already removed), so no URDF parser is linked.
+// The generated C bundle is a shared library loaded with dlopen.
 //
-// usage: pinocchio_bench URDF BUNDLE.so STATES.txt REPS [LOCKED_JOINT ...]
+// usage: pinocchio_bench MODEL.txt BUNDLE.so STATES.txt REPS CHUNK LOOPS
+//   MODEL.txt: "nj gx gy gz", then per joint "shortname parent ax ay az R(9, row-major) p(3)
+//              mass lever(3) I_com(9, row-major)".
 //   STATES.txt: "N nq nv" then N lines "q(nq) v(nv) a(nv) tau(nv)".
-// Prints one JSON object on stdout: per pair, ns per call of both sides (median over REPS
-// sweeps of the N states, the two sides interleaved) and the largest absolute and
-// relative difference of their outputs.
+// Timing, both methods on the thread's CPU clock, the two sides interleaved:
+//   sweeps: REPS sweeps, sweep r over the CHUNK states starting at (r * CHUNK) mod N, the
+//     side that goes first alternating; ns per call of every sweep is printed;
+//   loops: LOOPS loops over all N states per side, alternating; the best loop of each side.
+// Prints one JSON object on stdout.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -20,16 +29,15 @@
 #include <vector>
 
 #include <dlfcn.h>
+#include <time.h>
 
 #include <pinocchio/algorithm/aba-derivatives.hpp>
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
-#include <pinocchio/algorithm/model.hpp>
 #include <pinocchio/algorithm/rnea-derivatives.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody.hpp>
-#include <pinocchio/parsers/urdf.hpp>
 
 typedef long long int cint;
 typedef int (*eval_t)(const double**, double**, cint*, double*, int);
@@ -90,14 +98,19 @@ struct Generated {
   }
 };
 
+// The clock of both methods: the CPU time of this thread (CLOCK_THREAD_CPUTIME_ID), so that time
+// the scheduler gives to other processes on a shared machine is not counted against either side.
 static double now_ns() {
-  return (double)std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::steady_clock::now().time_since_epoch()).count();
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return 1e9 * (double)ts.tv_sec + (double)ts.tv_nsec;
 }
 
-static double median(std::vector<double> x) {
+static double quantile(std::vector<double> x, double p) {
   std::sort(x.begin(), x.end());
-  return x[x.size() / 2];
+  double pos = p * (x.size() - 1);
+  size_t lo = (size_t)std::floor(pos), hi = std::min(lo + 1, x.size() - 1);
+  return x[lo] + (pos - lo) * (x[hi] - x[lo]);
 }
 
 struct Diff {
@@ -116,20 +129,57 @@ static Eigen::MatrixXd upper(const Eigen::MatrixXd& M) {
   return S;
 }
 
+static pinocchio::JointModel joint_of(const std::string& s, const Eigen::Vector3d& axis) {
+  using namespace pinocchio;
+  if (s == "JointModelRX") return JointModelRX();
+  if (s == "JointModelRY") return JointModelRY();
+  if (s == "JointModelRZ") return JointModelRZ();
+  if (s == "JointModelRevoluteUnaligned") return JointModelRevoluteUnaligned(axis);
+  if (s == "JointModelRUBX") return JointModelRUBX();
+  if (s == "JointModelRUBY") return JointModelRUBY();
+  if (s == "JointModelRUBZ") return JointModelRUBZ();
+  if (s == "JointModelRevoluteUnboundedUnaligned") return JointModelRevoluteUnboundedUnaligned(axis);
+  if (s == "JointModelPX") return JointModelPX();
+  if (s == "JointModelPY") return JointModelPY();
+  if (s == "JointModelPZ") return JointModelPZ();
+  if (s == "JointModelPrismaticUnaligned") return JointModelPrismaticUnaligned(axis);
+  std::fprintf(stderr, "pinocchio_bench: unsupported joint type %s\n", s.c_str());
+  std::exit(2);
+}
+
+static pinocchio::Model read_model(const char* path) {
+  std::ifstream in(path);
+  int nj;
+  Eigen::Vector3d g;
+  if (!(in >> nj >> g[0] >> g[1] >> g[2])) {
+    std::fprintf(stderr, "pinocchio_bench: cannot read %s\n", path);
+    std::exit(2);
+  }
+  pinocchio::Model model;
+  for (int k = 0; k < nj; ++k) {
+    std::string type;
+    int parent;
+    Eigen::Vector3d axis, p, lever;
+    Eigen::Matrix3d R, I;
+    double mass;
+    in >> type >> parent >> axis[0] >> axis[1] >> axis[2];
+    for (int r = 0; r < 9; ++r) in >> R(r / 3, r % 3);
+    in >> p[0] >> p[1] >> p[2] >> mass >> lever[0] >> lever[1] >> lever[2];
+    for (int r = 0; r < 9; ++r) in >> I(r / 3, r % 3);
+    pinocchio::JointIndex id =
+        model.addJoint((pinocchio::JointIndex)parent, joint_of(type, axis), pinocchio::SE3(R, p), "j" + std::to_string(k + 1));
+    model.appendBodyToJoint(id, pinocchio::Inertia(mass, lever, I), pinocchio::SE3::Identity());
+  }
+  model.gravity.linear(g);
+  return model;
+}
+
 int main(int argc, char** argv) {
-  if (argc < 5) {
-    std::fprintf(stderr, "usage: pinocchio_bench URDF BUNDLE.so STATES.txt REPS [LOCKED_JOINT ...]\n");
+  if (argc != 7) {
+    std::fprintf(stderr, "usage: pinocchio_bench MODEL.txt BUNDLE.so STATES.txt REPS CHUNK LOOPS\n");
     return 2;
   }
-  pinocchio::Model full, model;
-  pinocchio::urdf::buildModel(argv[1], full);
-  if (argc > 5) {
-    std::vector<pinocchio::JointIndex> lock;
-    for (int k = 5; k < argc; ++k) lock.push_back(full.getJointId(argv[k]));
-    model = pinocchio::buildReducedModel(full, lock, pinocchio::neutral(full));
-  } else {
-    model = full;
-  }
+  pinocchio::Model model = read_model(argv[1]);
   pinocchio::Data data(model);
   void* lib = dlopen(argv[2], RTLD_NOW | RTLD_LOCAL);
   if (!lib) {
@@ -151,33 +201,51 @@ int main(int argc, char** argv) {
     for (int i = 0; i < nv; ++i) in >> A[k][i];
     for (int i = 0; i < nv; ++i) in >> T[k][i];
   }
-  const int reps = std::atoi(argv[4]);
+  const int reps = std::atoi(argv[4]), chunk = std::min(std::atoi(argv[5]), N), loops = std::atoi(argv[6]);
   Generated M(lib, "mass_matrix"), h(lib, "nonlinear_effects"), fd(lib, "forward_dynamics"),
-      rd(lib, "rnea_derivatives"), ad(lib, "aba_derivatives");
-  const char* names[5] = {"mass_matrix", "nonlinear_effects", "forward_dynamics", "rnea_derivatives", "aba_derivatives"};
-  const char* pnames[5] = {"crba", "nonLinearEffects", "aba", "computeRNEADerivatives", "computeABADerivatives"};
-  Generated* gens[5] = {&M, &h, &fd, &rd, &ad};
+      mi(lib, "inverse_mass_matrix"), rd(lib, "rnea_derivatives"), ad(lib, "aba_derivatives");
+  const int NF = 6;
+  const char* names[NF] = {"mass_matrix", "nonlinear_effects", "forward_dynamics", "inverse_mass_matrix",
+                           "rnea_derivatives", "aba_derivatives"};
+  const char* pnames[NF] = {"crba", "nonLinearEffects", "aba", "computeMinverse", "computeRNEADerivatives",
+                            "computeABADerivatives"};
+  Generated* gens[NF] = {&M, &h, &fd, &mi, &rd, &ad};
   volatile double sink = 0;
 
+#ifdef PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION
+  // The wheel's library instantiates the algorithms for Eigen::Ref<const VectorXd> arguments:
+  // pass those, so that the calls resolve to libpinocchio_default (an algorithm the library does
+  // not instantiate for them is compiled here from the headers; the benchmark lists which ones
+  // resolved to the library from this program's undefined symbols).
+  typedef Eigen::Ref<const Eigen::VectorXd> Arg;
+#else
+  typedef const Eigen::VectorXd& Arg;
+#endif
   auto run_pin = [&](int f, int k) {
+    Arg q(Q[k]), v(V[k]), a(A[k]), t(T[k]);
     switch (f) {
-      case 0: pinocchio::crba(model, data, Q[k]); sink = sink + data.M(0, 0); break;
-      case 1: pinocchio::nonLinearEffects(model, data, Q[k], V[k]); sink = sink + data.nle[0]; break;
-      case 2: pinocchio::aba(model, data, Q[k], V[k], T[k]); sink = sink + data.ddq[0]; break;
-      case 3: pinocchio::computeRNEADerivatives(model, data, Q[k], V[k], A[k]); sink = sink + data.dtau_dq(0, 0); break;
-      case 4: pinocchio::computeABADerivatives(model, data, Q[k], V[k], T[k]); sink = sink + data.ddq_dq(0, 0); break;
+      case 0: pinocchio::crba(model, data, q); sink = sink + data.M(0, 0); break;
+      case 1: pinocchio::nonLinearEffects(model, data, q, v); sink = sink + data.nle[0]; break;
+      case 2: pinocchio::aba(model, data, q, v, t); sink = sink + data.ddq[0]; break;
+      case 3: pinocchio::computeMinverse(model, data, q); sink = sink + data.Minv(0, 0); break;
+      case 4: pinocchio::computeRNEADerivatives(model, data, q, v, a); sink = sink + data.dtau_dq(0, 0); break;
+      case 5: pinocchio::computeABADerivatives(model, data, q, v, t); sink = sink + data.ddq_dq(0, 0); break;
     }
   };
   auto run_gen = [&](int f, int k) {
     Generated* g = gens[f];
-    const double* third = (f == 3) ? A[k].data() : T[k].data();
+    const double* third = (f == 4) ? A[k].data() : T[k].data();
     g->call(Q[k].data(), V[k].data(), third);
     sink = sink + g->out[0][0];
   };
+  auto print_list = [](const std::vector<double>& x) {
+    for (size_t i = 0; i < x.size(); ++i) std::printf("%s%.1f", i ? ", " : "", x[i]);
+  };
 
-  std::printf("{\"nq\": %d, \"nv\": %d, \"states\": %d, \"reps\": %d, \"pairs\": [", nq, nv, N, reps);
-  for (int f = 0; f < 5; ++f) {
-    // agreement
+  std::printf("{\"nq\": %d, \"nv\": %d, \"states\": %d, \"reps\": %d, \"chunk\": %d, \"loops\": %d, \"pairs\": [",
+              nq, nv, N, reps, chunk, loops);
+  for (int f = 0; f < NF; ++f) {
+    // agreement over every state
     Diff diff[3];
     for (int k = 0; k < N; ++k) {
       run_pin(f, k);
@@ -187,34 +255,57 @@ int main(int argc, char** argv) {
         case 0: diff[0].add(g->dense(0), upper(data.M)); break;
         case 1: diff[0].add(g->dense(0), data.nle); break;
         case 2: diff[0].add(g->dense(0), data.ddq); break;
-        case 3:
+        case 3: diff[0].add(g->dense(0), upper(data.Minv)); break;
+        case 4:
           diff[0].add(g->dense(0), data.dtau_dq);
           diff[1].add(g->dense(1), data.dtau_dv);
           diff[2].add(g->dense(2), upper(data.M));
           break;
-        case 4:
+        case 5:
           diff[0].add(g->dense(0), data.ddq_dq);
           diff[1].add(g->dense(1), data.ddq_dv);
           diff[2].add(g->dense(2), upper(data.Minv));
           break;
       }
     }
-    // timing: sweeps over the N states, the two sides interleaved
+    // method 1: sweeps of CHUNK states, the two sides interleaved, who goes first alternating
     std::vector<double> tp, tg;
     for (int r = 0; r < reps; ++r) {
+      const int k0 = (int)(((long long)r * chunk) % N);
+      double a = 0, b = 0;
+      for (int side = 0; side < 2; ++side) {
+        const bool pin_side = ((r + side) % 2) == 0;
+        double t0 = now_ns();
+        if (pin_side)
+          for (int k = 0; k < chunk; ++k) run_pin(f, (k0 + k) % N);
+        else
+          for (int k = 0; k < chunk; ++k) run_gen(f, (k0 + k) % N);
+        double dt = (now_ns() - t0) / chunk;
+        (pin_side ? a : b) = dt;
+      }
+      tp.push_back(a);
+      tg.push_back(b);
+    }
+    // method 2: best of LOOPS loops over all N states per side, alternating
+    double bp = 1e300, bg = 1e300;
+    for (int l = 0; l < loops; ++l) {
       double t0 = now_ns();
       for (int k = 0; k < N; ++k) run_pin(f, k);
       double t1 = now_ns();
       for (int k = 0; k < N; ++k) run_gen(f, k);
       double t2 = now_ns();
-      tp.push_back((t1 - t0) / N);
-      tg.push_back((t2 - t1) / N);
+      bp = std::min(bp, (t1 - t0) / N);
+      bg = std::min(bg, (t2 - t1) / N);
     }
     double ea = std::max(diff[0].abs, std::max(diff[1].abs, diff[2].abs));
     double er = std::max(diff[0].rel, std::max(diff[1].rel, diff[2].rel));
-    std::printf("%s{\"generated\": \"%s\", \"pinocchio\": \"%s\", \"ns_generated\": %.1f, \"ns_pinocchio\": %.1f, "
-                "\"max_abs_diff\": %.3e, \"max_rel_diff\": %.3e}",
-                f ? ", " : "", names[f], pnames[f], median(tg), median(tp), ea, er);
+    std::printf("%s{\"generated\": \"%s\", \"pinocchio\": \"%s\", \"max_abs_diff\": %.3e, \"max_rel_diff\": %.3e, "
+                "\"loops_best_ns_generated\": %.1f, \"loops_best_ns_pinocchio\": %.1f, \"sweeps_ns_generated\": [",
+                f ? ", " : "", names[f], pnames[f], ea, er, bg, bp);
+    print_list(tg);
+    std::printf("], \"sweeps_ns_pinocchio\": [");
+    print_list(tp);
+    std::printf("]}");
   }
   std::printf("], \"sink\": %.3e}\n", (double)sink);
   return 0;

@@ -905,6 +905,10 @@ def performance_section(quick=False):
         return s
     for f in files:
         d = json.loads(f.read_text())
+        if f.stem == "pinocchio_cpp" and any("portable" in r for r in d.get("rows", [])):
+            s.blocks.extend(_pinocchio_cpp_blocks(d))
+            s.data[f"bench-{f.stem}"] = d
+            continue
         rows = _bench_rows(f.stem, d)
         s.blocks.append(
             Table(
@@ -943,6 +947,53 @@ def performance_section(quick=False):
 
 def _fmt(x):
     return f"{x:.4g}" if isinstance(x, float) else str(x)
+
+
+_PCPP_COLUMNS = (("portable", "headers -O3"), ("native", "headers -O3 -march=native"), ("wheel", "wheel library"))
+
+
+def _pinocchio_cpp_blocks(d):
+    """The generated C against Pinocchio in three columns (bench/results/pinocchio_cpp.json, as recorded)."""
+    t = d.get("timing", {})
+    cols = d.get("columns", {})
+    flags = "; ".join(f"{c}: Pinocchio `{' '.join(cols.get(c, {}).get('cxx', []))}`, generated C "
+                      f"`{' '.join(cols.get(c, {}).get('cflags_generated', []))}`" for c, _ in _PCPP_COLUMNS)
+    text = (f"Generated C against Pinocchio's C++ in one process ({t.get('states', '?')} seeded states; {t.get('method', '')}; "
+            f"second method, {t.get('second_method', '')}; clock: {t.get('clock', 'wall')}). Flags, {flags}. Each cell: ns generated / ns Pinocchio = ratio "
+            "[10-90 % band of the per-sweep ratios] (best-of-loops ratio). Goals on the two header-compiled columns "
+            f"(the wheel's precompiled library is shown for comparison only).")
+    calls = cols.get("wheel", {}).get("calls_into_wheel_library")
+    if calls:
+        lib = [k for k, v in calls.items() if v]
+        hdr = [k for k, v in calls.items() if not v]
+        text += (" In the wheel column, " + (", ".join(lib) if lib else "no algorithm") + " run in the wheel's library"
+                 + ("; " + ", ".join(hdr) + " are not instantiated there for these arguments and are compiled from the "
+                    "headers into that program" if hdr else "") + " (from the program's undefined symbols).")
+    notmet = d.get("goals_not_met", [])
+    text += (" Goals not met: " + ", ".join(notmet) + "." if notmet else " Every goal is met in both header-compiled columns.")
+    if not d.get("all_methods_agree", True):
+        text += " The two timing methods disagree beyond the noise on: " + ", ".join(
+            f"{r['robot']} {r['generated']}" for r in d.get("rows", []) if not r.get("methods_agree")) + "."
+    rows = []
+    for r in d.get("rows", []):
+        cells = []
+        for c, _ in _PCPP_COLUMNS:
+            x = r.get(c, {})
+            band = x.get("ratio_p10_p90", ["?", "?"])
+            cells.append(f"{x.get('ns_generated', 0):.4g} / {x.get('ns_pinocchio', 0):.4g} = {x.get('ratio', 0):.3g} "
+                         f"[{band[0]:.3g}-{band[1]:.3g}] ({x.get('ratio_loops', 0):.3g})")
+        rows.append([f"{r['robot']}: {r['generated']} / {r['pinocchio']}", str(r.get("ops", "")), *cells,
+                     f"<= {r['goal']:g}", "yes" if r.get("meets_goal") else "no",
+                     "yes" if r.get("agree") else "no"])
+    table = Table(
+        "bench-pinocchio_cpp",
+        ["generated / Pinocchio", "SX ops", *(f"{lab}: ns / ns = ratio" for _, lab in _PCPP_COLUMNS), "goal",
+         "goal met (both header columns)", "outputs agree"],
+        rows,
+        "Benchmark pinocchio_cpp; full results in bench/results/pinocchio_cpp.json (copied to data/).",
+        "workbench bench --only pinocchio_cpp",
+    )
+    return [text, table]
 
 
 def _bench_rows(name, d):
