@@ -967,8 +967,8 @@ def _pinocchio_cpp_blocks(d):
         lib = [k for k, v in calls.items() if v]
         hdr = [k for k, v in calls.items() if not v]
         text += (" In the wheel column, " + (", ".join(lib) if lib else "no algorithm") + " run in the wheel's library"
-                 + ("; " + ", ".join(hdr) + " are not instantiated there for these arguments and are compiled from the "
-                    "headers into that program" if hdr else "") + " (from the program's undefined symbols).")
+                 + ("; " + ", ".join(hdr) + (" is" if len(hdr) == 1 else " are") + " not instantiated there for these "
+                   "arguments and compiled from the headers into that program" if hdr else "") + " (from the program's undefined symbols).")
     notmet = d.get("goals_not_met", [])
     text += (" Goals not met: " + ", ".join(notmet) + "." if notmet else " Every goal is met in both header-compiled columns.")
     if not d.get("all_methods_agree", True):
