@@ -76,7 +76,7 @@ def table(pairs, width=(60, 100)):
     lines.append("")
     lines.append(
         f"{c['proven']} proven, {c['unrefuted']} unrefuted, {c['fails']} fails, {c['inconclusive']} inconclusive"
-        f" ({len(pairs)} claims; {c['holds']} holds, {c['proven_share']:.0%} of them proven)"
+        f" ({len(pairs)} claims; {c['holds']} holds, {c['proven_share']:.1%} of them proven)"
     )
     return "\n".join(lines)
 
