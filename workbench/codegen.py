@@ -80,6 +80,7 @@ from .output import check_output_dir
 from .paths import portable_path
 
 __all__ = [
+    "cached_library",
     "MODEL_FUNCTIONS",
     "EXAMPLE_T",
     "renamed",
@@ -697,6 +698,84 @@ def cache_root(cache_dir=None):
     return Path(env) if env else Path.home() / ".cache" / "workbench"
 
 
+def cached_library(name, source, *, flags=("-O2",), args=(), key="", cache_dir=None, progress=None):
+    """A shared library ``lib<name>.so`` built once from the C text ``source`` into the cache.
+
+    The library lives in ``<root>/compiled/<name>-<hash>/`` (``root``: :func:`cache_root`), the
+    hash covering the source, the compiler, ``flags``, ``args``, CasADi's version and ``key``
+    (anything else the build depends on, e.g. a linked library's version). An existing library
+    is reused; a build goes to a temporary folder renamed into place (a concurrent build of the
+    same library loses the race harmlessly). The command is ``$CC flags -fPIC -shared source.c
+    args -o lib<name>.so -lm``, run in the temporary folder.
+
+    Parameters
+    ----------
+    name : str
+    source : str
+        The C translation unit.
+    flags, args : sequence of str
+        Compiler flags before the source; arguments after it (include folders, libraries).
+    key : str
+        Extra text for the hash.
+    cache_dir : path, optional
+    progress : str, optional
+        A line printed on stderr before a build (none when the library is cached).
+
+    Returns
+    -------
+    pathlib.Path
+        The library. Raises :class:`~workbench.errors.WorkbenchError` (one line: the compiler's
+        first error) when there is no compiler, no cache folder, or the build fails.
+    """
+    cc = _compiler()
+    root = cache_root(cache_dir) / "compiled"
+    h = hashlib.sha256(source.encode())
+    h.update(" ".join((cc, *flags, "|", *args, "|", ca.__version__, key)).encode())
+    final = root / f"{name}-{h.hexdigest()[:24]}"
+    lib = final / f"lib{name}.so"
+    if lib.exists():
+        return lib
+    work = _build_folder(root, name)
+    try:
+        src = work / f"{name}.c"
+        src.write_text(source)
+        if progress:
+            import sys
+
+            print(progress, file=sys.stderr)
+        cmd = [cc, *flags, "-fPIC", "-shared", str(src), *args, "-o", str(work / lib.name), "-lm"]
+        r = subprocess.run(cmd, capture_output=True, text=True, cwd=work)
+        if r.returncode != 0:
+            msg = next((ln for ln in r.stderr.splitlines() if "error" in ln), None) or (r.stderr.strip().splitlines() or ["?"])[0]
+            raise WorkbenchError(f"compiling {name} failed: {msg.strip()}")
+        work = _publish(work, final, lib)
+    finally:
+        if work is not None:
+            shutil.rmtree(work, ignore_errors=True)
+    return lib
+
+
+def _build_folder(root, name):
+    """A fresh temporary build folder ``root/.<name>-*`` (one line on error)."""
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        return Path(tempfile.mkdtemp(prefix=f".{name}-", dir=root))
+    except OSError as exc:
+        raise WorkbenchError(f"cannot use cache folder {root}: {exc.strerror or exc}") from None
+
+
+def _publish(work, final, lib):
+    """Rename the build folder ``work`` to ``final``; None when it moved, else ``work`` (to be
+    removed: another process published ``lib`` first). Raises when neither happened."""
+    try:
+        os.rename(work, final)
+        return None
+    except OSError:
+        if not lib.exists():  # lost a race only if the other process succeeded
+            raise
+        return work
+
+
 def _compiler():
     cc = os.environ.get("CC", "gcc")
     if shutil.which(cc) is None:
@@ -845,11 +924,7 @@ def compiled(fun, *, cache_dir=None, opt=None, jac_wrt=None, progress=True, jaco
         _jacobian_wrt(fun, jac_wrt)  # checks the input name before any work
     flags = (level,) + _COMPILE_FLAGS
     root = cache_root(cache_dir) / "compiled"
-    try:
-        root.mkdir(parents=True, exist_ok=True)
-        work = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=root))
-    except OSError as exc:
-        raise WorkbenchError(f"cannot use cache folder {root}: {exc.strerror or exc}") from None
+    work = _build_folder(root, name)
     try:
         src = _generate_sources({name: fun}, work, name=name, with_jacobians=jac_wrt is None and jacobian, jac_wrt=jac_wrt)
         h = hashlib.sha256(src.read_bytes())
@@ -860,12 +935,7 @@ def compiled(fun, *, cache_dir=None, opt=None, jac_wrt=None, progress=True, jaco
         if not lib.exists():
             cmd = [cc, *flags, str(src), "-o", str(work / f"lib{name}.so"), "-lm"]
             _run_compiler(cmd, name, src.stat().st_size, level, progress)
-            try:
-                os.rename(work, final)
-                work = None
-            except OSError:
-                if not lib.exists():  # lost a race only if the other process succeeded
-                    raise
+            work = _publish(work, final, lib)
     finally:
         if work is not None:
             shutil.rmtree(work, ignore_errors=True)

@@ -20,12 +20,9 @@ and compiler into :func:`workbench.codegen.cache_root` ``/compiled/mujoco_loop-<
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import math
 import os
 import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +35,7 @@ LOOP_C = r"""
 #include <math.h>
 #include <string.h>
 #include <mujoco/mujoco.h>
-#include "wb_mujoco_step.c"
+/* the generated controller_step is prepended to this text (build_loop) */
 
 typedef long long ll;
 
@@ -110,7 +107,7 @@ def build_loop(step_fun):
     import casadi as ca
     import mujoco
 
-    from .codegen import cache_root
+    from .codegen import cached_library
 
     cc = shutil.which(os.environ.get("CC", "gcc"))
     pkg = Path(mujoco.__file__).resolve().parent
@@ -118,43 +115,19 @@ def build_loop(step_fun):
     libs = sorted(pkg.glob("libmujoco.so*"))
     if cc is None or not (inc / "mujoco" / "mujoco.h").is_file() or not libs:
         return "no C compiler or no MuJoCo headers and library in the mujoco package"
+    cg = ca.CodeGenerator("wb_mujoco_step.c", {"with_header": False})
+    cg.add(step_fun)
     try:
-        root = cache_root() / "compiled"
-        root.mkdir(parents=True, exist_ok=True)
-        work = Path(tempfile.mkdtemp(prefix=".mujoco_loop-", dir=root))
-    except (OSError, WorkbenchError) as exc:
-        return f"no compile cache ({exc})"
-    try:
-        cg = ca.CodeGenerator("wb_mujoco_step.c", {"with_header": False})
-        cg.add(step_fun)
-        cg.generate(str(work) + os.sep)
-        (work / "loop.c").write_text(LOOP_C)
-        h = hashlib.sha256((work / "wb_mujoco_step.c").read_bytes() + LOOP_C.encode())
-        h.update(f"{cc} {mujoco.__version__} {ca.__version__} {libs[-1].name}".encode())
-        final = root / f"mujoco_loop-{h.hexdigest()[:24]}"
-        lib = final / "libwb_mujoco_loop.so"
-        if lib in _LIBS:
-            return _LIBS[lib]
-        if not lib.exists():
-            cmd = [cc, "-O2", "-fPIC", "-shared", str(work / "loop.c"), "-I", str(inc), "-I", str(work), "-o",
-                   str(work / lib.name), str(libs[-1]), f"-Wl,-rpath,{pkg}", "-lm"]
-            r = subprocess.run(cmd, capture_output=True, text=True)
-            if r.returncode != 0:
-                return f"the loop's C did not compile: {(r.stderr.strip().splitlines() or ['?'])[0]}"
-            try:
-                os.rename(work, final)
-                work = None
-            except OSError:
-                if not lib.exists():
-                    raise
+        lib = cached_library("wb_mujoco_loop", cg.dump() + LOOP_C, args=("-I", str(inc), str(libs[-1]), f"-Wl,-rpath,{pkg}"),
+                             key=f"{mujoco.__version__} {libs[-1].name}")
+    except WorkbenchError as exc:
+        return f"the loop's C did not compile or has no cache ({exc})"
+    if lib not in _LIBS:
         try:
             _LIBS[lib] = FusedLoop(lib)
         except (OSError, AttributeError) as exc:
             return f"the loop's library did not load ({exc})"
-        return _LIBS[lib]
-    finally:
-        if work is not None:
-            shutil.rmtree(work, ignore_errors=True)
+    return _LIBS[lib]
 
 
 def _p(a):

@@ -44,12 +44,6 @@ work arrays of ``controller_step`` and the stages are allocated once per call).
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -217,17 +211,14 @@ _ARGTYPES = ([ctypes.c_int] * 8 + [_D, _I, _I, ctypes.c_double, ctypes.c_int] + 
              + [_D] * 4 + [ctypes.c_int] + [_D] * 7 + [ctypes.c_double] * 4 + [ctypes.c_long] + [_D, _L])
 
 
-def _sources(step_fun, rhs_fun, folder):
-    """``wb_loop.c``: the generated ``controller_step`` and ``wb_plant_rhs``, then :data:`DRIVER`."""
-    gen = ca.CodeGenerator("wb_loop.c", {"with_header": False, "casadi_real": "double"})
+def _source(step_fun, rhs_fun):
+    """The C text: the generated ``controller_step`` and ``wb_plant_rhs``, then :data:`DRIVER`."""
     if step_fun.name() != "controller_step":
         raise WorkbenchError(f"internal: the fused loop needs controller_step, got {step_fun.name()}")
+    gen = ca.CodeGenerator("wb_loop.c", {"with_header": False, "casadi_real": "double"})
     gen.add(step_fun)
     gen.add(rhs_fun)
-    text = gen.dump() + DRIVER
-    path = Path(folder) / "wb_loop.c"
-    path.write_text(text)
-    return path
+    return gen.dump() + DRIVER
 
 
 class FusedLoop:
@@ -270,45 +261,11 @@ class FusedLoop:
                                                "rejected_steps": int(stats[2]), "rhs_calls": int(stats[3])}
 
 
-def _compile(step_fun, rhs_fun, cache_dir=None, progress=True):
-    from .codegen import cache_root
+def _compile(step_fun, rhs_fun):
+    from .codegen import cached_library
 
-    cc = os.environ.get("CC", "gcc")
-    if shutil.which(cc) is None:
-        raise WorkbenchError(f"C compiler {cc!r} not found (set $CC)")
-    flags = ("-O2", "-fPIC", "-shared")
-    root = cache_root(cache_dir) / "compiled"
-    try:
-        root.mkdir(parents=True, exist_ok=True)
-        work = Path(tempfile.mkdtemp(prefix=".wb_loop-", dir=root))
-    except OSError as exc:
-        raise WorkbenchError(f"cannot use cache folder {root}: {exc.strerror or exc}") from None
-    try:
-        src = _sources(step_fun, rhs_fun, work)
-        h = hashlib.sha256(src.read_bytes())
-        h.update(" ".join((cc,) + flags).encode())
-        h.update(ca.__version__.encode())
-        final = root / f"wb_loop-{h.hexdigest()[:24]}"
-        lib = final / "libwb_loop.so"
-        if not lib.exists():
-            if progress:
-                import sys
-
-                print(f"workbench: compiling the sampled-data loop ({src.stat().st_size // 1024} kB of C) ...", file=sys.stderr)
-            out = subprocess.run([cc, *flags, str(src), "-o", str(work / "libwb_loop.so"), "-lm"], capture_output=True, text=True)
-            if out.returncode != 0:
-                msg = (out.stderr.strip().splitlines() or ["(no message)"])[-1]
-                raise WorkbenchError(f"compiling the sampled-data loop failed: {msg}")
-            try:
-                os.rename(work, final)
-                work = None
-            except OSError:
-                if not lib.exists():
-                    raise
-    finally:
-        if work is not None:
-            shutil.rmtree(work, ignore_errors=True)
-    return lib
+    src = _source(step_fun, rhs_fun)
+    return cached_library("wb_loop", src, progress=f"workbench: compiling the sampled-data loop ({len(src) // 1024} kB of C) ...")
 
 
 def fused_loop(design, step_fun, pl):
