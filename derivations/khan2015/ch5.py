@@ -471,7 +471,7 @@ def _poles_cond(label, A):
         p = ct.poles(sys)
         return float(np.max(p.real)), {"poles": sorted(p.real.tolist())}
 
-    return Cond(label, f, "<", 0.0, hurwitz=A)  # equivalent: A Hurwitz (LMI certificate)
+    return Cond(label, f, "<", 0.0, hurwitz=A)  # equivalent: A Hurwitz (decided exactly: routh-hurwitz certificate)
 
 
 def _lyap_cond(label, A):

@@ -455,7 +455,7 @@ def _poles_cond(label, A):
         p = ct.poles(ct.ss(A, np.zeros((A.shape[0], 1)), np.eye(A.shape[0]), 0))
         return float(np.max(p.real)), {"poles": sorted(p.real.tolist())}
 
-    return Cond(label, f, "<", 0.0, hurwitz=A)  # equivalent: A Hurwitz (LMI certificate)
+    return Cond(label, f, "<", 0.0, hurwitz=A)  # equivalent: A Hurwitz (decided exactly: routh-hurwitz certificate)
 
 
 def _observer_claims():
