@@ -505,17 +505,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
             sb.set_res(0, memoryview(TC[k]))
             sb.set_res(1, memoryview(Z[k + 1]))
             srun()
-            a = TA[k]
-            src = TC[k - dl] if k >= dl else TC[0]
-            if umax is not None:
-                np.clip(src, -umax, umax, out=a)
-            else:
-                a[:] = src
-            if rl is not None and k > 0:
-                np.clip(a, TA[k - 1] - rl, TA[k - 1] + rl, out=a)
-            v = float(np.dot(a, a)) + float(np.dot(Z[k + 1], Z[k + 1]))
-            if not v <= bound2:
-                raise sp.Diverged(ts[k], "the torque or the controller state is " + ("not finite" if not math.isfinite(v) else f"beyond {sp.DIVERGED:g}"))
+            a = sp.apply_actuator(k, TC, TA, Z, dl, umax, rl, ts)
             if plant.identity:
                 frc[:] = a
             else:

@@ -90,7 +90,7 @@ import numpy as np
 from .errors import WorkbenchError
 
 __all__ = ["SampledDataWarning", "TABLES", "KEYS", "DEFAULTS", "resolve_settings", "table_errors", "settings_given",
-           "run_sampled", "SETTING_TARGETS", "DIVERGED", "held_signals", "actuator_limits", "sample_events", "Sensor",
+           "run_sampled", "SETTING_TARGETS", "DIVERGED", "apply_actuator", "held_signals", "actuator_limits", "sample_events", "Sensor",
            "compiled_step", "reference_function", "mapped", "stability_warnings", "Diverged"]
 
 #: The sampled-data tables and their keys.
@@ -668,18 +668,7 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
                     sb.set_res(0, memoryview(TC[k]))
                     sb.set_res(1, memoryview(Z[k + 1]))
                     srun()
-                    zn_a = Z[k + 1]
-                    src = TC[k - d] if k >= d else TC[0]
-                    a = TA[k]
-                    if umax is not None:
-                        np.clip(src, -umax, umax, out=a)
-                    else:
-                        a[:] = src
-                    if rl is not None and k > 0:
-                        np.clip(a, TA[k - 1] - rl, TA[k - 1] + rl, out=a)
-                    v = float(np.dot(a, a)) + float(np.dot(zn_a, zn_a))
-                    if not v <= bound2:
-                        raise _Diverged(ts[k], "the torque or the controller state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
+                    a = apply_actuator(k, TC, TA, Z, d, umax, rl, ts)
                     Ptau[:] = a
                 if i + 1 == n_ev:
                     break
@@ -711,6 +700,26 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
     info = {"status": status, "stats": stats, "backend": kind, "wall": wall, "wall_build": wall_build,
             "warnings": warn, "n_samples": K, "last_sample": k_cur}
     return sig, samples, info
+
+
+def apply_actuator(k, TC, TA, Z, delay, umax, rl, ts):
+    """Sample ``k``'s applied torque ``TA[k]`` from the commands ``TC`` (module docstring: the command
+    of ``delay`` samples ago, saturated to ``umax``, then rate limited by ``rl`` per sample), written
+    in place and returned; raises :class:`Diverged` (at ``ts[k]``) when it or the controller's next
+    state ``Z[k + 1]`` is not finite or beyond :data:`DIVERGED`."""
+    src = TC[k - delay] if k >= delay else TC[0]
+    a = TA[k]
+    if umax is not None:
+        np.clip(src, -umax, umax, out=a)
+    else:
+        a[:] = src
+    if rl is not None and k > 0:
+        np.clip(a, TA[k - 1] - rl, TA[k - 1] + rl, out=a)
+    zn = Z[k + 1]
+    v = float(np.dot(a, a)) + float(np.dot(zn, zn))
+    if not v <= DIVERGED * DIVERGED:
+        raise _Diverged(ts[k], "the torque or the controller state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
+    return a
 
 
 def _run_fused(loop, robot, s, sensor, ev, ev_k, ev_g, QR, umax, rl, pstep, P, tau_off, x, Z, Y, YD, TC, TA, XG,
