@@ -35,18 +35,9 @@ from .errors import WorkbenchError
 from .model.robots import Robot, known_robots, load_robot, register_robot
 
 
-def _alias_model_modules():
-    """``workbench.<name>`` -> ``workbench.model.<name>`` (the same module object)."""
-    import importlib
-    import sys
+from . import compat as _compat
 
-    for name in ("robots", "spatial", "dynamics", "symbolic", "regressor", "properties", "closed_form", "point_masses"):
-        mod = importlib.import_module(f"{__name__}.model.{name}")
-        sys.modules.setdefault(f"{__name__}.{name}", mod)
-        globals().setdefault(name, mod)
-
-
-_alias_model_modules()
+_compat.install(__name__)  # old import paths (workbench.simulation, ...) -> the moved modules
 
 
 def run_scenario(name_or_path, **kwargs):
@@ -74,7 +65,7 @@ def __getattr__(name):
     """Lazy ``workbench.sweep``: the module :mod:`workbench.sweep`, callable as
     ``wb.sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client=None)``
     (and holding ``wb.sweep.uniform``, ``wb.sweep.normal``, ...). Imported on first use."""
-    if name in ("sweep", "worst_case"):
+    if name in ("sweep", "worst_case") or name in _compat.MOVED:
         import importlib
 
         return importlib.import_module(f"workbench.{name}")

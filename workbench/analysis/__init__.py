@@ -1,0 +1,1 @@
+"""Analysis of a design: observer gains, poles and peaking, linearization, sampling-rate limits."""

@@ -1,0 +1,1 @@
+"""The closed loop: plant + measurement + observer + controller + disturbance, designs and scenarios."""

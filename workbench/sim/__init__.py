@@ -1,0 +1,1 @@
+"""Simulation: continuous runs on the generated C, sampled-data runs, MuJoCo, sweeps and worst case."""
