@@ -111,7 +111,8 @@ def test_design_cli_rounds_round_off_and_says_hamiltonian_once():
 
 
 def test_compare_reports_detects_stale_data_and_tolerates_round_off(tmp_path):
-    from workbench.report import _split_machine, compare_reports
+    from workbench.report import compare_reports
+    from workbench.report.document import _split_machine
 
     a, b = tmp_path / "a", tmp_path / "b"
     for d in (a, b):

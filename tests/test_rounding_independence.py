@@ -117,7 +117,7 @@ def test_canonical_eigvec_of_a_repeated_eigenvalue(seed):
 
 
 def test_check_compares_printed_numbers_to_their_last_digit():
-    from workbench.report import _diff, _same_text
+    from workbench.report.document import _diff, _same_text
 
     # one unit in the last printed digit: a value at a rounding boundary, the same result
     assert _same_text("26.8 N m, 5.65e-08 rad/s", "26.8 N m, 5.66e-08 rad/s")

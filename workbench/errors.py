@@ -38,6 +38,6 @@ def atomic_output_dir(target, *, command=None, merge=False):
     :func:`workbench.output.output_dir` (a user's files are never deleted or
     overwritten; every written folder holds a ``.workbench-output.json`` manifest).
     """
-    from .output import output_dir
+    from .io.output import output_dir
 
     return output_dir(target, command=command, merge=merge)

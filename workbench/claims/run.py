@@ -17,7 +17,7 @@ import sys
 
 import click
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["check_command", "run_check"]
 
@@ -35,7 +35,7 @@ def _worker(args):
     """Evaluate the claims with the given ids in a fresh process (claims hold SX, not picklable);
     each finished id is put on the queue ``q`` (progress)."""
     source, ids, q = args
-    from .claims import load_claims
+    from .sources import load_claims
 
     wanted = set(ids)
     out = []
@@ -49,7 +49,7 @@ def _worker(args):
 
 def default_source():
     """The project's default study (``[tool.workbench] study`` of ``pyproject.toml``)."""
-    from .report import default_study
+    from ..report import default_study
 
     s = default_study()
     if not s:
@@ -73,7 +73,7 @@ def run_check(source=None, only=None, jobs=1, progress=None):
 
     ``progress(done, total)`` is called after every claim (also from the worker processes).
     """
-    from .claims import load_claims
+    from .sources import load_claims
 
     source = source or default_source()
     claims = load_claims(source)
@@ -150,7 +150,7 @@ class _CheckProgress:
 @click.option("--jobs", default=None, type=click.IntRange(1, 64), help="worker processes (same verdicts); default: 2 on a multi-core machine for sources of 40 claims or more, else 1")
 def check_command(source, only, as_json, fail_on_fails, jobs):
     """Compute a verdict (holds / fails / inconclusive) for every claim of a derivation; holds are proven (with a certificate) or unrefuted."""
-    from .claims import table, to_json
+    from .reporting import table, to_json
 
     bar = _CheckProgress()
     try:

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .components import KINDS, Controller, Disturbance, Observer, Reference, by_kind
-from .components.base import Component
-from .errors import WorkbenchError
+from ..components import KINDS, Controller, Disturbance, Observer, Reference, by_kind
+from ..components.base import Component
+from ..errors import WorkbenchError
 
 __all__ = ["Design", "load_design", "design_from_scenario", "component_from_table", "COMPONENT_ROLES"]
 
@@ -93,7 +93,7 @@ class Design:
     mujoco: dict | None = None
 
     def __post_init__(self):
-        from .model.robots import Robot, load_robot
+        from ..model.robots import Robot, load_robot
 
         if not isinstance(self.robot, Robot):
             self.robot = load_robot(self.robot)
@@ -115,13 +115,13 @@ class Design:
         if bad:
             raise WorkbenchError(f"design {self.name}: unknown solver key(s) {', '.join(sorted(bad))}")
         if self.sampling is not None or self.sensor is not None or self.actuator is not None:
-            from .sampled import table_errors
+            from ..sampled import table_errors
 
             errors = table_errors({"sampling": self.sampling, "sensor": self.sensor, "actuator": self.actuator}, self.robot.nv)
             if errors:
                 raise WorkbenchError(f"design {self.name}: " + "; ".join(errors))
         if self.plant is not None or self.mujoco is not None:
-            from .mujoco_plant import plant_kind
+            from ..mujoco_plant import plant_kind
 
             plant_kind(self, {})  # one line on a wrong kind or option
         self._cl = None
@@ -182,26 +182,26 @@ class Design:
     def discretize(self, method="euler", *, substeps=1):
         """The controller and observer as a fixed-rate ``controller_step``
         (:func:`workbench.discrete.discretize`; a :class:`workbench.DiscreteController`)."""
-        from .discrete import discretize
+        from ..discrete import discretize
 
         return discretize(self, method, substeps=substeps)
 
     def rate_limits(self, rate=None, *, samples=None, substeps=1, delay=0):
         """The largest stable period per step method, of the observer and of the sampled-data
         loop (and the noise gain at ``rate``): :func:`workbench.rates.rate_limits`."""
-        from .rates import rate_limits
+        from ..rates import rate_limits
 
         return rate_limits(self, rate, samples=samples, substeps=substeps, delay=delay)
 
     def linearize(self, t=0.0, x=None):
         """The closed loop linearized about the reference at ``t`` (or about ``x``) as a
         ``control.StateSpace``: :func:`workbench.rates.linearize`."""
-        from .rates import linearize
+        from ..rates import linearize
 
         return linearize(self, t, x)
 
     def _repr_html_(self):
-        from .display import design_html
+        from ..report.display import design_html
 
         return design_html(self)
 
@@ -226,7 +226,7 @@ def _positive(v, what):
 # ---------------------------------------------------------------------------
 def load_design(path):
     """The :class:`Design` of a design file (a module with ``design()``)."""
-    from .files import load_module
+    from ..io.files import load_module
 
     mod = load_module(path, what="design file")
     if not hasattr(mod, "design") or not callable(mod.design):
@@ -254,7 +254,7 @@ def component_from_table(role, table, *, base=None, where=""):
     returning one, or a plain law (then the table's other entries are its parameters).
     Returns ``(component, {name: value})``.
     """
-    from .files import load_object
+    from ..io.files import load_object
 
     cls = COMPONENT_ROLES[role]
     table = dict(table)
@@ -327,7 +327,7 @@ def _call_factory(factory, table, base, what):
 
 def design_from_scenario(sc):
     """A :class:`Design` from a loaded, validated scenario dict (:mod:`workbench.scenarios`)."""
-    from .model.robots import load_robot
+    from ..model.robots import load_robot
 
     name = sc.get("name", "scenario")
     where = f"scenario {name}: "
@@ -392,9 +392,9 @@ def design_from_scenario(sc):
 
 
 def _vec(v, what):
-    from .closed_loop import _numeric
+    from .parameters import numeric_value
 
-    a = _numeric(v)
+    a = numeric_value(v)
     if a is None:
         raise WorkbenchError(f"{what} must be numeric, got {v!r}")
     return float(v) if np.ndim(v) == 0 else a.ravel()  # a scalar stays a scalar: it broadcasts
@@ -407,7 +407,7 @@ def apply_nominal(robot, nominal):
         return robot
     import pinocchio as pin
 
-    from .model.robots import Robot
+    from ..model.robots import Robot
 
     bad = set(nominal) - {"masses", "payload"}
     if bad:

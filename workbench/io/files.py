@@ -11,14 +11,14 @@ import importlib.util
 import sys
 from pathlib import Path
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["load_module", "load_object", "project_root", "project_config"]
 
 
 def project_root():
     """The repository folder (the parent of the ``workbench`` package)."""
-    return Path(__file__).resolve().parent.parent
+    return Path(__file__).resolve().parents[2]
 
 
 _CONFIG_CACHE = {}

@@ -33,216 +33,13 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .components.base import Context, Controller, Disturbance, Observer, ParamDict, Reference
-from .errors import WorkbenchError, check_vector
+from ..components.base import Context, Controller, Disturbance, Observer, ParamDict, Reference
+from ..errors import WorkbenchError, check_vector
+from .parameters import BLOCKS, ParameterVector, numeric_value
+from .plant import difference, difference_np, forward_dynamics, from_coordinates, qdot_of, true_model, true_pi
 
-__all__ = ["ClosedLoop", "ParameterVector", "true_model", "build_closed_loop", "difference", "BLOCKS"]
-
-BLOCKS = ("controller", "observer", "disturbance", "reference", "plant", "saturation")
-
-
-class ParameterVector:
-    """The named parameter vector of a closed loop: ``param_layout`` of ``"block.name"``
-    entries, ``blocks``, defaults ``p0``."""
-
-    @property
-    def np(self):
-        return sum(s for _, s in self.param_layout)
-
-    @staticmethod
-    def _slices(layout):
-        out, k = {}, 0
-        for name, size in layout:
-            out[name] = slice(k, k + size)
-            k += size
-        return out
-
-    def param_slices(self):
-        """``{"block.name": slice}`` of the parameter vector."""
-        return self._slices(self.param_layout)
-
-    def check_value(self, key, value):
-        """Bounds of parameter ``key`` (``"block.name"``): an error string or None."""
-        return None
-
-    def pack_params(self, values=None, base=None, *, where=""):
-        """Parameter vector from a nested dict ``{block: {name: value}}`` over ``base`` (default p0).
-
-        Every unknown name, non-numeric value, wrong size and bound violation is collected and
-        reported in one :class:`WorkbenchError`. A scalar broadcasts to a parameter's size.
-        """
-        p = np.array(self.p0 if base is None else base, dtype=float)
-        sl = self.param_slices()
-        errors = []
-        for block, entries in (values or {}).items():
-            if block not in self.blocks:
-                errors.append(f"unknown parameter block {block!r} (known: {', '.join(self.blocks)})")
-                continue
-            if not isinstance(entries, dict):
-                errors.append(f"parameter block {block!r} must be a table of named values")
-                continue
-            for name, value in entries.items():
-                key = f"{block}.{name}"
-                if key not in sl:
-                    known = ", ".join(k.split(".", 1)[1] for k in sl if k.startswith(block + ".")) or "(none)"
-                    errors.append(f"unknown parameter {key!r} (known in {block}: {known})")
-                    continue
-                s = sl[key]
-                size = s.stop - s.start
-                v = _numeric(value)
-                if v is None:
-                    errors.append(f"parameter {key} must be numeric, got {value!r}")
-                    continue
-                v = v.ravel(order="F")
-                if v.size == 1 and size > 1:
-                    v = np.full(size, float(v[0]))
-                if v.size != size:
-                    errors.append(f"parameter {key} must have {size} entries, got {v.size}")
-                    continue
-                bad = self.check_value(key, v)
-                if bad:
-                    errors.append(bad)
-                    continue
-                p[s] = v
-        if errors:
-            raise WorkbenchError((where + ": " if where else "") + "; ".join(errors))
-        return p
-
-    def block_vector(self, block, p=None):
-        """The entries of ``block`` in declaration order, flattened: the ``p`` input of
-        ``controller_fn`` / ``observer_fn`` (and of the bundle's ``controller`` / ``observer``),
-        taken from the closed loop's vector ``p`` (default :attr:`p0`)."""
-        if block not in self.blocks:
-            raise WorkbenchError(f"unknown parameter block {block!r} (known: {', '.join(self.blocks)})")
-        p = self.p0 if p is None else np.asarray(p, dtype=float)
-        sl = self.param_slices()
-        return np.concatenate([p[sl[f"{block}.{k}"]] for k, _ in self.blocks[block]] or [np.zeros(0)])
-
-    def block_values(self, block, p=None):
-        """``{name: numpy array}`` of ``block`` in ``p`` (default :attr:`p0`)."""
-        if block not in self.blocks:
-            raise WorkbenchError(f"unknown parameter block {block!r} (known: {', '.join(self.blocks)})")
-        p = self.p0 if p is None else np.asarray(p, dtype=float)
-        sl = self.param_slices()
-        return {k: p[sl[f"{block}.{k}"]].copy() for k, _ in self.blocks[block]}
-
-    def unpack_params(self, p):
-        """Nested dict ``{block: {name: list}}`` of a parameter vector."""
-        out = {}
-        for key, s in self.param_slices().items():
-            block, name = key.split(".", 1)
-            out.setdefault(block, {})[name] = [float(v) for v in np.asarray(p, dtype=float)[s]]
-        return out
-
-    def theta_true(self, p=None):
-        """The true plant's relative body errors ``plant.theta`` of ``p``."""
-        p = self.p0 if p is None else np.asarray(p, dtype=float)
-        return p[self.param_slices()["plant.theta"]].copy()
-
-
-def _numeric(value):
-    """``value`` as a float array, or None when it is not numeric (strings and bools are not)."""
-    def ok(v):
-        if isinstance(v, (list, tuple)):
-            return all(ok(u) for u in v)
-        if isinstance(v, np.ndarray):
-            return v.dtype.kind in "iuf"
-        return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-
-    if not ok(value):
-        return None
-    try:
-        return np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError):
-        return None
-
-
-def difference(robot, q0, q1):
-    """``q1 (-) q0`` on the configuration manifold (Pinocchio's ``difference``), SX, size nv.
-
-    ``q1 - q0`` for revolute and prismatic joints; the angle of ``R(q0)^T R(q1)`` for a
-    continuous joint stored as ``(cos, sin)``.
-    """
-    if robot.nq == robot.nv:
-        return q1 - q0
-    kin = robot.symbolic().kinematics
-    out = []
-    for j in kin.joints:
-        a, b = q0[j.idx_q : j.idx_q + j.nq], q1[j.idx_q : j.idx_q + j.nq]
-        if j.kind == "continuous":
-            out.append(ca.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1]))
-        else:
-            out.append(b[0] - a[0])
-    return ca.vertcat(*out)
-
-
-def from_coordinates(robot, x):
-    """The configuration of joint coordinates ``x`` (nv): ``integrate(neutral, x)``."""
-    if robot.nq == robot.nv:
-        return x
-    kin = robot.symbolic().kinematics
-    out = []
-    for j in kin.joints:
-        d = x[j.idx_v]
-        out += [ca.cos(d), ca.sin(d)] if j.kind == "continuous" else [d]
-    return ca.vertcat(*out)
-
-
-def qdot_of(robot, q, v):
-    """``dq/dt = T(q) v`` (nq), with a constraint-stabilising term for continuous joints.
-
-    For a joint stored as ``(c, s)``: ``d/dt (c, s) = v (-s, c) + k (1 - c^2 - s^2)(c, s)``
-    with ``k = 10`` 1/s, so that rounding does not drift off the unit circle.
-    """
-    if robot.nq == robot.nv:
-        return v
-    kin = robot.symbolic().kinematics
-    out = []
-    for j in kin.joints:
-        if j.kind == "continuous":
-            c, s = q[j.idx_q], q[j.idx_q + 1]
-            w, k = v[j.idx_v], 10.0 * (1 - c * c - s * s)
-            out += [-s * w + k * c, c * w + k * s]
-        else:
-            out.append(v[j.idx_v])
-    return ca.vertcat(*out)
-
-
-def _point_mass_pi(robot):
-    """Dynamic parameters (10, about the tip joint's frame) of a 1 kg point at the tip frame."""
-    import pinocchio as pin
-
-    frame = robot.model.frames[robot.tip_id]
-    c = np.asarray(frame.placement.translation)
-    inertia = pin.Inertia(1.0, c, np.zeros((3, 3)))
-    return int(frame.parentJoint), np.asarray(inertia.toDynamicParameters())
-
-
-def true_model(robot, theta, payload=None):
-    """``M(q), h(q, qd)`` builders of the true plant (module docstring).
-
-    Parameters
-    ----------
-    theta : SX or array_like
-        Relative error of every body's inertial parameters (one entry per body).
-    payload : SX or float, optional
-        Point mass (kg) at the tip frame's origin.
-    """
-    pi = true_pi(robot, theta, payload)
-    symi = robot.symbolic("inertial")
-    return (lambda q: symi.M(q, pi)), (lambda q, qd: symi.h(q, qd, pi))
-
-
-def true_pi(robot, theta, payload=None):
-    """The true plant's dynamic parameters ``pi_b (1 + theta_b)`` (+ the payload's)."""
-    pi0 = robot.symbolic().pi
-    nb = robot.model.njoints - 1
-    pis = [ca.DM(pi0[10 * b : 10 * b + 10]) * (1 + theta[b]) for b in range(nb)]
-    if payload is not None:
-        jid, ppi = _point_mass_pi(robot)
-        if jid >= 1:
-            pis[jid - 1] = pis[jid - 1] + payload * ca.DM(ppi)
-    return ca.vertcat(*pis)
+__all__ = ["ClosedLoop", "ParameterVector", "true_model", "build_closed_loop", "difference", "BLOCKS",
+           "true_pi", "forward_dynamics", "from_coordinates", "qdot_of", "difference_np"]
 
 
 @dataclass
@@ -330,9 +127,9 @@ class ClosedLoop(ParameterVector):
         n, nq = self.robot.nv, self.robot.nq
         errors = []
         states = dict(states or {})
-        if np.ndim(q0) == 0 and nq == n and _numeric(q0) is not None:  # a scalar (not a list) broadcasts
+        if np.ndim(q0) == 0 and nq == n and numeric_value(q0) is not None:  # a scalar (not a list) broadcasts
             q0 = np.full(nq, float(q0))
-        if np.ndim(qd0) == 0 and _numeric(qd0) is not None:
+        if np.ndim(qd0) == 0 and numeric_value(qd0) is not None:
             qd0 = np.full(n, float(qd0))
         try:
             q0 = check_vector(f"{where} q", q0, nq)
@@ -356,7 +153,7 @@ class ClosedLoop(ParameterVector):
                     val = (q0 if d == "q" else qd0).copy()
                     if name + "_offset" in states:
                         used.add(name + "_offset")
-                        v = _numeric(states[name + "_offset"])
+                        v = numeric_value(states[name + "_offset"])
                         if v is None or v.size not in (1, size):
                             errors.append(f"{where} {name}_offset must be numeric with {size} entries, got {states[name + '_offset']!r}")
                         else:
@@ -366,7 +163,7 @@ class ClosedLoop(ParameterVector):
                     val = np.array(d, dtype=float)
                 if name in states:
                     used.add(name)
-                    v = _numeric(states[name])
+                    v = numeric_value(states[name])
                     if v is None or v.size not in (1, size):
                         errors.append(f"{where} {name} must be numeric with {size} entries, got {states[name]!r}")
                     else:
@@ -381,18 +178,6 @@ class ClosedLoop(ParameterVector):
         if errors:
             raise WorkbenchError("; ".join(errors))
         return np.concatenate(parts)
-
-
-def difference_np(robot, q):
-    """Joint coordinates of a configuration (angles of continuous joints)."""
-    kin = robot.symbolic().kinematics
-    out = []
-    for j in kin.joints:
-        if j.kind == "continuous":
-            out.append(np.arctan2(q[j.idx_q + 1], q[j.idx_q]))
-        else:
-            out.append(q[j.idx_q])
-    return np.asarray(out)
 
 
 # ---------------------------------------------------------------------------
@@ -507,7 +292,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     -------
     ClosedLoop
     """
-    from . import references as refs
+    from ..components import references as refs
 
     if not isinstance(controller, Controller):
         raise WorkbenchError(f"controller must be a workbench.Controller, got {type(controller).__name__}")
@@ -682,15 +467,6 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     cl.p0 = base
     cl.p0 = cl.pack_params(params or {})
     return cl
-
-
-def forward_dynamics(robot, q, qd, tau, pi):
-    """``qdd`` of the plant with dynamic parameters ``pi``: ABA when the model has it, else ``M \\ (tau - h)``."""
-    symi = robot.symbolic("inertial")
-    aba = getattr(symi, "aba", None)
-    if aba is not None:
-        return aba(q, qd, tau, pi)
-    return ca.solve(symi.M(q, pi), tau - symi.h(q, qd, pi))
 
 
 def _stacked(name, layout):

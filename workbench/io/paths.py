@@ -13,7 +13,7 @@ from pathlib import Path
 __all__ = ["PROJECT_ROOT", "portable_path"]
 
 #: The checkout (the folder holding ``workbench/``, ``urdf/``, ``derivations/``).
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
 
 
 def portable_path(path):

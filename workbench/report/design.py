@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import WorkbenchError
-from .report import Figure, Section, Table
+from ..errors import WorkbenchError
+from .document import Figure, Section, Table
 
 __all__ = ["design_sections", "build_design_report"]
 
@@ -57,14 +57,14 @@ def claims_section(design):
     if not design.source:
         s.blocks.append("The design has no file: no claims.")
         return s
-    from .files import load_module
+    from ..io.files import load_module
 
     mod = load_module(design.source, what="design file")
     if not hasattr(mod, "claims"):
         s.blocks.append("The design file has no claims().")
         return s
-    from .check import run_check
-    from .claims import record
+    from ..claims.run import run_check
+    from ..claims import record
 
     pairs = run_check(source=str(design.source))
     recs = [record(c, v) for c, v in pairs]
@@ -77,7 +77,7 @@ def claims_section(design):
 
 
 def simulation_section(design, quick=False):
-    from .simulation import simulate
+    from ..simulation import simulate
 
     horizon = min(design.horizon, 2.0) if quick else design.horizon
     with tempfile.TemporaryDirectory(prefix="wb-design-report-") as tmp:
@@ -113,9 +113,9 @@ def mujoco_block(design, cont, sampled):
     import math
     import warnings
 
-    from .errors import WorkbenchError
-    from .sampled import SampledDataWarning
-    from .simulation import simulate
+    from ..errors import WorkbenchError
+    from ..sampled import SampledDataWarning
+    from ..simulation import simulate
 
     T = float(sampled.t[-1]) if sampled is not None else min(float(design.horizon), DEPLOY_HORIZON)
     src = (f"workbench simulate --design {Path(design.source).name if design.source else design.name} --plant mujoco "
@@ -193,8 +193,8 @@ def deployment_blocks(design, cont):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .sampled import SampledDataWarning
-    from .simulation import simulate
+    from ..sampled import SampledDataWarning
+    from ..simulation import simulate
 
     T = min(float(design.horizon), DEPLOY_HORIZON, float(cont.t[-1]))
     with warnings.catch_warnings(record=True) as caught:
@@ -205,7 +205,7 @@ def deployment_blocks(design, cont):
     if not isinstance(lim, dict):  # the simulation did not leave its limits: compute them
         d = design.with_changes(horizon=T)
         d._cl = cl
-        from .sampled import WARNING_SAMPLES
+        from ..sampled import WARNING_SAMPLES
 
         lim = d.rate_limits(samples=WARNING_SAMPLES)
     status = res.summary.get("status", "ok")
@@ -264,7 +264,7 @@ def deployment_blocks(design, cont):
             "max_abs_tracking_difference": _sig(diff, 3),
             "rms_tracking_error": [_sig(v, 4) for v in res.summary["rms_tracking_error"]] if status == "ok" else None,
             "warned_unstable": any(issubclass(w.category, SampledDataWarning) for w in caught)}
-    from .rates import json_ready
+    from ..rates import json_ready
 
     data = json_ready(data)
     data["_sampled"] = res  # for mujoco_block (not data: simulation_section takes it out)
@@ -277,7 +277,7 @@ class BundleBuild:
     :meth:`finish` waits for it and runs ``./example``; :meth:`close` stops it and removes the folder."""
 
     def __init__(self, design):
-        from .codegen import generate_bundle
+        from ..codegen import generate_bundle
 
         self.proc = None
         self._tmp = tempfile.TemporaryDirectory(prefix="wb-design-bundle-")
@@ -378,10 +378,10 @@ def design_sections(design, *, quick=False, progress=None, times=None):
 
 def build_design_report(design_file, out, *, quick=False, progress=None):
     """Build the offline report of a design file into ``out`` (atomically)."""
-    from .designs import load_design
-    from .report import write_report
+    from ..loop.designs import load_design
+    from .document import write_report
 
-    from .output import check_output_dir
+    from ..io.output import check_output_dir
 
     check_output_dir(out)  # refuse before the work, not after
     started = time.perf_counter()

@@ -16,8 +16,8 @@ import click
 
 import workbench
 
-from .errors import WorkbenchError
-from .output import check_output_dir, output_dir
+from ..errors import WorkbenchError
+from ..io.output import check_output_dir, output_dir
 
 __all__ = ["BENCH_DIR", "BENCHMARKS", "load_bench_module", "bench_file", "run_benchmarks", "run_into", "bench_command"]
 

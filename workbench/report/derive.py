@@ -21,8 +21,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from .errors import WorkbenchError, atomic_output_dir
-from .paths import portable_path
+from ..errors import WorkbenchError, atomic_output_dir
+from ..io.paths import portable_path
 
 __all__ = ["derive", "derive_command", "render_markdown"]
 
@@ -47,9 +47,9 @@ def derive(source, *, closed_forms=None, samples=200, seed=20150402, progress=No
     samples, seed : int
         Seeded states of the property checks.
     """
-    from .model.closed_form import latex_of, mathml_of, simplify_matrix, to_sympy
-    from .model.properties import check_properties
-    from .model.robots import Robot, load_robot
+    from ..model.closed_form import latex_of, mathml_of, simplify_matrix, to_sympy
+    from ..model.properties import check_properties
+    from ..model.robots import Robot, load_robot
 
     step = progress or (lambda msg: None)
     timings = {}
@@ -81,7 +81,7 @@ def derive(source, *, closed_forms=None, samples=200, seed=20150402, progress=No
     base = sym.base
     timings["base_parameters"] = time.perf_counter() - t0
     # evidence that the base set reproduces the full regressor at fresh states
-    from .model.regressor import random_states
+    from ..model.regressor import random_states
 
     Q, V, A = random_states(robot, 20, seed + 1)
     beta = base.values(sym.pi)
@@ -196,13 +196,13 @@ def derive_command(source, out, as_json, closed_forms, mujoco):
     import sys
 
     if out:
-        from .output import check_output_dir
+        from ..io.output import check_output_dir
 
         check_output_dir(out)  # refuse before the work, not after
     tty = sys.stderr.isatty()
     d = derive(source, closed_forms=closed_forms, progress=(lambda m: click.echo(f"... {m}", err=True)) if tty else None)
     if mujoco:
-        from .mujoco_plant import mujoco_check
+        from ..mujoco_plant import mujoco_check
 
         d["mujoco_check"] = mujoco_check(source)
     if out:

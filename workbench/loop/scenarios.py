@@ -33,7 +33,7 @@ import math
 import tomllib
 from pathlib import Path
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = [
     "SCENARIO_DIR",
@@ -48,7 +48,7 @@ __all__ = [
 
 def _study_scenarios():
     """``derivations/<study>/scenarios`` of the project's default study (``[tool.workbench] study``)."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     try:
         study = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["workbench"]["study"]
     except (OSError, KeyError, tomllib.TOMLDecodeError):
@@ -162,7 +162,7 @@ def runner_of(name_or_path, directory=None):
     A runner module defines ``run_scenario(name_or_path, *, out, progress, backend, **overrides)``
     and optionally ``codegen_scenario(name_or_path, out_dir, echo=...)``.
     """
-    from .files import load_module
+    from ..io.files import load_module
 
     try:
         path = scenario_path(name_or_path, directory)
@@ -257,10 +257,10 @@ def validate(sc):
     bad = set(sat) - {"u_max"}
     if bad:
         errors.append(f"unknown [saturation] key(s) {', '.join(sorted(bad))} (known: u_max)")
-    from .sampled import table_errors
+    from ..sampled import table_errors
 
     errors += table_errors({k: sc.get(k) for k in ("sampling", "sensor", "actuator") if isinstance(sc.get(k), dict)})
-    from .mujoco_plant import KINDS as PLANT_KINDS, table_errors as mujoco_errors
+    from ..mujoco_plant import KINDS as PLANT_KINDS, table_errors as mujoco_errors
 
     if plant.get("kind", "model") not in PLANT_KINDS:
         errors.append(f"plant.kind must be one of {', '.join(PLANT_KINDS)}, got {plant['kind']!r}")

@@ -98,7 +98,7 @@ def _signature(f):
 
 
 def _closed_form(f, out=0):
-    from .model.closed_form import simplify_matrix, to_sympy
+    from ..model.closed_form import simplify_matrix, to_sympy
 
     return simplify_matrix(to_sympy(f, out))
 
@@ -119,8 +119,8 @@ def model_html(sym):
     """HTML of a :class:`~workbench.model.symbolic.SymbolicModel`: header, the closed form of
     ``M(q)`` (MathML) for ``nv <= CLOSED_FORM_MAX_NV``, and the table of its Functions (inputs,
     outputs, SX instructions)."""
-    from .model.closed_form import mathml_of
-    from .model.symbolic import DYNAMICS_FUNCTION_NAMES, FUNCTION_NAMES
+    from ..model.closed_form import mathml_of
+    from ..model.symbolic import DYNAMICS_FUNCTION_NAMES, FUNCTION_NAMES
 
     r = sym.robot
     par = getattr(sym.parameterization, "name", None) or ("URDF values" if sym.parameterization is None else "symbolic")
@@ -141,7 +141,7 @@ def model_html(sym):
 
 def model_latex(sym):
     """``$M = ...$`` (LaTeX of the closed form) for small arms, None otherwise."""
-    from .model.closed_form import latex_of
+    from ..model.closed_form import latex_of
 
     A = _model_closed_form(sym)
     return None if A is None else f"$${latex_of('M', A)}$$"
@@ -156,7 +156,7 @@ def _function_closed_form(f):
 def function_html(f):
     """HTML of a model Function: signature, sizes, SX instructions, and the closed form of its
     first output when it has at most :data:`FUNCTION_CLOSED_FORM_MAX_OPS` instructions."""
-    from .model.closed_form import mathml_of
+    from ..model.closed_form import mathml_of
 
     rows = [[_e(f.name_in(k)), "input", _sizes(f, k)] for k in range(f.n_in())]
     rows += [[_e(f.name_out(k)), "output", _sizes(f, k, True)] for k in range(f.n_out())]
@@ -169,7 +169,7 @@ def function_html(f):
 
 def function_latex(f):
     """LaTeX of the closed form of the Function's first output (None when large)."""
-    from .model.closed_form import latex_of
+    from ..model.closed_form import latex_of
 
     A = _function_closed_form(f)
     return None if A is None else f"$${latex_of(f.name_out(0), A)}$$"
@@ -191,7 +191,7 @@ def _param_value(param, robot, override):
 def design_html(design):
     """HTML of a :class:`~workbench.Design`: robot and settings, then one table per component
     with its parameters (default, then ``design.params``; broadcast to their size) and states."""
-    from .designs import COMPONENT_ROLES
+    from ..loop.designs import COMPONENT_ROLES
 
     r = design.robot
     unc = "0 (nominal plant)" if design.uncertainty is None else _num(design.uncertainty)

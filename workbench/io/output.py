@@ -37,7 +37,7 @@ import threading
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["MANIFEST", "OutputPlan", "output_dir", "check_output_dir", "read_manifest", "written_files"]
 
@@ -262,7 +262,7 @@ def _current_command():
 
 
 def _manifest_text(command, files):
-    from . import __version__
+    from .. import __version__
 
     return json.dumps({"written_by": WRITER, "command": command, "version": __version__, "files": sorted(files)},
                       indent=2) + "\n"

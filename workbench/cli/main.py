@@ -6,13 +6,12 @@ printed and no half-written output is left behind.
 """
 from __future__ import annotations
 
-import importlib.util
 import os
 import sys
 
 import click
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["main", "cli"]
 
@@ -21,13 +20,13 @@ __all__ = ["main", "cli"]
 #: simulator): ``name -> "module:attribute"``. Register a subcommand by adding
 #: one entry here.
 COMMANDS = {
-    "derive": "workbench.derive:derive_command",
-    "check": "workbench.check:check_command",
+    "derive": "workbench.report.derive:derive_command",
+    "check": "workbench.claims.run:check_command",
     "codegen": "workbench.codegen:codegen_command",
     "simulate": "workbench.simulation:simulate_command",
     "design": "workbench.design:design_command",
-    "report": "workbench.report:report_command",
-    "bench": "workbench.bench:bench_command",
+    "report": "workbench.report.document:report_command",
+    "bench": "workbench.cli.bench:bench_command",
     "sweep": "workbench.sweep:sweep_command",
 }
 

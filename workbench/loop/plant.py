@@ -1,0 +1,126 @@
+r"""The plant's coordinates and its true dynamics.
+
+Joint coordinates on the configuration manifold (continuous joints stored as ``(cos, sin)``),
+and the **true plant**: ``theta`` (one entry per body) scales every body's ten inertial
+parameters, ``pi_b -> (1 + theta_b) pi_b``; ``payload`` (kg) adds a point mass at the tip
+frame's origin.
+
+.. math::
+
+    \ddot q = M_\mathrm{true}(q)^{-1} [\tau - h_\mathrm{true}(q, \dot q)]
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["difference", "difference_np", "from_coordinates", "qdot_of", "true_model", "true_pi", "forward_dynamics"]
+
+
+def difference(robot, q0, q1):
+    """``q1 (-) q0`` on the configuration manifold (Pinocchio's ``difference``), SX, size nv.
+
+    ``q1 - q0`` for revolute and prismatic joints; the angle of ``R(q0)^T R(q1)`` for a
+    continuous joint stored as ``(cos, sin)``.
+    """
+    if robot.nq == robot.nv:
+        return q1 - q0
+    kin = robot.symbolic().kinematics
+    out = []
+    for j in kin.joints:
+        a, b = q0[j.idx_q : j.idx_q + j.nq], q1[j.idx_q : j.idx_q + j.nq]
+        if j.kind == "continuous":
+            out.append(ca.atan2(a[0] * b[1] - a[1] * b[0], a[0] * b[0] + a[1] * b[1]))
+        else:
+            out.append(b[0] - a[0])
+    return ca.vertcat(*out)
+
+
+def from_coordinates(robot, x):
+    """The configuration of joint coordinates ``x`` (nv): ``integrate(neutral, x)``."""
+    if robot.nq == robot.nv:
+        return x
+    kin = robot.symbolic().kinematics
+    out = []
+    for j in kin.joints:
+        d = x[j.idx_v]
+        out += [ca.cos(d), ca.sin(d)] if j.kind == "continuous" else [d]
+    return ca.vertcat(*out)
+
+
+def qdot_of(robot, q, v):
+    """``dq/dt = T(q) v`` (nq), with a constraint-stabilising term for continuous joints.
+
+    For a joint stored as ``(c, s)``: ``d/dt (c, s) = v (-s, c) + k (1 - c^2 - s^2)(c, s)``
+    with ``k = 10`` 1/s, so that rounding does not drift off the unit circle.
+    """
+    if robot.nq == robot.nv:
+        return v
+    kin = robot.symbolic().kinematics
+    out = []
+    for j in kin.joints:
+        if j.kind == "continuous":
+            c, s = q[j.idx_q], q[j.idx_q + 1]
+            w, k = v[j.idx_v], 10.0 * (1 - c * c - s * s)
+            out += [-s * w + k * c, c * w + k * s]
+        else:
+            out.append(v[j.idx_v])
+    return ca.vertcat(*out)
+
+
+def _point_mass_pi(robot):
+    """Dynamic parameters (10, about the tip joint's frame) of a 1 kg point at the tip frame."""
+    import pinocchio as pin
+
+    frame = robot.model.frames[robot.tip_id]
+    c = np.asarray(frame.placement.translation)
+    inertia = pin.Inertia(1.0, c, np.zeros((3, 3)))
+    return int(frame.parentJoint), np.asarray(inertia.toDynamicParameters())
+
+
+def true_model(robot, theta, payload=None):
+    """``M(q), h(q, qd)`` builders of the true plant (module docstring).
+
+    Parameters
+    ----------
+    theta : SX or array_like
+        Relative error of every body's inertial parameters (one entry per body).
+    payload : SX or float, optional
+        Point mass (kg) at the tip frame's origin.
+    """
+    pi = true_pi(robot, theta, payload)
+    symi = robot.symbolic("inertial")
+    return (lambda q: symi.M(q, pi)), (lambda q, qd: symi.h(q, qd, pi))
+
+
+def true_pi(robot, theta, payload=None):
+    """The true plant's dynamic parameters ``pi_b (1 + theta_b)`` (+ the payload's)."""
+    pi0 = robot.symbolic().pi
+    nb = robot.model.njoints - 1
+    pis = [ca.DM(pi0[10 * b : 10 * b + 10]) * (1 + theta[b]) for b in range(nb)]
+    if payload is not None:
+        jid, ppi = _point_mass_pi(robot)
+        if jid >= 1:
+            pis[jid - 1] = pis[jid - 1] + payload * ca.DM(ppi)
+    return ca.vertcat(*pis)
+
+
+def difference_np(robot, q):
+    """Joint coordinates of a configuration (angles of continuous joints)."""
+    kin = robot.symbolic().kinematics
+    out = []
+    for j in kin.joints:
+        if j.kind == "continuous":
+            out.append(np.arctan2(q[j.idx_q + 1], q[j.idx_q]))
+        else:
+            out.append(q[j.idx_q])
+    return np.asarray(out)
+
+
+def forward_dynamics(robot, q, qd, tau, pi):
+    """``qdd`` of the plant with dynamic parameters ``pi``: ABA when the model has it, else ``M \\ (tau - h)``."""
+    symi = robot.symbolic("inertial")
+    aba = getattr(symi, "aba", None)
+    if aba is not None:
+        return aba(q, qd, tau, pi)
+    return ca.solve(symi.M(q, pi), tau - symi.h(q, qd, pi))

@@ -1,0 +1,24 @@
+"""Reports: the offline study report, a design's report, a robot's derivation, notebook displays.
+
+- :mod:`.document`: sections, figures and tables rendered to HTML and Markdown; ``workbench report``;
+- :mod:`.design`: ``workbench report --design FILE``;
+- :mod:`.derive`: ``workbench derive``, the derivation of one robot;
+- :mod:`.display`: the HTML and LaTeX the objects show in Jupyter.
+
+``workbench.report`` was a module before this package: its public names stay importable from here.
+"""
+from .document import (
+    Figure,
+    Section,
+    Table,
+    build_report,
+    compare_reports,
+    default_study,
+    render_html,
+    render_markdown,
+    report_command,
+    study_module,
+    write_report,
+)
+
+__all__ = ["build_report", "write_report", "compare_reports", "report_command", "render_html", "render_markdown", "Section", "Figure", "Table", "default_study", "study_module"]
