@@ -6,7 +6,7 @@ command line prints its message as one line on stderr and exits non-zero.
 from __future__ import annotations
 
 
-__all__ = ["WorkbenchError", "atomic_output_dir", "check_vector"]
+__all__ = ["WorkbenchError", "check_vector"]
 
 
 class WorkbenchError(Exception):
@@ -31,13 +31,11 @@ def check_vector(name, value, size):
     return arr
 
 
-def atomic_output_dir(target, *, command=None, merge=False):
-    """Yield a staging folder; move it into ``target`` on success (see :mod:`workbench.output`).
+def __getattr__(name):
+    """``workbench.errors.atomic_output_dir``: the name of earlier releases, now
+    :func:`workbench.io.output.atomic_output_dir` (resolved on use: errors imports nothing)."""
+    if name == "atomic_output_dir":
+        import importlib
 
-    The name of earlier releases, kept: the folder follows the rules of
-    :func:`workbench.output.output_dir` (a user's files are never deleted or
-    overwritten; every written folder holds a ``.workbench-output.json`` manifest).
-    """
-    from .io.output import output_dir
-
-    return output_dir(target, command=command, merge=merge)
+        return importlib.import_module("workbench.io.output").atomic_output_dir
+    raise AttributeError(f"module 'workbench.errors' has no attribute {name!r}")

@@ -49,7 +49,7 @@ def _worker(args):
 
 def default_source():
     """The project's default study (``[tool.workbench] study`` of ``pyproject.toml``)."""
-    from ..report import default_study
+    from ..io.files import default_study
 
     s = default_study()
     if not s:

@@ -25,7 +25,7 @@ COMMANDS = {
     "codegen": "workbench.codegen:codegen_command",
     "simulate": "workbench.simulation:simulate_command",
     "design": "workbench.design:design_command",
-    "report": "workbench.report.document:report_command",
+    "report": "workbench.report.command:report_command",
     "bench": "workbench.cli.bench:bench_command",
     "sweep": "workbench.sweep:sweep_command",
 }

@@ -11,12 +11,15 @@ from .base import Component, Context, Controller, Disturbance, Observer, Param, 
 from ..errors import WorkbenchError
 
 __all__ = ["Component", "Context", "Controller", "Observer", "Reference", "Disturbance", "Param", "KINDS",
-           "by_kind", "controllers", "observers", "references", "disturbances"]
+           "ROLES", "by_kind", "controllers", "observers", "references", "disturbances"]
 
 
 def _kinds(module):
     return {name: getattr(module, name) for name in module.__all__}
 
+
+#: ``{role: class}``: the component roles of a design, in display order.
+ROLES = {"controller": Controller, "observer": Observer, "reference": Reference, "disturbance": Disturbance}
 
 #: ``{role: {kind: factory}}``: the standard components by name.
 KINDS = {

@@ -141,7 +141,7 @@ def slotine_li(Lambda=5.0, K=10.0, Gamma=1.0, theta0=None):
         return tau, {"thetahat": c.p["Gamma"] * ca.mtimes(Yb.T, s)}
 
     def truth(robot, plant):
-        from ..loop.closed_loop import true_pi
+        from ..loop.plant import true_pi
 
         pi = np.asarray(ca.DM(true_pi(robot, np.asarray(plant["theta"], float),
                                       plant["payload"][0] if "payload" in plant else None))).ravel()

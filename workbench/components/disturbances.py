@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import WorkbenchError
 from .base import Disturbance, Param
-from .references import _samples, read_samples
+from .references import read_samples, samples
 
 __all__ = ["sinusoid", "step", "csv"]
 
@@ -142,7 +142,7 @@ def csv(path=None, target="tip", times=None, values=None):
         _, t, Y = read_samples(path, "disturbance csv")
     elif times is not None and values is not None:
         what = "disturbance csv"
-        t, Y = _samples(times, values, what)
+        t, Y = samples(times, values, what)
     else:
         raise WorkbenchError("disturbance csv: needs the file: csv(path) (or times= and values=)")
     m = Y.shape[1]

@@ -96,7 +96,7 @@ def quintic(q0=0.0, q1=0.5, t0=0.0, t1=2.0):
 
 
 # ---------------------------------------------------------------------------
-def _samples(times, values, what):
+def samples(times, values, what):
     """Checked ``(t, Y)``: ``t`` strictly increasing (N >= 2), ``Y`` N x m, finite."""
     t = np.asarray(times, dtype=float).ravel()
     Y = np.asarray(values, dtype=float)
@@ -146,7 +146,7 @@ def read_samples(path, what, *, first="t"):
     if not data:
         raise WorkbenchError(f"{what}: {p.name} has a header but no samples")
     D = np.asarray(data)
-    t, Y = _samples(D[:, 0], D[:, 1:], f"{what}: {p.name}")
+    t, Y = samples(D[:, 0], D[:, 1:], f"{what}: {p.name}")
     return header[1:], t, Y
 
 
@@ -195,7 +195,7 @@ def _cubic(times, values, bc_type, what):
 
     if bc_type not in BC_TYPES:
         raise WorkbenchError(f"{what}: bc_type must be one of {', '.join(BC_TYPES)}, got {bc_type!r}")
-    t, Y = _samples(times, values, what)
+    t, Y = samples(times, values, what)
     return t, Y, CubicSpline(t, Y, axis=0, bc_type=bc_type)
 
 

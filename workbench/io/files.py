@@ -13,7 +13,7 @@ from pathlib import Path
 
 from ..errors import WorkbenchError
 
-__all__ = ["load_module", "load_object", "project_root", "project_config"]
+__all__ = ["load_module", "load_object", "project_root", "project_config", "default_study"]
 
 
 def project_root():
@@ -121,3 +121,13 @@ def load_object(ref, *, base=None, what="function"):
         raise WorkbenchError(f"{p.name} has no {what} {name!r}")
     return getattr(mod, name)
 
+
+def default_study():
+    """The project's default study: ``[tool.workbench] study`` of ``pyproject.toml``."""
+    import tomllib
+
+    try:
+        cfg = tomllib.loads((project_root() / "pyproject.toml").read_text())
+        return cfg["tool"]["workbench"]["study"]
+    except (OSError, KeyError, tomllib.TOMLDecodeError):
+        return None

@@ -39,7 +39,7 @@ from pathlib import Path
 
 from ..errors import WorkbenchError
 
-__all__ = ["MANIFEST", "OutputPlan", "output_dir", "check_output_dir", "read_manifest", "written_files"]
+__all__ = ["MANIFEST", "OutputPlan", "output_dir", "atomic_output_dir", "check_output_dir", "read_manifest", "written_files"]
 
 #: The manifest file of every folder the workbench writes.
 MANIFEST = ".workbench-output.json"
@@ -433,3 +433,13 @@ def _commit_into(plan, staging, command, merge, shown):
             except OSError:
                 break
             d = d.parent
+
+
+def atomic_output_dir(target, *, command=None, merge=False):
+    """Yield a staging folder; move it into ``target`` on success (see :mod:`workbench.io.output`).
+
+    The name of earlier releases, kept: the folder follows the rules of
+    :func:`output_dir` (a user's files are never deleted or
+    overwritten; every written folder holds a ``.workbench-output.json`` manifest).
+    """
+    return output_dir(target, command=command, merge=merge)

@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..components import KINDS, Controller, Disturbance, Observer, Reference, by_kind
+from ..components import KINDS, ROLES, Controller, Disturbance, Observer, Reference, by_kind
 from ..components.base import Component
 from ..errors import WorkbenchError
 
 __all__ = ["Design", "load_design", "design_from_scenario", "component_from_table", "COMPONENT_ROLES"]
 
-COMPONENT_ROLES = {"controller": Controller, "observer": Observer, "reference": Reference, "disturbance": Disturbance}
+COMPONENT_ROLES = ROLES  # the roles of a design (workbench.components.ROLES)
 DEFAULT_SOLVER = {"abstol": 1e-9, "reltol": 1e-7, "max_num_steps": 500000}
 
 

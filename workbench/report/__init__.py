@@ -1,6 +1,8 @@
 """Reports: the offline study report, a design's report, a robot's derivation, notebook displays.
 
-- :mod:`.document`: sections, figures and tables rendered to HTML and Markdown; ``workbench report``;
+- :mod:`.render`: sections, figures and tables rendered to HTML and Markdown;
+- :mod:`.document`: a study's report, built now, written and compared (``--check``);
+- :mod:`.command`: ``workbench report``;
 - :mod:`.design`: ``workbench report --design FILE``;
 - :mod:`.derive`: ``workbench derive``, the derivation of one robot;
 - :mod:`.display`: the HTML and LaTeX the objects show in Jupyter.
@@ -16,9 +18,9 @@ from .document import (
     default_study,
     render_html,
     render_markdown,
-    report_command,
     study_module,
     write_report,
 )
+from .command import report_command
 
 __all__ = ["build_report", "write_report", "compare_reports", "report_command", "render_html", "render_markdown", "Section", "Figure", "Table", "default_study", "study_module"]

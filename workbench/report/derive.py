@@ -21,7 +21,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from ..errors import WorkbenchError, atomic_output_dir
+from ..errors import WorkbenchError
+from ..io.output import atomic_output_dir
 from ..io.paths import portable_path
 
 __all__ = ["derive", "derive_command", "render_markdown"]

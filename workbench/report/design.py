@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import WorkbenchError
-from .document import Figure, Section, Table
+from .render import Figure, Section, Table
 
 __all__ = ["design_sections", "build_design_report"]
 

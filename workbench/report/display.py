@@ -191,7 +191,7 @@ def _param_value(param, robot, override):
 def design_html(design):
     """HTML of a :class:`~workbench.Design`: robot and settings, then one table per component
     with its parameters (default, then ``design.params``; broadcast to their size) and states."""
-    from ..loop.designs import COMPONENT_ROLES
+    from ..components import ROLES as COMPONENT_ROLES
 
     r = design.robot
     unc = "0 (nominal plant)" if design.uncertainty is None else _num(design.uncertainty)
