@@ -282,6 +282,14 @@ class ClosedLoop(ParameterVector):
     blocks: dict = field(default_factory=dict)
     saturation: bool = False
 
+    def controller_on(self, model):
+        """The controller alone, as :attr:`controller_fn`, with its law evaluated on ``model``
+        instead of the nominal ``robot.symbolic()``: a view with bound parameter inputs
+        (:class:`workbench.model.bound.BoundModel`, e.g. ``bind(robot.symbolic("constants"),
+        kappa=kappa)``), whose inputs follow ``p``: ``(t, q, qd, qr, qrd, qrdd, [z,] p, kappa)``."""
+        rc = self.components["controller"]
+        return _controller_function(self.robot, rc.component, rc, self.blocks, model=model)
+
     @property
     def observer(self):
         """Name of the observer component, or None."""
@@ -703,8 +711,9 @@ def _stacked(name, layout):
     return v, parts
 
 
-def _controller_function(robot, controller, cc, blocks):
-    """``controller(t, q, qd, qr, qrd, qrdd, [z,] p) -> tau[, z_dot][, records]`` alone."""
+def _controller_function(robot, controller, cc, blocks, model=None):
+    """``controller(t, q, qd, qr, qrd, qrdd, [z,] p) -> tau[, z_dot][, records]`` alone
+    (on ``model``, default the nominal ``robot.symbolic()``; a bound view's inputs are appended)."""
     n, nq = robot.nv, robot.nq
     t = ca.SX.sym("t")
     q, qd, qr = ca.SX.sym("q", nq), ca.SX.sym("qd", n), ca.SX.sym("qr", nq)
@@ -713,8 +722,8 @@ def _controller_function(robot, controller, cc, blocks):
     zl = cc.state_layout
     z, zz = _stacked("z", zl)
     ctx = Context(t=t, q=q, qd=qd, qr=qr, qrd=qrd, qrdd=qrdd, e=difference(robot, q, qr), ed=qrd - qd,
-                  p=ParamDict(f"controller {controller.name!r}", pp), z=zz, model=robot.symbolic(), robot=robot, n=n,
-                  difference=lambda a, b: difference(robot, a, b))
+                  p=ParamDict(f"controller {controller.name!r}", pp), z=zz, model=robot.symbolic() if model is None else model,
+                  robot=robot, n=n, difference=lambda a, b: difference(robot, a, b))
     out = _call(cc, ctx, pp, zz)
     ins, names = [t, q, qd, qr, qrd, qrdd], ["t", "q", "qd", "qr", "qrd", "qrdd"]
     if zl:
@@ -723,6 +732,8 @@ def _controller_function(robot, controller, cc, blocks):
     else:
         tau = _column(controller, "tau", out, n)
         ins, names, outs, onames = ins + [p], names + ["p"], [tau], ["tau"]
+    for nm, v in getattr(model, "bound_inputs", []):
+        ins, names = ins + [v], names + [nm]
     for r, e in ctx._records.items():
         outs.append(e)
         onames.append(r)

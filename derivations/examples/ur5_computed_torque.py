@@ -8,7 +8,10 @@ pose (0.2 rad per joint, 1 rad/s).
 - ``design()``: the :class:`workbench.Design` (``workbench simulate --design FILE``,
   ``workbench codegen --design FILE --out DIR``, ``wb.simulate(design())``).
 - ``claims()``: (1) the error dynamics ``edd + Kd ed + Kp e = 0`` of the nominal closed loop
-  at the design's gains (fed by the true state), (2) the observer's linearised estimation-error
+  at the design's gains (fed by the true state), for every arm with the UR5's kinematic tree:
+  the design's controller law and the plant on ``robot.symbolic("constants")`` (placements,
+  inertias and gravity the symbols ``kappa``, at the URDF's values for sampling, drawn at
+  random by the identity test, see :mod:`workbench.model.generic`), (2) the observer's linearised estimation-error
   dynamics are Hurwitz at the design's gains along the reference (``workbench check --source FILE``).
 """
 import casadi as ca
@@ -16,7 +19,7 @@ import numpy as np
 
 import workbench as wb
 from workbench.claims import Cond, Condition, Domain, Identity
-from workbench.closed_loop import forward_dynamics, true_pi
+from workbench.model.bound import bind
 
 __all__ = ["design", "claims"]
 
@@ -41,18 +44,23 @@ def claims():
     d0 = design()
     cl = d0.closed_loop()
     robot = d0.robot
-    n, nb = robot.nv, robot.model.njoints - 1
+    n = robot.nv
     p = cl.block_vector("controller")  # the controller's p input: its parameters in declaration order
     gains = cl.block_values("controller")
     Kp, Kd = gains["Kp"], gains["Kd"]
+    sk = robot.symbolic("constants")  # placements, inertias, gravity: the symbols kappa
+    kappa0 = sk.parameterization.nominal["kappa"]
 
-    d = Domain("ur5: q, qr in [-pi, pi]^6, qd, qrd in [-2, 2]^6, qrdd in [-4, 4]^6; nominal plant; design gains")
+    d = Domain("UR5's kinematic tree: q, qr in [-pi, pi]^6, qd, qrd in [-2, 2]^6, qrdd in [-4, 4]^6; "
+               "kappa (placements, inertias, gravity) at the URDF's values for sampling, any value for the identity test; "
+               "controller model = plant; design gains")
     d.param("Kp", Kp)
     d.param("Kd", Kd)
     q, qd = d.var("q", n, -np.pi, np.pi), d.var("qd", n, -2, 2)
     qr, qrd, qrdd = d.var("qr", n, -np.pi, np.pi), d.var("qrd", n, -2, 2), d.var("qrdd", n, -4, 4)
-    tau = cl.controller_fn(0, q, qd, qr, qrd, qrdd, p)
-    qdd = forward_dynamics(robot, q, qd, tau, true_pi(robot, np.zeros(nb)))
+    kappa = d.var("kappa", kappa0.size, kappa0, kappa0)
+    tau = cl.controller_on(bind(sk, kappa=kappa))(0, q, qd, qr, qrd, qrdd, p, kappa)
+    qdd = sk.aba(q, qd, tau, kappa)
     residual = (qrdd - qdd) + Kd * (qrd - qd) + Kp * (qr - q)
 
     def along_reference():
@@ -75,8 +83,12 @@ def claims():
 
     (mats, pts), spectrum_of = along_reference()
     return [
-        Identity("ur5_computed_torque/error-dynamics", "edd + Kd ed + Kp e = 0 (nominal plant, true state)",
-                 residual, ca.DM.zeros(n), d, reading="e = qr - q; tau from the design's controller_fn",
+        Identity("ur5_computed_torque/error-dynamics",
+                 "edd + Kd ed + Kp e = 0 (nominal plant, true state), for every arm with the UR5's kinematic tree "
+                 "(any placements, inertias and gravity; the design's gains)",
+                 residual, ca.DM.zeros(n), d,
+                 reading="e = qr - q; tau from the design's controller law (cl.controller_on) on the constants model "
+                         "robot.symbolic('constants'), the plant the same model",
                  samples=100, starts=1),
         Condition("ur5_computed_torque/observer-Hurwitz",
                   "the Luenberger observer's linearised error dynamics are Hurwitz along the reference",

@@ -52,6 +52,11 @@ The certificate records the seed, the primes, the points (variables and ``t`` of
 angle), the bounds and the error probability; :func:`verify_identity_test` regenerates the
 points from the seed, checks that they are the recorded ones, recomputes the bounds and
 replays every evaluation.
+
+Variables with a point box (``lo == hi``, e.g. the model constants ``kappa`` of
+``robot.symbolic("constants")``, :mod:`workbench.model.generic`) are drawn at random like the
+others: a passed test proves the identity for every value of them (listed in the certificate
+as ``point_box_variables``), a formal identity of the structure, not only at the nominal point.
 """
 from __future__ import annotations
 
@@ -415,6 +420,7 @@ def identity_test(expr, domain, seed=0, deadline=None):
         primes.append(p)
         points.append({"index": index - 1, "x": [str(v) for v in xs], "t": {key: str(v) for key, v in ts.items()}})
     prob = eps ** k
+    fixed = [v.name for v in domain.vars if v.size and all(v.lo == v.hi)]
     cert = {
         "method": "identity-test",
         "probabilistic": True,
@@ -436,6 +442,10 @@ def identity_test(expr, domain, seed=0, deadline=None):
                          "rational unit circle); if the residual were not a formal identity, this happens with probability <= error_probability",
         },
     }
+    if fixed:  # e.g. the constants kappa of robot.symbolic("constants"): proven for every value, not only the box's
+        cert["data"]["point_box_variables"] = fixed
+        cert["data"]["statement"] += ("; the point-box variables " + ", ".join(fixed) + " (their box: one nominal value, used by "
+                                      "sampling) are drawn at random like the others: the identity holds for every value of them")
     return True, cert
 
 

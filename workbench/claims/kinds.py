@@ -270,6 +270,9 @@ class Identity(Claim):
                 ev = {"exact": how}
                 if c.get("probabilistic"):
                     ev["proof_kind"] = "probabilistic (randomized identity test; error probability in the certificate)"
+                if c.get("data", {}).get("point_box_variables"):
+                    ev["for_every"] = ("formal identity in every variable, including the point-box variables "
+                                       + ", ".join(c["data"]["point_box_variables"]) + " (any value, not only the nominal one)")
                 return Verdict("holds", "symbolic", ev, proven=True, certificate=c)
             note = how
         ev = {"samples": int(X.shape[1])}

@@ -10,8 +10,9 @@ that are not structurally zero:
 * the child-to-parent transform ``liMi(q) = placement * X_J(q)`` is applied as a
   sequence of elementary steps, never as one dense product: the joint's own rotation
   about a unit axis ``+-e_k`` (it only mixes the two other coordinates), then the
-  placement's constant rotation (numeric, its exact zeros drop out) and its constant
-  translation;
+  placement's rotation (numeric: its exact zeros drop out; or SX, e.g. the exactly
+  orthogonal quaternion rotation of ``robot.symbolic("constants")``,
+  :mod:`workbench.model.generic`) and its translation (numeric or SX);
 * a joint about a unit axis has a selector as motion subspace: ``F = I^c S`` is a
   column of ``I_o`` and two entries of ``h``, and ``M_ij = S_i^T F`` one entry;
 * ``M`` is symmetric: each ``M_ij``, ``i <= j``, is one SX node written to both halves.

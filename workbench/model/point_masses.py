@@ -119,7 +119,7 @@ def point_mass_parameterization(robot):
     WorkbenchError
         If the robot's URDF is not a chain of point masses of that form.
     """
-    from .symbolic import Parameterization, _copy_kin
+    from .symbolic import Parameterization, copy_kinematics
 
     model = robot.model
     point_mass_values(robot)  # the structure check
@@ -133,7 +133,7 @@ def point_mass_parameterization(robot):
     ll = [syms[f"l{i}"] for i in range(1, n + 1)]
 
     def apply(kin):
-        k = _copy_kin(kin)
+        k = copy_kinematics(kin)
         # joint i + 1 sits at the end of link i (same rotation as in the URDF)
         k.joints = [k.joints[0]] + [
             replace(j, placement=SE3(j.placement.R, ca.vertcat(ll[i], 0, 0))) for i, j in enumerate(k.joints[1:])

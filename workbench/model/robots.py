@@ -492,7 +492,8 @@ class Robot:
         return [self.model.names[i] for i in range(1, self.model.njoints)]
 
     def parameterizations(self):
-        """Names accepted by :meth:`symbolic` besides ``None``: ``"inertial"`` and the declared one."""
+        """Names accepted by :meth:`symbolic` besides ``None``: ``"inertial"`` and the declared one
+        (``"constants"``, :mod:`workbench.model.generic`, is accepted for every robot and not listed)."""
         names = ["inertial"]
         if self.parameterization is not None:
             names.append(self.parameterization)
@@ -505,7 +506,11 @@ class Robot:
         ----------
         parameters : None, "inertial", str or Parameterization
             ``None``: numeric inertial parameters from the URDF. ``"inertial"``:
-            all ``10 nb`` dynamic parameters as one input ``pi``. The name of the robot's
+            all ``10 nb`` dynamic parameters as one input ``pi``. ``"constants"``: every
+            numeric constant (placements as translations and quaternions, inertias, gravity,
+            the tip placement) as one input ``kappa``, nominal value
+            ``symbolic("constants").parameterization.nominal["kappa"]``
+            (:mod:`workbench.model.generic`). The name of the robot's
             declared parameterization (:attr:`parameterization`, e.g. ``"point-masses"``:
             ``m1..mn, l1..ln, g`` as inputs, so that ``M(q, m1, m2, l1, l2, g)`` for two
             joints, :mod:`workbench.model.point_masses`). A
@@ -524,6 +529,10 @@ class Robot:
             par = parameters
         elif parameters == "inertial":
             par = inertial_parameterization(len(kin.joints))
+        elif parameters == "constants":
+            from .generic import constants_parameterization
+
+            par = constants_parameterization(self)
         elif isinstance(parameters, str) and parameters == self.parameterization:
             import importlib
 
@@ -532,7 +541,7 @@ class Robot:
         else:
             raise WorkbenchError(
                 f"unknown parameterization {parameters!r} for robot '{self.name}'; known: None, "
-                + ", ".join(repr(p) for p in self.parameterizations())
+                + ", ".join(repr(p) for p in self.parameterizations() + ["constants"])
             )
         sym = SymbolicModel(self, kin, par)
         self._symbolic[key] = sym

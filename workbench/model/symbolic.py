@@ -52,6 +52,7 @@ __all__ = [
     "SymbolicModel",
     "Parameterization",
     "inertial_parameterization",
+    "copy_kinematics",
     "CheckedFunction",
     "FUNCTION_NAMES",
     "DYNAMICS_FUNCTION_NAMES",
@@ -133,11 +134,16 @@ class Parameterization:
     apply : callable
         ``apply(kin) -> kin`` returning a copy of the numeric
         :class:`~workbench.model.dynamics.Kinematics` with symbolic entries.
+    nominal : dict, optional
+        ``{input name: numpy array}``: the values of the inputs at which the Functions equal
+        the numeric model (e.g. ``kappa0`` of the ``"constants"`` parameterization,
+        :mod:`workbench.model.generic`).
     """
 
     name: str
     inputs: list
     apply: object
+    nominal: dict = None
 
 
 def inertial_parameterization(nbodies):
@@ -145,14 +151,15 @@ def inertial_parameterization(nbodies):
     pi = ca.SX.sym("pi", 10 * nbodies)
 
     def apply(kin):
-        k = _copy_kin(kin)
+        k = copy_kinematics(kin)
         k.pis = [pi[10 * b : 10 * b + 10] for b in range(nbodies)]
         return k
 
     return Parameterization("inertial", [("pi", pi)], apply)
 
 
-def _copy_kin(kin):
+def copy_kinematics(kin):
+    """A shallow copy of a :class:`~workbench.model.dynamics.Kinematics` (lists and dict copied)."""
     return dyn.Kinematics(
         joints=list(kin.joints),
         pis=list(kin.pis),
@@ -213,7 +220,7 @@ class SymbolicModel:
         # Regressors: the same algorithms with pi symbolic, differentiated (exact:
         # every quantity is linear in pi).
         pi = ca.SX.sym("pi", self.np)
-        kpi = _copy_kin(kin)
+        kpi = copy_kinematics(kin)
         kpi.pis = [pi[10 * b : 10 * b + 10] for b in range(self.nbodies)]
         tau_pi = dyn.rnea(kpi, q, v, a)
         Y = ca.jacobian(tau_pi, pi)
@@ -238,7 +245,7 @@ class SymbolicModel:
                 tau = ca.SX.sym("tau", nv)
                 f = fn("aba", [q, v, tau], ["q", "v", "tau"], [dyn.aba(kin, q, v, tau)], ["qdd"])
             elif name == "C_analytic":
-                k0 = _copy_kin(kin)
+                k0 = copy_kinematics(kin)
                 k0.gravity = ca.DM.zeros(3)
                 _, dv, _ = dyn.rnea_derivatives_analytic(k0, q, v, ca.DM.zeros(nv))
                 f = fn("C", [q, v], ["q", "v"], [0.5 * dv], ["C"])
