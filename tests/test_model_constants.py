@@ -112,8 +112,8 @@ def test_functions_at_kappa0_equal_pinocchio(source, tmp_path):
                 err = _rel(np.asarray(g_).reshape(np.shape(w_)), w_)
                 assert err < TOL, f"{name} {fname}: relative error {err:.3g} vs Pinocchio (seed {seed}, state {k})"
         vr, ar = rng.uniform(-2, 2, robot.nv), rng.uniform(-5, 5, robot.nv)
-        for fname, xs in (("C", (q, v)), ("Mdot", (q, v)), ("Y", (q, v, a)), ("Ysl", (q, v, vr, ar))):
-            got, want = getattr(sk, fname)(*xs, k0), getattr(sym, fname)(*xs)
+        for fname, xs in (("C", (q, v)), ("C_analytic", (q, v)), ("Mdot", (q, v)), ("Y", (q, v, a)), ("Ysl", (q, v, vr, ar))):
+            got, want = getattr(sk, fname)(*xs, k0), getattr(sym, "C" if fname == "C_analytic" else fname)(*xs)
             err = _rel(got, want)
             assert err < TOL, f"{name} {fname}: relative error {err:.3g} vs the numeric model (seed {seed}, state {k})"
 
@@ -242,6 +242,21 @@ def test_design_law_on_bound_model_equals_controller_fn():
         want = np.asarray(cl.controller_fn(0.0, *x, p)).ravel()
         got = np.asarray(f(0.0, *x, p, k0)).ravel()
         assert _rel(got, want) < TOL, f"seed {seed}, state {k}: {got} vs {want}"
+
+
+def test_design_law_claim_with_swapped_gains_fails_confirmed():
+    """The UR5 example's route (the design's law on the bound constants model, the plant aba on
+    it) with the claim's gains swapped: fails, counterexample confirmed in 200 bits."""
+    design = wb.Design("ur5", wb.controllers.computed_torque(Kp=100.0, Kd=20.0), horizon=1.0)
+    cl, robot = design.closed_loop(), design.robot
+    r, sk, n, d, q, qd, v, kappa = _generic("ur5")
+    qr, qrd, qrdd = d.var("qr", n, -np.pi, np.pi), d.var("qrd", n, -2, 2), d.var("qrdd", n, -4, 4)
+    tau = cl.controller_on(bind(sk, kappa=kappa))(0, q, qd, qr, qrd, qrdd, cl.block_vector("controller"), kappa)
+    res = (qrdd - sk.aba(q, qd, tau, kappa)) + 100.0 * (qrd - qd) + 20.0 * (qr - q)
+    c = Identity("ur5/design-gains-swapped", "edd + Kp ed + Kd e = 0 (wrong)", res, ca.DM.zeros(n), d, samples=30, starts=1, budget=0.5)
+    out = c.evaluate()
+    assert out.verdict == "fails", out.evidence
+    assert out.counterexample["high_precision"]["relative_residual_lower_bound"] > c.tol, out.counterexample
 
 
 def test_bound_model_errors():

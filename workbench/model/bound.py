@@ -65,7 +65,9 @@ class BoundModel:
             f = getattr(self.model, name)
             extra = [v for _, v in self.bound_inputs]
 
-            def call(*args):
+            def call(*args, **kwargs):
+                if kwargs:  # by name, as a casadi.Function: a dict of outputs
+                    return f(*args, **kwargs, **{nm: v for nm, v in self.bound_inputs})
                 return f(*args, *extra)
 
             call.__name__ = name
