@@ -10,7 +10,9 @@ panda and UR5 designs among them) timed as the CLI runs it (:func:`workbench.che
 goal <= 120 s on two cores and >= 90 % of its holds proven; the proof kinds (deterministic /
 probabilistic) of both sources are counted.
 
-Run: ``python bench/bench_check.py [--source khan2015] [--no-examples]``.
+Run: ``python bench/bench_check.py [--source khan2015] [--no-examples | --examples-only]``
+(``--examples-only`` re-measures the ``examples`` section alone and keeps the rest of the
+existing ``check.json``).
 """
 from __future__ import annotations
 
@@ -113,15 +115,32 @@ def run(out_dir=None, source="khan2015", with_examples=True):
     return res
 
 
+def run_examples_only(out_dir=None, previous=None):
+    """Re-measure only the ``examples`` section; the rest is ``previous`` (the existing check.json)."""
+    res = dict(previous)
+    res["examples"] = examples()
+    out = Path(out_dir or HERE / "results") / "check.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=1))
+    return res
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--source", default="khan2015")
     ap.add_argument("--out", default=str(HERE / "results"))
     ap.add_argument("--no-examples", action="store_true", help="skip the derivations/examples run")
+    ap.add_argument("--examples-only", action="store_true", help="re-measure only the derivations/examples section of check.json")
     args = ap.parse_args(argv)
     from workbench.bench import run_into
 
-    res = run_into(run, args.out, args.source, not args.no_examples, name="check")
+    if args.examples_only:
+        prev = Path(args.out) / "check.json"
+        if not prev.is_file():
+            raise SystemExit(f"--examples-only needs an existing {prev}")
+        res = run_into(run_examples_only, args.out, json.loads(prev.read_text()), name="check")
+    else:
+        res = run_into(run, args.out, args.source, not args.no_examples, name="check")
     print(f"{res['claims']} claims in {res['total_seconds']:.1f} s (goal <= {GOAL_S:g} s): {res['verdicts']}; {res['proof']}")
     if "examples" in res:
         e = res["examples"]
