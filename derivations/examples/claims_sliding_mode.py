@@ -7,7 +7,9 @@ through ``build_closed_loop(...).controller_fn``, default gains); the plant is t
 - ``sliding_mode/sdot``: the (default, scaled) law gives ``sdot = -K sat(s/phi)``.
 - ``sliding_mode/reaching``: ``s^T sdot <= -eta (||s||_1 - n phi)``, ``eta = min K``: outside
   the boundary layer (``||s||_1 > n phi``) ``s^T sdot < 0`` and ``|s|`` decreases at rate
-  ``eta``.
+  ``eta``. Proven by composition (``via=Reduction(s, w, form)``): ``lhs - rhs`` is
+  ``sum_i (-K_i w_i sat(w_i/phi_i) + eta |w_i|) - eta n phi`` at ``w = s``, bounded in ``n``
+  one-variable problems.
 - ``sliding_mode/unscaled``: the unscaled law (``K sat(s/phi)`` added to the torque) gives
   ``M sdot = -K sat(s/phi)``.
 
@@ -19,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 import workbench as wb
-from workbench.claims import Domain, Identity, Inequality
+from workbench.claims import Domain, Identity, Inequality, Reduction
 from workbench.closed_loop import build_closed_loop, forward_dynamics, true_pi
 from workbench.components import controllers
 
@@ -56,10 +58,14 @@ def claims():
             eta = float(np.min(k["K"]))
             out.append(Identity("sliding_mode/sdot", "sdot = -K sat(s/phi) on the nominal plant", sdot, -K * sat, d,
                                 reading="s = ed + Lambda e, e = qr - q", starts=2))
+            # lhs - rhs is, identically, a function of s alone (sdot = -K sat(s/phi), proven above):
+            # proven by composition, the bound part in n independent one-variable problems
+            w = ca.SX.sym("w", n)
+            form = ca.dot(w, -K * ca.fmin(1, ca.fmax(-1, w / phi))) + eta * (ca.sum1(ca.fabs(w)) - ca.sum1(phi))
             out.append(Inequality("sliding_mode/reaching", "s^T sdot <= -eta (||s||_1 - n phi), eta = min K",
                                   ca.dot(s, sdot), -eta * (ca.sum1(ca.fabs(s)) - ca.sum1(phi)), d,
                                   reading="reaching condition outside the boundary layer ||s||_1 > n phi (nominal plant)",
-                                  starts=2))
+                                  starts=2, via=Reduction(s, w, form)))
         else:
             M = robot.symbolic().M(q)
             out.append(Identity("sliding_mode/unscaled", "M sdot = -K sat(s/phi) (sliding_mode(scaled=False))",

@@ -22,6 +22,7 @@ from .kinds import (
     derivative,
 )
 from .quadratic import Quadratic
+from .reduction import Reduction
 from .certify import verify_certificate
 from .reporting import counts, record, table, to_json
 from .sources import load_claims, source_files
@@ -38,6 +39,7 @@ __all__ = [
     "LyapunovStep",
     "LyapunovLMI",
     "Quadratic",
+    "Reduction",
     "Verdict",
     "verify_certificate",
     "counts",

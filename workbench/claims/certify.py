@@ -594,7 +594,10 @@ def verify_certificate(claim, cert):
         return False
     if cert.get("method") == "composition":
         from .quadratic import verify_composition
+        from .reduction import Reduction, verify_reduction
 
+        if isinstance(getattr(claim, "via", None), Reduction):
+            return verify_reduction(claim, cert)
         return verify_composition(claim, cert)
     claim = claim.certificate_claim()
     m, data = cert["method"], cert["data"]

@@ -502,13 +502,19 @@ def _recheck(claim, f_unused, point, residual):
 
 # ----------------------------------------------------------------------
 class Inequality(Claim):
-    """``lhs <= rhs`` (``lhs < rhs`` with ``strict=True``) for every point of the domain."""
+    """``lhs <= rhs`` (``lhs < rhs`` with ``strict=True``) for every point of the domain.
+
+    ``via=Reduction(z, w, form)`` (:mod:`.reduction`) proves it by composition:
+    ``lhs - rhs = form(z(x))`` identically and ``form <= 0`` on a box enclosing ``z``, in the
+    variables ``w``; ``via=Quadratic(z, P)`` (non-strict) with ``lhs - rhs = -z^T P z``.
+    """
 
     kind = "inequality"
 
-    def __init__(self, id, statement, lhs, rhs, domain=None, reading="", strict=False, **kw):
+    def __init__(self, id, statement, lhs, rhs, domain=None, reading="", strict=False, via=None, **kw):
         super().__init__(id, statement, domain, reading, **kw)
         self.lhs, self.rhs, self.strict = ca.SX(lhs), ca.SX(rhs), strict
+        self.via = via
         if self.lhs.numel() != 1 or self.rhs.numel() != 1:
             raise WorkbenchError(f"claim {id}: an inequality compares scalars")
 
@@ -570,6 +576,19 @@ class Inequality(Claim):
         return None, data
 
     def _evaluate(self):
+        note = None
+        if self.via is not None and self.prove:
+            v, note = compose_via(self)
+            if v is not None:
+                return v
+        v = self._evaluate_routes()
+        if note:
+            v.evidence["composition"] = note
+            if v.verdict == "holds" and not v.proven:
+                v.evidence["not_proven"] = f"{note}; {v.evidence.get('not_proven', '')}"
+        return v
+
+    def _evaluate_routes(self):
         d = self.domain
         self._check_free(self.lhs, self.rhs)
         ev = {}
@@ -1152,7 +1171,8 @@ class LyapunovStep(Claim):
     replaced afterwards by expressions of the domain variables (e.g. an admissible bound
     ``alpha >= ||MDelta(q)||`` chosen per point). ``via=Quadratic(z, P)`` proves a ``"<="``
     step by composition (:mod:`.quadratic`): ``Vdot - printed = -z^T P z`` identically and
-    ``P >= 0`` exactly.
+    ``P >= 0`` exactly; ``via=Reduction(z, w, form)`` a ``"<="`` or ``"<"`` step
+    (:mod:`.reduction`): ``Vdot - printed = form(z(x))`` and ``form <= 0`` on a box.
     """
 
     kind = "lyapunov"
@@ -1186,9 +1206,7 @@ class LyapunovStep(Claim):
     def _evaluate(self):
         note = None
         if self.via is not None and self.prove:
-            from .quadratic import compose
-
-            v, note = compose(self)
+            v, note = compose_via(self)
             if v is not None:
                 v.evidence["derivative"] = "Vdot = grad V . f (+ dV/dt) computed by the engine"
                 v.evidence["relation"] = f"Vdot {self.relation} printed"
@@ -1201,3 +1219,16 @@ class LyapunovStep(Claim):
         v.evidence["derivative"] = "Vdot = grad V . f (+ dV/dt) computed by the engine"
         v.evidence["relation"] = f"Vdot {self.relation} printed"
         return v
+
+
+def compose_via(claim):
+    """The composition route of ``claim.via`` (:class:`.quadratic.Quadratic` or
+    :class:`.reduction.Reduction`): ``(Verdict or None, note)``."""
+    from .quadratic import Quadratic, compose
+    from .reduction import Reduction, compose_reduction
+
+    if isinstance(claim.via, Reduction):
+        return compose_reduction(claim)
+    if isinstance(claim.via, Quadratic):
+        return compose(claim)
+    raise WorkbenchError(f"claim {claim.id}: via= must be a Quadratic or a Reduction, got {type(claim.via).__name__}")

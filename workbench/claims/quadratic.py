@@ -1,6 +1,7 @@
 r"""Decrease claims by composition: an identity followed by an exact sign.
 
-``LyapunovStep(..., "<=", printed, via=Quadratic(z, P))`` proves
+``LyapunovStep(..., "<=", printed, via=Quadratic(z, P))`` (or ``Inequality(lhs, printed, ...,
+via=Quadratic(z, P))``, with ``lhs`` in the place of :math:`\dot V`) proves
 
 .. math::
 
@@ -67,9 +68,12 @@ def _identity(step):
     """The identity claim ``Vdot - printed == -z^T P z`` of the composition."""
     from .kinds import Identity
 
+    from .reduction import claim_sides
+
     q = step.via
+    lhs, rhs, _ = claim_sides(step)
     kw = dict(samples=step.samples, starts=step.starts, seed=step.seed, tol=step.tol, budget=step.budget, prove=step.prove)
-    return Identity(step.id, f"{step.statement} (identity part: Vdot - printed = -z^T P z)", step.Vdot - step.printed, -q.form(), step.domain, **kw)
+    return Identity(step.id, f"{step.statement} (identity part: Vdot - printed = -z^T P z)", lhs - rhs, -q.form(), step.domain, **kw)
 
 
 def _psd(P):
@@ -82,10 +86,13 @@ def compose(step):
     """Try the composition for the Lyapunov step ``step``: ``(Verdict or None, note)``."""
     from .kinds import Verdict, prove_zero
 
+    from .reduction import claim_sides
+
     q = step.via
-    if step.relation == "<":
+    sides = claim_sides(step)
+    if sides is not None and sides[2]:
         return None, "composition via Quadratic not applicable to a strict step (needs z != 0 on the whole domain)"
-    if step.relation != "<=":
+    if sides is None:
         return None, "composition via Quadratic applies to '<=' steps"
     z, P = q.parts()
     if P is None:
@@ -119,7 +126,11 @@ def verify_composition(step, cert):
     from .certify import psd_exact, verify_certificate
     from fractions import Fraction
 
-    if getattr(step, "via", None) is None:
+    from .reduction import claim_sides
+
+    if not isinstance(getattr(step, "via", None), Quadratic) or claim_sides(step) is None or claim_sides(step)[2]:
+        return False
+    if cert["data"].get("route", "quadratic") != "quadratic":
         return False
     z, P = step.via.parts()
     data = cert["data"]
