@@ -15,7 +15,7 @@ from fractions import Fraction
 
 import casadi as ca
 
-from .walk import BINARY_OPS, UNARY_OPS, Unsupported
+from .ops import Unsupported, execute
 
 __all__ = ["BRANCH_OPS", "decide", "run", "IntervalBackend", "Interval", "decisions"]
 
@@ -63,44 +63,25 @@ def decide(op, a, b):
 
 
 def run(f, inputs, backend, decisions=None, record=False):
-    """Walk the SX Function ``f`` like :func:`.walk.walk` (first output only), with the piecewise
-    operations replaced by their ``decisions`` (instruction index -> branch); with ``record``
-    (an interval backend on the domain box), return the decisions instead."""
-    w = {}
-    out = [backend.const(0.0)] * f.nnz_out(0)
+    """Walk the SX Function ``f`` like :func:`.walk.walk` (first output only, its nonzeros), with the
+    piecewise operations replaced by their ``decisions`` (instruction index -> branch); with
+    ``record`` (an interval backend on the domain box), return the decisions instead."""
     dec = {} if record else decisions
-    for k in range(f.n_instructions()):
-        op = f.instruction_id(k)
-        o = f.instruction_output(k)
-        i = f.instruction_input(k)
-        if op == ca.OP_INPUT:
-            w[o[0]] = inputs[i[0]][i[1]]
-        elif op == ca.OP_OUTPUT:
-            if o[0] == 0:
-                out[o[1]] = w[i[0]]
-        elif op == ca.OP_CONST:
-            w[o[0]] = backend.const(f.instruction_constant(k))
-        elif op == ca.OP_ASSIGN:
-            w[o[0]] = w[i[0]]
-        elif op in BRANCH_OPS:
-            args = [w[i[0]]] + ([w[i[1]]] if op not in (ca.OP_FABS, ca.OP_SIGN, ca.OP_NOT) else [])
-            if record:
-                choice = decide(op, *(args + [None] * (2 - len(args))))
-                if choice is None:
-                    raise Unsupported(f"a piecewise operation (CasADi op {op}) is not decided on the domain's box")
-                dec[k] = choice
-            choice = dec.get(k) if dec is not None else None
+
+    def branch(k, op, args):
+        if record:
+            choice = decide(op, *(args + [None] * (2 - len(args))))
             if choice is None:
-                raise Unsupported(f"non-rational operation (CasADi op {op}) not decided on the domain's box")
-            kind, v = choice
-            w[o[0]] = args[v] if kind == "arg" else (backend.neg(args[0]) if kind == "neg" else backend.const(float(v)))
-        elif op in UNARY_OPS:
-            w[o[0]] = getattr(backend, UNARY_OPS[op])(w[i[0]])
-        elif op in BINARY_OPS:
-            w[o[0]] = getattr(backend, BINARY_OPS[op])(w[i[0]], w[i[1]])
-        else:
-            raise Unsupported(f"CasADi operation {op}")
-    return dec if record else out
+                raise Unsupported(f"a piecewise operation (CasADi op {op}) is not decided on the domain's box")
+            dec[k] = choice
+        choice = dec.get(k) if dec is not None else None
+        if choice is None:
+            raise Unsupported(f"non-rational operation (CasADi op {op}) not decided on the domain's box")
+        kind, v = choice
+        return args[v] if kind == "arg" else (backend.neg(args[0]) if kind == "neg" else backend.const(float(v)))
+
+    outs = execute(f, inputs, backend, hook=branch, hook_ops=BRANCH_OPS)
+    return dec if record else outs[0]
 
 
 class Interval:

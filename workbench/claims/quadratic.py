@@ -27,6 +27,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..errors import WorkbenchError
+from .base import claim_sides
+from .exact import ldl_exact, psd_exact
+from .identity import Identity
+from .verdict import Verdict
+from .zero import prove_zero
+
 __all__ = ["Quadratic", "compose", "verify_composition"]
 
 
@@ -52,8 +59,6 @@ class Quadratic:
         except Exception:  # symbolic P
             return z, None
         if P.ndim != 2 or P.shape != (z.numel(), z.numel()):
-            from ..errors import WorkbenchError
-
             raise WorkbenchError(f"Quadratic: P must be {z.numel()} x {z.numel()} (z has {z.numel()} entries), got shape {P.shape}")
         return z, P
 
@@ -66,10 +71,6 @@ class Quadratic:
 
 def _identity(step):
     """The identity claim ``Vdot - printed == -z^T P z`` of the composition."""
-    from .kinds import Identity
-
-    from .reduction import claim_sides
-
     q = step.via
     lhs, rhs, _ = claim_sides(step)
     kw = dict(samples=step.samples, starts=step.starts, seed=step.seed, tol=step.tol, budget=step.budget, prove=step.prove)
@@ -77,17 +78,11 @@ def _identity(step):
 
 
 def _psd(P):
-    from .certify import ldl_exact
-
     return ldl_exact(0.5 * (P + P.T), "psd")
 
 
 def compose(step):
     """Try the composition for the Lyapunov step ``step``: ``(Verdict or None, note)``."""
-    from .kinds import Verdict, prove_zero
-
-    from .reduction import claim_sides
-
     q = step.via
     sides = claim_sides(step)
     if sides is not None and sides[2]:
@@ -101,7 +96,7 @@ def compose(step):
     if not ok_psd:
         return None, f"composition: P is not positive semidefinite (exact witness u with u^T P u = {info['uPu']})"
     ident = _identity(step)
-    step._check_free(ident.lhs, ident.rhs)
+    step.check_free(ident.lhs, ident.rhs)
     ok, how, cert = prove_zero(ident.lhs - ident.rhs, step.domain, step.budget, seed=step.seed)
     if not ok:
         return None, f"composition: identity Vdot - printed = -z^T P z not proven ({how})"
@@ -123,10 +118,9 @@ def compose(step):
 
 def verify_composition(step, cert):
     """Re-check both parts of a ``composition`` certificate for the Lyapunov step ``step``."""
-    from .certify import psd_exact, verify_certificate
     from fractions import Fraction
 
-    from .reduction import claim_sides
+    from .replay import verify_certificate
 
     if not isinstance(getattr(step, "via", None), Quadratic) or claim_sides(step) is None or claim_sides(step)[2]:
         return False

@@ -58,9 +58,14 @@ import flint
 import numpy as np
 
 from ..errors import WorkbenchError
-from .certify import BB_BITS, interval_prove, replay_tree
+from .base import claim_sides
+from .balls import BB_BITS
+from .interval import interval_prove, replay_tree
 from .domain import Domain, Var
+from .identity import Identity
+from .verdict import Verdict
 from .walk import ArbBackend, Unsupported, arb_of, walk
+from .zero import prove_zero
 
 __all__ = ["Reduction", "compose_reduction", "verify_reduction", "claim_sides", "MAX_GROUP_DIM"]
 
@@ -228,21 +233,8 @@ def _exact(a):
     return Fraction(man * 2**exp) if exp >= 0 else Fraction(man, 2 ** (-exp))
 
 
-def claim_sides(claim):
-    """``(lhs, rhs, strict)`` of an inequality-like claim (an :class:`Inequality` or a
-    ``"<="`` / ``"<"`` :class:`LyapunovStep`), or None for other claims."""
-    if getattr(claim, "kind", None) == "lyapunov":
-        if claim.relation not in ("<=", "<"):
-            return None
-        return claim.Vdot, claim.printed, claim.relation == "<"
-    if getattr(claim, "kind", None) == "inequality":
-        return claim.lhs, claim.rhs, bool(claim.strict)
-    return None
-
 
 def _identity(claim, lhs, rhs):
-    from .kinds import Identity
-
     kw = dict(samples=claim.samples, starts=claim.starts, seed=claim.seed, tol=claim.tol, budget=claim.budget, prove=claim.prove)
     return Identity(claim.id, f"{claim.statement} (identity part: lhs - rhs = form(z))", lhs - rhs, claim.via.substituted(), claim.domain, **kw)
 
@@ -366,14 +358,12 @@ def compose_reduction(claim):
 
     ``note`` says which part failed (box, identity or bound) when no proof is found.
     """
-    from .kinds import Verdict, prove_zero
-
     sides = claim_sides(claim)
     if sides is None:
         return None, "composition via Reduction applies to inequalities ('<=' or '<')"
     lhs, rhs, strict = sides
     red = claim.via
-    claim._check_free(red._zv)
+    claim.check_free(red._zv)
     try:
         (lo, hi, source), groups, c0hi = _prepare(claim)
     except _BoxError as exc:
@@ -432,7 +422,7 @@ def _short(v):
 
 def verify_reduction(claim, cert):
     """Re-check a ``composition`` certificate of route ``reduction`` for ``claim`` (True iff it verifies)."""
-    from .certify import verify_certificate
+    from .replay import verify_certificate
 
     sides = claim_sides(claim)
     if sides is None or not isinstance(getattr(claim, "via", None), Reduction):

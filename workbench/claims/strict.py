@@ -399,7 +399,7 @@ def touching_matrix(claim, X):
     d = claim.domain
     s, _ = claim.SENSES[claim.sense]
     n = claim.P.shape[0]
-    f = claim._sym_fun()
+    f = claim.sym_fun()
     pts = snap_points(d, X, graph_constants(claim.P))
     tried = 0
     for p in pts:
@@ -466,7 +466,7 @@ def singular_everywhere(claim, x, budget=1.5):
         what = "det((P + P^T)/2) = 0 identically"
     if not ok:
         return None
-    f = claim._sym_fun()
+    f = claim.sym_fun()
     Pk = np.asarray(f(ca.DM(x)), float)
     if not np.all(np.isfinite(Pk)):
         return None
@@ -496,9 +496,9 @@ def zero_everywhere(claim, x, budget=1.0):
     The counterexample is the double point ``x`` with both sides re-evaluated in 200-bit
     ball arithmetic.
     """
-    from .kinds import _prove_zero
+    from .zero import prove_zero
 
-    ok, how, c = _prove_zero(claim.lhs - claim.rhs, claim.domain, budget, randomized=False)
+    ok, how, c = prove_zero(claim.lhs - claim.rhs, claim.domain, budget, randomized=False)
     if not ok:
         return None
     d = claim.domain
