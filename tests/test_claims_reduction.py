@@ -139,3 +139,13 @@ def test_bad_reduction_is_one_clear_error():
         Reduction(ca.SX.sym("z", 3), w, w[0])
     with pytest.raises(WorkbenchError, match="box"):
         Reduction(ca.SX.sym("z", 2), w, w[0], box=([0], [1]))
+
+
+def test_free_symbols_in_the_claim_are_one_clear_error():
+    d = Domain("x in [-1, 1]")
+    x = d.var("x", 1, -1, 1)
+    y = ca.SX.sym("y")
+    w = ca.SX.sym("w")
+    c = Inequality("free", "-x^2 - y^2 <= 0", -x**2 - y**2, 0, d, via=Reduction(x, w, -w**2), seed=SEED)
+    with pytest.raises(WorkbenchError, match="not domain variables"):
+        c.evaluate()

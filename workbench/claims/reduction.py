@@ -363,7 +363,7 @@ def compose_reduction(claim):
         return None, "composition via Reduction applies to inequalities ('<=' or '<')"
     lhs, rhs, strict = sides
     red = claim.via
-    claim.check_free(red._zv)
+    claim.check_free(lhs, rhs, red._zv)
     try:
         (lo, hi, source), groups, c0hi = _prepare(claim)
     except _BoxError as exc:
