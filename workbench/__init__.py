@@ -30,7 +30,7 @@ module objects.
 from .components import Component, Context, Controller, Disturbance, Observer, Param, Reference
 from .components import controllers, disturbances, observers, references
 from .designs import Design, load_design
-from .discrete import DiscreteController
+from .codegen.discrete import DiscreteController
 from .errors import WorkbenchError
 from .model.robots import Robot, known_robots, load_robot, register_robot
 

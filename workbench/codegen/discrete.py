@@ -41,7 +41,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["DiscreteController", "discretize", "rk4", "METHODS", "STEP_INPUTS", "STEP_OUTPUTS", "ZOH_SQUARINGS", "ZOH_TAYLOR"]
 
@@ -101,12 +101,12 @@ class DiscreteController:
                 f"nz={self.nz}, np={self.p0.size}, z_layout={self.z_layout})")
 
     def _repr_html_(self):
-        from .display import discrete_html
+        from ..display import discrete_html
 
         return discrete_html(self)
 
     def _repr_latex_(self):
-        from .display import discrete_latex
+        from ..display import discrete_latex
 
         return discrete_latex(self)
 

@@ -75,9 +75,9 @@ import casadi as ca
 import click
 import numpy as np
 
-from .errors import WorkbenchError, atomic_output_dir
-from .output import check_output_dir
-from .paths import portable_path
+from ..errors import WorkbenchError, atomic_output_dir
+from ..output import check_output_dir
+from ..paths import portable_path
 
 __all__ = [
     "cached_library",
@@ -151,7 +151,7 @@ def renamed(fun, name):
 
 def _robot(robot):
     if isinstance(robot, (str, os.PathLike)):
-        from .model.robots import load_robot
+        from ..model.robots import load_robot
 
         return load_robot(robot)
     return robot
@@ -608,13 +608,13 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None, step_method=
     out_dir = Path(out_dir)
     check_output_dir(out_dir)  # refuse before the work, not after
     if design is not None:  # a singular nominal M on the reference is bad input here too
-        from .simulation import check_nominal_mass_matrix
+        from ..simulation import check_nominal_mass_matrix
 
         check_nominal_mass_matrix(design, design.closed_loop(), design.grid(), design.parameter_values())
     funs = bundle_functions(robot, functions, design)
     step = None
     if design is not None:  # the fixed-rate step, checked (zoh on a nonlinear design...) before writing
-        from .codegen_step import prepare_step
+        from .step import prepare_step
 
         step = prepare_step(design, step_method, substeps)
     elif step_method is not None or substeps is not None:
@@ -1123,14 +1123,14 @@ def ode_function(rhs_fun, wrt="x", **compile_kw):
 @click.option("--substeps", type=click.IntRange(min=1), default=None, help="RK4 steps per period (--step-method rk4).")
 def codegen_command(source, design_file, scenario, out_dir, step_method, substeps):
     """Generate the self-contained C bundle (sources, header, Makefile, example)."""
-    from .model.robots import load_robot
+    from ..model.robots import load_robot
 
     given = [x for x in (source, design_file, scenario) if x]
     if len(given) > 1:
         raise WorkbenchError("give one of --robot, --design, --scenario")
     design = None
     if scenario:
-        from . import scenarios as scn
+        from .. import scenarios as scn
 
         runner = scn.runner_of(scenario)
         if runner is not None:
@@ -1142,11 +1142,11 @@ def codegen_command(source, design_file, scenario, out_dir, step_method, substep
             runner.codegen_scenario(scenario, out_dir, echo=click.echo)
             return
         sc = scn.load_scenario(scenario)
-        from .designs import design_from_scenario
+        from ..designs import design_from_scenario
 
         design = design_from_scenario(scn.validate(sc))
     elif design_file:
-        from .designs import load_design
+        from ..designs import load_design
 
         design = load_design(design_file)
     if design is None and not source:

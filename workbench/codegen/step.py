@@ -44,7 +44,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["STEP_NAME", "STUB_NAME", "REFERENCE_NAME", "PLANT_NAME", "PLANT_SUBSTEPS", "DEFAULT_METHOD", "DEPLOY_RATE", "DEPLOY_STEPS", "ENCODER_COUNTS",
            "BundleStep", "prepare_step", "deploy_c"]

@@ -91,7 +91,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["rate_limits", "linearize", "reference_state", "observer_map", "sampled_loop_map", "stability_polynomial",
            "RHO_TOL", "DIGITS", "SCAN_PER_DECADE", "DEFAULT_SAMPLES", "DT_MAX", "RK4_REAL_LIMIT", "METHODS"]
@@ -158,7 +158,7 @@ class _Linearizer:
     """The casadi Jacobian Functions of one design (built once per design object)."""
 
     def __init__(self, design):
-        from .closed_loop import true_model
+        from ..closed_loop import true_model
 
         self.design = design
         cl = self.cl = design.closed_loop()
@@ -201,7 +201,7 @@ class _Linearizer:
         M, _ = true_model(robot, theta, payload)
         self.M_true = ca.Function("M_true", [q, P], [M(q)])
         # the estimation and configuration errors as functions of x (linearize)
-        from .closed_loop import difference
+        from ..closed_loop import difference
 
         o = cl.outputs(t, X, P)
         xs = {k: X[s] for k, s in cl.state_slices().items()}
@@ -610,7 +610,7 @@ def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0):
     mats = [lz.at(float(t)) for t in ts]
     notes = []
     if lz.nz:
-        from .discrete import discretize
+        from ..codegen.discrete import discretize
 
         try:
             discretize(design, "zoh")
@@ -686,11 +686,11 @@ def design_of(design_file=None, scenario=None):
     if bool(design_file) == bool(scenario):
         raise WorkbenchError("give one of --design FILE or --scenario NAME")
     if design_file:
-        from .designs import load_design
+        from ..designs import load_design
 
         return load_design(design_file)
-    from . import scenarios as scn
-    from .designs import design_from_scenario
+    from .. import scenarios as scn
+    from ..designs import design_from_scenario
 
     if scn.runner_of(scenario) is not None:
         raise WorkbenchError(f"scenario {scenario}: it has its own runner (not one closed-loop design); "

@@ -77,7 +77,7 @@ import casadi as ca
 import click
 import numpy as np
 
-from .errors import WorkbenchError, atomic_output_dir
+from ..errors import WorkbenchError, atomic_output_dir
 
 __all__ = [
     "Linearisation",
@@ -593,8 +593,8 @@ def _layout_check(robot, design):
     x1, x2, tau = lin.q, lin.qd, lin.tau
     xh1, xh2 = ca.SX.sym("xh1", n), ca.SX.sym("xh2", n)
     if design.observer in ("hgo", "luenberger"):
-        from .closed_loop import build_closed_loop
-        from .components import controllers, observers as obs_lib
+        from ..closed_loop import build_closed_loop
+        from ..components import controllers, observers as obs_lib
 
         comp = obs_lib.high_gain() if design.observer == "hgo" else obs_lib.luenberger()
         ofn = build_closed_loop(robot, controllers.pd_gravity(), observer=comp).observer_fn
@@ -886,7 +886,7 @@ def design_observer(robot, method, *, poles=None, Q=None, R=None, alpha=(2.0, 1.
     -------
     ObserverDesign
     """
-    from .model.robots import load_robot
+    from ..model.robots import load_robot
 
     if isinstance(robot, (str, Path)):
         robot = load_robot(robot)
@@ -929,7 +929,7 @@ def analyse_gains(robot, observer, p, *, t_ref=0.0, t_gain=None, model="linearis
     (5.40) frozen at ``t_gain`` (default ``t_ref``); ``"hgo"``: ``p = [alpha1, alpha2, eps, u_max]``,
     position output. Returns an :class:`ObserverDesign` with ``method = "given"``.
     """
-    from .model.robots import load_robot
+    from ..model.robots import load_robot
 
     if isinstance(robot, (str, Path)):
         robot = load_robot(robot)
@@ -1049,7 +1049,7 @@ def _scalar_gain_observer(robot, xh1, xh2, y, y2, tau, p):
 
 
 def _default_controller():
-    from .components import controllers
+    from ..components import controllers
 
     return controllers.computed_torque()
 
@@ -1058,7 +1058,7 @@ def _controller_linearisation(robot, lin, controller=None, states=None):
     """``K = -d tau_c / d xhat`` of ``controller`` (a :class:`workbench.Controller`, default the
     library's computed torque) at the reference point ``xhat = x_ref``, its own states at their
     initial values (or ``states``), default gains."""
-    from .closed_loop import build_closed_loop
+    from ..closed_loop import build_closed_loop
 
     controller = controller or _default_controller()
     cl = build_closed_loop(robot, controller, reference=_reference_component())
@@ -1140,8 +1140,8 @@ def separation_check(robot, design, *, theta=0.2, e0=0.05, controller=None, cont
 
 
 def _nonlinear_separation(robot, design, Abar, union, theta, e0, controller=None, controller_states=None):
-    from .closed_loop import build_closed_loop
-    from .components import observers as obs_lib
+    from ..closed_loop import build_closed_loop
+    from ..components import observers as obs_lib
 
     lin = design.lin
     n = lin.n
@@ -1192,16 +1192,16 @@ def _nonlinear_separation(robot, design, Abar, union, theta, e0, controller=None
 
 # ---------------------------------------------------------------------------
 def _nv(robot):
-    from .model.robots import Robot, load_robot
+    from ..model.robots import Robot, load_robot
 
     return (robot if isinstance(robot, Robot) else load_robot(robot)).nv
 
 
 def _peaking_run(robot, controller, gains, u_max, horizon, dt, initial):
     """One run of :func:`peaking_sweep` without a scenario: ``controller`` + high-gain observer."""
-    from .components import observers as obs_lib
-    from .designs import Design
-    from .simulation import simulate
+    from ..components import observers as obs_lib
+    from ..designs import Design
+    from ..simulation import simulate
 
     g = {k: v for k, v in gains.items() if k != "kind"}
     d = Design(robot, controller or _default_controller(), observer=obs_lib.high_gain(**g), reference=_reference_component(),
@@ -1211,7 +1211,7 @@ def _peaking_run(robot, controller, gains, u_max, horizon, dt, initial):
 
 def _reference_component():
     """The reference of :func:`reference_point` as a component (0.5 sin(t + k pi/2) per joint)."""
-    from .components import references
+    from ..components import references
 
     return references.sinusoid(amplitude=0.5, omega=1.0, phase=lambda r: [0.0, np.pi / 2] if r.nv == 2 else [0.0] * r.nv)
 
@@ -1241,7 +1241,7 @@ def peaking_sweep(robot, eps_values=(0.02, 0.01, 0.005), *, alpha=(2.0, 1.0), u_
     dict
         ``rows`` (one per ``u_max`` and ``eps``) and ``fits`` per ``u_max``.
     """
-    from .simulation import run_scenario
+    from ..simulation import run_scenario
 
     eps_values = [float(e) for e in eps_values]
     if len(eps_values) < 2 or any(not math.isfinite(e) or e <= 0 for e in eps_values):
@@ -1567,7 +1567,7 @@ design_command = design_group
 def observer_command(robot_src, method, poles, Q, R, alpha, eps, u_max, eps_sweep, output, model, t_ref, separation,
                      peaking, peaking_eps, peaking_u_max, horizon, out_dir, as_json):
     """Design observer gains: pole placement, Kalman/LQE or high-gain, with their evidence."""
-    from .model.robots import load_robot
+    from ..model.robots import load_robot
 
     robot = load_robot(robot_src)
     d = design_observer(
