@@ -94,7 +94,7 @@ def build_model_bundle(target, folder, opts=("-O2", "-O1")):
     funs = cg.model_functions(robot)
     out = Path(folder) / f"bundle-{target}"
     out.mkdir()
-    src = cg._generate_sources(funs, out)
+    src = cg.sources.generate_sources(funs, out)
     t1 = time.monotonic()
     gcc = {}
     for opt in opts:

@@ -302,7 +302,7 @@ def _bundle_libraries(robot, folder):
     from workbench import codegen as cg
 
     funs = cg.bundle_functions(robot, list(FUNCTIONS))
-    src = cg._generate_sources(funs, folder, name="bundle")
+    src = cg.sources.generate_sources(funs, folder, name="bundle")
     libs, secs = {}, {}
     for key, flags in (("portable", ()), ("native", ("-march=native",))):
         lib = folder / f"libbundle_{key}.so"

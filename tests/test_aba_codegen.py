@@ -20,6 +20,7 @@ import pytest
 
 import workbench as wb
 from workbench import codegen as cg
+from workbench.codegen.sources import generate_sources
 from workbench.errors import WorkbenchError
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None, reason="needs gcc, make")
@@ -149,7 +150,7 @@ def test_interrupted_build_kills_gcc_and_leaves_the_cache_clean(tmp_path, monkey
         def communicate(self, *a, **kw):
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(cg.subprocess, "Popen", Interrupted)
+    monkeypatch.setattr(subprocess, "Popen", Interrupted)
     with pytest.raises(KeyboardInterrupt):
         cg.compiled(_small(), cache_dir=tmp_path, progress=False)
     assert started and started[0].returncode is not None, "gcc was left running"
@@ -210,7 +211,7 @@ def test_composed_aba_derivatives_equal_fused_in_c(tmp_path):
     comp = funs["aba_derivatives"]
     assert comp.class_name() == "MXFunction" and fused.class_name() == "SXFunction"
     assert comp.name_in() == fused.name_in() and comp.name_out() == fused.name_out()
-    src = cg._generate_sources(funs, tmp_path, name="b")
+    src = generate_sources(funs, tmp_path, name="b")
     text = src.read_text()
     assert text.count("int rnea_derivatives(") == 1  # called, not duplicated
     lib = tmp_path / "libb.so"
