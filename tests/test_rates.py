@@ -15,6 +15,7 @@ import pytest
 
 import workbench as wb
 from workbench import rates
+from workbench.analysis.loop_linearization import linearizer
 from workbench import scenarios as scn
 from workbench.designs import design_from_scenario
 
@@ -164,7 +165,7 @@ def test_slider_sampled_pd_closed_form(tmp_path, seed):
 def test_loop_map_euler_is_the_linearized_controller_step(chgo):
     """With euler the frozen loop map equals the Jacobian of the actual controller_step
     (plant: the exact ZOH discretization)."""
-    lz = rates._lin(chgo)
+    lz = linearizer(chgo)
     t, dt = 3.0, 1e-8
     m = lz.at(t)
     dc = chgo.discretize("euler")

@@ -125,10 +125,10 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None, step_method=
         ``example.c`` then calls ``controller`` at the design's default point. The bundle also
         gets the design's fixed-rate step ``controller_step`` (``controller_step.c/.h``, in the
         libraries), its ``"controller_step"`` section in ``functions.json``, ``deploy.c`` and
-        ``make deploy`` (:mod:`workbench.codegen_step`).
+        ``make deploy`` (:mod:`workbench.codegen.step`).
     step_method : {"euler", "rk4", "zoh"}, optional
         How ``controller_step`` integrates the observer's and controller's states over one
-        period (:func:`workbench.discrete.discretize`). Default ``"euler"``; a design that has
+        period (:func:`workbench.codegen.discrete.discretize`). Default ``"euler"``; a design that has
         no euler step (an observer whose estimates depend on ``tau``) then gets none and
         ``functions.json`` says why (``"controller_step": {"skipped": ...}``). Needs a design.
     substeps : int, optional
