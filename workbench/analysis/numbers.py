@@ -39,7 +39,7 @@ def float_rows(M):
 
 
 def format_pole(z, tol=None):
-    """A pole: the imaginary part is dropped when within ``tol`` (default 1e-12 |z|) of zero."""
+    """A pole: the imaginary part is dropped when within ``tol`` (default ``1e-12 max(1, abs(z))``) of zero."""
     z = complex(z)
     tol = 1e-12 * max(1.0, abs(z)) if tol is None else tol
     return f"{z.real:.4g}" if abs(z.imag) <= tol else f"{z.real:.4g}{z.imag:+.4g}j"
