@@ -45,6 +45,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import WorkbenchError
+from .sources import CG_OPTIONS
 
 __all__ = ["STEP_NAME", "STUB_NAME", "REFERENCE_NAME", "PLANT_NAME", "PLANT_SUBSTEPS", "DEFAULT_METHOD", "DEPLOY_RATE", "DEPLOY_STEPS", "ENCODER_COUNTS",
            "BundleStep", "prepare_step", "deploy_c"]
@@ -65,9 +66,6 @@ DEPLOY_RATE = 1000.0
 DEPLOY_STEPS = 1000
 #: Encoder counts per revolution of ``deploy.c``'s stub encoders (17 bits).
 ENCODER_COUNTS = 2**17
-
-_CG_OPTIONS = {"with_header": True, "casadi_real": "double", "casadi_int": "long long int", "verbose": False}
-
 
 def _designed_rate(design):
     """The sample rate (Hz) a design says it was made for (``design.sampling["rate"]``), or ``None``."""
@@ -135,14 +133,14 @@ class BundleStep:
     def write(self, folder):
         """Write ``controller_step.c/.h`` (and ``deploy.c`` with ``deploy_stub.c/.h``) into ``folder``."""
         folder = Path(folder)
-        cg = ca.CodeGenerator(STEP_NAME, dict(_CG_OPTIONS))
+        cg = ca.CodeGenerator(STEP_NAME, dict(CG_OPTIONS))
         cg.add(self.fun)
         cg.generate(str(folder) + os.sep)
         h = folder / f"{STEP_NAME}.h"
         h.write_text(self._header_doc() + h.read_text())
         if self.deploy_skipped:
             return
-        cg = ca.CodeGenerator(STUB_NAME, dict(_CG_OPTIONS))
+        cg = ca.CodeGenerator(STUB_NAME, dict(CG_OPTIONS))
         cg.add(self.reference)
         cg.add(self.plant)
         cg.generate(str(folder) + os.sep)
