@@ -27,6 +27,10 @@ The model modules were top-level modules before ``workbench.model`` existed: the
 (``workbench.robots``, ``workbench.symbolic``, ...) stay importable as aliases of the same
 module objects.
 """
+from . import compat as _compat
+
+_compat.install(__name__)  # old import paths (workbench.simulation, ...) -> the moved modules; before any import below
+
 from .components import Component, Context, Controller, Disturbance, Observer, Param, Reference
 from .components import controllers, disturbances, observers, references
 from .codegen.discrete import DiscreteController
@@ -35,9 +39,6 @@ from .errors import WorkbenchError
 from .model.robots import Robot, known_robots, load_robot, register_robot
 
 
-from . import compat as _compat
-
-_compat.install(__name__)  # old import paths (workbench.simulation, ...) -> the moved modules
 
 
 def run_scenario(name_or_path, **kwargs):

@@ -21,7 +21,7 @@ class Linearizer:
     """The casadi Jacobian Functions of one design (built once per design object)."""
 
     def __init__(self, design):
-        from ..closed_loop import true_model
+        from ..loop.closed_loop import true_model
 
         self.design = design
         cl = self.cl = design.closed_loop()
@@ -64,7 +64,7 @@ class Linearizer:
         M, _ = true_model(robot, theta, payload)
         self.M_true = ca.Function("M_true", [q, P], [M(q)])
         # the estimation and configuration errors as functions of x (linearize)
-        from ..closed_loop import difference
+        from ..loop.closed_loop import difference
 
         o = cl.outputs(t, X, P)
         xs = {k: X[s] for k, s in cl.state_slices().items()}

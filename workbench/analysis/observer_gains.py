@@ -144,7 +144,7 @@ def _layout_check(robot, design):
     x1, x2, tau = lin.q, lin.qd, lin.tau
     xh1, xh2 = ca.SX.sym("xh1", n), ca.SX.sym("xh2", n)
     if design.observer in ("hgo", "luenberger"):
-        from ..closed_loop import build_closed_loop
+        from ..loop.closed_loop import build_closed_loop
         from ..components import controllers, observers as obs_lib
 
         comp = obs_lib.high_gain() if design.observer == "hgo" else obs_lib.luenberger()

@@ -27,7 +27,7 @@ def _nv(robot):
 def _peaking_run(robot, controller, gains, u_max, horizon, dt, initial):
     """One run of :func:`peaking_sweep` without a scenario: ``controller`` + high-gain observer."""
     from ..components import observers as obs_lib
-    from ..designs import Design
+    from ..loop.designs import Design
     from ..simulation import simulate
 
     g = {k: v for k, v in gains.items() if k != "kind"}

@@ -15,11 +15,11 @@ def design_of(design_file=None, scenario=None):
     if bool(design_file) == bool(scenario):
         raise WorkbenchError("give one of --design FILE or --scenario NAME")
     if design_file:
-        from ..designs import load_design
+        from ..loop.designs import load_design
 
         return load_design(design_file)
-    from .. import scenarios as scn
-    from ..designs import design_from_scenario
+    from ..loop import scenarios as scn
+    from ..loop.designs import design_from_scenario
 
     if scn.runner_of(scenario) is not None:
         raise WorkbenchError(f"scenario {scenario}: it has its own runner (not one closed-loop design); "

@@ -20,7 +20,7 @@ def _controller_linearisation(robot, lin, controller=None, states=None):
     """``K = -d tau_c / d xhat`` of ``controller`` (a :class:`workbench.Controller`, default the
     library's computed torque) at the reference point ``xhat = x_ref``, its own states at their
     initial values (or ``states``), default gains."""
-    from ..closed_loop import build_closed_loop
+    from ..loop.closed_loop import build_closed_loop
 
     controller = controller or default_controller()
     cl = build_closed_loop(robot, controller, reference=reference_component())
@@ -102,7 +102,7 @@ def separation_check(robot, design, *, theta=0.2, e0=0.05, controller=None, cont
 
 
 def _nonlinear_separation(robot, design, Abar, union, theta, e0, controller=None, controller_states=None):
-    from ..closed_loop import build_closed_loop
+    from ..loop.closed_loop import build_closed_loop
     from ..components import observers as obs_lib
 
     lin = design.lin

@@ -44,7 +44,7 @@ def source_files(source):
 
 def _import(path, required=True):
     """Import a derivation file (a study folder's files as its package's submodules)."""
-    from ..files import load_module
+    from ..io.files import load_module
 
     mod = load_module(path, what="derivation file")
     if not hasattr(mod, "claims"):

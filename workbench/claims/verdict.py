@@ -22,7 +22,7 @@ class Verdict:
     certificate: dict | None = None
 
     def _repr_html_(self):
-        from ..display import verdict_html
+        from ..report.display import verdict_html
 
         return verdict_html(self)
 

@@ -14,8 +14,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import WorkbenchError, atomic_output_dir
-from ..output import check_output_dir
-from ..paths import portable_path
+from ..io.output import check_output_dir
+from ..io.paths import portable_path
 from .example import evaluate_vm, example_point, example_source
 from .functions import as_robot, bundle_functions, describe_function, parameter_layouts, state_layouts
 from .sources import BUNDLE_NAME, CG_OPTIONS, STRICT_CFLAGS, generate_sources, sha256_file

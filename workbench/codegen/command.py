@@ -29,7 +29,7 @@ def codegen_command(source, design_file, scenario, out_dir, step_method, substep
         raise WorkbenchError("give one of --robot, --design, --scenario")
     design = None
     if scenario:
-        from .. import scenarios as scn
+        from ..loop import scenarios as scn
 
         runner = scn.runner_of(scenario)
         if runner is not None:
@@ -41,11 +41,11 @@ def codegen_command(source, design_file, scenario, out_dir, step_method, substep
             runner.codegen_scenario(scenario, out_dir, echo=click.echo)
             return
         sc = scn.load_scenario(scenario)
-        from ..designs import design_from_scenario
+        from ..loop.designs import design_from_scenario
 
         design = design_from_scenario(scn.validate(sc))
     elif design_file:
-        from ..designs import load_design
+        from ..loop.designs import load_design
 
         design = load_design(design_file)
     if design is None and not source:

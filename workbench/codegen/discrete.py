@@ -101,12 +101,12 @@ class DiscreteController:
                 f"nz={self.nz}, np={self.p0.size}, z_layout={self.z_layout})")
 
     def _repr_html_(self):
-        from ..display import discrete_html
+        from ..report.display import discrete_html
 
         return discrete_html(self)
 
     def _repr_latex_(self):
-        from ..display import discrete_latex
+        from ..report.display import discrete_latex
 
         return discrete_latex(self)
 

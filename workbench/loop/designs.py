@@ -182,21 +182,21 @@ class Design:
     def discretize(self, method="euler", *, substeps=1):
         """The controller and observer as a fixed-rate ``controller_step``
         (:func:`workbench.discrete.discretize`; a :class:`workbench.DiscreteController`)."""
-        from ..discrete import discretize
+        from ..codegen.discrete import discretize
 
         return discretize(self, method, substeps=substeps)
 
     def rate_limits(self, rate=None, *, samples=None, substeps=1, delay=0):
         """The largest stable period per step method, of the observer and of the sampled-data
         loop (and the noise gain at ``rate``): :func:`workbench.rates.rate_limits`."""
-        from ..rates import rate_limits
+        from ..analysis.rates import rate_limits
 
         return rate_limits(self, rate, samples=samples, substeps=substeps, delay=delay)
 
     def linearize(self, t=0.0, x=None):
         """The closed loop linearized about the reference at ``t`` (or about ``x``) as a
         ``control.StateSpace``: :func:`workbench.rates.linearize`."""
-        from ..rates import linearize
+        from ..analysis.rates import linearize
 
         return linearize(self, t, x)
 

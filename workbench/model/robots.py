@@ -130,7 +130,7 @@ def project_robots():
         name -> entry (URDF paths resolved against the project root). A malformed entry
         is a :class:`WorkbenchError` naming its key.
     """
-    from ..files import project_config, project_root
+    from ..io.files import project_config, project_root
 
     table = project_config().get("robots", {})
     where = "pyproject.toml [tool.workbench.robots]"

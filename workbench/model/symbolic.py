@@ -76,12 +76,12 @@ class CheckedFunction(ca.Function):
     """
 
     def _repr_html_(self):
-        from ..display import function_html
+        from ..report.display import function_html
 
         return function_html(self)
 
     def _repr_latex_(self):
-        from ..display import function_latex
+        from ..report.display import function_latex
 
         return function_latex(self)
 
@@ -358,12 +358,12 @@ class SymbolicModel:
         return self._base
 
     def _repr_html_(self):
-        from ..display import model_html
+        from ..report.display import model_html
 
         return model_html(self)
 
     def _repr_latex_(self):
-        from ..display import model_latex
+        from ..report.display import model_latex
 
         return model_latex(self)
 

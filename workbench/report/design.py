@@ -264,7 +264,7 @@ def deployment_blocks(design, cont):
             "max_abs_tracking_difference": _sig(diff, 3),
             "rms_tracking_error": [_sig(v, 4) for v in res.summary["rms_tracking_error"]] if status == "ok" else None,
             "warned_unstable": any(issubclass(w.category, SampledDataWarning) for w in caught)}
-    from ..rates import json_ready
+    from ..analysis.rates import json_ready
 
     data = json_ready(data)
     data["_sampled"] = res  # for mujoco_block (not data: simulation_section takes it out)
