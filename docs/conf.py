@@ -108,11 +108,25 @@ def _check_api_coverage():
     for pkg in ("workbench", "workbench.claims", "workbench.components", "workbench.model"):
         mod = importlib.import_module(pkg)
         for name in mod.__all__:
-            obj = getattr(mod, name)
+            try:
+                obj = getattr(mod, name)
+            except AttributeError:  # a submodule named in __all__, imported on first use
+                obj = importlib.import_module(f"{pkg}.{name}")
             home = getattr(obj, "__name__", "") if isinstance(obj, type(importlib)) else ""
             ok = {f"{pkg}.{name}", f"workbench.{name}", home}
             if not ok & listed:
                 missing.append(f"{pkg}.{name}")
+    # every module of the package has its page (old import paths, workbench.compat.MOVED, are aliases)
+    root = Path(__file__).resolve().parent.parent / "workbench"
+    for f in sorted(root.rglob("*.py")):
+        parts = list(f.relative_to(root.parent).with_suffix("").parts)
+        if parts[-1] == "__main__":
+            continue
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        name = ".".join(parts)
+        if name != "workbench" and name not in listed:
+            missing.append(name)
     if missing:
         raise RuntimeError("api/index.rst does not list: " + ", ".join(missing))
 

@@ -18,7 +18,7 @@ from .observer_linearisation import MODELS, OUTPUTS
 from .peaking import peaking_sweep
 from .separation import separation_check
 
-__all__ = ["design_group", "design_command", "observer_command", "rate_command"]
+__all__ = ["design_group", "design_command", "observer_command", "rate_command", "design_of"]
 
 
 def _peak_words(hn):
@@ -254,9 +254,26 @@ def rate_command(design_file, scenario, rate, samples, substeps, delay, as_json)
         raise WorkbenchError(f"--substeps must be >= 1, got {substeps}")
     if delay < 0:
         raise WorkbenchError(f"--delay must be a whole number of samples >= 0, got {delay}")
-    design = rates.design_of(design_file, scenario)
+    design = design_of(design_file, scenario)
     res = rates.rate_limits(design, rate, samples=samples, substeps=substeps, delay=delay)
     if as_json:
         click.echo(json.dumps(rates.json_ready(res), indent=2))
     else:
         click.echo(rates.format_table(design, res))
+
+
+def design_of(design_file=None, scenario=None):
+    """The :class:`~workbench.Design` of ``--design FILE`` or ``--scenario NAME`` (exactly one)."""
+    if bool(design_file) == bool(scenario):
+        raise WorkbenchError("give one of --design FILE or --scenario NAME")
+    if design_file:
+        from ..loop.designs import load_design
+
+        return load_design(design_file)
+    from ..loop import scenarios as scn
+    from ..loop.designs import design_from_scenario
+
+    if scn.runner_of(scenario) is not None:
+        raise WorkbenchError(f"scenario {scenario}: it has its own runner (not one closed-loop design); "
+                             "rate limits are for closed-loop designs")
+    return design_from_scenario(scn.validate(scn.load_scenario(scenario)))

@@ -1,30 +1,11 @@
-"""The design a ``workbench design rate`` call names, and the text and JSON of its rate limits.
-"""
+"""The text and JSON of a design's rate limits (``workbench design rate``)."""
 from __future__ import annotations
 
 import math
 
-from ..errors import WorkbenchError
 from .sampled_maps import METHODS
 
-__all__ = ["design_of", "format_table", "json_ready"]
-
-
-def design_of(design_file=None, scenario=None):
-    """The :class:`~workbench.Design` of ``--design FILE`` or ``--scenario NAME`` (exactly one)."""
-    if bool(design_file) == bool(scenario):
-        raise WorkbenchError("give one of --design FILE or --scenario NAME")
-    if design_file:
-        from ..loop.designs import load_design
-
-        return load_design(design_file)
-    from ..loop import scenarios as scn
-    from ..loop.designs import design_from_scenario
-
-    if scn.runner_of(scenario) is not None:
-        raise WorkbenchError(f"scenario {scenario}: it has its own runner (not one closed-loop design); "
-                             "rate limits are for closed-loop designs")
-    return design_from_scenario(scn.validate(scn.load_scenario(scenario)))
+__all__ = ["format_table", "json_ready"]
 
 
 def _fmt_dt(v):

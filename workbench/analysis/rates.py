@@ -97,14 +97,14 @@ import numpy as np
 
 from ..errors import WorkbenchError
 from .loop_linearization import linearize, linearizer, reference_state
-from .rate_report import design_of, format_table, json_ready
+from .rate_report import format_table, json_ready
 from .sampled_maps import (METHODS, RK4_REAL_LIMIT, check_substeps, io_maps, loop_keep, loop_phi, neutral_keep,
                            observer_map, sampled_loop_map, stability_polynomial)
 
 __all__ = [
     "rate_limits", "linearize", "reference_state", "observer_map", "sampled_loop_map",
     "stability_polynomial", "RHO_TOL", "DIGITS", "SCAN_PER_DECADE", "DEFAULT_SAMPLES", "DT_MAX",
-    "RK4_REAL_LIMIT", "METHODS", "CONT_TOL", "check_rate", "design_of", "format_table", "json_ready",
+    "RK4_REAL_LIMIT", "METHODS", "CONT_TOL", "check_rate", "format_table", "json_ready",
 ]
 
 #: Round-off margin of the spectral-radius test: stable while rho <= 1 + RHO_TOL.

@@ -10,7 +10,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from . import certify as cert
+from . import balls as cert
 from . import strict as zm
 from .ties import rank
 from .verdict import Verdict, json_float

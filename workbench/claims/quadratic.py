@@ -116,11 +116,10 @@ def compose(step):
     return Verdict("holds", "composition", ev, proven=True, certificate=c), ""
 
 
-def verify_composition(step, cert):
-    """Re-check both parts of a ``composition`` certificate for the Lyapunov step ``step``."""
+def verify_composition(step, cert, verify_certificate):
+    """Re-check both parts of a ``composition`` certificate for the Lyapunov step ``step``;
+    ``verify_certificate`` replays the identity part (:func:`.replay.verify_certificate`, passed in: it dispatches here)."""
     from fractions import Fraction
-
-    from .replay import verify_certificate
 
     if not isinstance(getattr(step, "via", None), Quadratic) or claim_sides(step) is None or claim_sides(step)[2]:
         return False

@@ -420,10 +420,9 @@ def _short(v):
     return "[" + ", ".join(f"{a:.4g}" for a in v[:6]) + (", ..." if len(v) > 6 else "") + "]"
 
 
-def verify_reduction(claim, cert):
-    """Re-check a ``composition`` certificate of route ``reduction`` for ``claim`` (True iff it verifies)."""
-    from .replay import verify_certificate
-
+def verify_reduction(claim, cert, verify_certificate):
+    """Re-check a ``composition`` certificate of route ``reduction`` for ``claim`` (True iff it verifies);
+    ``verify_certificate`` replays the identity part (:func:`.replay.verify_certificate`, passed in: it dispatches here)."""
     sides = claim_sides(claim)
     if sides is None or not isinstance(getattr(claim, "via", None), Reduction):
         return False

@@ -33,8 +33,8 @@ def verify_certificate(claim, cert):
         from .reduction import Reduction, verify_reduction
 
         if isinstance(getattr(claim, "via", None), Reduction):
-            return verify_reduction(claim, cert)
-        return verify_composition(claim, cert)
+            return verify_reduction(claim, cert, verify_certificate)
+        return verify_composition(claim, cert, verify_certificate)
     claim = claim.certificate_claim()
     m, data = cert["method"], cert["data"]
     if m == "structural-zero":

@@ -42,7 +42,9 @@ import casadi as ca
 import flint
 import numpy as np
 
-from . import certify as cert
+from . import balls as cert
+from .exact import ldl_exact
+from .polyzero import poly_zero
 from .walk import ArbBackend, ExactBackend, Unsupported, walk
 
 __all__ = [
@@ -412,7 +414,7 @@ def touching_matrix(claim, X):
         tried += 1
         Pm = [[vals[i + j * n] for j in range(n)] for i in range(n)]
         Pm = [[(Pm[i][j] + Pm[j][i]) / 2 for j in range(n)] for i in range(n)]
-        ok, info = cert.ldl_exact(Pm, claim.sense)
+        ok, info = ldl_exact(Pm, claim.sense)
         if ok:
             continue
         u = [Fraction(a) for a in info["witness_u"]]
@@ -455,14 +457,14 @@ def singular_everywhere(claim, x, budget=1.5):
     d = claim.domain
     n = claim.P.shape[0]
     Ps = 0.5 * (claim.P + claim.P.T)
-    ok, c = cert.poly_zero(Ps, d, budget=budget)
+    ok, c = poly_zero(Ps, d, budget=budget)
     what = "(P + P^T)/2 = 0 identically"
     if not ok and n <= MAX_DET_SIZE:
         try:
             det = ca.det(Ps)
         except Exception:  # pragma: no cover - CasADi det unavailable
             return None
-        ok, c = cert.poly_zero(det, d, budget=budget)
+        ok, c = poly_zero(det, d, budget=budget)
         what = "det((P + P^T)/2) = 0 identically"
     if not ok:
         return None

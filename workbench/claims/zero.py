@@ -5,7 +5,7 @@ import time
 
 import casadi as ca
 
-from . import certify as cert
+from . import polyzero as cert
 from .base import POLY_MAX_ANGLES
 from .engine import symbolic_zero
 from .identity_test import identity_test

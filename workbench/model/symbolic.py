@@ -175,6 +175,10 @@ def copy_kinematics(kin):
 class SymbolicModel:
     """Named CasADi Functions of one robot (see the module docstring)."""
 
+    #: The Functions built with the model and those built on first use (module constants).
+    FUNCTION_NAMES = FUNCTION_NAMES
+    DYNAMICS_FUNCTION_NAMES = DYNAMICS_FUNCTION_NAMES
+
     def __init__(self, robot, kin, parameterization=None):
         self.robot = robot
         self.parameterization = parameterization

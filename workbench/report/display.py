@@ -120,7 +120,7 @@ def model_html(sym):
     ``M(q)`` (MathML) for ``nv <= CLOSED_FORM_MAX_NV``, and the table of its Functions (inputs,
     outputs, SX instructions)."""
     from ..model.closed_form import mathml_of
-    from ..model.symbolic import DYNAMICS_FUNCTION_NAMES, FUNCTION_NAMES
+    FUNCTION_NAMES, DYNAMICS_FUNCTION_NAMES = sym.FUNCTION_NAMES, sym.DYNAMICS_FUNCTION_NAMES
 
     r = sym.robot
     par = getattr(sym.parameterization, "name", None) or ("URDF values" if sym.parameterization is None else "symbolic")
