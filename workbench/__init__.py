@@ -1,31 +1,31 @@
 """Workbench: from a URDF and a controller to checked derivations, generated C code and
 simulations.
 
-The pipeline, one step per module or subpackage::
+The pipeline, one subpackage per step (URDF to report, or to a deployed step)::
 
-    model/           the robot model
-      robots.py        URDF / name -> validated Pinocchio model (Robot); the robot registry
-      spatial.py       spatial algebra on CasADi SX
-      dynamics.py      Pinocchio model -> SX RNEA / CRBA / ABA / Minv / derivatives / Jacobian
-      symbolic.py      named casadi.Functions M, h, g, C, Mdot, J, Y, Ysl, aba, ...
-      regressor.py     base (identifiable) parameters
-      properties.py    structural checks with evidence
-      closed_form.py   SX -> SymPy -> LaTeX / MathML
-      point_masses.py  the point-mass parameterization (symbolic masses and lengths)
-    components/      Controller, Observer, Reference, Disturbance and the standard library
-    designs.py       Design: robot + components + uncertainty; design files
-    closed_loop.py   one builder: plant + measurement + observer + controller + disturbance
-    claims/          the claims engine (`workbench check`)
-    codegen.py       C bundle and compiled() externals (`workbench codegen`)
-    scenarios.py     TOML scenarios -> Design
-    simulation.py    CVODES on the generated C (`workbench simulate`)
-    sweep.py         sweeps, Monte Carlo, Dask (`workbench sweep`); worst_case.py
-    report.py        offline reports (`workbench report`); design_report.py, derive.py
-    cli.py           the command line
+    model/       URDF -> Pinocchio model (Robot) -> SX dynamics: kinematics, RNEA, CRBA, ABA,
+                 derivatives; named Functions M, h, g, C, J, Y (symbolic); closed forms;
+                 the "constants" parameterization (generic)
+    components/  Controller, Observer, Reference, Disturbance and the standard library
+    loop/        the closed loop (one builder: plant + measurement + observer + controller +
+                 disturbance), its parameter vector, the true plant; Design; TOML scenarios
+    analysis/    observer gains, poles, peaking, H-infinity; linearization; sample-rate limits
+                 (`workbench design`)
+    claims/      the claims engine: kinds, domains, proofs, certificates (`workbench check`)
+    codegen/     the C bundle, compiled() externals, the fixed-rate controller_step
+                 (`workbench codegen`)
+    sim/         CVODES on the generated C, sampled-data runs, MuJoCo as a plant, sweeps,
+                 worst case (`workbench simulate`, `workbench sweep`)
+    report/      study and design reports, a robot's derivation, notebook displays
+                 (`workbench report`, `workbench derive`)
+    cli/         the command line; `workbench bench`
+    io/          loading user files, output folders that never destroy a user's files
+    errors.py    WorkbenchError
+    compat.py    the old import paths of moved modules (workbench.simulation, ...)
 
-The model modules were top-level modules before ``workbench.model`` existed: their old names
-(``workbench.robots``, ``workbench.symbolic``, ...) stay importable as aliases of the same
-module objects.
+Modules that sat at the top of ``workbench/`` before (``workbench.simulation``,
+``workbench.designs``, ``workbench.robots``, ...) stay importable: they are aliases of the
+moved module objects (:data:`workbench.compat.MOVED`).
 """
 from . import compat as _compat
 
