@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["WorstCase", "worst_case"]
 
@@ -64,7 +64,7 @@ class WorstCase:
     status: str = "ok"
 
     def _repr_html_(self):
-        from .display import worst_case_html
+        from ..display import worst_case_html
 
         return worst_case_html(self)
 

@@ -30,9 +30,9 @@ import casadi as ca
 import click
 import numpy as np
 
-from . import scenarios as scn
-from .errors import WorkbenchError, atomic_output_dir
-from .output import check_output_dir
+from .. import scenarios as scn
+from ..errors import WorkbenchError, atomic_output_dir
+from ..output import check_output_dir
 
 __all__ = ["SimulationResult", "run_scenario", "simulate", "simulate_design", "simulate_scenario", "integrate", "simulate_command", "rhs_backend"]
 
@@ -73,7 +73,7 @@ class SimulationResult:
     samples: dict = None
 
     def _repr_html_(self):
-        from .display import simulation_html
+        from ..display import simulation_html
 
         return simulation_html(self)
 
@@ -93,7 +93,7 @@ def rhs_backend(fun, jac=None):
     in seconds for 6-7 joints); backend ``"c"`` either way.
     """
     try:
-        from .codegen import compiled, ode_pair
+        from ..codegen import compiled, ode_pair
     except ImportError:
         return fun, "vm"
     try:
@@ -112,7 +112,7 @@ def compiled_outputs(cl):
     or the Function itself when no compiler is available."""
     if getattr(cl, "_compiled_outputs", None) is None:
         try:
-            from .codegen import compiled
+            from ..codegen import compiled
 
             cl._compiled_outputs = compiled(cl.outputs, jacobian=False, opt="-O1", progress=False)
         except WorkbenchError:
@@ -298,7 +298,7 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     disturbance, plant, saturation). The closed loop and its compiled C are built once per
     design and reused.
     """
-    from .designs import Design
+    from ..designs import Design
 
     if not isinstance(design, Design):
         raise WorkbenchError(f"simulate() needs a workbench.Design, got {type(design).__name__}")
@@ -523,7 +523,7 @@ class PointMap:
 
 
 def _difference_fn(robot):
-    from .closed_loop import difference
+    from ..closed_loop import difference
 
     a, b = ca.SX.sym("a", robot.nq), ca.SX.sym("b", robot.nq)
     return ca.Function("difference", [a, b], [difference(robot, a, b)], ["q0", "q1"], ["dq"])
@@ -571,7 +571,7 @@ def _summary(t, sig, cl, truth, stats, backend, wall, wall_build):
 # ---------------------------------------------------------------------------
 def simulate_scenario(sc, *, progress=None, backend="auto"):
     """Simulate a resolved scenario dict (its :class:`workbench.Design`)."""
-    from .designs import design_from_scenario
+    from ..designs import design_from_scenario
 
     return simulate_design(design_from_scenario(sc), progress=progress, backend=backend)
 
@@ -1000,7 +1000,7 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
     from tqdm import tqdm
 
     if design_file:
-        from .designs import load_design
+        from ..designs import load_design
 
         design = load_design(design_file)
         name, total, subs = design.name, float(design.horizon), None

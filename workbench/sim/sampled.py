@@ -87,7 +87,7 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["SampledDataWarning", "TABLES", "KEYS", "DEFAULTS", "resolve_settings", "table_errors", "settings_given",
            "run_sampled", "SETTING_TARGETS", "DIVERGED", "apply_actuator", "held_signals", "actuator_limits", "sample_events", "Sensor",
@@ -176,7 +176,7 @@ def table_errors(tables, nv=None):
             if not _number(v) or not math.isfinite(float(v)) or float(v) <= 0:
                 errors.append(f"{what} must be > 0 and finite, got {v!r}")
     if "method" in s:
-        from .discrete import METHODS
+        from ..discrete import METHODS
 
         if s["method"] not in METHODS:
             errors.append(f"sampling.method must be one of {', '.join(METHODS)}, got {s['method']!r}")
@@ -260,7 +260,7 @@ def settings_record(s):
 # the plant alone and the compiled step (built once per closed loop)
 # ---------------------------------------------------------------------------
 def _held_torque():
-    from .components.base import Controller, Param
+    from ..components.base import Controller, Param
 
     return Controller("held_torque", lambda c: c.p["tau"], params={"tau": Param(0.0, size="n")},
                       doc="tau = the held torque (a parameter): the plant alone")
@@ -271,7 +271,7 @@ def plant_loop(design):
     (the same builder, so the same true plant, disturbance and breaks as the design's loop)."""
     cl = design.closed_loop()
     if getattr(cl, "_sampled_plant_loop", None) is None:
-        from .closed_loop import build_closed_loop
+        from ..closed_loop import build_closed_loop
 
         cl._sampled_plant_loop = build_closed_loop(
             design.robot, _held_torque(), reference=design.reference, disturbance=design.disturbance,
@@ -300,7 +300,7 @@ def _compiled_plant(cl, pl, plant_solver, backend):
         fun, kind = f, "vm"
         if backend != "vm":
             try:
-                from .codegen import compiled
+                from ..codegen import compiled
 
                 fun = compiled(f)  # one library with the generated Jacobian (no Python callback in the loop)
                 kind = "c"
@@ -341,14 +341,14 @@ def _plant_rk4(cl, pl, substeps, backend):
     if key not in cache:
         f, _ = plant_functions(pl)
         x0, P = ca.SX.sym("x0", pl.nx), ca.SX.sym("p", 2 + pl.np)
-        from .discrete import rk4
+        from ..discrete import rk4
 
         x = rk4(f, 0.0, x0, 1.0 / substeps, substeps, P)
         fun = ca.Function("sampled_plant_rk4", [x0, P], [x], ["x0", "p"], ["xf"])
         kind = "vm"
         if backend != "vm":
             try:
-                from .codegen import compiled
+                from ..codegen import compiled
 
                 fun, kind = compiled(fun, jacobian=False), "c"
             except (ImportError, WorkbenchError) as exc:
@@ -366,7 +366,7 @@ def _compiled_step(design, method, substeps, backend):
         fun = step.function
         if backend != "vm":
             try:
-                from .codegen import compiled
+                from ..codegen import compiled
 
                 fun = compiled(step.function, jacobian=False)
             except (ImportError, WorkbenchError):
@@ -440,7 +440,7 @@ def _stability_warnings(design, cl, s):
     key = (s["method"], s["substeps"], s["delay"])
     if key not in cache:
         try:
-            from .rates import rate_limits
+            from ..rates import rate_limits
         except ImportError:
             cache[key] = None
         else:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["LOOP_C", "build_loop", "FusedLoop", "fused_for", "run_fused"]
 
@@ -107,7 +107,7 @@ def build_loop(step_fun):
     import casadi as ca
     import mujoco
 
-    from .codegen import cached_library
+    from ..codegen import cached_library
 
     cc = shutil.which(os.environ.get("CC", "gcc"))
     pkg = Path(mujoco.__file__).resolve().parent

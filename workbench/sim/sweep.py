@@ -50,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = [
     "Distribution", "uniform", "normal", "parse_distribution", "parse_name", "Runner", "runner_for", "SweepResult",
@@ -477,7 +477,7 @@ class Runner:
         if key not in self._metric_fns:
             if self.backend != "c" or N != len(self.grid0) or not self._fast_ok() or self._metric_fns:
                 return None  # compiled once, for the design's grid only
-            from .codegen import compiled
+            from ..codegen import compiled
 
             try:
                 self._metric_fns[key] = compiled(self.metric_function(N, i5), jacobian=False, opt="-O1", progress=False)
@@ -677,7 +677,7 @@ def _ignore_sigint():
 def _nominal_robot(robot, masses):
     """The robot with nominal ``masses``, under a name of its own (components cache their
     model functions by robot name)."""
-    from .designs import apply_nominal
+    from ..designs import apply_nominal
 
     r = apply_nominal(robot, {"masses": [float(m) for m in masses]})
     r.name = f"{r.name}[m={','.join(f'{float(m):.17g}' for m in masses)}]"
@@ -722,13 +722,13 @@ class _StopOnSigint:
 def _recipe_design(recipe):
     """Rebuild a design on a worker from its recipe (source file, horizon, grid, solver, nominal, and the
     sampled-data tables)."""
-    from .designs import design_from_scenario, load_design
+    from ..designs import design_from_scenario, load_design
 
     src = recipe["source"]
     if src.endswith(".py"):
         d = load_design(src)
     else:
-        from . import scenarios as scn
+        from .. import scenarios as scn
         from .simulation import _resolve
 
         d = design_from_scenario(_resolve(scn.load_scenario(src), {}))
@@ -834,7 +834,7 @@ class SweepResult:
         self.table.to_csv(path, index=False)
 
     def _repr_html_(self):
-        from .display import sweep_html
+        from ..display import sweep_html
 
         return sweep_html(self)
 
@@ -858,17 +858,17 @@ class SweepResult:
 
 # ---------------------------------------------------------------------------
 def _as_design(scenario_or_design):
-    from .designs import Design, design_from_scenario
+    from ..designs import Design, design_from_scenario
 
     if isinstance(scenario_or_design, Design):
         return scenario_or_design
     if isinstance(scenario_or_design, (str, Path)):
-        from . import scenarios as scn
+        from .. import scenarios as scn
         from .simulation import _resolve
 
         src = str(scenario_or_design)
         if src.endswith(".py"):
-            from .designs import load_design
+            from ..designs import load_design
 
             return load_design(src)
         if scn.runner_of(src) is not None:
@@ -1248,7 +1248,7 @@ def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, 
 def _build_command():
     import click
 
-    from .errors import atomic_output_dir
+    from ..errors import atomic_output_dir
 
     @click.command("sweep")
     @click.option("--scenario", required=True, help="Scenario name or TOML file (or a design file .py).")
@@ -1267,7 +1267,7 @@ def _build_command():
     @click.option("--out", required=True, type=click.Path(path_type=Path), help="Output folder.")
     def sweep_command(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, search, bound, budget, method, out):
         """Sweep / Monte Carlo of a scenario: table, figures, summary (and a worst-case search)."""
-        from .output import check_output_dir
+        from ..output import check_output_dir
 
         check_output_dir(out)  # refuse before the work, not after
         res, wc = _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget,

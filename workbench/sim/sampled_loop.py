@@ -48,7 +48,7 @@ import ctypes
 import casadi as ca
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["DRIVER", "FusedLoop", "fused_loop", "STATUS"]
 
@@ -262,7 +262,7 @@ class FusedLoop:
 
 
 def _compile(step_fun, rhs_fun):
-    from .codegen import cached_library
+    from ..codegen import cached_library
 
     src = _source(step_fun, rhs_fun)
     return cached_library("wb_loop", src, progress=f"workbench: compiling the sampled-data loop ({len(src) // 1024} kB of C) ...")

@@ -62,7 +62,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["KEYS", "KINDS", "INTEGRATORS", "CHECK_TOL", "mujoco_check", "mujoco_model", "import_urdf", "table_errors",
            "plant_kind", "resolve_options", "run_mujoco", "MujocoPlant"]
@@ -341,7 +341,7 @@ class MujocoPlant:
 
 def mujoco_model(robot):
     """The :class:`MujocoPlant` of a robot (a :class:`workbench.Robot` or a name), built once."""
-    from .model.robots import Robot, load_robot
+    from ..model.robots import Robot, load_robot
 
     if not isinstance(robot, Robot):
         robot = load_robot(robot)
