@@ -177,7 +177,7 @@ def _cost_model(c, o, b, out_dir):
         rows.append({"workers": N, "compute_s": compute, "scheduler_s": sched, "total_s": b + max(compute, sched)})
     fig_path = None
     try:
-        from workbench.simulation import _plt
+        from workbench.simulation import pyplot as _plt
 
         plt = _plt()
         fig, ax = plt.subplots(figsize=(6, 4))

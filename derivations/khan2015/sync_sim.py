@@ -38,7 +38,7 @@ import numpy as np
 
 from workbench import scenarios as scn
 from workbench.errors import WorkbenchError, atomic_output_dir
-from workbench.simulation import _json_default, _plt
+from workbench.simulation import json_default as _json_default, pyplot as _plt
 
 __all__ = [
     "SyncResult",

@@ -311,7 +311,7 @@ def _compiled_plant(cl, pl, plant_solver, backend):
 
 
 def _plant_integrator(cl, pl, solver, plant_solver, backend):
-    from .simulation import cvodes_options
+    from .integrate import cvodes_options
 
     fun, kind = _compiled_plant(cl, pl, plant_solver, backend)
     opts = cvodes_options(solver)
@@ -831,8 +831,7 @@ class SampledRunner:
 
     def run(self, x0, p_ext, *, trajectory=False):
         """One run: ``(metrics dict, status, (t, signals) or None)``; never raises on a failed run."""
-        from .simulation import _parameters, _summary
-        from .sweep import _flatten
+        from .signals import flatten_summary, run_parameters, run_summary
 
         t0 = time.perf_counter()
         d, cl = self.design, self.cl
@@ -854,16 +853,16 @@ class SampledRunner:
                     sig, samples, info = run_mujoco(d, cl, p, x0, grid, s, d.mujoco or {}, backend=self.backend)
                 else:
                     sig, samples, info = run_sampled(d, cl, p, x0, grid, breaks, d.solver_options(), s, backend=self.backend)
-            _, truth = _parameters(d, cl, p, x0, grid, breaks, d.solver_options())
+            _, truth = run_parameters(d, cl, p, x0, grid, breaks, d.solver_options())
             with np.errstate(invalid="ignore"):
-                summary = _summary(grid, sig, cl, truth, info["stats"], info["backend"], info["wall"], info["wall_build"])
+                summary = run_summary(grid, sig, cl, truth, info["stats"], info["backend"], info["wall"], info["wall_build"])
             summary = sampled_summary(summary, samples, info, s)
         except WorkbenchError as exc:
             return {"wall_s": time.perf_counter() - t0}, str(exc), None
         except Exception as exc:  # a run never crashes the sweep
             msg = (str(exc).strip().splitlines() or [""])[-1][:200]
             return {"wall_s": time.perf_counter() - t0}, f"{type(exc).__name__}: {msg}", None
-        row = _flatten({k: v for k, v in summary.items() if k not in ("status", "sampling", "warnings")})
+        row = flatten_summary({k: v for k, v in summary.items() if k not in ("status", "sampling", "warnings")})
         row["nsteps"] = int(info["stats"].get("intervals", 0))
         row["wall_s"] = time.perf_counter() - t0
         return row, info["status"], ((grid, sig) if trajectory else None)
@@ -887,7 +886,7 @@ def held_signals(cl, p, grid, XG, samples, step, pstep, dt, *, compiled=False):
     """The signals on the output ``grid`` of a sampled-data run: the plant states ``XG``
     (``len(grid) x (nq + nv)``) with the sample at or before each grid time held
     (controller states, torques, estimates; module docstring, "Results")."""
-    from .simulation import _signals, compiled_outputs
+    from .signals import closed_loop_signals, compiled_outputs
 
     robot = cl.robot
     nq, nv = robot.nq, robot.nv
@@ -897,7 +896,7 @@ def held_signals(cl, p, grid, XG, samples, step, pstep, dt, *, compiled=False):
     XF = np.hstack([XG, Z[kg]])
     outputs = compiled_outputs(cl) if compiled else None
     with np.errstate(invalid="ignore"):
-        sig = _signals(cl, np.asarray(grid, dtype=float), XF, p, outputs=outputs)
+        sig = closed_loop_signals(cl, np.asarray(grid, dtype=float), XF, p, outputs=outputs)
     for nm in cl.outputs.name_out()[8:]:
         if nm not in dict(cl.state_layout):
             sig.pop(nm, None)  # recorded signals of the continuous law: not kept
@@ -915,9 +914,9 @@ def held_signals(cl, p, grid, XG, samples, step, pstep, dt, *, compiled=False):
             sig["ehat"] = sig["qr"] - sig["qhat"]
             sig["eq"] = q - sig["qhat"]
         else:
-            from .simulation import _difference_fn
+            from .signals import difference_function
 
-            diff = _difference_fn(robot)
+            diff = difference_function(robot)
             N = len(grid)
             sig["ehat"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(sig["qr"]).T)).T
             sig["eq"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(q).T)).T

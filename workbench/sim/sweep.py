@@ -336,7 +336,7 @@ class Runner:
     """
 
     def __init__(self, design, *, backend="auto"):
-        from .simulation import rhs_backend
+        from .integrate import rhs_backend
 
         self.design = design
         cl = self.cl = design.closed_loop()
@@ -356,7 +356,7 @@ class Runner:
 
     # -- integrators -------------------------------------------------
     def _iopts(self):
-        from .simulation import cvodes_options
+        from .integrate import cvodes_options
 
         return cvodes_options(self.solver)
 
@@ -368,9 +368,9 @@ class Runner:
         f = self._integ.get(key)
         if f is None:
             if self._dae is None:
-                from .simulation import _dae
+                from .integrate import dae
 
-                self._dae = _dae(self.rhs, self.cl.nx, self.cl.np)
+                self._dae = dae(self.rhs, self.cl.nx, self.cl.np)
             f = ca.integrator(f"sweep_seg{len(self._integ)}", "cvodes", self._dae, float(t0), [float(t) for t in tout], self._iopts())
             self._integ[key] = f
         return f
@@ -383,13 +383,13 @@ class Runner:
 
     def integrate(self, x0, p):
         """``(grid, X, stats)``, ``X`` (len(grid), nx); raises WorkbenchError with the failure's location."""
-        from .simulation import _failure, integrate_segments
+        from .integrate import integrate_segments, locate_failure
 
         grid, breaks = self.grid(p)
         p = np.asarray(p, dtype=float)
 
         def failure(a, b, xa, exc):
-            return _failure(self.rhs, xa, p, grid[a : b + 1], self._iopts(), exc, self.cl.split_state)
+            return locate_failure(self.rhs, xa, p, grid[a : b + 1], self._iopts(), exc, self.cl.split_state)
 
         X, stats = integrate_segments(lambda a, b: self.integrator(grid[a], grid[a + 1 : b + 1]), x0, p, grid, breaks,
                                       failure=failure, split_state=self.cl.split_state, counters=self._counters)
@@ -509,7 +509,7 @@ class Runner:
         on the C backend, the CasADi VM's otherwise."""
         if self.outputs_fn is None:
             if self.backend == "c":
-                from .simulation import compiled_outputs
+                from .signals import compiled_outputs
 
                 self.outputs_fn = compiled_outputs(self.cl)
             else:
@@ -518,7 +518,7 @@ class Runner:
 
     def run(self, x0, p, *, trajectory=False):
         """One run: ``(metrics dict, status, (t, signals) or None)``; never raises on solver failure."""
-        from .simulation import _signals, _summary
+        from .signals import closed_loop_signals, run_summary
 
         t0 = time.perf_counter()
         try:
@@ -527,8 +527,8 @@ class Runner:
             row = None if trajectory else self.metrics(grid, X, p)
             traj = None
             if row is None:
-                sig = _signals(self.cl, grid, X, p, outputs=self.outputs())
-                row = _flatten(_summary(grid, sig, self.cl, self.truth(p), stats, self.backend, wall, 0.0))
+                sig = closed_loop_signals(self.cl, grid, X, p, outputs=self.outputs())
+                row = _flatten(run_summary(grid, sig, self.cl, self.truth(p), stats, self.backend, wall, 0.0))
                 traj = (grid, sig) if trajectory else None
         except WorkbenchError as exc:
             return {"wall_s": time.perf_counter() - t0}, str(exc), None
@@ -729,9 +729,9 @@ def _recipe_design(recipe):
         d = load_design(src)
     else:
         from .. import scenarios as scn
-        from .simulation import _resolve
+        from .simulation import resolve_scenario
 
-        d = design_from_scenario(_resolve(scn.load_scenario(src), {}))
+        d = design_from_scenario(resolve_scenario(scn.load_scenario(src), {}))
     if recipe.get("nominal") is not None:
         d = d.with_changes(robot=_nominal_robot(d.robot, recipe["nominal"]))
     # the sampled-data tables do not show in the right-hand side probe: carried explicitly
@@ -864,7 +864,7 @@ def _as_design(scenario_or_design):
         return scenario_or_design
     if isinstance(scenario_or_design, (str, Path)):
         from .. import scenarios as scn
-        from .simulation import _resolve
+        from .simulation import resolve_scenario
 
         src = str(scenario_or_design)
         if src.endswith(".py"):
@@ -876,7 +876,7 @@ def _as_design(scenario_or_design):
         sc = scn.load_scenario(src)
         if "compare" in sc:
             raise WorkbenchError(f"scenario {src} is a comparison; sweep one of its scenarios ({', '.join(sc['compare'])})")
-        return design_from_scenario(_resolve(sc, {}))
+        return design_from_scenario(resolve_scenario(sc, {}))
     raise WorkbenchError(f"sweep() needs a scenario name, a TOML/design file or a workbench.Design, got {type(scenario_or_design).__name__}")
 
 
@@ -916,7 +916,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     """
     import pandas as pd
 
-    from .simulation import check_nominal_mass_matrix
+    from ..loop.checks import check_nominal_mass_matrix
 
     wall0 = time.perf_counter()
     design = _as_design(scenario_or_design)
@@ -1152,9 +1152,9 @@ def write_outputs(res, folder, *, worst_case=None):
 
 
 def _figures(res, folder):
-    from .simulation import _plt
+    from .figures import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     ok = res.ok()
     if ok.empty:
         return

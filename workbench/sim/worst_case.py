@@ -353,7 +353,7 @@ def metric_graph(runner, plan, surrogate, i_sel, breaks):
     joint index or None, ``breaks`` the integration breaks."""
     import casadi as ca
 
-    from .simulation import _dae
+    from .integrate import dae as integrator_dae
 
     cl = runner.cl
     grid = runner.grid(plan.p_base)[0]
@@ -364,7 +364,7 @@ def metric_graph(runner, plan, surrogate, i_sel, breaks):
     p = ca.MX(ca.DM(plan.p_base))
     for j, ix in enumerate(idx):
         p[ix] = v[j]
-    dae = _dae(cl.rhs, cl.nx, cl.np)  # the SX right-hand side: CVODES's sensitivities need its second derivatives
+    dae = integrator_dae(cl.rhs, cl.nx, cl.np)  # the SX right-hand side: CVODES's sensitivities need its second derivatives
     cuts = [0] + [int(np.searchsorted(grid, b)) for b in sorted(breaks)] + [N - 1]
     xk = ca.MX(ca.DM(plan.x0_fixed))
     pieces = [xk]

@@ -1,0 +1,255 @@
+"""Figures of a run (``positions.png``, ``torques.png``, ...) and of a comparison of runs."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["pyplot", "ROUNDOFF", "panel", "observer_label", "joint_positions", "joint_velocity_units", "run_figures",
+           "comparison_figures"]
+
+
+def pyplot():
+    """``matplotlib.pyplot`` on the non-interactive Agg backend (figures are written to files)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+#: Below this largest magnitude a panel holds only floating-point round-off (it is flagged and log-scaled).
+ROUNDOFF = 1e-9
+
+
+def panel(ax, t, curves, ylabel, title=None, *, xlim=None):
+    """One panel: curves ``(y, label, style)``, y label with unit, legend outside the plotting area.
+
+    A panel whose largest value is below ``ROUNDOFF`` shows round-off only: it is drawn as
+    ``|y|`` on a log scale and says so, instead of magnifying 1e-16 noise into a full-height signal.
+    """
+    t = np.asarray(t)
+    m = np.ones_like(t, dtype=bool) if xlim is None else (t >= xlim[0]) & (t <= xlim[1])
+    ys = [np.asarray(y) for y, _, _ in curves]
+    peak = max((float(np.nanmax(np.abs(y[m]))) for y in ys if y[m].size), default=0.0)
+    roundoff = 0.0 < peak < ROUNDOFF
+    for (y, label, style), ya in zip(curves, ys):
+        if roundoff:
+            ax.semilogy(t, np.maximum(np.abs(ya), 1e-300), style, label=f"|{label}|", lw=1.2)
+        else:
+            ax.plot(t, ya, style, label=label, lw=1.2)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"|{ylabel.split(' (')[0]}| ({ylabel.split(' (')[1]}" if roundoff and " (" in ylabel else ylabel)
+    if roundoff:
+        ax.set_ylim(1e-19, 1e-8)
+        ax.text(0.02, 0.95, f"round-off only: max = {peak:.1e}", transform=ax.transAxes, va="top", fontsize=8,
+                bbox=dict(facecolor="#fff5d6", edgecolor="#c9a400", boxstyle="round,pad=0.2"))
+    if xlim is not None:
+        ax.set_xlim(*xlim)
+        if not roundoff and m.any():
+            lo = min(float(np.nanmin(y[m])) for y in ys)
+            hi = max(float(np.nanmax(y[m])) for y in ys)
+            pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.05
+            ax.set_ylim(lo - pad, hi + pad)
+    if title:
+        ax.set_title(title, fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False)
+    return roundoff
+
+
+def _transient(t, ys, frac=0.03):
+    """The zoom window ``(0, t_z)`` when the curves peak in the first ``frac`` of the run (a start-up spike), else None."""
+    t = np.asarray(t)
+    if t.size < 10 or t[-1] <= 0:
+        return None
+    early = t <= t[0] + frac * (t[-1] - t[0])
+    a = np.max(np.abs(np.column_stack(ys)), axis=1)
+    if not early.any() or (~early).sum() < 2:
+        return None
+    if a[early].max() > 5 * max(a[~early].max(), 1e-300):
+        k = int(np.argmax(a))
+        t_end = t[min(len(t) - 1, np.searchsorted(t, t[k]) + max(5, int(0.01 * len(t))))]
+        tz = max(t_end, 4 * t[k], 2 * (t[1] - t[0]))
+        return (float(t[0]), float(min(tz, frac * (t[-1] - t[0]) * 4)))
+    return None
+
+
+def observer_label(parameters):
+    """The observer's name for a figure title, or ``"no observer"``."""
+    obs = (parameters or {}).get("observer")
+    return obs if obs and obs != "none" else "no observer"
+
+
+def _joint_kind(joint):
+    """``"prismatic"`` or ``"revolute"`` (also helical, and anything not prismatic) of a 1-DoF Pinocchio joint model."""
+    s = joint.shortname()
+    if "Prismatic" in s or s in ("JointModelPX", "JointModelPY", "JointModelPZ"):
+        return "prismatic"
+    return "revolute"
+
+
+def joint_positions(model, Q, *, anchor=None):
+    """Configurations ``Q`` (``(N, nq)``, rows over time) as the joints' positions for figures.
+
+    Walks the Pinocchio ``model``'s joints: a joint with ``nq == nv`` keeps its coordinates
+    (rad or m); a continuous joint (``nq = 2, nv = 1``, Pinocchio's ``(cos, sin)``) becomes its
+    angle ``atan2(sin, cos)`` in rad, unwrapped over time; any other joint (``nq != nv``, e.g.
+    a quaternion) keeps its raw coordinates, labelled as such. ``anchor`` (the angles of another
+    signal at the first time, e.g. the true ``q``): unwrapped angles start on the branch nearest
+    to it (so an estimate or a reference is not drawn 2 pi away from the truth).
+
+    Returns ``{"values": (N, m) array, "labels": [y label with unit, ...], "columns": [(kind,
+    joint index, coordinate index), ...]}``; without a model, ``Q`` as it is.
+    """
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    if model is None:
+        return {"values": Q, "labels": [f"coordinate {i + 1}" for i in range(Q.shape[1])],
+                "columns": [("coordinate", None, i) for i in range(Q.shape[1])]}
+    cols, labels, kinds = [], [], []
+    dof = 0
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        iq, nq_j, nv_j = jm.idx_q, jm.nq, jm.nv
+        if nq_j == nv_j:
+            for c in range(nq_j):
+                dof += 1
+                unit = "m" if nq_j == 1 and _joint_kind(jm) == "prismatic" else "rad"
+                cols.append(Q[:, iq + c])
+                labels.append(f"joint {dof} position ({unit})" if nq_j == 1 else f"joint {dof} coordinate ({unit})")
+                kinds.append(("joint", j, iq + c))
+        elif nq_j == 2 and nv_j == 1:  # continuous: (cos, sin)
+            dof += 1
+            a = np.unwrap(np.arctan2(Q[:, iq + 1], Q[:, iq]))
+            if anchor is not None and len(a):
+                k = len(cols)
+                a = a + 2 * np.pi * np.round((float(anchor[k]) - a[0]) / (2 * np.pi))
+            cols.append(a)
+            labels.append(f"joint {dof} position (rad)")
+            kinds.append(("angle", j, iq))
+        else:
+            for c in range(nq_j):
+                cols.append(Q[:, iq + c])
+                labels.append(f"coordinate {iq + c + 1} of joint {model.names[j]} (1)")
+                kinds.append(("coordinate", j, iq + c))
+            dof += nv_j
+    return {"values": np.column_stack(cols) if cols else Q[:, :0], "labels": labels, "columns": kinds}
+
+
+def joint_velocity_units(model, nv):
+    """Units of the ``nv`` velocity coordinates (rad/s, or m/s for a prismatic joint)."""
+    if model is None:
+        return ["rad/s"] * nv
+    units = []
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        units += ["m/s" if jm.nv == 1 and jm.nq == 1 and _joint_kind(jm) == "prismatic" else "rad/s"] * jm.nv
+    return units
+
+
+def run_figures(res, folder):
+    """PNG panels of a run (one file per figure group), drawn for the signals the design has.
+
+    ``force.png`` (the disturbance, if any; cf. Fig. 5-3), ``positions.png`` (qhat_i, qr_i and
+    the true q_i, cf. 5-4/5-5), ``velocities.png`` (cf. 5-6/5-7), ``estimation_errors.png`` (with
+    an observer: q - qhat, qd - qdhat, cf. 5-8/5-9, with a zoom on a start-up transient, round-off
+    panels flagged on a log scale), ``tracking_errors.png`` (cf. 5-10/5-11), ``torques.png``
+    (cf. 5-12) and ``adaptive.png`` (the controller's own states beside the true values the
+    component declares, e.g. ahat, etahat, Thetahat of (5.9)-(5.11)). The scenario is named once
+    per figure (its title).
+    """
+    plt = pyplot()
+    t, x, n = res.t, res.x, res.x["e"].shape[1]
+    obs = "qhat" in x
+    tag = f"{res.name} ({observer_label(res.parameters)})"
+
+    def save(fig, name, title):
+        fig.suptitle(title, fontsize=10)
+        fig.tight_layout()
+        fig.savefig(Path(folder) / name, dpi=100, bbox_inches="tight")
+        plt.close(fig)
+
+    cl = res.closed_loop
+    if cl is None or "disturbance" in cl.components:
+        fig, ax = plt.subplots(figsize=(6.4, 3.2))
+        f = x["fext"]
+        lab = "xyz" if f.shape[1] == 3 else [str(i + 1) for i in range(f.shape[1])]
+        panel(ax, t, [(f[:, i], f"F{lab[i]}(t)", "-") for i in range(f.shape[1]) if np.any(f[:, i])]
+               or [(f[:, 0], "F = 0", "-")], "Fext (N)")
+        save(fig, "force.png", f"external force, {tag}")
+    model = cl.robot.model if cl is not None else None
+    pos = joint_positions(model, x["q"])  # angles of continuous joints, not their (cos, sin)
+    shown = {"q": pos["values"]}
+    for k in ("qr", "qhat"):
+        if k in x:  # unwrapped from the branch of the true angle at t = 0
+            shown[k] = joint_positions(model, x[k], anchor=pos["values"][0])["values"]
+    vel_labels = [f"joint {i + 1} velocity ({u})" for i, u in enumerate(joint_velocity_units(model, n))]
+    for key, ref, true, nm, what, sig, labels in (
+            ("qhat", "qr", "q", "positions", "position", shown, pos["labels"]),
+            ("qdhat", "qrd", "qd", "velocities", "velocity", x, vel_labels)):
+        m = len(labels)
+        fig, axs = plt.subplots(m, 1, figsize=(6.4, 2.6 * m), squeeze=False)
+        for i in range(m):
+            cur = ([(sig[key][:, i], f"{key}{i + 1}", "-")] if obs else []) + [
+                (sig[ref][:, i], f"{ref}{i + 1}", "--"), (sig[true][:, i], f"{true}{i + 1} (true)", ":")]
+            panel(axs[i, 0], t, cur, labels[i])
+        save(fig, f"{nm}.png", f"{'estimated and ' if obs else ''}reference {what}s, {tag}")
+    if obs:
+        eq = [(x["eq"][:, i], f"q{i + 1} - qhat{i + 1}", "-") for i in range(n)]
+        eqd = [(x["eqd"][:, i], f"qd{i + 1} - qdhat{i + 1}", "-") for i in range(n)]
+        zoom = _transient(t, [c[0] for c in eq + eqd])
+        ncol = 2 if zoom else 1
+        fig, axs = plt.subplots(2, ncol, figsize=(6.4 * ncol, 5.2), squeeze=False)
+        panel(axs[0, 0], t, eq, "q - qhat (rad)", "position estimation error")
+        panel(axs[1, 0], t, eqd, "qd - qdhat (rad/s)", "velocity estimation error")
+        if zoom:
+            panel(axs[0, 1], t, eq, "q - qhat (rad)", f"zoom on the start-up transient, t <= {zoom[1]:.3g} s", xlim=zoom)
+            panel(axs[1, 1], t, eqd, "qd - qdhat (rad/s)", f"zoom, t <= {zoom[1]:.3g} s", xlim=zoom)
+        save(fig, "estimation_errors.png", f"estimation errors, {tag}")
+    fig, axs = plt.subplots(2, 1, figsize=(6.4, 5.2))
+    cur = [(x["ehat"][:, i], f"qr{i + 1} - qhat{i + 1}", "-") for i in range(n)] if obs else []
+    panel(axs[0], t, cur + [(x["e"][:, i], f"qr{i + 1} - q{i + 1} (true)", ":") for i in range(n)],
+           "position tracking error (rad)")
+    vel = "qdhat" if obs else "qd"
+    ed = x["qrd"] - x[vel]
+    panel(axs[1], t, [(ed[:, i], f"qrd{i + 1} - {vel}{i + 1}", "-") for i in range(n)], "velocity tracking error (rad/s)")
+    save(fig, "tracking_errors.png", f"tracking errors, {tag}")
+    fig, ax = plt.subplots(figsize=(6.4, 3.2))
+    panel(ax, t, [(x["tau"][:, i], f"tau{i + 1}", "-") for i in range(n)], "applied torque (N m)")
+    save(fig, "torques.png", f"applied torque, {tag}")
+    rc = cl.components.get("controller") if cl is not None else None
+    states = rc.state_layout if rc else []
+    if states:
+        truth = res.summary.get("true_values", {})
+        scal = [k for k, s_ in states if s_ == 1]
+        vec = [k for k, s_ in states if s_ > 1]
+        rows = (1 if scal else 0) + len(vec)
+        fig, axs = plt.subplots(rows, 1, figsize=(6.4, 2.6 * rows), squeeze=False)
+        r = 0
+        if scal:
+            panel(axs[0, 0], t, [(x[k][:, 0], k, "-") for k in scal], "state value (SI)", "scalar states")
+            r = 1
+        for k in vec:
+            cur = [(x[k][:, i], f"{k}{i + 1}", "-") for i in range(x[k].shape[1])]
+            cur += [(np.full_like(t, v), f"{k}{i + 1} (true)", ":") for i, v in enumerate(truth.get(k, []))]
+            panel(axs[r, 0], t, cur, f"{k} (SI)", f"{k}" + (" and its true value" if k in truth else ""))
+            r += 1
+        save(fig, "adaptive.png", f"controller states ({rc.component.name}), {tag}")
+
+
+def comparison_figures(runs, folder):
+    """Section 5.7 style: the runs side by side (torques, tracking and estimation errors)."""
+    plt = pyplot()
+    names = list(runs)
+    rows = (("tau", "applied torque (N m)", "tau"), ("ehat", "qr - qhat (rad)", "qr - qhat"), ("eqd", "qd - qdhat (rad/s)", "qd - qdhat"))
+    fig, axs = plt.subplots(len(rows), len(names), figsize=(6.4 * len(names), 2.8 * len(rows)), squeeze=False)
+    for j, nm in enumerate(names):
+        r = runs[nm]
+        for i, (key, ylabel, lab) in enumerate(rows):
+            a = r.x[key]
+            panel(axs[i, j], r.t, [(a[:, k], f"{lab}, joint {k + 1}", "-") for k in range(a.shape[1])], ylabel,
+                   nm if i == 0 else None)
+    fig.tight_layout()
+    fig.savefig(Path(folder) / "comparison.png", dpi=100, bbox_inches="tight")
+    plt.close(fig)

@@ -1,0 +1,99 @@
+"""The result of a simulation (:class:`SimulationResult`) and its files: ``trajectory.csv``,
+``samples.csv`` (a sampled-data run), ``summary.json`` and the figures."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .figures import comparison_figures, run_figures
+
+__all__ = ["SimulationResult", "write_result", "write_run", "json_default"]
+
+
+@dataclass
+class SimulationResult:
+    """Result of :func:`run_scenario`.
+
+    Attributes
+    ----------
+    name : str
+    t : numpy.ndarray
+        Output grid (includes 0, ``t_on`` and the horizon).
+    x : dict of str -> numpy.ndarray
+        Named signals, each ``(len(t), k)`` (module docstring).
+    parameters : dict
+        Resolved scenario (robot, observer, horizon, initial state, parameter blocks, solver).
+    summary : dict
+        Peaks, RMS and final errors, solver statistics, backend, wall time.
+    runs : dict
+        For a comparison scenario, ``{name: SimulationResult}`` (``t``/``x`` are the first's).
+    samples : dict or None
+        A sampled-data run's per-sample arrays (:mod:`workbench.sampled`): ``t`` (K), ``y``
+        (K x nq), ``yd``, ``tau_c``, ``tau`` (K x nv), ``z`` (K x nz, before the update); None
+        for a continuous run.
+    """
+
+    name: str
+    t: np.ndarray
+    x: dict
+    parameters: dict
+    summary: dict
+    runs: dict = field(default_factory=dict)
+    closed_loop: object = None
+    out: object = None
+    samples: dict = None
+
+    def _repr_html_(self):
+        from ..display import simulation_html
+
+        return simulation_html(self)
+
+
+def write_result(res, folder):
+    """Write a result into ``folder``: a comparison's runs each in a subfolder with the comparison's
+    ``summary.json`` and ``comparison.png``, else :func:`write_run`."""
+    folder = Path(folder)
+    if res.runs:
+        for nm, r in res.runs.items():
+            write_run(r, folder / nm)
+        (folder / "summary.json").write_text(
+            json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2, default=json_default) + "\n"
+        )
+        comparison_figures(res.runs, folder)
+    else:
+        write_run(res, folder)
+
+
+def write_run(res, folder):
+    """Write one run into ``folder``: ``trajectory.csv``, ``samples.csv`` (a sampled-data run),
+    ``summary.json`` and the figures (:func:`workbench.sim.figures.run_figures`)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    cols, data = ["t"], [res.t[:, None]]
+    for k, a in res.x.items():
+        cols += [f"{k}{i + 1}" if a.shape[1] > 1 else k for i in range(a.shape[1])]
+        data.append(a)
+    np.savetxt(folder / "trajectory.csv", np.hstack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+    if res.samples is not None:  # a sampled-data run: what the controller read, computed and applied
+        cols, data = ["t"], [res.samples["t"][:, None]]
+        for k in ("y", "yd", "tau_c", "tau", "z"):
+            a = res.samples[k]
+            cols += [f"{k}{i + 1}" for i in range(a.shape[1])]
+            data.append(a)
+        np.savetxt(folder / "samples.csv", np.hstack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+    (folder / "summary.json").write_text(
+        json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2, default=json_default) + "\n"
+    )
+    run_figures(res, folder)
+
+
+def json_default(o):
+    """``json.dumps(..., default=json_default)``: numpy arrays and scalars as JSON values."""
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(type(o).__name__)
