@@ -203,7 +203,7 @@ def _cost_model(c, o, b, out_dir):
 
 
 def run(out_dir=RESULTS):
-    from workbench.sweep import _as_design
+    from workbench.sweep import as_design as _as_design
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -155,9 +155,9 @@ def test_sampled_sweeps_equal_serial_on_processes_and_dask():
     they do not show in the right-hand side probe)."""
     import pandas as pd
 
-    from workbench.sweep import _as_design
+    from workbench.sweep import as_design
 
-    d = _as_design("ch5-hgo-case4").with_changes(horizon=0.1, sampling={"rate": 1000.0, **FUSED})
+    d = as_design("ch5-hgo-case4").with_changes(horizon=0.1, sampling={"rate": 1000.0, **FUSED})
     kw = dict(grid={"sampling.rate": [1000.0, 5000.0], "sampling.delay": [0, 1]}, samples={"sensor.noise_std": [0.0, 1e-4]},
               worst=0)
     serial = wb.sweep(d, workers=1, **kw)

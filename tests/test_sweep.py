@@ -16,7 +16,7 @@ import pytest
 import workbench as wb
 from workbench.errors import WorkbenchError
 from workbench.simulation import run_scenario, simulate_design
-from workbench.sweep import SKIP_SUMMARY_KEYS, Runner, _as_design, _flatten, normal, uniform
+from workbench.sweep import SKIP_SUMMARY_KEYS, Runner, as_design, flatten_summary, normal, uniform
 
 SC = "ch5-chgo-case4"
 H = 0.5  # short horizon: every test stays fast
@@ -24,11 +24,11 @@ H = 0.5  # short horizon: every test stays fast
 
 @pytest.fixture(scope="module")
 def design():
-    return _as_design(SC).with_changes(horizon=H)
+    return as_design(SC).with_changes(horizon=H)
 
 
 def _ref_row(res):
-    return _flatten({k: v for k, v in res.summary.items() if k not in SKIP_SUMMARY_KEYS})
+    return flatten_summary({k: v for k, v in res.summary.items() if k not in SKIP_SUMMARY_KEYS})
 
 
 def _close(row, ref, what, tol=1e-9):
@@ -169,16 +169,16 @@ def test_worst_case_gradients_are_cvodes_sensitivities(design):
     differences of the same metric on the sweep's route (compiled C, fresh integrators)."""
     import casadi as ca
 
-    from workbench.sweep import _Plan, _targets, runner_for
-    from workbench.worst_case import _SURROGATES, metric_graph
+    from workbench.sweep import Plan, runner_for, sweep_targets
+    from workbench.worst_case import SURROGATES, metric_graph
 
     seed = 21
     rng = np.random.default_rng(seed)
     design = design.with_changes(solver={"abstol": 1e-12, "reltol": 1e-11})  # FD noise ~ tolerance / h
     runner = runner_for(design)
     cols = ["plant.theta[0]", "plant.theta[1]", "controller.gamma_a[0]"]
-    plan = _Plan(design, cols, _targets(design))
-    v, a = metric_graph(runner, plan, _SURROGATES["rms_tracking_error"], 0, runner.grid(plan.p_base)[1])
+    plan = Plan(design, cols, sweep_targets(design))
+    v, a = metric_graph(runner, plan, SURROGATES["rms_tracking_error"], 0, runner.grid(plan.p_base)[1])
     J = ca.Function("J", [v], [ca.jtimes(a, v, ca.DM.eye(len(cols)))])  # forward mode: CVODES forward sensitivities
     x = np.array([rng.uniform(-0.1, 0.2), rng.uniform(-0.1, 0.2), 0.03])
     g = np.array(J(x)).ravel()

@@ -80,7 +80,7 @@ def _reproduction():
 
 
 def _design(case):
-    from workbench.sweep import _as_design
+    from workbench.sweep import as_design as _as_design
 
     return _as_design(HERE / "scenarios" / f"{case}.toml")
 

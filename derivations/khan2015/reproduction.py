@@ -215,7 +215,7 @@ def search(n=128, seed=0, *, cases=None, workers=None, progress=False, refine=40
     choices = draw_choices(n, seed)
     cases = list(cases or CASES)
     per_case, match = {}, np.zeros((len(cases), n), dtype=bool)
-    from workbench.sweep import _as_design
+    from workbench.sweep import as_design as _as_design
 
     for ci, case in enumerate(cases):
         design = _as_design(HERE / "scenarios" / f"{case}.toml")

@@ -181,7 +181,7 @@ def fused_for(step, plant, sensor, backend):
 def run_fused(fused, m, d, plant, sensor, v, snaps, said):
     """Run the compiled loop on the run's buffers ``v`` (:func:`workbench.mujoco_plant.run_mujoco`'s locals); returns
     ``(last sample, physics steps)`` or raises :class:`workbench.sampled.Diverged` (with ``k_cur``)."""
-    from . import sampled as sp
+    from . import sampled_parts as sp
 
     stops, K, ts, h = v["stops"], v["K"], v["ts"], v["h"]
     SQ, SV = np.full((len(stops), m.nq), np.nan), np.full((len(stops), m.nv), np.nan)

@@ -406,7 +406,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     Returns ``(sig, samples, info)`` as :func:`workbench.sampled.run_sampled`, with ``info["plant"]``
     the record for ``res.parameters["plant"]``.
     """
-    from . import sampled as sp
+    from . import sampled_parts as sp
 
     mj = _mujoco()
     robot = design.robot

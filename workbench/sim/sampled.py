@@ -84,476 +84,28 @@ import math
 import time
 import warnings
 
-import casadi as ca
 import numpy as np
 
 from ..errors import WorkbenchError
+from .sampled_parts import (DIVERGED, MAX_STEPS_PER_INTERVAL, STEP0, WARNING_SAMPLES, Diverged, SampledDataWarning,
+                            Sensor, actuator_limits, apply_actuator, compiled_step, held_signals, mapped, plant_functions,
+                            plant_integrator, plant_loop, plant_rk4, reference_function, sample_events, stability_warnings)
+from .sampled_settings import (DEFAULTS, KEYS, PLANT_SOLVERS, SETTING_TARGETS, TABLES, resolve_settings, setting_layout,
+                               settings_given, settings_record, settings_tables, table_errors)
 
 __all__ = ["SampledDataWarning", "TABLES", "KEYS", "DEFAULTS", "resolve_settings", "table_errors", "settings_given",
            "run_sampled", "SETTING_TARGETS", "DIVERGED", "apply_actuator", "held_signals", "actuator_limits", "sample_events", "Sensor",
            "compiled_step", "reference_function", "mapped", "stability_warnings", "Diverged"]
-
-#: The sampled-data tables and their keys.
-KEYS = {
-    "sampling": ("rate", "dt", "method", "substeps", "delay", "plant_solver", "plant_substeps"),
-    "sensor": ("encoder_counts", "linear_resolution", "noise_std", "velocity_noise_std", "seed"),
-    "actuator": ("u_max", "rate_limit"),
-}
-TABLES = tuple(KEYS)
-DEFAULTS = {"rate": 1000.0, "method": "rk4", "substeps": 1, "delay": 0, "plant_solver": "adams", "plant_substeps": 4,
-            "encoder_counts": 0, "linear_resolution": 0.0, "noise_std": 0.0, "velocity_noise_std": 0.0, "seed": 0,
-            "u_max": None, "rate_limit": None}
-PLANT_SOLVERS = ("adams", "bdf", "rk4", "dopri5")
-#: A run has diverged when a plant state, a controller state or a torque exceeds this (or is not finite).
-DIVERGED = 1e10
-#: Largest CVODES step count per interval between events.
-MAX_STEPS_PER_INTERVAL = 20000
-#: CVODES's first step in an interval, as a fraction of the interval.
-STEP0 = 1e-3
-#: The numeric settings a sweep may vary: ``"table.key"`` -> size (``"n"``: one per joint).
-SETTING_TARGETS = {"sampling.rate": 1, "sampling.dt": 1, "sampling.delay": 1, "sampling.substeps": 1,
-                   "sensor.encoder_counts": 1, "sensor.linear_resolution": 1, "sensor.noise_std": 1,
-                   "sensor.velocity_noise_std": 1, "sensor.seed": 1, "actuator.u_max": "n", "actuator.rate_limit": "n"}
-
-
-class SampledDataWarning(UserWarning):
-    """A sample period at which the discretized observer or loop is unstable."""
-
-
-# ---------------------------------------------------------------------------
-# settings
-# ---------------------------------------------------------------------------
-def settings_given(*tables):
-    """Whether any of the tables is given (not None)."""
-    return any(t is not None for t in tables)
-
-
-def _merge(base, over):
-    """``over`` over ``base``, key by key; a ``rate`` given drops the base's ``dt`` and back."""
-    if base is None and over is None:
-        return None
-    out = dict(base or {})
-    over = dict(over or {})
-    if "rate" in over:
-        out.pop("dt", None)
-    if "dt" in over:
-        out.pop("rate", None)
-    out.update(over)
-    return out
-
-
-def _number(v):
-    return not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, float, np.integer, np.floating))
-
-
-def _whole(v):
-    """``int(v)`` when ``v`` is a whole number (an int or an integral float), else None."""
-    if not _number(v) or not math.isfinite(float(v)) or float(v) != math.floor(float(v)):
-        return None
-    return int(v)
-
-
-def table_errors(tables, nv=None):
-    """The problems of sampled-data tables ``{"sampling": {...}, "sensor": ..., "actuator": ...}``
-    (absent or None tables are fine), as a list of strings."""
-    errors = []
-    for name in TABLES:
-        tab = tables.get(name)
-        if tab is None:
-            continue
-        if not isinstance(tab, dict):
-            errors.append(f"[{name}] must be a table")
-            continue
-        bad = set(tab) - set(KEYS[name])
-        if bad:
-            errors.append(f"unknown [{name}] key(s) {', '.join(sorted(bad))} (known: {', '.join(KEYS[name])})")
-    s = tables.get("sampling") if isinstance(tables.get("sampling"), dict) else {}
-    if "rate" in s and "dt" in s:
-        errors.append("[sampling]: give rate or dt, not both")
-    for k, what in (("rate", "sampling.rate (Hz)"), ("dt", "sampling.dt (s)")):
-        if k in s:
-            v = s[k]
-            if not _number(v) or not math.isfinite(float(v)) or float(v) <= 0:
-                errors.append(f"{what} must be > 0 and finite, got {v!r}")
-    if "method" in s:
-        from ..discrete import METHODS
-
-        if s["method"] not in METHODS:
-            errors.append(f"sampling.method must be one of {', '.join(METHODS)}, got {s['method']!r}")
-    if "substeps" in s and (_whole(s["substeps"]) is None or s["substeps"] < 1):
-        errors.append(f"sampling.substeps must be a whole number >= 1, got {s['substeps']!r}")
-    if "delay" in s and (_whole(s["delay"]) is None or s["delay"] < 0):
-        errors.append(f"sampling.delay must be a whole number of samples >= 0, got {s['delay']!r}")
-    if "plant_substeps" in s and (_whole(s["plant_substeps"]) is None or s["plant_substeps"] < 1):
-        errors.append(f"sampling.plant_substeps must be a whole number >= 1, got {s['plant_substeps']!r}")
-    if "plant_solver" in s and s["plant_solver"] not in PLANT_SOLVERS:
-        errors.append(f"sampling.plant_solver must be one of {', '.join(PLANT_SOLVERS)}, got {s['plant_solver']!r}")
-    se = tables.get("sensor") if isinstance(tables.get("sensor"), dict) else {}
-    for k in ("encoder_counts", "seed"):
-        if k in se and (_whole(se[k]) is None or se[k] < 0):
-            errors.append(f"sensor.{k} must be a whole number >= 0, got {se[k]!r}")
-    for k in ("linear_resolution", "noise_std", "velocity_noise_std"):
-        if k in se and (not _number(se[k]) or not math.isfinite(float(se[k])) or float(se[k]) < 0):
-            errors.append(f"sensor.{k} must be >= 0 and finite, got {se[k]!r}")
-    a = tables.get("actuator") if isinstance(tables.get("actuator"), dict) else {}
-    for k in ("u_max", "rate_limit"):
-        if a.get(k) is None:
-            continue
-        v = a[k]
-        vals = v if isinstance(v, (list, tuple, np.ndarray)) else [v]
-        if not all(_number(x) and math.isfinite(float(x)) for x in np.ravel(vals)) or np.size(vals) == 0:
-            errors.append(f"actuator.{k} must be a finite number or one per joint, got {v!r}")
-            continue
-        if nv is not None and np.size(vals) not in (1, nv):
-            errors.append(f"actuator.{k} must be a scalar or have {nv} entries (one per joint), got {np.size(vals)}")
-        if k == "rate_limit" and np.any(np.asarray(vals, dtype=float) <= 0):
-            errors.append(f"actuator.rate_limit must be > 0 (N m/s), got {v!r}")
-    return errors
-
-
-def resolve_settings(design, sampling=None, sensor=None, actuator=None):
-    """The run's sampled-data settings (the design's tables, then these over them, key by key),
-    or None for a continuous run. Raises a one-line :class:`WorkbenchError` on bad input."""
-    tabs = {name: _merge(getattr(design, name, None), over) for name, over in
-            (("sampling", sampling), ("sensor", sensor), ("actuator", actuator))}
-    if not settings_given(*tabs.values()):
-        return None
-    errors = table_errors(tabs, design.robot.nv)
-    if errors:
-        raise WorkbenchError(f"design {design.name}: " + "; ".join(errors))
-    out = dict(DEFAULTS)
-    for tab in tabs.values():
-        out.update(tab or {})
-    if "dt" in (tabs["sampling"] or {}):
-        out["dt"] = float(out["dt"])
-        out["rate"] = 1.0 / out["dt"]
-    else:
-        out["rate"] = float(out["rate"])
-        out["dt"] = 1.0 / out["rate"]
-    for k in ("substeps", "delay", "encoder_counts", "seed", "plant_substeps"):
-        out[k] = int(out[k])
-    for k in ("linear_resolution", "noise_std", "velocity_noise_std"):
-        out[k] = float(out[k])
-    nv = design.robot.nv
-    for k in ("u_max", "rate_limit"):
-        if out[k] is not None:
-            out[k] = np.broadcast_to(np.atleast_1d(np.asarray(out[k], dtype=float)).ravel(), (nv,)).copy()
-    if out["dt"] > design.horizon:
-        raise WorkbenchError(f"design {design.name}: the sample period {out['dt']:g} s is longer than the horizon "
-                             f"{design.horizon:g} s")
-    if out["substeps"] != 1 and out["method"] != "rk4":
-        raise WorkbenchError(f"design {design.name}: sampling.substeps is for method 'rk4', not {out['method']!r}")
-    return out
-
-
-def settings_record(s):
-    """The settings as plain JSON values (``res.parameters`` / ``res.summary``)."""
-    out = {}
-    for k in ("rate", "dt", "method", "substeps", "delay", "plant_solver", "plant_substeps", "encoder_counts", "linear_resolution",
-              "noise_std", "velocity_noise_std", "seed", "u_max", "rate_limit"):
-        v = s[k]
-        out[k] = None if v is None else ([float(x) for x in v] if isinstance(v, np.ndarray) else v)
-    return out
-
-
-# ---------------------------------------------------------------------------
-# the plant alone and the compiled step (built once per closed loop)
-# ---------------------------------------------------------------------------
-def _held_torque():
-    from ..components.base import Controller, Param
-
-    return Controller("held_torque", lambda c: c.p["tau"], params={"tau": Param(0.0, size="n")},
-                      doc="tau = the held torque (a parameter): the plant alone")
-
-
-def plant_loop(design):
-    """The design's plant alone: a closed loop whose controller is a parameter ``controller.tau``
-    (the same builder, so the same true plant, disturbance and breaks as the design's loop)."""
-    cl = design.closed_loop()
-    if getattr(cl, "_sampled_plant_loop", None) is None:
-        from ..closed_loop import build_closed_loop
-
-        cl._sampled_plant_loop = build_closed_loop(
-            design.robot, _held_torque(), reference=design.reference, disturbance=design.disturbance,
-            saturation=False, uncertainty=design.uncertainty, payload=design.payload is not None)
-    return cl._sampled_plant_loop
-
-
-def plant_functions(pl):
-    """``(f, J)``: the plant ODE in local time, ``f(s, x, P) = h xdot(t0 + h s, x, p)`` with
-    ``P = [t0, h, p]`` (``p`` the plant loop's parameters), and ``J = df/dx``."""
-    s, x, P = ca.SX.sym("s"), ca.SX.sym("x", pl.nx), ca.SX.sym("P", 2 + pl.np)
-    t0, h = P[0], P[1]
-    xd = h * pl.rhs(t0 + h * s, x, P[2:])
-    f = ca.Function("sampled_plant", [s, x, P], [xd], ["t", "x", "p"], ["xdot"])
-    J = ca.Function("sampled_plant_jac", [s, x, P], [ca.jacobian(xd, x)], ["t", "x", "p"], ["J"])
-    return f, J
-
-
-def _compiled_plant(cl, pl, plant_solver, backend):
-    """The plant's right-hand side for CVODES: compiled C with its generated Jacobian
-    (CasADi builds the Jacobian even for Adams with functional iteration)."""
-    cache = cl.__dict__.setdefault("_sampled_plant_fn", {})
-    key = backend
-    if key not in cache:
-        f, J = plant_functions(pl)
-        fun, kind = f, "vm"
-        if backend != "vm":
-            try:
-                from ..codegen import compiled
-
-                fun = compiled(f)  # one library with the generated Jacobian (no Python callback in the loop)
-                kind = "c"
-            except (ImportError, WorkbenchError) as exc:
-                warnings.warn(f"compiled backend unavailable ({exc}); using the CasADi VM", stacklevel=3)
-        cache[key] = (fun, kind)
-    return cache[key]
-
-
-def _plant_integrator(cl, pl, solver, plant_solver, backend):
-    from .integrate import cvodes_options
-
-    fun, kind = _compiled_plant(cl, pl, plant_solver, backend)
-    opts = cvodes_options(solver)
-    opts["max_num_steps"] = min(int(opts["max_num_steps"]), MAX_STEPS_PER_INTERVAL)
-    if plant_solver == "adams":
-        opts["linear_multistep_method"] = "adams"
-        opts["nonlinear_solver_iteration"] = "functional"
-        opts.pop("newton_scheme", None)
-    # the first step, in local time (a thousandth of the interval): CVODES's own estimate costs right-hand
-    # side calls at every restart (measured on the UR5 example at 1 kHz: 13 calls an interval without, 10 with;
-    # the step is error-controlled like any other)
-    opts["step0"] = STEP0
-    key = (plant_solver, backend, tuple(sorted(opts.items())))
-    cache = cl.__dict__.setdefault("_sampled_integrators", {})
-    if key not in cache:
-        t, x, p = ca.MX.sym("t"), ca.MX.sym("x", pl.nx), ca.MX.sym("p", 2 + pl.np)
-        cache[key] = ca.integrator("sampled_plant_interval", "cvodes", {"t": t, "x": x, "p": p, "ode": fun(t, x, p)},
-                                   0.0, [1.0], opts)
-    return cache[key], kind
-
-
-def _plant_rk4(cl, pl, substeps, backend):
-    """``plant_rk4(x0, p) -> xf``: ``substeps`` classic RK4 steps of the plant ODE in local time over one
-    interval (``p = [t0, h, plant parameters]``), compiled; the fixed-step alternative to CVODES."""
-    cache = cl.__dict__.setdefault("_sampled_plant_rk4", {})
-    key = (substeps, backend)
-    if key not in cache:
-        f, _ = plant_functions(pl)
-        x0, P = ca.SX.sym("x0", pl.nx), ca.SX.sym("p", 2 + pl.np)
-        from ..discrete import rk4
-
-        x = rk4(f, 0.0, x0, 1.0 / substeps, substeps, P)
-        fun = ca.Function("sampled_plant_rk4", [x0, P], [x], ["x0", "p"], ["xf"])
-        kind = "vm"
-        if backend != "vm":
-            try:
-                from ..codegen import compiled
-
-                fun, kind = compiled(fun, jacobian=False), "c"
-            except (ImportError, WorkbenchError) as exc:
-                warnings.warn(f"compiled backend unavailable ({exc}); using the CasADi VM", stacklevel=3)
-        cache[key] = (fun, kind)
-    return cache[key]
-
-
-def _compiled_step(design, method, substeps, backend):
-    cl = design.closed_loop()
-    cache = cl.__dict__.setdefault("_sampled_steps", {})
-    key = (method, substeps, backend)
-    if key not in cache:
-        step = design.discretize(method, substeps=substeps)
-        fun = step.function
-        if backend != "vm":
-            try:
-                from ..codegen import compiled
-
-                fun = compiled(step.function, jacobian=False)
-            except (ImportError, WorkbenchError):
-                fun = step.function
-        cache[key] = (step, fun)
-    return cache[key]
-
-
-def _reference_function(cl):
-    """``reference(t, p) -> (qr, qrd, qrdd)`` of the closed loop (its outputs, pruned)."""
-    if getattr(cl, "_sampled_reference", None) is None:
-        sym = ca.SX if cl.outputs.is_a("SXFunction") else ca.MX
-        t, x, p = sym.sym("t"), sym.sym("x", cl.nx), sym.sym("p", cl.np)
-        outs = dict(zip(cl.outputs.name_out(), cl.outputs(t, x, p)))
-        ref = [outs["qr"], outs["qrd"], outs["qrdd"]]
-        if any(ca.depends_on(r, x) for r in ref):
-            raise WorkbenchError("internal: the reference depends on the closed-loop state")
-        cl._sampled_reference = ca.Function("sampled_reference", [t, p], ref, ["t", "p"], ["qr", "qrd", "qrdd"])
-    return cl._sampled_reference
-
-
-_MAPS = {}
-
-
-def _mapped(fun, args, N):
-    """``fun`` at ``N`` points: ``args`` are arrays (N, k) (per point) or 1-D (shared); returns
-    the outputs as arrays (N, size). The mapped Function is built once per (function, N, shared
-    inputs) and evaluated through a ``FunctionBuffer`` on the numpy arrays themselves (a C-ordered
-    (N, k) array is the column-major k x N matrix the map reads; its dense outputs are written
-    straight into (N, size) arrays): no DM conversion."""
-    per = [i for i, a in enumerate(args) if np.ndim(a) == 2]
-    shared = [i for i in range(len(args)) if i not in per]
-    key = (id(fun), N, tuple(shared))
-    if key not in _MAPS or _MAPS[key][0] is not fun:
-        if len(_MAPS) > 64:
-            _MAPS.clear()
-        _MAPS[key] = (fun, fun.map(f"{fun.name()}_map", "serial", N, shared, []))
-    F = _MAPS[key][1]
-    ins = [np.ascontiguousarray(a, dtype=float) for a in args]
-    dense = all(F.sparsity_in(i).is_dense() for i in range(F.n_in())) and all(
-        F.sparsity_out(i).is_dense() for i in range(F.n_out()))
-    if not dense:
-        outs = F(*[ca.DM(a.T) if i in per else ca.DM(a) for i, a in enumerate(ins)])
-        outs = outs if isinstance(outs, (list, tuple)) else [outs]
-        return [np.ascontiguousarray(np.asarray(o, dtype=float).T.reshape(N, -1)) for o in outs]
-    outs = [np.empty((N, F.size1_out(i) * F.size2_out(i) // N)) for i in range(F.n_out())]
-    buf, run = F.buffer()
-    for i, a in enumerate(ins):
-        if a.size != F.nnz_in(i):
-            raise WorkbenchError(f"internal: {fun.name()} input {i} has {a.size} values, the map expects {F.nnz_in(i)}")
-        buf.set_arg(i, memoryview(a))
-    for i, o in enumerate(outs):
-        buf.set_res(i, memoryview(o))
-    run()
-    return outs
-
-
-# ---------------------------------------------------------------------------
-# stability warning
-# ---------------------------------------------------------------------------
-#: Reference samples of the limits behind the stability warning (``rate_limits(samples=...)``; the
-#: warning is advice before the run, which reports its own divergence; 61 samples cost about 7 s
-#: on a UR5 design, 21 a third of that).
-WARNING_SAMPLES = 21
-
-
-def _stability_warnings(design, cl, s):
-    """Warning lines for a period at which the discretized observer or loop is unstable
-    (:func:`workbench.rates.rate_limits`, cached per design and settings)."""
-    cache = cl.__dict__.setdefault("_sampled_rate_limits", {})
-    key = (s["method"], s["substeps"], s["delay"])
-    if key not in cache:
-        try:
-            from ..rates import rate_limits
-        except ImportError:
-            cache[key] = None
-        else:
-            try:
-                cache[key] = rate_limits(design, substeps=s["substeps"], samples=WARNING_SAMPLES, delay=s["delay"])
-            except WorkbenchError as exc:
-                cache[key] = f"sample-rate limits unavailable: {exc}"
-    lim = cache[key]
-    if lim is None:
-        return []
-    if isinstance(lim, str):
-        return [lim]
-    dt, m, out = s["dt"], s["method"], []
-    for part, label in (("observer", "discretized observer"), ("closed_loop", "sampled-data loop")):
-        v = (lim.get(part) or {}).get(m)
-        if v is not None and dt > v:
-            what = f"{m}, delay {s['delay']}" if s["delay"] and part == "closed_loop" else m
-            out.append(f"design {design.name}: at {s['rate']:g} Hz (dt = {dt:.6g} s) the {label} ({what}) is unstable; "
-                       + (f"the largest stable period is {v:.6g} s ({1 / v:.6g} Hz)" if v > 0 else "it is unstable at every period"))
-    return out
+#: Public names of this module before it was split (their code is in sampled_settings.py and
+#: sampled_parts.py), importable from here as before, and the runs of a sweep.
+__all__ += ["PLANT_SOLVERS", "MAX_STEPS_PER_INTERVAL", "STEP0", "WARNING_SAMPLES", "settings_record", "setting_layout",
+            "settings_tables", "plant_loop", "plant_functions", "plant_integrator", "plant_rk4", "sampled_summary",
+            "SampledRunner", "runner_for"]
 
 
 # ---------------------------------------------------------------------------
 # the run
 # ---------------------------------------------------------------------------
-def _events(T, dt, grid, breaks):
-    """Sample times and the sorted event times with, per event, its sample index (or -1) and grid index (or -1)."""
-    tol = 1e-9 * dt
-    K = int(math.ceil(T / dt - 1e-9))
-    ts = np.arange(K) * dt
-    ev = np.concatenate([ts, np.asarray(grid, dtype=float), np.asarray(breaks, dtype=float)])
-    kind = np.concatenate([np.arange(K), np.full(len(grid), -1), np.full(len(breaks), -1)])
-    gi = np.concatenate([np.full(K, -1), np.arange(len(grid)), np.full(len(breaks), -1)])
-    order = np.lexsort((-kind, ev))  # by time; at equal times a sample first
-    ev, kind, gi = ev[order], kind[order], gi[order]
-    # the same instant (within tol of the previous event kept): merged into it. A group starts where the
-    # gap to the previous event exceeds tol (events closer than tol are at most a sample, a grid point
-    # and a break: the group's time is its first event's, its sample and grid index the ones it holds)
-    new = np.ones(len(ev), dtype=bool)
-    new[1:] = np.diff(ev) > tol
-    starts = np.flatnonzero(new)
-    times = ev[starts]
-    samp = np.maximum.reduceat(kind, starts) if len(ev) else kind
-    gidx = np.maximum.reduceat(gi, starts) if len(ev) else gi
-    return ts, times.astype(float), samp.astype(np.int64), gidx.astype(np.int64)
-
-
-class _Sensor:
-    """``y_k``, ``yd_k`` of the plant state (module docstring: quantization, then noise)."""
-
-    def __init__(self, robot, s, K):
-        nq, nv = robot.nq, robot.nv
-        self.nq, self.nv = nq, nv
-        kin = robot.symbolic().kinematics
-        counts, lin = s["encoder_counts"], s["linear_resolution"]
-        self.res = np.zeros(nv)  # per joint coordinate (tangent index)
-        self.cont = []  # (idx_q, idx_v) of continuous joints
-        self.iq = np.zeros(nv, dtype=np.int64)
-        for j in kin.joints:
-            self.iq[j.idx_v] = j.idx_q
-            if j.kind == "continuous":
-                self.cont.append((j.idx_q, j.idx_v))
-            if j.kind == "prismatic":
-                self.res[j.idx_v] = lin
-            else:
-                self.res[j.idx_v] = 2 * np.pi / counts if counts > 0 else 0.0
-        self.simple = not self.cont  # nq == nv: coordinate i is joint i
-        self.qmask = self.res > 0
-        self.quantize = bool(self.qmask.any())
-        rng = np.random.default_rng(s["seed"])
-        noisy = s["noise_std"] > 0 or s["velocity_noise_std"] > 0
-        self.Npos = rng.standard_normal((K, nv)) * s["noise_std"] if noisy else None
-        self.Nvel = rng.standard_normal((K, nv)) * s["velocity_noise_std"] if noisy else None
-        self.pos_noise = s["noise_std"] > 0
-        self.vel_noise = s["velocity_noise_std"] > 0
-        self.ares = self.res[self.qmask]
-        self.all_quantized = bool(self.qmask.all())
-        self.inv = np.where(self.qmask, 1.0 / np.where(self.qmask, self.res, 1.0), 0.0)
-
-    def read(self, k, q, qd, y, yd):
-        """Write ``y_k`` into ``y`` (nq) and ``yd_k`` into ``yd`` (nv)."""
-        if self.simple:
-            if self.all_quantized:  # round(q / res) res, in place
-                np.multiply(q, self.inv, out=y)
-                np.rint(y, out=y)
-                np.multiply(y, self.res, out=y)
-            else:
-                y[:] = q
-                if self.quantize:
-                    m = self.qmask
-                    y[m] = np.rint(q[m] / self.ares) * self.ares
-            if self.pos_noise:
-                y += self.Npos[k]
-        else:
-            y[:] = q
-            for i in range(self.nv):
-                iq = self.iq[i]
-                cont = any(c == (iq, i) for c in self.cont)
-                a = math.atan2(q[iq + 1], q[iq]) if cont else float(q[iq])
-                r = self.res[i]
-                if r > 0:
-                    a = round(a / r) * r
-                if self.pos_noise:
-                    a += float(self.Npos[k, i])
-                if cont:
-                    y[iq], y[iq + 1] = math.cos(a), math.sin(a)
-                else:
-                    y[iq] = a
-        yd[:] = qd
-        if self.vel_noise:
-            yd += self.Nvel[k]
-
-
 def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, backend="auto"):
     """Integrate the sampled-data loop (module docstring) on the output ``grid``.
 
@@ -567,10 +119,10 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
     T = float(grid[-1])
     dt = s["dt"]
     wall0 = time.perf_counter()
-    warn = _stability_warnings(design, cl, s)
+    warn = stability_warnings(design, cl, s)
     for w in warn:
         warnings.warn(w, SampledDataWarning, stacklevel=4)
-    step, stepf = _compiled_step(design, s["method"], s["substeps"], backend)
+    step, stepf = compiled_step(design, s["method"], s["substeps"], backend)
     pl = plant_loop(design)
     fused = s["plant_solver"] == "dopri5"
     if fused:
@@ -578,9 +130,9 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
 
         integ, kind = fused_loop(design, step.function, pl), "c"
     elif s["plant_solver"] == "rk4":
-        integ, kind = _plant_rk4(cl, pl, s["plant_substeps"], backend)
+        integ, kind = plant_rk4(cl, pl, s["plant_substeps"], backend)
     else:
-        integ, kind = _plant_integrator(cl, pl, solver, s["plant_solver"], backend)
+        integ, kind = plant_integrator(cl, pl, solver, s["plant_solver"], backend)
     wall_build = time.perf_counter() - wall0
     wall1 = time.perf_counter()
 
@@ -595,10 +147,10 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
     # controller step parameters and initial state
     pstep = np.concatenate([cl.block_vector("controller", p)] + ([cl.block_vector("observer", p)] if cl.observer else []))
     nz = step.nz
-    ts, ev, ev_k, ev_g = _events(T, dt, grid, breaks)
+    ts, ev, ev_k, ev_g = sample_events(T, dt, grid, breaks)
     K = len(ts)
-    QR = _mapped(_reference_function(cl), [ts[:, None], p], K)
-    sensor = _Sensor(robot, s, K)
+    QR = mapped(reference_function(cl), [ts[:, None], p], K)
+    sensor = Sensor(robot, s, K)
     umax = None
     if s["u_max"] is not None:
         umax = np.where(s["u_max"] > 0, s["u_max"], np.inf)
@@ -680,16 +232,16 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
                     import re
 
                     m = re.search(r"(CV_[A-Z_]+)", str(exc))
-                    raise _Diverged(ev[i], f"CVODES failed ({m.group(1) if m else 'integrator error'})") from None
+                    raise Diverged(ev[i], f"CVODES failed ({m.group(1) if m else 'integrator error'})") from None
                 v = float(np.dot(xf, xf))
                 if not v <= bound2:
-                    raise _Diverged(evl[i + 1], "the plant state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
+                    raise Diverged(evl[i + 1], "the plant state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
                 x[:] = xf
                 n_int += 1
                 if progress is not None and evl[i + 1] - last_prog >= prog_every:
                     last_prog = evl[i + 1]
                     progress(float(last_prog))
-        except _Diverged as exc:
+        except Diverged as exc:
             status = f"diverged at t = {exc.t:.6g} s: {exc.why}"
             warn.append(f"design {design.name}: the sampled-data run {status}")
         wall = time.perf_counter() - wall1
@@ -700,26 +252,6 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
     info = {"status": status, "stats": stats, "backend": kind, "wall": wall, "wall_build": wall_build,
             "warnings": warn, "n_samples": K, "last_sample": k_cur}
     return sig, samples, info
-
-
-def apply_actuator(k, TC, TA, Z, delay, umax, rl, ts):
-    """Sample ``k``'s applied torque ``TA[k]`` from the commands ``TC`` (module docstring: the command
-    of ``delay`` samples ago, saturated to ``umax``, then rate limited by ``rl`` per sample), written
-    in place and returned; raises :class:`Diverged` (at ``ts[k]``) when it or the controller's next
-    state ``Z[k + 1]`` is not finite or beyond :data:`DIVERGED`."""
-    src = TC[k - delay] if k >= delay else TC[0]
-    a = TA[k]
-    if umax is not None:
-        np.clip(src, -umax, umax, out=a)
-    else:
-        a[:] = src
-    if rl is not None and k > 0:
-        np.clip(a, TA[k - 1] - rl, TA[k - 1] + rl, out=a)
-    zn = Z[k + 1]
-    v = float(np.dot(a, a)) + float(np.dot(zn, zn))
-    if not v <= DIVERGED * DIVERGED:
-        raise _Diverged(ts[k], "the torque or the controller state is " + ("not finite" if not math.isfinite(v) else f"beyond {DIVERGED:g}"))
-    return a
 
 
 def _run_fused(loop, robot, s, sensor, ev, ev_k, ev_g, QR, umax, rl, pstep, P, tau_off, x, Z, Y, YD, TC, TA, XG,
@@ -764,12 +296,6 @@ def _counts(buf):
     return {k: st[k] for k in ("n_call_daeF", "n_call_jacF") if k in st}
 
 
-class _Diverged(Exception):
-    def __init__(self, t, why):
-        super().__init__(why)
-        self.t, self.why = float(t), why
-
-
 def sampled_summary(summary, samples, info, s):
     """A continuous run's summary updated for a sampled-data run (module docstring)."""
     TA, TC = samples["tau"], samples["tau_c"]
@@ -787,25 +313,6 @@ def sampled_summary(summary, samples, info, s):
 # ---------------------------------------------------------------------------
 # sweeps
 # ---------------------------------------------------------------------------
-def setting_layout(nv):
-    """``[("table.key", size), ...]``: the settings a sweep may vary, in the order they are appended
-    to a run's parameter vector (NaN: not varied)."""
-    return [(k, nv if s == "n" else 1) for k, s in SETTING_TARGETS.items()]
-
-
-def settings_tables(design, values):
-    """Sampled-data tables from ``{"table.key": value or array}`` (a sweep row's varied settings)."""
-    tabs = {}
-    for key, v in values.items():
-        table, name = key.split(".", 1)
-        a = np.atleast_1d(np.asarray(v, dtype=float))
-        val = float(a[0]) if a.size == 1 else [float(x) for x in a]
-        if name in ("delay", "substeps", "encoder_counts", "seed") and _whole(val) is not None:
-            val = int(val)
-        tabs.setdefault(table, {})[name] = val
-    return tabs
-
-
 class SampledRunner:
     """A sweep's runner for sampled-data runs: ``run(x0, p_ext)`` with ``p_ext`` the closed loop's
     parameters followed by :func:`setting_layout` (NaN where a setting is not varied)."""
@@ -877,72 +384,3 @@ def runner_for(design, backend="auto"):
     if key not in cache:
         cache[key] = SampledRunner(design, backend=backend)
     return cache[key]
-
-
-# ---------------------------------------------------------------------------
-# the controller side, for another plant (workbench.mujoco_plant)
-# ---------------------------------------------------------------------------
-def held_signals(cl, p, grid, XG, samples, step, pstep, dt, *, compiled=False):
-    """The signals on the output ``grid`` of a sampled-data run: the plant states ``XG``
-    (``len(grid) x (nq + nv)``) with the sample at or before each grid time held
-    (controller states, torques, estimates; module docstring, "Results")."""
-    from .signals import closed_loop_signals, compiled_outputs
-
-    robot = cl.robot
-    nq, nv = robot.nq, robot.nv
-    ts, Y, YD, TA, TC, Z = (samples[k] for k in ("t", "y", "yd", "tau", "tau_c", "z"))
-    K = len(ts)
-    kg = np.clip(np.searchsorted(ts, np.asarray(grid) + 1e-9 * dt, side="right") - 1, 0, K - 1)
-    XF = np.hstack([XG, Z[kg]])
-    outputs = compiled_outputs(cl) if compiled else None
-    with np.errstate(invalid="ignore"):
-        sig = closed_loop_signals(cl, np.asarray(grid, dtype=float), XF, p, outputs=outputs)
-    for nm in cl.outputs.name_out()[8:]:
-        if nm not in dict(cl.state_layout):
-            sig.pop(nm, None)  # recorded signals of the continuous law: not kept
-    sig["tau"], sig["tau_c"] = TA[kg], TC[kg]
-    if cl.observer is not None:
-        ok = np.all(np.isfinite(Y), axis=1) & np.all(np.isfinite(Z), axis=1)
-        QH, QDH = np.full((K, nq), np.nan), np.full((K, nv), np.nan)
-        if ok.any():
-            idx = np.flatnonzero(ok)
-            qh, qdh = _mapped(step.estimates, [ts[idx][:, None], Z[idx], Y[idx], YD[idx], pstep], len(idx))
-            QH[idx], QDH[idx] = qh, qdh
-        sig["qhat"], sig["qdhat"] = QH[kg], QDH[kg]
-        q = sig["q"]
-        if nq == nv:
-            sig["ehat"] = sig["qr"] - sig["qhat"]
-            sig["eq"] = q - sig["qhat"]
-        else:
-            from .signals import difference_function
-
-            diff = difference_function(robot)
-            N = len(grid)
-            sig["ehat"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(sig["qr"]).T)).T
-            sig["eq"] = np.array(diff.map(N)(ca.DM(sig["qhat"]).T, ca.DM(q).T)).T
-        sig["eqd"] = sig["qd"] - sig["qdhat"]
-    return sig
-
-
-def actuator_limits(cl, p, s):
-    """``(u_max, rate_step)``: the per-joint saturation (``inf`` = none; the settings' ``u_max``,
-    else the design's ``saturation``) or None, and the largest torque change per sample
-    (``rate_limit * dt``) or None."""
-    umax = None
-    if s["u_max"] is not None:
-        umax = np.where(s["u_max"] > 0, s["u_max"], np.inf)
-    elif cl.saturation:
-        u = np.asarray(p[cl.param_slices()["saturation.u_max"]], dtype=float)
-        umax = np.where(u > 0, u, np.inf)
-    return umax, (None if s["rate_limit"] is None else s["rate_limit"] * s["dt"])
-
-
-#: Public names of the controller side for another plant: the sample and event times, the sensor,
-#: the compiled step, the reference, the mapped evaluation, the stability warning, a divergence.
-sample_events = _events
-Sensor = _Sensor
-compiled_step = _compiled_step
-reference_function = _reference_function
-mapped = _mapped
-stability_warnings = _stability_warnings
-Diverged = _Diverged

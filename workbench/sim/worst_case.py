@@ -8,7 +8,7 @@ r"""Worst-case search over an uncertainty box: a falsification certificate of a 
 
 with a derivative-free optimiser (``scipy.optimize.minimize``, Nelder-Mead with bounds, or
 Powell), or with IPOPT on gradients from CVODES forward sensitivities (``method="ipopt"``, see
-:func:`_ipopt_search`), started from the worst samples of a sweep (:func:`workbench.sweep.sweep`)
+:func:`_ipopt_search`), started from the worst samples of a sweep (:func:`workbench.sim.sweep.sweep`)
 and the box centre. The worst point is then **re-simulated directly** with
 :func:`workbench.simulation.simulate_design` (fresh integrators, the full signal path) and
 that value is what is reported. With a claimed ``bound`` (``m <= bound over the box``) the
@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import WorkbenchError
 
-__all__ = ["WorstCase", "worst_case"]
+__all__ = ["WorstCase", "worst_case", "metric_graph", "SURROGATES"]
 
 
 @dataclass
@@ -91,7 +91,7 @@ class WorstCase:
 
 
 def _expand_box(box, targets):
-    from .sweep import _column, _resolve_name
+    from .sweep_plan import column_name, resolve_name
 
     out = {}
     for key, b in (box or {}).items():
@@ -103,11 +103,11 @@ def _expand_box(box, targets):
             raise WorkbenchError(f"box[{key!r}] must be finite, got ({lo}, {hi})")
         if lo > hi:
             raise WorkbenchError(f"box[{key!r}] needs lo <= hi, got ({lo:g}, {hi:g})")
-        t, idx = _resolve_name(key, targets)
+        t, idx = resolve_name(key, targets)
         if t.kind == "nominal":
             raise WorkbenchError(f"box[{key!r}]: nominal masses change the model; search them with a sweep grid")
         for i in idx:
-            out[_column(t, i)] = (lo, hi)
+            out[column_name(t, i)] = (lo, hi)
     if not out:
         raise WorkbenchError("worst_case needs a non-empty box")
     return out
@@ -154,19 +154,20 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
     from scipy.optimize import minimize
 
     from .simulation import simulate_design
-    from .sweep import _as_design, _Plan, _targets, metric_value, runner_for
+    from .sweep_plan import Plan, as_design, sweep_targets
+    from .sweep_runner import metric_value, runner_for
 
     if method not in ("Nelder-Mead", "Powell", "ipopt"):
         raise WorkbenchError(f"unknown method {method!r}; known: Nelder-Mead, Powell, ipopt")
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
         raise WorkbenchError(f"budget must be a positive integer, got {budget!r}")
-    design = _as_design(scenario_or_design)
-    targets = _targets(design)
+    design = as_design(scenario_or_design)
+    targets = sweep_targets(design)
     B = _expand_box(box, targets)
     cols = list(B)
     lo = np.array([B[c][0] for c in cols])
     hi = np.array([B[c][1] for c in cols])
-    plan = _Plan(design, cols, targets)
+    plan = Plan(design, cols, targets)
     runner = runner_for(design)
     evals = []
     failures = []
@@ -245,9 +246,9 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
     status, value_re, t, tau, e = "ok", np.inf, None, None, None
     try:
         res = simulate_design(design, overrides=_overrides(runner.cl, p, x0))
-        from .sweep import _flatten
+        from .signals import flatten_summary
 
-        value_re = metric_value(_flatten(res.summary), metric)
+        value_re = metric_value(flatten_summary(res.summary), metric)
         t, tau, e = res.t, res.x["tau"], res.x["e"]
     except WorkbenchError as exc:
         status = str(exc)
@@ -266,7 +267,7 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
 
 
 #: Smooth surrogates of the metrics for the gradient route (``key`` -> (signal, reduction)).
-_SURROGATES = {
+SURROGATES = {
     "peak_abs_tau": ("tau", "peak"), "peak_abs_fext": ("fext", "peak"), "rms_tracking_error": ("e", "rms"),
     "final_tracking_error": ("e", "final"), "max_abs_tracking_error_last_5s": ("e_last5", "peak"),
 }
@@ -303,15 +304,15 @@ def _ipopt_search(design, runner, plan, cols, lo, hi, metric, starts, iters, val
     if cl.robot.nq != cl.robot.nv:
         raise WorkbenchError("method='ipopt' needs nq == nv (tracking errors as differences); use Nelder-Mead")
     base = metric.split("[")[0]
-    if base not in _SURROGATES:
-        raise WorkbenchError(f"method='ipopt' supports the metrics {', '.join(_SURROGATES)}; got {metric!r}")
+    if base not in SURROGATES:
+        raise WorkbenchError(f"method='ipopt' supports the metrics {', '.join(SURROGATES)}; got {metric!r}")
     m_idx = re.match(r"^\w+\[(\d+)\]$", metric)
     i_sel = int(m_idx.group(1)) if m_idx else None
     grid0, breaks0 = runner.grid(plan.p_base)
     for corner in (lo, hi):
         if list(runner.grid(plan.point(corner)[0])[1]) != list(breaks0):
             raise WorkbenchError("method='ipopt' needs the integration breaks fixed over the box; use Nelder-Mead")
-    v, a = metric_graph(runner, plan, _SURROGATES[base], i_sel, breaks0)
+    v, a = metric_graph(runner, plan, SURROGATES[base], i_sel, breaks0)
     k = len(lo)
     m_exact = ca.Function("wc_metric", [v], [ca.mmax(ca.fabs(a))])
     results = []
@@ -349,7 +350,7 @@ def _ipopt_search(design, runner, plan, cols, lo, hi, metric, starts, iters, val
 def metric_graph(runner, plan, surrogate, i_sel, breaks):
     """``(v, a)``: the MX symbol of the varied values and the column of the metric's entries
     (``max |a|`` is the metric) as an MX expression of ``v`` through CVODES (see
-    :func:`_ipopt_search`); ``surrogate`` is an entry of :data:`_SURROGATES`, ``i_sel`` the
+    :func:`_ipopt_search`); ``surrogate`` is an entry of :data:`SURROGATES`, ``i_sel`` the
     joint index or None, ``breaks`` the integration breaks."""
     import casadi as ca
 
@@ -368,7 +369,7 @@ def metric_graph(runner, plan, surrogate, i_sel, breaks):
     cuts = [0] + [int(np.searchsorted(grid, b)) for b in sorted(breaks)] + [N - 1]
     xk = ca.MX(ca.DM(plan.x0_fixed))
     pieces = [xk]
-    opts = runner._iopts()
+    opts = runner.integrator_options()
     for a, b in zip(cuts[:-1], cuts[1:]):
         if b <= a:
             continue
