@@ -77,10 +77,10 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     if not isinstance(design, Design):
         raise WorkbenchError(f"simulate() needs a workbench.Design, got {type(design).__name__}")
     ov = dict(overrides or {})
-    from .sampled import TABLES as SAMPLED_TABLES, resolve_settings
+    from .sampled_settings import TABLES as SAMPLED_TABLES, resolve_settings
 
     sampled = {k: ov.pop(k) for k in SAMPLED_TABLES if k in ov}
-    from .mujoco_plant import plant_kind
+    from .mujoco_settings import plant_kind
 
     plant = plant_kind(design, ov)  # (kind, mujoco options): pops plant="mujoco" and mujoco={...}
     bad = set(ov) - DESIGN_OVERRIDES - BLOCK_OVERRIDES
