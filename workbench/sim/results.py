@@ -15,7 +15,7 @@ __all__ = ["SimulationResult", "write_result", "write_run", "json_default"]
 
 @dataclass
 class SimulationResult:
-    """Result of :func:`run_scenario`.
+    """Result of :func:`workbench.sim.simulation.run_scenario` (and of ``simulate``).
 
     Attributes
     ----------

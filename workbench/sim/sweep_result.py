@@ -18,7 +18,7 @@ INTERRUPTED = "not run (interrupted)"
 
 @dataclass
 class SweepResult:
-    """Result of :func:`sweep`.
+    """Result of :func:`workbench.sim.sweep.sweep`.
 
     Attributes
     ----------
