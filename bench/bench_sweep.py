@@ -177,7 +177,7 @@ def _cost_model(c, o, b, out_dir):
         rows.append({"workers": N, "compute_s": compute, "scheduler_s": sched, "total_s": b + max(compute, sched)})
     fig_path = None
     try:
-        from workbench.simulation import _plt
+        from workbench.simulation import pyplot as _plt
 
         plt = _plt()
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -203,7 +203,7 @@ def _cost_model(c, o, b, out_dir):
 
 
 def run(out_dir=RESULTS):
-    from workbench.sweep import _as_design
+    from workbench.sweep import as_design as _as_design
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import WorkbenchError
+from ..errors import WorkbenchError
 
 __all__ = ["LOOP_C", "build_loop", "FusedLoop", "fused_for", "run_fused"]
 
@@ -107,7 +107,7 @@ def build_loop(step_fun):
     import casadi as ca
     import mujoco
 
-    from .codegen import cached_library
+    from ..codegen import cached_library
 
     cc = shutil.which(os.environ.get("CC", "gcc"))
     pkg = Path(mujoco.__file__).resolve().parent
@@ -181,7 +181,7 @@ def fused_for(step, plant, sensor, backend):
 def run_fused(fused, m, d, plant, sensor, v, snaps, said):
     """Run the compiled loop on the run's buffers ``v`` (:func:`workbench.mujoco_plant.run_mujoco`'s locals); returns
     ``(last sample, physics steps)`` or raises :class:`workbench.sampled.Diverged` (with ``k_cur``)."""
-    from . import sampled as sp
+    from . import sampled_parts as sp
 
     stops, K, ts, h = v["stops"], v["K"], v["ts"], v["h"]
     SQ, SV = np.full((len(stops), m.nq), np.nan), np.full((len(stops), m.nv), np.nan)

@@ -1,0 +1,394 @@
+"""Stiff simulation of a closed loop with CVODES, and ``workbench simulate``.
+
+:func:`simulate_design` (``wb.simulate``) and :func:`run_scenario` (a scenario file,
+:mod:`workbench.scenarios`) build the closed loop (:func:`workbench.closed_loop.build_closed_loop`)
+and integrate it with ``casadi.integrator(..., "cvodes", ...)`` (BDF, Newton with the exact
+Jacobian of the right-hand side). The whole horizon is integrated inside the solver, one call
+per segment with the dense output grid; the components' breaks (e.g. a disturbance's onset
+``t_on``) cut the horizon into segments, so a discontinuity is a grid point and never inside
+a step.
+
+When :func:`workbench.codegen.compiled` is available the right-hand side is the generated
+C code (compiled with ``gcc``, its generated Jacobian included): ``summary["backend"] ==
+"c"``; otherwise the CasADi SX virtual machine is used (``"vm"``).
+
+Signals of a result (arrays ``(len(t), k)``): ``q, qd`` (plant), ``qhat, qdhat``
+(observer), ``qr, qrd`` (reference), ``tau`` (applied), ``tau_c`` (commanded, differs
+only with saturation), ``fext`` (3-D, world axes), the components' states and recorded
+signals, and the errors ``e = qr - q`` (tracking), ``ehat = qr - qhat`` (tracking seen
+through the observer), ``eq = q - qhat`` and ``eqd = qd - qdhat`` (estimation errors).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+from .. import scenarios as scn
+from ..errors import WorkbenchError, atomic_output_dir
+from ..loop.checks import check_nominal_mass_matrix
+from ..output import check_output_dir
+from .figures import ROUNDOFF, comparison_figures, joint_positions, joint_velocity_units, observer_label, pyplot, run_figures
+from .integrate import (DEFAULT_SOLVER, FULL_JACOBIAN_MAX_OPS, cvodes_options, integrate, integrate_segments,
+                        rhs_backend)
+from .results import SimulationResult, json_default, write_result
+from .signals import PointMap, compiled_outputs, closed_loop_signals, run_parameters, run_summary
+
+__all__ = ["SimulationResult", "run_scenario", "simulate", "simulate_design", "simulate_scenario", "integrate", "simulate_command", "rhs_backend"]
+#: Public names of this module before it was split (their code is in integrate.py, signals.py, results.py,
+#: figures.py and workbench/loop/checks.py): importable from here as before.
+__all__ += ["DEFAULT_SOLVER", "FULL_JACOBIAN_MAX_OPS", "compiled_outputs", "cvodes_options", "integrate_segments",
+            "check_nominal_mass_matrix", "PointMap", "ROUNDOFF", "observer_label", "joint_positions",
+            "joint_velocity_units", "run_figures", "comparison_figures", "DESIGN_OVERRIDES", "BLOCK_OVERRIDES",
+            "resolve_scenario", "json_default", "pyplot"]
+
+
+# ---------------------------------------------------------------------------
+def resolve_scenario(sc, overrides):
+    """A loaded scenario with ``overrides`` applied, validated: top-level keys replace, tables merge (a component
+    table selecting another kind/function replaces the scenario's; a relative
+    ``function = "file.py:name"`` in an override is relative to the working directory)."""
+    over = {k: v for k, v in overrides.items() if v is not None}
+    over = scn._absolute_functions({k: (dict(v) if isinstance(v, dict) else v) for k, v in over.items()}, Path.cwd())
+    smp = over.get("sampling")
+    if isinstance(smp, dict) and isinstance(sc.get("sampling"), dict) and ({"rate", "dt"} & set(smp)):
+        # a rate given over a file's dt (or back) replaces it
+        sc = dict(sc, sampling={k: v for k, v in sc["sampling"].items() if k not in ({"rate", "dt"} - set(smp))})
+    return scn.validate(scn.merge(sc, over)) if over else scn.validate(sc)
+
+
+DESIGN_OVERRIDES = {"horizon", "grid_step", "q0", "qd0", "initial", "solver"}
+BLOCK_OVERRIDES = {"controller", "observer", "reference", "disturbance", "plant", "saturation"}
+
+
+def simulate_design(design, *, progress=None, backend="auto", overrides=None):
+    """Simulate a :class:`workbench.Design`; return a :class:`SimulationResult` (no files).
+
+    ``overrides``: ``horizon``, ``grid_step``, ``q0``, ``qd0``, ``initial``, ``solver`` and
+    parameter blocks ``{block: {name: value}}`` (controller, observer, reference,
+    disturbance, plant, saturation). The closed loop and its compiled C are built once per
+    design and reused.
+    """
+    from ..designs import Design
+
+    if not isinstance(design, Design):
+        raise WorkbenchError(f"simulate() needs a workbench.Design, got {type(design).__name__}")
+    ov = dict(overrides or {})
+    from .sampled_settings import TABLES as SAMPLED_TABLES, resolve_settings
+
+    sampled = {k: ov.pop(k) for k in SAMPLED_TABLES if k in ov}
+    from .mujoco_settings import plant_kind
+
+    plant = plant_kind(design, ov)  # (kind, mujoco options): pops plant="mujoco" and mujoco={...}
+    bad = set(ov) - DESIGN_OVERRIDES - BLOCK_OVERRIDES
+    if bad:
+        raise WorkbenchError(f"design {design.name}: unknown override(s) {', '.join(sorted(bad))}; known: "
+                             + ", ".join(sorted(DESIGN_OVERRIDES | BLOCK_OVERRIDES)))
+    cl = design.closed_loop()
+    blocks = {k: v for k, v in ov.items() if k in BLOCK_OVERRIDES}
+    for k, v in blocks.items():
+        if not isinstance(v, dict):
+            raise WorkbenchError(f"design {design.name}: override {k}= must be a dict of parameter values, got {v!r}")
+    p = design.parameter_values(blocks)
+    if ov.get("horizon") is not None or ov.get("grid_step") is not None:
+        design = design.with_changes(horizon=ov.get("horizon", design.horizon), grid_step=ov.get("grid_step", design.grid_step))
+        design._cl = cl
+    x0 = design.initial_state(ov.get("q0"), ov.get("qd0"), ov.get("initial"), p=p)
+    solver = design.solver_options()
+    if ov.get("solver"):
+        bad = set(ov["solver"]) - set(solver)
+        if bad:
+            raise WorkbenchError(f"design {design.name}: unknown solver key(s) {', '.join(sorted(bad))}")
+        solver.update(ov["solver"])
+    T = design.horizon
+    grid = design.grid()
+    breaks = [b for b in cl.breaks(p) if 0 < b < T]
+    if breaks:
+        grid = np.union1d(grid, breaks)
+    check_nominal_mass_matrix(design, cl, grid, p)
+    settings = resolve_settings(design, **sampled)  # None: a continuous run
+    if settings is None and plant[0] == "mujoco":
+        settings = resolve_settings(design, sampling={})
+    if settings is not None:
+        return _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress, backend, plant)
+    wall0 = time.perf_counter()
+    if backend == "vm":
+        rhs, kind = cl.rhs, "vm"
+    else:
+        if getattr(cl, "_compiled", None) is None:
+            cl._compiled = rhs_backend(cl.rhs, cl.jac)
+        rhs, kind = cl._compiled
+    wall_build = time.perf_counter() - wall0
+    wall1 = time.perf_counter()
+    X, stats = integrate(rhs, x0, p, grid, breaks=breaks, solver=solver, progress=progress, split_state=cl.split_state)
+    wall = time.perf_counter() - wall1
+    sig = closed_loop_signals(cl, grid, X, p, outputs=compiled_outputs(cl) if kind == "c" else None)
+    parameters, truth = run_parameters(design, cl, p, x0, grid, breaks, solver)
+    summary = run_summary(grid, sig, cl, truth, stats, kind, wall, wall_build)
+    return SimulationResult(design.name, grid, sig, parameters, summary, closed_loop=cl)
+
+
+def _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress, backend, plant=("model", {})):
+    """A sampled-data run (:mod:`workbench.sampled`; on MuJoCo, :mod:`workbench.mujoco_plant`) as a
+    :class:`SimulationResult` with ``samples``."""
+    from .sampled import run_sampled, sampled_summary, settings_record
+
+    if plant[0] == "mujoco":
+        from .mujoco_plant import run_mujoco
+
+        sig, samples, info = run_mujoco(design, cl, p, x0, grid, settings, plant[1], progress=progress, backend=backend)
+    else:
+        sig, samples, info = run_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress=progress, backend=backend)
+    parameters, truth = run_parameters(design, cl, p, x0, grid, breaks, solver)
+    rec = settings_record(settings)
+    parameters["sampling"] = {k: rec[k] for k in ("rate", "dt", "method", "substeps", "delay", "plant_solver", "plant_substeps")}
+    parameters["sensor"] = {k: rec[k] for k in ("encoder_counts", "linear_resolution", "noise_std", "velocity_noise_std", "seed")}
+    parameters["actuator"] = {k: rec[k] for k in ("u_max", "rate_limit")}
+    parameters["solver"]["method"] = {
+        "adams": "cvodes Adams, functional iteration, between events (torque held)",
+        "bdf": "cvodes BDF, Newton (direct), exact Jacobian, between events (torque held)",
+        "rk4": f"{settings['plant_substeps']} fixed RK4 steps per interval between events (torque held; no error control)",
+        "dopri5": "Dormand-Prince 5(4), error control, between events (torque held), the whole loop in one compiled call",
+    }[settings["plant_solver"]]
+    if "plant" in info:
+        parameters["plant"] = info["plant"]
+        parameters["solver"]["method"] = f"MuJoCo {info['plant']['integrator']}, {info['plant']['timestep']:g} s steps (torque held)"
+    with np.errstate(invalid="ignore"):
+        summary = run_summary(grid, sig, cl, truth, info["stats"], info["backend"], info["wall"], info["wall_build"])
+    summary = sampled_summary(summary, samples, info, settings)
+    res = SimulationResult(design.name, grid, sig, parameters, summary, closed_loop=cl)
+    res.samples = samples
+    return res
+
+
+
+# ---------------------------------------------------------------------------
+def simulate_scenario(sc, *, progress=None, backend="auto"):
+    """Simulate a resolved scenario dict (its :class:`workbench.Design`)."""
+    from ..designs import design_from_scenario
+
+    return simulate_design(design_from_scenario(sc), progress=progress, backend=backend)
+
+
+def simulate(design, out=None, *, progress=None, backend="auto", **overrides):
+    """Simulate a :class:`workbench.Design` (CVODES on the generated C right-hand side).
+
+    Parameters
+    ----------
+    design : workbench.Design
+    out : path, optional
+        Folder for ``trajectory.csv``, ``summary.json`` and the figures (atomic; a new, empty or
+        workbench-written folder, see :mod:`workbench.output`).
+    **overrides
+        ``horizon``, ``grid_step``, ``q0``, ``qd0``, ``initial`` (component states),
+        ``solver`` and parameter blocks, e.g. ``controller={"Kp": 50.0}``; ``sampling``,
+        ``sensor``, ``actuator`` (tables over the design's own, key by key): a sampled-data
+        run, the discrete controller at a fixed rate on the continuous plant
+        (:mod:`workbench.sampled`; ``.samples`` and ``summary["status"]``).
+
+    Returns
+    -------
+    SimulationResult
+        ``.t``, ``.x`` (signals ``q, qd, qr, qrd, tau, tau_c, fext``, ``qhat, qdhat`` with an
+        observer, the components' states and recorded signals, errors ``e`` (and ``eq, eqd,
+        ehat``)), ``.parameters``, ``.summary``.
+    """
+    if out is not None:
+        check_output_dir(out)  # refuse before the work, not after
+    res = simulate_design(design, progress=progress, backend=backend, overrides=overrides)
+    if out is not None:
+        with atomic_output_dir(out, command="workbench simulate") as tmp:
+            write_result(res, tmp)
+        res.out = Path(out).resolve()
+    return res
+
+
+def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **overrides):
+    """Run a scenario by name or path; optionally write its outputs.
+
+    Parameters
+    ----------
+    name_or_path : str or pathlib.Path
+        A scenario in :data:`workbench.scenarios.SCENARIO_DIR` or a TOML file.
+    out : path, optional
+        Folder for ``trajectory.csv``, ``summary.json`` and the figures (written
+        atomically: nothing is left on failure).
+    progress : callable, optional
+        ``progress(t_reached)`` after every integrator segment.
+    backend : {"auto", "vm"}
+        ``"auto"`` uses the compiled C right-hand side when available.
+    **overrides
+        Top-level scenario keys (``horizon=2.0``) or tables (``force={"t_on": 1.0}``),
+        merged into the scenario before validation.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    runner = scn.runner_of(name_or_path)  # a scenario run by its own module (runner = "file.py")
+    if runner is not None:
+        return runner.run_scenario(name_or_path, out=out, progress=progress, backend=backend, **overrides)
+    if out is not None:
+        check_output_dir(out)  # refuse before the work, not after
+    sc = scn.load_scenario(name_or_path)
+    sc = resolve_scenario(sc, overrides)
+    if "compare" in sc:
+        runs = {}
+        for nm in sc["compare"]:
+            sub = resolve_scenario(scn.load_scenario(nm), {k: v for k, v in overrides.items()})
+            runs[nm] = simulate_scenario(sub, progress=progress, backend=backend)
+        first = next(iter(runs.values()))
+        summary = {"compare": {nm: r.summary for nm, r in runs.items()}, "backend": first.summary["backend"]}
+        summary["comparison"] = _comparison(runs)
+        params = {"scenario": sc["name"], "title": sc.get("title", ""), "runs": {nm: r.parameters for nm, r in runs.items()}}
+        res = SimulationResult(sc["name"], first.t, first.x, params, summary, runs=runs)
+    else:
+        res = simulate_scenario(sc, progress=progress, backend=backend)
+    if out is not None:
+        with atomic_output_dir(out, command="workbench simulate") as tmp:
+            write_result(res, tmp)
+        res.out = Path(out).resolve()
+    return res
+
+
+def _comparison(runs):
+    keys = ("peak_abs_tau", "rms_tracking_error", "max_abs_velocity_estimation_error", "max_abs_position_estimation_error")
+    return {k: {nm: r.summary[k] for nm, r in runs.items()} for k in keys}
+
+
+# ---------------------------------------------------------------------------
+@click.command("simulate")
+@click.option("--scenario", "scenario", default=None, help="Scenario name (see --list) or a TOML path.")
+@click.option("--design", "design_file", default=None, type=click.Path(path_type=Path),
+              help="A design file: a Python module whose design() returns a workbench.Design.")
+@click.option("--out", "out_dir", default=None, type=click.Path(path_type=Path),
+              help="Output folder [default: simulations/<scenario or design>].")
+@click.option("--list", "list_only", is_flag=True, help="List the known scenarios and exit.")
+@click.option("--rate", type=float, default=None, help="Sampled-data run: the controller's rate (Hz) [sampling.rate].")
+@click.option("--step-method", type=click.Choice(["euler", "rk4", "zoh"]), default=None,
+              help="Discretization of the controller and observer [sampling.method, default rk4].")
+@click.option("--substeps", type=int, default=None, help="RK4 steps per period [sampling.substeps].")
+@click.option("--delay", type=float, default=None, help="Computation delay in whole samples [sampling.delay].")
+@click.option("--plant-solver", type=click.Choice(["adams", "bdf", "rk4", "dopri5"]), default=None,
+              help="The plant between samples: CVODES adams (default) or bdf, fixed-step rk4, or dopri5 (error "
+                   "controlled, the whole loop compiled) [sampling.plant_solver].")
+@click.option("--encoder-counts", type=float, default=None, help="Encoder counts per revolution, 0 = exact [sensor.encoder_counts].")
+@click.option("--noise-std", type=float, default=None, help="Position noise std (rad) [sensor.noise_std].")
+@click.option("--velocity-noise-std", type=float, default=None, help="Velocity noise std (rad/s) [sensor.velocity_noise_std].")
+@click.option("--seed", type=int, default=None, help="Seed of the sensor noise [sensor.seed].")
+@click.option("--u-max", default=None, help="Actuator saturation (N m): V or V1,V2,... [actuator.u_max].")
+@click.option("--rate-limit", default=None, help="Actuator rate limit (N m/s): V or V1,V2,... [actuator.rate_limit].")
+@click.option("--plant", "plant_kind", type=click.Choice(["model", "mujoco"]), default=None,
+              help="The plant of a sampled-data run: the workbench's model or MuJoCo's physics [plant.kind; options in [mujoco]].")
+def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, plant_solver,
+                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, plant_kind):
+    """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
+    generated C; write trajectory.csv, summary.json, figures.
+
+    Any of --rate, --step-method, --delay, --plant-solver, --encoder-counts, --noise-std, --seed, --u-max, --rate-limit
+    makes it a sampled-data run (the discrete controller at a fixed rate on the continuous plant; see
+    workbench.sampled); they go over the scenario's [sampling], [sensor], [actuator] tables."""
+    sampled = _sampled_options(rate=rate, method=step_method, substeps=substeps, delay=delay, plant_solver=plant_solver,
+                               encoder_counts=encoder_counts, noise_std=noise_std,
+                               velocity_noise_std=velocity_noise_std, seed=seed, u_max=u_max, rate_limit=rate_limit)
+    if plant_kind is not None:
+        sampled["plant"] = {"kind": plant_kind}
+    if list_only:
+        for nm in scn.list_scenarios():
+            try:
+                title = scn.load_scenario(nm).get("title", "")
+            except WorkbenchError as exc:
+                title = f"(invalid: {exc})"
+            click.echo(f"{nm:20s} {title}")
+        return
+    if scenario and design_file:
+        raise WorkbenchError("give --scenario or --design, not both")
+    if not scenario and not design_file:
+        raise WorkbenchError("give --scenario NAME, --design FILE (or --list); known scenarios: " + ", ".join(scn.list_scenarios()))
+    from tqdm import tqdm
+
+    if design_file:
+        from ..designs import load_design
+
+        design = load_design(design_file)
+        name, total, subs = design.name, float(design.horizon), None
+    else:
+        sc = scn.load_scenario(scenario)
+        name = sc["name"]
+        subs = sc.get("compare")
+        total = sum(float(scn.load_scenario(s).get("horizon", 0.0)) for s in subs) if subs else float(sc.get("horizon", 0.0))
+    out = out_dir if out_dir is not None else Path("simulations") / name  # simulate / run_scenario refuse a bad one first
+    state = {"done": 0.0, "last": 0.0}
+    with tqdm(total=total, unit="s", desc=name, file=sys.stderr, leave=False, disable=None,
+              bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}]") as bar:
+        def progress(t):
+            if t < state["last"]:  # a new run of a comparison
+                state["done"] += state["last"]
+            state["last"] = t
+            bar.n = min(total, state["done"] + t)
+            bar.refresh()
+
+        import warnings
+
+        from .sampled import SampledDataWarning
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", SampledDataWarning)
+            if design_file:
+                res = simulate(design, out, progress=progress, **sampled)
+            else:
+                res = run_scenario(scenario, out=out, progress=progress, **sampled)
+    for w in caught:
+        if issubclass(w.category, SampledDataWarning):
+            click.echo(f"workbench: warning: {w.message}", err=True)
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    s = res.summary
+    if res.runs:
+        for nm, r in res.runs.items():
+            click.echo(f"{nm}: peak |tau| = {_fmtv(r.summary['peak_abs_tau'])} N m, "
+                       f"rms tracking error = {_fmtv(r.summary['rms_tracking_error'])} rad")
+    else:
+        if res.samples is not None:
+            sp = s["sampling"]
+            on = f" on MuJoCo {res.parameters['plant']['integrator']}" if "plant" in res.parameters else ""
+            click.echo(f"{res.name}: sampled at {sp['rate']:g} Hz ({sp['method']}, delay {sp['delay']}){on}, "
+                       f"{s['n_samples']} samples, backend {s['backend']}, {s['wall_time_s']:.2f} s wall; status {s['status']}; "
+                       f"peak |tau| = {_fmtv(s['peak_abs_tau'])} N m; rms tracking error = {_fmtv(s['rms_tracking_error'])} rad")
+        else:
+            click.echo(f"{res.name}: backend {s['backend']}, {s['solver_stats'].get('nsteps', '?')} steps, "
+                       f"{s['wall_time_s']:.2f} s wall; peak |tau| = {_fmtv(s['peak_abs_tau'])} N m; "
+                       f"rms tracking error = {_fmtv(s['rms_tracking_error'])} rad")
+    click.echo(f"wrote {out}")
+
+
+def _sampled_options(**kw):
+    """The CLI's sampled-data flags as ``{"sampling": {...}, "sensor": {...}, "actuator": {...}}``
+    (only the tables with a flag given)."""
+    def vec(text, what):
+        if text is None:
+            return None
+        try:
+            v = [float(x) for x in str(text).split(",")]
+        except ValueError:
+            raise WorkbenchError(f"--{what} must be a number or comma-separated numbers, got {text!r}") from None
+        return v[0] if len(v) == 1 else v
+
+    tabs = {"sampling": {"rate": kw["rate"], "method": kw["method"], "substeps": kw["substeps"], "delay": kw["delay"],
+                         "plant_solver": kw["plant_solver"]},
+            "sensor": {"encoder_counts": kw["encoder_counts"], "noise_std": kw["noise_std"],
+                       "velocity_noise_std": kw["velocity_noise_std"], "seed": kw["seed"]},
+            "actuator": {"u_max": vec(kw["u_max"], "u-max"), "rate_limit": vec(kw["rate_limit"], "rate-limit")}}
+    out = {}
+    for name, tab in tabs.items():
+        tab = {k: v for k, v in tab.items() if v is not None}
+        if tab:
+            out[name] = tab
+    return out
+
+
+def _fmtv(v):
+    return "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
