@@ -43,21 +43,21 @@ from .model.robots import Robot, known_robots, load_robot, register_robot
 
 def run_scenario(name_or_path, **kwargs):
     """Run a simulation scenario; lazy wrapper of :func:`workbench.simulation.run_scenario`."""
-    from .simulation import run_scenario as _run
+    from .sim.simulation import run_scenario as _run
 
     return _run(name_or_path, **kwargs)
 
 
 def simulate(design, out=None, **overrides):
     """Simulate a :class:`Design`; see :func:`workbench.simulation.simulate`."""
-    from .simulation import simulate as _sim
+    from .sim.simulation import simulate as _sim
 
     return _sim(design, out, **overrides)
 
 
 def mujoco_check(robot, **kwargs):
     """MuJoCo's ``M`` and bias forces against the model's; see :func:`workbench.mujoco_plant.mujoco_check`."""
-    from .mujoco_plant import mujoco_check as _check
+    from .sim.mujoco_plant import mujoco_check as _check
 
     return _check(robot, **kwargs)
 

@@ -28,7 +28,7 @@ def _peaking_run(robot, controller, gains, u_max, horizon, dt, initial):
     """One run of :func:`peaking_sweep` without a scenario: ``controller`` + high-gain observer."""
     from ..components import observers as obs_lib
     from ..loop.designs import Design
-    from ..simulation import simulate
+    from ..sim.simulation import simulate
 
     g = {k: v for k, v in gains.items() if k != "kind"}
     d = Design(robot, controller or default_controller(), observer=obs_lib.high_gain(**g), reference=reference_component(),
@@ -61,7 +61,7 @@ def peaking_sweep(robot, eps_values=(0.02, 0.01, 0.005), *, alpha=(2.0, 1.0), u_
     dict
         ``rows`` (one per ``u_max`` and ``eps``) and ``fits`` per ``u_max``.
     """
-    from ..simulation import run_scenario
+    from ..sim.simulation import run_scenario
 
     eps_values = [float(e) for e in eps_values]
     if len(eps_values) < 2 or any(not math.isfinite(e) or e <= 0 for e in eps_values):

@@ -23,11 +23,11 @@ COMMANDS = {
     "derive": "workbench.report.derive:derive_command",
     "check": "workbench.claims.run:check_command",
     "codegen": "workbench.codegen.command:codegen_command",
-    "simulate": "workbench.simulation:simulate_command",
+    "simulate": "workbench.sim.simulation:simulate_command",
     "design": "workbench.analysis.design_cli:design_command",
     "report": "workbench.report.command:report_command",
     "bench": "workbench.cli.bench:bench_command",
-    "sweep": "workbench.sweep:sweep_command",
+    "sweep": "workbench.sim.sweep:sweep_command",
 }
 
 

@@ -143,7 +143,7 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None, step_method=
     out_dir = Path(out_dir)
     check_output_dir(out_dir)  # refuse before the work, not after
     if design is not None:  # a singular nominal M on the reference is bad input here too
-        from ..simulation import check_nominal_mass_matrix
+        from ..loop.checks import check_nominal_mass_matrix
 
         check_nominal_mass_matrix(design, design.closed_loop(), design.grid(), design.parameter_values())
     funs = bundle_functions(robot, functions, design)

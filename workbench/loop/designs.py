@@ -115,13 +115,13 @@ class Design:
         if bad:
             raise WorkbenchError(f"design {self.name}: unknown solver key(s) {', '.join(sorted(bad))}")
         if self.sampling is not None or self.sensor is not None or self.actuator is not None:
-            from ..sampled import table_errors
+            from ..sim.sampled_settings import table_errors
 
             errors = table_errors({"sampling": self.sampling, "sensor": self.sensor, "actuator": self.actuator}, self.robot.nv)
             if errors:
                 raise WorkbenchError(f"design {self.name}: " + "; ".join(errors))
         if self.plant is not None or self.mujoco is not None:
-            from ..mujoco_plant import plant_kind
+            from ..sim.mujoco_settings import plant_kind
 
             plant_kind(self, {})  # one line on a wrong kind or option
         self._cl = None

@@ -133,7 +133,7 @@ def load_scenario(name_or_path, directory=None, _seen=None):
         raise WorkbenchError(f"cannot read scenario file {path}: {exc}") from None
     if "runner" in data:  # run by its own module (a study's runner), which checks it
         return dict(data, name=path.stem, path=str(path))
-    _absolute_functions(data, path.parent)
+    absolute_functions(data, path.parent)
     unknown = set(data) - TOP_KEYS - TABLES
     if unknown:
         raise WorkbenchError(f"scenario {path.stem}: unknown key(s) {', '.join(sorted(unknown))}")
@@ -177,7 +177,7 @@ def runner_of(name_or_path, directory=None):
     return load_module(path.parent / r, what=f"runner of scenario {path.stem}")
 
 
-def _absolute_functions(data, folder):
+def absolute_functions(data, folder):
     """Resolve ``function = "file.py:name"`` against the folder of the file that declares it."""
     for t in COMPONENT_TABLES:
         tab = data.get(t)
@@ -257,10 +257,10 @@ def validate(sc):
     bad = set(sat) - {"u_max"}
     if bad:
         errors.append(f"unknown [saturation] key(s) {', '.join(sorted(bad))} (known: u_max)")
-    from ..sampled import table_errors
+    from ..sim.sampled_settings import table_errors
 
     errors += table_errors({k: sc.get(k) for k in ("sampling", "sensor", "actuator") if isinstance(sc.get(k), dict)})
-    from ..mujoco_plant import KINDS as PLANT_KINDS, table_errors as mujoco_errors
+    from ..sim.mujoco_settings import KINDS as PLANT_KINDS, table_errors as mujoco_errors
 
     if plant.get("kind", "model") not in PLANT_KINDS:
         errors.append(f"plant.kind must be one of {', '.join(PLANT_KINDS)}, got {plant['kind']!r}")

@@ -203,7 +203,7 @@ def derive_command(source, out, as_json, closed_forms, mujoco):
     tty = sys.stderr.isatty()
     d = derive(source, closed_forms=closed_forms, progress=(lambda m: click.echo(f"... {m}", err=True)) if tty else None)
     if mujoco:
-        from ..mujoco_plant import mujoco_check
+        from ..sim.mujoco_plant import mujoco_check
 
         d["mujoco_check"] = mujoco_check(source)
     if out:

@@ -77,7 +77,7 @@ def claims_section(design):
 
 
 def simulation_section(design, quick=False):
-    from ..simulation import simulate
+    from ..sim.simulation import simulate
 
     horizon = min(design.horizon, 2.0) if quick else design.horizon
     with tempfile.TemporaryDirectory(prefix="wb-design-report-") as tmp:
@@ -114,8 +114,8 @@ def mujoco_block(design, cont, sampled):
     import warnings
 
     from ..errors import WorkbenchError
-    from ..sampled import SampledDataWarning
-    from ..simulation import simulate
+    from ..sim.sampled import SampledDataWarning
+    from ..sim.simulation import simulate
 
     T = float(sampled.t[-1]) if sampled is not None else min(float(design.horizon), DEPLOY_HORIZON)
     src = (f"workbench simulate --design {Path(design.source).name if design.source else design.name} --plant mujoco "
@@ -193,8 +193,8 @@ def deployment_blocks(design, cont):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..sampled import SampledDataWarning
-    from ..simulation import simulate
+    from ..sim.sampled import SampledDataWarning
+    from ..sim.simulation import simulate
 
     T = min(float(design.horizon), DEPLOY_HORIZON, float(cont.t[-1]))
     with warnings.catch_warnings(record=True) as caught:
@@ -205,7 +205,7 @@ def deployment_blocks(design, cont):
     if not isinstance(lim, dict):  # the simulation did not leave its limits: compute them
         d = design.with_changes(horizon=T)
         d._cl = cl
-        from ..sampled import WARNING_SAMPLES
+        from ..sim.sampled import WARNING_SAMPLES
 
         lim = d.rate_limits(samples=WARNING_SAMPLES)
     status = res.summary.get("status", "ok")

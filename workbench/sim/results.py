@@ -47,7 +47,7 @@ class SimulationResult:
     samples: dict = None
 
     def _repr_html_(self):
-        from ..display import simulation_html
+        from ..report.display import simulation_html
 
         return simulation_html(self)
 

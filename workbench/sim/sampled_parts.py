@@ -52,7 +52,7 @@ def plant_loop(design):
     (the same builder, so the same true plant, disturbance and breaks as the design's loop)."""
     cl = design.closed_loop()
     if getattr(cl, "_sampled_plant_loop", None) is None:
-        from ..closed_loop import build_closed_loop
+        from ..loop.closed_loop import build_closed_loop
 
         cl._sampled_plant_loop = build_closed_loop(
             design.robot, _held_torque(), reference=design.reference, disturbance=design.disturbance,
@@ -125,7 +125,7 @@ def plant_rk4(cl, pl, substeps, backend):
     if key not in cache:
         f, _ = plant_functions(pl)
         x0, P = ca.SX.sym("x0", pl.nx), ca.SX.sym("p", 2 + pl.np)
-        from ..discrete import rk4
+        from ..codegen.discrete import rk4
 
         x = rk4(f, 0.0, x0, 1.0 / substeps, substeps, P)
         fun = ca.Function("sampled_plant_rk4", [x0, P], [x], ["x0", "p"], ["xf"])
@@ -227,7 +227,7 @@ def stability_warnings(design, cl, s):
     key = (s["method"], s["substeps"], s["delay"])
     if key not in cache:
         try:
-            from ..rates import rate_limits
+            from ..analysis.rates import rate_limits
         except ImportError:
             cache[key] = None
         else:

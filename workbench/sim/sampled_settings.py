@@ -81,7 +81,7 @@ def table_errors(tables, nv=None):
             if not _number(v) or not math.isfinite(float(v)) or float(v) <= 0:
                 errors.append(f"{what} must be > 0 and finite, got {v!r}")
     if "method" in s:
-        from ..discrete import METHODS
+        from ..codegen.discrete import METHODS
 
         if s["method"] not in METHODS:
             errors.append(f"sampling.method must be one of {', '.join(METHODS)}, got {s['method']!r}")

@@ -147,7 +147,7 @@ class PointMap:
 def difference_function(robot):
     """``difference(q0, q1) -> dq``: the tangent difference of two configurations of ``robot`` as a
     CasADi Function (:func:`workbench.closed_loop.difference`; ``q1 - q0`` when ``nq == nv``)."""
-    from ..closed_loop import difference
+    from ..loop.closed_loop import difference
 
     a, b = ca.SX.sym("a", robot.nq), ca.SX.sym("b", robot.nq)
     return ca.Function("difference", [a, b], [difference(robot, a, b)], ["q0", "q1"], ["dq"])

@@ -27,10 +27,10 @@ from pathlib import Path
 import click
 import numpy as np
 
-from .. import scenarios as scn
+from ..loop import scenarios as scn
 from ..errors import WorkbenchError, atomic_output_dir
 from ..loop.checks import check_nominal_mass_matrix
-from ..output import check_output_dir
+from ..io.output import check_output_dir
 from .figures import ROUNDOFF, comparison_figures, joint_positions, joint_velocity_units, observer_label, pyplot, run_figures
 from .integrate import (DEFAULT_SOLVER, FULL_JACOBIAN_MAX_OPS, cvodes_options, integrate, integrate_segments,
                         rhs_backend)
@@ -52,7 +52,7 @@ def resolve_scenario(sc, overrides):
     table selecting another kind/function replaces the scenario's; a relative
     ``function = "file.py:name"`` in an override is relative to the working directory)."""
     over = {k: v for k, v in overrides.items() if v is not None}
-    over = scn._absolute_functions({k: (dict(v) if isinstance(v, dict) else v) for k, v in over.items()}, Path.cwd())
+    over = scn.absolute_functions({k: (dict(v) if isinstance(v, dict) else v) for k, v in over.items()}, Path.cwd())
     smp = over.get("sampling")
     if isinstance(smp, dict) and isinstance(sc.get("sampling"), dict) and ({"rate", "dt"} & set(smp)):
         # a rate given over a file's dt (or back) replaces it
@@ -72,7 +72,7 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     disturbance, plant, saturation). The closed loop and its compiled C are built once per
     design and reused.
     """
-    from ..designs import Design
+    from ..loop.designs import Design
 
     if not isinstance(design, Design):
         raise WorkbenchError(f"simulate() needs a workbench.Design, got {type(design).__name__}")
@@ -168,7 +168,7 @@ def _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progres
 # ---------------------------------------------------------------------------
 def simulate_scenario(sc, *, progress=None, backend="auto"):
     """Simulate a resolved scenario dict (its :class:`workbench.Design`)."""
-    from ..designs import design_from_scenario
+    from ..loop.designs import design_from_scenario
 
     return simulate_design(design_from_scenario(sc), progress=progress, backend=backend)
 
@@ -311,7 +311,7 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
     from tqdm import tqdm
 
     if design_file:
-        from ..designs import load_design
+        from ..loop.designs import load_design
 
         design = load_design(design_file)
         name, total, subs = design.name, float(design.horizon), None

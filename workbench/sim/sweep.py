@@ -294,7 +294,7 @@ def _build_command():
     @click.option("--out", required=True, type=click.Path(path_type=Path), help="Output folder.")
     def sweep_command(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, search, bound, budget, method, out):
         """Sweep / Monte Carlo of a scenario: table, figures, summary (and a worst-case search)."""
-        from ..output import check_output_dir
+        from ..io.output import check_output_dir
 
         check_output_dir(out)  # refuse before the work, not after
         res, wc = _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget,

@@ -352,17 +352,17 @@ class Plan:
 def as_design(scenario_or_design):
     """The :class:`workbench.Design` of a scenario name or TOML file, a design file (``.py``) or a
     design (returned as it is); a scenario with its own runner or a comparison is refused."""
-    from ..designs import Design, design_from_scenario
+    from ..loop.designs import Design, design_from_scenario
 
     if isinstance(scenario_or_design, Design):
         return scenario_or_design
     if isinstance(scenario_or_design, (str, Path)):
-        from .. import scenarios as scn
+        from ..loop import scenarios as scn
         from .simulation import resolve_scenario
 
         src = str(scenario_or_design)
         if src.endswith(".py"):
-            from ..designs import load_design
+            from ..loop.designs import load_design
 
             return load_design(src)
         if scn.runner_of(src) is not None:

@@ -52,7 +52,7 @@ class SweepResult:
         self.table.to_csv(path, index=False)
 
     def _repr_html_(self):
-        from ..display import sweep_html
+        from ..report.display import sweep_html
 
         return sweep_html(self)
 

@@ -38,7 +38,7 @@ def _ignore_sigint():
 def nominal_robot(robot, masses):
     """The robot with nominal ``masses``, under a name of its own (components cache their
     model functions by robot name)."""
-    from ..designs import apply_nominal
+    from ..loop.designs import apply_nominal
 
     r = apply_nominal(robot, {"masses": [float(m) for m in masses]})
     r.name = f"{r.name}[m={','.join(f'{float(m):.17g}' for m in masses)}]"
@@ -83,13 +83,13 @@ class StopOnSigint:
 def _recipe_design(recipe):
     """Rebuild a design on a worker from its recipe (source file, horizon, grid, solver, nominal, and the
     sampled-data tables)."""
-    from ..designs import design_from_scenario, load_design
+    from ..loop.designs import design_from_scenario, load_design
 
     src = recipe["source"]
     if src.endswith(".py"):
         d = load_design(src)
     else:
-        from .. import scenarios as scn
+        from ..loop import scenarios as scn
         from .simulation import resolve_scenario
 
         d = design_from_scenario(resolve_scenario(scn.load_scenario(src), {}))

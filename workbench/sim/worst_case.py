@@ -64,7 +64,7 @@ class WorstCase:
     status: str = "ok"
 
     def _repr_html_(self):
-        from ..display import worst_case_html
+        from ..report.display import worst_case_html
 
         return worst_case_html(self)
 
