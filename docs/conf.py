@@ -53,7 +53,7 @@ html_title = f"workbench {release}"
 autosummary_generate = True
 autosummary_ignore_module_all = False  # module pages list exactly the module's __all__
 autosummary_imported_members = False
-autodoc_default_options = {"members": False}
+autodoc_default_options = {}  # members only where a directive asks (a set "members": False would override :members:)
 autodoc_typehints = "none"          # the numpydoc "Parameters" sections carry the types
 numpydoc_show_class_members = False  # members are listed by autosummary, not repeated per class
 numpydoc_class_members_toctree = False
@@ -132,3 +132,71 @@ def _check_api_coverage():
 
 
 _check_api_coverage()
+
+
+def _documented_elsewhere():
+    """Canonical names (``module.qualname``) of the objects that have their own page in
+    ``api/index.rst``: a module page documents its members inline and leaves these out (one
+    description per object)."""
+    import importlib
+
+    text = (Path(__file__).parent / "api" / "index.rst").read_text()
+    out = set()
+    for line in text.splitlines():
+        if not line.startswith("   workbench."):
+            continue
+        name = line.strip()
+        parent, _, leaf = name.rpartition(".")
+        try:
+            mod = importlib.import_module(parent)
+            obj = getattr(mod, leaf)
+        except (ImportError, AttributeError):
+            continue  # a module (its own page)
+        if isinstance(obj, type(importlib)):
+            continue
+        home = getattr(obj, "__module__", None)
+        qual = getattr(obj, "__qualname__", None)
+        if home and qual:
+            out.add(f"{home}.{qual}")
+        out.add(name)
+    return sorted(out)
+
+
+def _module_members(elsewhere):
+    """``{module: [names]}``: what a module page documents inline. The public names the module
+    itself defines (top-level ``def``, ``class`` and assignments, in source order; those of its
+    ``__all__`` when it has one), without the names it only re-exports (documented where they
+    live) and without the objects that have their own page (``elsewhere``)."""
+    import ast
+
+    root = Path(__file__).resolve().parent.parent / "workbench"
+    out = {}
+    for f in sorted(root.rglob("*.py")):
+        parts = list(f.relative_to(root.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        mod = ".".join(parts)
+        tree = ast.parse(f.read_text(encoding="utf-8"))
+        names, all_ = [], None
+        for node in tree.body:
+            targets = []
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                targets = [node.name]
+            elif isinstance(node, ast.Assign):
+                targets = [t.id for t in node.targets if isinstance(t, ast.Name)]
+                if "__all__" in targets:
+                    try:
+                        all_ = ast.literal_eval(node.value)
+                    except ValueError:
+                        all_ = None
+            elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+                targets = [node.target.id]
+            names += [t for t in targets if t not in names]
+        keep = [n for n in names if not n.startswith("_") and (all_ is None or n in all_) and f"{mod}.{n}" not in elsewhere]
+        out[mod] = keep
+    return out
+
+
+_ELSEWHERE = _documented_elsewhere()
+# module pages (docs/_templates/autosummary/module.rst) read these
+autosummary_context = {"documented_elsewhere": _ELSEWHERE, "module_members": _module_members(set(_ELSEWHERE))}

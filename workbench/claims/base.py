@@ -11,7 +11,7 @@ from .ties import rank
 
 __all__ = ["Claim", "derivative", "claim_sides", "RTOL", "POLY_MAX_ANGLES", "BB_MAX_DIM"]
 
-#: Default relative tolerance: residual / (1 + |lhs| + |rhs|) above this is a failure.
+#: Default relative tolerance: a residual ``r`` with ``|r| / (1 + |lhs| + |rhs|)`` above this is a failure.
 RTOL = 1e-9
 #: An identity proven by the identity test with more sin/cos angles than this skips the
 #: polynomial reduction (its expanded polynomial grows with the product of the angles' degrees).

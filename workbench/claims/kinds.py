@@ -25,7 +25,7 @@ tolerance and their proofs.
 No verdict is typed by hand: derivation files only state expressions and domains.
 
 The kinds live in their own modules (:mod:`.identity`, :mod:`.inequality`,
-:mod:`.definiteness`, :mod:`.condition`, :mod:`.lyapunov`) on the base :mod:`.base` and the
+:mod:`.definiteness`, :mod:`.condition`, :mod:`.lyapunov`) on the base :mod:`workbench.claims.base` and the
 result :mod:`.verdict`; this module keeps their names importable from here.
 """
 from __future__ import annotations
