@@ -7,7 +7,7 @@ Kinds (:mod:`.kinds` re-exports them): :class:`Identity` (``a == b``, :mod:`.ide
 (``Vdot`` computed by the engine along a vector field, compared with or bounded by a printed
 expression) and :class:`LyapunovLMI` (:mod:`.lyapunov`), on :mod:`.base` and :mod:`.verdict`.
 Composition routes (``via=``): :class:`Quadratic` (:mod:`.quadratic`) and :class:`Reduction`
-(:mod:`.reduction`).
+(:mod:`.reduction`); without ``via=``, a quadratic form detected automatically (:mod:`.autoquad`).
 
 Proofs (:mod:`.certify` re-exports them): identity routes (:mod:`.zero`, :mod:`.polyzero`,
 :mod:`.identity_test`, :mod:`.piecewise`), exact linear algebra (:mod:`.exact`), interval

@@ -10,6 +10,7 @@ from .base import BB_MAX_DIM, Claim
 from .conclude import conclude, ipopt_constraints, recheck, relative_violation
 from .domain import Domain, Var
 from .engine import evaluate, maximise
+from .autoquad import try_detected
 from .verdict import Verdict
 from .via import compose_via
 from .zero import prove_zero
@@ -23,9 +24,14 @@ class Inequality(Claim):
     ``via=Reduction(z, w, form)`` (:mod:`.reduction`) proves it by composition:
     ``lhs - rhs = form(z(x))`` identically and ``form <= 0`` on a box enclosing ``z``, in the
     variables ``w``; ``via=Quadratic(z, P)`` (non-strict) with ``lhs - rhs = -z^T P z``.
+    Without ``via=``, a claim the other routes leave unproven is tried as a quadratic form
+    ``rhs - lhs = x_S^T P x_S`` detected automatically (:mod:`.autoquad`).
     """
 
     kind = "inequality"
+    #: Try the automatic quadratic-form composition (:mod:`.autoquad`) when the other routes
+    #: did not prove the claim (a Lyapunov step with an explicit ``via=`` turns it off).
+    detect_quadratic = True
 
     def __init__(self, id, statement, lhs, rhs, domain=None, reading="", strict=False, via=None, **kw):
         super().__init__(id, statement, domain, reading, **kw)
@@ -98,6 +104,13 @@ class Inequality(Claim):
             if v is not None:
                 return v
         v = self._evaluate_routes()
+        if self.via is None and self.prove and self.detect_quadratic and v.verdict != "fails" and not v.proven and self.domain.nx:
+            w, why = try_detected(self)
+            if w is not None:
+                if v.evidence.get("not_proven"):
+                    w.evidence["other_routes"] = v.evidence["not_proven"]
+                return w
+            v.evidence["detected_quadratic"] = why
         if note:
             v.evidence["composition"] = note
             if v.verdict == "holds" and not v.proven:

@@ -63,6 +63,8 @@ class LyapunovStep(Claim):
     step by composition (:mod:`.quadratic`): ``Vdot - printed = -z^T P z`` identically and
     ``P >= 0`` exactly; ``via=Reduction(z, w, form)`` a ``"<="`` or ``"<"`` step
     (:mod:`.reduction`): ``Vdot - printed = form(z(x))`` and ``form <= 0`` on a box.
+    Without ``via=``, a ``"<="`` / ``"<"`` step the other routes leave unproven is tried as
+    ``printed - Vdot = x_S^T P x_S`` with the form detected automatically (:mod:`.autoquad`).
     """
 
     kind = "lyapunov"
@@ -90,6 +92,7 @@ class LyapunovStep(Claim):
             sub = Identity(self.id, self.statement, self.Vdot, self.printed, self.domain, **kw)
         else:
             sub = Inequality(self.id, self.statement, self.Vdot, self.printed, self.domain, strict=self.relation == "<", **kw)
+            sub.detect_quadratic = self.via is None
         return sub.share_caches(self)
 
     def _evaluate(self):

@@ -34,7 +34,7 @@ from .identity import Identity
 from .verdict import Verdict
 from .zero import prove_zero
 
-__all__ = ["Quadratic", "compose", "verify_composition"]
+__all__ = ["Quadratic", "compose", "verify_composition", "exact_form", "exact_term", "identity_part"]
 
 
 @dataclass
@@ -69,12 +69,65 @@ class Quadratic:
         return ca.mtimes([z.T, ca.DM(Ps), z])
 
 
-def _identity(step):
-    """The identity claim ``Vdot - printed == -z^T P z`` of the composition."""
-    q = step.via
+def identity_part(step, form):
+    """The identity claim ``lhs - rhs == -form`` (``Vdot - printed = -z^T P z``) of a composition."""
     lhs, rhs, _ = claim_sides(step)
     kw = dict(samples=step.samples, starts=step.starts, seed=step.seed, tol=step.tol, budget=step.budget, prove=step.prove)
-    return Identity(step.id, f"{step.statement} (identity part: Vdot - printed = -z^T P z)", lhs - rhs, -q.form(), step.domain, **kw)
+    return Identity(step.id, f"{step.statement} (identity part: Vdot - printed = -z^T P z)", lhs - rhs, -form, step.domain, **kw)
+
+
+def _identity(step):
+    """The identity claim ``Vdot - printed == -z^T P z`` of the composition ``step.via``."""
+    return identity_part(step, step.via.form())
+
+
+def exact_term(c, e):
+    r"""The SX expression :math:`c\,e` whose constants, read as the exact rationals they are
+    (as the identity routes read them), give exactly the rational ``c``.
+
+    A double ``c`` is one constant; a dyadic rational beyond a double's 53 bits is a sum of
+    terms :math:`a_k 2^{53k} / 2^m\, e` (each constant a double; CasADi does not fold the sum
+    of symbolic terms); a rational ``n / d`` with ``d`` below :math:`2^{53}` is that sum over
+    the double ``d``. Raises ``ValueError`` for any other rational (its denominator is no double).
+    """
+    from fractions import Fraction
+
+    c = Fraction(c)
+    if c == 0:
+        return ca.SX(0)
+    if Fraction(float(c)) == c:
+        return float(c) * e
+    num, den = abs(c.numerator), c.denominator
+    sign = 1 if c > 0 else -1
+    dyadic = den & (den - 1) == 0
+    if not dyadic and den >= 2**53:
+        raise ValueError(f"exact_term: {c} has a denominator that is no double")
+    scale = Fraction(1, den) if dyadic else Fraction(1)
+    out, k = ca.SX(0), 0
+    while num:
+        chunk = (num % 2**53) * 2 ** (53 * k)
+        num //= 2**53
+        if chunk:
+            v = Fraction(chunk) * scale
+            if Fraction(float(v)) != v:
+                raise ValueError(f"exact_term: {c} does not split into doubles")
+            out = out + (sign * float(v)) * e
+        k += 1
+    return out if dyadic else out / float(den)
+
+
+def exact_form(z, P):
+    r"""The SX quadratic form :math:`z^T P z = \sum_i P_{ii} z_i^2 + \sum_{i<j} 2 P_{ij} z_i z_j`
+    for a symmetric matrix ``P`` of ``fractions.Fraction``, every coefficient exact (:func:`exact_term`)."""
+    z = ca.vec(ca.SX(z))
+    m = z.numel()
+    out = ca.SX(0)
+    for i in range(m):
+        for j in range(i, m):
+            c = P[i][j] if i == j else 2 * P[i][j]
+            if c:
+                out = out + exact_term(c, z[i] * z[j])
+    return out
 
 
 def _psd(P):
@@ -95,22 +148,27 @@ def compose(step):
     ok_psd, info = _psd(P)
     if not ok_psd:
         return None, f"composition: P is not positive semidefinite (exact witness u with u^T P u = {info['uPu']})"
-    ident = _identity(step)
+    return prove_parts(step, _identity(step), info, {"z_entries": int(z.numel()), "P": P.tolist()})
+
+
+def prove_parts(step, ident, info, fields, sense="psd"):
+    """The identity part ``ident`` proven (P's exact LDL^T ``info`` done): ``(Verdict or None, note)``.
+
+    ``fields`` (``z_entries``, ``P``, ...) go into the certificate's data; ``sense`` is
+    ``"psd"`` (a ``<=`` claim) or ``"pd"`` (a strict claim, :mod:`.autoquad`)."""
     step.check_free(ident.lhs, ident.rhs)
     ok, how, cert = prove_zero(ident.lhs - ident.rhs, step.domain, step.budget, seed=step.seed)
     if not ok:
         return None, f"composition: identity Vdot - printed = -z^T P z not proven ({how})"
-    data = {
-        "identity": cert,
-        "psd": {"method": "ldl-exact", "data": info},
-        "z_entries": int(z.numel()),
-        "P": P.tolist(),
-        "statement": "Vdot - printed = -z^T P z identically (identity part) and P >= 0 exactly (LDL^T): Vdot <= printed everywhere",
-    }
+    data = {"identity": cert, "psd": {"method": "ldl-exact", "data": info}}
+    data.update(fields)
+    data["statement"] = ("Vdot - printed = -z^T P z identically (identity part) and P >= 0 exactly (LDL^T): Vdot <= printed everywhere"
+                         if sense == "psd" else
+                         "Vdot - printed = -z^T P z identically (identity part), P > 0 exactly (LDL^T) and z != 0 on the domain: Vdot < printed everywhere")
     c = {"method": "composition", "data": data}
     if cert.get("probabilistic"):
         c["probabilistic"] = True
-    ev = {"composition": {"identity": how, "psd": "exact LDL^T, pivots >= 0 (zero pivots with zero rows)"}}
+    ev = {"composition": {"identity": how, "psd": "exact LDL^T, pivots >= 0 (zero pivots with zero rows)" if sense == "psd" else "exact LDL^T, pivots > 0"}}
     if cert.get("probabilistic"):
         ev["proof_kind"] = "probabilistic (identity part by the randomized identity test)"
     return Verdict("holds", "composition", ev, proven=True, certificate=c), ""
@@ -123,7 +181,7 @@ def verify_composition(step, cert, verify_certificate):
 
     if not isinstance(getattr(step, "via", None), Quadratic) or claim_sides(step) is None or claim_sides(step)[2]:
         return False
-    if cert["data"].get("route", "quadratic") != "quadratic":
+    if cert["data"].get("route", "quadratic") != "quadratic" or "detected" in cert["data"]:
         return False
     z, P = step.via.parts()
     data = cert["data"]

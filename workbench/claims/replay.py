@@ -25,10 +25,16 @@ def verify_certificate(claim, cert):
       recorded ones, the degree bounds recomputed, every evaluation mod p replayed
       (:func:`.identity_test.verify_identity_test`).
     * ``exact-comparison``: the constants are re-compared as rationals.
+    * ``composition``: both parts (:mod:`.quadratic`, :mod:`.reduction`; a quadratic form
+      detected automatically: :func:`.autoquad.verify_detected`).
     """
     if cert is None:
         return False
     if cert.get("method") == "composition":
+        if "detected" in (cert.get("data") or {}):
+            from .autoquad import verify_detected
+
+            return verify_detected(claim, cert, verify_certificate)
         from .quadratic import verify_composition
         from .reduction import Reduction, verify_reduction
 
