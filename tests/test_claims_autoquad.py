@@ -91,9 +91,13 @@ def test_wrong_guess_falls_back():
     d = Domain("x in [-1, 1]^10")
     x = d.var("x", 10, -1, 1)
     r = x[0] ** 2 + ca.sin(x[1]) ** 2 * 1e-3  # not a quadratic form (homogeneity fails)
-    v = Inequality("not-a-form", "-r <= 0", -r, 0, d, samples=80, starts=1).evaluate()
-    assert not _detected(v), v.label
-    assert "homogeneous" in v.evidence.get("detected_quadratic", "") or v.proven, v.evidence
+    from workbench.claims.autoquad import detect_quadratic
+
+    c = Inequality("not-a-form", "-r <= 0", -r, 0, d, samples=80, starts=1)
+    idx, note, _ = detect_quadratic(c)
+    assert idx is None and "homogeneous" in note, (c.seed, note)
+    v = c.evaluate()
+    assert not _detected(v) and "detected_quadratic" not in v.evidence, (c.seed, v.label, v.evidence)
 
 
 def test_strict_on_a_domain_containing_zero_is_not_proven_this_way():

@@ -48,7 +48,8 @@ point with :math:`x_S = 0` then has ``z = 0`` and is left out). Otherwise the ev
 that :math:`x_S = 0` lies in the domain.
 
 A wrong guess (the identity part not proven) or a ``P`` that is not PSD leaves the claim to
-the other routes' verdict, with ``evidence["detected_quadratic"]`` saying why.
+the other routes' verdict, with ``evidence["detected_quadratic"]`` saying why; a residual
+that is not detected as a quadratic form adds nothing to the evidence.
 """
 from __future__ import annotations
 
@@ -231,14 +232,19 @@ def detect_quadratic(claim):
 
 def try_detected(claim):
     """The automatic composition for ``claim`` (an :class:`.inequality.Inequality`, or the
-    inequality of a Lyapunov step): ``(Verdict or None, note)``."""
+    inequality of a Lyapunov step): ``(Verdict or None, note)``.
+
+    The note is empty when ``rhs - lhs`` is not detected as a quadratic form (the reason is
+    :func:`detect_quadratic`'s); otherwise it says why the detected form gave no proof (the
+    identity part not proven, ``P`` not PSD, a strict claim on a domain containing
+    :math:`x_S = 0`)."""
     sides = claim_sides(claim)
     if sides is None:
         return None, "not an inequality"
     strict = sides[2]
     idx, cands, detail = detect_quadratic(claim)
     if idx is None:
-        return None, cands
+        return None, ""  # no quadratic form detected: nothing to add to the evidence
     d = claim.domain
     names = flat_names(d)
     sense = "pd" if strict else "psd"

@@ -110,7 +110,8 @@ class Inequality(Claim):
                 if v.evidence.get("not_proven"):
                     w.evidence["other_routes"] = v.evidence["not_proven"]
                 return w
-            v.evidence["detected_quadratic"] = why
+            if why:
+                v.evidence["detected_quadratic"] = why
         if note:
             v.evidence["composition"] = note
             if v.verdict == "holds" and not v.proven:
