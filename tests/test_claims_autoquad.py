@@ -173,3 +173,16 @@ def test_wrong_guess_identity_false_falls_back():
     v = c.evaluate()
     assert v.label == "holds (unrefuted)", (c.seed, v.label)
     assert "identity" in v.evidence["detected_quadratic"] and "not proven" in v.evidence["detected_quadratic"], (c.seed, v.evidence)
+
+
+def test_exact_term_reads_back_exactly():
+    # the SX coefficient, walked in exact rationals at x = 1, is the rational itself
+    from fractions import Fraction
+
+    from workbench.claims.quadratic import exact_term
+    from workbench.claims.walk import ExactBackend, walk
+
+    x = ca.SX.sym("x")
+    for c in (Fraction(5), Fraction(1, 3), Fraction(0.1) ** 2 * Fraction(0.7), Fraction(2**80 + 1, 8), -Fraction(0.3) ** 3):
+        f = ca.Function("t", [x], [exact_term(c, x)])
+        assert walk(f, [[Fraction(1)]], ExactBackend())[0][0] == c, c

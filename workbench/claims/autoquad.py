@@ -133,7 +133,7 @@ def _exact_P(fr, d, idx, Pt, deadline):
                 for b in range(a + 1, m):
                     if Pt[a, b] != 0:
                         P[a][b] = P[b][a] = (at([idx[a], idx[b]]) - P[a][a] - P[b][b]) / 2
-        except (Unsupported, ZeroDivisionError) as exc:
+        except (Unsupported, ZeroDivisionError, OverflowError) as exc:
             why = f"exact evaluation not possible ({exc})"
             continue
         scale = max(float(np.max(np.abs(Pt))), 1e-300)
@@ -187,7 +187,7 @@ def detect_quadratic(claim):
             return None, "rhs - lhs is not homogeneous of degree 2 in the variables (r(2x) != 4 r(x))", None
     H, g = ca.hessian(r, x)
     F = ca.Function("autoquad_rgH", [x], [r, g, H], ["x"], ["r", "g", "H"])
-    H1, H2 = (np.asarray(F(p)[2], float) for p in pts)
+    H1, H2 = (np.asarray(ca.DM(F(p)[2]).full(), float) for p in pts)
     scale = max(np.max(np.abs(H1)), np.max(np.abs(H2)))
     if not np.isfinite(scale) or scale == 0:
         return None, "the Hessian of rhs - lhs is zero or not finite at the test points", None
@@ -203,7 +203,7 @@ def detect_quadratic(claim):
     checked = 0
     for p in (np.zeros(d.nx), x0):
         rv, gv, _ = F(p)
-        rv, gv = float(rv), np.asarray(gv, float).ravel()
+        rv, gv = float(rv), np.asarray(ca.DM(gv).full(), float).ravel()
         if not (np.isfinite(rv) and np.all(np.isfinite(gv))):
             continue
         checked += 1
@@ -259,8 +259,12 @@ def try_detected(claim):
         if not ok:
             notes.append(f"P ({how}) is not positive {'definite' if strict else 'semidefinite'} (exact witness u with u^T P u = {info['uPu']})")
             continue
-        z = _symbols(d, idx)
-        ident = identity_part(claim, exact_form(z, P))
+        try:
+            form = exact_form(_symbols(d, idx), P)
+        except ValueError as exc:
+            notes.append(f"P ({how}) has entries the identity routes cannot read exactly ({exc})")
+            continue
+        ident = identity_part(claim, form)
         fields = {
             "route": "quadratic",
             "detected": {"how": f"automatic: {detail}", "P_from": how, "seed": int(claim.seed) + 11},
@@ -304,5 +308,8 @@ def verify_detected(claim, cert, verify_certificate):
             return False
     elif not psd_exact(P):
         return False
-    ident = identity_part(claim, exact_form(_symbols(d, idx), P))
-    return bool(verify_certificate(ident, data["identity"]))
+    try:
+        form = exact_form(_symbols(d, idx), P)
+    except ValueError:
+        return False
+    return bool(verify_certificate(identity_part(claim, form), data["identity"]))
