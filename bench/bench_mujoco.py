@@ -18,7 +18,6 @@ Run: ``python bench/bench_mujoco.py [out_dir]``; ``run(out_dir)`` is the entry p
 """
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import platform
@@ -52,10 +51,7 @@ def run(out_dir):
     from workbench.mujoco_plant import mujoco_model, resolve_options
 
     out_dir = Path(out_dir)
-    spec = importlib.util.spec_from_file_location("_wb_bench_mujoco_panda", EXAMPLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    d = mod.design()
+    d = wb.load_design(EXAMPLE)  # the example design file, as `--design FILE` reads it
     kw = {"horizon": HORIZON, "sampling": {"rate": RATE, "method": "rk4"}, "plant": "mujoco", "mujoco": {"timestep": TIMESTEP}}
     load0 = _load()
     t0 = time.perf_counter()

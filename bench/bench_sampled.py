@@ -20,7 +20,6 @@ by ``workbench bench``. Results: ``bench/results/sampled.json``.
 """
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import platform
@@ -72,10 +71,7 @@ def run(out_dir):
     import workbench as wb
 
     out_dir = Path(out_dir)
-    spec = importlib.util.spec_from_file_location("_wb_bench_sampled_ur5", EXAMPLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    d = mod.design()
+    d = wb.load_design(EXAMPLE)  # the example design file, as `--design FILE` reads it
     kw = {"horizon": HORIZON}
 
     def skw(**extra):
