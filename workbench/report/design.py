@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import WorkbenchError
+from .blocks import fmt_period
 from .render import Figure, Section, Table
 
 __all__ = ["design_sections", "build_design_report"]
@@ -170,10 +171,6 @@ def _sig(x, digits):
     return x if not math.isfinite(x) or x == 0 else float(f"{x:.{digits}g}")
 
 
-def _period(v):
-    return "inf" if v == float("inf") else f"{v:.4g}"
-
-
 def deployment_blocks(design, cont):
     """The design as a robot runs it: the controller step at :data:`DEPLOY_RATE` Hz (:data:`DEPLOY_METHOD`,
     17-bit encoders) on the continuous plant, against the continuous run ``cont`` (the simulation
@@ -216,8 +213,8 @@ def deployment_blocks(design, cont):
     src = (f"workbench simulate --design {Path(design.source).name if design.source else design.name} --rate "
            f"{DEPLOY_RATE:g} --step-method {DEPLOY_METHOD} --encoder-counts {DEPLOY_SENSOR['encoder_counts']}")
     bits = int(math.log2(DEPLOY_SENSOR["encoder_counts"]))
-    row = [f"{DEPLOY_RATE:g}", DEPLOY_METHOD] + [_period(lim["observer"][m]) for m in ("euler", "rk4", "zoh")] \
-        + [_period(lim["closed_loop"][m]) for m in ("euler", "rk4", "zoh")] \
+    row = [f"{DEPLOY_RATE:g}", DEPLOY_METHOD] + [fmt_period(lim["observer"][m]) for m in ("euler", "rk4", "zoh")] \
+        + [fmt_period(lim["closed_loop"][m]) for m in ("euler", "rk4", "zoh")] \
         + ["-" if math.isnan(diff) else f"{diff:.3g}", status]
     table = Table("design-deployment", ["rate (Hz)", "step", "observer: euler (s)", "observer: rk4 (s)", "observer: zoh (s)",
                                         "closed loop: euler (s)", "closed loop: rk4 (s)", "closed loop: zoh (s)",
