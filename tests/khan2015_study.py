@@ -2,16 +2,17 @@
 chapter-5 closed loop built from its components with the pre-components defaults."""
 import numpy as np
 
-from workbench.closed_loop import build_closed_loop
+from workbench.loop.closed_loop import build_closed_loop
 from workbench.components import disturbances, references
 from workbench.components import observers as obs_lib
-from workbench.files import load_module, project_root
+from workbench.io.files import load_module, project_root
 
 STUDY = project_root() / "derivations" / "khan2015"
 control = load_module(STUDY / "controller.py")
 observers = load_module(STUDY / "observers.py")
 components = load_module(STUDY / "components.py")
 sync = load_module(STUDY / "sync.py")
+sync_loop = load_module(STUDY / "sync_loop.py")
 sync_sim = load_module(STUDY / "sync_sim.py")
 
 

@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 import workbench as wb
-from khan2015_study import sync
+from khan2015_study import sync, sync_loop
 from workbench.errors import WorkbenchError
 
 SEED = 20150406
@@ -137,7 +137,7 @@ def test_loop_solution_satisfies_the_algebraic_loop(arm, loop, coupling):
     p, n = 4, 2
     rng = np.random.default_rng(SEED + 1)
     force = {"amplitude": [3.0, 0.0, 2.0], "phase": [0.1, 0.0, 0.4], "omega": [2.0], "t_on": [0.5]}
-    sl = sync.build_sync_loop(arm, p, coupling=coupling, loop=loop, params={"force": force})
+    sl = sync_loop.build_sync_loop(arm, p, coupling=coupling, loop=loop, params={"force": force})
     x0, t = _state(sl, rng), 1.3
     o = {nm: np.asarray(v) for nm, v in zip(sl.outputs.name_out(), sl.outputs(t, x0, sl.p0))}
     parts = sl.split_state(x0)
@@ -198,7 +198,7 @@ def test_well_posedness_check(arm):
 
 def test_bad_inputs(arm):
     with pytest.raises(WorkbenchError):
-        sync.build_sync_loop(arm, 3, loop="magic")
+        sync_loop.build_sync_loop(arm, 3, loop="magic")
     with pytest.raises(WorkbenchError):
         sync.coupling_table(3, 2, {"kind": "all-to-all", "gain": -1.0})
     with pytest.raises(WorkbenchError):
@@ -247,7 +247,7 @@ def test_block_and_exact_jacobian_agree(arm):
 
 def test_exact_jacobian_matches_finite_differences(arm):
     rng = np.random.default_rng(SEED + 3)
-    sl = sync.build_sync_loop(arm, 3, jacobian="exact")
+    sl = sync_loop.build_sync_loop(arm, 3, jacobian="exact")
     x0, t = _state(sl, rng), 0.8
     J = np.asarray(sl.jac(t, x0, sl.p0))
     f = lambda x: np.asarray(sl.rhs(t, x, sl.p0)).ravel()  # noqa: E731
@@ -266,7 +266,7 @@ def test_unsolved_loop_is_reported(arm):
     p = 4
     rng = np.random.default_rng(SEED + 1)
     force = {"amplitude": [3.0, 0.0, 2.0], "phase": [0.1, 0.0, 0.4], "omega": [2.0], "t_on": [0.5]}
-    sl = sync.build_sync_loop(arm, p, coupling=0.5, loop="exact", params={"force": force})
+    sl = sync_loop.build_sync_loop(arm, p, coupling=0.5, loop="exact", params={"force": force})
     x0 = _state(sl, rng)
     parts = sl.split_state(x0)
     x0 = sl.initial_state(parts["q"], parts["qd"], x1hat=parts["x1hat"], x2hat=parts["x2hat"], ahat=0.7, etahat=0.4,
@@ -291,7 +291,7 @@ def test_codegen_scenario_and_compiled_rhs(arm, tmp_path):
     assert {"sync_rhs", "sync_jac", "sync_controller", "sync_outputs"} <= set(names)
     assert man["sync"]["arms"] == 3 and man["sync"]["loop"] == "exact"
     assert "sync_rhs" in (out / "workbench_gen.h").read_text()
-    sl = sync.build_sync_loop(arm, 2, jacobian="block")
+    sl = sync_loop.build_sync_loop(arm, 2, jacobian="block")
     rng = np.random.default_rng(SEED + 4)
     x0 = _state(sl, rng)
     ext = compiled(sl.rhs)

@@ -11,6 +11,7 @@ import numpy as np
 
 import workbench as wb
 from workbench.claims import Cond, Condition, Definiteness, Domain, Identity, Inequality, LyapunovStep, derivative
+from workbench.claims.linear_conds import lyapunov_cond, poles_cond
 from workbench.model.point_masses import point_mass_values
 
 from . import controller as control
@@ -42,29 +43,6 @@ def _errdyn(e1, e2, L1, L2, L3, L4, zeta=0, phi=0, w=0):
 def _A(L1, L2, L3, L4, n=2):
     I = np.eye(n)
     return np.block([[-L1 * I, (1 - L2) * I], [-L3 * I, -L4 * I]])
-
-
-def _poles_cond(label, A):
-    def f():
-        import control as ct
-
-        sys = ct.ss(A, np.zeros((A.shape[0], 1)), np.eye(A.shape[0]), 0)
-        p = ct.poles(sys)
-        return float(np.max(p.real)), {"poles": sorted(p.real.tolist())}
-
-    return Cond(label, f, "<", 0.0, hurwitz=A)  # equivalent: A Hurwitz (decided exactly: routh-hurwitz certificate)
-
-
-def _lyap_cond(label, A):
-    def f():
-        import control as ct
-
-        P = ct.lyap(A.T, np.eye(A.shape[0]))  # A^T P + P A = -I
-        w = np.linalg.eigvalsh(0.5 * (P + P.T))
-        res = float(np.max(np.abs(A.T @ P + P @ A + np.eye(A.shape[0]))))
-        return float(w[0]), {"eig P": w.tolist(), "residual |A^T P + P A + I|": res}
-
-    return Cond(label, f, ">", 0.0, hurwitz=A)  # P > 0 solving A^T P + P A = -I iff A Hurwitz
 
 
 def observer_claims():
@@ -168,7 +146,7 @@ def observer_claims():
         Condition(
             "5.30-5.31/linearised",
             "the actual CHGO error dynamics (observers.chgo, plant frozen at q(0) = [0.5, 0], qd = 0, tau = g0(q)) linearised at e = 0 are Hurwitz",
-            [_poles_cond("max Re(pole) < 0 (python-control)", Ae), _lyap_cond("min eig P > 0 (control.lyap)", Ae)],
+            [poles_cond("max Re(pole) < 0 (python-control)", Ae), lyapunov_cond("min eig P > 0 (control.lyap)", Ae)],
             reading="A = d(xhat_dot)/d(xhat) at xhat = x: de/dt = xdot - xhat_dot, x frozen",
         )
     )
@@ -361,7 +339,7 @@ def observer_claims():
         Condition(
             "T5.2/linearised",
             "the error model (5.30)-(5.31) (zeta phi = w = 0) is Hurwitz at the thesis gains; control.lyap gives P > 0 with A^T P + P A = -I",
-            [_poles_cond("max Re(pole) < 0 (python-control)", A), _lyap_cond("min eig P > 0 (control.lyap)", A)],
+            [poles_cond("max Re(pole) < 0 (python-control)", A), lyapunov_cond("min eig P > 0 (control.lyap)", A)],
             reading="linear in (e1, e2), gains times I2",
         )
     )
@@ -400,7 +378,7 @@ def observer_claims():
     conds = []
     for tf in frozen:
         l1f = lmax * (1 - np.exp(-vs * tf))
-        conds.append(_poles_cond(f"max Re(pole) < 0 at t = {tf:g} (python-control)", _A(1 + tg["lambda"] / 2, 1 + l1f, tg["L3"], 1 + l1f**4)))
+        conds.append(poles_cond(f"max Re(pole) < 0 at t = {tf:g} (python-control)", _A(1 + tg["lambda"] / 2, 1 + l1f, tg["L3"], 1 + l1f**4)))
     out.append(Condition("T5.3/frozen", "TVHGO error model (5.30)-(5.31) Hurwitz at frozen times t = 0, 0.01, 0.1, 1, 5, 15", conds, reading="frozen-time linear analysis (not a proof for time-varying systems)"))
 
     # (5.43)-(5.48): TVHGO proof with generic gains, t > 0
