@@ -14,7 +14,7 @@ with the gains (5.40), and the workbench's own position-only HGO -- on the case-
 
 :func:`study` returns the numbers (rounded to the digits the computations determine:
 :data:`ERR_DIGITS` for errors of runs, the rates module's own digits for periods);
-the report section is ``rates_section`` of ``report_sections.py``.
+the report section is ``rates_section`` of ``sections/rates.py``.
 """
 from __future__ import annotations
 
@@ -82,8 +82,8 @@ def sensor_label(sensor):
 
 def design(scenario):
     """A fresh :class:`workbench.Design` of a khan2015 scenario."""
-    from workbench import scenarios as scn
-    from workbench.designs import design_from_scenario
+    from workbench.loop import scenarios as scn
+    from workbench.loop.designs import design_from_scenario
 
     return design_from_scenario(scn.validate(scn.load_scenario(scenario)))
 
@@ -151,7 +151,7 @@ def study(quick=False):
     if key in _CACHE:
         return _CACHE[key]
     import workbench as wb
-    from workbench.sampled import SampledDataWarning
+    from workbench.sim.sampled import SampledDataWarning
 
     rates = QUICK_RATES if quick else RATES
     samples = QUICK_SAMPLES if quick else SAMPLES
@@ -196,7 +196,7 @@ def mujoco_comparison(d, cont, sampled, rate, sensor):
     :func:`workbench.mujoco_check` result or refusal)."""
     import workbench as wb
     from workbench.errors import WorkbenchError
-    from workbench.sampled import SampledDataWarning
+    from workbench.sim.sampled import SampledDataWarning
 
     try:
         with warnings.catch_warnings():

@@ -215,7 +215,7 @@ def search(n=128, seed=0, *, cases=None, workers=None, progress=False, refine=40
     choices = draw_choices(n, seed)
     cases = list(cases or CASES)
     per_case, match = {}, np.zeros((len(cases), n), dtype=bool)
-    from workbench.sweep import as_design as _as_design
+    from workbench.sim.sweep import as_design as _as_design
 
     for ci, case in enumerate(cases):
         design = _as_design(HERE / "scenarios" / f"{case}.toml")
@@ -343,7 +343,7 @@ def main(argv=None):
     try:
         if a.n < 1:
             raise WorkbenchError(f"--n must be >= 1, got {a.n}")
-        from workbench.output import check_output_dir
+        from workbench.io.output import check_output_dir
 
         check_output_dir(a.out)  # refuse before the search, not after
         res = search(a.n, a.seed, workers=a.workers, progress=sys.stderr.isatty(), refine=a.refine)

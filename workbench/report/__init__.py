@@ -1,6 +1,8 @@
 """Reports: the offline study report, a design's report, a robot's derivation, notebook displays.
 
 - :mod:`.render`: sections, figures and tables rendered to HTML and Markdown;
+- :mod:`.blocks`, :mod:`.claims_table`, :mod:`.statements`: pieces a study's sections are built from
+  (figure bytes, table cells, claims tables, claim statements as mathematics);
 - :mod:`.document`: a study's report, built now, written and compared (``--check``);
 - :mod:`.command`: ``workbench report``;
 - :mod:`.design`: ``workbench report --design FILE``;
