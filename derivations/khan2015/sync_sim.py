@@ -133,57 +133,6 @@ def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, linear
                       linear_solver=linear_solver)
 
 
-class _BlockRHS(ca.Callback):
-    """``xdot = f(t, x, p)`` whose Jacobian (and its sparsity) is ``jac``, not CasADi's AD.
-
-    An SX Function's Jacobian *sparsity* is structural: through the all-to-all coupling it is
-    dense even when ``custom_jacobian`` returns the block-diagonal Jacobian, and CVODES's
-    linear solver then factorises a dense pattern. This wrapper reports the sparsity of
-    ``jac`` (the compiled C Function does the same through its generated ``jac_``).
-    """
-
-    def __init__(self, f, jac):
-        ca.Callback.__init__(self)
-        self.f, self.jacf = f, jac
-        self.construct("sync_rhs_block", {"enable_fd": False})
-
-    def get_n_in(self):
-        return 3
-
-    def get_n_out(self):
-        return 1
-
-    def get_name_in(self, i):
-        return ("t", "x", "p")[i]
-
-    def get_name_out(self, i):
-        return "xdot"
-
-    def get_sparsity_in(self, i):
-        return self.f.sparsity_in(i)
-
-    def get_sparsity_out(self, i):
-        return self.f.sparsity_out(0)
-
-    def eval(self, arg):
-        return [self.f(*arg)]
-
-    def has_jacobian(self):
-        return True
-
-    def has_jac_sparsity(self, oind, iind):
-        return True
-
-    def get_jac_sparsity(self, oind, iind, symmetric):
-        return self.jacf.sparsity_out(iind)
-
-    def get_jacobian(self, name, inames, onames, opts):
-        ins = [ca.MX.sym(nm, self.f.sparsity_in(i)) for i, nm in enumerate(("t", "x", "p"))]
-        out = ca.MX.sym("out_xdot", self.f.sparsity_out(0))
-        J = self.jacf(*ins, out)
-        return ca.Function(name, ins + [out], list(J), inames, onames, opts)
-
-
 #: ``backend="auto"`` compiles the right-hand side to C only below this many SX operations
 #: (gcc -O2 on larger straight-line code takes minutes; the VM is used instead).
 AUTO_C_MAX_OPS = 60000
@@ -192,7 +141,8 @@ AUTO_C_MAX_OPS = 60000
 def cvodes_rhs(sl, backend="auto"):
     """``(rhs, kind, keep)`` for :func:`integrate`: compiled C (``"c"``, or ``"auto"`` below
     :data:`AUTO_C_MAX_OPS` operations) or the VM; with the block Jacobian on the VM, a
-    :class:`_BlockRHS` wrapper (``keep`` holds it alive)."""
+    :class:`workbench.sim.integrate.SparseJacobianRHS` (``keep`` holds it alive): the coupling makes
+    the SX Function's structural Jacobian dense even when its ``custom_jacobian`` is block-diagonal."""
     if backend == "auto" and sl.rhs.n_instructions() > AUTO_C_MAX_OPS:
         backend = "vm"
     if backend != "vm":
@@ -201,7 +151,9 @@ def cvodes_rhs(sl, backend="auto"):
         rhs, kind = rhs_backend(sl.rhs)
         return rhs, kind, None
     if sl.jacobian == "block":
-        cb = _BlockRHS(sl.rhs, sl.rhs.jacobian())
+        from workbench.sim.integrate import SparseJacobianRHS
+
+        cb = SparseJacobianRHS(sl.rhs, sl.rhs.jacobian(), name="sync_rhs_block")
         return cb, "vm", cb
     return sl.rhs, "vm", None
 

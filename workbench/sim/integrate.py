@@ -6,6 +6,8 @@ solver, one call per segment with the dense output grid; the components' breaks 
 disturbance's onset ``t_on``) cut the horizon into segments, so a discontinuity is a grid point
 and never inside a step. :func:`rhs_backend` gives the right-hand side as compiled C when
 :func:`workbench.codegen.compiled` is available (``"c"``), else the CasADi VM's (``"vm"``).
+:class:`SparseJacobianRHS` wraps a right-hand side whose ``custom_jacobian`` is sparser than its
+structural Jacobian, so that CVODES factorises the sparse pattern.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import numpy as np
 from ..errors import WorkbenchError
 
 __all__ = ["DEFAULT_SOLVER", "FULL_JACOBIAN_MAX_OPS", "rhs_backend", "dae", "integrate", "cvodes_options",
-           "integrate_segments", "locate_failure"]
+           "integrate_segments", "locate_failure", "SparseJacobianRHS"]
 
 DEFAULT_SOLVER = {"abstol": 1e-9, "reltol": 1e-7, "max_num_steps": 500000}
 
@@ -202,3 +204,64 @@ def locate_failure(rhs, x0, p, grid, iopts, exc, split_state):
     return WorkbenchError(
         f"CVODES failed after t={tk:.6g} s ({why}); state there: {_state_str(xk, split_state)}"
     )
+
+
+class SparseJacobianRHS(ca.Callback):
+    """``xdot = f(t, x, p)`` whose Jacobian, and its sparsity, are those of ``jac`` (not CasADi's AD).
+
+    An SX Function's Jacobian *sparsity* is structural: a coupling through aggregates (every
+    state feeding every other) makes it dense even when ``custom_jacobian`` returns a sparse
+    (e.g. block-diagonal) Jacobian, and CVODES's linear solver then factorises a dense pattern.
+    This wrapper reports the sparsity of ``jac``'s outputs instead (a compiled C Function does
+    the same through its generated ``jac_``). Keep a reference to it while it is in use.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        ``(t, x, p) -> xdot``.
+    jac : casadi.Function
+        ``(t, x, p, out_xdot) -> (d xdot/dt, d xdot/dx, d xdot/dp)``, e.g. ``f.jacobian()``.
+    name : str
+        The callback's name.
+    """
+
+    def __init__(self, f, jac, name="rhs_sparse_jacobian"):
+        ca.Callback.__init__(self)
+        self.f, self.jacf = f, jac
+        self.construct(name, {"enable_fd": False})
+
+    def get_n_in(self):
+        return 3
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ("t", "x", "p")[i]
+
+    def get_name_out(self, i):
+        return "xdot"
+
+    def get_sparsity_in(self, i):
+        return self.f.sparsity_in(i)
+
+    def get_sparsity_out(self, i):
+        return self.f.sparsity_out(0)
+
+    def eval(self, arg):
+        return [self.f(*arg)]
+
+    def has_jacobian(self):
+        return True
+
+    def has_jac_sparsity(self, oind, iind):
+        return True
+
+    def get_jac_sparsity(self, oind, iind, symmetric):
+        return self.jacf.sparsity_out(iind)
+
+    def get_jacobian(self, name, inames, onames, opts):
+        ins = [ca.MX.sym(nm, self.f.sparsity_in(i)) for i, nm in enumerate(("t", "x", "p"))]
+        out = ca.MX.sym("out_xdot", self.f.sparsity_out(0))
+        J = self.jacf(*ins, out)
+        return ca.Function(name, ins + [out], list(J), inames, onames, opts)
