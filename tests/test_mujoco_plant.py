@@ -82,6 +82,7 @@ def test_pd_gravity_on_mujoco_equals_the_workbench_run():
     rec = mj.parameters["plant"]
     assert rec["kind"] == "mujoco" and rec["integrator"] == "RK4" and rec["timestep"] == 1e-4
     assert rec["physics_steps_per_sample"] == 10 and rec["mujoco_version"] and rec["check"]["max_rel_diff"] < 1e-8
+    assert rec["disturbance"] is None  # with one: tests/test_mujoco_disturbance.py
     # the default MuJoCo integrator (implicitfast, 0.5 ms) is close, not equal
     dflt = wb.simulate(d, plant="mujoco", **ACCURATE)
     assert dflt.parameters["plant"]["integrator"] == "implicitfast" and dflt.parameters["plant"]["timestep"] == 5e-4

@@ -61,6 +61,11 @@ class ClosedLoop(ParameterVector):
     controller_fn, observer_fn : casadi.Function
         The controller ``(t, q, qd, qr, qrd, qrdd, [z,] p) -> tau[, z_dot, records]`` and the
         observer ``(t, y, [yd,] tau, z, p) -> z_dot, qhat, qdhat`` alone, as exported to C.
+    disturbance_fn : casadi.Function or None
+        ``"disturbance"(t, q, qd, p) -> tau_ext, fext[, records]``: the generalized force
+        ``tau_ext`` (``J(q)^T F`` for a tip force/wrench ``F`` in world axes, or ``F`` itself for
+        joint torques) and ``fext = F``, with ``p`` the ``disturbance`` block
+        (:meth:`block_vector`); the Function :attr:`rhs` calls (None without a disturbance).
     state_layout, param_layout : list of (str, int)
     p0 : numpy.ndarray
     """
@@ -78,6 +83,7 @@ class ClosedLoop(ParameterVector):
     n: int
     blocks: dict = field(default_factory=dict)
     saturation: bool = False
+    disturbance_fn: object = None
 
     def controller_on(self, model):
         """The controller alone, as :attr:`controller_fn`, with its law evaluated on ``model``
@@ -407,28 +413,18 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     if "observer" in comps:
         octx.tau = tau
 
-    # disturbance
+    # disturbance: its Function (also exported alone, ClosedLoop.disturbance_fn), called here
     if "disturbance" in comps:
-        dc = comps["disturbance"]
-        dctx = Context(t=t, q=q, qd=qd, p=ParamDict(f"disturbance {disturbance.name!r}", pparts("disturbance")),
-                       z=zparts("disturbance"), robot=robot, n=n)
-        F = _call(dc, dctx, pparts("disturbance"), zparts("disturbance"))
-        records.update(dctx._records)
-        F = F if isinstance(F, (ca.SX, ca.MX)) else ca.DM(F)
-        if F.shape[0] == 1 and F.shape[1] > 1:
-            F = F.T
-        if disturbance.target == "joint":
-            F = _column(disturbance, "joint torque", F, n)
-            tau_ext = F
-        else:
-            if F.shape not in ((3, 1), (6, 1)):
-                raise WorkbenchError(f"disturbance {disturbance.name!r}: a tip force has shape (3, 1) or a wrench (6, 1), got {F.shape}")
-            J = sym.J(q)[0 : F.shape[0], :]
-            tau_ext = ca.mtimes(J.T, F)
-        fext = F
+        if comps["disturbance"].state_layout:
+            raise WorkbenchError(f"disturbance {disturbance.name!r}: disturbance states are not supported")
+        dist_fn, dnames = _disturbance_function(robot, disturbance, comps["disturbance"], blocks, T)
+        pd = ca.vertcat(*pparts("disturbance").values()) if blocks["disturbance"] else T(0, 1)
+        dout = dist_fn(t, q, qd, pd)
+        tau_ext, fext = dout[0], dout[1]
+        records.update(zip(dnames, dout[2:]))
     else:
         fext = T.zeros(3, 1)
-        tau_ext = None
+        tau_ext = dist_fn = None
 
     pi_true = true_pi(robot, ps["plant.theta"], ps.get("plant.payload"))
     qdd = forward_dynamics(robot, q, qd, tau if tau_ext is None else tau + tau_ext, pi_true)
@@ -440,8 +436,6 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         zo_dot = T(0, 1)
 
     xdot = ca.vertcat(qdot_of(robot, q, qd), qdd, zo_dot, zc_dot, zr_dot)
-    if "disturbance" in comps and comps["disturbance"].state_layout:
-        raise WorkbenchError(f"disturbance {disturbance.name!r}: disturbance states are not supported")
     if xdot.shape[0] != nx:
         raise WorkbenchError(f"internal: state derivative has {xdot.shape[0]} entries, the state {nx}")
     rhs = ca.Function("closed_loop_rhs", [t, x, p], [xdot], ["t", "x", "p"], ["xdot"])
@@ -458,7 +452,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     observer_fn = _observer_function(robot, observer, comps.get("observer"), blocks) if observer is not None else None
     cl = ClosedLoop(robot=robot, components=comps, rhs=rhs, jac=jac, outputs=outputs, controller_fn=controller_fn,
                     observer_fn=observer_fn, state_layout=state_layout, param_layout=param_layout,
-                    p0=np.zeros(npar), n=n, blocks=blocks, saturation=bool(saturation))
+                    p0=np.zeros(npar), n=n, blocks=blocks, saturation=bool(saturation), disturbance_fn=dist_fn)
     base = np.zeros(npar)
     sl = cl.param_slices()
     for role, rc in comps.items():
@@ -514,6 +508,35 @@ def _controller_function(robot, controller, cc, blocks, model=None):
         outs.append(e)
         onames.append(r)
     return ca.Function("controller", ins, outs, names, onames)
+
+
+def _disturbance_function(robot, disturbance, dc, blocks, T=ca.SX):
+    """``(Function, record names)``: ``disturbance(t, q, qd, p) -> tau_ext, fext, records...``
+    (:attr:`ClosedLoop.disturbance_fn`), in ``T`` (SX or MX, the closed loop's)."""
+    n, nq = robot.nv, robot.nq
+    t, q, qd = T.sym("t"), T.sym("q", nq), T.sym("qd", n)
+    lay = blocks.get("disturbance", [])
+    p = T.sym("p", sum(s for _, s in lay))
+    pp, k = {}, 0
+    for nm, s in lay:
+        pp[nm] = p[k : k + s]
+        k += s
+    ctx = Context(t=t, q=q, qd=qd, p=ParamDict(f"disturbance {disturbance.name!r}", pp), z={}, robot=robot, n=n)
+    F = _call(dc, ctx, pp, {})
+    F = F if isinstance(F, (ca.SX, ca.MX)) else ca.DM(F)
+    if F.shape[0] == 1 and F.shape[1] > 1:
+        F = F.T
+    if disturbance.target == "joint":
+        F = tau_ext = _column(disturbance, "joint torque", F, n)
+    else:
+        if F.shape not in ((3, 1), (6, 1)):
+            raise WorkbenchError(f"disturbance {disturbance.name!r}: a tip force has shape (3, 1) or a wrench (6, 1), got {F.shape}")
+        tau_ext = ca.mtimes(robot.symbolic().J(q)[0 : F.shape[0], :].T, F)
+    names = list(ctx._records)
+    outs = [T(tau_ext), T(F)] + [T(ctx._records[r]) for r in names]
+    fn = ca.Function("disturbance", [t, q, qd, p], outs, ["t", "q", "qd", "p"],
+                     ["tau_ext", "fext"] + [f"record_{i}" for i in range(len(names))])
+    return fn, names
 
 
 def _observer_function(robot, observer, oc, blocks):

@@ -229,5 +229,7 @@ def derive_command(source, out, as_json, closed_forms, mujoco):
             click.echo(f"MuJoCo {c['mujoco']} check: max relative difference of M, h = {c['max_rel_diff']:.3g} "
                        f"(M {c['M_max_rel_diff']:.3g}, h {c['h_max_rel_diff']:.3g}) on {c['n']} seeded states (seed {c['seed']}); "
                        + ("passes" if c["passes"] else "FAILS") + f" the tolerance {c['tolerance']:g}")
+            if c.get("passive_note"):
+                click.echo(f"note: {c['passive_note']}")
         if out:
             click.echo(f"\nwrote {Path(out).resolve()}")

@@ -66,12 +66,16 @@ from ..errors import WorkbenchError
 from .mujoco_settings import INTEGRATORS, KEYS, KINDS, plant_kind, resolve_options, table_errors
 
 __all__ = ["KEYS", "KINDS", "INTEGRATORS", "CHECK_TOL", "mujoco_check", "mujoco_model", "import_urdf", "table_errors",
-           "plant_kind", "resolve_options", "run_mujoco", "MujocoPlant"]
+           "plant_kind", "resolve_options", "run_mujoco", "MujocoPlant", "MujocoPlantWarning"]
 
 #: The largest relative difference of ``M`` and ``h`` a MuJoCo model may have to be simulated.
 CHECK_TOL = 1e-8
 COMPILER = {"discardvisual": "true", "fusestatic": "false", "balanceinertia": "false", "inertiafromgeom": "false"}
 MOVING = ("revolute", "continuous", "prismatic")
+
+
+class MujocoPlantWarning(UserWarning):
+    """MuJoCo's plant has terms the workbench's own plant lacks (the URDF's joint damping or friction)."""
 
 
 def _mujoco():
@@ -189,7 +193,18 @@ class MujocoPlant:
         self.identity = not self.cont and np.array_equal(self.qadr, np.arange(robot.nv)) and np.array_equal(self.vadr, np.arange(robot.nv))
         self.model = m
         self.version = mj.__version__
+        self.urdf_passive = {k: [float(x) for x in getattr(m, f"dof_{k}")[self.vadr]] for k in ("damping", "frictionloss")}
         self._check = None
+
+    def passive_note(self):
+        """One line naming the URDF's joint damping and friction that MuJoCo applies and the workbench's
+        own plant lacks, or None when the URDF has none."""
+        bad = [(k, v) for k, v in self.urdf_passive.items() if any(x != 0 for x in v)]
+        if not bad:
+            return None
+        what = "; ".join(f"{'damping' if k == 'damping' else 'friction (frictionloss)'} {v}" for k, v in bad)
+        return (f"robot '{self.robot.name}': MuJoCo applies the URDF's joint <dynamics> {what}, which the workbench's own "
+                "plant lacks: the two plants differ by these terms")
 
     # coordinates ------------------------------------------------------------
     def to_qpos(self, q, qpos):
@@ -300,7 +315,8 @@ def _check(pl, n, seed):
     mx = max(max(dM), max(dh))
     return {"robot": robot.name, "mujoco": pl.version, "seed": seed, "n": n, "max_rel_diff": mx,
             "M_max_rel_diff": max(dM), "h_max_rel_diff": max(dh), "tolerance": CHECK_TOL, "passes": bool(mx <= CHECK_TOL),
-            "states": states, "joints": {j: int(i) for j, i in zip(robot.joint_names, pl.vadr)}, "import": pl.notes}
+            "states": states, "joints": {j: int(i) for j, i in zip(robot.joint_names, pl.vadr)}, "import": pl.notes,
+            "urdf_passive": pl.urdf_passive, "passive_note": pl.passive_note()}
 
 
 def mujoco_check(robot, *, n=8, seed=0):
@@ -313,7 +329,10 @@ def mujoco_check(robot, *, n=8, seed=0):
         ``max_rel_diff`` (the largest relative difference over the states, of ``M`` and of ``h``:
         :math:`\\max|X^{mj} - X| / \\max|X|`), ``M_max_rel_diff``, ``h_max_rel_diff``, ``states``
         (``q``, ``qd`` and the two differences of each), ``passes`` (``max_rel_diff <=``
-        :data:`CHECK_TOL`), ``seed``, ``n``, the MuJoCo version, the joint map and the import notes.
+        :data:`CHECK_TOL`), ``seed``, ``n``, the MuJoCo version, the joint map and the import notes;
+        ``urdf_passive`` (the URDF's joint ``damping`` and ``frictionloss`` per joint, which MuJoCo
+        applies and the workbench's own plant does not: outside ``M`` and ``h``, so outside the check)
+        and ``passive_note`` (one line saying so when they are not zero, else None).
     """
     return mujoco_model(robot).check(n=n, seed=seed)
 
@@ -332,9 +351,6 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     mj = _mujoco()
     robot = design.robot
     nq, nv, nxp = robot.nq, robot.nv, robot.nq + robot.nv
-    if design.disturbance is not None:
-        raise WorkbenchError(f"design {design.name}: plant 'mujoco' takes no disturbance yet (the design's disturbance "
-                             f"'{design.disturbance.name}' acts on the workbench's own plant only)")
     opts = resolve_options(design, tab, s)
     wall0 = time.perf_counter()
     plant = mujoco_model(robot)
@@ -351,6 +367,9 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     warn = sp.stability_warnings(design, cl, s)
     for w in warn:
         warnings.warn(w, sp.SampledDataWarning, stacklevel=4)
+    if plant.passive_note():
+        warnings.warn(plant.passive_note(), MujocoPlantWarning, stacklevel=4)
+        warn.append(plant.passive_note())
     step, stepf = sp.compiled_step(design, s["method"], s["substeps"], backend)
     dt, T, nsub, h = s["dt"], float(grid[-1]), opts["substeps"], opts["timestep"]
     ts = np.arange(int(math.ceil(T / dt - 1e-9))) * dt
@@ -361,6 +380,8 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     dl = s["delay"]
     pstep = np.concatenate([cl.block_vector("controller", p)] + ([cl.block_vector("observer", p)] if cl.observer else []))
     nz = step.nz
+    dist = cl.disturbance_fn  # the Function the workbench's plant calls (None without a disturbance)
+    pdist = cl.block_vector("disturbance", p) if dist is not None else None
     Y, YD = np.full((K, nq), np.nan), np.full((K, nv), np.nan)
     TC, TA = np.full((K, nv), np.nan), np.full((K, nv), np.nan)
     Z = np.full((K + 1, nz), np.nan)
@@ -410,7 +431,12 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
 
     from .mujoco_loop import fused_for, run_fused
 
-    fused = fused_for(step, plant, sensor, backend)
+    fused = fused_for(step, plant, sensor, backend, dist)
+    held = np.zeros(nv)  # the Python loop's torque, for its control callback with a disturbance
+    prev_cb = None
+    if dist is not None and isinstance(fused, str):
+        prev_cb = mj.get_mjcb_control()
+        mj.set_mjcb_control(_control_callback(plant, _dist_function(dist, backend), pdist, held))
     try:
         if not isinstance(fused, str):  # the compiled loop (workbench.mujoco_loop)
             k_cur, cur = run_fused(fused, m, d, plant, sensor, locals(), snaps, said)
@@ -427,7 +453,9 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
             sb.set_res(1, memoryview(Z[k + 1]))
             srun()
             a = sp.apply_actuator(k, TC, TA, Z, dl, umax, rl, ts)
-            if plant.identity:
+            if dist is not None:
+                held[:] = a  # qfrc_applied = held + tau_ext, written by the control callback
+            elif plant.identity:
                 frc[:] = a
             else:
                 frc[vadr] = a
@@ -455,6 +483,8 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
         warn.append(f"design {design.name}: the sampled-data run {status}")
     finally:
         quiet.__exit__()
+        if dist is not None and isinstance(fused, str):
+            mj.set_mjcb_control(prev_cb)
     if progress is not None:
         progress(float(cur * h))
     wall = time.perf_counter() - wall1
@@ -468,10 +498,51 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
            "gravity": [float(x) for x in m.opt.gravity], "import": plant.notes,
            "check": {k: chk[k] for k in ("max_rel_diff", "M_max_rel_diff", "h_max_rel_diff", "seed", "n", "tolerance")},
            "output_grid": "between physics steps: cubic Hermite of qpos, linear of qvel",
+           "disturbance": None if dist is None else {
+               "name": design.disturbance.name, "target": design.disturbance.target,
+               "applied": "qfrc_applied += tau_ext(t, q, qd, p) at every evaluation of the dynamics (mjcb_control)"},
            "loop": "python: " + fused if isinstance(fused, str) else "compiled C (workbench.mujoco_loop)"}
     info = {"status": status, "stats": {"physics_steps": int(cur), "samples": int(k_cur + 1)}, "backend": "mujoco",
             "wall": wall, "wall_build": wall_build, "warnings": warn, "n_samples": K, "last_sample": k_cur, "plant": rec}
     return sig, samples, info
+
+
+def _dist_function(fun, backend):
+    """The disturbance Function compiled to C (the CasADi VM's with ``backend="vm"`` or without a compiler)."""
+    if backend != "vm":
+        try:
+            from ..codegen import compiled
+
+            return compiled(fun, jacobian=False, progress=False)
+        except (ImportError, WorkbenchError):
+            pass
+    return fun
+
+
+def _control_callback(plant, fun, pdist, held):
+    """MuJoCo's control callback of the Python loop: ``qfrc_applied[vadr] = held + tau_ext(t, q, qd, p)``
+    at every evaluation of the dynamics (each step; each RK4 stage), as the compiled loop's ``wb_control``."""
+    nq, vadr = plant.robot.nq, plant.vadr
+    q = np.zeros(nq)
+    te = np.zeros(plant.robot.nv)
+    buf, run = fun.buffer()
+    t = np.zeros(1)
+    qd = np.zeros(plant.robot.nv)
+    pd = np.ascontiguousarray(pdist, dtype=float)
+    for i, a in enumerate((t, q, qd, pd)):
+        buf.set_arg(i, memoryview(a))
+    buf.set_res(0, memoryview(te))
+
+    keep = (buf, pd)  # the buffer and the arrays it points into live as long as the callback
+
+    def control(m, d, keep=keep):
+        t[0] = d.time
+        plant.from_qpos(d.qpos, q)
+        qd[:] = d.qvel[vadr]
+        run()
+        d.qfrc_applied[vadr] = held + te
+
+    return control
 
 
 def _grid_states(plant, ga, gf, h, snaps):
