@@ -7,6 +7,15 @@ with MuJoCo's physics in place of the workbench's own plant::
 
     y_k, yd_k = sensor(q(t_k), qd(t_k));  tau_c_k, z_{k+1} = controller_step(dt, t_k, y_k, ...)
     qfrc_applied = A(tau_c_{k-d})   held for the n = dt / timestep physics steps of [t_k, t_{k+1}]
+                 + tau_ext(t, q, qd, p)   (a disturbance: at every evaluation of the dynamics)
+
+**Disturbance.** The design's disturbance enters as the generalized force ``tau_ext`` of
+:attr:`workbench.ClosedLoop.disturbance_fn`, the Function the workbench's own plant calls
+(``J(q)^T F`` for a tip force or wrench ``F`` in world axes at the tip frame's origin; joint
+torques as they are), compiled, and evaluated by MuJoCo's control callback (``mjcb_control``,
+set for the run and restored after) at every evaluation of the dynamics: each physics step, and
+each stage of RK4, at that stage's time ``d.time`` and state (continuous joints read as
+``(cos, sin)``). So RK4 keeps its 4th order with a disturbance of ``(t, q, qd)``.
 
 **Model import.** The robot's URDF, loaded by MuJoCo's own URDF importer, with every
 ``<visual>`` and ``<collision>`` element dropped (so no meshes are read and there are no
@@ -15,7 +24,10 @@ balanceinertia="false" inertiafromgeom="false"``: the URDF's inertials are used 
 fixed joints keep their links as bodies (the joint set is the URDF's moving joints). A moving
 joint that the workbench's model locks (the panda's fingers) becomes a fixed joint at its
 neutral value 0. Joint ``<dynamics damping friction>`` are kept (MuJoCo's ``damping`` and
-``frictionloss``; the workbench's own plant has neither). Joint limits are dropped (the
+``frictionloss``): **the workbench's own plant has neither yet**, so on a URDF with them (panda,
+xarm7, z1, double_pendulum) the two plants differ by these terms; a run warns
+(:class:`MujocoPlantWarning`, also in ``summary["warnings"]``) and :func:`mujoco_check` reports
+them (``urdf_passive``, ``passive_note``; ``M`` and ``h`` do not contain them). Joint limits are dropped (the
 workbench's plant has none). Gravity is the robot's. Joints are matched by name; a MuJoCo
 joint with no workbench joint, or one of another type, is refused.
 
@@ -49,9 +61,11 @@ the loop linked against the wheel's ``libmujoco``) for robots without continuous
 Python loop (the same arithmetic) serves the rest and ``backend="vm"``. MuJoCo's own warnings (a
 bad state, after which it would reset) end the run with a ``diverged`` status quoting them.
 
-**Not covered.** A design with a disturbance is refused (it acts on the workbench's plant only);
-contacts and joint limits are dropped by design. ``res.parameters["plant"]`` records the MuJoCo
-version, every option, the import notes, the check and which loop ran.
+**Not covered.** Contacts and joint limits are dropped by design; a jump of the disturbance in time
+(a step's ``t_on``) is no break of MuJoCo's integrator: the physics step across it is integrated
+through it (an O(timestep) error once), where the workbench's plant stops at it.
+``res.parameters["plant"]`` records the MuJoCo version, every option, the import notes, the check,
+the disturbance (or None) and which loop ran.
 """
 from __future__ import annotations
 
