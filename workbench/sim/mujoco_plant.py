@@ -70,6 +70,7 @@ the disturbance (or None) and which loop ran.
 from __future__ import annotations
 
 import math
+import threading
 import time
 import warnings
 import xml.etree.ElementTree as ET
@@ -149,6 +150,8 @@ def import_urdf(robot):
 
 
 _MODELS = {}
+#: Held while a run steps MuJoCo: its warning handler and control callback are process-wide.
+_GLOBALS = threading.RLock()
 
 
 class MujocoPlant:
@@ -424,8 +427,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     bound2 = sp.DIVERGED * sp.DIVERGED
     status, g, NS, cur, k_cur = "ok", 0, len(stops), 0, -1
     bad = [int(getattr(mj.mjtWarning, f"mjWARN_BAD{w}")) for w in ("QPOS", "QVEL", "QACC")]
-    quiet = _Quiet().__enter__()  # MuJoCo's own warnings (it resets the state on a bad one): into the status
-    said = quiet.said
+    quiet = _Quiet()  # MuJoCo's own warnings (it resets the state on a bad one): into the status
     tsl = ts.tolist()
     last_prog, prog_every = 0.0, T / 20
     wall_build = time.perf_counter() - wall0
@@ -447,10 +449,12 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
 
     fused = fused_for(step, plant, sensor, backend, dist)
     held = np.zeros(nv)  # the Python loop's torque, for its control callback with a disturbance
-    prev_cb = None
-    if dist is not None and isinstance(fused, str):
-        prev_cb = mj.get_mjcb_control()
-        mj.set_mjcb_control(_control_callback(plant, _dist_function(dist, backend), pdist, held))
+    cb = _control_callback(plant, _dist_function(dist, backend), pdist, held) if dist is not None and isinstance(fused, str) else None
+    _GLOBALS.acquire()  # MuJoCo's warning handler and control callback are the process's: one run at a time
+    said = quiet.__enter__().said
+    prev_cb = mj.get_mjcb_control()
+    if cb is not None:
+        mj.set_mjcb_control(cb)
     try:
         if not isinstance(fused, str):  # the compiled loop (workbench.mujoco_loop)
             k_cur, cur = run_fused(fused, m, d, plant, sensor, locals(), snaps, said)
@@ -496,9 +500,10 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
         status = f"diverged at t = {exc.t:.6g} s: {exc.why}"
         warn.append(f"design {design.name}: the sampled-data run {status}")
     finally:
-        quiet.__exit__()
-        if dist is not None and isinstance(fused, str):
+        if cb is not None:
             mj.set_mjcb_control(prev_cb)
+        quiet.__exit__()
+        _GLOBALS.release()
     if progress is not None:
         progress(float(cur * h))
     wall = time.perf_counter() - wall1
