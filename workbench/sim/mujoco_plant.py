@@ -7,6 +7,15 @@ with MuJoCo's physics in place of the workbench's own plant::
 
     y_k, yd_k = sensor(q(t_k), qd(t_k));  tau_c_k, z_{k+1} = controller_step(dt, t_k, y_k, ...)
     qfrc_applied = A(tau_c_{k-d})   held for the n = dt / timestep physics steps of [t_k, t_{k+1}]
+                 + tau_ext(t, q, qd, p)   (a disturbance: at every evaluation of the dynamics)
+
+**Disturbance.** The design's disturbance enters as the generalized force ``tau_ext`` of
+:attr:`workbench.ClosedLoop.disturbance_fn`, the Function the workbench's own plant calls
+(``J(q)^T F`` for a tip force or wrench ``F`` in world axes at the tip frame's origin; joint
+torques as they are), compiled, and evaluated by MuJoCo's control callback (``mjcb_control``,
+set for the run and restored after) at every evaluation of the dynamics: each physics step, and
+each stage of RK4, at that stage's time ``d.time`` and state (continuous joints read as
+``(cos, sin)``). So RK4 keeps its 4th order with a disturbance of ``(t, q, qd)``.
 
 **Model import.** The robot's URDF, loaded by MuJoCo's own URDF importer, with every
 ``<visual>`` and ``<collision>`` element dropped (so no meshes are read and there are no
@@ -15,7 +24,10 @@ balanceinertia="false" inertiafromgeom="false"``: the URDF's inertials are used 
 fixed joints keep their links as bodies (the joint set is the URDF's moving joints). A moving
 joint that the workbench's model locks (the panda's fingers) becomes a fixed joint at its
 neutral value 0. Joint ``<dynamics damping friction>`` are kept (MuJoCo's ``damping`` and
-``frictionloss``; the workbench's own plant has neither). Joint limits are dropped (the
+``frictionloss``): **the workbench's own plant has neither yet**, so on a URDF with them (panda,
+xarm7, z1, double_pendulum) the two plants differ by these terms; a run warns
+(:class:`MujocoPlantWarning`, also in ``summary["warnings"]``) and :func:`mujoco_check` reports
+them (``urdf_passive``, ``passive_note``; ``M`` and ``h`` do not contain them). Joint limits are dropped (the
 workbench's plant has none). Gravity is the robot's. Joints are matched by name; a MuJoCo
 joint with no workbench joint, or one of another type, is refused.
 
@@ -49,13 +61,16 @@ the loop linked against the wheel's ``libmujoco``) for robots without continuous
 Python loop (the same arithmetic) serves the rest and ``backend="vm"``. MuJoCo's own warnings (a
 bad state, after which it would reset) end the run with a ``diverged`` status quoting them.
 
-**Not covered.** A design with a disturbance is refused (it acts on the workbench's plant only);
-contacts and joint limits are dropped by design. ``res.parameters["plant"]`` records the MuJoCo
-version, every option, the import notes, the check and which loop ran.
+**Not covered.** Contacts and joint limits are dropped by design; a jump of the disturbance in time
+(a step's ``t_on``) is no break of MuJoCo's integrator: the physics step across it is integrated
+through it (an O(timestep) error once), where the workbench's plant stops at it.
+``res.parameters["plant"]`` records the MuJoCo version, every option, the import notes, the check,
+the disturbance (or None) and which loop ran.
 """
 from __future__ import annotations
 
 import math
+import threading
 import time
 import warnings
 import xml.etree.ElementTree as ET
@@ -66,12 +81,16 @@ from ..errors import WorkbenchError
 from .mujoco_settings import INTEGRATORS, KEYS, KINDS, plant_kind, resolve_options, table_errors
 
 __all__ = ["KEYS", "KINDS", "INTEGRATORS", "CHECK_TOL", "mujoco_check", "mujoco_model", "import_urdf", "table_errors",
-           "plant_kind", "resolve_options", "run_mujoco", "MujocoPlant"]
+           "plant_kind", "resolve_options", "run_mujoco", "MujocoPlant", "MujocoPlantWarning"]
 
 #: The largest relative difference of ``M`` and ``h`` a MuJoCo model may have to be simulated.
 CHECK_TOL = 1e-8
 COMPILER = {"discardvisual": "true", "fusestatic": "false", "balanceinertia": "false", "inertiafromgeom": "false"}
 MOVING = ("revolute", "continuous", "prismatic")
+
+
+class MujocoPlantWarning(UserWarning):
+    """MuJoCo's plant has terms the workbench's own plant lacks (the URDF's joint damping or friction)."""
 
 
 def _mujoco():
@@ -131,6 +150,8 @@ def import_urdf(robot):
 
 
 _MODELS = {}
+#: Held while a run steps MuJoCo: its warning handler and control callback are process-wide.
+_GLOBALS = threading.RLock()
 
 
 class MujocoPlant:
@@ -189,7 +210,18 @@ class MujocoPlant:
         self.identity = not self.cont and np.array_equal(self.qadr, np.arange(robot.nv)) and np.array_equal(self.vadr, np.arange(robot.nv))
         self.model = m
         self.version = mj.__version__
+        self.urdf_passive = {k: [float(x) for x in getattr(m, f"dof_{k}")[self.vadr]] for k in ("damping", "frictionloss")}
         self._check = None
+
+    def passive_note(self):
+        """One line naming the URDF's joint damping and friction that MuJoCo applies and the workbench's
+        own plant lacks, or None when the URDF has none."""
+        bad = [(k, v) for k, v in self.urdf_passive.items() if any(x != 0 for x in v)]
+        if not bad:
+            return None
+        what = "; ".join(f"{'damping' if k == 'damping' else 'friction (frictionloss)'} {v}" for k, v in bad)
+        return (f"robot '{self.robot.name}': MuJoCo applies the URDF's joint <dynamics> {what}, which the workbench's own "
+                "plant lacks: the two plants differ by these terms")
 
     # coordinates ------------------------------------------------------------
     def to_qpos(self, q, qpos):
@@ -300,7 +332,8 @@ def _check(pl, n, seed):
     mx = max(max(dM), max(dh))
     return {"robot": robot.name, "mujoco": pl.version, "seed": seed, "n": n, "max_rel_diff": mx,
             "M_max_rel_diff": max(dM), "h_max_rel_diff": max(dh), "tolerance": CHECK_TOL, "passes": bool(mx <= CHECK_TOL),
-            "states": states, "joints": {j: int(i) for j, i in zip(robot.joint_names, pl.vadr)}, "import": pl.notes}
+            "states": states, "joints": {j: int(i) for j, i in zip(robot.joint_names, pl.vadr)}, "import": pl.notes,
+            "urdf_passive": pl.urdf_passive, "passive_note": pl.passive_note()}
 
 
 def mujoco_check(robot, *, n=8, seed=0):
@@ -313,7 +346,10 @@ def mujoco_check(robot, *, n=8, seed=0):
         ``max_rel_diff`` (the largest relative difference over the states, of ``M`` and of ``h``:
         :math:`\\max|X^{mj} - X| / \\max|X|`), ``M_max_rel_diff``, ``h_max_rel_diff``, ``states``
         (``q``, ``qd`` and the two differences of each), ``passes`` (``max_rel_diff <=``
-        :data:`CHECK_TOL`), ``seed``, ``n``, the MuJoCo version, the joint map and the import notes.
+        :data:`CHECK_TOL`), ``seed``, ``n``, the MuJoCo version, the joint map and the import notes;
+        ``urdf_passive`` (the URDF's joint ``damping`` and ``frictionloss`` per joint, which MuJoCo
+        applies and the workbench's own plant does not: outside ``M`` and ``h``, so outside the check)
+        and ``passive_note`` (one line saying so when they are not zero, else None).
     """
     return mujoco_model(robot).check(n=n, seed=seed)
 
@@ -332,9 +368,6 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     mj = _mujoco()
     robot = design.robot
     nq, nv, nxp = robot.nq, robot.nv, robot.nq + robot.nv
-    if design.disturbance is not None:
-        raise WorkbenchError(f"design {design.name}: plant 'mujoco' takes no disturbance yet (the design's disturbance "
-                             f"'{design.disturbance.name}' acts on the workbench's own plant only)")
     opts = resolve_options(design, tab, s)
     wall0 = time.perf_counter()
     plant = mujoco_model(robot)
@@ -351,6 +384,9 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     warn = sp.stability_warnings(design, cl, s)
     for w in warn:
         warnings.warn(w, sp.SampledDataWarning, stacklevel=4)
+    if plant.passive_note():
+        warnings.warn(plant.passive_note(), MujocoPlantWarning, stacklevel=4)
+        warn.append(plant.passive_note())
     step, stepf = sp.compiled_step(design, s["method"], s["substeps"], backend)
     dt, T, nsub, h = s["dt"], float(grid[-1]), opts["substeps"], opts["timestep"]
     ts = np.arange(int(math.ceil(T / dt - 1e-9))) * dt
@@ -361,6 +397,8 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     dl = s["delay"]
     pstep = np.concatenate([cl.block_vector("controller", p)] + ([cl.block_vector("observer", p)] if cl.observer else []))
     nz = step.nz
+    dist = cl.disturbance_fn  # the Function the workbench's plant calls (None without a disturbance)
+    pdist = cl.block_vector("disturbance", p) if dist is not None else None
     Y, YD = np.full((K, nq), np.nan), np.full((K, nv), np.nan)
     TC, TA = np.full((K, nv), np.nan), np.full((K, nv), np.nan)
     Z = np.full((K + 1, nz), np.nan)
@@ -389,8 +427,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     bound2 = sp.DIVERGED * sp.DIVERGED
     status, g, NS, cur, k_cur = "ok", 0, len(stops), 0, -1
     bad = [int(getattr(mj.mjtWarning, f"mjWARN_BAD{w}")) for w in ("QPOS", "QVEL", "QACC")]
-    quiet = _Quiet().__enter__()  # MuJoCo's own warnings (it resets the state on a bad one): into the status
-    said = quiet.said
+    quiet = _Quiet()  # MuJoCo's own warnings (it resets the state on a bad one): into the status
     tsl = ts.tolist()
     last_prog, prog_every = 0.0, T / 20
     wall_build = time.perf_counter() - wall0
@@ -410,7 +447,14 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
 
     from .mujoco_loop import fused_for, run_fused
 
-    fused = fused_for(step, plant, sensor, backend)
+    fused = fused_for(step, plant, sensor, backend, dist)
+    held = np.zeros(nv)  # the Python loop's torque, for its control callback with a disturbance
+    cb = _control_callback(plant, _dist_function(dist, backend), pdist, held) if dist is not None and isinstance(fused, str) else None
+    _GLOBALS.acquire()  # MuJoCo's warning handler and control callback are the process's: one run at a time
+    said = quiet.__enter__().said
+    prev_cb = mj.get_mjcb_control()
+    if cb is not None:
+        mj.set_mjcb_control(cb)
     try:
         if not isinstance(fused, str):  # the compiled loop (workbench.mujoco_loop)
             k_cur, cur = run_fused(fused, m, d, plant, sensor, locals(), snaps, said)
@@ -427,7 +471,9 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
             sb.set_res(1, memoryview(Z[k + 1]))
             srun()
             a = sp.apply_actuator(k, TC, TA, Z, dl, umax, rl, ts)
-            if plant.identity:
+            if dist is not None:
+                held[:] = a  # qfrc_applied = held + tau_ext, written by the control callback
+            elif plant.identity:
                 frc[:] = a
             else:
                 frc[vadr] = a
@@ -454,7 +500,10 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
         status = f"diverged at t = {exc.t:.6g} s: {exc.why}"
         warn.append(f"design {design.name}: the sampled-data run {status}")
     finally:
+        if cb is not None:
+            mj.set_mjcb_control(prev_cb)
         quiet.__exit__()
+        _GLOBALS.release()
     if progress is not None:
         progress(float(cur * h))
     wall = time.perf_counter() - wall1
@@ -468,10 +517,51 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
            "gravity": [float(x) for x in m.opt.gravity], "import": plant.notes,
            "check": {k: chk[k] for k in ("max_rel_diff", "M_max_rel_diff", "h_max_rel_diff", "seed", "n", "tolerance")},
            "output_grid": "between physics steps: cubic Hermite of qpos, linear of qvel",
+           "disturbance": None if dist is None else {
+               "name": design.disturbance.name, "target": design.disturbance.target,
+               "applied": "qfrc_applied += tau_ext(t, q, qd, p) at every evaluation of the dynamics (mjcb_control)"},
            "loop": "python: " + fused if isinstance(fused, str) else "compiled C (workbench.mujoco_loop)"}
     info = {"status": status, "stats": {"physics_steps": int(cur), "samples": int(k_cur + 1)}, "backend": "mujoco",
             "wall": wall, "wall_build": wall_build, "warnings": warn, "n_samples": K, "last_sample": k_cur, "plant": rec}
     return sig, samples, info
+
+
+def _dist_function(fun, backend):
+    """The disturbance Function compiled to C (the CasADi VM's with ``backend="vm"`` or without a compiler)."""
+    if backend != "vm":
+        try:
+            from ..codegen import compiled
+
+            return compiled(fun, jacobian=False, progress=False)
+        except (ImportError, WorkbenchError):
+            pass
+    return fun
+
+
+def _control_callback(plant, fun, pdist, held):
+    """MuJoCo's control callback of the Python loop: ``qfrc_applied[vadr] = held + tau_ext(t, q, qd, p)``
+    at every evaluation of the dynamics (each step; each RK4 stage), as the compiled loop's ``wb_control``."""
+    nq, vadr = plant.robot.nq, plant.vadr
+    q = np.zeros(nq)
+    te = np.zeros(plant.robot.nv)
+    buf, run = fun.buffer()
+    t = np.zeros(1)
+    qd = np.zeros(plant.robot.nv)
+    pd = np.ascontiguousarray(pdist, dtype=float)
+    for i, a in enumerate((t, q, qd, pd)):
+        buf.set_arg(i, memoryview(a))
+    buf.set_res(0, memoryview(te))
+
+    keep = (buf, pd)  # the buffer and the arrays it points into live as long as the callback
+
+    def control(m, d, keep=keep):
+        t[0] = d.time
+        plant.from_qpos(d.qpos, q)
+        qd[:] = d.qvel[vadr]
+        run()
+        d.qfrc_applied[vadr] = held + te
+
+    return control
 
 
 def _grid_states(plant, ga, gf, h, snaps):
