@@ -1,7 +1,7 @@
 """Run by the first, hidden cell of every executed guide page (docs/guide/*.md).
 
 myst-nb executes a page in a temporary folder (``nb_execution_in_temp``). This links the
-repository's ``derivations/`` and ``urdf/`` into it, so that the snippets read the example files
+repository's ``derivations/``, ``urdf/``, ``reports/`` and ``bench/`` into it, so that the snippets read the example files
 by the paths a reader types at the repository's root, while everything they write stays in the
 temporary folder.
 
@@ -19,7 +19,7 @@ import workbench
 from IPython.core.magic import register_cell_magic
 
 _ROOT = pathlib.Path(workbench.__file__).resolve().parents[1]
-for _name in ("derivations", "urdf"):
+for _name in ("derivations", "urdf", "reports", "bench"):
     if not os.path.exists(_name):
         os.symlink(_ROOT / _name, _name)
 
