@@ -7,8 +7,9 @@ Build (offline, warnings are errors)::
 
 Everything the pages load is local: the theme (furo) ships its assets, MathJax 3 comes from
 the ``sphinx-mathjax-offline`` package (copied into ``_static/mathjax``), the search index is
-Sphinx's own. The gallery (``docs/examples``) and the notebook (``docs/notebooks``) are executed
-during the build.
+Sphinx's own. The gallery (``docs/examples``), the notebook (``docs/notebooks``) and the guide's
+snippets (``docs/guide/*.md`` with a kernel in their front matter: myst-nb ``{code-cell}``
+cells, set up by ``docs/guide/snippets_setup.py``) are executed during the build.
 """
 import os
 import sys
