@@ -6,6 +6,8 @@
 - Command lines in ```` ```console ```` / ```` ```bash ```` blocks are checked here: each is valid
   shell (``bash -n``) and each ``workbench ...`` line parses with the real CLI (its subcommand,
   options, choices and required options), without running it.
+- Each page runs at least one snippet and keeps the prose above its "Reference" section in
+  paragraphs of at most 100 words.
 """
 import re
 import shlex
@@ -107,3 +109,35 @@ def test_the_checker_can_fail(monkeypatch):
         with pytest.raises(click.ClickException):
             _check_workbench_line(bad)
     _check_workbench_line(["workbench", "design", "rate", "--design", "derivations/examples/ur5_computed_torque.py", "--rate", "1000"])
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.stem)
+def test_pages_read_as_guides(page):
+    """Each page runs at least one snippet, and the prose above its "Reference" section (the
+    part a reader follows) is in short paragraphs: the exhaustive contracts go below it."""
+    text = page.read_text(encoding="utf-8")
+    assert "```{code-cell}" in text, f"{page.name}: no executed snippet"
+    guide = FENCE.sub("", text).split("\n## Reference\n")[0]
+    for para in re.split(r"\n\s*\n", guide):
+        para = para.strip()
+        if not para or para.startswith(("|", "#", "---", "- ", "1. ", "(")):
+            continue  # tables, headings, front matter, lists, labels
+        words = len(para.split())
+        assert words <= 100, f"{page.name}: a {words}-word paragraph above the Reference: {para[:80]}..."
+
+
+def test_the_guide_checks_can_fail(tmp_path):
+    """A long paragraph above the Reference, a page without a snippet and a plain python block
+    are each caught."""
+    long_para = tmp_path / "long.md"
+    long_para.write_text("# T\n\n```{code-cell} python\n1\n```\n\n" + "word " * 120 + "\n\n## Reference\n\n" + "w " * 300)
+    with pytest.raises(AssertionError, match="120-word paragraph"):
+        test_pages_read_as_guides(long_para)
+    no_cell = tmp_path / "nocell.md"
+    no_cell.write_text("# T\n\nshort\n")
+    with pytest.raises(AssertionError, match="no executed snippet"):
+        test_pages_read_as_guides(no_cell)
+    plain = tmp_path / "plain.md"
+    plain.write_text("# T\n\n```python\nimport workbench\n```\n")
+    with pytest.raises(AssertionError, match="plain python blocks"):
+        test_python_snippets_are_executed_cells(plain)
