@@ -6,7 +6,7 @@ counterexamples) in <= 60 s on the 2-core machine. Writes ``bench/results/check.
 total and per-claim times, verdict counts, proven / unrefuted split.
 
 Issue 22 adds ``examples``: ``workbench check --source derivations/examples`` (the 6-7-DoF
-panda and UR5 designs among them) timed as the CLI runs it (:func:`workbench.check.run_check`),
+panda and UR5 designs among them) timed as the CLI runs it (:func:`workbench.claims.run.run_check`),
 goal <= 120 s on two cores and >= 90 % of its holds proven; the proof kinds (deterministic /
 probabilistic) of both sources are counted.
 
@@ -38,7 +38,7 @@ def _kind(v):
 
 def examples(source=None):
     """Time ``workbench check --source derivations/examples`` (as the CLI runs it)."""
-    from workbench.check import run_check
+    from workbench.claims.run import run_check
 
     source = source or str(HERE.parent / "derivations" / "examples")
     t0 = time.perf_counter()
@@ -132,7 +132,7 @@ def main(argv=None):
     ap.add_argument("--no-examples", action="store_true", help="skip the derivations/examples run")
     ap.add_argument("--examples-only", action="store_true", help="re-measure only the derivations/examples section of check.json")
     args = ap.parse_args(argv)
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     if args.examples_only:
         prev = Path(args.out) / "check.json"

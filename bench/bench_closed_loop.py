@@ -5,7 +5,7 @@ Two parts, one JSON file ``closed_loop.json``:
 1. ``case4``: the scenario ``ch5-chgo-case4`` (thesis CHGO, L4 = 1 + 100^4, external
    force from 5 s, q(0) = [0.5, 0]) integrated by
 
-   * ``cvodes_c``: :func:`workbench.simulation.integrate` on the compiled C right-hand side
+   * ``cvodes_c``: :func:`workbench.sim.simulation.integrate` on the compiled C right-hand side
      (BDF, Newton with the generated exact Jacobian), one call per force segment;
    * ``cvodes_vm``: the same on the CasADi SX virtual machine;
    * ``scipy_lsoda`` and ``scipy_radau``: ``scipy.integrate.solve_ivp`` on an independent
@@ -147,7 +147,7 @@ def _scipy(method, f, x0, t_on, T):
 
 
 def _cvodes(rhs, x0, p, t_on, T):
-    from workbench.simulation import integrate
+    from workbench.sim.simulation import integrate
 
     grid = np.array(sorted({0.0, T} | ({t_on} if 0 < t_on < T else set())))
     t0 = time.perf_counter()
@@ -157,8 +157,8 @@ def _cvodes(rhs, x0, p, t_on, T):
 
 
 def _setup(L4=None):
-    from workbench import scenarios as scn
-    from workbench.designs import design_from_scenario
+    from workbench.loop import scenarios as scn
+    from workbench.loop.designs import design_from_scenario
 
     d = design_from_scenario(scn.validate(scn.load_scenario(SCENARIO)))
     cl = d.closed_loop()
@@ -191,7 +191,7 @@ def _rel(a, b):
 
 
 def run(out_dir=RESULTS):
-    from workbench.simulation import rhs_backend
+    from workbench.sim.simulation import rhs_backend
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -237,7 +237,7 @@ def run(out_dir=RESULTS):
 
 
 if __name__ == "__main__":
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     res = run_into(run, sys.argv[1] if len(sys.argv) > 1 else RESULTS)
     for nm, r in res["case4"]["runs"].items():

@@ -228,7 +228,7 @@ def _relerr(a, b):
 def study_functions(robot):
     """The Khan (2015) study's controller (5.4)-(5.11) and CHGO (5.28)-(5.29) Functions."""
     from workbench.codegen import renamed
-    from workbench.files import load_module, project_root
+    from workbench.io.files import load_module, project_root
 
     study = project_root() / "derivations" / "khan2015"
     ctl, obs = load_module(study / "controller.py"), load_module(study / "observers.py")
@@ -380,7 +380,7 @@ def run(out_dir=RESULTS, *, n_c=N_C, n_py=N_PY, repeats=REPEATS):
 
 
 if __name__ == "__main__":
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     res = run_into(run, Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)
     print(json.dumps(res["summary"], indent=2))

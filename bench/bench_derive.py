@@ -89,7 +89,7 @@ def sympy_lagrange(n, queue):
 
 def run(out_dir=None, *, sympy_budget_s=600.0, max_sympy_n=8):
     import workbench as wb
-    from workbench.derive import derive
+    from workbench.report.derive import derive
 
     out_dir = Path(out_dir or HERE / "results")
     res = {"machine_note": "2-core CI machine; ratios taken side by side in one run"}
@@ -152,6 +152,6 @@ if __name__ == "__main__":
     budget = 600.0
     if "--budget" in sys.argv:
         budget = float(sys.argv[sys.argv.index("--budget") + 1])
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     print(json.dumps(run_into(run, RESULTS, sympy_budget_s=budget, name="derive"), indent=2))

@@ -38,7 +38,7 @@ WHOLE_BUDGET_S = 150.0
 
 
 def _chain_urdf(n):
-    from workbench.bench import load_bench_module
+    from workbench.cli.bench import load_bench_module
 
     return load_bench_module("bench_derive.py").chain_urdf(n)
 
@@ -215,6 +215,6 @@ def run(out_dir=RESULTS, *, sizes=CHAIN_SIZES, targets=BUILD_TARGETS, whole=True
 
 
 if __name__ == "__main__":
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     run_into(run, Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)

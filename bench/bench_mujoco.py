@@ -48,7 +48,7 @@ def run(out_dir):
     import mujoco
 
     import workbench as wb
-    from workbench.mujoco_plant import mujoco_model, resolve_options
+    from workbench.sim.mujoco_plant import mujoco_model, resolve_options
 
     out_dir = Path(out_dir)
     d = wb.load_design(EXAMPLE)  # the example design file, as `--design FILE` reads it
@@ -57,7 +57,7 @@ def run(out_dir):
     t0 = time.perf_counter()
     res = wb.simulate(d, **kw)
     first = time.perf_counter() - t0
-    from workbench.sampled import resolve_settings
+    from workbench.sim.sampled import resolve_settings
 
     s = resolve_settings(d, sampling=kw["sampling"])
     plant = mujoco_model(d.robot)
@@ -128,6 +128,6 @@ def run(out_dir):
 
 
 if __name__ == "__main__":
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     run_into(run, sys.argv[1] if len(sys.argv) > 1 else RESULTS)

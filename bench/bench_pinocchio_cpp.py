@@ -441,6 +441,6 @@ def run(out_dir=RESULTS, *, states=STATES, chunk=CHUNK, repeats=REPEATS, loops=L
 
 
 if __name__ == "__main__":
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     run_into(run, Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)

@@ -7,7 +7,7 @@ Luenberger observer, 10 % heavier plant) at 1 kHz with the sensor model (17-bit 
 cached), interleaved in ``REPEATS`` blocks, median of each, ratio side by side, for each plant
 integrator: ``"adams"`` (the default: CVODES restarted at every sample, from the Python loop),
 ``"dopri5"`` (the whole loop in one compiled call, the plant by Dormand-Prince 5(4) with error
-control to the design's tolerances: :mod:`workbench.sampled_loop`) and ``"rk4"`` (4 fixed RK4
+control to the design's tolerances: :mod:`workbench.sim.sampled_loop`) and ``"rk4"`` (4 fixed RK4
 steps per period from the Python loop, no error control). Goal: the sampled run <= 5x the
 continuous one. Recorded beside it: CasADi's CVODES cost per restart on the smallest ODE
 (the floor under any CVODES sampled run: ``cvodes_floor_ratio``), the integration alone
@@ -137,7 +137,7 @@ def run(out_dir):
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
         "notes": ("adams (the default) and bdf are CVODES restarted at every sample; cvodes_restart_floor_us is CasADi's "
                   "CVODES on xdot = -x over one period, so a CVODES sampled run costs at least cvodes_floor_ratio times "
-                  "the continuous run. dopri5 runs the whole loop in one compiled call (workbench.sampled_loop), the "
+                  "the continuous run. dopri5 runs the whole loop in one compiled call (workbench.sim.sampled_loop), the "
                   "plant error controlled to the design's tolerances; rk4 is the fixed-step plant from Python, no error "
                   "control. With 17-bit quantization a difference of 1e-9 rad can move a reading by one count, so the "
                   "solvers' trajectories differ by more than their tolerances (the loop is discontinuous in the state)."),
@@ -151,6 +151,6 @@ def run(out_dir):
 
 
 if __name__ == "__main__":
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     run_into(run, sys.argv[1] if len(sys.argv) > 1 else RESULTS)

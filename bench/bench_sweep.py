@@ -2,11 +2,11 @@
 
 All measured side by side in one run, one JSON file ``sweep.json`` (+ ``sweep_cost_model.png``):
 
-1. ``per_run``: the cost of one run inside :func:`workbench.sweep.sweep` (serial, ``R = 120``
+1. ``per_run``: the cost of one run inside :func:`workbench.sim.sweep.sweep` (serial, ``R = 120``
    runs of ``plant.theta ~ U(-0.2, 0.4)``) against the integration alone (the reused CVODES
    integrators on the compiled C right-hand side, same draws), measured in interleaved blocks of
    30 runs (integration alone, then a sweep of the same 30 draws; ratio of the sums), against
-   :func:`workbench.simulation.integrate` (a fresh integrator per call, what ``simulate`` does)
+   :func:`workbench.sim.simulation.integrate` (a fresh integrator per call, what ``simulate`` does)
    and against one ``scipy.integrate.solve_ivp`` LSODA run on the independent numpy right-hand
    side of ``bench_closed_loop.py`` (same tolerances, the break at the force onset).
    Goals: sweep / integration <= 1.2, LSODA / sweep >= 20.
@@ -56,15 +56,15 @@ def _load():
 
 
 def _numpy_closed_loop():
-    from workbench.bench import load_bench_module
+    from workbench.cli.bench import load_bench_module
 
     return load_bench_module("bench_closed_loop.py")
 
 
 def _per_run(design):
     import workbench as wb
-    from workbench.simulation import integrate
-    from workbench.sweep import runner_for
+    from workbench.sim.simulation import integrate
+    from workbench.sim.sweep import runner_for
 
     runner = runner_for(design)
     cl = runner.cl
@@ -177,7 +177,7 @@ def _cost_model(c, o, b, out_dir):
         rows.append({"workers": N, "compute_s": compute, "scheduler_s": sched, "total_s": b + max(compute, sched)})
     fig_path = None
     try:
-        from workbench.simulation import pyplot as _plt
+        from workbench.sim.figures import pyplot as _plt
 
         plt = _plt()
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -203,7 +203,7 @@ def _cost_model(c, o, b, out_dir):
 
 
 def run(out_dir=RESULTS):
-    from workbench.sweep import as_design as _as_design
+    from workbench.sim.sweep_plan import as_design as _as_design
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -211,7 +211,7 @@ def run(out_dir=RESULTS):
     t0 = time.perf_counter()
     design = _as_design(SCENARIO)
     design.closed_loop()
-    from workbench.sweep import runner_for
+    from workbench.sim.sweep import runner_for
 
     runner_for(design)  # compile (cached) once
     build = time.perf_counter() - t0
@@ -249,7 +249,7 @@ def run(out_dir=RESULTS):
 
 
 if __name__ == "__main__":
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     res = run_into(run, sys.argv[1] if len(sys.argv) > 1 else RESULTS)
     print(json.dumps(res["summary"], indent=2))

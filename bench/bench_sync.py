@@ -50,7 +50,7 @@ N_C, REPEATS = 20000, 5
 
 def _run(p, jacobian):
     import workbench as wb
-    from workbench.files import load_module, project_root
+    from workbench.io.files import load_module, project_root
 
     sync_sim = load_module(project_root() / "derivations" / "khan2015" / "sync_sim.py")
 
@@ -141,7 +141,7 @@ def _c_time(fun, inputs, tmp):
 
 
 def _controller_inputs(robot, p, rng):
-    from workbench.files import load_module, project_root
+    from workbench.io.files import load_module, project_root
 
     control = load_module(project_root() / "derivations" / "khan2015" / "controller.py")
     n, nth = robot.nv, control.theta_size(robot)
@@ -209,7 +209,7 @@ def run(out_dir=RESULTS):
 
 
 if __name__ == "__main__":
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     r = run_into(run, Path(sys.argv[1]) if len(sys.argv) > 1 else RESULTS)
     print(json.dumps({k: r[k] for k in ("growth_exponent_block", "goal_met", "growth_exponent_exact", "correctness")}, indent=1))

@@ -116,7 +116,7 @@ def _check_api_coverage():
             ok = {f"{pkg}.{name}", f"workbench.{name}", home}
             if not ok & listed:
                 missing.append(f"{pkg}.{name}")
-    # every module of the package has its page (old import paths, workbench.compat.MOVED, are aliases)
+    # every module of the package has its page
     root = Path(__file__).resolve().parent.parent / "workbench"
     for f in sorted(root.rglob("*.py")):
         parts = list(f.relative_to(root.parent).with_suffix("").parts)

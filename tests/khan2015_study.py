@@ -2,10 +2,10 @@
 chapter-5 closed loop built from its components with the pre-components defaults."""
 import numpy as np
 
-from workbench.closed_loop import build_closed_loop
+from workbench.loop.closed_loop import build_closed_loop
 from workbench.components import disturbances, references
 from workbench.components import observers as obs_lib
-from workbench.files import load_module, project_root
+from workbench.io.files import load_module, project_root
 
 STUDY = project_root() / "derivations" / "khan2015"
 control = load_module(STUDY / "controller.py")

@@ -228,7 +228,7 @@ def test_composed_aba_derivatives_equal_fused_in_c(tmp_path):
 
 def test_pinocchio_cpp_bench_skips_with_its_reason(tmp_path, monkeypatch):
     """Without the pin wheel's C++ files the benchmark writes its reason, not a failure."""
-    from workbench.bench import BENCHMARKS, load_bench_module
+    from workbench.cli.bench import BENCHMARKS, load_bench_module
 
     assert "pinocchio_cpp" in BENCHMARKS and "growth" in BENCHMARKS
     mod = load_bench_module("bench_pinocchio_cpp.py")
@@ -241,7 +241,7 @@ def test_pinocchio_cpp_bench_skips_with_its_reason(tmp_path, monkeypatch):
 def test_growth_op_counts_and_exponent_fit(tmp_path):
     """Op counts are deterministic: RNEA and ABA grow about linearly from 6 to 12 joints,
     CRBA faster; the exponent fit recovers a known power law."""
-    from workbench.bench import load_bench_module
+    from workbench.cli.bench import load_bench_module
 
     mod = load_bench_module("bench_growth.py")
     assert abs(mod.fit_exponent([2, 4, 8], [3 * 2**2.5, 3 * 4**2.5, 3 * 8**2.5]) - 2.5) < 1e-12

@@ -102,25 +102,16 @@ def f():
     assert got == ["1", "9", "11", "21"], got
 
 
-def test_model_modules_keep_their_old_names():
-    """``workbench.model`` holds the model layer; the old flat names are the same module objects."""
-    import importlib
-
-    for name in ("robots", "spatial", "dynamics", "symbolic", "regressor", "properties", "closed_form", "point_masses"):
-        assert importlib.import_module(f"workbench.{name}") is importlib.import_module(f"workbench.model.{name}"), name
-    assert not any((CORE / f"{n}.py").exists() for n in ("robots", "dynamics", "symbolic")), "model modules at top level"
-
-
 # ---------------------------------------------------------------------------
 # The layout (issue 21, part 3): no import circles, no private names across modules,
-# modules of a reviewable size, every old import path an alias of the moved module.
+# modules of a reviewable size; no old import paths (issue 28: they were never released).
 
 #: Lines per module, at most (a few modules may be slightly above "about 600").
 MAX_LINES = 650
 
 
-def _module_name(path):
-    rel = path.relative_to(ROOT).with_suffix("")
+def _module_name(path, root=ROOT):
+    rel = path.relative_to(root).with_suffix("")
     parts = list(rel.parts)
     if parts[-1] == "__init__":
         parts = parts[:-1]
@@ -140,28 +131,58 @@ def _resolve(modname, is_pkg, level, target):
     return ".".join(base + ([target] if target else []))
 
 
-def _known_modules():
-    return {_module_name(f): f for f in CORE.rglob("*.py")}
+def _known_modules(core=CORE, root=ROOT):
+    return {_module_name(f, root): f for f in core.rglob("*.py")}
 
 
-def imports_of(path, known, top_level_only=False):
+def _dynamic_imports(tree, mod, is_pkg, known):
+    """``[(module, line)]`` imported by name at run time: the constant argument of any
+    ``import_module("...")`` call, and every string naming a known module inside a module-level
+    ``__getattr__`` (lazy attributes) or in a module-level constant that ``__getattr__`` reads."""
+    out = []
+
+    def named(value):
+        if not isinstance(value, str):
+            return None
+        if value.startswith("."):
+            level = len(value) - len(value.lstrip("."))
+            value = _resolve(mod, is_pkg, level, value.lstrip("."))
+        return value if value in known else None
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+            f = node.func
+            fname = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
+            if fname == "import_module" and named(node.args[0].value):
+                out.append((named(node.args[0].value), node.lineno))
+    getattrs = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "__getattr__"]
+    for g in getattrs:
+        read = {n.id for n in ast.walk(g) if isinstance(n, ast.Name)}
+        scopes = [g] + [n for n in tree.body if isinstance(n, (ast.Assign, ast.AnnAssign))
+                        and any(isinstance(t, ast.Name) and t.id in read
+                                for t in (n.targets if isinstance(n, ast.Assign) else [n.target]))]
+        for scope in scopes:
+            for n in ast.walk(scope):
+                if isinstance(n, ast.Constant) and named(n.value):
+                    out.append((named(n.value), n.lineno))
+    return out
+
+
+def imports_of(path, known, top_level_only=False, root=ROOT):
     """``[(target module, [names], line, private names)]`` of the workbench imports in ``path``.
 
     ``from X import a`` where ``X.a`` is itself a module counts as an import of ``X.a``.
-    With ``top_level_only``, imports inside functions (lazy imports) are left out.
+    With ``top_level_only``, imports inside functions (lazy imports) are left out; otherwise
+    the modules imported by name at run time count too (:func:`_dynamic_imports`: a lazy
+    module-level ``__getattr__``, ``importlib.import_module("...")``).
     """
-    from workbench.compat import MOVED
-
     src = path.read_text(encoding="utf-8")
     tree = ast.parse(src)
-    mod, is_pkg = _module_name(path), _is_package(path)
+    mod, is_pkg = _module_name(path, root), _is_package(path)
     nodes = tree.body if top_level_only else list(ast.walk(tree))
     out = []
 
     def canon(name):
-        parts = name.split(".")
-        if len(parts) >= 2 and parts[0] == "workbench" and parts[1] in MOVED:
-            return ".".join(["workbench"] + MOVED[parts[1]].split(".") + parts[2:])
         return name
 
     for node in nodes:
@@ -182,6 +203,8 @@ def imports_of(path, known, top_level_only=False):
                 t = canon(a.name)
                 if t in known:
                     out.append((t, [], node.lineno, []))
+    if not top_level_only:
+        out += [(t, [], line, []) for t, line in _dynamic_imports(tree, mod, is_pkg, known)]
     return out
 
 
@@ -195,11 +218,11 @@ def test_no_private_names_across_modules():
     assert not bad, "private names imported across modules (make them public where they live, or move them):\n" + "\n".join(bad)
 
 
-def _graph(top_level_only):
-    known = _known_modules()
+def _graph(top_level_only, core=CORE, root=ROOT):
+    known = _known_modules(core, root)
     g = {name: set() for name in known}
     for name, f in known.items():
-        for target, _, _, _ in imports_of(f, known, top_level_only=top_level_only):
+        for target, _, _, _ in imports_of(f, known, top_level_only=top_level_only, root=root):
             if target != name and not name.startswith(target + ".") :
                 g[name].add(target)
     return g
@@ -257,6 +280,26 @@ def test_the_circle_detector_finds_a_circle():
     assert _cycles({"a": {"b"}, "b": set()}) == []
 
 
+def test_the_circle_detector_sees_lazy_getattr_imports(tmp_path):
+    """A circle closed only by a module-level ``__getattr__`` (``import_module`` of a name, or of a
+    name kept in a module constant) is a circle: the shape of the old ``errors`` <-> ``io.output``."""
+    pkg = tmp_path / "workbench"
+    (pkg / "io").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "io" / "__init__.py").write_text("")
+    (pkg / "io" / "output.py").write_text("from ..errors import WorkbenchError\n")
+    errors = pkg / "errors.py"
+    for body in ('def __getattr__(name):\n    import importlib\n    return importlib.import_module("workbench.io.output").x\n',
+                 'LAZY = {"x": "workbench.io.output"}\n\n\ndef __getattr__(name):\n    import importlib\n'
+                 '    return importlib.import_module(LAZY[name])\n',
+                 'def __getattr__(name):\n    import importlib\n    return importlib.import_module(".io.output", __package__)\n'):
+        errors.write_text("class WorkbenchError(Exception):\n    pass\n\n\n" + body)
+        cyc = _cycles(_graph(top_level_only=False, core=pkg, root=tmp_path))
+        assert cyc == [["workbench.errors", "workbench.io.output"]], (body, cyc)
+    errors.write_text("class WorkbenchError(Exception):\n    pass\n")
+    assert _cycles(_graph(top_level_only=False, core=pkg, root=tmp_path)) == []
+
+
 def test_modules_are_a_reviewable_size():
     big = sorted((len(f.read_text(encoding="utf-8").splitlines()), f.relative_to(ROOT).as_posix()) for f in CORE.rglob("*.py"))
     over = [f"{p}: {n} lines" for n, p in big if n > MAX_LINES]
@@ -264,20 +307,138 @@ def test_modules_are_a_reviewable_size():
 
 
 def test_top_level_is_the_pipeline():
-    """``workbench/`` holds subpackages named after the pipeline, and only a few modules."""
+    """``workbench/`` holds subpackages named after the pipeline, and only two modules."""
     mods = sorted(p.name for p in CORE.glob("*.py"))
-    assert mods == ["__init__.py", "compat.py", "errors.py"], mods
+    assert mods == ["__init__.py", "errors.py"], mods
     for pkg in ("model", "components", "loop", "analysis", "claims", "codegen", "sim", "report", "cli", "io"):
         assert (CORE / pkg / "__init__.py").is_file(), pkg
 
 
-def test_every_old_path_is_the_moved_module():
+#: Import paths of modules that sat at the top of ``workbench/`` before the subpackages (never
+#: released, so not kept): each now fails, its module importable only from its subpackage.
+OLD_PATHS = {"simulation": "sim.simulation", "sampled": "sim.sampled", "designs": "loop.designs",
+             "closed_loop": "loop.closed_loop", "robots": "model.robots", "design": "analysis.observer_design",
+             "codegen_step": "codegen.step", "files": "io.files", "output": "io.output", "check": "claims.run"}
+
+
+def test_old_top_level_paths_are_gone():
     import importlib
 
-    from workbench.compat import MOVED
+    import pytest
 
-    for old, new in MOVED.items():
-        a = importlib.import_module(f"workbench.{old}")
-        b = importlib.import_module(f"workbench.{new}")
-        assert a is b, f"workbench.{old} is not workbench.{new}"
-        assert not (CORE / f"{old}.py").exists(), f"workbench/{old}.py still exists next to its alias"
+    import workbench
+
+    for old, new in OLD_PATHS.items():
+        importlib.import_module(f"workbench.{new}")
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(f"workbench.{old}")
+        assert not hasattr(workbench, old) or old in workbench.__all__, f"workbench.{old} still resolves"
+    assert not (CORE / "compat.py").exists()
+    assert callable(workbench.sweep) and workbench.sweep.__name__ == "workbench.sim.sweep"
+    assert workbench.worst_case.__name__ == "workbench.sim.worst_case"
+
+
+# ---------------------------------------------------------------------------
+# No private attribute of another module's objects (issue 28 part 4): caches through
+# ClosedLoop.cached / Design.cached, not ``cl._compiled`` or ``cl.__dict__.setdefault(...)``.
+
+#: ``(file, attribute)``: private attributes of third-party objects read on purpose.
+PRIVATE_ATTRIBUTE_ALLOWED = {
+    # mujoco.MjModel / MjData: ``_address`` is the bindings' address of the C struct (mjModel*, mjData*),
+    # the only way to hand them to the compiled C loop through ctypes (mujoco has no public accessor).
+    ("workbench/sim/mujoco_loop.py", "_address"),
+}
+
+
+def _owned_attributes(tree):
+    """Private attributes a module owns: defined in one of its class bodies (methods, class
+    attributes, ``__slots__``) or assigned on ``self``/``cls`` in it."""
+    own = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ClassDef):
+            for b in node.body:
+                if isinstance(b, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    own.add(b.name)
+                targets = b.targets if isinstance(b, ast.Assign) else [b.target] if isinstance(b, ast.AnnAssign) else []
+                for t in targets:
+                    if isinstance(t, ast.Name):
+                        own.add(t.id)
+                        if t.id == "__slots__":
+                            try:
+                                own.update(ast.literal_eval(b.value))
+                            except ValueError:
+                                pass
+        if isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store) and _is_self(node.value):
+            own.add(node.attr)
+    return own
+
+
+def _is_self(node):
+    return isinstance(node, ast.Name) and node.id in ("self", "cls")
+
+
+def _is_private(name):
+    return isinstance(name, str) and name.startswith("_") and not name.startswith("__")
+
+
+def private_attribute_uses(source, rel):
+    """``["rel:line: expr", ...]``: ``<expr>._name`` (``<expr>`` not ``self``/``cls``) for a
+    ``_name`` this module does not own, ``<expr>.__dict__``, and ``getattr``/``setattr``/
+    ``hasattr``/``delattr(<expr>, "_name")``.
+
+    An attribute owned here (:func:`_owned_attributes`) may be used on other objects of this
+    module's classes (a class's own function, a sibling instance); what another module's
+    object holds privately is read through its public API."""
+    tree = ast.parse(source)
+    own = _owned_attributes(tree)
+    bad = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and not _is_self(node.value):
+            if node.attr == "__dict__" or (_is_private(node.attr) and node.attr not in own):
+                if (rel, node.attr) not in PRIVATE_ATTRIBUTE_ALLOWED:
+                    bad.append(f"{rel}:{node.lineno}: {ast.unparse(node)}")
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+              and node.func.id in ("getattr", "setattr", "hasattr", "delattr") and len(node.args) >= 2
+              and not _is_self(node.args[0]) and isinstance(node.args[1], ast.Constant)
+              and _is_private(node.args[1].value) and node.args[1].value not in own):
+            if (rel, node.args[1].value) not in PRIVATE_ATTRIBUTE_ALLOWED:
+                bad.append(f"{rel}:{node.lineno}: {ast.unparse(node)}")
+    return bad
+
+
+def test_no_private_attributes_across_modules():
+    bad = []
+    for f in sorted(CORE.rglob("*.py")):
+        rel = f.relative_to(ROOT).as_posix()
+        bad += private_attribute_uses(f.read_text(encoding="utf-8"), rel)
+    assert not bad, ("private attributes of another module's objects (use their public API, e.g. "
+                     "ClosedLoop.cached / Design.cached):\n" + "\n".join(bad))
+
+
+def test_private_attribute_allow_list_is_used():
+    used = {(rel, a) for rel, a in PRIVATE_ATTRIBUTE_ALLOWED
+            if (ROOT / rel).is_file() and re.search(rf"\.{a}\b", (ROOT / rel).read_text(encoding="utf-8"))}
+    assert used == PRIVATE_ATTRIBUTE_ALLOWED, f"allow-list entries no longer needed: {PRIVATE_ATTRIBUTE_ALLOWED - used}"
+
+
+def test_the_private_attribute_detector_is_not_vacuous():
+    src = """class A:
+    _kind = 1
+
+    def __init__(self):
+        self._x = 0
+
+    def same(self, other):
+        return other._x + other._kind + self._y
+
+
+def f(cl, design):
+    cl._compiled = 1
+    y = design._cl
+    d = cl.__dict__.setdefault("_runners", {})
+    z = getattr(cl, "_sampled", None)
+    w = getattr(cl, "_x", None)
+    return A()._x, self.__dict__
+"""
+    got = sorted((int(b.split(":")[1]) for b in private_attribute_uses(src, "x.py")))
+    assert got == [12, 13, 14, 15], got

@@ -7,7 +7,7 @@ import inspect
 
 import pytest
 
-from workbench.bench import BENCHMARKS, load_bench_module
+from workbench.cli.bench import BENCHMARKS, load_bench_module
 
 
 @pytest.mark.parametrize("name", sorted(BENCHMARKS))
@@ -18,7 +18,7 @@ def test_benchmark_entry_loads(name):
 
 
 def test_unknown_benchmark_is_a_clean_error(tmp_path):
-    from workbench.bench import run_benchmarks
+    from workbench.cli.bench import run_benchmarks
     from workbench.errors import WorkbenchError
 
     with pytest.raises(WorkbenchError, match="unknown benchmark"):

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from workbench.check import run_check
+from workbench.claims.run import run_check
 from workbench.claims import Cond, Condition, Definiteness, Domain, Identity, Inequality, LyapunovStep, derivative, load_claims, verify_certificate
 from workbench.cli import cli
 

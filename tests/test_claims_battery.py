@@ -183,7 +183,7 @@ def test_examples(name, expected):
 
     from click.testing import CliRunner
 
-    from workbench.check import check_command
+    from workbench.claims.run import check_command
 
     path = Path(__file__).resolve().parents[1] / "derivations" / "examples" / f"{name}.py"
     res = CliRunner().invoke(check_command, ["--source", str(path), "--json"])

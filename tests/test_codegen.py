@@ -40,8 +40,8 @@ DESIGN_FUNCTIONS = ["controller", "observer", "closed_loop_rhs", "closed_loop_ja
 
 def thesis_design():
     """The chapter-5 CHGO case-4 design (its scenario file)."""
-    from workbench import scenarios as scn
-    from workbench.designs import design_from_scenario
+    from workbench.loop import scenarios as scn
+    from workbench.loop.designs import design_from_scenario
 
     return design_from_scenario(scn.validate(scn.load_scenario("ch5-chgo-case4")))
 
@@ -373,7 +373,7 @@ def test_compiled_rejects_non_functions(tmp_path):
 
 def test_bench_registry_and_numpy_reference_step_equal_vm():
     """The benchmark's numpy step is the same computation as the Functions (seeded inputs)."""
-    from workbench import bench
+    from workbench.cli import bench
     from workbench.model.point_masses import point_mass_values
 
     assert callable(bench.BENCHMARKS["codegen"])

@@ -17,7 +17,7 @@ import pytest
 
 import workbench as wb
 from workbench.claims import Domain, Identity, load_claims
-from workbench.closed_loop import forward_dynamics, true_pi
+from workbench.loop.closed_loop import forward_dynamics, true_pi
 from workbench.components import controllers
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "derivations" / "examples"
@@ -80,7 +80,7 @@ def test_observer_claim_fails_for_a_slow_observer():
 def test_example_designs_simulate(name, tol):
     d = wb.load_design(EXAMPLES / f"{name}.py")
     assert isinstance(d, wb.Design) and d.name == name
-    from workbench.simulation import simulate_design
+    from workbench.sim.simulation import simulate_design
 
     res = simulate_design(d, backend="vm", overrides={"horizon": 0.5, "grid_step": 0.01})
     for k in ("q", "qd", "qr", "tau"):

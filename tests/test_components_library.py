@@ -15,7 +15,7 @@ import pytest
 from scipy.interpolate import CubicSpline
 
 import workbench as wb
-from workbench.closed_loop import build_closed_loop
+from workbench.loop.closed_loop import build_closed_loop
 from workbench.components import KINDS, controllers, disturbances, observers, references
 from workbench.errors import WorkbenchError
 
@@ -489,7 +489,7 @@ def test_slotine_li_lyapunov_function_decreases_along_a_simulation():
     """On a 20 % wrong plant, V = 1/2 s^T M_true s + 1/2 btilde^T Gamma^-1 btilde computed in
     numpy (Pinocchio's crba on the true parameters) is non-increasing along the simulated
     closed loop (CVODES on the CasADi VM), and V(t) - V(0) is the integral of -s^T K s."""
-    from workbench.simulation import simulate_design
+    from workbench.sim.simulation import simulate_design
 
     R = robot_of("thesis-arm")
     sym = R.symbolic()
@@ -523,7 +523,7 @@ def test_every_controller_tracks_in_simulation(kind):
     """End to end (CVODES on the CasADi VM, thesis arm, observer in the loop): starting 0.2 rad
     off a sinusoid (a set point for PD + gravity) on the nominal plant (10 % heavier for the
     adaptive Slotine-Li), the tracking error shrinks at least fivefold in 3 s."""
-    from workbench.simulation import simulate_design
+    from workbench.sim.simulation import simulate_design
 
     R = robot_of("thesis-arm")
     amp = 0.0 if kind == "pd_gravity" else 0.3
@@ -539,7 +539,7 @@ def test_every_controller_tracks_in_simulation(kind):
 
 def test_spline_reference_and_csv_disturbance_in_simulation(tmp_path):
     """A clamped spline reference and a CSV joint-torque disturbance in one simulated loop."""
-    from workbench.simulation import simulate_design
+    from workbench.sim.simulation import simulate_design
 
     R = robot_of("thesis-arm")
     f = _write(tmp_path / "tau.csv", "t, tau1, tau2\n0, 0, 0\n0.5, 0.2, -0.1\n1.0, 0.0, 0.0\n")

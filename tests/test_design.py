@@ -1,9 +1,9 @@
-"""Observer-gain design (workbench.design), chapter 4 (4.17)-(4.28), (4.40)-(4.44).
+"""Observer-gain design (workbench.analysis.observer_design), chapter 4 (4.17)-(4.28), (4.40)-(4.44).
 
 Independent routes: Pinocchio's ABA by central differences for the linearisation, scipy's
 ``solve_continuous_are`` for the Kalman gain, ``numpy.roots`` for the Routh test, the closed
 form of a second-order peak for the H-infinity sweep, eigenvalues of the closed loop of
-``workbench.closed_loop`` for the separation check.
+``workbench.loop.closed_loop`` for the separation check.
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ import pytest
 import scipy.linalg
 
 import workbench as wb
-from workbench import design as D
+from workbench.analysis import observer_design as D
 from workbench.errors import WorkbenchError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -163,7 +163,7 @@ def test_separation_linear_and_where_it_fails(arm, hgo_design):
     assert sep["tau_c_minus_tau_ref"] < 1e-9  # controller output at the point = inverse dynamics
     cases = sep["nonlinear"]["cases"]
     nom = cases["nominal_plant_xhat_eq_x"]
-    # the closed loop of workbench.closed_loop, nominal plant, xhat = x: block triangular, equal to (4.27)
+    # the closed loop of workbench.loop.closed_loop, nominal plant, xhat = x: block triangular, equal to (4.27)
     assert nom["separation_holds"] and nom["jacobian_minus_Abar_rel"] < 1e-9
     mis = cases["true_plant_theta_0.2"]
     off = cases["nominal_plant_estimation_error_0.05rad"]
@@ -255,7 +255,7 @@ def test_luenberger_observer_equals_numpy_formula():
     """observer_luenberger (the workbench's matrix-gain observer) against numpy + Pinocchio."""
     import pinocchio as pin
 
-    from workbench.closed_loop import build_closed_loop
+    from workbench.loop.closed_loop import build_closed_loop
     from workbench.components import controllers, observers
 
     robot = wb.load_robot("thesis-arm")
@@ -282,9 +282,9 @@ def test_luenberger_observer_equals_numpy_formula():
 
 def test_place_design_runs_in_the_closed_loop(tmp_path):
     """A full-matrix pole-placement design maps to observer_luenberger and is simulated."""
-    from workbench.scenarios import SCENARIO_DIR
+    from workbench.loop.scenarios import SCENARIO_DIR
 
-    from workbench.design import design_observer
+    from workbench.analysis.observer_design import design_observer
 
     d = design_observer("thesis-arm", "place", poles=[-20, -25, -30, -35])
     assert d.observer == "luenberger" and len(d.p) == 8

@@ -22,7 +22,7 @@ from click.testing import CliRunner
 
 import workbench as wb
 from workbench.cli import cli
-from workbench.closed_loop import build_closed_loop
+from workbench.loop.closed_loop import build_closed_loop
 
 SEED = 20261215
 DATA = Path(__file__).parent / "data"
@@ -204,8 +204,8 @@ def test_scenario_by_kind_with_broadcast_nominal_and_payload(tmp_path):
         '[reference]\nkind = "sinusoid"\namplitude = 0.2\n[plant]\ntheta = 0.1\npayload = 0.5\n'
         '[nominal]\nmasses = [3.7, 8.4, 2.3, 1.2, 1.2, 0.2]\n'
     )
-    from workbench import scenarios as scn
-    from workbench.designs import design_from_scenario
+    from workbench.loop import scenarios as scn
+    from workbench.loop.designs import design_from_scenario
 
     d = design_from_scenario(scn.validate(scn.load_scenario(f)))
     cl, p = d.closed_loop(), d.parameter_values()
@@ -442,9 +442,9 @@ def test_initial_scalars_broadcast():
 
 def test_thesis_scenario_moved_to_ur5_by_scalars():
     """derivations/examples/ur5_thesis_controller.toml: extends a study scenario by a relative path."""
-    from workbench import scenarios as scn
-    from workbench.designs import design_from_scenario
-    from workbench.files import project_root
+    from workbench.loop import scenarios as scn
+    from workbench.loop.designs import design_from_scenario
+    from workbench.io.files import project_root
 
     sc = scn.validate(scn.load_scenario(project_root() / "derivations" / "examples" / "ur5_thesis_controller.toml"))
     d = design_from_scenario(sc)

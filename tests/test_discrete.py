@@ -43,12 +43,12 @@ _DESIGNS = {}
 def _design(which):
     if which not in _DESIGNS:
         if which == "ur5":
-            from workbench.designs import load_design
+            from workbench.loop.designs import load_design
 
             _DESIGNS[which] = load_design(ROOT / "derivations" / "examples" / "ur5_computed_torque.py")
         elif which == "thesis":
-            from workbench import scenarios as scn
-            from workbench.designs import design_from_scenario
+            from workbench.loop import scenarios as scn
+            from workbench.loop.designs import design_from_scenario
 
             _DESIGNS[which] = design_from_scenario(scn.validate(scn.load_scenario("ch5-chgo-case4")))
         elif which == "linear":

@@ -21,9 +21,9 @@ import sympy as sp
 import workbench as wb
 from workbench.claims import Definiteness, Domain, Inequality
 from workbench.model.closed_form import mathml_to_sympy
-from workbench.simulation import SimulationResult
-from workbench.sweep import SweepResult
-from workbench.worst_case import WorstCase
+from workbench.sim.simulation import SimulationResult
+from workbench.sim.sweep import SweepResult
+from workbench.sim.worst_case import WorstCase
 
 SEED = 21_2026
 

@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from workbench.files import project_root
+from workbench.io.files import project_root
 
 EXAMPLES = project_root() / "derivations" / "examples"
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or shutil.which("make") is None, reason="needs gcc and make")

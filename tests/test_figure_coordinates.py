@@ -11,7 +11,8 @@ import pinocchio as pin
 import pytest
 
 import workbench as wb
-from workbench.simulation import SimulationResult, joint_positions, observer_label, run_figures
+from workbench.sim.figures import joint_positions, observer_label, run_figures
+from workbench.sim.simulation import SimulationResult
 
 SEED = 1807
 

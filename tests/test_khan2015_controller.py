@@ -14,7 +14,7 @@ import pytest
 import workbench as wb
 from khan2015_study import components, control, observers, thesis_loop
 from workbench.components import observers as obs_lib
-from workbench.closed_loop import build_closed_loop
+from workbench.loop.closed_loop import build_closed_loop
 from workbench.components import controllers
 
 SEED = 20150415

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import workbench as wb
-from workbench import scenarios as scn
-from workbench.designs import design_from_scenario
-from workbench.simulation import resolve_scenario as _resolve
+from workbench.loop import scenarios as scn
+from workbench.loop.designs import design_from_scenario
+from workbench.sim.simulation import resolve_scenario as _resolve
 
 DATA = np.load(Path(__file__).parent / "data" / "khan2015_regression.npz")
 NAMES = sorted({k.split("/")[0] for k in DATA.files})

@@ -1,4 +1,4 @@
-"""MuJoCo as an independent plant (workbench.mujoco_plant): MuJoCo's M and bias forces against the
+"""MuJoCo as an independent plant (workbench.sim.mujoco_plant): MuJoCo's M and bias forces against the
 model's on every loadable arm, the compiled controller_step on MuJoCo against the workbench's own
 sampled-data run (PD + gravity, RK4 with a small step), a +15 % plant error on both plants,
 a continuous-joint robot, the options and bad input (one line, exit 2)."""
@@ -14,7 +14,7 @@ from click.testing import CliRunner
 import workbench as wb
 from workbench.cli import cli
 from workbench.errors import WorkbenchError
-from workbench.sampled import SampledDataWarning
+from workbench.sim.sampled import SampledDataWarning
 
 pytest.importorskip("mujoco")
 
@@ -44,8 +44,8 @@ def test_check_on_every_loadable_arm(name):
 
 def test_check_detects_a_different_model():
     """The check can fail: a robot whose nominal masses are changed ([nominal]) is not the URDF MuJoCo loads."""
-    from workbench.designs import apply_nominal
-    from workbench.mujoco_plant import MujocoPlant
+    from workbench.loop.designs import apply_nominal
+    from workbench.sim.mujoco_plant import MujocoPlant
 
     r = apply_nominal(wb.load_robot("ur5"), {"masses": [4.0, 9.0, 2.0, 1.5, 1.5, 0.2]})
     c = MujocoPlant(r).check(seed=SEED)
@@ -224,7 +224,7 @@ def test_sensor_delay_actuator_as_in_sampled_runs():
 
 
 def test_compiled_loop_equals_the_python_loop():
-    """workbench.mujoco_loop (C) and the Python loop (backend="vm") compute the same run, with quantization,
+    """workbench.sim.mujoco_loop (C) and the Python loop (backend="vm") compute the same run, with quantization,
     noise, delay and actuator limits."""
     d = _ur5()
     kw = {"sampling": {"rate": 1000.0, "method": "rk4", "delay": 1}, "sensor": {**SENSOR, "encoder_counts": 2**16},
@@ -273,7 +273,7 @@ def test_design_report_shows_the_mujoco_run():
     the continuous ideal (largest joint difference, peak torque), recomputed here by wb.simulate."""
     import warnings
 
-    from workbench import design_report as dr
+    from workbench.report import design as dr
     from workbench.report import Table
 
     d = _ur5()
@@ -300,7 +300,7 @@ def test_mujoco_missing_is_one_line(monkeypatch):
     """Without the mujoco package: one line saying how to install it."""
     import sys
 
-    from workbench.mujoco_plant import MujocoPlant
+    from workbench.sim.mujoco_plant import MujocoPlant
 
     monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco raises ImportError
     with pytest.raises(WorkbenchError, match="MuJoCo is not installed: pip install mujoco") as ei:

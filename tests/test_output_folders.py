@@ -1,4 +1,4 @@
-"""Output folders never destroy a user's files (workbench.output), for every writing command.
+"""Output folders never destroy a user's files (workbench.io.output), for every writing command.
 
 One registry of writers (the CLI commands and the study's scripts), one set of cases run
 over each: an existing file as ``--out``, a non-empty folder of someone else's, ``.``
@@ -22,7 +22,7 @@ from click.testing import CliRunner
 import workbench
 from workbench.cli import cli
 from workbench.errors import WorkbenchError
-from workbench.output import MANIFEST, output_dir, read_manifest
+from workbench.io.output import MANIFEST, output_dir, read_manifest
 
 ROOT = Path(workbench.__file__).resolve().parent.parent
 
@@ -65,7 +65,7 @@ def design_file(tmp_path):
 
 @pytest.fixture(autouse=True)
 def _fake_benchmark(monkeypatch):
-    from workbench import bench
+    from workbench.cli import bench
 
     monkeypatch.setitem(bench.BENCHMARKS, "fake", _fake_bench)
 
@@ -76,7 +76,7 @@ def _run(argv):
         import io
         from contextlib import redirect_stderr
 
-        from workbench.files import load_module
+        from workbench.io.files import load_module
 
         reproduction = load_module(ROOT / "derivations" / "khan2015" / "reproduction.py")
 
@@ -179,7 +179,7 @@ def test_rebuild_keeps_users_files(writer, tmp_path, design_file):
 
 def test_bench_merges_results(tmp_path, monkeypatch):
     """``workbench bench --only A`` then ``--only B``: both results stay, in one manifest."""
-    from workbench import bench
+    from workbench.cli import bench
 
     def other(out_dir):
         (Path(out_dir) / "other.json").write_text("{}\n")

@@ -1,4 +1,4 @@
-"""Sample-rate limits, noise gain and linearization (workbench.rates, issue 19 part 3).
+"""Sample-rate limits, noise gain and linearization (workbench.analysis.rates, issue 19 part 3).
 
 Every random draw is seeded; the seed is in the assertion message.
 """
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import workbench as wb
-from workbench import rates
+from workbench.analysis import rates
 from workbench.analysis.loop_linearization import linearizer
-from workbench import scenarios as scn
-from workbench.designs import design_from_scenario
+from workbench.loop import scenarios as scn
+from workbench.loop.designs import design_from_scenario
 
 RK4 = 2.785293563405282  # real-axis RK4 stability limit: |R(-x)| = 1
 
@@ -74,7 +74,7 @@ def _slider(tmp_path, m=2.0, kp=0.0, kd=0.0, observer=None):
 # ---------------------------------------------------------------------------
 def _chgo_error_matrix(design, t):
     """The CHGO's error matrix d(xhat_dot)/d(xhat) at the reference, from the study's own
-    observer Function (derivations/khan2015/observers.py), not from workbench.rates."""
+    observer Function (derivations/khan2015/observers.py), not from workbench.analysis.rates."""
     from derivations.khan2015 import observers as kobs
 
     f = kobs.chgo(design.robot)

@@ -68,7 +68,7 @@ def check_against_function(expr, fun, label, npoints=5, seed=SEED):
 
 @pytest.fixture(scope="module")
 def closed_forms():
-    from workbench.derive import derive
+    from workbench.report.derive import derive
 
     return derive("thesis-arm", closed_forms=True, samples=20)["closed_forms"]["functions"]
 

@@ -18,15 +18,15 @@ import numpy as np
 import pytest
 
 import workbench as wb
-from workbench import scenarios as scn
-from workbench.designs import design_from_scenario
-from workbench.sampled import WARNING_SAMPLES
+from workbench.loop import scenarios as scn
+from workbench.loop.designs import design_from_scenario
+from workbench.sim.sampled_parts import WARNING_SAMPLES
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc (compiled controller_step)")
 
 
 def _deployment():
-    from workbench.files import load_module, project_root
+    from workbench.io.files import load_module, project_root
 
     return load_module(project_root() / "derivations" / "khan2015" / "deployment.py")
 
@@ -203,7 +203,7 @@ def _design(eps):
 def test_design_report_has_the_deployment_figure(eps, tmp_path):
     from PIL import Image
 
-    from workbench import design_report as dr
+    from workbench.report import design as dr
     from workbench.report import Figure, Table
 
     design = _design(eps)

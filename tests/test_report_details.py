@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from workbench.paths import PROJECT_ROOT, portable_path
+from workbench.io.paths import PROJECT_ROOT, portable_path
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -61,7 +61,7 @@ def test_makefile_uses_gcc_unless_cc_is_given(tmp_path):
 
 
 def test_derive_json_names_no_machine_path():
-    from workbench.derive import derive
+    from workbench.report.derive import derive
 
     d = derive("ur5", closed_forms=False, samples=5)
     text = json.dumps(d, default=str)
@@ -78,7 +78,7 @@ def test_simulate_help_names_chapter_6():
 
 
 def _place(poles):
-    from workbench.design import design_observer
+    from workbench.analysis.observer_design import design_observer
 
     return design_observer("thesis-arm", "place", poles=poles)
 

@@ -1,5 +1,5 @@
 """The report's data are what the computation determines: round-off of another BLAS kernel
-does not reach them (workbench.report.document._split_machine, workbench.design.clustered_eigenvalues).
+does not reach them (workbench.report.document._split_machine, workbench.analysis.observer_design.clustered_eigenvalues).
 
 Independent route: seeded perturbations at the size of round-off (a few ulps, or the
 ``(eps ||A||)^(1/2)`` split of a double eigenvalue) must leave the written values unchanged.
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.design import clustered_eigenvalues
+from workbench.analysis.observer_design import clustered_eigenvalues
 from workbench.report.document import _split_machine
 
 SEED = 20261218

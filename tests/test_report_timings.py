@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from workbench import design_report
+from workbench.report import design as design_report
 from workbench.report import Section, Table, write_report
 
 DESIGN = '''

@@ -13,7 +13,7 @@ from click.testing import CliRunner
 
 import workbench as wb
 from workbench import WorkbenchError
-from workbench import files as wbfiles
+from workbench.io import files as wbfiles
 from workbench.model import robots as wbrobots
 from workbench.cli import cli
 from workbench.model.point_masses import point_mass_names, point_mass_values

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from workbench.claims.ties import TIE_DIGITS, rank, round_sig
-from workbench import design as D
+from workbench.analysis import observer_design as D
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])

@@ -1,4 +1,4 @@
-"""Sampled-data simulation (workbench.sampled): convergence to the continuous run at the
+"""Sampled-data simulation (workbench.sim.sampled): convergence to the continuous run at the
 measured order, seeded sensor models, the delay and actuator rules, divergence, bad input,
 the plant-only ODE against the closed loop's, scenario tables, CLI flags and sweeps."""
 from __future__ import annotations
@@ -12,7 +12,8 @@ from click.testing import CliRunner
 
 import workbench as wb
 from workbench.cli import cli
-from workbench.sampled import SampledDataWarning, plant_loop
+from workbench.sim.sampled import SampledDataWarning
+from workbench.sim.sampled_parts import plant_loop
 
 RATES = (250.0, 500.0, 1000.0, 2000.0)
 

@@ -1,4 +1,4 @@
-"""The compiled sampled-data loop (``sampling.plant_solver = "dopri5"``, workbench.sampled_loop)
+"""The compiled sampled-data loop (``sampling.plant_solver = "dopri5"``, workbench.sim.sampled_loop)
 against the Python loop with the CVODES plant (an independent route: another integrator, the
 sensor and actuator in numpy), and its own rules checked on its outputs."""
 from __future__ import annotations
@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 import workbench as wb
 from workbench.cli import cli
-from workbench.sampled import SampledDataWarning
+from workbench.sim.sampled import SampledDataWarning
 
 FUSED = {"plant_solver": "dopri5"}
 
@@ -155,7 +155,7 @@ def test_sampled_sweeps_equal_serial_on_processes_and_dask():
     they do not show in the right-hand side probe)."""
     import pandas as pd
 
-    from workbench.sweep import as_design
+    from workbench.sim.sweep_plan import as_design
 
     d = as_design("ch5-hgo-case4").with_changes(horizon=0.1, sampling={"rate": 1000.0, **FUSED})
     kw = dict(grid={"sampling.rate": [1000.0, 5000.0], "sampling.delay": [0, 1]}, samples={"sensor.noise_std": [0.0, 1e-4]},

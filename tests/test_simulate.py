@@ -9,9 +9,9 @@ import pytest
 from click.testing import CliRunner
 
 import workbench as wb
-from workbench import scenarios as scn
+from workbench.loop import scenarios as scn
 from workbench.cli import cli
-from workbench.simulation import integrate, run_scenario
+from workbench.sim.simulation import integrate, run_scenario
 
 EXPECTED = [f"ch5-{o}-case{c}" for o in ("chgo", "tvhgo") for c in (1, 2, 3, 4)] + ["ch5-compare", "ch5-hgo-case4"]
 

@@ -15,8 +15,10 @@ import pytest
 
 import workbench as wb
 from workbench.errors import WorkbenchError
-from workbench.simulation import run_scenario, simulate_design
-from workbench.sweep import SKIP_SUMMARY_KEYS, Runner, as_design, flatten_summary, normal, uniform
+from workbench.sim.simulation import run_scenario, simulate_design
+from workbench.sim.signals import flatten_summary
+from workbench.sim.sweep import SKIP_SUMMARY_KEYS, Runner, normal, uniform
+from workbench.sim.sweep_plan import as_design
 
 SC = "ch5-chgo-case4"
 H = 0.5  # short horizon: every test stays fast
@@ -169,8 +171,9 @@ def test_worst_case_gradients_are_cvodes_sensitivities(design):
     differences of the same metric on the sweep's route (compiled C, fresh integrators)."""
     import casadi as ca
 
-    from workbench.sweep import Plan, runner_for, sweep_targets
-    from workbench.worst_case import SURROGATES, metric_graph
+    from workbench.sim.sweep import runner_for
+    from workbench.sim.sweep_plan import Plan, sweep_targets
+    from workbench.sim.worst_case import SURROGATES, metric_graph
 
     seed = 21
     rng = np.random.default_rng(seed)
@@ -247,7 +250,7 @@ def test_cli_bad_input_one_line_exit_2(tmp_path, args, msg):
 def test_cli_writes_table_figures_summary(tmp_path):
     import tomllib
 
-    from workbench import scenarios as scn
+    from workbench.loop import scenarios as scn
 
     # a 0.5 s copy of the scenario (the CLI takes a TOML file too)
     src = scn.load_scenario(SC)

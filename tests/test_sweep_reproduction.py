@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from workbench.files import load_module
-from workbench.simulation import run_scenario
-from workbench.scenarios import SCENARIO_DIR
+from workbench.io.files import load_module
+from workbench.sim.simulation import run_scenario
+from workbench.loop.scenarios import SCENARIO_DIR
 
 
 @pytest.fixture(scope="module")

@@ -21,16 +21,12 @@ The pipeline, one subpackage per step (URDF to report, or to a deployed step)::
     cli/         the command line; `workbench bench`
     io/          loading user files, output folders that never destroy a user's files
     errors.py    WorkbenchError
-    compat.py    the old import paths of moved modules (workbench.simulation, ...)
 
-Modules that sat at the top of ``workbench/`` before (``workbench.simulation``,
-``workbench.designs``, ``workbench.robots``, ...) stay importable: they are aliases of the
-moved module objects (:data:`workbench.compat.MOVED`).
+The public names are those of ``__all__`` below (``wb.sweep`` and ``wb.worst_case`` are the
+modules :mod:`workbench.sim.sweep` and :mod:`workbench.sim.worst_case`, imported on first use);
+every other module is imported from its subpackage (``workbench.sim.simulation``,
+``workbench.loop.designs``, ...).
 """
-from . import compat as _compat
-
-_compat.install(__name__)  # old import paths (workbench.simulation, ...) -> the moved modules; before any import below
-
 from .components import Component, Context, Controller, Disturbance, Observer, Param, Reference
 from .components import controllers, disturbances, observers, references
 from .codegen.discrete import DiscreteController
@@ -42,34 +38,42 @@ from .model.robots import Robot, known_robots, load_robot, register_robot
 
 
 def run_scenario(name_or_path, **kwargs):
-    """Run a simulation scenario; lazy wrapper of :func:`workbench.simulation.run_scenario`."""
+    """Run a simulation scenario; lazy wrapper of :func:`workbench.sim.simulation.run_scenario`."""
     from .sim.simulation import run_scenario as _run
 
     return _run(name_or_path, **kwargs)
 
 
 def simulate(design, out=None, **overrides):
-    """Simulate a :class:`Design`; see :func:`workbench.simulation.simulate`."""
+    """Simulate a :class:`Design`; see :func:`workbench.sim.simulation.simulate`."""
     from .sim.simulation import simulate as _sim
 
     return _sim(design, out, **overrides)
 
 
 def mujoco_check(robot, **kwargs):
-    """MuJoCo's ``M`` and bias forces against the model's; see :func:`workbench.mujoco_plant.mujoco_check`."""
+    """MuJoCo's ``M`` and bias forces against the model's; see :func:`workbench.sim.mujoco_plant.mujoco_check`."""
     from .sim.mujoco_plant import mujoco_check as _check
 
     return _check(robot, **kwargs)
 
 
+#: Names resolved on first use (:func:`__getattr__`): ``{name: module}``.
+_LAZY_MODULES = {"sweep": "workbench.sim.sweep", "worst_case": "workbench.sim.worst_case"}
+
+
 def __getattr__(name):
-    """Lazy ``workbench.sweep``: the module :mod:`workbench.sweep`, callable as
+    """Lazy ``wb.sweep`` and ``wb.worst_case``.
+
+    ``wb.sweep`` is the module :mod:`workbench.sim.sweep`, callable as
     ``wb.sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client=None)``
-    (and holding ``wb.sweep.uniform``, ``wb.sweep.normal``, ...). Imported on first use."""
-    if name in ("sweep", "worst_case") or name in _compat.MOVED:
+    (and holding ``wb.sweep.uniform``, ``wb.sweep.normal``, ...); ``wb.worst_case`` is
+    :mod:`workbench.sim.worst_case`. Each is imported on first use.
+    """
+    if name in _LAZY_MODULES:
         import importlib
 
-        return importlib.import_module(f"workbench.{name}")
+        return importlib.import_module(_LAZY_MODULES[name])
     raise AttributeError(f"module 'workbench' has no attribute {name!r}")
 
 

@@ -30,12 +30,3 @@ def check_vector(name, value, size):
         raise WorkbenchError(f"{name} must have shape ({size},), got {arr.shape}")
     return arr
 
-
-def __getattr__(name):
-    """``workbench.errors.atomic_output_dir``: the name of earlier releases, now
-    :func:`workbench.io.output.atomic_output_dir` (resolved on use: errors imports nothing)."""
-    if name == "atomic_output_dir":
-        import importlib
-
-        return importlib.import_module("workbench.io.output").atomic_output_dir
-    raise AttributeError(f"module 'workbench.errors' has no attribute {name!r}")

@@ -43,7 +43,7 @@
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/parsers/urdf.hpp>
 
-typedef long long int casadi_int;  // the bundle's casadi_int (workbench.codegen_step._CG_OPTIONS)
+typedef long long int casadi_int;  // the bundle's casadi_int (workbench.codegen.step._CG_OPTIONS)
 typedef double casadi_real;
 
 // controller_step's generated C API (controller_step.h; declared here so that this program is

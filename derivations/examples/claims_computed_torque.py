@@ -1,6 +1,6 @@
 """Stability claims of the library's computed-torque controller (and PD + gravity).
 
-The control laws are the library's own: built through :func:`workbench.closed_loop.build_closed_loop`
+The control laws are the library's own: built through :func:`workbench.loop.closed_loop.build_closed_loop`
 and called as its ``controller_fn`` on symbols, at the components' default gains; the plant is
 the pipeline's nominal forward dynamics (``closed_loop.forward_dynamics`` with ``theta = 0``).
 
@@ -20,7 +20,7 @@ import numpy as np
 
 import workbench as wb
 from workbench.claims import Cond, Condition, Domain, Identity, LyapunovStep
-from workbench.closed_loop import build_closed_loop, forward_dynamics, true_pi
+from workbench.loop.closed_loop import build_closed_loop, forward_dynamics, true_pi
 from workbench.components import controllers
 
 ROBOT = os.environ.get("WB_CLAIMS_ROBOT", "thesis-arm")

@@ -1,7 +1,7 @@
 """Claims of the library's observers: linearised error dynamics Hurwitz at the default gains.
 
 The observers are the library's own (``observers.luenberger()``, ``observers.high_gain()``),
-built through :func:`workbench.closed_loop.build_closed_loop`; their ``observer_fn``
+built through :func:`workbench.loop.closed_loop.build_closed_loop`; their ``observer_fn``
 ``(t, y, tau, z, p) -> z_dot`` is differentiated symbolically in ``z = (qhat, qdhat)``. The
 estimation error ``z - x`` obeys, to first order at ``z = x`` (``y = q``),
 
@@ -21,7 +21,7 @@ import numpy as np
 
 import workbench as wb
 from workbench.claims import Cond, Condition, Domain
-from workbench.closed_loop import build_closed_loop
+from workbench.loop.closed_loop import build_closed_loop
 from workbench.components import controllers, observers
 
 ROBOT = os.environ.get("WB_CLAIMS_ROBOT", "thesis-arm")

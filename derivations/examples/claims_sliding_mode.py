@@ -22,7 +22,7 @@ import numpy as np
 
 import workbench as wb
 from workbench.claims import Domain, Identity, Inequality, Reduction
-from workbench.closed_loop import build_closed_loop, forward_dynamics, true_pi
+from workbench.loop.closed_loop import build_closed_loop, forward_dynamics, true_pi
 from workbench.components import controllers
 
 ROBOT = os.environ.get("WB_CLAIMS_ROBOT", "thesis-arm")

@@ -1,7 +1,7 @@
 """Stability claims of the library's Slotine-Li adaptive controller (base parameters).
 
 The law is the library's own (``controllers.slotine_li()`` built through
-:func:`workbench.closed_loop.build_closed_loop`, its ``controller_fn`` called on symbols at
+:func:`workbench.loop.closed_loop.build_closed_loop`, its ``controller_fn`` called on symbols at
 the default gains). The plant is the pipeline's true plant: every body's ten inertial
 parameters scaled, ``pi_b (1 + theta_b)`` (``closed_loop.true_pi``), with ``theta`` a domain
 variable; its true base parameters are ``beta = G pi`` (``sym.base.grouping``).
@@ -20,7 +20,7 @@ import numpy as np
 
 import workbench as wb
 from workbench.claims import Quadratic, Domain, LyapunovStep
-from workbench.closed_loop import build_closed_loop, forward_dynamics, true_pi
+from workbench.loop.closed_loop import build_closed_loop, forward_dynamics, true_pi
 from workbench.components import controllers
 
 ROBOT = os.environ.get("WB_CLAIMS_ROBOT", "thesis-arm")

@@ -10,7 +10,7 @@ Where each thesis chapter lives:
   (claims), ``scenarios/ch5-*.toml``;
 * chapter 6 (synchronization): ``sync.py``, ``sync_sim.py``, ``ch6.py``, ``scenarios/ch6-sync.toml``.
 
-The folder is a Python package; :func:`workbench.files.load_module` imports its files by path
+The folder is a Python package; :func:`workbench.io.files.load_module` imports its files by path
 (as ``khan2015.<module>``), which is how scenario files (``function = "...:name"``), claims
 sources and tests reach it.
 """

@@ -6,7 +6,7 @@ with the gains (5.40), and the workbench's own position-only HGO -- on the case-
 
 * the largest stable period per step method (``euler``, ``rk4``, ``zoh``) of the observer
   and of the sampled-data loop, and the noise gain at each rate
-  (:func:`workbench.rates.rate_limits`, over the scenario's whole horizon);
+  (:func:`workbench.analysis.rates.rate_limits`, over the scenario's whole horizon);
 * sampled-data runs (:func:`workbench.simulate` with ``sampling=``/``sensor=``) at
   :data:`RATES` with the step method :data:`METHOD`, with 17-bit encoders and with small
   seeded position noise, over :data:`HORIZON` s, against the continuous run over the same
@@ -82,8 +82,8 @@ def sensor_label(sensor):
 
 def design(scenario):
     """A fresh :class:`workbench.Design` of a khan2015 scenario."""
-    from workbench import scenarios as scn
-    from workbench.designs import design_from_scenario
+    from workbench.loop import scenarios as scn
+    from workbench.loop.designs import design_from_scenario
 
     return design_from_scenario(scn.validate(scn.load_scenario(scenario)))
 
@@ -125,7 +125,7 @@ def _limits(d, rates, samples):
 
     rate_limits is called at the first rate; at a further rate only when its period is within
     the observer's stable period for the method (beyond it the discrete observer is unstable and
-    the noise gain is inf by definition: :mod:`workbench.rates`).
+    the noise gain is inf by definition: :mod:`workbench.analysis.rates`).
     """
     first = d.rate_limits(rate=rates[0], samples=samples)
     gains = {rates[0]: (first["noise_gain"] or {}).get(METHOD)}
@@ -151,7 +151,7 @@ def study(quick=False):
     if key in _CACHE:
         return _CACHE[key]
     import workbench as wb
-    from workbench.sampled import SampledDataWarning
+    from workbench.sim.sampled import SampledDataWarning
 
     rates = QUICK_RATES if quick else RATES
     samples = QUICK_SAMPLES if quick else SAMPLES
@@ -190,13 +190,13 @@ def study(quick=False):
 
 def mujoco_comparison(d, cont, sampled, rate, sensor):
     """The sampled run ``sampled`` (at ``rate`` with ``sensor``) repeated on MuJoCo's physics
-    (:mod:`workbench.mujoco_plant`, default options), against it and the continuous run ``cont``:
+    (:mod:`workbench.sim.mujoco_plant`, default options), against it and the continuous run ``cont``:
     ``{"status", "max_abs_q_difference": {"sampled", "continuous"}, "peak_abs_tau": {...}}``, or
     ``{"refused": [messages]}`` when the run is refused (the refusal, then the robot's own
     :func:`workbench.mujoco_check` result or refusal)."""
     import workbench as wb
     from workbench.errors import WorkbenchError
-    from workbench.sampled import SampledDataWarning
+    from workbench.sim.sampled import SampledDataWarning
 
     try:
         with warnings.catch_warnings():

@@ -74,13 +74,13 @@ def _reproduction():
         from . import reproduction
 
         return reproduction
-    from workbench.files import load_module
+    from workbench.io.files import load_module
 
     return load_module(HERE / "reproduction.py")
 
 
 def _design(case):
-    from workbench.sweep import as_design as _as_design
+    from workbench.sim.sweep_plan import as_design as _as_design
 
     return _as_design(HERE / "scenarios" / f"{case}.toml")
 
@@ -162,7 +162,7 @@ def _consistent_z(loop, t0, x0, guess=None, starts=20, seed=0):
 
 def _simulate_measured(loop, grid, x0):
     """IDAS over ``grid`` (segments cut at the loop's breaks); ``(X, Z, stats)`` or raises RuntimeError."""
-    from workbench.simulation import rhs_backend
+    from workbench.sim.simulation import rhs_backend
 
     t, x, z, p = loop.sym
     nx = loop.cl.nx

@@ -31,7 +31,7 @@ __all__ = [
     "pretty_statement",
 ]
 
-from workbench.files import project_root
+from workbench.io.files import project_root
 
 ROOT = project_root()
 
@@ -51,7 +51,7 @@ def _png(fig):
 # ----------------------------------------------------------------------------
 def model_section(quick=False):
     """Closed forms of the thesis arm with symbolic parameters, and the property verdicts."""
-    from workbench.derive import derive
+    from workbench.report.derive import derive
 
     d = derive("thesis-arm", closed_forms=True, samples=50 if quick else 200)
     s = Section(
@@ -244,7 +244,7 @@ def audit_pairs(quick=False, progress=None):
     key = bool(quick)
     if key in _AUDIT_CACHE:
         return _AUDIT_CACHE[key]
-    from workbench.check import run_check
+    from workbench.claims.run import run_check
 
     only = None
     if quick:
@@ -369,7 +369,7 @@ def stability_section(quick=False):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from workbench.design import analyse_gains
+    from workbench.analysis.observer_design import analyse_gains
     from workbench.model.robots import load_robot
 
     robot = load_robot("thesis-arm")
@@ -454,8 +454,8 @@ def codegen_section(quick=False):
         "built with gcc -std=c99 -pedantic -Wall -Werror, loaded back with casadi.external and compared with the "
         "CasADi virtual machine and, for the model functions, with Pinocchio.",
     )
-    from workbench import scenarios as scn
-    from workbench.designs import design_from_scenario
+    from workbench.loop import scenarios as scn
+    from workbench.loop.designs import design_from_scenario
 
     design = design_from_scenario(scn.validate(scn.load_scenario("ch5-chgo-case4")))  # the thesis's design
     robot = design.robot
@@ -570,8 +570,9 @@ def simulations_section(quick=False, progress=None):
     """Every chapter 5 scenario, its thesis-style figures, and the comparison with the thesis's figures."""
     import tempfile
 
-    from workbench.scenarios import list_scenarios
-    from workbench.simulation import comparison_figures, run_figures, run_scenario
+    from workbench.loop.scenarios import list_scenarios
+    from workbench.sim.figures import comparison_figures, run_figures
+    from workbench.sim.simulation import run_scenario
 
     s = Section(
         "simulations",
@@ -673,7 +674,7 @@ def rates_section(quick=False):
     """The chapter 5 observers run at a real rate (:mod:`.deployment`): the largest stable period per
     step method, sampled-data runs with encoders and noise against the continuous run, and what that
     means for (5.28)-(5.29) as printed."""
-    from workbench.rates import RK4_REAL_LIMIT, json_ready
+    from workbench.analysis.rates import RK4_REAL_LIMIT, json_ready
 
     from . import deployment as dp
 
@@ -762,7 +763,7 @@ def rates_section(quick=False):
 
 
 def _mujoco_paragraph(m):
-    """The HGO's sampled run on MuJoCo's physics (workbench.mujoco_plant), from the study's numbers."""
+    """The HGO's sampled run on MuJoCo's physics (workbench.sim.mujoco_plant), from the study's numbers."""
     if "refused" in m:
         return ("On MuJoCo's physics (plant = \"mujoco\", an independent plant for the same controller_step): not run "
                 "for these scenarios. " + "; ".join(w.rstrip(".") for w in m["refused"]) + ".")

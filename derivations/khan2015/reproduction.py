@@ -13,7 +13,7 @@ Section 5.6 of the thesis prints the plant, the gains and the reference, but not
 
 :func:`search` draws ``n`` choices of these quantities (seeded; the **same** draw ``k`` is used in
 every case, so a draw is one consistent reading of the thesis), runs every case of both observers
-with :func:`workbench.sweep.sweep`, refines the closest draw of every case no draw reproduces with
+with :func:`workbench.sim.sweep.sweep`, refines the closest draw of every case no draw reproduces with
 a bounded Nelder-Mead on the continuous quantities, and compares with the values read off the figures
 (:data:`TARGETS`, from ``EQUATIONS.md``): the peak applied torque of every case within
 :data:`TORQUE_TOL` (relative) and TVHGO's velocity estimation error ``max |qd - qdhat|`` between
@@ -215,7 +215,7 @@ def search(n=128, seed=0, *, cases=None, workers=None, progress=False, refine=40
     choices = draw_choices(n, seed)
     cases = list(cases or CASES)
     per_case, match = {}, np.zeros((len(cases), n), dtype=bool)
-    from workbench.sweep import as_design as _as_design
+    from workbench.sim.sweep_plan import as_design as _as_design
 
     for ci, case in enumerate(cases):
         design = _as_design(HERE / "scenarios" / f"{case}.toml")
@@ -320,7 +320,7 @@ def _fmt(v):
 
 def write(result, folder):
     """``reproduction.json`` and ``reproduction.md`` in ``folder`` (atomic)."""
-    from workbench.errors import atomic_output_dir
+    from workbench.io.output import atomic_output_dir
 
     with atomic_output_dir(folder, command="python derivations/khan2015/reproduction.py") as tmp:
         (tmp / "reproduction.json").write_text(json.dumps(result, indent=2, default=float) + "\n")
@@ -343,7 +343,7 @@ def main(argv=None):
     try:
         if a.n < 1:
             raise WorkbenchError(f"--n must be >= 1, got {a.n}")
-        from workbench.output import check_output_dir
+        from workbench.io.output import check_output_dir
 
         check_output_dir(a.out)  # refuse before the search, not after
         res = search(a.n, a.seed, workers=a.workers, progress=sys.stderr.isatty(), refine=a.refine)

@@ -79,7 +79,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from workbench.closed_loop import ParameterVector, true_model
+from workbench.loop.closed_loop import ParameterVector, true_model
 from workbench.errors import WorkbenchError, check_vector
 
 from . import controller as control

@@ -36,9 +36,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from workbench import scenarios as scn
-from workbench.errors import WorkbenchError, atomic_output_dir
-from workbench.simulation import json_default as _json_default, pyplot as _plt
+from workbench.loop import scenarios as scn
+from workbench.errors import WorkbenchError
+from workbench.io.output import atomic_output_dir
+from workbench.sim.figures import pyplot as _plt
+from workbench.sim.results import json_default as _json_default
 
 __all__ = [
     "SyncResult",
@@ -235,10 +237,10 @@ def _build(sc):
 def integrate(rhs, x0, p, grid, *, breaks=(), solver=None, progress=None, linear_solver="csparse", split_state=None):
     """CVODES (BDF, Newton with the Jacobian ``rhs`` reports) over ``grid``; breaks start new calls.
 
-    :func:`workbench.simulation.integrate` with the sparse linear solver and this module's solver
+    :func:`workbench.sim.simulation.integrate` with the sparse linear solver and this module's solver
     defaults. Returns ``(X (len(grid), nx), stats)``; raises :class:`WorkbenchError` on failure.
     """
-    from workbench.simulation import integrate as _integrate
+    from workbench.sim.simulation import integrate as _integrate
 
     opts = dict(DEFAULT_SOLVER)
     opts.update(solver or {})
@@ -309,7 +311,7 @@ def cvodes_rhs(sl, backend="auto"):
     if backend == "auto" and sl.rhs.n_instructions() > AUTO_C_MAX_OPS:
         backend = "vm"
     if backend != "vm":
-        from workbench.simulation import rhs_backend
+        from workbench.sim.simulation import rhs_backend
 
         rhs, kind = rhs_backend(sl.rhs)
         return rhs, kind, None
@@ -465,7 +467,7 @@ def run_sync_scenario(name_or_path, *, out=None, progress=None, backend="auto", 
         Top-level keys (``arms=5`` or ``robots=5``, ``horizon=1.0``, ``loop="estimated"``) or tables.
     """
     if out is not None:
-        from workbench.output import check_output_dir
+        from workbench.io.output import check_output_dir
 
         check_output_dir(out)  # refuse before the work, not after
     sc = _resolve(load_sync_scenario(name_or_path), overrides)
@@ -735,5 +737,5 @@ def codegen_scenario(scenario, out_dir, *, echo=print, **overrides):
     return manifest
 
 
-#: The runner protocol of :func:`workbench.scenarios.runner_of` (``runner = "../sync_sim.py"``).
+#: The runner protocol of :func:`workbench.loop.scenarios.runner_of` (``runner = "../sync_sim.py"``).
 run_scenario = run_sync_scenario

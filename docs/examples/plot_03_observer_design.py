@@ -10,7 +10,7 @@ peaks out of the plant.
 import matplotlib.pyplot as plt
 import numpy as np
 
-from workbench.design import design_observer, peaking_sweep
+from workbench.analysis.observer_design import design_observer, peaking_sweep
 
 d = design_observer("thesis-arm", "hgo", alpha=(2.0, 1.0), eps=0.01, eps_sweep=(0.04, 0.02, 0.01))
 poles = np.linalg.eigvals(d.A_obs)

@@ -24,7 +24,7 @@ print("worst rows:", res.worst(3))
 
 # %%
 # Worst case over the box, from the sweep's worst rows (sampling + optimisation, not a proof).
-from workbench.worst_case import worst_case  # noqa: E402
+from workbench.sim.worst_case import worst_case  # noqa: E402
 
 wc = worst_case(design, {"plant.theta": (-0.2, 0.2)}, metric="rms_tracking_error", bound=0.05, start=res,
                 starts=2, budget=24)

@@ -9,7 +9,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from ..errors import WorkbenchError, atomic_output_dir
+from ..errors import WorkbenchError
+from ..io.output import atomic_output_dir
 from .hinf import PEAK_RTOL
 from .numbers import ZERO_REL, format_poles, format_reals, format_small
 from .observer_figures import plot_design, plot_peaking

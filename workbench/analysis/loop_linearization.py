@@ -110,10 +110,10 @@ class Linearizer:
 def linearizer(design):
     """The design's :class:`Linearizer` (rebuilt when its closed loop changed; parameters
     always re-read, so a changed ``design.params`` is seen)."""
-    lz = getattr(design, "_rates_linearizer", None)
-    if lz is None or lz.cl is not design.closed_loop():
-        lz = Linearizer(design)
-        design._rates_linearizer = lz
+    lz = design.cached("rates_linearizer", lambda: Linearizer(design))
+    if lz.cl is not design.closed_loop():  # the design's closed loop was rebuilt
+        design.clear_cache("rates_linearizer")
+        lz = design.cached("rates_linearizer", lambda: Linearizer(design))
     else:
         lz.p = design.parameter_values()
         lz.pz = np.concatenate([lz.cl.block_vector("controller", lz.p)]

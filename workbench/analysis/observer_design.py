@@ -1,13 +1,12 @@
 """Observer-gain design (pole placement, Kalman/LQE, high gain; (4.16)-(4.44)) and ``workbench design observer``.
 
-This module gathers the observer-design tools of :mod:`workbench.analysis` (the old
-``workbench.design``): the plant linearisation (:mod:`~workbench.analysis.observer_linearisation`),
+This module gathers the observer-design tools of :mod:`workbench.analysis`: the plant linearisation (:mod:`~workbench.analysis.observer_linearisation`),
 the gains (:mod:`~workbench.analysis.observer_gains`), the H-infinity norm
 (:mod:`~workbench.analysis.hinf`), the verdicts (:mod:`~workbench.analysis.stability`), the
 separation check (:mod:`~workbench.analysis.separation`), peaking
 (:mod:`~workbench.analysis.peaking`), the figures (:mod:`~workbench.analysis.observer_figures`)
 and the ``workbench design`` commands (:mod:`~workbench.analysis.design_cli`). (The design of a
-closed loop, :class:`workbench.Design`, is another thing: :mod:`workbench.designs`.)
+closed loop, :class:`workbench.Design`, is another thing: :mod:`workbench.loop.designs`.)
 
 Plant and linearisation
 -----------------------
@@ -18,7 +17,7 @@ The robot ``x1 = q, x2 = qd`` (5.25)-(5.26) with ``Fext = 0``::
 (``M, h`` of ``robot.symbolic()``, the nominal model the observers of
 :mod:`workbench.observers` use). :func:`linearise` takes CasADi jacobians of ``f`` about a
 reference point of ``qr(t) = 0.5 [sin t, cos t]`` (2-DOF; ``0.5 sin t`` per joint otherwise,
-the defaults of :mod:`workbench.closed_loop`) at ``t = t_ref`` (default 0): ``q = qr(t_ref),
+the defaults of :mod:`workbench.loop.closed_loop`) at ``t = t_ref`` (default 0): ``q = qr(t_ref),
 qd = qrd(t_ref)``, and ``tau_ref = M(q) qrdd + h(q, qd)`` (the inverse-dynamics torque, so the
 point lies on the trajectory, ``f = qrdd`` there). Then::
 

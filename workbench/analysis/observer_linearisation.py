@@ -77,7 +77,7 @@ def reference_point(n, t_ref):
     """``qr, qrd, qrdd`` at ``t_ref`` of the workbench reference ``0.5 sin(t + phase)``.
 
     ``phase = [0, pi/2]`` for two joints (``qr = 0.5 [sin t, cos t]``), zeros else,
-    as the defaults of :mod:`workbench.closed_loop`.
+    as the defaults of :mod:`workbench.loop.closed_loop`.
     """
     ph = np.array([0.0, np.pi / 2]) if n == 2 else np.zeros(n)
     arg = float(t_ref) + ph

@@ -49,7 +49,7 @@ def separation_check(robot, design, *, theta=0.2, e0=0.05, controller=None, cont
     the determinant identity at seeded random ``s``.
 
     Nonlinear evidence (when the design has a gains layout): the jacobian of the closed loop
-    of :mod:`workbench.closed_loop` (adaptation frozen: ``gamma_a = gamma_eta = Gamma = 0``,
+    of :mod:`workbench.loop.closed_loop` (adaptation frozen: ``gamma_a = gamma_eta = Gamma = 0``,
     no force) at the reference point, in coordinates ``(x, e = x - xhat)``, for (a) the nominal
     plant with ``xhat = x``, (b) the true plant ``theta`` = +20 % and (c) the nominal plant with an
     estimation error ``e0`` (rad) in ``x1hat``. Separation needs the block ``d e'/d x`` to vanish;
@@ -141,7 +141,7 @@ def _nonlinear_separation(robot, design, Abar, union, theta, e0, controller=None
         c["separation_holds"] = bool(c["de_dx_block_rel"] < 1e-9 and c["eigenvalue_residual_vs_union_rel"] < 1e-6)
         cases[tag] = c
     return {
-        "method": "jacobian of closed_loop_rhs (workbench.closed_loop) at the reference point, states (q, qd, "
+        "method": "jacobian of closed_loop_rhs (workbench.loop.closed_loop) at the reference point, states (q, qd, "
                   "x1hat, x2hat) mapped to (x, e = x - xhat); adaptation frozen (gamma_a = gamma_eta = Gamma = 0), Fext = 0",
         "cases": cases,
         "explanation": "e' = f(x, tau) - f0(xhat, tau) - L C e: the block d e'/d x = df/dx(x) - df0/dx(xhat) + "

@@ -71,11 +71,14 @@ class Claim:
 
     def _cache(self, key):
         """Per-claim cache (built solvers): re-evaluating a claim, e.g. under another seed, reuses them."""
-        return self.__dict__.setdefault("_caches", {}).setdefault(key, {})
+        return self._all_caches().setdefault(key, {})
+
+    def _all_caches(self):
+        return self.__dict__.setdefault("_caches", {})
 
     def share_caches(self, other):
         """Use ``other``'s caches (built solvers) for this claim (a sub-claim of ``other``)."""
-        self._caches = other.__dict__.setdefault("_caches", {})
+        self._caches = other._all_caches()
         return self
 
     # helpers -----------------------------------------------------------

@@ -34,11 +34,11 @@ their names importable from here.
 """
 from __future__ import annotations
 
-from .balls import BB_BITS, HP_BITS, arb_box, arb_str, hp_eval
-from .exact import frac, ldl_exact, ldl_frac, psd_exact
+from .balls import BB_BITS, HP_BITS, arb_str, hp_eval
+from .exact import ldl_exact, psd_exact
 from .interval import COST_PER_INSTRUCTION, MAX_BOXES, RUNAWAY_FACTOR, box_budget, interval_matrix_pd, interval_prove, replay_tree, split_mask
 from .lmi import check_lyapunov_certificate, hurwitz_refute, lyapunov_lmi
-from .polyzero import count_nonpoly, flat_names, poly_zero
+from .polyzero import count_nonpoly, poly_zero
 from .replay import verify_certificate
 from .sos import check_sos, sos_nonneg
 from .walk import ArbBackend, PolyBackend, Unsupported, arb_of, walk
@@ -58,5 +58,3 @@ __all__ = [
     "HP_BITS",
 ]
 
-#: Former private names (kept as aliases).
-_count_nonpoly, _flat_names, _frac, _ldl_frac, _psd_frac, _box = count_nonpoly, flat_names, frac, ldl_frac, psd_exact, arb_box

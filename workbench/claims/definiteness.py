@@ -45,8 +45,6 @@ class Definiteness(Claim):
         P = 0.5 * (self.P + self.P.T)
         return ca.Function("P", [self.domain.x], [ca.densify(P)], ["x"], ["P"])
 
-    _sym_fun = sym_fun
-
     def _shift(self):
         s, strict = self.SENSES[self.sense]
         return 0.0 if strict else self.tol

@@ -55,6 +55,3 @@ __all__ = [
     "VERDICTS",
 ]
 
-
-#: Former private names (kept as aliases).
-_prove_zero = prove_zero

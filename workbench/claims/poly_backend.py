@@ -64,8 +64,6 @@ class PolyBackend:
             raise Unsupported(f"polynomial grew beyond {self.max_terms} terms")
         return p
 
-    _reduce = reduce
-
     def _norm(self, N, D):
         N, D = self.reduce(N), self.reduce(D)
         if D.is_zero():

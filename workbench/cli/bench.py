@@ -85,7 +85,7 @@ def run_into(run, out_dir, *args, name=None, **kwargs):
     """Run one benchmark ``run(folder, *args, **kwargs)`` into ``out_dir`` by the output rules.
 
     The benchmark writes into a staging folder; its files are then added to ``out_dir``
-    (:func:`workbench.output.output_dir` with ``merge=True``: the other benchmarks'
+    (:func:`workbench.io.output.output_dir` with ``merge=True``: the other benchmarks'
     results stay, a user's files are never overwritten, a failed run changes nothing).
     The ``__main__`` of every ``bench/bench_<name>.py`` goes through here too.
     """

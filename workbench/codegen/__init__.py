@@ -55,7 +55,7 @@ or ``p`` (e.g. parameter sensitivities) are computed exactly by the CasADi VM, n
 zeros.
 
 The controller, observer and closed-loop Functions come from
-:mod:`workbench.control`, :mod:`workbench.observers` and :mod:`workbench.closed_loop`
+:mod:`workbench.components.controllers`, :mod:`workbench.components.observers` and :mod:`workbench.loop.closed_loop`
 when those modules exist and support the robot; otherwise they are left out and
 ``functions.json`` says why (``"skipped"``).
 """

@@ -1,6 +1,6 @@
 """The self-contained C bundle: sources, one header, Makefile, ``example.c`` and ``functions.json``.
 
-:func:`generate_bundle` writes it (atomically, through :func:`workbench.errors.atomic_output_dir`);
+:func:`generate_bundle` writes it (atomically, through :func:`workbench.io.output.atomic_output_dir`);
 :func:`bundle_sources` splits the Functions between ``workbench_gen.c`` (``-O2``) and
 ``workbench_gen_large.c`` (above :data:`BUNDLE_O2_MAX_OPS` operations, ``-O0``) under one header,
 and :func:`makefile` writes the Makefile building both.
@@ -13,8 +13,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..errors import WorkbenchError, atomic_output_dir
-from ..io.output import check_output_dir
+from ..errors import WorkbenchError
+from ..io.output import atomic_output_dir, check_output_dir
 from ..io.paths import portable_path
 from .example import evaluate_vm, example_point, example_source
 from .functions import as_robot, bundle_functions, describe_function, parameter_layouts, state_layouts
@@ -117,7 +117,7 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None, step_method=
         A robot or a source accepted by :func:`workbench.load_robot` (with a design: its robot).
     out_dir : path
         Target folder: new, empty, or written by the workbench before (its earlier files
-        are replaced, a user's files kept; :mod:`workbench.output`); untouched on failure.
+        are replaced, a user's files kept; :mod:`workbench.io.output`); untouched on failure.
     functions : None or sequence
         See :func:`bundle_functions`.
     design : workbench.Design, optional

@@ -102,7 +102,7 @@ def model_functions(robot, *, inline_max_ops=None):
 
 def design_functions(design):
     """``{name: casadi.Function}`` of a design: ``controller``, ``observer`` (if any),
-    ``closed_loop_rhs`` and ``closed_loop_jac`` (see :mod:`workbench.closed_loop`)."""
+    ``closed_loop_rhs`` and ``closed_loop_jac`` (see :mod:`workbench.loop.closed_loop`)."""
     cl = design.closed_loop()
     out = {"controller": renamed(cl.controller_fn, "controller")}
     if cl.observer_fn is not None:

@@ -3,7 +3,7 @@
 A component declares once its named **parameters** (defaults, optional bounds) and its own
 **states** (initial values), and gives its law either as a plain Python function of a
 context ``c`` returning CasADi expressions, or as a ``casadi.Function`` whose inputs are
-named after the context's fields. :func:`workbench.closed_loop.build` composes any of them.
+named after the context's fields. :func:`workbench.loop.closed_loop.build` composes any of them.
 
 Laws, by role (``c`` is a :class:`Context`; every field is ``casadi.SX``)::
 
@@ -335,6 +335,11 @@ class Context:
         if not isinstance(name, str) or not name.isidentifier():
             raise WorkbenchError(f"record(): signal name must be an identifier, got {name!r}")
         self._records[name] = expr if isinstance(expr, (ca.SX, ca.MX)) else ca.DM(expr)
+
+    @property
+    def records(self):
+        """The signals added by :meth:`record`: ``{name: expression}``, in the order recorded (a copy)."""
+        return dict(self._records)
 
     def __getattr__(self, name):  # only called for missing attributes
         if name.startswith("_"):

@@ -438,8 +438,8 @@ def _commit_into(plan, staging, command, merge, shown):
 def atomic_output_dir(target, *, command=None, merge=False):
     """Yield a staging folder; move it into ``target`` on success (see :mod:`workbench.io.output`).
 
-    The name of earlier releases, kept: the folder follows the rules of
-    :func:`output_dir` (a user's files are never deleted or
+    The writing commands' name for :func:`output_dir`: the folder follows its rules
+    (a user's files are never deleted or
     overwritten; every written folder holds a ``.workbench-output.json`` manifest).
     """
     return output_dir(target, command=command, merge=merge)

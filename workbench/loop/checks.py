@@ -13,7 +13,7 @@ def check_nominal_mass_matrix(design, cl, grid, p, *, samples=101):
     """Refuse a robot whose nominal ``M`` is singular on the reference (checked on samples of the
     reference's positions over the horizon: smallest eigenvalue ``<= 1e-12 * max(1, largest)``)."""
     key = (float(grid[0]), float(grid[-1]), np.asarray(p, dtype=float).tobytes())
-    done = cl.__dict__.setdefault("_mass_checked", set())
+    done = cl.cached("mass_checked", set)
     if key in done:  # the same reference and horizon were checked for this closed loop
         return
     ts = np.linspace(grid[0], grid[-1], min(samples, len(grid)))

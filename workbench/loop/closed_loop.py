@@ -63,6 +63,12 @@ class ClosedLoop(ParameterVector):
         observer ``(t, y, [yd,] tau, z, p) -> z_dot, qhat, qdhat`` alone, as exported to C.
     state_layout, param_layout : list of (str, int)
     p0 : numpy.ndarray
+
+    Notes
+    -----
+    What is built from a closed loop (compiled C, integrators, maps, rate limits) is cached on it
+    with :meth:`cached` and dropped with :meth:`clear_cache`; the modules that build them name
+    their keys (``"compiled"``, ``"sampled_steps"``, ...).
     """
 
     robot: object
@@ -78,6 +84,46 @@ class ClosedLoop(ParameterVector):
     n: int
     blocks: dict = field(default_factory=dict)
     saturation: bool = False
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def cached(self, key, build):
+        """The value cached under ``key`` on this closed loop, built by ``build()`` on first use.
+
+        Parameters
+        ----------
+        key : hashable
+            The cache entry, e.g. ``"compiled"``; a module names its own keys.
+        build : callable
+            Called without arguments when ``key`` is not cached yet; its result is cached
+            (``dict`` or ``set`` give a container that the caller fills per sub-key).
+
+        Returns
+        -------
+        object
+            The cached value (the same object on every call until :meth:`clear_cache`).
+
+        Examples
+        --------
+        >>> steps = cl.cached("sampled_steps", dict)            # doctest: +SKIP
+        >>> rhs = cl.cached("compiled", lambda: rhs_backend(cl.rhs, cl.jac))  # doctest: +SKIP
+        """
+        if key not in self._cache:
+            self._cache[key] = build()
+        return self._cache[key]
+
+    def clear_cache(self, *keys):
+        """Drop the cached values of ``keys`` (all of them without ``keys``); they are rebuilt on
+        next use. Keys that are not cached are ignored.
+
+        Parameters
+        ----------
+        *keys : hashable
+            The entries to drop, as given to :meth:`cached`.
+        """
+        if not keys:
+            self._cache.clear()
+        for k in keys:
+            self._cache.pop(k, None)
 
     def controller_on(self, model):
         """The controller alone, as :attr:`controller_fn`, with its law evaluated on ``model``
@@ -263,7 +309,7 @@ def _reference_terms(rc, robot, t, p_parts, z_parts):
         qr = _column(comp, "qr", out, n)
         qrd = ca.jacobian(qr, t)
         qrdd = ca.jacobian(qrd, t)
-    return qr, qrd, qrdd, ctx._records
+    return qr, qrd, qrdd, ctx.records
 
 
 def build_closed_loop(robot, controller, *, observer=None, reference=None, disturbance=None, saturation=False,
@@ -397,7 +443,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
             raise WorkbenchError(f"controller {controller.name!r} has no states: its law must return tau only")
         tau_c = _column(controller, "tau", out, n)
         zc_dot = T(0, 1)
-    records.update(cctx._records)
+    records.update(cctx.records)
 
     if saturation:
         umax = ps["saturation.u_max"]
@@ -413,7 +459,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         dctx = Context(t=t, q=q, qd=qd, p=ParamDict(f"disturbance {disturbance.name!r}", pparts("disturbance")),
                        z=zparts("disturbance"), robot=robot, n=n)
         F = _call(dc, dctx, pparts("disturbance"), zparts("disturbance"))
-        records.update(dctx._records)
+        records.update(dctx.records)
         F = F if isinstance(F, (ca.SX, ca.MX)) else ca.DM(F)
         if F.shape[0] == 1 and F.shape[1] > 1:
             F = F.T
@@ -435,7 +481,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
 
     if "observer" in comps:
         zo_dot = _state_dot(observer, oc, _call(oc, octx, pparts("observer"), zparts("observer")), zparts("observer"))
-        records.update(octx._records)
+        records.update(octx.records)
     else:
         zo_dot = T(0, 1)
 
@@ -510,7 +556,7 @@ def _controller_function(robot, controller, cc, blocks, model=None):
         ins, names, outs, onames = ins + [p], names + ["p"], [tau], ["tau"]
     for nm, v in getattr(model, "bound_inputs", []):
         ins, names = ins + [v], names + [nm]
-    for r, e in ctx._records.items():
+    for r, e in ctx.records.items():
         outs.append(e)
         onames.append(r)
     return ca.Function("controller", ins, outs, names, onames)

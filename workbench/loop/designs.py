@@ -1,9 +1,9 @@
 """A design: a robot with its controller, observer, reference, disturbance and uncertainty.
 
-:class:`Design` is what :func:`workbench.simulation`, ``workbench codegen --design`` and
+:class:`Design` is what :func:`workbench.simulate`, ``workbench codegen --design`` and
 ``workbench report --design`` take. A *design file* is a Python module with a function
 ``design()`` returning a :class:`Design` (and optionally ``claims()``). A scenario TOML file
-(:mod:`workbench.scenarios`) is read into the same :class:`Design` by
+(:mod:`workbench.loop.scenarios`) is read into the same :class:`Design` by
 :func:`design_from_scenario`.
 """
 from __future__ import annotations
@@ -18,10 +18,12 @@ from ..components import KINDS, ROLES, Controller, Disturbance, Observer, Refere
 from ..components.base import Component
 from ..errors import WorkbenchError
 
-__all__ = ["Design", "load_design", "design_from_scenario", "component_from_table", "COMPONENT_ROLES"]
+__all__ = ["Design", "load_design", "design_from_scenario", "component_from_table", "COMPONENT_ROLES", "CLOSED_LOOP_FIELDS"]
 
 COMPONENT_ROLES = ROLES  # the roles of a design (workbench.components.ROLES)
 DEFAULT_SOLVER = {"abstol": 1e-9, "reltol": 1e-7, "max_num_steps": 500000}
+#: The fields of a :class:`Design` its closed loop is built from (:meth:`Design.closed_loop`).
+CLOSED_LOOP_FIELDS = ("robot", "controller", "observer", "reference", "disturbance", "saturation", "uncertainty", "payload")
 
 
 @dataclass
@@ -59,11 +61,11 @@ class Design:
     solver : dict, optional
         CVODES ``abstol``, ``reltol``, ``max_num_steps``.
     sampling, sensor, actuator : dict, optional
-        Sampled-data settings (:mod:`workbench.sampled`): with any of them, ``wb.simulate``
+        Sampled-data settings (:mod:`workbench.sim.sampled`): with any of them, ``wb.simulate``
         runs the controller at a fixed rate on the continuous plant.
     plant : {None, "model", "mujoco"}, optional
         The plant of a sampled-data run: the workbench's own model (default) or MuJoCo's
-        physics (:mod:`workbench.mujoco_plant`), with the options ``mujoco`` (a dict).
+        physics (:mod:`workbench.sim.mujoco_plant`), with the options ``mujoco`` (a dict).
     mujoco : dict, optional
     name, title : str
     """
@@ -125,6 +127,7 @@ class Design:
 
             plant_kind(self, {})  # one line on a wrong kind or option
         self._cl = None
+        self._cache = {}
 
     # ------------------------------------------------------------------
     @property
@@ -132,7 +135,7 @@ class Design:
         return self.robot.nv
 
     def closed_loop(self):
-        """The :class:`workbench.closed_loop.ClosedLoop` of this design (built once)."""
+        """The :class:`workbench.loop.closed_loop.ClosedLoop` of this design (built once)."""
         if self._cl is None:
             from .closed_loop import build_closed_loop
 
@@ -142,6 +145,44 @@ class Design:
                 payload=self.payload is not None,
             )
         return self._cl
+
+    def cached(self, key, build):
+        """The value cached under ``key`` on this design, built by ``build()`` on first use.
+
+        For what depends on the design's fields beyond its closed loop (what depends on the
+        closed loop alone is cached on it: :meth:`workbench.loop.closed_loop.ClosedLoop.cached`).
+
+        Parameters
+        ----------
+        key : hashable
+            The cache entry; a module names its own keys (e.g. ``"rates_linearizer"``).
+        build : callable
+            Called without arguments when ``key`` is not cached yet; its result is cached.
+
+        Returns
+        -------
+        object
+            The cached value (the same object on every call until :meth:`clear_cache`).
+        """
+        if key not in self._cache:
+            self._cache[key] = build()
+        return self._cache[key]
+
+    def clear_cache(self, *keys):
+        """Forget what was built from this design.
+
+        Parameters
+        ----------
+        *keys : hashable
+            Drop only these values of :meth:`cached` (keys not cached are ignored). Without
+            keys: every cached value and the closed loop, rebuilt by the next
+            :meth:`closed_loop` (e.g. after a component was replaced in place).
+        """
+        if not keys:
+            self._cl = None
+            self._cache.clear()
+        for k in keys:
+            self._cache.pop(k, None)
 
     def parameter_values(self, overrides=None):
         """The design's parameter vector ``p`` (defaults, then ``params``, then ``overrides``)."""
@@ -173,29 +214,53 @@ class Design:
         states.update(initial or {})
         return cl.initial_state(q0, qd0, states, where=f"design {self.name}: initial")
 
-    def with_changes(self, **kw):
-        """A copy with some fields replaced (the closed loop is rebuilt if needed)."""
+    def with_changes(self, *, keep_closed_loop=False, **kw):
+        """A copy with some fields replaced.
+
+        Parameters
+        ----------
+        keep_closed_loop : bool
+            Hand this design's closed loop (built now if it was not), with what is cached on
+            it, to the copy instead of building another. Only for changes of fields the closed
+            loop is not built from (``horizon``, ``grid_step``, ``q0``, ``params``, ``solver``,
+            ...); a change of one of :data:`CLOSED_LOOP_FIELDS` is refused.
+        **kw
+            The fields to replace.
+
+        Returns
+        -------
+        Design
+            The copy (its own :meth:`cached` values start empty).
+        """
         import dataclasses
 
-        return dataclasses.replace(self, **kw)
+        if keep_closed_loop:
+            bad = sorted(set(kw) & set(CLOSED_LOOP_FIELDS))
+            if bad:
+                raise WorkbenchError(f"design {self.name}: with_changes(keep_closed_loop=True) cannot change "
+                                     f"{', '.join(bad)} (the closed loop is built from them)")
+        out = dataclasses.replace(self, **kw)
+        if keep_closed_loop:
+            out._cl = self.closed_loop()
+        return out
 
     def discretize(self, method="euler", *, substeps=1):
         """The controller and observer as a fixed-rate ``controller_step``
-        (:func:`workbench.discrete.discretize`; a :class:`workbench.DiscreteController`)."""
+        (:func:`workbench.codegen.discrete.discretize`; a :class:`workbench.DiscreteController`)."""
         from ..codegen.discrete import discretize
 
         return discretize(self, method, substeps=substeps)
 
     def rate_limits(self, rate=None, *, samples=None, substeps=1, delay=0):
         """The largest stable period per step method, of the observer and of the sampled-data
-        loop (and the noise gain at ``rate``): :func:`workbench.rates.rate_limits`."""
+        loop (and the noise gain at ``rate``): :func:`workbench.analysis.rates.rate_limits`."""
         from ..analysis.rates import rate_limits
 
         return rate_limits(self, rate, samples=samples, substeps=substeps, delay=delay)
 
     def linearize(self, t=0.0, x=None):
         """The closed loop linearized about the reference at ``t`` (or about ``x``) as a
-        ``control.StateSpace``: :func:`workbench.rates.linearize`."""
+        ``control.StateSpace``: :func:`workbench.analysis.rates.linearize`."""
         from ..analysis.rates import linearize
 
         return linearize(self, t, x)
@@ -326,7 +391,7 @@ def _call_factory(factory, table, base, what):
 
 
 def design_from_scenario(sc):
-    """A :class:`Design` from a loaded, validated scenario dict (:mod:`workbench.scenarios`)."""
+    """A :class:`Design` from a loaded, validated scenario dict (:mod:`workbench.loop.scenarios`)."""
     from ..model.robots import load_robot
 
     name = sc.get("name", "scenario")

@@ -9,7 +9,7 @@ A scenario file (``tomllib``) has the top-level keys ``title``, ``description``,
   one, or a plain law), the other entries being its parameter values. Scalars broadcast to a
   parameter's size;
 * ``[plant]``: ``theta`` (relative error of every body of the true plant), ``payload`` (kg),
-  ``kind`` (``"model"``, the workbench's own, or ``"mujoco"``: :mod:`workbench.mujoco_plant`);
+  ``kind`` (``"model"``, the workbench's own, or ``"mujoco"``: :mod:`workbench.sim.mujoco_plant`);
 * ``[mujoco]``: the MuJoCo plant's options (``timestep``, ``integrator``, ``armature``, ...);
 * ``[nominal]``: ``masses`` (one per body) and ``payload`` (kg at the tip) override the nominal
   model (what the controller and observer know);
@@ -18,7 +18,7 @@ A scenario file (``tomllib``) has the top-level keys ``title``, ``description``,
   ``<state>_offset`` for an observer state that starts at the plant's value;
 * ``[solver]``: ``abstol``, ``reltol``, ``max_num_steps`` (CVODES, BDF);
 * ``[sampling]``, ``[sensor]``, ``[actuator]``: a sampled-data run (the controller at a fixed
-  rate, encoder quantization and noise, delay, actuator limits; :mod:`workbench.sampled`);
+  rate, encoder quantization and noise, delay, actuator limits; :mod:`workbench.sim.sampled`);
 
 or, for a comparison, ``compare = ["scenario-a", "scenario-b"]``. ``extends = "name"`` starts
 from another scenario (looked up beside the file, then in :data:`SCENARIO_DIR`) and overrides
@@ -198,7 +198,7 @@ def validate(sc):
     """Check a loaded (and overridden) scenario's top-level values and tables; return it.
 
     All problems found are reported in one :class:`WorkbenchError`. Component parameters are
-    checked against their components by :func:`workbench.designs.design_from_scenario`.
+    checked against their components by :func:`workbench.loop.designs.design_from_scenario`.
     """
     name = sc.get("name", "scenario")
     errors = []

@@ -9,7 +9,7 @@ with the parameters bound to given SX expressions:
           \mathrm{view}.h(q, v) = \mathrm{sym}.h(q, v, \kappa),\ \dots
 
 so that a design's own law can be evaluated on ``robot.symbolic("constants")`` with
-``kappa`` a claim's domain variable (:meth:`workbench.closed_loop.ClosedLoop.controller_on`).
+``kappa`` a claim's domain variable (:meth:`workbench.loop.closed_loop.ClosedLoop.controller_on`).
 """
 from __future__ import annotations
 

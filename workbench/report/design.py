@@ -3,7 +3,7 @@
 Sections, each built from a live computation (nothing typed):
 
 * **model** -- the robot (joints, nq, nv, tip), the symbolic model's operation counts and the
-  structural property checks with their evidence (:func:`workbench.derive.derive`);
+  structural property checks with their evidence (:func:`workbench.report.derive.derive`);
 * **claims** -- the design file's ``claims()``, if it has one, through the claims engine;
 * **simulation** -- the design simulated with CVODES on the generated C (figures, summary);
 * **generated code** -- the C bundle of the design: its functions, the example client built
@@ -106,7 +106,7 @@ def simulation_section(design, quick=False):
 
 
 def mujoco_block(design, cont, sampled):
-    """The deployment run on MuJoCo's physics (:mod:`workbench.mujoco_plant`, default options) against
+    """The deployment run on MuJoCo's physics (:mod:`workbench.sim.mujoco_plant`, default options) against
     the same sampled-data run on the workbench's plant (``sampled``) and the continuous ideal (``cont``):
     per run the largest joint difference from the MuJoCo run and the peak torque. A robot MuJoCo
     refuses is one row saying why. ``(table, data)``."""
@@ -181,8 +181,8 @@ def deployment_blocks(design, cont):
     over the sampled run's horizon.
 
     ``([heading, table, figure], data)``. The limits are those :func:`workbench.simulate` computed for
-    its stability warning (``workbench.rates.rate_limits`` of the design over the run's horizon at
-    :data:`workbench.sampled.WARNING_SAMPLES` reference samples, cached on the closed loop); computed
+    its stability warning (``workbench.analysis.rates.rate_limits`` of the design over the run's horizon at
+    :data:`workbench.sim.sampled_parts.WARNING_SAMPLES` reference samples, cached on the closed loop); computed
     here only when that cache is absent.
     """
     import math
@@ -201,11 +201,10 @@ def deployment_blocks(design, cont):
         warnings.simplefilter("always", SampledDataWarning)
         res = simulate(design, horizon=T, sampling={"rate": DEPLOY_RATE, "method": DEPLOY_METHOD}, sensor=dict(DEPLOY_SENSOR))
     cl = design.closed_loop()
-    lim = getattr(cl, "_sampled_rate_limits", {}).get((DEPLOY_METHOD, 1))
+    lim = cl.cached("sampled_rate_limits", dict).get((DEPLOY_METHOD, 1))
     if not isinstance(lim, dict):  # the simulation did not leave its limits: compute them
-        d = design.with_changes(horizon=T)
-        d._cl = cl
-        from ..sim.sampled import WARNING_SAMPLES
+        d = design.with_changes(keep_closed_loop=True, horizon=T)
+        from ..sim.sampled_parts import WARNING_SAMPLES
 
         lim = d.rate_limits(samples=WARNING_SAMPLES)
     status = res.summary.get("status", "ok")
@@ -222,7 +221,7 @@ def deployment_blocks(design, cont):
     table = Table("design-deployment", ["rate (Hz)", "step", "observer: euler (s)", "observer: rk4 (s)", "observer: zoh (s)",
                                         "closed loop: euler (s)", "closed loop: rk4 (s)", "closed loop: zoh (s)",
                                         "max |e - e continuous| (rad)", "status"], [row],
-                  f"Largest stable period per step method of the observer and of the sampled-data loop (workbench.rates, "
+                  f"Largest stable period per step method of the observer and of the sampled-data loop (workbench.analysis.rates, "
                   f"worst over {lim['samples']} reference samples of the {T:g} s run; inf: every period), and the "
                   f"{DEPLOY_RATE:g} Hz run ({DEPLOY_METHOD} step, {bits}-bit encoders) against the continuous one.",
                   src)

@@ -11,14 +11,14 @@ that calls one function here, so the markup lives in one place:
 - :class:`~workbench.Design`: robot, horizon, uncertainty; per component its parameters
   (resolved values, bounds) and states;
 - :class:`~workbench.claims.Verdict`: verdict, method, certificate summary, counterexample;
-- :class:`~workbench.simulation.SimulationResult`: the summary table and one figure (inline PNG);
-- :class:`~workbench.sweep.SweepResult`: the table's head, metric statistics of the finished runs;
-- :class:`~workbench.worst_case.WorstCase`: the statement, verdict and worst point;
+- :class:`~workbench.sim.simulation.SimulationResult`: the summary table and one figure (inline PNG);
+- :class:`~workbench.sim.sweep.SweepResult`: the table's head, metric statistics of the finished runs;
+- :class:`~workbench.sim.worst_case.WorstCase`: the statement, verdict and worst point;
 - :class:`~workbench.DiscreteController`: step method, layouts of ``z`` and ``p``; the update
   as a formula.
 
 Everything is computed from the object when it is displayed (the closed form of a model is
-kept on the model after its first display); numbers
+kept, for as long as the model lives, after its first display); numbers
 are printed with ``%.6g``. The closed form of ``M`` is
 :func:`workbench.model.closed_form.to_sympy` simplified entry by entry, e.g. for the
 two-joint arm of point masses
@@ -30,6 +30,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import weakref
 
 import numpy as np
 
@@ -43,6 +44,9 @@ __all__ = [
 CLOSED_FORM_MAX_NV = 2
 #: A Function's display shows its closed form up to this many SX instructions.
 FUNCTION_CLOSED_FORM_MAX_OPS = 400
+
+#: ``{symbolic model: {"M": closed form}}``, an entry living as long as its model.
+_CLOSED_FORMS = weakref.WeakKeyDictionary()
 
 _STYLE = ("<style>.wb-display table{border-collapse:collapse;margin:0.3em 0}"
           ".wb-display th,.wb-display td{border:1px solid #bbb;padding:2px 6px;text-align:left;"
@@ -109,7 +113,7 @@ def _model_closed_form(sym):
     """Simplified SymPy ``M(q)`` for small arms (None above :data:`CLOSED_FORM_MAX_NV`)."""
     if sym.nv > CLOSED_FORM_MAX_NV:
         return None
-    cache = sym.__dict__.setdefault("_display_cache", {})
+    cache = _CLOSED_FORMS.setdefault(sym, {})
     if "M" not in cache:
         cache["M"] = _closed_form(sym.M)
     return cache["M"]
@@ -256,7 +260,7 @@ def verdict_html(v):
 
 
 def worst_case_html(wc):
-    """HTML of a :class:`~workbench.worst_case.WorstCase`: statement, verdict, point, value."""
+    """HTML of a :class:`~workbench.sim.worst_case.WorstCase`: statement, verdict, point, value."""
     rows = [[_e(k), _e(f"[{lo:g}, {hi:g}]"), _e(f"{wc.point[k]:.6g}")] for k, (lo, hi) in wc.box.items()]
     parts = [f"<p>{_e(wc.statement())}</p>",
              f'<p>verdict: <span class="wb-{_e(wc.verdict)}">{_e(wc.verdict)}</span>; {_e(wc.metric)} = '
@@ -283,7 +287,7 @@ def _signal(x, name):
 
 
 def simulation_html(res, figure=True):
-    """HTML of a :class:`~workbench.simulation.SimulationResult`: the scalar and short-vector
+    """HTML of a :class:`~workbench.sim.simulation.SimulationResult`: the scalar and short-vector
     entries of ``summary``, and a figure of ``q`` against ``qr`` and of ``tau`` over ``t``."""
     rows = [[_e(k), _e(_num(v))] for k, v in res.summary.items() if not isinstance(v, dict)]
     parts = [f"<p>{len(res.t)} output points, t in [{res.t[0]:g}, {res.t[-1]:g}] s; signals: "
@@ -309,7 +313,7 @@ def simulation_html(res, figure=True):
 
 
 def sweep_html(res, head=5):
-    """HTML of a :class:`~workbench.sweep.SweepResult`: runs and status counts, the first
+    """HTML of a :class:`~workbench.sim.sweep.SweepResult`: runs and status counts, the first
     ``head`` rows, and count/mean/std/min/max of each metric over the finished runs."""
     t = res.table
     counts = t["status"].map(lambda s: "ok" if s == "ok" else str(s).split(":")[0]).value_counts()

@@ -5,7 +5,7 @@
 ``META`` (title, subtitle), ``PROGRESS_SECTIONS`` and one ``<name>_section(quick=...)`` per
 section (the default study is ``[tool.workbench] study`` of the project's ``pyproject.toml``).
 ``workbench report --design FILE`` builds the same kind of report for a design file
-(:mod:`workbench.design_report`).
+(:mod:`workbench.report.design`).
 
 The report is built from computations run now, never from stored verdicts:
 each section calls the workbench's own APIs (derive, the claims engine, the

@@ -20,8 +20,4 @@ Modules, in the order a run uses them::
       sweep_workers.py     serial, local processes, Dask; Ctrl-C
       sweep_result.py      SweepResult and its files
     worst_case.py        worst-case search over a box (a falsification certificate)
-
-The old top-level paths (``workbench.simulation``, ``workbench.sampled``, ``workbench.sweep``, ...)
-are these module objects (:mod:`workbench.compat`), and the old modules' public names stay
-importable from them.
 """

@@ -1,13 +1,13 @@
 r"""The MuJoCo plant's sampled-data loop in C: sensor, ``controller_step``, actuator and ``mj_step``.
 
-:func:`workbench.mujoco_plant.run_mujoco` runs one of two loops with the same arithmetic: this
+:func:`workbench.sim.mujoco_plant.run_mujoco` runs one of two loops with the same arithmetic: this
 compiled one when it can, else its Python loop. Here the design's ``controller_step`` (CasADi's
-generated C) and the loop of :mod:`workbench.mujoco_plant` are one C file linked against the
+generated C) and the loop of :mod:`workbench.sim.mujoco_plant` are one C file linked against the
 ``libmujoco`` of the installed ``mujoco`` wheel (its headers ship in ``mujoco/include``), called
 once per run on the Python objects' ``mjModel*`` and ``mjData*`` (``._address``). Per sample::
 
     y_i  = Q(qpos[qadr_i]) + v_ki          (round(q / r) r, or round(q (1/r)) r when every joint is quantized,
-    yd_i = qvel[vadr_i] + w_ki              as workbench.sampled's sensor does)
+    yd_i = qvel[vadr_i] + w_ki              as workbench.sim.sampled's sensor does)
     controller_step(dt, t_k, y, yd, qr_k, qrd_k, qrdd_k, z_k, p) -> tau_c_k, z_{k+1}
     tau_k = clip(clip(tau_c_{k-d}, -u_max, u_max), tau_{k-1} - r dt, tau_{k-1} + r dt)
     qfrc_applied[vadr] = tau_k;  mj_step x n  (stopping at the output grid's steps to copy qpos, qvel)
@@ -179,8 +179,8 @@ def fused_for(step, plant, sensor, backend):
 
 
 def run_fused(fused, m, d, plant, sensor, v, snaps, said):
-    """Run the compiled loop on the run's buffers ``v`` (:func:`workbench.mujoco_plant.run_mujoco`'s locals); returns
-    ``(last sample, physics steps)`` or raises :class:`workbench.sampled.Diverged` (with ``k_cur``)."""
+    """Run the compiled loop on the run's buffers ``v`` (:func:`workbench.sim.mujoco_plant.run_mujoco`'s locals); returns
+    ``(last sample, physics steps)`` or raises :class:`workbench.sim.sampled.Diverged` (with ``k_cur``)."""
     from . import sampled_parts as sp
 
     stops, K, ts, h = v["stops"], v["K"], v["ts"], v["h"]

@@ -2,7 +2,7 @@ r"""MuJoCo as an independent plant for the design's compiled ``controller_step``
 
 ``wb.simulate(design, plant="mujoco", sampling={...}, mujoco={...})`` (or ``[plant] kind =
 "mujoco"`` and a ``[mujoco]`` table in TOML, ``--plant mujoco`` on the CLI) runs the sampled-data
-loop of :mod:`workbench.sampled` -- the same sensor, ``controller_step``, delay and actuator --
+loop of :mod:`workbench.sim.sampled` -- the same sensor, ``controller_step``, delay and actuator --
 with MuJoCo's physics in place of the workbench's own plant::
 
     y_k, yd_k = sensor(q(t_k), qd(t_k));  tau_c_k, z_{k+1} = controller_step(dt, t_k, y_k, ...)
@@ -30,7 +30,7 @@ forces (``qfrc_bias``: Coriolis, centrifugal and gravity) with the workbench's `
 A simulation runs the check once per robot and refuses a model above :data:`CHECK_TOL`.
 
 **True-plant error.** ``plant.theta`` scales every body of the true plant, ``pi_b -> (1 +
-theta_b) pi_b`` (:func:`workbench.closed_loop.true_pi`): here every MuJoCo body moved by the
+theta_b) pi_b`` (:func:`workbench.loop.closed_loop.true_pi`): here every MuJoCo body moved by the
 workbench's body ``b`` (its own joint's body and the links fixed to it) gets its mass and
 rotational inertia times ``1 + theta_b`` (the centre of mass does not move). ``plant.payload``
 (kg) is a point mass at the tip frame, folded into the tip's MuJoCo body (mass, centre of mass,
@@ -44,7 +44,7 @@ of 1 ms and half the control period; the period must be a whole number of steps]
 **Output grid.** MuJoCo's state exists at its steps only: between two steps a grid time's ``qpos``
 is their cubic Hermite interpolant (``qvel`` the slopes) and ``qvel`` the linear one.
 
-**The loop** is compiled C (:mod:`workbench.mujoco_loop`: the generated ``controller_step`` and
+**The loop** is compiled C (:mod:`workbench.sim.mujoco_loop`: the generated ``controller_step`` and
 the loop linked against the wheel's ``libmujoco``) for robots without continuous joints; the
 Python loop (the same arithmetic) serves the rest and ``backend="vm"``. MuJoCo's own warnings (a
 bad state, after which it would reset) end the run with a ``diverged`` status quoting them.
@@ -324,7 +324,7 @@ def mujoco_check(robot, *, n=8, seed=0):
 def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"):
     """The sampled-data loop on MuJoCo's physics (module docstring), on the output ``grid``.
 
-    Returns ``(sig, samples, info)`` as :func:`workbench.sampled.run_sampled`, with ``info["plant"]``
+    Returns ``(sig, samples, info)`` as :func:`workbench.sim.sampled.run_sampled`, with ``info["plant"]``
     the record for ``res.parameters["plant"]``.
     """
     from . import sampled_parts as sp
@@ -412,7 +412,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
 
     fused = fused_for(step, plant, sensor, backend)
     try:
-        if not isinstance(fused, str):  # the compiled loop (workbench.mujoco_loop)
+        if not isinstance(fused, str):  # the compiled loop (workbench.sim.mujoco_loop)
             k_cur, cur = run_fused(fused, m, d, plant, sensor, locals(), snaps, said)
             raise _Done
         state()
@@ -468,7 +468,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
            "gravity": [float(x) for x in m.opt.gravity], "import": plant.notes,
            "check": {k: chk[k] for k in ("max_rel_diff", "M_max_rel_diff", "h_max_rel_diff", "seed", "n", "tolerance")},
            "output_grid": "between physics steps: cubic Hermite of qpos, linear of qvel",
-           "loop": "python: " + fused if isinstance(fused, str) else "compiled C (workbench.mujoco_loop)"}
+           "loop": "python: " + fused if isinstance(fused, str) else "compiled C (workbench.sim.mujoco_loop)"}
     info = {"status": status, "stats": {"physics_steps": int(cur), "samples": int(k_cur + 1)}, "backend": "mujoco",
             "wall": wall, "wall_build": wall_build, "warnings": warn, "n_samples": K, "last_sample": k_cur, "plant": rec}
     return sig, samples, info

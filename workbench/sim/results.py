@@ -31,7 +31,7 @@ class SimulationResult:
     runs : dict
         For a comparison scenario, ``{name: SimulationResult}`` (``t``/``x`` are the first's).
     samples : dict or None
-        A sampled-data run's per-sample arrays (:mod:`workbench.sampled`): ``t`` (K), ``y``
+        A sampled-data run's per-sample arrays (:mod:`workbench.sim.sampled`): ``t`` (K), ``y``
         (K x nq), ``yd``, ``tau_c``, ``tau`` (K x nv), ``z`` (K x nz, before the update); None
         for a continuous run.
     """

@@ -10,7 +10,7 @@ runs the loop a robot runs::
     tau_k    = A(tau_c_{k-d})   (tau_c_0 while k < d)                (delay d, actuator A)
     plant    qdd = M_true^{-1}(q) [tau_k + tau_ext(t, q, qd) - h_true(q, qd)]  on [t_k, t_{k+1}]
 
-``controller_step`` is :func:`workbench.discrete.discretize` of the design (``method``,
+``controller_step`` is :func:`workbench.codegen.discrete.discretize` of the design (``method``,
 ``substeps``), compiled to C (:func:`workbench.codegen.compiled`) and called through a
 ``casadi.FunctionBuffer`` on numpy buffers. The plant stays continuous: one plant-only ODE
 Function (the design's true plant, its disturbance and parameters, the torque a parameter)
@@ -32,7 +32,7 @@ Keys (defaults in brackets; every table optional, unknown keys refused):
     call, with no error control (an opt-in for speed; check it against ``"adams"``).
     ``"dopri5"`` runs the whole loop (sensor, step, delay, actuator, plant) in one compiled C
     call, the plant integrated by Dormand-Prince 5(4) with error control to the design's
-    tolerances (:mod:`workbench.sampled_loop`): the fast route for long runs and sweeps (on the
+    tolerances (:mod:`workbench.sim.sampled_loop`): the fast route for long runs and sweeps (on the
     UR5 example at 1 kHz, 5-10x faster than ``"adams"``, and within the tolerances of it).
     CVODES stays the default: CasADi's CVODES costs tens of microseconds per restart (every
     sample), which bounds a CVODES sampled run of the UR5 example at 1 kHz from below at about
@@ -72,7 +72,7 @@ applied samples, ``saturated_fraction`` the fraction of samples where the actuat
 command), plus ``status`` (``"ok"`` or ``"diverged at t = ... s: ..."``), ``sampling`` (the
 settings), ``n_samples`` and ``warnings``.
 
-A period at which :func:`workbench.rates.rate_limits` finds the discretized observer or the
+A period at which :func:`workbench.analysis.rates.rate_limits` finds the discretized observer or the
 sampled loop unstable gives a :class:`SampledDataWarning` naming the largest stable period
 (the run goes on). A run that diverges -- CVODES fails, or a state or torque is non-finite
 or beyond :data:`DIVERGED` -- stops there: the rest of ``res.x`` and ``res.samples`` is NaN
@@ -87,20 +87,16 @@ import warnings
 import numpy as np
 
 from ..errors import WorkbenchError
-from .sampled_parts import (DIVERGED, MAX_STEPS_PER_INTERVAL, STEP0, WARNING_SAMPLES, Diverged, SampledDataWarning,
-                            Sensor, actuator_limits, apply_actuator, compiled_step, held_signals, mapped, plant_functions,
+from .sampled_parts import (DIVERGED, MAX_STEPS_PER_INTERVAL, STEP0, Diverged, SampledDataWarning,
+                            Sensor, actuator_limits, apply_actuator, compiled_step, held_signals, mapped,
                             plant_integrator, plant_loop, plant_rk4, reference_function, sample_events, stability_warnings)
-from .sampled_settings import (DEFAULTS, KEYS, PLANT_SOLVERS, SETTING_TARGETS, TABLES, resolve_settings, setting_layout,
+from .sampled_settings import (DEFAULTS, KEYS, SETTING_TARGETS, TABLES, resolve_settings, setting_layout,
                                settings_given, settings_record, settings_tables, table_errors)
 
 __all__ = ["SampledDataWarning", "TABLES", "KEYS", "DEFAULTS", "resolve_settings", "table_errors", "settings_given",
            "run_sampled", "SETTING_TARGETS", "DIVERGED", "apply_actuator", "held_signals", "actuator_limits", "sample_events", "Sensor",
-           "compiled_step", "reference_function", "mapped", "stability_warnings", "Diverged"]
-#: Public names of this module before it was split (their code is in sampled_settings.py and
-#: sampled_parts.py), importable from here as before, and the runs of a sweep.
-__all__ += ["PLANT_SOLVERS", "MAX_STEPS_PER_INTERVAL", "STEP0", "WARNING_SAMPLES", "settings_record", "setting_layout",
-            "settings_tables", "plant_loop", "plant_functions", "plant_integrator", "plant_rk4", "sampled_summary",
-            "SampledRunner", "runner_for"]
+           "compiled_step", "reference_function", "mapped", "stability_warnings", "Diverged",
+           "sampled_summary", "SampledRunner", "runner_for"]
 
 
 # ---------------------------------------------------------------------------
@@ -256,7 +252,7 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
 
 def _run_fused(loop, robot, s, sensor, ev, ev_k, ev_g, QR, umax, rl, pstep, P, tau_off, x, Z, Y, YD, TC, TA, XG,
                solver, dt):
-    """The loop of :func:`run_sampled` in one compiled call (:mod:`workbench.sampled_loop`):
+    """The loop of :func:`run_sampled` in one compiled call (:mod:`workbench.sim.sampled_loop`):
     ``(status, last sample, stats)``; the arrays are written in place."""
     nq, nv = robot.nq, robot.nv
     jcont = np.zeros(nv, dtype=np.int32)
@@ -354,7 +350,7 @@ class SampledRunner:
                 grid = np.union1d(grid, breaks)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", SampledDataWarning)  # the status column says it
-                if getattr(d, "plant", None) == "mujoco":  # workbench.mujoco_plant: one MuJoCo model per process
+                if getattr(d, "plant", None) == "mujoco":  # workbench.sim.mujoco_plant: one MuJoCo model per process
                     from .mujoco_plant import run_mujoco
 
                     sig, samples, info = run_mujoco(d, cl, p, x0, grid, s, d.mujoco or {}, backend=self.backend)
@@ -378,7 +374,7 @@ class SampledRunner:
 def runner_for(design, backend="auto"):
     """The :class:`SampledRunner` of ``design`` (cached on its closed loop, per horizon, grid and solver)."""
     cl = design.closed_loop()
-    cache = cl.__dict__.setdefault("_sampled_runners", {})
+    cache = cl.cached("sampled_runners", dict)
     key = (design.horizon, design.grid_step, tuple(sorted(design.solver_options().items())), backend,
            repr(design.sampling), repr(design.sensor), repr(design.actuator), design.plant, repr(design.mujoco))
     if key not in cache:

@@ -1,6 +1,6 @@
 r"""The sampled-data loop in one compiled C call: ``sampling.plant_solver = "dopri5"``.
 
-:func:`workbench.sampled.run_sampled` runs the loop of :mod:`workbench.sampled` sample by sample
+:func:`workbench.sim.sampled.run_sampled` runs the loop of :mod:`workbench.sim.sampled` sample by sample
 from Python, with CVODES between events. CasADi's CVODES costs tens of microseconds per
 restart however small the ODE (``bench/bench_sampled.py`` measures it on
 :math:`\dot x = -x` over one millisecond, Adams, functional iteration: about 33 us), and the
@@ -9,9 +9,9 @@ example. This module runs the same
 loop -- sensor, ``controller_step``, delay, actuator, plant -- as one C function compiled
 from
 
-* the design's generated ``controller_step`` (:func:`workbench.discrete.discretize`);
+* the design's generated ``controller_step`` (:func:`workbench.codegen.discrete.discretize`);
 * the generated plant right-hand side ``wb_plant_rhs(t, x, p) -> xdot`` (the design's true
-  plant, its disturbance, the held torque a parameter: :func:`workbench.sampled.plant_loop`);
+  plant, its disturbance, the held torque a parameter: :func:`workbench.sim.sampled_parts.plant_loop`);
 * :data:`DRIVER`, a fixed C loop (below), with the per-sample data (reference samples, sensor
   noise draws) precomputed in numpy and passed in.
 
@@ -31,10 +31,10 @@ held torque is not stiff: the stiff part of a loop, a high-gain observer, is in 
 step; a stiff plant needs ``"bdf"``). Per run the result records the steps, the rejected steps
 and the right-hand side calls.
 
-**The sensor, delay and actuator** are those of :mod:`workbench.sampled` (quantization by
+**The sensor, delay and actuator** are those of :mod:`workbench.sim.sampled` (quantization by
 ``nearbyint``, round half to even as numpy's ``rint``; noise added after it; continuous joints
 read through ``atan2``; saturation then the rate limit), and the divergence tests the same
-(:data:`workbench.sampled.DIVERGED`).
+(:data:`workbench.sim.sampled.DIVERGED`).
 
 The library is built once per design and settings shape (cached like
 :func:`workbench.codegen.compiled`, by a hash of the source and the compiler) and called
@@ -132,7 +132,7 @@ static int wb_integrate(wb_work* W, double t0, double t1, double* x, const doubl
   return 0;
 }
 
-/* The sampled-data loop (workbench.sampled_loop). Returns a STATUS code; *t_fail the time. */
+/* The sampled-data loop (workbench.sim.sampled_loop). Returns a STATUS code; *t_fail the time. */
 int wb_sampled_loop(int nq, int nv, int nz, int nx, int np_plant, int np_step, int K, int n_ev,
                     const double* ev_t, const int* ev_k, const int* ev_g, double dt, int delay,
                     const double* QR0, const double* QR1, const double* QR2,
@@ -272,7 +272,7 @@ def fused_loop(design, step_fun, pl):
     """The :class:`FusedLoop` of ``design`` for ``step_fun`` (a ``controller_step`` Function) and the
     plant loop ``pl`` (cached on the design's closed loop)."""
     cl = design.closed_loop()
-    cache = cl.__dict__.setdefault("_sampled_fused", {})
+    cache = cl.cached("sampled_fused", dict)
     key = id(step_fun)
     if key not in cache or cache[key][0] is not step_fun:
         sym = ca.SX if pl.rhs.is_a("SXFunction") else ca.MX

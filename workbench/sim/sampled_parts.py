@@ -50,14 +50,11 @@ def _held_torque():
 def plant_loop(design):
     """The design's plant alone: a closed loop whose controller is a parameter ``controller.tau``
     (the same builder, so the same true plant, disturbance and breaks as the design's loop)."""
-    cl = design.closed_loop()
-    if getattr(cl, "_sampled_plant_loop", None) is None:
-        from ..loop.closed_loop import build_closed_loop
+    from ..loop.closed_loop import build_closed_loop
 
-        cl._sampled_plant_loop = build_closed_loop(
-            design.robot, _held_torque(), reference=design.reference, disturbance=design.disturbance,
-            saturation=False, uncertainty=design.uncertainty, payload=design.payload is not None)
-    return cl._sampled_plant_loop
+    return design.closed_loop().cached("sampled_plant_loop", lambda: build_closed_loop(
+        design.robot, _held_torque(), reference=design.reference, disturbance=design.disturbance,
+        saturation=False, uncertainty=design.uncertainty, payload=design.payload is not None))
 
 
 def plant_functions(pl):
@@ -74,7 +71,7 @@ def plant_functions(pl):
 def _compiled_plant(cl, pl, plant_solver, backend):
     """The plant's right-hand side for CVODES: compiled C with its generated Jacobian
     (CasADi builds the Jacobian even for Adams with functional iteration)."""
-    cache = cl.__dict__.setdefault("_sampled_plant_fn", {})
+    cache = cl.cached("sampled_plant_fn", dict)
     key = backend
     if key not in cache:
         f, J = plant_functions(pl)
@@ -109,7 +106,7 @@ def plant_integrator(cl, pl, solver, plant_solver, backend):
     # the step is error-controlled like any other)
     opts["step0"] = STEP0
     key = (plant_solver, backend, tuple(sorted(opts.items())))
-    cache = cl.__dict__.setdefault("_sampled_integrators", {})
+    cache = cl.cached("sampled_integrators", dict)
     if key not in cache:
         t, x, p = ca.MX.sym("t"), ca.MX.sym("x", pl.nx), ca.MX.sym("p", 2 + pl.np)
         cache[key] = ca.integrator("sampled_plant_interval", "cvodes", {"t": t, "x": x, "p": p, "ode": fun(t, x, p)},
@@ -120,7 +117,7 @@ def plant_integrator(cl, pl, solver, plant_solver, backend):
 def plant_rk4(cl, pl, substeps, backend):
     """``plant_rk4(x0, p) -> xf``: ``substeps`` classic RK4 steps of the plant ODE in local time over one
     interval (``p = [t0, h, plant parameters]``), compiled; the fixed-step alternative to CVODES."""
-    cache = cl.__dict__.setdefault("_sampled_plant_rk4", {})
+    cache = cl.cached("sampled_plant_rk4", dict)
     key = (substeps, backend)
     if key not in cache:
         f, _ = plant_functions(pl)
@@ -146,7 +143,7 @@ def compiled_step(design, method, substeps, backend):
     ``method``, ``substeps``) and its Function compiled to C (the CasADi VM's with ``backend="vm"`` or
     without a compiler); cached on the closed loop."""
     cl = design.closed_loop()
-    cache = cl.__dict__.setdefault("_sampled_steps", {})
+    cache = cl.cached("sampled_steps", dict)
     key = (method, substeps, backend)
     if key not in cache:
         step = design.discretize(method, substeps=substeps)
@@ -164,15 +161,16 @@ def compiled_step(design, method, substeps, backend):
 
 def reference_function(cl):
     """``reference(t, p) -> (qr, qrd, qrdd)`` of the closed loop (its outputs, pruned)."""
-    if getattr(cl, "_sampled_reference", None) is None:
+    def build():
         sym = ca.SX if cl.outputs.is_a("SXFunction") else ca.MX
         t, x, p = sym.sym("t"), sym.sym("x", cl.nx), sym.sym("p", cl.np)
         outs = dict(zip(cl.outputs.name_out(), cl.outputs(t, x, p)))
         ref = [outs["qr"], outs["qrd"], outs["qrdd"]]
         if any(ca.depends_on(r, x) for r in ref):
             raise WorkbenchError("internal: the reference depends on the closed-loop state")
-        cl._sampled_reference = ca.Function("sampled_reference", [t, p], ref, ["t", "p"], ["qr", "qrd", "qrdd"])
-    return cl._sampled_reference
+        return ca.Function("sampled_reference", [t, p], ref, ["t", "p"], ["qr", "qrd", "qrdd"])
+
+    return cl.cached("sampled_reference", build)
 
 
 _MAPS = {}
@@ -222,8 +220,8 @@ WARNING_SAMPLES = 21
 
 def stability_warnings(design, cl, s):
     """Warning lines for a period at which the discretized observer or loop is unstable
-    (:func:`workbench.rates.rate_limits`, cached per design and settings)."""
-    cache = cl.__dict__.setdefault("_sampled_rate_limits", {})
+    (:func:`workbench.analysis.rates.rate_limits`, cached per design and settings)."""
+    cache = cl.cached("sampled_rate_limits", dict)
     key = (s["method"], s["substeps"], s["delay"])
     if key not in cache:
         try:

@@ -24,14 +24,15 @@ SKIP_SUMMARY_KEYS = ("backend", "wall_time_s", "build_time_s", "n_points", "true
 def compiled_outputs(cl):
     """The closed loop's ``outputs`` Function as compiled C (no derivatives; cached on ``cl``),
     or the Function itself when no compiler is available."""
-    if getattr(cl, "_compiled_outputs", None) is None:
+    def build():
         try:
             from ..codegen import compiled
 
-            cl._compiled_outputs = compiled(cl.outputs, jacobian=False, opt="-O1", progress=False)
+            return compiled(cl.outputs, jacobian=False, opt="-O1", progress=False)
         except WorkbenchError:
-            cl._compiled_outputs = cl.outputs
-    return cl._compiled_outputs
+            return cl.outputs
+
+    return cl.cached("compiled_outputs", build)
 
 
 def run_parameters(design, cl, p, x0, grid, breaks, solver):
@@ -99,7 +100,7 @@ def _mapped(cl, fun, N):
     """``fun`` evaluated at ``N`` points (a :class:`PointMap`), cached on the closed loop
     ``cl`` that owns ``fun`` (building a map costs milliseconds, as much as a short
     integration; repeated runs on one grid reuse it)."""
-    cache = cl.__dict__.setdefault("_maps", {})
+    cache = cl.cached("maps", dict)
     key = (id(fun), N)
     if key not in cache:
         cache[key] = (fun, PointMap(fun, N))  # keeps fun alive, so its id stays its own
@@ -146,7 +147,7 @@ class PointMap:
 
 def difference_function(robot):
     """``difference(q0, q1) -> dq``: the tangent difference of two configurations of ``robot`` as a
-    CasADi Function (:func:`workbench.closed_loop.difference`; ``q1 - q0`` when ``nq == nv``)."""
+    CasADi Function (:func:`workbench.loop.closed_loop.difference`; ``q1 - q0`` when ``nq == nv``)."""
     from ..loop.closed_loop import difference
 
     a, b = ca.SX.sym("a", robot.nq), ca.SX.sym("b", robot.nq)

@@ -1,7 +1,7 @@
 """Stiff simulation of a closed loop with CVODES, and ``workbench simulate``.
 
 :func:`simulate_design` (``wb.simulate``) and :func:`run_scenario` (a scenario file,
-:mod:`workbench.scenarios`) build the closed loop (:func:`workbench.closed_loop.build_closed_loop`)
+:mod:`workbench.loop.scenarios`) build the closed loop (:func:`workbench.loop.closed_loop.build_closed_loop`)
 and integrate it with ``casadi.integrator(..., "cvodes", ...)`` (BDF, Newton with the exact
 Jacobian of the right-hand side). The whole horizon is integrated inside the solver, one call
 per segment with the dense output grid; the components' breaks (e.g. a disturbance's onset
@@ -28,22 +28,15 @@ import click
 import numpy as np
 
 from ..loop import scenarios as scn
-from ..errors import WorkbenchError, atomic_output_dir
+from ..errors import WorkbenchError
 from ..loop.checks import check_nominal_mass_matrix
-from ..io.output import check_output_dir
-from .figures import ROUNDOFF, comparison_figures, joint_positions, joint_velocity_units, observer_label, pyplot, run_figures
-from .integrate import (DEFAULT_SOLVER, FULL_JACOBIAN_MAX_OPS, cvodes_options, integrate, integrate_segments,
-                        rhs_backend)
-from .results import SimulationResult, json_default, write_result
-from .signals import PointMap, compiled_outputs, closed_loop_signals, run_parameters, run_summary
+from ..io.output import atomic_output_dir, check_output_dir
+from .integrate import integrate, rhs_backend
+from .results import SimulationResult, write_result
+from .signals import compiled_outputs, closed_loop_signals, run_parameters, run_summary
 
 __all__ = ["SimulationResult", "run_scenario", "simulate", "simulate_design", "simulate_scenario", "integrate", "simulate_command", "rhs_backend"]
-#: Public names of this module before it was split (their code is in integrate.py, signals.py, results.py,
-#: figures.py and workbench/loop/checks.py): importable from here as before.
-__all__ += ["DEFAULT_SOLVER", "FULL_JACOBIAN_MAX_OPS", "compiled_outputs", "cvodes_options", "integrate_segments",
-            "check_nominal_mass_matrix", "PointMap", "ROUNDOFF", "observer_label", "joint_positions",
-            "joint_velocity_units", "run_figures", "comparison_figures", "DESIGN_OVERRIDES", "BLOCK_OVERRIDES",
-            "resolve_scenario", "json_default", "pyplot"]
+__all__ += ["DESIGN_OVERRIDES", "BLOCK_OVERRIDES", "resolve_scenario"]
 
 
 # ---------------------------------------------------------------------------
@@ -94,8 +87,8 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
             raise WorkbenchError(f"design {design.name}: override {k}= must be a dict of parameter values, got {v!r}")
     p = design.parameter_values(blocks)
     if ov.get("horizon") is not None or ov.get("grid_step") is not None:
-        design = design.with_changes(horizon=ov.get("horizon", design.horizon), grid_step=ov.get("grid_step", design.grid_step))
-        design._cl = cl
+        design = design.with_changes(keep_closed_loop=True, horizon=ov.get("horizon", design.horizon),
+                                     grid_step=ov.get("grid_step", design.grid_step))
     x0 = design.initial_state(ov.get("q0"), ov.get("qd0"), ov.get("initial"), p=p)
     solver = design.solver_options()
     if ov.get("solver"):
@@ -118,9 +111,7 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     if backend == "vm":
         rhs, kind = cl.rhs, "vm"
     else:
-        if getattr(cl, "_compiled", None) is None:
-            cl._compiled = rhs_backend(cl.rhs, cl.jac)
-        rhs, kind = cl._compiled
+        rhs, kind = cl.cached("compiled", lambda: rhs_backend(cl.rhs, cl.jac))
     wall_build = time.perf_counter() - wall0
     wall1 = time.perf_counter()
     X, stats = integrate(rhs, x0, p, grid, breaks=breaks, solver=solver, progress=progress, split_state=cl.split_state)
@@ -132,9 +123,10 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
 
 
 def _simulate_sampled(design, cl, p, x0, grid, breaks, solver, settings, progress, backend, plant=("model", {})):
-    """A sampled-data run (:mod:`workbench.sampled`; on MuJoCo, :mod:`workbench.mujoco_plant`) as a
+    """A sampled-data run (:mod:`workbench.sim.sampled`; on MuJoCo, :mod:`workbench.sim.mujoco_plant`) as a
     :class:`SimulationResult` with ``samples``."""
-    from .sampled import run_sampled, sampled_summary, settings_record
+    from .sampled import run_sampled, sampled_summary
+    from .sampled_settings import settings_record
 
     if plant[0] == "mujoco":
         from .mujoco_plant import run_mujoco
@@ -181,13 +173,13 @@ def simulate(design, out=None, *, progress=None, backend="auto", **overrides):
     design : workbench.Design
     out : path, optional
         Folder for ``trajectory.csv``, ``summary.json`` and the figures (atomic; a new, empty or
-        workbench-written folder, see :mod:`workbench.output`).
+        workbench-written folder, see :mod:`workbench.io.output`).
     **overrides
         ``horizon``, ``grid_step``, ``q0``, ``qd0``, ``initial`` (component states),
         ``solver`` and parameter blocks, e.g. ``controller={"Kp": 50.0}``; ``sampling``,
         ``sensor``, ``actuator`` (tables over the design's own, key by key): a sampled-data
         run, the discrete controller at a fixed rate on the continuous plant
-        (:mod:`workbench.sampled`; ``.samples`` and ``summary["status"]``).
+        (:mod:`workbench.sim.sampled`; ``.samples`` and ``summary["status"]``).
 
     Returns
     -------
@@ -212,7 +204,7 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **ove
     Parameters
     ----------
     name_or_path : str or pathlib.Path
-        A scenario in :data:`workbench.scenarios.SCENARIO_DIR` or a TOML file.
+        A scenario in :data:`workbench.loop.scenarios.SCENARIO_DIR` or a TOML file.
     out : path, optional
         Folder for ``trajectory.csv``, ``summary.json`` and the figures (written
         atomically: nothing is left on failure).
@@ -290,7 +282,7 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
 
     Any of --rate, --step-method, --delay, --plant-solver, --encoder-counts, --noise-std, --seed, --u-max, --rate-limit
     makes it a sampled-data run (the discrete controller at a fixed rate on the continuous plant; see
-    workbench.sampled); they go over the scenario's [sampling], [sensor], [actuator] tables."""
+    workbench.sim.sampled); they go over the scenario's [sampling], [sensor], [actuator] tables."""
     sampled = _sampled_options(rate=rate, method=step_method, substeps=substeps, delay=delay, plant_solver=plant_solver,
                                encoder_counts=encoder_counts, noise_std=noise_std,
                                velocity_noise_std=velocity_noise_std, seed=seed, u_max=u_max, rate_limit=rate_limit)

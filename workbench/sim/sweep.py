@@ -7,7 +7,7 @@ initial state ``x0`` of its closed loop
 
     \dot x = f(t, x, p^{(k)}),\qquad x(0) = x_0^{(k)},\qquad k = 1, \dots, N
 
-The closed loop is built and compiled once (:func:`workbench.simulation.rhs_backend`, cached
+The closed loop is built and compiled once (:func:`workbench.sim.simulation.rhs_backend`, cached
 on the closed loop), and the CVODES integrator objects are built once per segment layout
 (``ca.integrator`` with ``p`` as input) and reused by every run, so a run costs about its
 integration. Runs execute serially, in local worker processes (``fork``: they inherit the
@@ -18,13 +18,13 @@ compile cache :func:`workbench.codegen.cache_root`).
 Varied quantities are named
 
 * ``"block.name"`` or ``"block.name[i]"`` -- any entry of the parameter vector
-  (:attr:`workbench.closed_loop.ClosedLoop.param_layout`, e.g. ``plant.theta[0]``,
+  (:attr:`workbench.loop.closed_loop.ClosedLoop.param_layout`, e.g. ``plant.theta[0]``,
   ``controller.gamma_eta``, ``disturbance.amplitude[2]``);
 * ``"initial.q[i]"``, ``"initial.qd[i]"``, ``"initial.<state>[i]"`` (a component state, e.g.
   ``initial.ahat``) and ``"initial.<obs>_offset[i]"`` (an observer state's offset from the plant);
 * ``"sampling.rate"``, ``"sampling.delay"``, ``"sensor.noise_std"``, ``"sensor.encoder_counts"``, ...
-  (:data:`workbench.sampled.SETTING_TARGETS`) -- the settings of a sampled-data run
-  (:mod:`workbench.sampled`): with one of them varied (or a design with ``[sampling]``,
+  (:data:`workbench.sim.sampled.SETTING_TARGETS`) -- the settings of a sampled-data run
+  (:mod:`workbench.sim.sampled`): with one of them varied (or a design with ``[sampling]``,
   ``[sensor]`` or ``[actuator]``) every run is a sampled-data run, whose ``status`` is
   ``"ok"`` or ``"diverged at t = ..."``;
 * ``"nominal.masses[i]"`` -- the nominal body masses. This changes the *model* (controller and
@@ -49,9 +49,9 @@ import numpy as np
 from ..errors import WorkbenchError
 from ..loop.checks import check_nominal_mass_matrix
 from .sampled import runner_for as sampled_runner_for
-from .signals import SKIP_SUMMARY_KEYS, flatten_summary
+from .signals import SKIP_SUMMARY_KEYS
 from .sweep_plan import (SETTING_KEYS, Distribution, Plan, as_design, normal, parse_distribution, parse_name, run_table,
-                         sweep_targets, uniform)
+                         uniform)
 from .sweep_result import INTERRUPTED, SweepResult, result_table, write_outputs
 from .sweep_runner import Runner, metric_value, runner_for
 from .sweep_workers import StopOnSigint, connect, nominal_robot, run_dask, run_local, run_serial
@@ -60,11 +60,6 @@ __all__ = [
     "Distribution", "uniform", "normal", "parse_distribution", "parse_name", "Runner", "runner_for", "SweepResult",
     "sweep", "sweep_command", "metric_value", "MAX_NOMINAL_GROUPS", "SKIP_SUMMARY_KEYS",
 ]
-
-#: Names of this module before it was split (their code is in sweep_plan.py, sweep_runner.py,
-#: sweep_workers.py, sweep_result.py and signals.py), importable from here as before.
-__all__ += ["INTERRUPTED", "SETTING_KEYS", "Plan", "as_design", "sweep_targets", "run_table", "flatten_summary",
-            "write_outputs", "result_table", "connect"]
 
 #: Largest number of distinct nominal-mass vectors in one sweep (one compile each).
 MAX_NOMINAL_GROUPS = 16
@@ -99,7 +94,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
         ``"key[i]"`` or ``"key"`` (largest ``|key[i]|``) ranking the worst runs.
     plant, mujoco : optional
         ``plant="mujoco"`` (and its options): every run on MuJoCo's physics
-        (:mod:`workbench.mujoco_plant`, a sampled-data run), over the design's ``plant`` and ``mujoco``.
+        (:mod:`workbench.sim.mujoco_plant`, a sampled-data run), over the design's ``plant`` and ``mujoco``.
 
     Returns
     -------
@@ -135,7 +130,7 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     status = [INTERRUPTED] * runs
     rows = [dict() for _ in range(runs)]
     work = []  # (gid, design, runner, idx, P, X0)
-    # sampled-data runs (workbench.sampled) when a setting is varied or the design has sampled-data tables
+    # sampled-data runs (workbench.sim.sampled) when a setting is varied or the design has sampled-data tables
     sampled = any(c.split("[", 1)[0] in SETTING_KEYS for c in columns) or any(
         getattr(design, k, None) is not None for k in ("sampling", "sensor", "actuator")) or design.plant == "mujoco"
     for gid, (nom, idx) in enumerate(groups.items()):
@@ -275,7 +270,7 @@ def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, 
 def _build_command():
     import click
 
-    from ..errors import atomic_output_dir
+    from ..io.output import atomic_output_dir
 
     @click.command("sweep")
     @click.option("--scenario", required=True, help="Scenario name or TOML file (or a design file .py).")
@@ -321,7 +316,7 @@ sweep_command = _build_command()
 
 
 
-# ``workbench.sweep`` is both this module and the function ``wb.sweep``: importing the module
+# ``workbench.sim.sweep`` is both this module and the function ``wb.sweep``: importing the module
 # replaces the package attribute, so the module itself is callable as :func:`sweep`.
 class _CallableModule(type(sys)):
     def __call__(self, scenario_or_design, **kwargs):

@@ -268,7 +268,7 @@ class Plan:
             block, name, i = parse_name(c)
             self.cols.append((targets[f"{block}.{name}"], i))
         self.sampled = None
-        if sampled:  # settings appended to p (workbench.sampled.SampledRunner), NaN where not varied
+        if sampled:  # settings appended to p (workbench.sim.sampled.SampledRunner), NaN where not varied
             from .sampled_settings import setting_layout
 
             self.sampled, k = {}, self.cl.np

@@ -24,7 +24,7 @@ def metric_value(row, metric):
 def runner_for(design, backend="auto"):
     """The :class:`Runner` of ``design``, cached on its closed loop (per horizon, grid and solver)."""
     cl = design.closed_loop()
-    cache = cl.__dict__.setdefault("_sweep_runners", {})
+    cache = cl.cached("sweep_runners", dict)
     key = (design.horizon, design.grid_step, tuple(sorted(design.solver_options().items())), backend)
     r = cache.get(key)
     if r is None:
@@ -50,9 +50,7 @@ class Runner:
         if backend == "vm":
             self.rhs, self.backend = cl.rhs, "vm"
         else:
-            if getattr(cl, "_compiled", None) is None:
-                cl._compiled = rhs_backend(cl.rhs, cl.jac)
-            self.rhs, self.backend = cl._compiled
+            self.rhs, self.backend = cl.cached("compiled", lambda: rhs_backend(cl.rhs, cl.jac))
         self.grid0 = design.grid()
         self.solver = design.solver_options()
         self._integ = {}

@@ -10,7 +10,7 @@ with a derivative-free optimiser (``scipy.optimize.minimize``, Nelder-Mead with 
 Powell), or with IPOPT on gradients from CVODES forward sensitivities (``method="ipopt"``, see
 :func:`_ipopt_search`), started from the worst samples of a sweep (:func:`workbench.sim.sweep.sweep`)
 and the box centre. The worst point is then **re-simulated directly** with
-:func:`workbench.simulation.simulate_design` (fresh integrators, the full signal path) and
+:func:`workbench.sim.simulation.simulate_design` (fresh integrators, the full signal path) and
 that value is what is reported. With a claimed ``bound`` (``m <= bound over the box``) the
 verdict is ``fails`` when the re-simulated worst value exceeds it (the point is the
 counterexample), otherwise ``holds`` -- evidence from sampling plus optimisation, not a proof.
@@ -39,7 +39,7 @@ class WorstCase:
     point : dict
         The worst point found ``{"block.name[i]": value}``.
     value : float
-        The metric at ``point``, re-simulated with :func:`workbench.simulation.simulate_design`.
+        The metric at ``point``, re-simulated with :func:`workbench.sim.simulation.simulate_design`.
     bound : float or None
     verdict : str
         ``"fails"`` (value > bound), ``"holds"`` (no point above the bound found) or ``"worst"`` (no bound).
@@ -135,7 +135,7 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
         A metric column of a sweep (``"peak_abs_tau[0]"``) or its base name (the largest ``|.[i]|``).
     bound : float, optional
         The claimed bound ``metric <= bound``.
-    start : workbench.sweep.SweepResult, optional
+    start : workbench.sim.sweep.SweepResult, optional
         Start from its worst rows (those inside the box).
     starts : int
         Number of optimiser starts.
@@ -262,7 +262,7 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
                 "evaluations": len(evals) + len(failures), "budget": budget, "starts": runs, "seed": seed,
                 "search_value": best_v, "resimulated_value": value_re, "failures": failures[:5],
                 "wall_s": time.perf_counter() - t0,
-                "note": "the value is re-simulated with workbench.simulation.simulate_design at the point"}
+                "note": "the value is re-simulated with workbench.sim.simulation.simulate_design at the point"}
     return WorstCase(metric, B, point, float(value_re), bound, verdict, evidence, t, tau, e, status)
 
 
