@@ -6,7 +6,7 @@ Two measurements, written to ``<out_dir>/sync.json``:
    per arm, all-to-all coupling ``K_ij = 0.5 I``) for ``p = 3, 6, 12, 24, 48``: wall time of
    the CVODES integration (CasADi VM right-hand side; the build of the SX graph is timed
    separately), steps, right-hand-side operation count. The loop of (6.20) is solved with
-   its structure (:func:`workbench.sync.solve_structured`: ``p`` solves of ``n x n`` plus a
+   its structure (``solve_structured`` of ``derivations/khan2015/sync.py``: ``p`` solves of ``n x n`` plus a
    capacitance solve), and CVODES's Newton uses the block-diagonal Jacobian
    (``jacobian="block"``, ``O(p)``); the exact Jacobian (``jacobian="exact"``, dense through
    the all-to-all coupling: ``O(p^2)`` entries and an ``O(p^3)`` factorisation) is timed for
@@ -153,7 +153,9 @@ def _controller_inputs(robot, p, rng):
 
 def run(out_dir=RESULTS):
     import workbench as wb
-    from workbench import sync
+    from workbench.io.files import load_module, project_root
+
+    sync = load_module(project_root() / "derivations" / "khan2015" / "sync.py")  # the study's module (never in workbench/)
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

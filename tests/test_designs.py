@@ -85,6 +85,54 @@ def test_simulate_design_returns_named_signals():
         wb.simulate(d, controller={"K": 3.0})
 
 
+def test_cache_api_of_closed_loop_and_design():
+    """``ClosedLoop.cached`` / ``Design.cached`` build once and hand back the same object until
+    ``clear_cache``; ``with_changes(keep_closed_loop=True)`` shares the built closed loop (and its
+    cache) only for changes the closed loop is not built from; a horizon override of
+    ``wb.simulate`` reuses the design's closed loop."""
+    d = wb.Design("thesis-arm", wb.controllers.pd_gravity(Kp=40.0, Kd=8.0), horizon=1.0)
+    cl = d.closed_loop()
+    calls = []
+
+    def build():
+        calls.append(1)
+        return object()
+
+    a = cl.cached("test-key", build)
+    assert cl.cached("test-key", build) is a and len(calls) == 1
+    assert cl.cached("other", dict) is cl.cached("other", dict)
+    cl.clear_cache("test-key")
+    assert cl.cached("test-key", build) is not a and len(calls) == 2
+    assert cl.cached("other", dict) is not None
+    cl.clear_cache()
+    assert cl.cached("other", list) == [] and len(calls) == 2
+
+    v = d.cached("test-key", build)
+    assert d.cached("test-key", build) is v and len(calls) == 3
+    e = d.with_changes(keep_closed_loop=True, horizon=0.5, params={"controller": {"Kp": 30.0}})
+    assert e.closed_loop() is cl and e.horizon == 0.5
+    assert e.cached("test-key", build) is not v  # the copy's own cache starts empty
+    assert d.with_changes(horizon=0.5).closed_loop() is not cl  # without keep_closed_loop: built anew
+    for change in ({"uncertainty": 0.1}, {"controller": wb.controllers.pd_gravity(Kp=1.0)}, {"payload": 0.5}):
+        with pytest.raises(wb.WorkbenchError, match="keep_closed_loop=True.*cannot change"):
+            d.with_changes(keep_closed_loop=True, **change)
+    import dataclasses
+
+    from workbench.loop.designs import CLOSED_LOOP_FIELDS
+
+    assert set(CLOSED_LOOP_FIELDS) <= {f.name for f in dataclasses.fields(d)}
+    d.clear_cache("test-key")
+    assert d.closed_loop() is cl and d.cached("test-key", build) is not v
+    d.clear_cache()
+    assert d.closed_loop() is not cl  # rebuilt
+
+    # the simulation reuses the closed loop for a horizon override, and its compiled right-hand side once
+    cl2 = d.closed_loop()
+    r = wb.simulate(d, horizon=0.2, backend="vm")
+    assert r.closed_loop is cl2
+    assert len(cl2.cached("mass_checked", set)) == 1  # the mass check of this run, on the shared closed loop
+
+
 def test_stateful_controller_integral_state():
     """A PID with an integral state z = int e dt: z(t) against the trapezoid rule of e."""
 

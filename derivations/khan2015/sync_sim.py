@@ -2,13 +2,13 @@
 
 A sync scenario (``derivations/khan2015/scenarios/ch6-*.toml``) has the top-level keys
 ``kind = "sync"``, ``title``, ``description``, ``robot``, ``arms`` (p), ``loop``
-(``"exact" | "estimated"``, :mod:`workbench.sync`), ``observer_form`` (``"6.50" | "5.29"``),
+(``"exact" | "estimated"``, ``sync.py``), ``observer_form`` (``"6.50" | "5.29"``),
 ``jacobian`` (``"block" | "exact"``, what CVODES's Newton uses), ``newton`` (loop
 iterations), ``horizon``, ``grid_step`` and the tables ``[coupling]`` (``kind``, ``gain`` or
-``table``, :func:`workbench.sync.coupling_table`), ``[initial]`` (``q``, ``qd`` of every arm,
+``table``, ``sync.coupling_table``), ``[initial]`` (``q``, ``qd`` of every arm,
 ``q1``: the first joint's initial angle per arm, ``x1hat_offset``, ``x2hat_offset``,
 ``ahat``, ``etahat``, ``Thetahat``), ``[controller]``, ``[observer_gains]``, ``[force]``,
-``[reference]``, ``[plant]`` (blocks of :func:`workbench.sync.build_sync_loop`) and
+``[reference]``, ``[plant]`` (blocks of ``sync.build_sync_loop``) and
 ``[solver]`` (``abstol``, ``reltol``, ``max_num_steps``).
 
 ``q1`` with fewer entries than arms is spread evenly: arm ``i`` of ``p`` starts at

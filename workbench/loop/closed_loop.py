@@ -104,8 +104,9 @@ class ClosedLoop(ParameterVector):
 
         Examples
         --------
-        >>> steps = cl.cached("sampled_steps", dict)            # doctest: +SKIP
-        >>> rhs = cl.cached("compiled", lambda: rhs_backend(cl.rhs, cl.jac))  # doctest: +SKIP
+        One value, ``cl.cached("compiled", lambda: rhs_backend(cl.rhs, cl.jac))``, or a container
+        filled per sub-key: ``steps = cl.cached("sampled_steps", dict)``, then
+        ``steps.setdefault((method, substeps), ...)``.
         """
         if key not in self._cache:
             self._cache[key] = build()

@@ -223,7 +223,8 @@ class Design:
             Hand this design's closed loop (built now if it was not), with what is cached on
             it, to the copy instead of building another. Only for changes of fields the closed
             loop is not built from (``horizon``, ``grid_step``, ``q0``, ``params``, ``solver``,
-            ...); a change of one of :data:`CLOSED_LOOP_FIELDS` is refused.
+            ...); a change of one of
+            :data:`workbench.loop.designs.CLOSED_LOOP_FIELDS` is refused.
         **kw
             The fields to replace.
 
