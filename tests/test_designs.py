@@ -22,7 +22,7 @@ from click.testing import CliRunner
 
 import workbench as wb
 from workbench.cli import cli
-from workbench.closed_loop import build_closed_loop
+from workbench.loop.closed_loop import build_closed_loop
 
 SEED = 20261215
 DATA = Path(__file__).parent / "data"
@@ -83,6 +83,54 @@ def test_simulate_design_returns_named_signals():
         wb.simulate(d, controller={"Kp": "3"})
     with pytest.raises(wb.WorkbenchError, match="unknown parameter 'controller.K'"):
         wb.simulate(d, controller={"K": 3.0})
+
+
+def test_cache_api_of_closed_loop_and_design():
+    """``ClosedLoop.cached`` / ``Design.cached`` build once and hand back the same object until
+    ``clear_cache``; ``with_changes(keep_closed_loop=True)`` shares the built closed loop (and its
+    cache) only for changes the closed loop is not built from; a horizon override of
+    ``wb.simulate`` reuses the design's closed loop."""
+    d = wb.Design("thesis-arm", wb.controllers.pd_gravity(Kp=40.0, Kd=8.0), horizon=1.0)
+    cl = d.closed_loop()
+    calls = []
+
+    def build():
+        calls.append(1)
+        return object()
+
+    a = cl.cached("test-key", build)
+    assert cl.cached("test-key", build) is a and len(calls) == 1
+    assert cl.cached("other", dict) is cl.cached("other", dict)
+    cl.clear_cache("test-key")
+    assert cl.cached("test-key", build) is not a and len(calls) == 2
+    assert cl.cached("other", dict) is not None
+    cl.clear_cache()
+    assert cl.cached("other", list) == [] and len(calls) == 2
+
+    v = d.cached("test-key", build)
+    assert d.cached("test-key", build) is v and len(calls) == 3
+    e = d.with_changes(keep_closed_loop=True, horizon=0.5, params={"controller": {"Kp": 30.0}})
+    assert e.closed_loop() is cl and e.horizon == 0.5
+    assert e.cached("test-key", build) is not v  # the copy's own cache starts empty
+    assert d.with_changes(horizon=0.5).closed_loop() is not cl  # without keep_closed_loop: built anew
+    for change in ({"uncertainty": 0.1}, {"controller": wb.controllers.pd_gravity(Kp=1.0)}, {"payload": 0.5}):
+        with pytest.raises(wb.WorkbenchError, match="keep_closed_loop=True.*cannot change"):
+            d.with_changes(keep_closed_loop=True, **change)
+    import dataclasses
+
+    from workbench.loop.designs import CLOSED_LOOP_FIELDS
+
+    assert set(CLOSED_LOOP_FIELDS) <= {f.name for f in dataclasses.fields(d)}
+    d.clear_cache("test-key")
+    assert d.closed_loop() is cl and d.cached("test-key", build) is not v
+    d.clear_cache()
+    assert d.closed_loop() is not cl  # rebuilt
+
+    # the simulation reuses the closed loop for a horizon override, and its compiled right-hand side once
+    cl2 = d.closed_loop()
+    r = wb.simulate(d, horizon=0.2, backend="vm")
+    assert r.closed_loop is cl2
+    assert len(cl2.cached("mass_checked", set)) == 1  # the mass check of this run, on the shared closed loop
 
 
 def test_stateful_controller_integral_state():
@@ -204,8 +252,8 @@ def test_scenario_by_kind_with_broadcast_nominal_and_payload(tmp_path):
         '[reference]\nkind = "sinusoid"\namplitude = 0.2\n[plant]\ntheta = 0.1\npayload = 0.5\n'
         '[nominal]\nmasses = [3.7, 8.4, 2.3, 1.2, 1.2, 0.2]\n'
     )
-    from workbench import scenarios as scn
-    from workbench.designs import design_from_scenario
+    from workbench.loop import scenarios as scn
+    from workbench.loop.designs import design_from_scenario
 
     d = design_from_scenario(scn.validate(scn.load_scenario(f)))
     cl, p = d.closed_loop(), d.parameter_values()
@@ -442,9 +490,9 @@ def test_initial_scalars_broadcast():
 
 def test_thesis_scenario_moved_to_ur5_by_scalars():
     """derivations/examples/ur5_thesis_controller.toml: extends a study scenario by a relative path."""
-    from workbench import scenarios as scn
-    from workbench.designs import design_from_scenario
-    from workbench.files import project_root
+    from workbench.loop import scenarios as scn
+    from workbench.loop.designs import design_from_scenario
+    from workbench.io.files import project_root
 
     sc = scn.validate(scn.load_scenario(project_root() / "derivations" / "examples" / "ur5_thesis_controller.toml"))
     d = design_from_scenario(sc)

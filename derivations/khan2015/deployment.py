@@ -6,7 +6,7 @@ with the gains (5.40), and the workbench's own position-only HGO -- on the case-
 
 * the largest stable period per step method (``euler``, ``rk4``, ``zoh``) of the observer
   and of the sampled-data loop, and the noise gain at each rate
-  (:func:`workbench.rates.rate_limits`, over the scenario's whole horizon);
+  (:func:`workbench.analysis.rates.rate_limits`, over the scenario's whole horizon);
 * sampled-data runs (:func:`workbench.simulate` with ``sampling=``/``sensor=``) at
   :data:`RATES` with the step method :data:`METHOD`, with 17-bit encoders and with small
   seeded position noise, over :data:`HORIZON` s, against the continuous run over the same
@@ -125,7 +125,7 @@ def _limits(d, rates, samples):
 
     rate_limits is called at the first rate; at a further rate only when its period is within
     the observer's stable period for the method (beyond it the discrete observer is unstable and
-    the noise gain is inf by definition: :mod:`workbench.rates`).
+    the noise gain is inf by definition: :mod:`workbench.analysis.rates`).
     """
     first = d.rate_limits(rate=rates[0], samples=samples)
     gains = {rates[0]: (first["noise_gain"] or {}).get(METHOD)}
@@ -190,7 +190,7 @@ def study(quick=False):
 
 def mujoco_comparison(d, cont, sampled, rate, sensor):
     """The sampled run ``sampled`` (at ``rate`` with ``sensor``) repeated on MuJoCo's physics
-    (:mod:`workbench.mujoco_plant`, default options), against it and the continuous run ``cont``:
+    (:mod:`workbench.sim.mujoco_plant`, default options), against it and the continuous run ``cont``:
     ``{"status", "max_abs_q_difference": {"sampled", "continuous"}, "peak_abs_tau": {...}}``, or
     ``{"refused": [messages]}`` when the run is refused (the refusal, then the robot's own
     :func:`workbench.mujoco_check` result or refusal)."""

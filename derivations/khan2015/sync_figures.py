@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.sim.simulation import json_default as _json_default, pyplot as _plt
+from workbench.sim.figures import pyplot as _plt
+from workbench.sim.results import json_default as _json_default
 
 __all__ = ["write", "sync_figures", "loop_comparison_figure", "animate"]
 

@@ -2,7 +2,7 @@
 
 A sync scenario (``derivations/khan2015/scenarios/ch6-*.toml``) has the top-level keys
 ``kind = "sync"``, ``title``, ``description``, ``robot``, ``arms`` (p), ``loop``
-(``"exact" | "estimated"``, :mod:`workbench.sync`), ``observer_form`` (``"6.50" | "5.29"``),
+(``"exact" | "estimated"``, ``sync.py``), ``observer_form`` (``"6.50" | "5.29"``),
 ``jacobian`` (``"block" | "exact"``, what CVODES's Newton uses), ``newton`` (loop
 iterations), ``horizon``, ``grid_step`` and the tables ``[coupling]`` (``kind``, ``gain`` or
 ``table``, :func:`workbench.loop.coupling.coupling_table`), ``[initial]`` (``q``, ``qd`` of every arm,

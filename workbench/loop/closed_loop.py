@@ -68,6 +68,12 @@ class ClosedLoop(ParameterVector):
         (:meth:`block_vector`); the Function :attr:`rhs` calls (None without a disturbance).
     state_layout, param_layout : list of (str, int)
     p0 : numpy.ndarray
+
+    Notes
+    -----
+    What is built from a closed loop (compiled C, integrators, maps, rate limits) is cached on it
+    with :meth:`cached` and dropped with :meth:`clear_cache`; the modules that build them name
+    their keys (``"compiled"``, ``"sampled_steps"``, ...).
     """
 
     robot: object
@@ -84,6 +90,47 @@ class ClosedLoop(ParameterVector):
     blocks: dict = field(default_factory=dict)
     saturation: bool = False
     disturbance_fn: object = None
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def cached(self, key, build):
+        """The value cached under ``key`` on this closed loop, built by ``build()`` on first use.
+
+        Parameters
+        ----------
+        key : hashable
+            The cache entry, e.g. ``"compiled"``; a module names its own keys.
+        build : callable
+            Called without arguments when ``key`` is not cached yet; its result is cached
+            (``dict`` or ``set`` give a container that the caller fills per sub-key).
+
+        Returns
+        -------
+        object
+            The cached value (the same object on every call until :meth:`clear_cache`).
+
+        Examples
+        --------
+        One value, ``cl.cached("compiled", lambda: rhs_backend(cl.rhs, cl.jac))``, or a container
+        filled per sub-key: ``steps = cl.cached("sampled_steps", dict)``, then
+        ``steps.setdefault((method, substeps), ...)``.
+        """
+        if key not in self._cache:
+            self._cache[key] = build()
+        return self._cache[key]
+
+    def clear_cache(self, *keys):
+        """Drop the cached values of ``keys`` (all of them without ``keys``); they are rebuilt on
+        next use. Keys that are not cached are ignored.
+
+        Parameters
+        ----------
+        *keys : hashable
+            The entries to drop, as given to :meth:`cached`.
+        """
+        if not keys:
+            self._cache.clear()
+        for k in keys:
+            self._cache.pop(k, None)
 
     def controller_on(self, model):
         """The controller alone, as :attr:`controller_fn`, with its law evaluated on ``model``
@@ -269,7 +316,7 @@ def _reference_terms(rc, robot, t, p_parts, z_parts):
         qr = _column(comp, "qr", out, n)
         qrd = ca.jacobian(qr, t)
         qrdd = ca.jacobian(qrd, t)
-    return qr, qrd, qrdd, ctx._records
+    return qr, qrd, qrdd, ctx.records
 
 
 def build_closed_loop(robot, controller, *, observer=None, reference=None, disturbance=None, saturation=False,
@@ -403,7 +450,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
             raise WorkbenchError(f"controller {controller.name!r} has no states: its law must return tau only")
         tau_c = _column(controller, "tau", out, n)
         zc_dot = T(0, 1)
-    records.update(cctx._records)
+    records.update(cctx.records)
 
     if saturation:
         umax = ps["saturation.u_max"]
@@ -431,7 +478,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
 
     if "observer" in comps:
         zo_dot = _state_dot(observer, oc, _call(oc, octx, pparts("observer"), zparts("observer")), zparts("observer"))
-        records.update(octx._records)
+        records.update(octx.records)
     else:
         zo_dot = T(0, 1)
 
@@ -504,7 +551,7 @@ def _controller_function(robot, controller, cc, blocks, model=None):
         ins, names, outs, onames = ins + [p], names + ["p"], [tau], ["tau"]
     for nm, v in getattr(model, "bound_inputs", []):
         ins, names = ins + [v], names + [nm]
-    for r, e in ctx._records.items():
+    for r, e in ctx.records.items():
         outs.append(e)
         onames.append(r)
     return ca.Function("controller", ins, outs, names, onames)
@@ -532,8 +579,8 @@ def _disturbance_function(robot, disturbance, dc, blocks, T=ca.SX):
         if F.shape not in ((3, 1), (6, 1)):
             raise WorkbenchError(f"disturbance {disturbance.name!r}: a tip force has shape (3, 1) or a wrench (6, 1), got {F.shape}")
         tau_ext = ca.mtimes(robot.symbolic().J(q)[0 : F.shape[0], :].T, F)
-    names = list(ctx._records)
-    outs = [T(tau_ext), T(F)] + [T(ctx._records[r]) for r in names]
+    names = list(ctx.records)
+    outs = [T(tau_ext), T(F)] + [T(ctx.records[r]) for r in names]
     fn = ca.Function("disturbance", [t, q, qd, p], outs, ["t", "q", "qd", "p"],
                      ["tau_ext", "fext"] + [f"record_{i}" for i in range(len(names))])
     return fn, names

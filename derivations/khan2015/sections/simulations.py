@@ -17,7 +17,8 @@ def simulations_section(quick=False, progress=None):
     import tempfile
 
     from workbench.loop.scenarios import list_scenarios
-    from workbench.sim.simulation import comparison_figures, run_figures, run_scenario
+    from workbench.sim.figures import comparison_figures, run_figures
+    from workbench.sim.simulation import run_scenario
 
     s = Section(
         "simulations",
