@@ -16,6 +16,8 @@ The pipeline, one subpackage per step (URDF to report, or to a deployed step)::
                  (`workbench codegen`)
     sim/         CVODES on the generated C, sampled-data runs, MuJoCo as a plant, sweeps,
                  worst case (`workbench simulate`, `workbench sweep`)
+    ident/       identification: excitation design, identification from logs (`workbench excite`,
+                 `workbench identify`)
     report/      study and design reports, a robot's derivation, notebook displays
                  (`workbench report`, `workbench derive`)
     cli/         the command line; `workbench bench`
@@ -62,6 +64,27 @@ def mujoco_check(robot, **kwargs):
     return _check(robot, **kwargs)
 
 
+def excitation(robot, harmonics=5, base_frequency=0.1, periods=1, limits=None, seed=0, **kwargs):
+    """Design an excitation trajectory; see :func:`workbench.ident.excite.excitation`."""
+    from .ident.excite import excitation as _ex
+
+    return _ex(robot, harmonics, base_frequency, periods, limits, seed, **kwargs)
+
+
+def identify(robot, data, validate=None, **kwargs):
+    """Identify a robot's parameters from logs; see :func:`workbench.ident.identify.identify`."""
+    from .ident.identify import identify as _id
+
+    return _id(robot, data, validate, **kwargs)
+
+
+def log(res, path):
+    """Write a simulation's samples as an identification log; see :func:`workbench.ident.data.log`."""
+    from .ident.data import log as _log
+
+    return _log(res, path)
+
+
 def __getattr__(name):
     """Lazy ``workbench.sweep``: the module :mod:`workbench.sweep`, callable as
     ``wb.sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client=None)``
@@ -77,5 +100,6 @@ __all__ = [
     "WorkbenchError", "Robot", "load_robot", "known_robots", "register_robot", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
     "controllers", "observers", "references", "disturbances", "DiscreteController", "mujoco_check",
+    "excitation", "identify", "log",
 ]
 __version__ = "0.1.0"

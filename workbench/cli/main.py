@@ -28,6 +28,8 @@ COMMANDS = {
     "report": "workbench.report.command:report_command",
     "bench": "workbench.cli.bench:bench_command",
     "sweep": "workbench.sim.sweep:sweep_command",
+    "excite": "workbench.ident.excite:excite_command",
+    "identify": "workbench.ident.identify:identify_command",
 }
 
 

@@ -1,0 +1,45 @@
+"""Identification of the robot the user has: excitation design, identification from logs.
+
+    columns.py     the identification regressor: the model's rigid-body regressor plus
+                   drive-term columns (armature, viscous, Coulomb, offset); base parameters
+    fourier.py     finite Fourier series trajectories
+    excite.py      excitation design (``wb.excitation``, ``workbench excite``)
+    data.py        logs: reading and checking, filtering, derivatives, decimation (``wb.log``)
+    estimate.py    OLS, WLS and an autocorrelation-corrected covariance; confidence regions
+    consistent.py  the physically consistent fit (pseudo-inertia PSD) and the identified URDF
+    identify.py    ``wb.identify`` and its result; ``workbench identify``
+
+The drive terms are not in the workbench's model (``M``, ``h``, the plant, the C code): they
+exist here only.
+"""
+from __future__ import annotations
+
+__all__ = ["excitation", "random_excitation", "identify", "log"]
+
+
+def excitation(*args, **kwargs):
+    """Design an excitation trajectory; see :func:`workbench.ident.excite.excitation`."""
+    from .excite import excitation as _ex
+
+    return _ex(*args, **kwargs)
+
+
+def random_excitation(*args, **kwargs):
+    """A random Fourier trajectory; see :func:`workbench.ident.excite.random_excitation`."""
+    from .excite import random_excitation as _ex
+
+    return _ex(*args, **kwargs)
+
+
+def identify(*args, **kwargs):
+    """Identify a robot's parameters from logs; see :func:`workbench.ident.identify.identify`."""
+    from .identify import identify as _id
+
+    return _id(*args, **kwargs)
+
+
+def log(*args, **kwargs):
+    """Write a simulation's samples as an identification log; see :func:`workbench.ident.data.log`."""
+    from .data import log as _log
+
+    return _log(*args, **kwargs)
