@@ -89,7 +89,7 @@ def __getattr__(name):
     """Lazy ``workbench.sweep``: the module :mod:`workbench.sweep`, callable as
     ``wb.sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client=None)``
     (and holding ``wb.sweep.uniform``, ``wb.sweep.normal``, ...). Imported on first use."""
-    if name in ("sweep", "worst_case") or name in _compat.MOVED:
+    if name in ("sweep", "worst_case", "ident") or name in _compat.MOVED:
         import importlib
 
         return importlib.import_module(f"workbench.{name}")

@@ -1,0 +1,194 @@
+r"""Least squares on the base parameters, and standard deviations that hold up.
+
+With the stacked base regressor ``W`` (rows: one per sample and joint) and torque ``y``:
+
+1. **OLS**: :math:`\hat\beta_0 = \arg\min \lVert W\beta - y\rVert^2`;
+2. **WLS**: every joint's rows are divided by that joint's residual standard deviation
+   :math:`\hat\sigma_j` of the OLS fit (joints have different noise and units), and the
+   weighted problem is solved again (Gautier & Poignet 2001);
+3. **covariance**. The textbook :math:`\hat\sigma^2 (W^T W)^{-1}` assumes independent residuals.
+   Filtered, decimated data and model mismatch (friction that is not ``sign(qd)``, unmodelled
+   flexibility) make neighbouring residuals correlated, and those intervals too narrow (the
+   naive 95 % intervals cover the truth for about 75 % of the parameters). The covariance used
+   instead is the heteroskedasticity- and autocorrelation-consistent (HAC, Newey & West 1987)
+   sandwich
+
+   .. math::
+
+       \Sigma = (W^T W)^{-1} \Big(\sum_{|l| \le L} w_l \sum_i g_i g_{i+l}^T\Big) (W^T W)^{-1},
+       \qquad g_i = \sum_{j} w_{ij} e_{ij},\qquad w_l = 1 - \frac{|l|}{L + 1},
+
+   over the weighted rows, with ``g_i`` the score of sample ``i`` (its rows' regressor times their
+   residuals) and the Bartlett weights ``w_l``. The bandwidth ``L`` is the larger of Newey and
+   West's rule :math:`\lfloor 4 (N/100)^{2/9} \rfloor` and twice the lag at which the residuals'
+   autocorrelation (mean over joints) first falls below :data:`ACF_CUTOFF`; the result is
+   scaled by :math:`N/(N - p)` (small-sample correction). Both covariances are reported
+   (``"std"``: HAC, ``"std_naive"``: the textbook one).
+
+:class:`Region` is the confidence ellipsoid
+:math:`(\beta - c)^T \Sigma^{-1} (\beta - c) \le \chi^2_p(\text{level})`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import WorkbenchError
+
+__all__ = ["ACF_CUTOFF", "Fit", "wls", "hac_covariance", "Region"]
+
+#: Autocorrelation below which residuals count as uncorrelated (bandwidth choice).
+ACF_CUTOFF = 0.1
+
+
+@dataclass
+class Fit:
+    """A weighted least-squares fit.
+
+    Attributes
+    ----------
+    beta : ndarray (p)
+    cov : ndarray (p x p)
+        HAC covariance (module docstring).
+    cov_naive : ndarray (p x p)
+    sigma : ndarray (n)
+        Per-joint residual standard deviation of the OLS fit (the weights).
+    ols : ndarray (p)
+    bandwidth : int
+    rows : int
+    """
+
+    beta: np.ndarray
+    cov: np.ndarray
+    cov_naive: np.ndarray
+    sigma: np.ndarray
+    ols: np.ndarray
+    bandwidth: int
+    rows: int
+
+    @property
+    def std(self):
+        return np.sqrt(np.diag(self.cov))
+
+    @property
+    def std_naive(self):
+        return np.sqrt(np.diag(self.cov_naive))
+
+
+def _autocorrelation_lag(E, cutoff=ACF_CUTOFF, max_lag=None):
+    """First lag where the mean (over columns) autocorrelation of ``E`` (N x n) falls below ``cutoff``."""
+    N = E.shape[0]
+    max_lag = max_lag or max(1, N // 4)
+    E = E - E.mean(axis=0)
+    var = np.sum(E * E, axis=0)
+    var[var == 0] = 1.0
+    for lag in range(1, max_lag):
+        r = np.mean(np.sum(E[lag:] * E[:-lag], axis=0) / var)
+        if r < cutoff:
+            return lag
+    return max_lag
+
+
+def hac_covariance(Wt, Et, bandwidth):
+    """HAC sandwich covariance from per-sample blocks: ``Wt`` (N x n x p) weighted rows, ``Et`` (N x n) residuals."""
+    N, _, p = Wt.shape
+    Winv = np.linalg.pinv(np.einsum("ijk,ijl->kl", Wt, Wt))
+    g = np.einsum("ijk,ij->ik", Wt, Et)  # N x p scores
+    S = g.T @ g
+    for lag in range(1, bandwidth + 1):
+        G = g[lag:].T @ g[:-lag]
+        S += (1 - lag / (bandwidth + 1)) * (G + G.T)
+    return Winv @ S @ Winv * N / max(N - p, 1)
+
+
+def jackknife_covariance(Wt, yt, mask, blocks):
+    """Delete-a-block jackknife covariance of the weighted LS estimate over ``blocks`` contiguous blocks of samples."""
+    N = Wt.shape[0]
+    edges = np.linspace(0, N, blocks + 1).astype(int)
+    est = []
+    for b in range(blocks):
+        keep = mask.copy()
+        keep[edges[b]:edges[b + 1]] = False
+        est.append(np.linalg.lstsq(Wt[keep], yt[keep], rcond=None)[0])
+    est = np.asarray(est)
+    d = est - est.mean(axis=0)
+    return (blocks - 1) / blocks * d.T @ d
+
+
+def wls(W, y, mask=None, blocks=None):
+    """OLS, then WLS with per-joint weights and its HAC covariance (module docstring).
+
+    Parameters
+    ----------
+    W : ndarray, shape (N, n, p)
+        Base regressor per sample and joint.
+    y : ndarray, shape (N, n)
+    mask : ndarray of bool, shape (N, n), optional
+        Rows to use (others are left out, e.g. samples too slow for the Coulomb model).
+    """
+    N, n, p = W.shape
+    mask = np.ones((N, n), bool) if mask is None else mask
+    A, b = W[mask], y[mask]
+    if A.shape[0] <= p:
+        raise WorkbenchError(f"identification: {A.shape[0]} usable rows for {p} base parameters")
+    ols = np.linalg.lstsq(A, b, rcond=None)[0]
+    E = np.where(mask, y - W @ ols, 0.0)
+    cnt = mask.sum(axis=0)
+    sigma = np.sqrt(np.sum(E ** 2, axis=0) / np.maximum(cnt - p / n, 1))
+    sigma[sigma == 0] = 1.0
+    Wt = np.where(mask[:, :, None], W / sigma[None, :, None], 0.0)
+    yt = np.where(mask, y / sigma[None, :], 0.0)
+    beta = np.linalg.lstsq(Wt[mask], yt[mask], rcond=None)[0]
+    Et = np.where(mask, yt - Wt @ beta, 0.0)
+    dof = max(int(mask.sum()) - p, 1)
+    s2 = float(np.sum(Et ** 2)) / dof
+    F = np.einsum("ijk,ijl->kl", Wt, Wt)
+    cov_naive = s2 * np.linalg.pinv(F)
+    nw = int(np.floor(4 * (N / 100.0) ** (2.0 / 9.0)))
+    L = max(nw, 2 * _autocorrelation_lag(Et))
+    L = min(L, N // 2)
+    cov = hac_covariance(Wt, Et, L)
+    fit = Fit(beta, cov, cov_naive, sigma, ols, int(L), int(mask.sum()))
+    if blocks:
+        fit.cov_jackknife = jackknife_covariance(Wt, yt, mask, blocks)
+    return fit
+
+
+@dataclass
+class Region:
+    """A confidence region: the ellipsoid ``(x - centre)^T covariance^{-1} (x - centre) <= radius2``.
+
+    Attributes
+    ----------
+    centre : ndarray
+    covariance : ndarray
+    level : float
+        Probability content (e.g. 0.95).
+    names : list of str
+    """
+
+    centre: np.ndarray
+    covariance: np.ndarray
+    level: float
+    names: list
+
+    @property
+    def radius2(self):
+        """:math:`\\chi^2_p` quantile at :attr:`level`."""
+        from scipy.stats import chi2
+
+        return float(chi2.ppf(self.level, len(self.centre)))
+
+    def contains(self, x):
+        """Whether ``x`` lies in the ellipsoid."""
+        d = np.asarray(x, float) - self.centre
+        return bool(d @ np.linalg.solve(self.covariance, d) <= self.radius2)
+
+    def intervals(self):
+        """Per-parameter intervals ``(lo, hi)`` at :attr:`level` (each alone, normal quantile)."""
+        from scipy.stats import norm
+
+        z = float(norm.ppf(0.5 + self.level / 2))
+        s = np.sqrt(np.diag(self.covariance))
+        return np.column_stack([self.centre - z * s, self.centre + z * s])

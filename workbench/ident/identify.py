@@ -1,0 +1,280 @@
+r"""Identification from logs: ``wb.identify(robot, data, validate=None, ...)`` and ``workbench identify``.
+
+The steps, each documented where it is done:
+
+1. the log is read and checked, filtered, differentiated, trimmed and decimated
+   (:mod:`workbench.ident.data`);
+2. the identification regressor (rigid body plus drive terms, :mod:`workbench.ident.columns`)
+   at the kept samples, reduced to the base parameters (pivoted QR on seeded random states);
+3. **Coulomb friction at low speed.** A real joint's (and MuJoCo's ``frictionloss``) friction is
+   not ``sign(qd)`` near zero speed: it sticks, with any torque up to the friction level. As
+   practitioners do, the rows of joint ``k`` at samples with :math:`|\dot q_k| <`
+   ``coulomb_threshold`` (:data:`COULOMB_THRESHOLD`), or within ``coulomb_window`` periods of the
+   cutoff of such a sample (the low-passed torque smears the stiction into its neighbours), are
+   left out of the fit when Coulomb friction is identified; the prediction uses ``sign(qd)``
+   everywhere. (MuJoCo's ``frictionloss`` on a UR5 at 1 kHz was measured to be exactly
+   ``frictionloss * sign(qd)`` above 0.1 rad/s and up to twice off below 0.05 rad/s);
+4. the data must excite every base parameter: a parameter whose column of the column-scaled
+   regressor is (numerically) a combination of the others (:data:`EXCITATION_TOL` on the pivoted
+   QR's diagonal) is named in a one-line error, rather than fitted;
+5. OLS, WLS and the autocorrelation-corrected (HAC) covariance (:mod:`workbench.ident.estimate`);
+6. the physically consistent fit and the identified URDF (:mod:`workbench.ident.consistent`);
+7. with ``validate``: the identified model's prediction on the validation log (processed as the
+   data, not decimated) against the torque as logged, per joint: ``rmse`` and ``nrmse`` (over
+   that joint's logged torque RMS); ``"validation_filtered"`` compares with the logged torque
+   filtered alike.
+"""
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ..errors import WorkbenchError
+from . import data as logs
+from .columns import base_set, columns
+from .consistent import PRIOR, consistent_fit, identified_urdf
+from .estimate import Region, wls
+from .excite import condition_number
+
+__all__ = ["COULOMB_THRESHOLD", "EXCITATION_TOL", "Identification", "identify", "identify_command"]
+
+#: Speed (rad/s or m/s) below which a joint's rows are left out of a fit with Coulomb friction.
+COULOMB_THRESHOLD = 0.1
+#: Relative size of a pivoted QR diagonal entry of the column-scaled regressor below which a
+#: base parameter counts as not excited.
+EXCITATION_TOL = 1e-6
+
+
+def _clean(c):
+    return {k: round(v, 12) for k, v in c.items() if abs(v) > 1e-12}
+
+
+@dataclass
+class Identification:
+    """The result of :func:`identify`.
+
+    Attributes
+    ----------
+    robot_nominal : workbench.Robot
+        The robot as its URDF describes it.
+    columns, base
+        The regressor's columns and base set (:mod:`workbench.ident.columns`).
+    fit : workbench.ident.estimate.Fit
+        WLS estimate of the base parameters, with its HAC covariance.
+    standard : ndarray
+        The consistent fit's standard parameters (ten per link, then the drive terms).
+    consistent_info : dict
+    condition_number : float
+        Of the column-scaled base regressor over the rows used.
+    validation : dict or None
+    processing : dict
+    """
+
+    robot_nominal: object
+    columns: object
+    base: object
+    fit: object
+    standard: np.ndarray
+    consistent_info: dict
+    condition_number: float
+    validation: dict = None
+    processing: dict = field(default_factory=dict)
+    _robot: object = None
+
+    @property
+    def joints(self):
+        return self.robot_nominal.joint_names
+
+    def region(self, level=0.95):
+        """The confidence region of the base parameters: :class:`~workbench.ident.estimate.Region`."""
+        if not 0 < level < 1:
+            raise WorkbenchError(f"region: level must be in (0, 1), got {level!r}")
+        return Region(self.fit.beta.copy(), self.fit.cov.copy(), float(level), list(self.base.names))
+
+    def drive(self, term):
+        """Per-joint values of a drive term (``"Ia"``, ``"Fv"``, ``"Fc"``, ``"Fo"``) of the consistent fit, or None."""
+        t = self.columns.terms
+        if term not in t:
+            return None
+        nv = self.robot_nominal.nv
+        i = 10 * nv + t.index(term) * nv
+        return self.standard[i:i + nv].copy()
+
+    def predict(self, q, qd, qdd):
+        """Torques (N x n) of the identified model (consistent fit, ``sign(qd)`` Coulomb) at N states (N x n each)."""
+        q, qd, qdd = (np.atleast_2d(np.asarray(a, float)) for a in (q, qd, qdd))
+        W = self.columns.numeric(q.T, qd.T, qdd.T)
+        return (W @ self.standard).reshape(q.shape[0], -1)
+
+    def urdf_text(self):
+        return identified_urdf(self.robot_nominal, self.standard, self.columns.terms)
+
+    @property
+    def robot(self):
+        """The identified robot (a :class:`workbench.Robot` from the identified URDF, in a temporary folder)."""
+        if self._robot is None:
+            from ..model.robots import load_robot
+
+            folder = Path(tempfile.mkdtemp(prefix="workbench-identified-"))
+            path = folder / f"{self.robot_nominal.name}_identified.urdf"
+            path.write_text(self.urdf_text())
+            self._robot = load_robot(path, gravity=self.robot_nominal.gravity)
+        return self._robot
+
+    def to_json(self):
+        std = self.fit.std
+        names = self.columns.names
+        base = []
+        for i, nm in enumerate(self.base.names):
+            v = float(self.fit.beta[i])
+            base.append({"name": nm, "combination": _clean(self.base.combination(i, names)), "value": v,
+                         "std": float(std[i]), "std_naive": float(self.fit.std_naive[i]),
+                         "relative_std": float(std[i] / abs(v)) if v != 0 else None, "value_ols": float(self.fit.ols[i])})
+
+        def lst(a):
+            return None if a is None else [float(x) for x in a]
+
+        return {
+            "robot": self.robot_nominal.name,
+            "joints": self.joints,
+            "base": base,
+            "condition_number": self.condition_number,
+            "friction": {"viscous": lst(self.drive("Fv")), "coulomb": lst(self.drive("Fc")), "offset": lst(self.drive("Fo"))},
+            "armature": lst(self.drive("Ia")),
+            "validation": self.validation["raw"] if self.validation else None,
+            "validation_filtered": self.validation["filtered"] if self.validation else None,
+            "consistent": bool(self.consistent_info.get("status", "").startswith("optimal")),
+            "consistent_fit": self.consistent_info,
+            "standard": dict(zip(names, map(float, self.standard))),
+            "covariance": {"method": "HAC (Newey-West, Bartlett weights) on the WLS rows",
+                           "bandwidth": self.fit.bandwidth, "rows": self.fit.rows},
+            "weights": {"sigma": lst(self.fit.sigma)},
+            "processing": self.processing,
+        }
+
+    def write(self, folder):
+        """Write ``identification.json`` and ``identified.urdf`` into an existing ``folder``."""
+        folder = Path(folder)
+        (folder / "identification.json").write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        (folder / "identified.urdf").write_text(self.urdf_text())
+
+
+def _excitation_check(Wb, mask, names):
+    A = Wb[mask]
+    nrm = np.linalg.norm(A, axis=0)
+    dead = [names[j] for j in np.nonzero(nrm == 0)[0]]
+    if not dead:
+        import scipy.linalg
+
+        _, R, P = scipy.linalg.qr(A / nrm, mode="economic", pivoting=True)
+        d = np.abs(np.diag(R))
+        dead = [names[P[i]] for i in range(len(d)) if d[i] < EXCITATION_TOL * d[0]]
+    if dead:
+        raise WorkbenchError(f"the data do not excite {len(dead)} base parameter(s): {', '.join(dead[:8])}"
+                             f"{' ...' if len(dead) > 8 else ''} (use a richer trajectory, e.g. workbench excite)")
+    return condition_number(A)
+
+
+def _validation(ident, vl, cutoff, torque):
+    p = logs.prepare(vl, cutoff=cutoff, decimate=1, torque=torque, what="validate")
+    pred = ident.predict(p.q, p.qd, p.qdd)
+    pred_f = logs.lowpass(pred, p.rate, p.cutoff) if pred.shape[0] > 30 else pred
+
+    def stats(ref, pr):
+        rmse = np.sqrt(np.mean((pr - ref) ** 2, axis=0))
+        rms = np.sqrt(np.mean(ref ** 2, axis=0))
+        return {"rmse": rmse.tolist(), "nrmse": (rmse / np.where(rms > 0, rms, 1.0)).tolist()}
+
+    return {"raw": stats(p.tau_raw, pred), "filtered": stats(p.tau, pred_f), "samples": int(p.t.size)}
+
+
+def identify(robot, data, validate=None, friction=("viscous", "coulomb"), armature=True, *, cutoff=None,
+             decimate=None, coulomb_threshold=COULOMB_THRESHOLD, coulomb_window=1.0, torque="held", prior=PRIOR):
+    """Identify a robot's base and (consistent) standard parameters from a log (module docstring).
+
+    Parameters
+    ----------
+    robot : workbench.Robot or str
+    data : str, path or dict
+        The log (:mod:`workbench.ident.data`: CSV ``t, q_<joint>, tau_<joint>``, or arrays).
+    validate : str, path or dict, optional
+        A held-out log for the validation errors.
+    friction : sequence of {"viscous", "coulomb", "offset"} or str
+    armature : bool
+    cutoff : float, optional
+        Low-pass cutoff (Hz), default :data:`workbench.ident.data.CUTOFF`.
+    decimate : int, optional
+    coulomb_threshold : float
+        :data:`COULOMB_THRESHOLD`.
+    coulomb_window : float
+        Rows within ``coulomb_window / cutoff`` seconds of a slow sample are left out too (the
+        filtered torque there still carries the stiction).
+    torque : {"held", "sampled"}
+        How the torque was logged (:func:`workbench.ident.data.prepare`).
+    prior : float
+        Pull of the consistent fit towards the CAD values (:data:`workbench.ident.consistent.PRIOR`).
+
+    Returns
+    -------
+    Identification
+    """
+    from ..model.robots import Robot, load_robot
+
+    robot = robot if isinstance(robot, Robot) else load_robot(robot)
+    cols = columns(robot, friction, armature)
+    lg = logs.as_log(robot, data, "data")
+    vl = logs.as_log(robot, validate, "validate") if validate is not None else None
+    if not (np.isfinite(coulomb_threshold) and coulomb_threshold >= 0):
+        raise WorkbenchError(f"coulomb_threshold must be >= 0, got {coulomb_threshold!r}")
+    prep = logs.prepare(lg, cutoff=cutoff, decimate=decimate, torque=torque)
+    base = base_set(cols)
+    N, n = prep.q.shape
+    W = cols.numeric(prep.q.T, prep.qd.T, prep.qdd.T)[:, base.columns].reshape(N, n, base.rank)
+    mask = np.ones((N, n), bool)
+    if "Fc" in cols.terms and coulomb_threshold > 0:
+        mask = ~prep.slow(coulomb_threshold, coulomb_window * (1.0 / prep.cutoff))
+    kappa = _excitation_check(W, mask, base.names)
+    fit = wls(W, prep.tau, mask)
+    x, info = consistent_fit(cols, base, fit.beta, fit.cov, prior=prior)
+    processing = {"rate_hz": prep.rate, "cutoff_hz": prep.cutoff, "filter": f"Butterworth order {logs.ORDER}, filtfilt",
+                  "derivatives": "central differences of the filtered positions", "trim_samples": prep.trim,
+                  "decimate": prep.step, "samples_used": int(N), "rows_used": int(mask.sum()),
+                  "coulomb_threshold": float(coulomb_threshold), "coulomb_window": float(coulomb_window),
+                  "torque": torque, "drive_terms": list(cols.terms)}
+    ident = Identification(robot, cols, base, fit, x, info, kappa, None, processing)
+    if vl is not None:
+        ident.validation = _validation(ident, vl, prep.cutoff, torque)
+    return ident
+
+
+@click.command("identify")
+@click.option("--robot", "robot_name", required=True, help="Robot name or URDF path.")
+@click.option("--data", "data", required=True, type=click.Path(), help="Log CSV: t, q_<joint>, tau_<joint>.")
+@click.option("--validate", "validate", type=click.Path(), default=None, help="Held-out log CSV for validation.")
+@click.option("--out", required=True, type=click.Path(), help="Output folder (identification.json, identified.urdf).")
+@click.option("--friction", default="viscous,coulomb", show_default=True, help="Friction terms: viscous,coulomb[,offset].")
+@click.option("--armature/--no-armature", default=True, show_default=True, help="Identify the armature.")
+@click.option("--cutoff", type=float, default=None, help=f"Low-pass cutoff (Hz) [{logs.CUTOFF:g}].")
+@click.option("--torque", type=click.Choice(logs.TORQUE_KINDS), default="held", show_default=True,
+              help="held: commanded, held over the next interval; sampled: read at the instants.")
+@click.option("--json", "as_json", is_flag=True, help="Print identification.json on stdout.")
+def identify_command(robot_name, data, validate, out, friction, armature, cutoff, torque, as_json):
+    """Identify a robot's parameters from logged positions and torques."""
+    from ..io.output import output_dir
+
+    kinds = [f.strip() for f in friction.split(",") if f.strip()] if friction.strip().lower() != "none" else []
+    ident = identify(robot_name, data, validate, kinds, armature, cutoff=cutoff, torque=torque)
+    with output_dir(out, command="workbench identify") as folder:
+        ident.write(folder)
+    if as_json:
+        click.echo(json.dumps(ident.to_json(), indent=2))
+    else:
+        v = ident.validation
+        tail = f", validation NRMSE {', '.join(f'{x:.3f}' for x in v['raw']['nrmse'])}" if v else ""
+        click.echo(f"{ident.base.rank} base parameters, condition number {ident.condition_number:.1f}, "
+                   f"consistent: {ident.to_json()['consistent']}{tail}: {out}")
