@@ -62,6 +62,7 @@ BENCHMARKS = {
     "step": bench_file("bench_step.py"),
     "mujoco": bench_file("bench_mujoco.py"),
     "excite": bench_file("bench_excite.py"),
+    "identify": bench_file("bench_identify.py"),
 }
 
 

@@ -8,6 +8,7 @@
     estimate.py    OLS, WLS and an autocorrelation-corrected covariance; confidence regions
     consistent.py  the physically consistent fit (pseudo-inertia PSD) and the identified URDF
     identify.py    ``wb.identify`` and its result; ``workbench identify``
+    synthetic.py   logs with a known truth: a changed URDF and drive terms run on MuJoCo
 
 The drive terms are not in the workbench's model (``M``, ``h``, the plant, the C code): they
 exist here only.

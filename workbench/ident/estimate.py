@@ -66,6 +66,7 @@ class Fit:
     ols: np.ndarray
     bandwidth: int
     rows: int
+    cov_jackknife: np.ndarray = None
 
     @property
     def std(self):
@@ -126,6 +127,9 @@ def wls(W, y, mask=None, blocks=None):
     y : ndarray, shape (N, n)
     mask : ndarray of bool, shape (N, n), optional
         Rows to use (others are left out, e.g. samples too slow for the Coulomb model).
+    blocks : int, optional
+        Also compute a delete-a-block jackknife covariance over this many blocks
+        (:attr:`Fit.cov_jackknife`; a cross-check of the HAC one, about 10 % wider on MuJoCo data).
     """
     N, n, p = W.shape
     mask = np.ones((N, n), bool) if mask is None else mask

@@ -1,0 +1,115 @@
+"""Benchmark: identification from logs on MuJoCo data whose truth is known.
+
+Issue 29's goals: on held-out validation data from a plant whose truth is known (a URDF with links
+changed by up to 25 %, a 1.5 kg payload, armature and friction, encoder-quantized positions, 1 %
+torque noise) the fit predicts the torques to 0.6-3.4 % NRMSE per joint (against the noise-free
+torque, both low-pass filtered alike, over the joint's torque RMS); the 95 % intervals contain the
+true base parameter for >= 90 % of the base parameters.
+
+The UR5 and :data:`SEEDS` seeded truths (:mod:`workbench.ident.synthetic`: changed URDF, drive
+terms :data:`DRIVE`), tracking a designed excitation (``wb.excitation(seed=0)``, 2 periods, 20 s
+at 1 kHz) and a random validation trajectory (half the limits, 10 s). Per seed:
+
+- ``wb.identify`` (filtering, WLS, HAC covariance, consistent fit): wall time, NRMSE per joint,
+  coverage of its 95 % intervals and of the naive WLS ones; the URDF model's NRMSE;
+- the baseline: the same prepared rows, plain OLS only (``numpy.linalg.lstsq``), its time.
+
+FIGAROH is not run (not installed here). Load averages are recorded (2 shared cores).
+
+Run: ``python bench/bench_identify.py [out_dir]`` or ``workbench bench --only identify``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+SEEDS = (0, 1, 2, 3, 4)
+DRIVE = {"armature": [0.5, 0.5, 0.3, 0.05, 0.05, 0.05], "damping": [2.0, 2.0, 1.5, 0.3, 0.3, 0.3],
+         "frictionloss": [3.0, 3.0, 2.0, 0.5, 0.5, 0.5]}
+
+
+def _load():
+    try:
+        return list(os.getloadavg())
+    except OSError:
+        return None
+
+
+def _nrmse(pred, ref):
+    return np.sqrt(np.mean((pred - ref) ** 2, 0)) / np.sqrt(np.mean(ref ** 2, 0))
+
+
+def run(out_dir):
+    import pinocchio as pin
+
+    import workbench as wb
+    from workbench.ident import data as logs
+    from workbench.ident import synthetic
+    from workbench.ident.columns import base_set, columns
+
+    out_dir = Path(out_dir)
+    load0 = _load()
+    ur5 = wb.load_robot("ur5")
+    ex = wb.excitation(ur5, periods=2, seed=0)
+    va = wb.ident.random_excitation(ur5, seed=5, fraction=0.5)
+    rows = []
+    for seed in SEEDS:
+        with tempfile.TemporaryDirectory() as tmp:
+            true = wb.load_robot(synthetic.perturbed_urdf(ur5, Path(tmp) / "true.urdf", seed=seed))
+            D = synthetic.mujoco_log(ur5, true, ex, DRIVE, seed=10 + seed)
+            V = synthetic.mujoco_log(ur5, true, va, DRIVE, seed=20 + seed)
+        t0 = time.perf_counter()
+        ident = wb.identify(ur5, D)
+        t_ident = time.perf_counter() - t0
+        t0 = time.perf_counter()  # baseline: prepared rows, plain OLS
+        cols = columns(ur5)
+        base = base_set(cols)
+        p = logs.prepare(logs.as_log(ur5, D))
+        W = cols.numeric(p.q.T, p.qd.T, p.qdd.T)[:, base.columns]
+        beta_ols = np.linalg.lstsq(W, p.tau.ravel(), rcond=None)[0]
+        t_ols = time.perf_counter() - t0
+        xt = synthetic.true_parameters(ident.columns, true, DRIVE)
+        bt = ident.base.grouping @ xt
+        z = np.abs(ident.fit.beta - bt)
+        pv = logs.prepare(logs.as_log(ur5, {"t": V["t"], "q": V["q"], "tau": V["tau_true"]}), decimate=1)
+        pred = logs.lowpass(ident.predict(pv.q, pv.qd, pv.qdd), pv.rate, pv.cutoff)
+        Wv = cols.numeric(pv.q.T, pv.qd.T, pv.qdd.T)[:, base.columns]
+        pred_ols = logs.lowpass((Wv @ beta_ols).reshape(-1, 6), pv.rate, pv.cutoff)
+        d = ur5.model.createData()
+        nom = np.array([pin.rnea(ur5.model, d, pv.q[i], pv.qd[i], pv.qdd[i]) for i in range(pv.t.size)])
+        nom = logs.lowpass(nom, pv.rate, pv.cutoff)
+        rows.append({"seed": seed, "identify_s": t_ident, "ols_baseline_s": t_ols,
+                     "nrmse": _nrmse(pred, pv.tau).tolist(), "nrmse_ols_baseline": _nrmse(pred_ols, pv.tau).tolist(),
+                     "nrmse_urdf_model": _nrmse(nom, pv.tau).tolist(),
+                     "coverage_95": float(np.mean(z <= 1.959964 * ident.fit.std)),
+                     "coverage_95_naive": float(np.mean(z <= 1.959964 * ident.fit.std_naive)),
+                     "condition_number": ident.condition_number, "consistent": ident.consistent_info["status"]})
+        print(json.dumps({k: rows[-1][k] for k in ("seed", "identify_s", "coverage_95", "coverage_95_naive")}
+                         | {"nrmse": np.round(rows[-1]["nrmse"], 4).tolist()}), flush=True)
+    result = {
+        "robot": "ur5", "drive": DRIVE, "excitation_condition_number": ex.condition_number,
+        "runs": rows,
+        "coverage_95": [r["coverage_95"] for r in rows],
+        "coverage_95_naive": [r["coverage_95_naive"] for r in rows],
+        "max_nrmse_per_joint": np.max([r["nrmse"] for r in rows], axis=0).tolist(),
+        "median_identify_s": float(np.median([r["identify_s"] for r in rows])),
+        "figaroh": "not run (not installed)",
+        "load_average_before": load0, "load_average_after": _load(),
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
+    }
+    (out_dir / "identify.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+if __name__ == "__main__":
+    from workbench.bench import run_into
+
+    run_into(run, sys.argv[1] if len(sys.argv) > 1 else RESULTS)
