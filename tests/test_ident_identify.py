@@ -72,8 +72,8 @@ def test_interval_coverage(case):
     inside = (bt >= iv[:, 0]) & (bt <= iv[:, 1])
     z_naive = np.abs(ident.fit.beta - bt) / ident.fit.std_naive
     naive = np.mean(z_naive < 1.959964)
-    # measured over seeded truths 0..4: HAC 0.79-0.94, naive 0.75-0.86 (the issue asks >= 0.90:
-    # not met on every seed; see docs/guide/identification.md)
+    # bench/bench_identify.py, seeded truths 0..4: HAC 0.96 0.94 0.96 0.79 0.85, naive 0.88 0.87 0.85
+    # 0.75 0.83 (the issue asks >= 0.90: not met on every seed; see docs/guide/identification.md)
     assert inside.mean() >= 0.8, (SEED, inside.mean(), [ident.base.names[i] for i in np.nonzero(~inside)[0]])
     assert inside.mean() >= naive, (SEED, inside.mean(), naive)
 
