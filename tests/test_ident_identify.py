@@ -183,3 +183,22 @@ def test_log_writes_samples(tmp_path):
     assert user.read_text() == "precious\n"
     with pytest.raises(wb.WorkbenchError):
         wb.log(SimpleNamespace(samples=None), tmp_path / "x.csv")
+
+
+def test_own_plant_tracking_the_excitation_is_identified(tmp_path):
+    """The workbench's sampled-data plant (no drive terms) tracking ``ex.reference()``: the log
+    that ``wb.log`` writes gives back the URDF's base parameters."""
+    r = wb.load_robot("double_pendulum")
+    seed = 0
+    ex = wb.ident.random_excitation(r, harmonics=3, base_frequency=0.2, limits={"velocity": 2.0, "acceleration": 6.0},
+                                    seed=seed)
+    m = float(np.asarray(r.symbolic().M(np.zeros(2)))[1, 1])
+    w = 20.0
+    d = wb.Design(r, wb.controllers.pd_gravity(Kp=w * w * m, Kd=2 * w * m), reference=ex.reference(),
+                  horizon=ex.duration, q0=ex.samples()[1][0].tolist(), name="excite_pendulum")
+    res = wb.simulate(d, sampling={"rate": 1000.0})
+    path = wb.log(res, tmp_path / "log.csv")
+    ident = wb.identify(r, path, friction=(), armature=False)
+    truth = ident.base.grouping @ ident.columns.nominal()
+    assert np.allclose(ident.fit.beta, truth, rtol=1e-3, atol=1e-6), (seed, ident.fit.beta, truth)
+    assert ident.to_json()["consistent"] is True

@@ -254,6 +254,8 @@ def log(res, path):
     names = robot.joint_names
     header = ["t"] + [f"q_{j}" for j in names] + [f"tau_{j}" for j in names]
     data = np.column_stack([s["t"], s["y"], s["tau"]])
+    if not np.all(np.isfinite(data)):
+        raise WorkbenchError("log: the simulation's samples are not all finite (did it diverge?); nothing written")
     p = Path(path)
     if p.is_dir():
         raise WorkbenchError(f"log: {p} is a folder")
