@@ -1,5 +1,7 @@
 """Identification of the robot the user has: excitation design, identification from logs.
 
+The modules::
+
     columns.py     the identification regressor: the model's rigid-body regressor plus
                    drive-term columns (armature, viscous, Coulomb, offset); base parameters
     fourier.py     finite Fourier series trajectories
