@@ -16,6 +16,8 @@ The pipeline, one subpackage per step (URDF to report, or to a deployed step)::
                  (`workbench codegen`)
     sim/         CVODES on the generated C, sampled-data runs, MuJoCo as a plant, sweeps,
                  worst case (`workbench simulate`, `workbench sweep`)
+    ident/       identification: excitation design, identification from logs (`workbench excite`,
+                 `workbench identify`)
     report/      study and design reports, a robot's derivation, notebook displays
                  (`workbench report`, `workbench derive`)
     cli/         the command line; `workbench bench`
@@ -58,17 +60,39 @@ def mujoco_check(robot, **kwargs):
     return _check(robot, **kwargs)
 
 
+def excitation(robot, harmonics=5, base_frequency=0.1, periods=1, limits=None, seed=0, **kwargs):
+    """Design an excitation trajectory; see :func:`workbench.ident.excite.excitation`."""
+    from .ident.excite import excitation as _ex
+
+    return _ex(robot, harmonics, base_frequency, periods, limits, seed, **kwargs)
+
+
+def identify(robot, data, validate=None, **kwargs):
+    """Identify a robot's parameters from logs; see :func:`workbench.ident.identify.identify`."""
+    from .ident.identify import identify as _id
+
+    return _id(robot, data, validate, **kwargs)
+
+
+def log(res, path):
+    """Write a simulation's samples as an identification log; see :func:`workbench.ident.data.log`."""
+    from .ident.data import log as _log
+
+    return _log(res, path)
+
+
 #: Names resolved on first use (:func:`__getattr__`): ``{name: module}``.
-_LAZY_MODULES = {"sweep": "workbench.sim.sweep", "worst_case": "workbench.sim.worst_case"}
+_LAZY_MODULES = {"sweep": "workbench.sim.sweep", "worst_case": "workbench.sim.worst_case",
+                 "ident": "workbench.ident"}
 
 
 def __getattr__(name):
-    """Lazy ``wb.sweep`` and ``wb.worst_case``.
+    """Lazy ``wb.sweep``, ``wb.worst_case`` and ``wb.ident``.
 
     ``wb.sweep`` is the module :mod:`workbench.sim.sweep`, callable as
     ``wb.sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client=None)``
     (and holding ``wb.sweep.uniform``, ``wb.sweep.normal``, ...); ``wb.worst_case`` is
-    :mod:`workbench.sim.worst_case`. Each is imported on first use.
+    :mod:`workbench.sim.worst_case`; ``wb.ident`` is :mod:`workbench.ident`. Each is imported on first use.
     """
     if name in _LAZY_MODULES:
         import importlib
@@ -81,5 +105,6 @@ __all__ = [
     "WorkbenchError", "Robot", "load_robot", "known_robots", "register_robot", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
     "controllers", "observers", "references", "disturbances", "DiscreteController", "mujoco_check",
+    "excitation", "identify", "log",
 ]
 __version__ = "0.1.0"
