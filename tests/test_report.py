@@ -1,4 +1,4 @@
-"""`workbench report --quick` rendered in headless Chromium (issue 6, item 4).
+"""The study's report rendered in headless Chromium (issue 6, item 4), and its contents.
 
 The page is loaded from disk with the network closed to it, the browser console
 must stay free of errors, every section and every figure must be displayed with
@@ -6,15 +6,21 @@ a non-zero size (figures decoded: naturalWidth > 0), and the screenshot of the
 rendered page must not be blank. Needs Debian's chromium and chromium-driver:
 where they are missing the browser tests are skipped with that reason, unless
 WORKBENCH_REQUIRE_BROWSER=1 (set by .ci/run, which installs them) makes them fail.
+
+The report read here is the committed one, ``reports/khan2015`` (the full build, every case),
+not a rebuild: that it is what the code builds is checked by ``workbench report --check`` and by
+the rebuild under another BLAS kernel in ``.ci/run`` (issue 28 part 3: the study rebuild runs
+once, in the CI step that rebuilds the report, instead of once more in the tests). The progress
+protocol of a build is tested on a small study of three sections.
 """
 import io
 import json
 import os
 import re
 import shutil
-import subprocess
 import sys
 import tempfile
+import types
 from pathlib import Path
 
 import pytest
@@ -22,35 +28,72 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 SECTIONS = ["summary", "model", "audit", "stability", "codegen", "simulations", "rates", "reproduction", "synchronization",
             "performance"]
-BUILD = {}
+COMMITTED = ROOT / "reports" / "khan2015"
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("rep") / "khan2015"
-    env = dict(os.environ, MPLBACKEND="Agg")
-    p = subprocess.run([sys.executable, "-m", "workbench.cli", "report", "--quick", "--out", str(out)],
-                       capture_output=True, text=True, env=env, timeout=900)
-    assert p.returncode == 0, p.stderr[-3000:]
-    BUILD["stderr"] = p.stderr
-    return out
+def report():
+    if not (COMMITTED / "index.html").is_file():
+        pytest.fail(f"no committed report at {COMMITTED}: run `workbench report`")
+    return COMMITTED
 
 
-def test_progress_without_a_terminal_is_one_line_per_section(report):
-    lines = [x for x in BUILD["stderr"].splitlines() if x.startswith("report: [")]
-    names = [re.match(r"report: \[(\d+)/(\d+)\] (\S+) \(", x).group(3) for x in lines]
-    assert sorted(names) == sorted(SECTIONS), BUILD["stderr"][-2000:]
-    assert "\r" not in BUILD["stderr"]  # no bar redraws in a log
+def test_the_study_declares_the_sections_the_page_shows():
+    from khan2015_study import report_sections as rs
+
+    assert sorted(rs.ORDER) == sorted(SECTIONS) and sorted(rs.SECTION_NAMES) == sorted(SECTIONS)
+    for name in rs.SECTION_NAMES:
+        assert callable(getattr(rs, f"{name}_section")), name
+
+
+def _tiny_study():
+    """A study of three sections (the protocol of :mod:`workbench.report.document`), one with progress."""
+    from workbench.report import Section, Table
+
+    def section(name):
+        def build(quick=False, progress=None):
+            if progress is not None:
+                progress(0.5, "half way")
+            return Section(name, name.title(), blocks=[Table(f"{name}-t", ["a", "b"], [[1, 2.5]], caption="c",
+                                                            source="test")])
+        return build
+
+    rs = types.SimpleNamespace(SECTION_NAMES=("alpha", "beta", "gamma"), ORDER=("gamma", "alpha", "beta"),
+                               PROGRESS_SECTIONS=("beta",), META={"title": "T", "subtitle": "S"})
+    for n in rs.SECTION_NAMES:
+        setattr(rs, f"{n}_section", section(n))
+    return rs
+
+
+def test_progress_without_a_terminal_is_one_line_per_section(tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    from workbench.cli import cli
+    from workbench.report import command, document
+
+    rs = _tiny_study()
+    monkeypatch.setattr(command, "study_module", lambda name: rs)
+    monkeypatch.setattr(document, "study_module", lambda name: rs)
+    out = tmp_path / "tiny"
+    res = CliRunner().invoke(cli, ["report", "--study", "tiny", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    lines = [x for x in res.stderr.splitlines() if x.startswith("report: [")]
+    got = [re.match(r"report: \[(\d+)/(\d+)\] (\S+) \(", x).groups() for x in lines]
+    assert got == [("1", "3", "alpha"), ("2", "3", "beta"), ("3", "3", "gamma")], res.stderr
+    assert "\r" not in res.stderr  # no bar redraws in a log
+    html = (out / "index.html").read_text()
+    assert html.index('<section id="gamma">') < html.index('<section id="alpha">') < html.index('<section id="beta">')
+    assert (out / "timings.json").is_file()  # the one machine-dependent file (ignored by git)
+    assert '"wall_time_s"' not in (out / "data" / "alpha-t.json").read_text()
 
 
 def test_no_machine_path_and_no_wall_time_in_committed_files(report):
     root = str(ROOT)
     for f in [report / "index.html", report / "README.md", *sorted((report / "data").glob("*.json"))]:
         text = f.read_text()
-        assert root not in text and str(report) not in text, f"machine path in {f.name}"
+        assert root not in text and str(Path.home()) + "/" not in text, f"machine path in {f.name}"
         if not f.name.startswith("bench-"):
             assert '"wall_time_s"' not in text, f"wall time in {f.name}"
-    assert (report / "timings.json").is_file()  # the one machine-dependent file (ignored by git)
 
 
 def _tables(report):
@@ -206,19 +249,14 @@ def test_report_renders_in_headless_chromium(report, tmp_path):
         d.quit()
 
 
-def test_tables_are_reproducible():
-    """The same inputs give the same tables: two builds of the same sections agree row by row."""
-    from khan2015_study import report_sections as rs
-    from workbench.report import Table
-
-    for build in (rs.model_section, rs.stability_section, rs.codegen_section):
-        a, b = build(quick=True), build(quick=True)
-        ta = [x for x in a.blocks if isinstance(x, Table)]
-        tb = [x for x in b.blocks if isinstance(x, Table)]
-        assert ta and [t.name for t in ta] == [t.name for t in tb], build.__name__
-        for x, y in zip(ta, tb):
-            assert x.rows == y.rows, (build.__name__, x.name)
-            assert x.source and x.caption, x.name  # every table names the command that produced it
+def test_every_table_names_its_source_and_caption(report):
+    """Every table of the report names the command that produced it and has a caption. (That two
+    builds give the same tables is the rebuild of ``.ci/run``: byte for byte under another BLAS
+    kernel and CPU feature set.)"""
+    tables = _tables(report)
+    assert len(tables) >= 20
+    for name, t in tables.items():
+        assert t.get("source") and t.get("caption"), name
 
 
 def test_report_navigation_and_width(report):
