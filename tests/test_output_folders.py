@@ -315,3 +315,23 @@ def test_kill_in_the_middle_of_writing(writer, sig, tmp_path, design_file):
         assert p.returncode == 0, p.stderr
         assert not _staging(out) and (out / "user.txt").read_text() == "mine"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["design_src", "out"]
+
+
+# ------------------------------------------------------------------ data only (--no-figures)
+@pytest.mark.parametrize("writer", ["simulate", "sweep"])
+def test_no_figures_writes_the_data_only(writer, tmp_path, design_file):
+    """``--no-figures``: the same data files as a full run and no PNG; a full run's figures in the
+    folder are the workbench's own, so a data-only rebuild removes them (no stale figure stays
+    beside new data), and the manifest lists exactly what is there."""
+    out = tmp_path / "out"
+    rc, err = _run(WRITERS[writer][0](design_file, str(out)))
+    assert rc == 0, err
+    full = set(read_manifest(out)["files"])
+    pngs = {f for f in full if f.endswith(".png")}
+    assert pngs, f"{writer}: a full run wrote no figure: {sorted(full)}"
+    rc, err = _run(WRITERS[writer][0](design_file, str(out)) + ["--no-figures"])
+    assert rc == 0, err
+    files = set(read_manifest(out)["files"])
+    assert files == full - pngs, (sorted(files), sorted(full))
+    on_disk = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file() and p.name != MANIFEST}
+    assert on_disk == files, sorted(on_disk ^ files)

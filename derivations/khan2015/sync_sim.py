@@ -447,7 +447,7 @@ def loop_difference(a, b):
 
 # ---------------------------------------------------------------------------
 def run_sync_scenario(name_or_path, *, out=None, progress=None, backend="auto", compare_loops=None,
-                      animation=True, **overrides):
+                      animation=True, figures=True, **overrides):
     """Run a sync scenario; optionally write its outputs (atomically).
 
     Parameters
@@ -461,6 +461,8 @@ def run_sync_scenario(name_or_path, *, out=None, progress=None, backend="auto", 
     compare_loops : bool, optional
         Also run the other loop resolution and record the difference (``summary["loop_comparison"]``,
         ``loop_comparison.png``); default: the scenario's ``compare_loops`` (false if absent).
+    figures : bool
+        ``False``: the data files only (no PNG panels, no animation).
     **overrides
         Top-level keys (``arms=5`` or ``robots=5``, ``horizon=1.0``, ``loop="estimated"``) or tables.
     """
@@ -481,13 +483,13 @@ def run_sync_scenario(name_or_path, *, out=None, progress=None, backend="auto", 
                                           "other_summary": res2.summary}
     if out is not None:
         with atomic_output_dir(out, command="workbench simulate") as tmp:
-            write(res, tmp, animation=animation)
+            write(res, tmp, animation=animation and figures, figures=figures)
         res.out = Path(out).resolve()
     return res
 
 
-def write(res, folder, animation=True):
-    """Write the outputs of a result into ``folder``."""
+def write(res, folder, animation=True, figures=True):
+    """Write the outputs of a result into ``folder`` (the data first; ``figures=False``: no PNG panels)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     p = res.parameters["arms"]
@@ -512,9 +514,10 @@ def write(res, folder, animation=True):
     np.savez_compressed(folder / "signals.npz", t=res.t, **res.x)
     (folder / "summary.json").write_text(json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2,
                                                     default=_json_default) + "\n")
-    sync_figures(res, folder)
-    if res.runs:
-        loop_comparison_figure(res, folder)
+    if figures:
+        sync_figures(res, folder)
+        if res.runs:
+            loop_comparison_figure(res, folder)
     if animation:
         animate(res, folder / "animation.gif")
 

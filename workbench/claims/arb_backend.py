@@ -1,9 +1,20 @@
 """Ball arithmetic for the SX walk: :class:`ArbBackend` (python-flint ``arb``) and :func:`arb_of`."""
 from __future__ import annotations
 
-import flint
-
 __all__ = ["ArbBackend", "arb_of"]
+
+
+class _Flint:
+    """python-flint, imported on first use: a design file that imports :mod:`workbench.claims`
+    to declare its claims does not pay flint's import (about 0.1 s) on ``workbench simulate``."""
+
+    def __getattr__(self, name):
+        import flint as module
+
+        return getattr(module, name)
+
+
+flint = _Flint()
 
 
 def arb_of(x):

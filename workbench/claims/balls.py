@@ -5,7 +5,6 @@ than its tolerance. :data:`BB_BITS` is the precision of the interval branch-and-
 """
 from __future__ import annotations
 
-import flint
 import numpy as np
 
 from .walk import ArbBackend, arb_of, walk
@@ -22,6 +21,8 @@ def hp_eval(f, x, prec=HP_BITS):
 
     .. math:: f(x) \\in [m \\pm r], \\quad r \\approx 2^{-200} |m|
     """
+    import flint
+
     old = flint.ctx.prec
     try:
         be = ArbBackend(prec)

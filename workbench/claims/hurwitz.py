@@ -24,8 +24,9 @@ from __future__ import annotations
 import hashlib
 from fractions import Fraction
 
-import flint
 import numpy as np
+
+from .arb_backend import flint  # python-flint, imported on first use
 
 __all__ = ["charpoly_exact", "lienard_chipart", "hurwitz_exact", "verify_hurwitz", "HurwitzMatrices"]
 

@@ -66,8 +66,8 @@ import time
 from fractions import Fraction
 
 import casadi as ca
-import flint
 
+from .arb_backend import flint  # python-flint, imported on first use
 from .piecewise import decisions as _decisions
 from .piecewise import run as _run
 from .walk import Unsupported

@@ -12,9 +12,9 @@ import time
 from fractions import Fraction
 
 import casadi as ca
-import flint
 import numpy as np
 
+from .arb_backend import flint  # python-flint, imported on first use
 from .balls import BB_BITS, arb_box
 from .exact import ldl_frac
 from .walk import ArbBackend, walk

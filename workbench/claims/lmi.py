@@ -6,9 +6,9 @@ Existence of :math:`P \succ 0` with :math:`A^T P + P A \prec 0`: solved by cvxpy
 """
 from __future__ import annotations
 
-import flint
 import numpy as np
 
+from .arb_backend import flint  # python-flint, imported on first use
 from .exact import frac, ldl_frac
 
 __all__ = ["lyapunov_lmi", "check_lyapunov_certificate", "hurwitz_refute"]

@@ -3,8 +3,7 @@ from __future__ import annotations
 
 from fractions import Fraction
 
-import flint
-
+from .arb_backend import flint  # python-flint, imported on first use
 from .ops import Unsupported
 
 __all__ = ["PolyBackend"]

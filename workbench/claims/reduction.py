@@ -54,9 +54,9 @@ from dataclasses import dataclass
 from fractions import Fraction
 
 import casadi as ca
-import flint
 import numpy as np
 
+from .arb_backend import flint  # python-flint, imported on first use
 from ..errors import WorkbenchError
 from .base import claim_sides
 from .balls import BB_BITS

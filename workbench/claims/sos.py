@@ -4,8 +4,8 @@ from __future__ import annotations
 from fractions import Fraction
 
 import casadi as ca
-import flint
 
+from .arb_backend import flint  # python-flint, imported on first use
 from .balls import BB_BITS, arb_box
 from .exact import psd_exact
 from .polyzero import count_nonpoly, flat_names

@@ -39,9 +39,9 @@ import math
 from fractions import Fraction
 
 import casadi as ca
-import flint
 import numpy as np
 
+from .arb_backend import flint  # python-flint, imported on first use
 from . import balls as cert
 from .exact import ldl_exact
 from .polyzero import poly_zero

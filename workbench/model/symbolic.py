@@ -18,8 +18,8 @@ name       inputs                      meaning
 ``tau``    ``q, v, a``                 inverse dynamics ``M a + h``
 =========  ==========================  ==========================================
 
-Forward dynamics and derivatives (built on first use, see
-:data:`DYNAMICS_FUNCTION_NAMES`):
+Every Function is built on first use (a simulation needs few of them). Forward dynamics and
+derivatives (:data:`DYNAMICS_FUNCTION_NAMES`):
 
 ====================  =============  ===============================================
 name                  inputs         outputs
@@ -175,7 +175,7 @@ def copy_kinematics(kin):
 class SymbolicModel:
     """Named CasADi Functions of one robot (see the module docstring)."""
 
-    #: The Functions built with the model and those built on first use (module constants).
+    #: The model's Functions and its dynamics Functions (module constants); each is built on first use.
     FUNCTION_NAMES = FUNCTION_NAMES
     DYNAMICS_FUNCTION_NAMES = DYNAMICS_FUNCTION_NAMES
 
@@ -194,49 +194,101 @@ class SymbolicModel:
             kin = parameterization.apply(kin)
         self.kinematics = kin
 
-        q = ca.SX.sym("q", nq)
-        v = ca.SX.sym("v", nv)
-        a = ca.SX.sym("a", nv)
-        vr = ca.SX.sym("vr", nv)
-        ar = ca.SX.sym("ar", nv)
-
         def fn(name, ins, innames, outs, outnames):
             return CheckedFunction(ca.Function(name, ins + psyms, outs, innames + pnames, outnames))
 
         self._fn = fn
         self._lazy = {}
-
-        M = dyn.crba(kin, q)
-        g = dyn.rnea(kin, q, ca.DM.zeros(nv), ca.DM.zeros(nv))
-        h = dyn.rnea(kin, q, v, ca.DM.zeros(nv))
-        tau = dyn.rnea(kin, q, v, a)
-        J = dyn.frame_jacobian(kin, q)
-        C, Mdot = _christoffel(kin, M, q, v)
-
-        self.M = fn("M", [q], ["q"], [M], ["M"])
-        self.g = fn("g", [q], ["q"], [g], ["tau_g"])
-        self.h = fn("h", [q, v], ["q", "v"], [h], ["h"])
-        self.tau = fn("tau", [q, v, a], ["q", "v", "a"], [tau], ["tau"])
-        self.J = fn("J", [q], ["q"], [J], ["J"])
-        self.C = fn("C", [q, v], ["q", "v"], [C], ["C"])
-        self.Mdot = fn("Mdot", [q, v], ["q", "v"], [Mdot], ["Mdot"])
-
-        # Regressors: the same algorithms with pi symbolic, differentiated (exact:
-        # every quantity is linear in pi).
-        pi = ca.SX.sym("pi", self.np)
-        kpi = copy_kinematics(kin)
-        kpi.pis = [pi[10 * b : 10 * b + 10] for b in range(self.nbodies)]
-        tau_pi = dyn.rnea(kpi, q, v, a)
-        Y = ca.jacobian(tau_pi, pi)
-        Mpi = dyn.crba(kpi, q)
-        Cpi, _ = _christoffel(kpi, Mpi, q, v)
-        gpi = dyn.rnea(kpi, q, ca.DM.zeros(nv), ca.DM.zeros(nv))
-        sl = ca.mtimes(Mpi, ar) + ca.mtimes(Cpi, vr) + gpi
-        Ysl = ca.jacobian(sl, pi)
-        self.Y = fn("Y", [q, v, a], ["q", "v", "a"], [Y], ["Y"])
-        self.Ysl = fn("Ysl", [q, v, vr, ar], ["q", "v", "vr", "ar"], [Ysl], ["Ysl"])
         self._pi_value = None
         self._base = None
+
+    # ------------------------------------------------------------------
+    # The model's Functions (:data:`FUNCTION_NAMES`), each built on first use: a simulation of a
+    # design needs two or three of the nine (the regressors and the Christoffel form cost most).
+    def _model_function(self, name):
+        if name not in self._lazy:
+            kin, fn, nq, nv = self.kinematics, self._fn, self.nq, self.nv
+            q = ca.SX.sym("q", nq)
+            v = ca.SX.sym("v", nv)
+            a = ca.SX.sym("a", nv)
+            if name == "M":
+                f = fn("M", [q], ["q"], [dyn.crba(kin, q)], ["M"])
+            elif name == "g":
+                f = fn("g", [q], ["q"], [dyn.rnea(kin, q, ca.DM.zeros(nv), ca.DM.zeros(nv))], ["tau_g"])
+            elif name == "h":
+                f = fn("h", [q, v], ["q", "v"], [dyn.rnea(kin, q, v, ca.DM.zeros(nv))], ["h"])
+            elif name == "tau":
+                f = fn("tau", [q, v, a], ["q", "v", "a"], [dyn.rnea(kin, q, v, a)], ["tau"])
+            elif name == "J":
+                f = fn("J", [q], ["q"], [dyn.frame_jacobian(kin, q)], ["J"])
+            elif name in ("C", "Mdot"):  # both from dM/dq
+                C, Mdot = _christoffel(kin, dyn.crba(kin, q), q, v)
+                self._lazy["C"] = fn("C", [q, v], ["q", "v"], [C], ["C"])
+                self._lazy["Mdot"] = fn("Mdot", [q, v], ["q", "v"], [Mdot], ["Mdot"])
+                return self._lazy[name]
+            else:
+                # Regressors: the same algorithms with pi symbolic, differentiated (exact:
+                # every quantity is linear in pi).
+                pi = ca.SX.sym("pi", self.np)
+                kpi = copy_kinematics(kin)
+                kpi.pis = [pi[10 * b : 10 * b + 10] for b in range(self.nbodies)]
+                if name == "Y":
+                    f = fn("Y", [q, v, a], ["q", "v", "a"], [ca.jacobian(dyn.rnea(kpi, q, v, a), pi)], ["Y"])
+                else:
+                    vr = ca.SX.sym("vr", nv)
+                    ar = ca.SX.sym("ar", nv)
+                    Mpi = dyn.crba(kpi, q)
+                    Cpi, _ = _christoffel(kpi, Mpi, q, v)
+                    gpi = dyn.rnea(kpi, q, ca.DM.zeros(nv), ca.DM.zeros(nv))
+                    sl = ca.mtimes(Mpi, ar) + ca.mtimes(Cpi, vr) + gpi
+                    f = fn("Ysl", [q, v, vr, ar], ["q", "v", "vr", "ar"], [ca.jacobian(sl, pi)], ["Ysl"])
+            self._lazy[name] = f
+        return self._lazy[name]
+
+    @property
+    def M(self):
+        """``M(q[, params]) -> M``: the joint-space inertia (3.3), by CRBA."""
+        return self._model_function("M")
+
+    @property
+    def g(self):
+        """``g(q[, params]) -> tau_g``: the generalized gravity."""
+        return self._model_function("g")
+
+    @property
+    def h(self):
+        """``h(q, v[, params]) -> h``: ``C(q, v) v + g(q)`` (3.4), (3.20), by RNEA."""
+        return self._model_function("h")
+
+    @property
+    def tau(self):
+        """``tau(q, v, a[, params]) -> tau``: the inverse dynamics ``M a + h``, by RNEA."""
+        return self._model_function("tau")
+
+    @property
+    def J(self):
+        """``J(q[, params]) -> J``: the tip Jacobian, 6 x nv, LOCAL_WORLD_ALIGNED (3.25)."""
+        return self._model_function("J")
+
+    @property
+    def C(self):
+        """``C(q, v[, params]) -> C``: the Christoffel form (3.11), from ``dM/dq``."""
+        return self._model_function("C")
+
+    @property
+    def Mdot(self):
+        """``Mdot(q, v[, params]) -> Mdot``: ``dM/dt`` along ``v``."""
+        return self._model_function("Mdot")
+
+    @property
+    def Y(self):
+        """``Y(q, v, a[, params]) -> Y``: the regressor, ``tau = Y pi`` (3.5)-(3.7)."""
+        return self._model_function("Y")
+
+    @property
+    def Ysl(self):
+        """``Ysl(q, v, vr, ar[, params]) -> Ysl``: Slotine-Li, ``M ar + C vr + g = Ysl pi``."""
+        return self._model_function("Ysl")
 
     # ------------------------------------------------------------------
     # Forward dynamics and derivatives (lazy: most users of the model never need them)

@@ -1,12 +1,18 @@
-"""Figures of a run (``positions.png``, ``torques.png``, ...) and of a comparison of runs."""
+"""Figures of a run (``positions.png``, ``torques.png``, ...) and of a comparison of runs.
+
+Every figure is laid out once (``tight_layout`` with :data:`LAYOUT_PAD`) and drawn once by
+:func:`save_figure`: no ``bbox_inches="tight"``, which draws a figure again (with rendering
+off) and measures it again to crop it: two passes over the artists instead of four.
+matplotlib is imported by the first figure only.
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["pyplot", "ROUNDOFF", "panel", "observer_label", "joint_positions", "joint_velocity_units", "run_figures",
-           "comparison_figures"]
+__all__ = ["pyplot", "ROUNDOFF", "LAYOUT_PAD", "TITLE_HEIGHT", "save_figure", "panel", "observer_label",
+           "joint_positions", "joint_velocity_units", "run_figures", "comparison_figures"]
 
 
 def pyplot():
@@ -17,6 +23,35 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+#: Padding of the one layout pass around a figure, in font sizes: 0.72 x 10 pt = 0.1 in, the margin that
+#: ``bbox_inches="tight"`` (matplotlib's ``savefig.pad_inches``) left when it cropped the figure.
+LAYOUT_PAD = 0.72
+
+#: Height of a figure's title (10 pt, one line), in inches: the panels (and their own pad) start below it.
+TITLE_HEIGHT = 0.15
+
+
+def save_figure(fig, path, *, title=None, dpi=100, plt=None):
+    """Lay ``fig`` out once and write it to ``path`` in one draw (and close it).
+
+    ``title`` (10 pt) goes one pad (0.1 in at 10 pt) below the top edge and the panels below it:
+    ``fig.tight_layout(pad=LAYOUT_PAD, rect=...)`` measures the labels, titles and legends (the
+    one layout pass) and the figure is saved as laid out, with ``savefig`` without
+    ``bbox_inches="tight"`` (which would draw it a second time to find its bounding box).
+    """
+    import matplotlib
+
+    h = fig.get_figheight()
+    margin = LAYOUT_PAD * float(matplotlib.rcParams["font.size"]) / 72.0  # tight_layout's pad, in inches
+    top = 1.0
+    if title:
+        fig.suptitle(title, fontsize=10, y=1.0 - margin / h, va="top")
+        top = 1.0 - (margin + TITLE_HEIGHT) / h
+    fig.tight_layout(pad=LAYOUT_PAD, rect=(0.0, 0.0, 1.0, top))
+    fig.savefig(path, dpi=dpi)
+    (plt or pyplot()).close(fig)
 
 
 #: Below this largest magnitude a panel holds only floating-point round-off (it is flagged and log-scaled).
@@ -165,10 +200,7 @@ def run_figures(res, folder):
     tag = f"{res.name} ({observer_label(res.parameters)})"
 
     def save(fig, name, title):
-        fig.suptitle(title, fontsize=10)
-        fig.tight_layout()
-        fig.savefig(Path(folder) / name, dpi=100, bbox_inches="tight")
-        plt.close(fig)
+        save_figure(fig, Path(folder) / name, title=title, plt=plt)
 
     cl = res.closed_loop
     if cl is None or "disturbance" in cl.components:
@@ -250,6 +282,4 @@ def comparison_figures(runs, folder):
             a = r.x[key]
             panel(axs[i, j], r.t, [(a[:, k], f"{lab}, joint {k + 1}", "-") for k in range(a.shape[1])], ylabel,
                    nm if i == 0 else None)
-    fig.tight_layout()
-    fig.savefig(Path(folder) / "comparison.png", dpi=100, bbox_inches="tight")
-    plt.close(fig)
+    save_figure(fig, Path(folder) / "comparison.png", plt=plt)

@@ -8,8 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import comparison_figures, run_figures
-
 __all__ = ["SimulationResult", "write_result", "write_run", "json_default"]
 
 
@@ -52,24 +50,34 @@ class SimulationResult:
         return simulation_html(self)
 
 
-def write_result(res, folder):
+def write_result(res, folder, *, figures=True):
     """Write a result into ``folder``: a comparison's runs each in a subfolder with the comparison's
-    ``summary.json`` and ``comparison.png``, else :func:`write_run`."""
+    ``summary.json`` and ``comparison.png``, else :func:`write_run`.
+
+    The data (CSV and JSON files) are written first, the figures after them; ``figures=False``
+    writes the data only (matplotlib is then not imported).
+    """
     folder = Path(folder)
     if res.runs:
         for nm, r in res.runs.items():
-            write_run(r, folder / nm)
+            write_run(r, folder / nm, figures=False)
         (folder / "summary.json").write_text(
             json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2, default=json_default) + "\n"
         )
-        comparison_figures(res.runs, folder)
+        if figures:
+            from .figures import comparison_figures, run_figures
+
+            for nm, r in res.runs.items():
+                run_figures(r, folder / nm)
+            comparison_figures(res.runs, folder)
     else:
-        write_run(res, folder)
+        write_run(res, folder, figures=figures)
 
 
-def write_run(res, folder):
+def write_run(res, folder, *, figures=True):
     """Write one run into ``folder``: ``trajectory.csv``, ``samples.csv`` (a sampled-data run),
-    ``summary.json`` and the figures (:func:`workbench.sim.figures.run_figures`)."""
+    ``summary.json``, then the figures (:func:`workbench.sim.figures.run_figures`; none with
+    ``figures=False``)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     cols, data = ["t"], [res.t[:, None]]
@@ -87,7 +95,10 @@ def write_run(res, folder):
     (folder / "summary.json").write_text(
         json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2, default=json_default) + "\n"
     )
-    run_figures(res, folder)
+    if figures:
+        from .figures import run_figures
+
+        run_figures(res, folder)
 
 
 def json_default(o):

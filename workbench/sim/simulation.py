@@ -173,7 +173,7 @@ def simulate_scenario(sc, *, progress=None, backend="auto"):
     return simulate_design(design_from_scenario(sc), progress=progress, backend=backend)
 
 
-def simulate(design, out=None, *, progress=None, backend="auto", **overrides):
+def simulate(design, out=None, *, progress=None, backend="auto", figures=True, **overrides):
     """Simulate a :class:`workbench.Design` (CVODES on the generated C right-hand side).
 
     Parameters
@@ -182,6 +182,8 @@ def simulate(design, out=None, *, progress=None, backend="auto", **overrides):
     out : path, optional
         Folder for ``trajectory.csv``, ``summary.json`` and the figures (atomic; a new, empty or
         workbench-written folder, see :mod:`workbench.output`).
+    figures : bool
+        ``False``: write the data files only (no PNG; matplotlib is not imported).
     **overrides
         ``horizon``, ``grid_step``, ``q0``, ``qd0``, ``initial`` (component states),
         ``solver`` and parameter blocks, e.g. ``controller={"Kp": 50.0}``; ``sampling``,
@@ -201,12 +203,12 @@ def simulate(design, out=None, *, progress=None, backend="auto", **overrides):
     res = simulate_design(design, progress=progress, backend=backend, overrides=overrides)
     if out is not None:
         with atomic_output_dir(out, command="workbench simulate") as tmp:
-            write_result(res, tmp)
+            write_result(res, tmp, figures=figures)
         res.out = Path(out).resolve()
     return res
 
 
-def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **overrides):
+def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", figures=True, **overrides):
     """Run a scenario by name or path; optionally write its outputs.
 
     Parameters
@@ -220,6 +222,9 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **ove
         ``progress(t_reached)`` after every integrator segment.
     backend : {"auto", "vm"}
         ``"auto"`` uses the compiled C right-hand side when available.
+    figures : bool
+        ``False``: write the data files only (no PNG; matplotlib is not imported). A scenario
+        run by its own runner module gets ``figures=False`` only if its ``run_scenario`` takes it.
     **overrides
         Top-level scenario keys (``horizon=2.0``) or tables (``force={"t_on": 1.0}``),
         merged into the scenario before validation.
@@ -230,6 +235,8 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **ove
     """
     runner = scn.runner_of(name_or_path)  # a scenario run by its own module (runner = "file.py")
     if runner is not None:
+        if not figures:
+            overrides["figures"] = _runner_figures(runner, name_or_path)
         return runner.run_scenario(name_or_path, out=out, progress=progress, backend=backend, **overrides)
     if out is not None:
         check_output_dir(out)  # refuse before the work, not after
@@ -249,9 +256,19 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", **ove
         res = simulate_scenario(sc, progress=progress, backend=backend)
     if out is not None:
         with atomic_output_dir(out, command="workbench simulate") as tmp:
-            write_result(res, tmp)
+            write_result(res, tmp, figures=figures)
         res.out = Path(out).resolve()
     return res
+
+
+def _runner_figures(runner, name):
+    """``False`` if a scenario's runner module takes ``figures=``, else one clear error."""
+    import inspect
+
+    if "figures" not in inspect.signature(runner.run_scenario).parameters:
+        raise WorkbenchError(f"scenario {name}: its runner ({Path(runner.__file__).name}) always writes figures "
+                             "(its run_scenario takes no figures=); run it without --no-figures / figures=False")
+    return False
 
 
 def _comparison(runs):
@@ -283,10 +300,12 @@ def _comparison(runs):
 @click.option("--rate-limit", default=None, help="Actuator rate limit (N m/s): V or V1,V2,... [actuator.rate_limit].")
 @click.option("--plant", "plant_kind", type=click.Choice(["model", "mujoco"]), default=None,
               help="The plant of a sampled-data run: the workbench's model or MuJoCo's physics [plant.kind; options in [mujoco]].")
+@click.option("--no-figures", "no_figures", is_flag=True,
+              help="Write the data only (trajectory.csv, samples.csv, summary.json): no PNG figures, matplotlib not imported.")
 def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, plant_solver,
-                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, plant_kind):
+                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, plant_kind, no_figures):
     """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
-    generated C; write trajectory.csv, summary.json, figures.
+    generated C; write trajectory.csv, summary.json, figures (data first; --no-figures: the data only).
 
     Any of --rate, --step-method, --delay, --plant-solver, --encoder-counts, --noise-std, --seed, --u-max, --rate-limit
     makes it a sampled-data run (the discrete controller at a fixed rate on the continuous plant; see
@@ -308,8 +327,6 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
         raise WorkbenchError("give --scenario or --design, not both")
     if not scenario and not design_file:
         raise WorkbenchError("give --scenario NAME, --design FILE (or --list); known scenarios: " + ", ".join(scn.list_scenarios()))
-    from tqdm import tqdm
-
     if design_file:
         from ..loop.designs import load_design
 
@@ -322,8 +339,7 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
         total = sum(float(scn.load_scenario(s).get("horizon", 0.0)) for s in subs) if subs else float(sc.get("horizon", 0.0))
     out = out_dir if out_dir is not None else Path("simulations") / name  # simulate / run_scenario refuse a bad one first
     state = {"done": 0.0, "last": 0.0}
-    with tqdm(total=total, unit="s", desc=name, file=sys.stderr, leave=False, disable=None,
-              bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}]") as bar:
+    with _progress_bar(total, name) as bar:
         def progress(t):
             if t < state["last"]:  # a new run of a comparison
                 state["done"] += state["last"]
@@ -338,9 +354,9 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", SampledDataWarning)
             if design_file:
-                res = simulate(design, out, progress=progress, **sampled)
+                res = simulate(design, out, progress=progress, figures=not no_figures, **sampled)
             else:
-                res = run_scenario(scenario, out=out, progress=progress, **sampled)
+                res = run_scenario(scenario, out=out, progress=progress, figures=not no_figures, **sampled)
     for w in caught:
         if issubclass(w.category, SampledDataWarning):
             click.echo(f"workbench: warning: {w.message}", err=True)
@@ -363,6 +379,31 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
                        f"{s['wall_time_s']:.2f} s wall; peak |tau| = {_fmtv(s['peak_abs_tau'])} N m; "
                        f"rms tracking error = {_fmtv(s['rms_tracking_error'])} rad")
     click.echo(f"wrote {out}")
+
+
+class _NoBar:
+    """What the progress callback updates when no bar is shown (stderr is not a terminal)."""
+
+    n = 0.0
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def refresh(self):
+        pass
+
+
+def _progress_bar(total, name):
+    """A tqdm bar of the simulated time on a terminal; else nothing (tqdm is not even imported)."""
+    if not (hasattr(sys.stderr, "isatty") and sys.stderr.isatty()):
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="s", desc=name, file=sys.stderr, leave=False,
+                bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}]")
 
 
 def _sampled_options(**kw):

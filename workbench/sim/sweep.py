@@ -292,7 +292,10 @@ def _build_command():
     @click.option("--method", type=click.Choice(["Nelder-Mead", "Powell", "ipopt"]), default="Nelder-Mead", show_default=True,
                   help="Worst-case optimiser: derivative-free, or IPOPT on CVODES forward sensitivities.")
     @click.option("--out", required=True, type=click.Path(path_type=Path), help="Output folder.")
-    def sweep_command(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, search, bound, budget, method, out):
+    @click.option("--no-figures", "no_figures", is_flag=True,
+                  help="Write the data only (table.csv, table.parquet, summary.json, worst/): no PNG figures.")
+    def sweep_command(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, search, bound, budget, method, out,
+                      no_figures):
         """Sweep / Monte Carlo of a scenario: table, figures, summary (and a worst-case search)."""
         from ..io.output import check_output_dir
 
@@ -300,7 +303,7 @@ def _build_command():
         res, wc = _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget,
                              method)
         with atomic_output_dir(out, command="workbench sweep") as tmp:
-            write_outputs(res, tmp, worst_case=wc)
+            write_outputs(res, tmp, worst_case=wc, figures=not no_figures)
             if wc is not None:
                 import json
 

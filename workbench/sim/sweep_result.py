@@ -91,8 +91,10 @@ def result_table(columns, V, rows, status, pd):
     return pd.DataFrame(data), metrics
 
 
-def write_outputs(res, folder, *, worst_case=None):
-    """``table.csv``, ``table.parquet``, ``summary.json``, ``worst/run-<k>.csv`` and figures."""
+def write_outputs(res, folder, *, worst_case=None, figures=True):
+    """``table.csv``, ``table.parquet``, ``summary.json``, ``worst/run-<k>.csv``, then the figures
+    (``histograms.png``, ``metric_vs_parameters.png``, ``worst_trajectories.png``; none with
+    ``figures=False``: matplotlib is then not imported)."""
     import json
 
     folder = Path(folder)
@@ -121,7 +123,8 @@ def write_outputs(res, folder, *, worst_case=None):
     if worst_case is not None:
         summary["worst_case"] = worst_case.to_dict(trajectory=False)
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
-    _figures(res, folder)
+    if figures:
+        _figures(res, folder)
 
 
 def _figures(res, folder):
