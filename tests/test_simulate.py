@@ -183,3 +183,18 @@ def test_list_cli():
     res = _run_cli(["simulate", "--list"])
     assert res.exit_code == 0
     assert all(nm in res.output for nm in EXPECTED)
+
+
+def test_no_figures_through_a_runner_and_a_comparison(tmp_path):
+    """``figures=False`` reaches a scenario's own runner (the ch6 sync runner takes it): data files, no PNG
+    or GIF; on a comparison it writes every run's data and no figure at all."""
+    r = run_scenario("ch6-sync", horizon=0.05, out=tmp_path / "sync", figures=False)
+    assert r.out == (tmp_path / "sync").resolve()
+    names = sorted(p.name for p in (tmp_path / "sync").iterdir())
+    assert names == [".workbench-output.json", "signals.npz", "summary.json", "trajectory.csv"], names
+    run_scenario("ch5-compare", horizon=0.5, out=tmp_path / "cmp", figures=False)
+    files = sorted(p.relative_to(tmp_path / "cmp").as_posix() for p in (tmp_path / "cmp").rglob("*") if p.is_file())
+    assert not [f for f in files if f.endswith((".png", ".gif"))], files
+    for nm in ("ch5-chgo-case4", "ch5-tvhgo-case4"):
+        assert f"{nm}/trajectory.csv" in files and f"{nm}/summary.json" in files, files
+    assert "summary.json" in files

@@ -160,7 +160,8 @@ def runner_of(name_or_path, directory=None):
     """The runner module of a scenario that names one (``runner = "file.py"``), else None.
 
     A runner module defines ``run_scenario(name_or_path, *, out, progress, backend, **overrides)``
-    and optionally ``codegen_scenario(name_or_path, out_dir, echo=...)``.
+    (taking ``figures=False`` too if it can write the data alone: ``--no-figures``) and optionally
+    ``codegen_scenario(name_or_path, out_dir, echo=...)``.
     """
     from ..io.files import load_module
 
