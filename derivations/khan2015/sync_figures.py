@@ -13,8 +13,8 @@ from workbench.sim.results import json_default as _json_default
 __all__ = ["write", "sync_figures", "loop_comparison_figure", "animate"]
 
 
-def write(res, folder, animation=True):
-    """Write the outputs of a result into ``folder``."""
+def write(res, folder, animation=True, figures=True):
+    """Write the outputs of a result into ``folder`` (the data first; ``figures=False``: no PNG panels)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     p = res.parameters["arms"]
@@ -39,9 +39,10 @@ def write(res, folder, animation=True):
     np.savez_compressed(folder / "signals.npz", t=res.t, **res.x)
     (folder / "summary.json").write_text(json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2,
                                                     default=_json_default) + "\n")
-    sync_figures(res, folder)
-    if res.runs:
-        loop_comparison_figure(res, folder)
+    if figures:
+        sync_figures(res, folder)
+        if res.runs:
+            loop_comparison_figure(res, folder)
     if animation:
         animate(res, folder / "animation.gif")
 

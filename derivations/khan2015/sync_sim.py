@@ -288,7 +288,7 @@ def loop_difference(a, b):
 
 # ---------------------------------------------------------------------------
 def run_sync_scenario(name_or_path, *, out=None, progress=None, backend="auto", compare_loops=None,
-                      animation=True, **overrides):
+                      animation=True, figures=True, **overrides):
     """Run a sync scenario; optionally write its outputs (atomically).
 
     Parameters
@@ -302,6 +302,8 @@ def run_sync_scenario(name_or_path, *, out=None, progress=None, backend="auto", 
     compare_loops : bool, optional
         Also run the other loop resolution and record the difference (``summary["loop_comparison"]``,
         ``loop_comparison.png``); default: the scenario's ``compare_loops`` (false if absent).
+    figures : bool
+        ``False``: the data files only (no PNG panels, no animation).
     **overrides
         Top-level keys (``arms=5`` or ``robots=5``, ``horizon=1.0``, ``loop="estimated"``) or tables.
     """
@@ -322,7 +324,7 @@ def run_sync_scenario(name_or_path, *, out=None, progress=None, backend="auto", 
                                           "other_summary": res2.summary}
     if out is not None:
         with atomic_output_dir(out, command="workbench simulate") as tmp:
-            write(res, tmp, animation=animation)
+            write(res, tmp, animation=animation and figures, figures=figures)
         res.out = Path(out).resolve()
     return res
 

@@ -63,6 +63,7 @@ BENCHMARKS = {
     "mujoco": bench_file("bench_mujoco.py"),
     "excite": bench_file("bench_excite.py"),
     "identify": bench_file("bench_identify.py"),
+    "cli": bench_file("bench_cli.py"),
 }
 
 
