@@ -5,8 +5,8 @@ Luenberger observer, 10 % heavier plant) at 1 kHz with the sensor model (17-bit 
 ``noise_std = 1e-5`` rad, seed 0; RK4 step) against the same design's continuous
 ``wb.simulate`` (horizon 10 s), both after a first build in the same process (compiled C
 cached), interleaved in ``REPEATS`` blocks, median of each, ratio side by side, for each plant
-integrator: ``"adams"`` (the default: CVODES restarted at every sample, from the Python loop),
-``"dopri5"`` (the whole loop in one compiled call, the plant by Dormand-Prince 5(4) with error
+integrator: ``"adams"`` (CVODES restarted at every sample, from the Python loop, asked for by
+name), ``"dopri5"`` (the default since issue 28: the whole loop in one compiled call, the plant by Dormand-Prince 5(4) with error
 control to the design's tolerances: :mod:`workbench.sampled_loop`) and ``"rk4"`` (4 fixed RK4
 steps per period from the Python loop, no error control). Goal: the sampled run <= 5x the
 continuous one. Recorded beside it: CasADi's CVODES cost per restart on the smallest ODE
@@ -69,6 +69,7 @@ def _cvodes_floor_us(n=2000):
 
 def run(out_dir):
     import workbench as wb
+    from workbench.sim.sampled_settings import DEFAULTS
 
     out_dir = Path(out_dir)
     d = wb.load_design(EXAMPLE)  # the example design file, as `--design FILE` reads it
@@ -77,7 +78,7 @@ def run(out_dir):
     def skw(**extra):
         return {"horizon": HORIZON, "sampling": {"rate": RATE, "method": "rk4", **extra}, "sensor": dict(SENSOR)}
 
-    variants = {"adams": skw(), "dopri5": skw(plant_solver="dopri5"), "rk4": skw(plant_solver="rk4", plant_substeps=4)}
+    variants = {"adams": skw(plant_solver="adams"), "dopri5": skw(plant_solver="dopri5"), "rk4": skw(plant_solver="rk4", plant_substeps=4)}
     load0 = _load()
     first = {}
     t0 = time.perf_counter()
@@ -124,8 +125,9 @@ def run(out_dir):
         "goal_ratio": GOAL_RATIO,
         "ratio_dopri5_compiled_loop": solvers["dopri5"]["ratio"],
         "goal_met_dopri5_compiled_loop": solvers["dopri5"]["ratio"] <= GOAL_RATIO,
-        "ratio_adams_default": solvers["adams"]["ratio"],
-        "goal_met_adams_default": solvers["adams"]["ratio"] <= GOAL_RATIO,
+        "ratio_adams_cvodes": solvers["adams"]["ratio"],
+        "goal_met_adams_cvodes": solvers["adams"]["ratio"] <= GOAL_RATIO,
+        "default_plant_solver": DEFAULTS["plant_solver"],
         "ratio_rk4_fixed_step": solvers["rk4"]["ratio"],
         "cvodes_restart_floor_us": floor,
         "cvodes_floor_ratio": floor * ra.summary["n_samples"] * 1e-6 / tc,
@@ -135,7 +137,7 @@ def run(out_dir):
         "load_average_before": load0,
         "load_average_after": _load(),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
-        "notes": ("adams (the default) and bdf are CVODES restarted at every sample; cvodes_restart_floor_us is CasADi's "
+        "notes": ("dopri5 is the default plant solver; adams and bdf are CVODES restarted at every sample; cvodes_restart_floor_us is CasADi's "
                   "CVODES on xdot = -x over one period, so a CVODES sampled run costs at least cvodes_floor_ratio times "
                   "the continuous run. dopri5 runs the whole loop in one compiled call (workbench.sampled_loop), the "
                   "plant error controlled to the design's tolerances; rk4 is the fixed-step plant from Python, no error "
@@ -144,7 +146,7 @@ def run(out_dir):
         "shared_machine_note": "load averages above the core count mean other processes shared the cores while "
                                "measuring: the wall times are then upper bounds (the ratio less so: interleaved)",
     }
-    print(json.dumps({k: result[k] for k in ("continuous_s", "ratio_dopri5_compiled_loop", "ratio_adams_default",
+    print(json.dumps({k: result[k] for k in ("continuous_s", "ratio_dopri5_compiled_loop", "ratio_adams_cvodes",
                                              "ratio_rk4_fixed_step", "cvodes_floor_ratio")}), flush=True)
     (out_dir / "sampled.json").write_text(json.dumps(result, indent=2) + "\n")
     return result

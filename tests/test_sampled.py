@@ -238,7 +238,8 @@ def test_sweep_over_sampling_names():
 def test_fixed_step_plant_agrees_with_cvodes():
     """plant_solver = "rk4" (fixed RK4 steps between events, no error control) against the CVODES plant."""
     d = _pd(horizon=0.2)
-    a = wb.simulate(d, sampling={"rate": 500.0})
+    a = wb.simulate(d, sampling={"rate": 500.0, "plant_solver": "adams"})
+    assert "cvodes" in a.parameters["solver"]["method"]
     b = wb.simulate(d, sampling={"rate": 500.0, "plant_solver": "rk4", "plant_substeps": 2})
     assert b.summary["status"] == "ok" and "RK4" in b.parameters["solver"]["method"]
     assert np.max(np.abs(a.x["q"] - b.x["q"])) < 1e-6

@@ -13,7 +13,8 @@ import workbench as wb
 from workbench.cli import cli
 from workbench.sampled import SampledDataWarning
 
-FUSED = {"plant_solver": "dopri5"}
+FUSED = {"plant_solver": "dopri5"}  # the default, named: these tests compare it with the CVODES plant
+CVODES = {"plant_solver": "adams"}
 
 
 def _pd(observer=None, horizon=0.2, solver=None, **kw):
@@ -28,8 +29,9 @@ def _pd(observer=None, horizon=0.2, solver=None, **kw):
 @pytest.mark.parametrize("method", ["euler", "rk4"])
 def test_fused_loop_equals_the_python_loop_on_cvodes(observer, method):
     d = _pd(wb.observers.luenberger() if observer else None)
-    a = wb.simulate(d, sampling={"rate": 500.0, "method": method})
+    a = wb.simulate(d, sampling={"rate": 500.0, "method": method, **CVODES})
     b = wb.simulate(d, sampling={"rate": 500.0, "method": method, **FUSED})
+    assert "cvodes" in a.parameters["solver"]["method"].lower(), a.parameters["solver"]
     assert a.summary["status"] == b.summary["status"] == "ok", (a.summary["status"], b.summary["status"])
     assert "Dormand-Prince" in b.parameters["solver"]["method"]
     # both integrators are error controlled to the design's tolerances (rtol 1e-7 by default)
@@ -58,7 +60,7 @@ def test_error_control_is_real():
     adapts: more steps, and the error falls with the tolerance)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SampledDataWarning)
-        ref = wb.simulate(_tol(1e-12), sampling={"rate": 20.0})
+        ref = wb.simulate(_tol(1e-12), sampling={"rate": 20.0, **CVODES})
         runs = {tol: wb.simulate(_tol(tol), sampling={"rate": 20.0, **FUSED}) for tol in (1e-2, 1e-5, 1e-9)}
     errs, steps = [], []
     for tol, r in runs.items():
@@ -98,7 +100,7 @@ def test_quantization_noise_delay_and_actuator_rules():
     assert np.array_equal(ta, want)
     assert r.summary["saturated_fraction"] > 0
     # the same run on the Python loop (CVODES plant) gives the same torques up to the integrators
-    b = wb.simulate(d, sampling={"rate": 1000.0, "delay": d_},
+    b = wb.simulate(d, sampling={"rate": 1000.0, "delay": d_, **CVODES},
                     sensor={"noise_std": 1e-4, "velocity_noise_std": 1e-3, "seed": seed},
                     actuator={"u_max": [1.0, 0.5], "rate_limit": 80.0})
     c = wb.simulate(d, sampling={"rate": 1000.0, "delay": d_, **FUSED},
@@ -114,7 +116,7 @@ def test_continuous_joints_read_through_atan2():
     d = wb.Design(r, wb.controllers.pd_gravity(Kp=30.0, Kd=5.0), horizon=0.004, grid_step=0.0002, name="kinova_fused")
     counts = 4096
     kw = {"sensor": {"encoder_counts": counts}}
-    a = wb.simulate(d, sampling={"rate": 50000.0, "method": "euler"}, **kw)
+    a = wb.simulate(d, sampling={"rate": 50000.0, "method": "euler", **CVODES}, **kw)
     b = wb.simulate(d, sampling={"rate": 50000.0, "method": "euler", **FUSED}, **kw)
     assert b.summary["status"] == "ok", b.summary["status"]
     # (the encoder grid itself: tests/test_sampled.py, on both plant solvers)
@@ -165,6 +167,8 @@ def test_sampled_sweeps_equal_serial_on_processes_and_dask():
     cols = serial.varied + serial.metrics + ["nsteps", "status"]
     # the compiled loop ran: a row equals the single run with the same settings on "dopri5", not on "adams"
     one = wb.simulate(d, sampling={"rate": 5000.0, "delay": 1}, sensor={"noise_std": 1e-4})
+    other = wb.simulate(d, sampling={"rate": 5000.0, "delay": 1, **CVODES}, sensor={"noise_std": 1e-4})
+    assert other.summary["rms_tracking_error"][0] != one.summary["rms_tracking_error"][0]
     row = serial.table[(serial.table["sampling.rate[0]"] == 5000.0) & (serial.table["sampling.delay[0]"] == 1)
                        & (serial.table["sensor.noise_std[0]"] == 1e-4)]
     assert row["rms_tracking_error[0]"].iloc[0] == one.summary["rms_tracking_error"][0]

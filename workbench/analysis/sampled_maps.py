@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..codegen.discrete import DEFAULT_METHOD
 from ..errors import WorkbenchError
 from .loop_linearization import linearizer
 
@@ -126,7 +127,7 @@ def io_maps(method, F, dts, substeps):
     return Phi, Gam
 
 
-def observer_map(design, t, dt, method="euler", *, substeps=1):
+def observer_map(design, t, dt, method=DEFAULT_METHOD, *, substeps=1):
     """The frozen one-period observer error map at sample ``t``: ``(Phi, Gamma, E_z, E_y)``.
 
     ``e_{k+1} = Phi e_k + Gamma v_k`` (``v`` position noise on ``y``), velocity-estimate error
@@ -141,7 +142,7 @@ def observer_map(design, t, dt, method="euler", *, substeps=1):
     return Phi[0], Gam[0] @ m["Fy"][:no, :], m["Ez"][:, :no], m["Ey"]
 
 
-def sampled_loop_map(design, t, dt, method="euler", *, substeps=1, delay=0):
+def sampled_loop_map(design, t, dt, method=DEFAULT_METHOD, *, substeps=1, delay=0):
     """The frozen one-period map of the sampled-data loop at sample ``t`` over ``(q, qd, z)``,
     then with ``delay = d`` the last ``d`` commanded torques, newest first (:mod:`workbench.analysis.rates`)."""
     check_method(method)

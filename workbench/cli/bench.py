@@ -61,6 +61,7 @@ BENCHMARKS = {
     "sampled": bench_file("bench_sampled.py"),
     "step": bench_file("bench_step.py"),
     "mujoco": bench_file("bench_mujoco.py"),
+    "step_method": bench_file("bench_step_method.py"),
 }
 
 

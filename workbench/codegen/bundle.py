@@ -128,8 +128,9 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None, step_method=
         ``make deploy`` (:mod:`workbench.codegen.step`).
     step_method : {"euler", "rk4", "zoh"}, optional
         How ``controller_step`` integrates the observer's and controller's states over one
-        period (:func:`workbench.codegen.discrete.discretize`). Default ``"euler"``; a design that has
-        no euler step (an observer whose estimates depend on ``tau``) then gets none and
+        period (:func:`workbench.codegen.discrete.discretize`). Default
+        :data:`workbench.codegen.discrete.DEFAULT_METHOD` (``"euler"``); a design that has
+        no such step (an observer whose estimates depend on ``tau``) then gets none and
         ``functions.json`` says why (``"controller_step": {"skipped": ...}``). Needs a design.
     substeps : int, optional
         RK4 steps per period (``step_method="rk4"`` only).

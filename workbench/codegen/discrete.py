@@ -43,10 +43,20 @@ import numpy as np
 
 from ..errors import WorkbenchError
 
-__all__ = ["DiscreteController", "discretize", "rk4", "METHODS", "STEP_INPUTS", "STEP_OUTPUTS", "ZOH_SQUARINGS", "ZOH_TAYLOR"]
+__all__ = ["DiscreteController", "discretize", "rk4", "METHODS", "DEFAULT_METHOD", "STEP_INPUTS", "STEP_OUTPUTS", "ZOH_SQUARINGS", "ZOH_TAYLOR"]
 
 #: The discretization methods.
 METHODS = ("euler", "rk4", "zoh")
+#: The step method when none is asked for, the one default of :func:`discretize`, the bundles'
+#: ``controller_step`` (``workbench codegen``), sampled-data runs (``sampling.method``) and the
+#: sampled maps of :mod:`workbench.analysis.rates`. ``"euler"``, chosen on measurements
+#: (``bench/bench_step_method.py``, ``bench/results/step_method.json``): Euler's sampled runs track
+#: the continuous run more closely than RK4's in every case measured (3 designs x 3 rates, by 2.8x to 39x:
+#: with ``y_k`` held over the period, RK4's accurate integration of the held reading does not help),
+#: and its sampled-data loop is stable to a longer period on 2 of the 3 designs and on the khan2015
+#: HGO (RK4 has the larger stability region for the observer alone, by 2.785/2, but the loop is what
+#: limits the rate), at a quarter of the step's cost.
+DEFAULT_METHOD = "euler"
 #: ``controller_step`` inputs and outputs (the public C and Python contract).
 STEP_INPUTS = ("dt", "t", "y", "yd", "qr", "qrd", "qrdd", "z", "p")
 STEP_OUTPUTS = ("tau", "z_next")
@@ -162,14 +172,14 @@ def rk4(f, t, x, h, steps, *args):
     return x
 
 
-def discretize(design, method="euler", *, substeps=1):
+def discretize(design, method=DEFAULT_METHOD, *, substeps=1):
     """The design's controller (and observer) as a fixed-rate ``controller_step``.
 
     Parameters
     ----------
     design : workbench.Design
     method : {"euler", "rk4", "zoh"}
-        See the module docstring.
+        See the module docstring; default :data:`DEFAULT_METHOD` (``"euler"``).
     substeps : int
         RK4 steps per period (``method="rk4"`` only; ``>= 1``).
 

@@ -45,6 +45,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import WorkbenchError
+from .discrete import DEFAULT_METHOD
 from .sources import CG_OPTIONS
 
 __all__ = ["STEP_NAME", "STUB_NAME", "REFERENCE_NAME", "PLANT_NAME", "PLANT_SUBSTEPS", "DEFAULT_METHOD", "DEPLOY_RATE", "DEPLOY_STEPS", "ENCODER_COUNTS",
@@ -59,8 +60,8 @@ REFERENCE_NAME = "deploy_reference"
 PLANT_NAME = "deploy_plant"
 #: RK4 steps per period of ``deploy.c``'s stub plant.
 PLANT_SUBSTEPS = 4
-#: Step method of a bundle when none is asked for.
-DEFAULT_METHOD = "euler"
+# DEFAULT_METHOD (imported above, in __all__ as before): the step method of a bundle when none is asked
+# for, :data:`workbench.codegen.discrete.DEFAULT_METHOD`.
 #: ``deploy.c``'s default loop rate (Hz) and number of steps (its command line changes both).
 DEPLOY_RATE = 1000.0
 DEPLOY_STEPS = 1000

@@ -179,12 +179,13 @@ class Design:
 
         return dataclasses.replace(self, **kw)
 
-    def discretize(self, method="euler", *, substeps=1):
+    def discretize(self, method=None, *, substeps=1):
         """The controller and observer as a fixed-rate ``controller_step``
-        (:func:`workbench.discrete.discretize`; a :class:`workbench.DiscreteController`)."""
-        from ..codegen.discrete import discretize
+        (:func:`workbench.discrete.discretize`; a :class:`workbench.DiscreteController`);
+        ``method=None`` is :data:`workbench.codegen.discrete.DEFAULT_METHOD` (``"euler"``)."""
+        from ..codegen.discrete import DEFAULT_METHOD, discretize
 
-        return discretize(self, method, substeps=substeps)
+        return discretize(self, DEFAULT_METHOD if method is None else method, substeps=substeps)
 
     def rate_limits(self, rate=None, *, samples=None, substeps=1, delay=0):
         """The largest stable period per step method, of the observer and of the sampled-data

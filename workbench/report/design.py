@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..codegen.discrete import DEFAULT_METHOD
 from ..errors import WorkbenchError
 from .render import Figure, Section, Table
 
@@ -153,9 +154,10 @@ def mujoco_block(design, cont, sampled):
     return Table("design-mujoco", head, rows, cap, src), data
 
 
-#: The deployment run: rate (Hz), step method, sensor, and its longest horizon (s).
+#: The deployment run: rate (Hz), step method (the one default,
+#: :data:`workbench.codegen.discrete.DEFAULT_METHOD`), sensor, and its longest horizon (s).
 DEPLOY_RATE = 1000.0
-DEPLOY_METHOD = "rk4"
+DEPLOY_METHOD = DEFAULT_METHOD
 DEPLOY_SENSOR = {"encoder_counts": 2 ** 17}
 DEPLOY_HORIZON = 2.0
 

@@ -11,32 +11,33 @@ runs the loop a robot runs::
     plant    qdd = M_true^{-1}(q) [tau_k + tau_ext(t, q, qd) - h_true(q, qd)]  on [t_k, t_{k+1}]
 
 ``controller_step`` is :func:`workbench.discrete.discretize` of the design (``method``,
-``substeps``), compiled to C (:func:`workbench.codegen.compiled`) and called through a
-``casadi.FunctionBuffer`` on numpy buffers. The plant stays continuous: one plant-only ODE
-Function (the design's true plant, its disturbance and parameters, the torque a parameter)
-integrated by CVODES over every interval between consecutive event times (sample instants,
-output grid points, the components' breaks) with the torque held. It is written in local
-time :math:`\sigma \in [0, 1]`, :math:`t = t_0 + h\sigma`, so one integrator object serves
-every interval; the integrator restarts at each sample (the torque jumps there).
+``substeps``), compiled to C (:func:`workbench.codegen.compiled`). The plant stays continuous:
+by default (``plant_solver = "dopri5"``) the whole loop -- sensor, step, delay, actuator and
+the plant integrated by Dormand-Prince 5(4) with error control to the design's tolerances --
+is one compiled C call (:mod:`workbench.sim.sampled_loop`). With ``"adams"`` or ``"bdf"`` the
+loop runs from Python, the step called through a ``casadi.FunctionBuffer``, and one plant-only
+ODE Function (the design's true plant, its disturbance and parameters, the torque a parameter)
+is integrated by CVODES over every interval between consecutive event times (sample instants,
+output grid points, the components' breaks) with the torque held. It is written in local time
+:math:`\sigma \in [0, 1]`, :math:`t = t_0 + h\sigma`, so one integrator object serves every
+interval; the integrator restarts at each sample (the torque jumps there).
 
 Keys (defaults in brackets; every table optional, unknown keys refused):
 
 ``[sampling]``
     ``rate`` (Hz) [1000] or ``dt`` (s), not both; ``method`` ``"euler" | "rk4" | "zoh"``
-    ["rk4"]; ``substeps`` (RK4 steps per period) [1]; ``delay`` (whole samples >= 0) [0];
-    ``plant_solver`` ``"adams" | "bdf" | "rk4"`` ["adams"]: how the plant is integrated between
-    events. ``"adams"`` and ``"bdf"`` are CVODES with the design's tolerances (the plant alone
-    with a held torque is not stiff: the stiff parts of a loop, a high-gain observer, are in
-    the discrete step; ``"bdf"``, with the exact Jacobian, is for a stiff plant). ``"rk4"`` is
-    not CVODES: ``plant_substeps`` [4] fixed classic RK4 steps per interval, in one compiled
-    call, with no error control (an opt-in for speed; check it against ``"adams"``).
-    ``"dopri5"`` runs the whole loop (sensor, step, delay, actuator, plant) in one compiled C
-    call, the plant integrated by Dormand-Prince 5(4) with error control to the design's
-    tolerances (:mod:`workbench.sampled_loop`): the fast route for long runs and sweeps (on the
-    UR5 example at 1 kHz, 5-10x faster than ``"adams"``, and within the tolerances of it).
-    CVODES stays the default: CasADi's CVODES costs tens of microseconds per restart (every
-    sample), which bounds a CVODES sampled run of the UR5 example at 1 kHz from below at about
-    16x its continuous run (``bench/bench_sampled.py``).
+    [:data:`workbench.codegen.discrete.DEFAULT_METHOD`, ``"euler"``: the default of
+    ``discretize`` and ``workbench codegen`` too]; ``substeps`` (RK4 steps per period) [1];
+    ``delay`` (whole samples >= 0) [0]; ``plant_solver`` ``"dopri5" | "adams" | "bdf" | "rk4"``
+    ["dopri5"]: how the plant is integrated between events. ``"dopri5"``: the compiled loop
+    above (on the UR5 example at 1 kHz about 3.5x its continuous run, ``bench/bench_sampled.py``).
+    ``"adams"`` and ``"bdf"`` are CVODES with the design's tolerances (``"bdf"``, with the exact
+    Jacobian, is for a stiff plant; the plant alone with a held torque is usually not stiff: the
+    stiff parts of a loop, a high-gain observer, are in the discrete step); CasADi's CVODES costs
+    tens of microseconds per restart (every sample), about 33x the continuous run of the UR5
+    example at 1 kHz, and its error grows with the number of samples ("Accuracy" below).
+    ``"rk4"`` is not CVODES: ``plant_substeps`` [4] fixed classic RK4 steps per interval, in
+    one compiled call, with no error control (an opt-in for speed).
 ``[sensor]``
     ``encoder_counts`` (per revolution, whole >= 0; 0 = no quantization) [0];
     ``linear_resolution`` (m, prismatic joints; 0 = none) [0]; ``noise_std`` (position
@@ -71,6 +72,28 @@ are not kept (they are the continuous law's). ``res.samples``: ``t`` (K), ``y`` 
 applied samples, ``saturated_fraction`` the fraction of samples where the actuator changed the
 command), plus ``status`` (``"ok"`` or ``"diverged at t = ... s: ..."``), ``sampling`` (the
 settings), ``n_samples`` and ``warnings``.
+
+**Accuracy** (measured against an independent Pinocchio + SciPy Radau loop at rtol 1e-11,
+``tests/test_sampled_accuracy.py``; docs: "Accuracy of sampled runs"). Both plant solvers
+control the local error of each step to ``abstol + reltol |x|``; what differs is how many
+steps the error adds up over. CVODES restarts at every sample (the torque jumps there), at
+order 1 with a small first step, and takes its low-order steps as long as the tolerance
+allows, so each interval contributes an error near the tolerance and the error at the samples
+grows with their number: on a UR5 PD + gravity design with a Luenberger observer (poles at
+-100) at 500 Hz, Euler step, 2 s (1000 samples), max :math:`|q - q_\mathrm{ref}|` is about
+5-9 ``reltol`` for ``reltol`` from 1e-4 to 1e-9 with Adams (9e-7 rad at the default 1e-7;
+BDF 3.5e-6), and the same ODE restarted every 2 ms is 8.5x less accurate than integrated in
+one call at the same tolerances (1.3e-6 against 1.5e-7). It is not the local time: the
+local-time integrator gives the physical-time one's result to the last digit (the states are
+not scaled, so ``abstol`` and ``reltol`` mean the same), nor ``abstol`` (1e-14 instead of
+1e-9 changes the per-interval error by 13%), nor the first step (CVODES's own estimate is
+less accurate, 2.6e-8 against 9.3e-9 per interval). A cure would be a per-interval tolerance
+shrinking with the number of samples; the CVODES path keeps the design's tolerances (set
+them tighter: ``reltol`` 1e-10 gives 1.6e-9 rad there). Dormand-Prince is a one-step method:
+it restarts for free, its step carries over, and at 500 Hz one 5th-order step per interval
+is already far below the tolerance (5e-15 rad on the same design, for ``reltol`` from 1e-3 to
+1e-7): its error at the samples is bounded by the tolerance and, at the rates of a robot's
+loop, usually by the truncation error of one step per period.
 
 A period at which :func:`workbench.rates.rate_limits` finds the discretized observer or the
 sampled loop unstable gives a :class:`SampledDataWarning` naming the largest stable period

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from ..codegen.discrete import DEFAULT_METHOD
 from ..errors import WorkbenchError
 
 __all__ = ["KEYS", "TABLES", "DEFAULTS", "PLANT_SOLVERS", "SETTING_TARGETS", "settings_given", "table_errors",
@@ -18,7 +19,10 @@ KEYS = {
     "actuator": ("u_max", "rate_limit"),
 }
 TABLES = tuple(KEYS)
-DEFAULTS = {"rate": 1000.0, "method": "rk4", "substeps": 1, "delay": 0, "plant_solver": "adams", "plant_substeps": 4,
+#: The defaults: ``method`` is :data:`workbench.codegen.discrete.DEFAULT_METHOD` (the one step method of
+#: discretize, codegen and rate limits); ``plant_solver`` the compiled loop, ``"dopri5"`` (the CVODES
+#: plant, ``"adams"`` or ``"bdf"``, is an option: :mod:`workbench.sim.sampled`, "Accuracy").
+DEFAULTS = {"rate": 1000.0, "method": DEFAULT_METHOD, "substeps": 1, "delay": 0, "plant_solver": "dopri5", "plant_substeps": 4,
             "encoder_counts": 0, "linear_resolution": 0.0, "noise_std": 0.0, "velocity_noise_std": 0.0, "seed": 0,
             "u_max": None, "rate_limit": None}
 PLANT_SOLVERS = ("adams", "bdf", "rk4", "dopri5")

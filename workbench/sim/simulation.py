@@ -269,12 +269,12 @@ def _comparison(runs):
 @click.option("--list", "list_only", is_flag=True, help="List the known scenarios and exit.")
 @click.option("--rate", type=float, default=None, help="Sampled-data run: the controller's rate (Hz) [sampling.rate].")
 @click.option("--step-method", type=click.Choice(["euler", "rk4", "zoh"]), default=None,
-              help="Discretization of the controller and observer [sampling.method, default rk4].")
+              help="Discretization of the controller and observer [sampling.method, default euler].")
 @click.option("--substeps", type=int, default=None, help="RK4 steps per period [sampling.substeps].")
 @click.option("--delay", type=float, default=None, help="Computation delay in whole samples [sampling.delay].")
 @click.option("--plant-solver", type=click.Choice(["adams", "bdf", "rk4", "dopri5"]), default=None,
-              help="The plant between samples: CVODES adams (default) or bdf, fixed-step rk4, or dopri5 (error "
-                   "controlled, the whole loop compiled) [sampling.plant_solver].")
+              help="The plant between samples: dopri5 (default: error controlled, the whole loop compiled), CVODES "
+                   "adams or bdf, or fixed-step rk4 [sampling.plant_solver].")
 @click.option("--encoder-counts", type=float, default=None, help="Encoder counts per revolution, 0 = exact [sensor.encoder_counts].")
 @click.option("--noise-std", type=float, default=None, help="Position noise std (rad) [sensor.noise_std].")
 @click.option("--velocity-noise-std", type=float, default=None, help="Velocity noise std (rad/s) [sensor.velocity_noise_std].")
