@@ -396,3 +396,35 @@ def test_codegen_cli_step_method(tmp_path):
     assert (out / "deploy.c").is_file() and "controller_step.o" in (out / "Makefile").read_text()
     for fn in ("controller_step.c", "controller_step.h", "deploy.c"):
         assert fn in man["sha256"], fn
+
+
+def test_one_default_step_method_everywhere():
+    """discretize, Design.discretize, the bundle's step, sampled runs, the sampled maps and the design
+    report's deployment run share workbench.codegen.discrete.DEFAULT_METHOD, and the CLI help and the
+    docs name that one (issue 28: the defaults once simulated one controller and exported another)."""
+    import inspect
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from workbench.analysis import sampled_maps
+    from workbench.cli import cli
+    from workbench.codegen import discrete, step
+    from workbench.report import design as design_report
+    from workbench.sim.sampled_settings import DEFAULTS
+
+    m = discrete.DEFAULT_METHOD
+    assert m in discrete.METHODS
+    assert inspect.signature(discrete.discretize).parameters["method"].default == m
+    for f in (sampled_maps.observer_map, sampled_maps.sampled_loop_map):
+        assert inspect.signature(f).parameters["method"].default == m, f.__name__
+    assert step.DEFAULT_METHOD == DEFAULTS["method"] == design_report.DEPLOY_METHOD == m
+    d = wb.Design("thesis-arm", wb.controllers.pd_gravity(), observer=wb.observers.luenberger(), horizon=0.1)
+    assert d.discretize().method == step.prepare_step(d).dc.method == m
+    for cmd in ("codegen", "simulate"):
+        out = CliRunner().invoke(cli, [cmd, "--help"], terminal_width=200).output
+        text = " ".join(out[out.index("--step-method ["):].split())  # the option, not the docstring
+        assert f"default: {m})" in text[:300] or f"default {m}]" in text[:300], (cmd, text[:300])
+    root = Path(__file__).resolve().parent.parent
+    assert f"defaults to `\"{m}\"`" in (root / "docs" / "guide" / "simulation.md").read_text()
+    assert f"default method is `{m}` everywhere" in (root / "docs" / "guide" / "codegen.md").read_text()

@@ -224,7 +224,11 @@ def test_design_report_has_the_deployment_figure(eps, tmp_path):
         assert (math.isinf(w_) and g == "inf") or float(g) == pytest.approx(w_, rel=6e-4), (row, want)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = wb.simulate(fresh, horizon=T, sampling={"rate": 1000.0, "method": "rk4"}, sensor={"encoder_counts": 2 ** 17})
+        res = wb.simulate(fresh, horizon=T, sampling={"rate": 1000.0, "method": dr.DEPLOY_METHOD},
+                          sensor={"encoder_counts": 2 ** 17})
+    from workbench.codegen.discrete import DEFAULT_METHOD
+
+    assert row[1] == dr.DEPLOY_METHOD == DEFAULT_METHOD  # the deployment run steps as a bundle does by default
     status = res.summary["status"]
     assert row[-1] == status and s.data["design-deployment-run"]["status"] == status
     # written: the figure file, the table's data and the run's data side by side (no name shared)
@@ -241,9 +245,9 @@ def test_design_report_has_the_deployment_figure(eps, tmp_path):
     if eps == DESIGN_BAD["eps"]:
         assert status.startswith("diverged at t = ") and row[-2] == "-"
         assert "diverged" in figs[0].caption
-        assert 1e-3 > lim["observer"]["rk4"]  # the limits say why
+        assert 1e-3 > lim["observer"][dr.DEPLOY_METHOD]  # the limits say why
     else:
-        assert status == "ok" and 1e-3 < lim["closed_loop"]["rk4"]
+        assert status == "ok" and 1e-3 < lim["closed_loop"][dr.DEPLOY_METHOD]
         cont = wb.simulate(fresh)
         keep = cont.t <= T + 1e-12
         e = np.column_stack([np.interp(cont.t[keep], res.t, res.x["e"][:, j]) for j in range(2)])

@@ -155,7 +155,9 @@ def study(quick=False):
 
     rates = QUICK_RATES if quick else RATES
     samples = QUICK_SAMPLES if quick else SAMPLES
-    out = {"settings": {"rates": list(rates), "method": METHOD, "horizon": HORIZON,
+    from workbench.sim.sampled_settings import DEFAULTS
+
+    out = {"settings": {"rates": list(rates), "method": METHOD, "plant_solver": DEFAULTS["plant_solver"], "horizon": HORIZON,
                         "sensors": {k: dict(v) for k, v in SENSORS}, "rate_limit_samples": samples},
            "observers": {}}
     traj = {}

@@ -669,6 +669,10 @@ def _period(v):
     return "inf" if v is None or v == float("inf") else f"{v:.4g}"
 
 
+#: How the report names a sampled run's plant solver (``sampling.plant_solver``).
+_PLANT_SOLVERS = {"dopri5": "Dormand-Prince 5(4) in the compiled loop", "adams": "CVODES (Adams)", "bdf": "CVODES (BDF)",
+                  "rk4": "fixed RK4 steps"}
+
 def rates_section(quick=False):
     """The chapter 5 observers run at a real rate (:mod:`.deployment`): the largest stable period per
     step method, sampled-data runs with encoders and noise against the continuous run, and what that
@@ -689,7 +693,8 @@ def rates_section(quick=False):
         "For the CHGO (5.28)-(5.29) as printed, the TVHGO (5.28)-(5.29) with the gains (5.40) and the workbench's "
         "own position-only HGO, on their case-4 scenarios: the largest stable period of each step method "
         "(workbench.rates.rate_limits: spectral radius of the one-period map, worst over the reference's samples), "
-        f"and sampled-data runs at {khz} ({st['method']} step; plant by CVODES between samples, torque held) "
+        f"and sampled-data runs at {khz} ({st['method']} step; plant by "
+        f"{_PLANT_SOLVERS.get(st.get('plant_solver'), 'CVODES')} between samples, torque held) "
         f"over {st['horizon']:g} s against the continuous run over the same {st['horizon']:g} s.",
     )
     if quick:

@@ -50,12 +50,13 @@ METHODS = ("euler", "rk4", "zoh")
 #: The step method when none is asked for, the one default of :func:`discretize`, the bundles'
 #: ``controller_step`` (``workbench codegen``), sampled-data runs (``sampling.method``) and the
 #: sampled maps of :mod:`workbench.analysis.rates`. ``"euler"``, chosen on measurements
-#: (``bench/bench_step_method.py``, ``bench/results/step_method.json``): Euler's sampled runs track
-#: the continuous run more closely than RK4's in every case measured (3 designs x 3 rates, by 2.8x to 39x:
-#: with ``y_k`` held over the period, RK4's accurate integration of the held reading does not help),
-#: and its sampled-data loop is stable to a longer period on 2 of the 3 designs and on the khan2015
-#: HGO (RK4 has the larger stability region for the observer alone, by 2.785/2, but the loop is what
-#: limits the rate), at a quarter of the step's cost.
+#: (``bench/bench_step_method.py``, ``bench/results/step_method.json``): Euler's sampled runs
+#: track the continuous run more closely than RK4's in every case measured (3 designs x 3 rates,
+#: by 2.8x to 39x: with ``y_k`` held over the period, RK4's accurate integration of the held
+#: reading does not help), and its sampled-data loop is stable to a longer period on 2 of the 3
+#: designs (and on the committed report's high-gain observer: 8.4 ms against 4.5 ms). RK4 has
+#: the larger stability region for the observer alone (by 2.785/2), but the loop is what limits
+#: the rate; and an Euler step costs a quarter of an RK4 step.
 DEFAULT_METHOD = "euler"
 #: ``controller_step`` inputs and outputs (the public C and Python contract).
 STEP_INPUTS = ("dt", "t", "y", "yd", "qr", "qrd", "qrdd", "z", "p")

@@ -30,11 +30,11 @@ Keys (defaults in brackets; every table optional, unknown keys refused):
     ``discretize`` and ``workbench codegen`` too]; ``substeps`` (RK4 steps per period) [1];
     ``delay`` (whole samples >= 0) [0]; ``plant_solver`` ``"dopri5" | "adams" | "bdf" | "rk4"``
     ["dopri5"]: how the plant is integrated between events. ``"dopri5"``: the compiled loop
-    above (on the UR5 example at 1 kHz about 3.5x its continuous run, ``bench/bench_sampled.py``).
+    above (on the UR5 example at 1 kHz 3.5x to 4.2x its continuous run, ``bench/bench_sampled.py``).
     ``"adams"`` and ``"bdf"`` are CVODES with the design's tolerances (``"bdf"``, with the exact
     Jacobian, is for a stiff plant; the plant alone with a held torque is usually not stiff: the
     stiff parts of a loop, a high-gain observer, are in the discrete step); CasADi's CVODES costs
-    tens of microseconds per restart (every sample), about 33x the continuous run of the UR5
+    tens of microseconds per restart (every sample), 33x to 36x the continuous run of the UR5
     example at 1 kHz, and its error grows with the number of samples ("Accuracy" below).
     ``"rk4"`` is not CVODES: ``plant_substeps`` [4] fixed classic RK4 steps per interval, in
     one compiled call, with no error control (an opt-in for speed).
