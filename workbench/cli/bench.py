@@ -64,6 +64,7 @@ BENCHMARKS = {
     "excite": bench_file("bench_excite.py"),
     "identify": bench_file("bench_identify.py"),
     "cli": bench_file("bench_cli.py"),
+    "step_method": bench_file("bench_step_method.py"),
 }
 
 

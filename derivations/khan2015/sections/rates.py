@@ -8,6 +8,11 @@ from workbench.report.blocks import fmt_period, png_bytes
 __all__ = ["rates_section"]
 
 
+#: How the report names a sampled run's plant solver (``sampling.plant_solver``).
+PLANT_SOLVERS = {"dopri5": "Dormand-Prince 5(4) in the compiled loop", "adams": "CVODES (Adams)", "bdf": "CVODES (BDF)",
+                 "rk4": "fixed RK4 steps"}
+
+
 def rates_section(quick=False):
     """The chapter 5 observers run at a real rate (:mod:`.deployment`): the largest stable period per
     step method, sampled-data runs with encoders and noise against the continuous run, and what that
@@ -27,8 +32,9 @@ def rates_section(quick=False):
         "(design.discretize: the observer's and controller's states stepped once per period, the torque held). "
         "For the CHGO (5.28)-(5.29) as printed, the TVHGO (5.28)-(5.29) with the gains (5.40) and the workbench's "
         "own position-only HGO, on their case-4 scenarios: the largest stable period of each step method "
-        "(workbench.rates.rate_limits: spectral radius of the one-period map, worst over the reference's samples), "
-        f"and sampled-data runs at {khz} ({st['method']} step; plant by CVODES between samples, torque held) "
+        "(workbench.analysis.rates.rate_limits: spectral radius of the one-period map, worst over the reference's samples), "
+        f"and sampled-data runs at {khz} ({st['method']} step; plant by "
+        f"{PLANT_SOLVERS.get(st.get('plant_solver'), 'CVODES')} between samples, torque held) "
         f"over {st['horizon']:g} s against the continuous run over the same {st['horizon']:g} s.",
     )
     if quick:
@@ -101,7 +107,7 @@ def rates_section(quick=False):
 
 
 def _mujoco_paragraph(m):
-    """The HGO's sampled run on MuJoCo's physics (workbench.mujoco_plant), from the study's numbers."""
+    """The HGO's sampled run on MuJoCo's physics (workbench.sim.mujoco_plant), from the study's numbers."""
     if "refused" in m:
         return ("On MuJoCo's physics (plant = \"mujoco\", an independent plant for the same controller_step): not run "
                 "for these scenarios. " + "; ".join(w.rstrip(".") for w in m["refused"]) + ".")
