@@ -83,6 +83,6 @@ def run(out_dir):
 
 
 if __name__ == "__main__":
-    from workbench.bench import run_into
+    from workbench.cli.bench import run_into
 
     run_into(run, sys.argv[1] if len(sys.argv) > 1 else RESULTS)
