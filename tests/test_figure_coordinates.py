@@ -113,6 +113,7 @@ def _drawn(monkeypatch, res, folder):
         return original(fig, fname, *a, **k)
 
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", record)
+    monkeypatch.setenv("WORKBENCH_FIGURE_WORKERS", "1")  # recorded here: drawn in this process
     run_figures(res, folder)
     return seen
 

@@ -4,14 +4,22 @@ Every figure is laid out once (``tight_layout`` with :data:`LAYOUT_PAD`) and dra
 :func:`save_figure`: no ``bbox_inches="tight"``, which draws a figure again (with rendering
 off) and measures it again to crop it: two passes over the artists instead of four.
 matplotlib is imported by the first figure only.
+
+The figures of a run are built first and then laid out and drawn by :func:`save_figures`,
+shared between this process and forked children (:func:`figure_workers`: up to 2, the cores
+there are; ``WORKBENCH_FIGURE_WORKERS=1`` draws them here): the layout and the drawing are
+matplotlib's cost, and each figure's PNG is the same bytes whichever process draws it.
 """
 from __future__ import annotations
 
+import os
+import signal
+import sys
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["pyplot", "ROUNDOFF", "LAYOUT_PAD", "TITLE_HEIGHT", "save_figure", "panel", "observer_label",
+__all__ = ["pyplot", "ROUNDOFF", "LAYOUT_PAD", "TITLE_HEIGHT", "save_figure", "save_figures", "figure_workers", "panel", "observer_label",
            "joint_positions", "joint_velocity_units", "run_figures", "comparison_figures"]
 
 
@@ -52,6 +60,91 @@ def save_figure(fig, path, *, title=None, dpi=100, plt=None):
     fig.tight_layout(pad=LAYOUT_PAD, rect=(0.0, 0.0, 1.0, top))
     fig.savefig(path, dpi=dpi)
     (plt or pyplot()).close(fig)
+
+
+def figure_workers():
+    """How many processes :func:`save_figures` draws with: ``$WORKBENCH_FIGURE_WORKERS`` if set,
+    else 2 where the process may run on two cores or more (and the platform forks), else 1."""
+    env = os.environ.get("WORKBENCH_FIGURE_WORKERS", "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            return 1
+    if not hasattr(os, "fork"):
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return min(2, cores)
+
+
+#: The signals a forked drawing child takes back to their default action (the parent's handlers
+#: turn them into exceptions that clean up the parent's output folder: not the child's business).
+_CHILD_DEFAULTS = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
+
+
+def save_figures(jobs, *, workers=None, plt=None):
+    """Lay out and write figures ``jobs = [(fig, path, title), ...]`` (each as :func:`save_figure`).
+
+    With ``workers`` > 1 (default :func:`figure_workers`) the figures are shared out by their
+    number of axes between this process and ``workers - 1`` forked children, which inherit the
+    built figures, draw their share and exit; a child that fails has its share drawn here. An
+    exception here (a signal turned into one by the output folder's handler) kills and reaps
+    the children before it propagates, so nothing writes after the caller cleans up.
+    """
+    plt = plt or pyplot()
+    jobs = list(jobs)
+    workers = figure_workers() if workers is None else max(1, int(workers))
+    workers = min(workers, len(jobs))
+    if workers < 2 or not hasattr(os, "fork"):
+        for fig, path, title in jobs:
+            save_figure(fig, path, title=title, plt=plt)
+        return
+    shares, loads = [[] for _ in range(workers)], [0] * workers
+    for job in sorted(jobs, key=lambda j: -len(j[0].axes)):  # heaviest first, to the least loaded
+        i = loads.index(min(loads))
+        shares[i].append(job)
+        loads[i] += max(1, len(job[0].axes))
+    sys.stdout.flush()
+    sys.stderr.flush()
+    children = []
+    try:
+        for share in shares[1:]:
+            pid = os.fork()
+            if pid == 0:  # the child: draw the share, exit without running the parent's cleanup
+                code = 1
+                try:
+                    for sg in _CHILD_DEFAULTS:
+                        signal.signal(sg, signal.SIG_DFL)
+                    for fig, path, title in share:
+                        save_figure(fig, path, title=title, plt=plt)
+                    code = 0
+                finally:
+                    os._exit(code)
+            children.append((pid, share))
+        for fig, path, title in shares[0]:
+            save_figure(fig, path, title=title, plt=plt)
+        failed = []
+        for pid, share in children:
+            _, status = os.waitpid(pid, 0)
+            if status != 0:
+                failed += share
+        children = []
+        for fig, path, title in failed:
+            save_figure(fig, path, title=title, plt=plt)
+    except BaseException:
+        for pid, _ in children:
+            try:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
+            except (ProcessLookupError, ChildProcessError):
+                pass
+        raise
+    finally:
+        for fig, _, _ in jobs:
+            plt.close(fig)
 
 
 #: Below this largest magnitude a panel holds only floating-point round-off (it is flagged and log-scaled).
@@ -199,8 +292,10 @@ def run_figures(res, folder):
     obs = "qhat" in x
     tag = f"{res.name} ({observer_label(res.parameters)})"
 
+    pending = []
+
     def save(fig, name, title):
-        save_figure(fig, Path(folder) / name, title=title, plt=plt)
+        pending.append((fig, Path(folder) / name, title))
 
     cl = res.closed_loop
     if cl is None or "disturbance" in cl.components:
@@ -268,6 +363,7 @@ def run_figures(res, folder):
             panel(axs[r, 0], t, cur, f"{k} (SI)", f"{k}" + (" and its true value" if k in truth else ""))
             r += 1
         save(fig, "adaptive.png", f"controller states ({rc.component.name}), {tag}")
+    save_figures(pending, plt=plt)
 
 
 def comparison_figures(runs, folder):
