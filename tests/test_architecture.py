@@ -347,6 +347,10 @@ PRIVATE_ATTRIBUTE_ALLOWED = {
     # mujoco.MjModel / MjData: ``_address`` is the bindings' address of the C struct (mjModel*, mjData*),
     # the only way to hand them to the compiled C loop through ctypes (mujoco has no public accessor).
     ("workbench/sim/mujoco_loop.py", "_address"),
+    # os._exit: the documented way for a forked child to end without running the parent's
+    # cleanup (atexit, buffered output, the output folder's handlers); the drawing children of
+    # workbench.sim.figures.save_figures.
+    ("workbench/sim/figures.py", "_exit"),
 }
 
 
