@@ -144,6 +144,23 @@ def test_unstable_rate_warns_and_diverges_with_a_status():
     assert any("largest stable period" in m for m in msgs), msgs
 
 
+def test_warning_limits_are_cached_per_horizon():
+    """The limits behind the warning are the worst over the reference's samples in the run's
+    horizon: runs of one design at two horizons cache two entries, each equal to a direct
+    ``rate_limits`` call over that horizon (the report's deployment run reads them back)."""
+    from workbench.sim.sampled_parts import WARNING_SAMPLES, rate_limits_key
+
+    d = _pd(wb.observers.luenberger(), horizon=0.4)
+    for T in (0.4, 0.2):
+        wb.simulate(d, horizon=T, sampling={"rate": 500.0, "method": "euler"})
+    cache = d.closed_loop().cached("sampled_rate_limits", dict)
+    for T in (0.4, 0.2):
+        dT = d.with_changes(keep_closed_loop=True, horizon=T)
+        lim = cache[rate_limits_key(dT, "euler")]
+        direct = dT.rate_limits(samples=WARNING_SAMPLES)
+        assert lim["closed_loop"] == direct["closed_loop"] and lim["observer"] == direct["observer"], T
+
+
 BAD = [
     ({"sampling": {"rate": 0.0}}, "sampling.rate"),
     ({"sampling": {"rate": -10.0}}, "sampling.rate"),

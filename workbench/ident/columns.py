@@ -35,7 +35,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
 from ..errors import WorkbenchError
 
@@ -194,23 +193,11 @@ def base_set(cols, *, samples=None, seed=20150401):
 
 
 def base_of(W, names, tolerance=None):
-    """:class:`BaseSet` of a stacked regressor ``W``: QR with column pivoting, ``K = R_bb^{-1} R_bd``."""
-    _, R, P = scipy.linalg.qr(W, mode="economic", pivoting=True)
-    d = np.abs(np.diag(R))
-    if tolerance is None:
-        tolerance = max(W.shape) * np.finfo(float).eps * (d[0] if d.size else 1.0) * 1e3
-    r = int(np.sum(d > tolerance))
-    b, dd = list(P[:r]), list(P[r:])
-    K = np.linalg.solve(R[:r, :r], R[:r, r:]) if dd else np.zeros((r, 0))
-    K[np.abs(K) < 1e-10] = 0.0
-    G = np.zeros((r, W.shape[1]))
-    for row, col in enumerate(b):
-        G[row, col] = 1.0
-    for c, col in enumerate(dd):
-        G[:, col] = K[:, c]
-    order = np.argsort(b)
-    G = G[order]
-    b = [int(b[i]) for i in order]
+    """:class:`BaseSet` of a stacked regressor ``W``: QR with column pivoting, ``K = R_bb^{-1} R_bd``
+    (:func:`workbench.model.regressor.pivoted_base`, the model's own base-parameter route)."""
+    from ..model.regressor import pivoted_base
+
+    b, G, _ = pivoted_base(W, tolerance)
     return BaseSet(columns=b, grouping=G, names=[names[c] for c in b])
 
 

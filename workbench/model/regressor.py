@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-__all__ = ["BaseParameters", "base_parameters", "random_states"]
+__all__ = ["BaseParameters", "base_parameters", "pivoted_base", "random_states"]
 
 
 @dataclass
@@ -72,6 +72,38 @@ def random_states(robot, n, seed):
     return Q, V, A
 
 
+def pivoted_base(W, tolerance=None):
+    r"""The base columns of a stacked regressor ``W`` and their grouping, by QR with column pivoting.
+
+    ``W P = Q R``; the rank ``r`` counts ``|R_ii| > tolerance`` (default ``max(W.shape) eps |R_00|
+    1e3``). The first ``r`` pivoted columns are the base ones ``b`` and the rest ``d`` are
+    combinations of them, :math:`W_d = W_b K` with :math:`K = R_{bb}^{-1} R_{bd}` (entries below
+    1e-10 set to 0): the base parameters are :math:`\pi_b + K \pi_d`.
+
+    Returns
+    -------
+    (list of int, numpy.ndarray (r, ncols), float)
+        ``b`` in increasing order, ``G`` with ``G[i] @ pi`` the base parameter of column ``b[i]``
+        (1 at ``b[i]``, ``K`` in the columns ``d``), and the tolerance used.
+    """
+    _, R, P = scipy.linalg.qr(W, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    if tolerance is None:
+        tolerance = max(W.shape) * np.finfo(float).eps * (d[0] if d.size else 1.0) * 1e3
+    r = int(np.sum(d > tolerance))
+    b = list(P[:r])
+    dd = list(P[r:])
+    K = np.linalg.solve(R[:r, :r], R[:r, r:]) if dd else np.zeros((r, 0))
+    K[np.abs(K) < 1e-10] = 0.0
+    G = np.zeros((r, W.shape[1]))
+    for row, col in enumerate(b):
+        G[row, col] = 1.0
+    for c, col in enumerate(dd):
+        G[:, col] = K[:, c]
+    order = np.argsort(b)
+    return [int(b[i]) for i in order], G[order], float(tolerance)
+
+
 def base_parameters(sym, *, samples=None, seed=20150401, tolerance=None):
     """Compute the :class:`BaseParameters` of a :class:`~workbench.model.symbolic.SymbolicModel`."""
     robot = sym.robot
@@ -88,23 +120,8 @@ def base_parameters(sym, *, samples=None, seed=20150401, tolerance=None):
     Ym = Y.map(samples)
     W = np.asarray(Ym(Q, V, A))  # nv x (np * samples)
     W = W.reshape(nv, npar, samples, order="F").transpose(2, 0, 1).reshape(samples * nv, npar)
-    _, R, P = scipy.linalg.qr(W, mode="economic", pivoting=True)
-    d = np.abs(np.diag(R))
-    if tolerance is None:
-        tolerance = max(W.shape) * np.finfo(float).eps * (d[0] if d.size else 1.0) * 1e3
-    r = int(np.sum(d > tolerance))
-    b = list(P[:r])
-    dd = list(P[r:])
-    K = np.linalg.solve(R[:r, :r], R[:r, r:]) if dd else np.zeros((r, 0))
-    K[np.abs(K) < 1e-10] = 0.0
-    G = np.zeros((r, npar))
-    for row, col in enumerate(b):
-        G[row, col] = 1.0
-    for c, col in enumerate(dd):
-        G[:, col] = K[:, c]
-    order = np.argsort(b)
-    G = G[order]
-    b = [b[i] for i in order]
+    b, G, tolerance = pivoted_base(W, tolerance)
+    r = len(b)
     names = []
     pn = sym.pi_names
     for row in range(r):

@@ -200,11 +200,11 @@ def deployment_blocks(design, cont):
         warnings.simplefilter("always", SampledDataWarning)
         res = simulate(design, horizon=T, sampling={"rate": DEPLOY_RATE, "method": DEPLOY_METHOD}, sensor=dict(DEPLOY_SENSOR))
     cl = design.closed_loop()
-    lim = cl.cached("sampled_rate_limits", dict).get((DEPLOY_METHOD, 1))
-    if not isinstance(lim, dict):  # the simulation did not leave its limits: compute them
-        d = design.with_changes(keep_closed_loop=True, horizon=T)
-        from ..sim.sampled_parts import WARNING_SAMPLES
+    from ..sim.sampled_parts import WARNING_SAMPLES, rate_limits_key
 
+    d = design.with_changes(keep_closed_loop=True, horizon=T)
+    lim = cl.cached("sampled_rate_limits", dict).get(rate_limits_key(d, DEPLOY_METHOD))
+    if not isinstance(lim, dict):  # the simulation did not leave its limits: compute them
         lim = d.rate_limits(samples=WARNING_SAMPLES)
     status = res.summary.get("status", "ok")
     keep = cont.t <= T + 1e-12

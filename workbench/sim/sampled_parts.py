@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import WorkbenchError
 
-__all__ = ["DIVERGED", "MAX_STEPS_PER_INTERVAL", "STEP0", "WARNING_SAMPLES", "SampledDataWarning", "Diverged",
+__all__ = ["DIVERGED", "MAX_STEPS_PER_INTERVAL", "STEP0", "WARNING_SAMPLES", "rate_limits_key", "SampledDataWarning", "Diverged",
            "plant_loop", "plant_functions", "plant_integrator", "plant_rk4", "compiled_step", "reference_function",
            "mapped", "stability_warnings", "sample_events", "Sensor", "apply_actuator", "actuator_limits", "held_signals"]
 
@@ -218,11 +218,21 @@ def mapped(fun, args, N):
 WARNING_SAMPLES = 21
 
 
+def rate_limits_key(design, method, substeps=1, delay=0):
+    """The key of the limits :func:`stability_warnings` caches on a closed loop
+    (``cl.cached("sampled_rate_limits", dict)``): ``(method, substeps, delay, horizon)``. Designs
+    that share a closed loop (``Design.with_changes(keep_closed_loop=True)``) may differ in their
+    horizon, and the limits are the worst over the reference's samples in it."""
+    return (method, int(substeps), int(delay), float(design.horizon))
+
+
 def stability_warnings(design, cl, s):
     """Warning lines for a period at which the discretized observer or loop is unstable
-    (:func:`workbench.analysis.rates.rate_limits`, cached per design and settings)."""
+    (:func:`workbench.analysis.rates.rate_limits`, cached on the closed loop under
+    :func:`rate_limits_key`: the settings and the design's horizon, over which the reference is
+    sampled)."""
     cache = cl.cached("sampled_rate_limits", dict)
-    key = (s["method"], s["substeps"], s["delay"])
+    key = rate_limits_key(design, s["method"], s["substeps"], s["delay"])
     if key not in cache:
         try:
             from ..analysis.rates import rate_limits
