@@ -74,30 +74,10 @@ class _Loop:
             self.tau = d.var("tau", 2, -30, 30)
             self.qdd = ca.solve(self.M, self.tau + ca.mtimes(self.J.T, self.F) - self.h)
         if controller:
-            self.ahat = d.var("ahat", 1, 0, 5)
-            self.etahat = d.var("etahat", 1, 0, 5)
-            self.Thetahat = d.var("Thetahat", 2, -1, 1)
             f = control.robust_adaptive_controller(r)
-            args = lambda a, eh, th: f(self.t, self.q, self.qd, self.qr, self.qrd, self.qrdd, a, eh, th, ca.DM(p))  # noqa: E731
-            self.tau, self.ahat_dot, self.etahat_dot, self.Thetahat_dot = args(self.ahat, self.etahat, self.Thetahat)
-            tau_0a = args(0, self.etahat, self.Thetahat)[0]
-            tau_00 = args(0, 0, ca.DM.zeros(2))[0]
-            self.tau_a1 = self.tau - tau_0a
-            self.tau_a2 = tau_0a - tau_00
-            self.qdd = ca.solve(self.M, self.tau + ca.mtimes(self.J.T, self.F) - self.h)
-            self.MD = self.M - self.M0
-            self.MDdot = self.Mdot - self.M0dot
-            self.hD = self.h - self.h0 - ca.mtimes(self.Phi, ca.DM(self.Theta))
-            self.nJS = nrm(ca.mtimes(self.J, self.S))
-            if alpha:
-                # admissible bounds at the point: alpha >= ||MDelta||_F, ||MDeltadot||_F, ||hDelta||; eta >= ||Fext||
-                self.alpha_excess = d.var("alpha_excess", 1, 0, 2)
-                self.eta_excess = d.var("eta_excess", 1, 0, 2)
-                # alpha, eta are constants of the proof: symbols while differentiating, then
-                # replaced by the admissible values at the point (LyapunovStep constants=)
-                self.alpha, self.eta = ca.SX.sym("alpha"), ca.SX.sym("eta")
-                a_val = ca.fmax(ca.fmax(nrm(ca.vec(self.MD)), nrm(ca.vec(self.MDdot))), nrm(self.hD)) + self.alpha_excess
-                self.constants = [(self.alpha, a_val), (self.eta, nrm(self.F) + self.eta_excess)]
+            # the law (5.4)-(5.11), the closed loop and the mismatch bounds at the point
+            control.adaptive_terms(self, d, lambda a, eh, th: f(self.t, self.q, self.qd, self.qr, self.qrd, self.qrdd,
+                                                                a, eh, th, ca.DM(p)), alpha)
         self.V = ca.mtimes([self.e.T, self.K, self.e]) + 0.5 * ca.mtimes([self.S.T, self.M, self.S])  # (5.13)
 
     def flow(self):

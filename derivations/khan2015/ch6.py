@@ -90,29 +90,14 @@ class _Arm:
             self.tau = d.var("tau", 2, -50, 50)
             self.qdd = ca.solve(self.M, self.tau + ca.mtimes(self.J.T, self.F) - self.h)
         if controller:
-            self.ahat = d.var("ahat", 1, 0, 5)
-            self.etahat = d.var("etahat", 1, 0, 5)
-            self.Thetahat = d.var("Thetahat", 2, -1, 1)
             f = sync.arm_controller(r)
 
             def call(a, eh, th):
-                return f(self.t, self.q, self.qd, self.qr, self.qrd, self.qrdd, a, eh, th, _pvec())
+                tau, _, ad, ed, thd = f(self.t, self.q, self.qd, self.qr, self.qrd, self.qrdd, a, eh, th, _pvec())
+                return tau, ad, ed, thd
 
-            self.tau, _, self.ahat_dot, self.etahat_dot, self.Thetahat_dot = call(self.ahat, self.etahat, self.Thetahat)
-            tau_0a = call(0, self.etahat, self.Thetahat)[0]
-            tau_00 = call(0, 0, ca.DM.zeros(2))[0]
-            self.tau_a1 = self.tau - tau_0a
-            self.tau_a2 = tau_0a - tau_00
-            self.qdd = ca.solve(self.M, self.tau + ca.mtimes(self.J.T, self.F) - self.h)  # (6.14)
-            self.MD, self.MDdot = self.M - self.M0, self.Mdot - self.M0dot
-            self.hD = self.h - self.h0 - ca.mtimes(self.Phi, ca.DM(self.Theta))
-            self.nJS = nrm(ca.mtimes(self.J, self.S))
-            if alpha:
-                self.alpha_excess = d.var("alpha_excess", 1, 0, 2)
-                self.eta_excess = d.var("eta_excess", 1, 0, 2)
-                self.alpha, self.eta = ca.SX.sym("alpha"), ca.SX.sym("eta")
-                a_val = ca.fmax(ca.fmax(nrm(ca.vec(self.MD)), nrm(ca.vec(self.MDdot))), nrm(self.hD)) + self.alpha_excess
-                self.constants = [(self.alpha, a_val), (self.eta, nrm(self.F) + self.eta_excess)]
+            # the law, the closed loop qdd (6.14) and the mismatch bounds at the point
+            control.adaptive_terms(self, d, call, alpha)
         self.V = ca.mtimes([self.eps.T, ca.DM(self.Kd), self.eps]) + 0.5 * ca.mtimes([self.S.T, self.M, self.S])  # (6.30)
 
     def flow(self):

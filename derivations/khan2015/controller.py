@@ -49,6 +49,7 @@ from workbench.errors import WorkbenchError
 
 __all__ = [
     "CONTROLLER_LAYOUT",
+    "adaptive_terms",
     "controller_layout",
     "split_gains",
     "robust_adaptive_controller",
@@ -246,3 +247,39 @@ def default_gains(robot):
     n, nth = robot.nv, theta_size(robot)
     lam = [5.0, 8.0] if n == 2 else [5.0] * n
     return np.concatenate([[2.0] * n, lam, [0.2, 0.1, 0.03, 0.03], [0.5] * nth])
+
+
+def adaptive_terms(L, d, call, alpha):
+    """The robust adaptive law's terms at a domain point, on a claim context ``L`` (chapters 5 and 6).
+
+    Adds the domain variables ``ahat, etahat, Thetahat`` to ``d`` (in that order) and sets on ``L``:
+    ``tau`` and the adaptation rates from ``call(ahat, etahat, Thetahat) -> (tau, ahat_dot,
+    etahat_dot, Thetahat_dot)``; the law's parts ``tau_a1 = tau - tau(0, etahat, Thetahat)`` and
+    ``tau_a2 = tau(0, etahat, Thetahat) - tau(0, 0, 0)``; the closed loop's
+    ``qdd = M^{-1} (tau + J^T F - h)`` ((6.14) in chapter 6); the model mismatch ``MD = M - M0``,
+    ``MDdot``, ``hD = h - h0 - Phi Theta`` and ``nJS = ||J S||``. With ``alpha``: the bounds'
+    constants ``alpha, eta`` as symbols with their admissible values at the point,
+    ``alpha >= ||MD||_F, ||MDdot||_F, ||hD||`` and ``eta >= ||F||`` plus the domain's excesses
+    (``L.constants``, for ``LyapunovStep(constants=...)``).
+    """
+    L.ahat = d.var("ahat", 1, 0, 5)
+    L.etahat = d.var("etahat", 1, 0, 5)
+    L.Thetahat = d.var("Thetahat", 2, -1, 1)
+    L.tau, L.ahat_dot, L.etahat_dot, L.Thetahat_dot = call(L.ahat, L.etahat, L.Thetahat)
+    tau_0a = call(0, L.etahat, L.Thetahat)[0]
+    tau_00 = call(0, 0, ca.DM.zeros(2))[0]
+    L.tau_a1 = L.tau - tau_0a
+    L.tau_a2 = tau_0a - tau_00
+    L.qdd = ca.solve(L.M, L.tau + ca.mtimes(L.J.T, L.F) - L.h)
+    L.MD = L.M - L.M0
+    L.MDdot = L.Mdot - L.M0dot
+    L.hD = L.h - L.h0 - ca.mtimes(L.Phi, ca.DM(L.Theta))
+    L.nJS = norm(ca.mtimes(L.J, L.S))
+    if alpha:
+        L.alpha_excess = d.var("alpha_excess", 1, 0, 2)
+        L.eta_excess = d.var("eta_excess", 1, 0, 2)
+        # alpha, eta are constants of the proof: symbols while differentiating, then replaced by
+        # the admissible values at the point (LyapunovStep constants=)
+        L.alpha, L.eta = ca.SX.sym("alpha"), ca.SX.sym("eta")
+        a_val = ca.fmax(ca.fmax(norm(ca.vec(L.MD)), norm(ca.vec(L.MDdot))), norm(L.hD)) + L.alpha_excess
+        L.constants = [(L.alpha, a_val), (L.eta, norm(L.F) + L.eta_excess)]
