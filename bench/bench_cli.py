@@ -54,6 +54,7 @@ STAGES = {
     "write_result": ("sim/results.py", "write_result"),
     "matplotlib_import": ("sim/figures.py", "pyplot"),
     "figures": ("sim/figures.py", "run_figures"),
+    "figure_pool_start": ("sim/figure_pool.py", "__init__"),
 }
 
 
@@ -150,7 +151,9 @@ def run(out_dir):
         "notes": ("Each run is a fresh interpreter with Python's bytecode cache on; the compiled C is cached by the first "
                   "run. integration_s is CVODES alone (summary wall_time_s), the time the run cannot go below. "
                   "profile_s: cumulative seconds under cProfile (its overhead included, about 1.5-2x on matplotlib), "
-                  "'total' the whole process; 'figures' includes 'matplotlib_import'."),
+                  "'total' the whole process; 'figures' is the calling process's "
+                  "part of the figures (their data, then waiting for the two drawing processes that workbench.sim.figure_pool "
+                  "forked before the run and that imported matplotlib meanwhile: 'matplotlib_import' is then absent here)."),
         "shared_machine_note": "load averages above the core count mean other processes shared the cores while "
                                "measuring: the wall times are then upper bounds; cpu_s is the child's own user + sys time",
     }

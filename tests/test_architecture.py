@@ -349,8 +349,8 @@ PRIVATE_ATTRIBUTE_ALLOWED = {
     ("workbench/sim/mujoco_loop.py", "_address"),
     # os._exit: the documented way for a forked child to end without running the parent's
     # cleanup (atexit, buffered output, the output folder's handlers); the drawing children of
-    # workbench.sim.figures.save_figures.
-    ("workbench/sim/figures.py", "_exit"),
+    # workbench.sim.figure_pool.
+    ("workbench/sim/figure_pool.py", "_exit"),
 }
 
 

@@ -44,7 +44,8 @@ def test_cli_help_is_lazy(argv):
 
 def test_data_only_simulation_imports_no_plotting(tmp_path):
     """``wb.simulate(design, out, figures=False)`` writes the data and imports no matplotlib; the
-    same run with figures does import it (the check can fail)."""
+    same run with figures drawn here (``WORKBENCH_FIGURE_WORKERS=1``) does import it (the check can
+    fail; with drawing processes it is they that import it, tests/test_figures_parallel.py)."""
     (tmp_path / "d.py").write_text(DESIGN)
     run = ("import workbench as wb\nd = wb.load_design('d.py')\n"
            "r = wb.simulate(d, 'out', figures={figures})\nassert r.summary['backend'] in ('c', 'vm')\n")
@@ -52,7 +53,8 @@ def test_data_only_simulation_imports_no_plotting(tmp_path):
     assert not mods & set(HEAVY), sorted(mods & set(HEAVY))
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [".workbench-output.json", "summary.json",
                                                                      "trajectory.csv"]
-    assert "matplotlib" in _loaded(run.format(figures=True).replace("'out'", "'out2'"), cwd=tmp_path)
+    serial = "import os\nos.environ['WORKBENCH_FIGURE_WORKERS'] = '1'\n" + run.format(figures=True).replace("'out'", "'out2'")
+    assert "matplotlib" in _loaded(serial, cwd=tmp_path)
     assert (tmp_path / "out2" / "positions.png").is_file()
 
 

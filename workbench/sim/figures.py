@@ -5,22 +5,24 @@ Every figure is laid out once (``tight_layout`` with :data:`LAYOUT_PAD`) and dra
 off) and measures it again to crop it: two passes over the artists instead of four.
 matplotlib is imported by the first figure only.
 
-The figures of a run are built first and then laid out and drawn by :func:`save_figures`,
-shared between this process and forked children (:func:`figure_workers`: up to 2, the cores
-there are; ``WORKBENCH_FIGURE_WORKERS=1`` draws them here): the layout and the drawing are
-matplotlib's cost, and each figure's PNG is the same bytes whichever process draws it.
+A run's figures are described by plain data (:func:`run_figure_data`, which pickles) and built,
+laid out and drawn by the drawing processes of :mod:`workbench.sim.figure_pool`: up to 2 (the
+cores there are, :func:`figure_workers`; ``WORKBENCH_FIGURE_WORKERS=1`` draws them here), forked
+before the run by ``workbench simulate`` so that matplotlib is imported while the run is
+simulated. Each figure's PNG is the same bytes whichever process draws it.
 """
 from __future__ import annotations
 
-import os
-import signal
-import sys
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["pyplot", "ROUNDOFF", "LAYOUT_PAD", "TITLE_HEIGHT", "save_figure", "save_figures", "figure_workers", "panel", "observer_label",
-           "joint_positions", "joint_velocity_units", "run_figures", "comparison_figures"]
+from .figure_pool import draw, figure_workers
+
+__all__ = ["pyplot", "ROUNDOFF", "LAYOUT_PAD", "TITLE_HEIGHT", "save_figure", "figure_workers", "panel", "observer_label",
+           "joint_positions", "joint_velocity_units", "run_figure_data", "run_figure_plan", "run_figure", "draw_run_figures",
+           "run_jobs", "run_figures", "COMPARISON_ROWS", "comparison_data", "draw_comparison", "comparison_jobs",
+           "comparison_figures"]
 
 
 def pyplot():
@@ -60,91 +62,6 @@ def save_figure(fig, path, *, title=None, dpi=100, plt=None):
     fig.tight_layout(pad=LAYOUT_PAD, rect=(0.0, 0.0, 1.0, top))
     fig.savefig(path, dpi=dpi)
     (plt or pyplot()).close(fig)
-
-
-def figure_workers():
-    """How many processes :func:`save_figures` draws with: ``$WORKBENCH_FIGURE_WORKERS`` if set,
-    else 2 where the process may run on two cores or more (and the platform forks), else 1."""
-    env = os.environ.get("WORKBENCH_FIGURE_WORKERS", "").strip()
-    if env:
-        try:
-            return max(1, int(env))
-        except ValueError:
-            return 1
-    if not hasattr(os, "fork"):
-        return 1
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        cores = os.cpu_count() or 1
-    return min(2, cores)
-
-
-#: The signals a forked drawing child takes back to their default action (the parent's handlers
-#: turn them into exceptions that clean up the parent's output folder: not the child's business).
-_CHILD_DEFAULTS = tuple(s for s in (getattr(signal, n, None) for n in ("SIGINT", "SIGTERM", "SIGHUP")) if s is not None)
-
-
-def save_figures(jobs, *, workers=None, plt=None):
-    """Lay out and write figures ``jobs = [(fig, path, title), ...]`` (each as :func:`save_figure`).
-
-    With ``workers`` > 1 (default :func:`figure_workers`) the figures are shared out by their
-    number of axes between this process and ``workers - 1`` forked children, which inherit the
-    built figures, draw their share and exit; a child that fails has its share drawn here. An
-    exception here (a signal turned into one by the output folder's handler) kills and reaps
-    the children before it propagates, so nothing writes after the caller cleans up.
-    """
-    plt = plt or pyplot()
-    jobs = list(jobs)
-    workers = figure_workers() if workers is None else max(1, int(workers))
-    workers = min(workers, len(jobs))
-    if workers < 2 or not hasattr(os, "fork"):
-        for fig, path, title in jobs:
-            save_figure(fig, path, title=title, plt=plt)
-        return
-    shares, loads = [[] for _ in range(workers)], [0] * workers
-    for job in sorted(jobs, key=lambda j: -len(j[0].axes)):  # heaviest first, to the least loaded
-        i = loads.index(min(loads))
-        shares[i].append(job)
-        loads[i] += max(1, len(job[0].axes))
-    sys.stdout.flush()
-    sys.stderr.flush()
-    children = []
-    try:
-        for share in shares[1:]:
-            pid = os.fork()
-            if pid == 0:  # the child: draw the share, exit without running the parent's cleanup
-                code = 1
-                try:
-                    for sg in _CHILD_DEFAULTS:
-                        signal.signal(sg, signal.SIG_DFL)
-                    for fig, path, title in share:
-                        save_figure(fig, path, title=title, plt=plt)
-                    code = 0
-                finally:
-                    os._exit(code)
-            children.append((pid, share))
-        for fig, path, title in shares[0]:
-            save_figure(fig, path, title=title, plt=plt)
-        failed = []
-        for pid, share in children:
-            _, status = os.waitpid(pid, 0)
-            if status != 0:
-                failed += share
-        children = []
-        for fig, path, title in failed:
-            save_figure(fig, path, title=title, plt=plt)
-    except BaseException:
-        for pid, _ in children:
-            try:
-                os.kill(pid, signal.SIGKILL)
-                os.waitpid(pid, 0)
-            except (ProcessLookupError, ChildProcessError):
-                pass
-        raise
-    finally:
-        for fig, _, _ in jobs:
-            plt.close(fig)
 
 
 #: Below this largest magnitude a panel holds only floating-point round-off (it is flagged and log-scaled).
@@ -276,53 +193,70 @@ def joint_velocity_units(model, nv):
     return units
 
 
-def run_figures(res, folder):
-    """PNG panels of a run (one file per figure group), drawn for the signals the design has.
-
-    ``force.png`` (the disturbance, if any; cf. Fig. 5-3), ``positions.png`` (qhat_i, qr_i and
-    the true q_i, cf. 5-4/5-5), ``velocities.png`` (cf. 5-6/5-7), ``estimation_errors.png`` (with
-    an observer: q - qhat, qd - qdhat, cf. 5-8/5-9, with a zoom on a start-up transient, round-off
-    panels flagged on a log scale), ``tracking_errors.png`` (cf. 5-10/5-11), ``torques.png``
-    (cf. 5-12) and ``adaptive.png`` (the controller's own states beside the true values the
-    component declares, e.g. ahat, etahat, Thetahat of (5.9)-(5.11)). The scenario is named once
-    per figure (its title).
-    """
-    plt = pyplot()
+def run_figure_data(res):
+    """What :func:`run_figures` draws of a run, as plain data (arrays, strings, lists: it pickles,
+    so that a drawing process forked before the run can draw it, :mod:`workbench.sim.figure_pool`)."""
     t, x, n = res.t, res.x, res.x["e"].shape[1]
     obs = "qhat" in x
-    tag = f"{res.name} ({observer_label(res.parameters)})"
-
-    pending = []
-
-    def save(fig, name, title):
-        pending.append((fig, Path(folder) / name, title))
-
     cl = res.closed_loop
-    if cl is None or "disturbance" in cl.components:
-        fig, ax = plt.subplots(figsize=(6.4, 3.2))
-        f = x["fext"]
-        lab = "xyz" if f.shape[1] == 3 else [str(i + 1) for i in range(f.shape[1])]
-        panel(ax, t, [(f[:, i], f"F{lab[i]}(t)", "-") for i in range(f.shape[1]) if np.any(f[:, i])]
-               or [(f[:, 0], "F = 0", "-")], "Fext (N)")
-        save(fig, "force.png", f"external force, {tag}")
     model = cl.robot.model if cl is not None else None
     pos = joint_positions(model, x["q"])  # angles of continuous joints, not their (cos, sin)
     shown = {"q": pos["values"]}
     for k in ("qr", "qhat"):
         if k in x:  # unwrapped from the branch of the true angle at t = 0
             shown[k] = joint_positions(model, x[k], anchor=pos["values"][0])["values"]
-    vel_labels = [f"joint {i + 1} velocity ({u})" for i, u in enumerate(joint_velocity_units(model, n))]
-    for key, ref, true, nm, what, sig, labels in (
-            ("qhat", "qr", "q", "positions", "position", shown, pos["labels"]),
-            ("qdhat", "qrd", "qd", "velocities", "velocity", x, vel_labels)):
+    rc = cl.components.get("controller") if cl is not None else None
+    states = list(rc.state_layout) if rc else []
+    keys = ["q", "qd", "qr", "qrd", "tau", "e"] + (["qhat", "qdhat", "ehat", "eq", "eqd"] if obs else [])
+    keys += [k for k, _ in states]
+    force = cl is None or "disturbance" in cl.components
+    if force:
+        keys.append("fext")
+    return {
+        "t": np.asarray(t), "x": {k: np.asarray(x[k]) for k in dict.fromkeys(keys)}, "n": n, "obs": obs,
+        "tag": f"{res.name} ({observer_label(res.parameters)})", "force": force,
+        "shown": shown, "pos_labels": pos["labels"],
+        "vel_labels": [f"joint {i + 1} velocity ({u})" for i, u in enumerate(joint_velocity_units(model, n))],
+        "states": states, "truth": dict(res.summary.get("true_values", {})) if states else {},
+        "controller": rc.component.name if rc else "",
+    }
+
+
+def run_figure_plan(data):
+    """The figures of a run, in drawing order: ``[(file name, number of panels), ...]``."""
+    plan = [("force.png", 1)] if data["force"] else []
+    plan += [("positions.png", len(data["pos_labels"])), ("velocities.png", len(data["vel_labels"]))]
+    if data["obs"]:
+        plan.append(("estimation_errors.png", 4))
+    plan += [("tracking_errors.png", 2), ("torques.png", 1)]
+    if data["states"]:
+        plan.append(("adaptive.png", (1 if any(s == 1 for _, s in data["states"]) else 0)
+                     + sum(1 for _, s in data["states"] if s > 1)))
+    return plan
+
+
+def run_figure(plt, data, name):
+    """Build the figure ``name`` (a file name of :func:`run_figure_plan`) of a run: ``(fig, title)``."""
+    t, x, n, obs, tag = data["t"], data["x"], data["n"], data["obs"], data["tag"]
+    if name == "force.png":
+        fig, ax = plt.subplots(figsize=(6.4, 3.2))
+        f = x["fext"]
+        lab = "xyz" if f.shape[1] == 3 else [str(i + 1) for i in range(f.shape[1])]
+        panel(ax, t, [(f[:, i], f"F{lab[i]}(t)", "-") for i in range(f.shape[1]) if np.any(f[:, i])]
+              or [(f[:, 0], "F = 0", "-")], "Fext (N)")
+        return fig, f"external force, {tag}"
+    if name in ("positions.png", "velocities.png"):
+        key, ref, true, what, sig, labels = (("qhat", "qr", "q", "position", data["shown"], data["pos_labels"])
+                                             if name == "positions.png" else
+                                             ("qdhat", "qrd", "qd", "velocity", x, data["vel_labels"]))
         m = len(labels)
         fig, axs = plt.subplots(m, 1, figsize=(6.4, 2.6 * m), squeeze=False)
         for i in range(m):
             cur = ([(sig[key][:, i], f"{key}{i + 1}", "-")] if obs else []) + [
                 (sig[ref][:, i], f"{ref}{i + 1}", "--"), (sig[true][:, i], f"{true}{i + 1} (true)", ":")]
             panel(axs[i, 0], t, cur, labels[i])
-        save(fig, f"{nm}.png", f"{'estimated and ' if obs else ''}reference {what}s, {tag}")
-    if obs:
+        return fig, f"{'estimated and ' if obs else ''}reference {what}s, {tag}"
+    if name == "estimation_errors.png":
         eq = [(x["eq"][:, i], f"q{i + 1} - qhat{i + 1}", "-") for i in range(n)]
         eqd = [(x["eqd"][:, i], f"qd{i + 1} - qdhat{i + 1}", "-") for i in range(n)]
         zoom = _transient(t, [c[0] for c in eq + eqd])
@@ -333,22 +267,22 @@ def run_figures(res, folder):
         if zoom:
             panel(axs[0, 1], t, eq, "q - qhat (rad)", f"zoom on the start-up transient, t <= {zoom[1]:.3g} s", xlim=zoom)
             panel(axs[1, 1], t, eqd, "qd - qdhat (rad/s)", f"zoom, t <= {zoom[1]:.3g} s", xlim=zoom)
-        save(fig, "estimation_errors.png", f"estimation errors, {tag}")
-    fig, axs = plt.subplots(2, 1, figsize=(6.4, 5.2))
-    cur = [(x["ehat"][:, i], f"qr{i + 1} - qhat{i + 1}", "-") for i in range(n)] if obs else []
-    panel(axs[0], t, cur + [(x["e"][:, i], f"qr{i + 1} - q{i + 1} (true)", ":") for i in range(n)],
-           "position tracking error (rad)")
-    vel = "qdhat" if obs else "qd"
-    ed = x["qrd"] - x[vel]
-    panel(axs[1], t, [(ed[:, i], f"qrd{i + 1} - {vel}{i + 1}", "-") for i in range(n)], "velocity tracking error (rad/s)")
-    save(fig, "tracking_errors.png", f"tracking errors, {tag}")
-    fig, ax = plt.subplots(figsize=(6.4, 3.2))
-    panel(ax, t, [(x["tau"][:, i], f"tau{i + 1}", "-") for i in range(n)], "applied torque (N m)")
-    save(fig, "torques.png", f"applied torque, {tag}")
-    rc = cl.components.get("controller") if cl is not None else None
-    states = rc.state_layout if rc else []
-    if states:
-        truth = res.summary.get("true_values", {})
+        return fig, f"estimation errors, {tag}"
+    if name == "tracking_errors.png":
+        fig, axs = plt.subplots(2, 1, figsize=(6.4, 5.2))
+        cur = [(x["ehat"][:, i], f"qr{i + 1} - qhat{i + 1}", "-") for i in range(n)] if obs else []
+        panel(axs[0], t, cur + [(x["e"][:, i], f"qr{i + 1} - q{i + 1} (true)", ":") for i in range(n)],
+              "position tracking error (rad)")
+        vel = "qdhat" if obs else "qd"
+        ed = x["qrd"] - x[vel]
+        panel(axs[1], t, [(ed[:, i], f"qrd{i + 1} - {vel}{i + 1}", "-") for i in range(n)], "velocity tracking error (rad/s)")
+        return fig, f"tracking errors, {tag}"
+    if name == "torques.png":
+        fig, ax = plt.subplots(figsize=(6.4, 3.2))
+        panel(ax, t, [(x["tau"][:, i], f"tau{i + 1}", "-") for i in range(n)], "applied torque (N m)")
+        return fig, f"applied torque, {tag}"
+    if name == "adaptive.png":
+        states, truth = data["states"], data["truth"]
         scal = [k for k, s_ in states if s_ == 1]
         vec = [k for k, s_ in states if s_ > 1]
         rows = (1 if scal else 0) + len(vec)
@@ -362,20 +296,70 @@ def run_figures(res, folder):
             cur += [(np.full_like(t, v), f"{k}{i + 1} (true)", ":") for i, v in enumerate(truth.get(k, []))]
             panel(axs[r, 0], t, cur, f"{k} (SI)", f"{k}" + (" and its true value" if k in truth else ""))
             r += 1
-        save(fig, "adaptive.png", f"controller states ({rc.component.name}), {tag}")
-    save_figures(pending, plt=plt)
+        return fig, f"controller states ({data['controller']}), {tag}"
+    raise ValueError(f"no run figure {name!r}")
+
+
+def draw_run_figures(data, folder, names):
+    """Build and write the figures ``names`` of a run (:func:`run_figure_data`) into ``folder``, here."""
+    plt = pyplot()
+    for name in names:
+        fig, title = run_figure(plt, data, name)
+        save_figure(fig, Path(folder) / name, title=title, plt=plt)
+
+
+def run_jobs(res, folder):
+    """The drawing jobs of a run's figures: ``[(draw_run_figures, (data, folder, [name]), panels), ...]``
+    (:func:`workbench.sim.figure_pool.draw`)."""
+    data = run_figure_data(res)
+    return [(draw_run_figures, (data, str(folder), [name]), nax) for name, nax in run_figure_plan(data)]
+
+
+def run_figures(res, folder):
+    """PNG panels of a run (one file per figure group), drawn for the signals the design has.
+
+    ``force.png`` (the disturbance, if any; cf. Fig. 5-3), ``positions.png`` (qhat_i, qr_i and
+    the true q_i, cf. 5-4/5-5), ``velocities.png`` (cf. 5-6/5-7), ``estimation_errors.png`` (with
+    an observer: q - qhat, qd - qdhat, cf. 5-8/5-9, with a zoom on a start-up transient, round-off
+    panels flagged on a log scale), ``tracking_errors.png`` (cf. 5-10/5-11), ``torques.png``
+    (cf. 5-12) and ``adaptive.png`` (the controller's own states beside the true values the
+    component declares, e.g. ahat, etahat, Thetahat of (5.9)-(5.11)). The scenario is named once
+    per figure (its title). Drawn by :func:`workbench.sim.figure_pool.draw` (the drawing processes
+    of a running pool, else forked now, else here).
+    """
+    draw(run_jobs(res, folder))
+
+
+def comparison_data(runs):
+    """What :func:`comparison_figures` draws, as plain data: ``{run name: (t, {signal: array})}``."""
+    return {nm: (np.asarray(r.t), {k: np.asarray(r.x[k]) for k, _, _ in COMPARISON_ROWS}) for nm, r in runs.items()}
+
+
+#: The rows of the comparison figure: (signal, y label, curve label).
+COMPARISON_ROWS = (("tau", "applied torque (N m)", "tau"), ("ehat", "qr - qhat (rad)", "qr - qhat"),
+                   ("eqd", "qd - qdhat (rad/s)", "qd - qdhat"))
+
+
+def draw_comparison(data, folder):
+    """Build and write ``comparison.png`` of :func:`comparison_data` into ``folder``, here."""
+    plt = pyplot()
+    names = list(data)
+    rows = COMPARISON_ROWS
+    fig, axs = plt.subplots(len(rows), len(names), figsize=(6.4 * len(names), 2.8 * len(rows)), squeeze=False)
+    for j, nm in enumerate(names):
+        t, x = data[nm]
+        for i, (key, ylabel, lab) in enumerate(rows):
+            a = x[key]
+            panel(axs[i, j], t, [(a[:, k], f"{lab}, joint {k + 1}", "-") for k in range(a.shape[1])], ylabel,
+                  nm if i == 0 else None)
+    save_figure(fig, Path(folder) / "comparison.png", plt=plt)
+
+
+def comparison_jobs(runs, folder):
+    """The drawing job of :func:`comparison_figures` (:func:`workbench.sim.figure_pool.draw`)."""
+    return [(draw_comparison, (comparison_data(runs), str(folder)), 3 * len(runs))]
 
 
 def comparison_figures(runs, folder):
     """Section 5.7 style: the runs side by side (torques, tracking and estimation errors)."""
-    plt = pyplot()
-    names = list(runs)
-    rows = (("tau", "applied torque (N m)", "tau"), ("ehat", "qr - qhat (rad)", "qr - qhat"), ("eqd", "qd - qdhat (rad/s)", "qd - qdhat"))
-    fig, axs = plt.subplots(len(rows), len(names), figsize=(6.4 * len(names), 2.8 * len(rows)), squeeze=False)
-    for j, nm in enumerate(names):
-        r = runs[nm]
-        for i, (key, ylabel, lab) in enumerate(rows):
-            a = r.x[key]
-            panel(axs[i, j], r.t, [(a[:, k], f"{lab}, joint {k + 1}", "-") for k in range(a.shape[1])], ylabel,
-                   nm if i == 0 else None)
-    save_figure(fig, Path(folder) / "comparison.png", plt=plt)
+    draw(comparison_jobs(runs, folder))

@@ -64,12 +64,12 @@ def write_result(res, folder, *, figures=True):
         (folder / "summary.json").write_text(
             json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2, default=json_default) + "\n"
         )
-        if figures:
-            from .figures import comparison_figures, run_figures
+        if figures:  # every run's figures and the comparison, drawn together
+            from .figure_pool import draw
+            from .figures import comparison_jobs, run_jobs
 
-            for nm, r in res.runs.items():
-                run_figures(r, folder / nm)
-            comparison_figures(res.runs, folder)
+            draw([job for nm, r in res.runs.items() for job in run_jobs(r, folder / nm)]
+                 + comparison_jobs(res.runs, folder))
     else:
         write_run(res, folder, figures=figures)
 

@@ -319,6 +319,15 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
         raise WorkbenchError("give --scenario or --design, not both")
     if not scenario and not design_file:
         raise WorkbenchError("give --scenario NAME, --design FILE (or --list); known scenarios: " + ", ".join(scn.list_scenarios()))
+    from .figure_pool import figure_pool
+
+    with figure_pool(enabled=not no_figures):  # drawing processes import matplotlib while the run is simulated
+        res, out = _simulate_cli(scenario, design_file, out_dir, sampled, no_figures)
+    _echo_result(res, out)
+
+
+def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures):
+    """The run of ``workbench simulate``, with its progress bar; its sampled-data warnings on stderr."""
     if design_file:
         from ..loop.designs import load_design
 
@@ -354,6 +363,11 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
             click.echo(f"workbench: warning: {w.message}", err=True)
         else:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return res, out
+
+
+def _echo_result(res, out):
+    """``workbench simulate``'s lines on stdout: the run's key numbers and where it was written."""
     s = res.summary
     if res.runs:
         for nm, r in res.runs.items():
