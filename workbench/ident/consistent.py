@@ -37,7 +37,7 @@ import numpy as np
 
 from ..errors import WorkbenchError
 
-__all__ = ["PRIOR", "SCALE_FLOOR", "pseudo_inertia", "consistent_fit", "identified_urdf", "is_consistent",
+__all__ = ["PRIOR", "SCALE_FLOOR", "parameter_scales", "pseudo_inertia", "consistent_fit", "identified_urdf", "is_consistent",
            "set_inertial"]
 
 #: Default weight of the pull towards the CAD values.
@@ -75,7 +75,8 @@ def is_consistent(x, nv, tol=1e-9):
     return True
 
 
-def _scales(cols, x0):
+def parameter_scales(cols, x0):
+    """The scale ``s_j`` of every standard parameter: its magnitude in ``x0``, at least :data:`SCALE_FLOOR`."""
     s = np.empty(cols.n)
     for j, name in enumerate(cols.names):
         kind = name.split("_")[0]
@@ -90,7 +91,7 @@ def consistent_fit(cols, base, beta, cov, *, prior=PRIOR):
 
     nv = cols.robot.nv
     x0 = cols.nominal()
-    s = _scales(cols, x0)
+    s = parameter_scales(cols, x0)
     w, V = np.linalg.eigh(0.5 * (cov + cov.T))
     w = np.maximum(w, w.max() * 1e-14)
     R = (V / np.sqrt(w)).T  # R^T R = cov^-1

@@ -159,7 +159,7 @@ def wls(W, y, mask=None, blocks=None):
     return fit
 
 
-@dataclass
+@dataclass(repr=False)
 class Region:
     """A confidence region: the ellipsoid ``(x - centre)^T covariance^{-1} (x - centre) <= radius2``.
 
@@ -167,15 +167,56 @@ class Region:
     ----------
     centre : ndarray
     covariance : ndarray
+        Symmetric positive semidefinite (checked: a one-line error otherwise).
     level : float
-        Probability content (e.g. 0.95).
+        Probability content, in (0, 1).
     names : list of str
+    robot : workbench.Robot, optional
+        The identified robot (nominal URDF); with ``columns``, ``base`` and ``standard`` (set by
+        :meth:`workbench.ident.identify.Identification.region`) the region's points can be turned
+        into robots (:mod:`workbench.ident.draws`) and used as a design's ``uncertainty``.
+    columns, base : optional
+        The identification's :class:`~workbench.ident.columns.Columns` and
+        :class:`~workbench.ident.columns.BaseSet`.
+    standard : ndarray, optional
+        The consistent fit's standard parameters (the robot the region's draws start from).
     """
 
     centre: np.ndarray
     covariance: np.ndarray
     level: float
     names: list
+    robot: object = None
+    columns: object = None
+    base: object = None
+    standard: np.ndarray = None
+
+    def __post_init__(self):
+        self.centre = np.asarray(self.centre, float).ravel()
+        self.covariance = np.asarray(self.covariance, float)
+        p = self.centre.size
+        if isinstance(self.level, bool) or not (np.isfinite(float(self.level)) and 0 < float(self.level) < 1):
+            raise WorkbenchError(f"region: level must be in (0, 1), got {self.level!r}")
+        self.level = float(self.level)
+        if self.covariance.shape != (p, p):
+            raise WorkbenchError(f"region: covariance must be {p} x {p}, got {self.covariance.shape}")
+        if not (np.all(np.isfinite(self.covariance)) and np.all(np.isfinite(self.centre))):
+            raise WorkbenchError("region: centre and covariance must be finite")
+        scale = max(float(np.max(np.abs(self.covariance))), np.finfo(float).tiny)
+        if np.max(np.abs(self.covariance - self.covariance.T)) > 1e-10 * scale:
+            raise WorkbenchError("region: the covariance is not symmetric")
+        w = np.linalg.eigvalsh(0.5 * (self.covariance + self.covariance.T))
+        if w[0] < -1e-10 * max(w[-1], 0.0) or w[-1] <= 0:
+            raise WorkbenchError(f"region: the covariance is not positive semidefinite (smallest eigenvalue {w[0]:.3g})")
+        if len(self.names) != p:
+            raise WorkbenchError(f"region: {len(self.names)} names for {p} parameters")
+
+    def __repr__(self):
+        who = f" of robot '{self.robot.name}'" if self.robot is not None else ""
+        import zlib
+
+        digest = zlib.crc32(self.centre.tobytes() + self.covariance.tobytes()) & 0xFFFFFFFF
+        return f"Region({len(self.centre)} base parameters{who}, level {self.level:g}, crc32 {digest:08x})"
 
     @property
     def radius2(self):
@@ -184,10 +225,29 @@ class Region:
 
         return float(chi2.ppf(self.level, len(self.centre)))
 
+    def factor(self):
+        """``L`` with ``L L^T = covariance`` (symmetric square root; a singular covariance keeps its zero directions)."""
+        w, V = np.linalg.eigh(0.5 * (self.covariance + self.covariance.T))
+        return (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+
+    def mahalanobis2(self, x):
+        """``(x - centre)^T covariance^+ (x - centre)`` (pseudo-inverse for a singular covariance)."""
+        d = np.asarray(x, float) - self.centre
+        return float(d @ np.linalg.lstsq(self.covariance, d, rcond=None)[0])
+
     def contains(self, x):
         """Whether ``x`` lies in the ellipsoid."""
-        d = np.asarray(x, float) - self.centre
-        return bool(d @ np.linalg.solve(self.covariance, d) <= self.radius2)
+        return bool(self.mahalanobis2(x) <= self.radius2)
+
+    def support(self, c):
+        """The exact maximum of ``c^T x`` over the ellipsoid: ``c^T centre + sqrt(radius2 c^T covariance c)``."""
+        c = np.asarray(c, float)
+        return float(c @ self.centre + np.sqrt(self.radius2 * max(float(c @ self.covariance @ c), 0.0)))
+
+    def bounding_box(self):
+        """``(lo, hi)``: the smallest box containing the ellipsoid (``centre -+ sqrt(radius2 Sigma_ii)``)."""
+        h = np.sqrt(self.radius2 * np.maximum(np.diag(self.covariance), 0.0))
+        return self.centre - h, self.centre + h
 
     def intervals(self):
         """Per-parameter intervals ``(lo, hi)`` at :attr:`level` (each alone, normal quantile)."""

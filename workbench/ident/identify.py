@@ -94,7 +94,8 @@ class Identification:
         """The confidence region of the base parameters: :class:`~workbench.ident.estimate.Region`."""
         if not 0 < level < 1:
             raise WorkbenchError(f"region: level must be in (0, 1), got {level!r}")
-        return Region(self.fit.beta.copy(), self.fit.cov.copy(), float(level), list(self.base.names))
+        return Region(self.fit.beta.copy(), self.fit.cov.copy(), float(level), list(self.base.names),
+                      robot=self.robot_nominal, columns=self.columns, base=self.base, standard=self.standard.copy())
 
     def drive(self, term):
         """Per-joint values of a drive term (``"Ia"``, ``"Fv"``, ``"Fc"``, ``"Fo"``) of the consistent fit, or None."""

@@ -20,7 +20,8 @@ with, in this order::
 
 **True plant** (block ``plant``): ``theta`` (one entry per body) scales every body's ten
 inertial parameters, ``pi_b -> (1 + theta_b) pi_b``; ``payload`` (kg) adds a point mass at the
-tip frame's origin. The controller and observer use the nominal model ``robot.symbolic()``.
+tip frame's origin; with an identified region as ``uncertainty``, ``dpi`` (ten per body) is added to
+them (:mod:`workbench.loop.plant`). The controller and observer use the nominal model ``robot.symbolic()``.
 
 Parameters ``p`` are one flat vector of blocks ``controller, observer, disturbance, reference,
 plant, saturation`` (:attr:`ClosedLoop.param_layout`, names ``"block.name"``), each parameter
@@ -36,7 +37,8 @@ import numpy as np
 from ..components.base import Context, Controller, Disturbance, Observer, ParamDict, Reference
 from ..errors import WorkbenchError, check_vector
 from .parameters import BLOCKS, ParameterVector, numeric_value
-from .plant import difference, difference_np, forward_dynamics, from_coordinates, qdot_of, true_model, true_pi
+from .plant import (difference, difference_np, forward_dynamics, from_coordinates, plant_offsets_of, qdot_of, true_model,
+                    true_pi)
 
 __all__ = ["ClosedLoop", "ParameterVector", "true_model", "build_closed_loop", "difference", "BLOCKS",
            "true_pi", "forward_dynamics", "from_coordinates", "qdot_of", "difference_np"]
@@ -335,8 +337,10 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     disturbance : workbench.Disturbance, optional
     saturation : bool
         Add the block ``saturation.u_max`` (nv; ``<= 0``: no limit on that joint).
-    uncertainty : float or array_like, optional
-        Default of ``plant.theta`` (relative error of every body; scalar broadcasts).
+    uncertainty : float, array_like or workbench.ident.estimate.Region, optional
+        Default of ``plant.theta`` (relative error of every body; scalar broadcasts). A region
+        (or :class:`workbench.loop.plant.PlantOffsets`) adds ``plant.dpi``, by default the
+        region's identified robot (:mod:`workbench.loop.plant`).
     payload : bool
         Add the parameter ``plant.payload`` (kg at the tip).
     params : dict, optional
@@ -373,7 +377,10 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     if disturbance is not None:
         comps["disturbance"] = disturbance.resolve(robot)
     comps["reference"] = reference.resolve(robot)
-    play = [("theta", nb)] + ([("payload", 1)] if payload else [])
+    dpi0 = plant_offsets_of(robot, uncertainty)
+    if dpi0 is not None and dpi0.size != 10 * nb:
+        raise WorkbenchError(f"plant offsets have {dpi0.size} entries, robot '{robot.name}' has {nb} bodies (10 each)")
+    play = [("theta", nb)] + ([("payload", 1)] if payload else []) + ([("dpi", 10 * nb)] if dpi0 is not None else [])
     blocks = {role: comps[role].param_layout for role in ("controller", "observer", "disturbance", "reference") if role in comps}
     blocks["plant"] = play
     if saturation:
@@ -474,6 +481,8 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         tau_ext = dist_fn = None
 
     pi_true = true_pi(robot, ps["plant.theta"], ps.get("plant.payload"))
+    if dpi0 is not None:
+        pi_true = pi_true + ps["plant.dpi"]
     qdd = forward_dynamics(robot, q, qd, tau if tau_ext is None else tau + tau_ext, pi_true)
 
     if "observer" in comps:
@@ -505,10 +514,12 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     for role, rc in comps.items():
         for nm, v in rc.param_defaults.items():
             base[sl[f"{role}.{nm}"]] = v
-    th = np.atleast_1d(np.asarray(0.0 if uncertainty is None else uncertainty, dtype=float))
+    th = np.atleast_1d(np.asarray(0.0 if (uncertainty is None or dpi0 is not None) else uncertainty, dtype=float))
     if th.size not in (1, nb):
         raise WorkbenchError(f"uncertainty must be a scalar or have {nb} entries (one per body), got {th.size}")
     base[sl["plant.theta"]] = th if th.size > 1 else float(th[0])
+    if dpi0 is not None:
+        base[sl["plant.dpi"]] = dpi0
     bad = [cl.check_value(k, base[s]) for k, s in sl.items()]
     bad = [b for b in bad if b]
     if bad:  # defaults given to a component factory are checked like any other value

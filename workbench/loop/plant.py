@@ -3,7 +3,11 @@ r"""The plant's coordinates and its true dynamics.
 Joint coordinates on the configuration manifold (continuous joints stored as ``(cos, sin)``),
 and the **true plant**: ``theta`` (one entry per body) scales every body's ten inertial
 parameters, ``pi_b -> (1 + theta_b) pi_b``; ``payload`` (kg) adds a point mass at the tip
-frame's origin.
+frame's origin. A design whose ``uncertainty`` is an identified region
+(:class:`~workbench.ident.estimate.Region`) has one more plant parameter, ``dpi`` (ten per body):
+the true plant's parameters are then ``(1 + theta_b) pi_b + dpi_b`` (+ the payload's), with
+``dpi`` of the region's identified robot by default and of a drawn robot in a sweep
+(:mod:`workbench.ident.draws`).
 
 .. math::
 
@@ -14,7 +18,32 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["difference", "difference_np", "from_coordinates", "qdot_of", "true_model", "true_pi", "forward_dynamics"]
+__all__ = ["PlantOffsets", "plant_offsets_of", "difference", "difference_np", "from_coordinates", "qdot_of", "true_model", "true_pi", "forward_dynamics"]
+
+
+class PlantOffsets:
+    """The default of ``plant.dpi`` (ten per body): a picklable stand-in of an identified region in a
+    design rebuilt elsewhere (a Dask worker)."""
+
+    def __init__(self, values):
+        self.values = np.asarray(values, float).ravel()
+
+    def __repr__(self):
+        import zlib
+
+        return f"PlantOffsets({self.values.size} entries, crc32 {zlib.crc32(self.values.tobytes()) & 0xFFFFFFFF:08x})"
+
+
+def plant_offsets_of(robot, uncertainty):
+    """``plant.dpi``'s default when ``uncertainty`` is a region or :class:`PlantOffsets`, else None."""
+    if isinstance(uncertainty, PlantOffsets):
+        return uncertainty.values
+    if hasattr(uncertainty, "covariance") and hasattr(uncertainty, "standard"):
+        from ..ident.draws import check_region_robot, plant_offsets
+
+        check_region_robot(uncertainty, robot)
+        return plant_offsets(uncertainty, robot, uncertainty.standard)
+    return None
 
 
 def difference(robot, q0, q1):

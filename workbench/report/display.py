@@ -198,7 +198,8 @@ def design_html(design):
     from ..components import ROLES as COMPONENT_ROLES
 
     r = design.robot
-    unc = "0 (nominal plant)" if design.uncertainty is None else _num(design.uncertainty)
+    unc = design.uncertainty
+    unc = "0 (nominal plant)" if unc is None else (repr(unc) if hasattr(unc, "covariance") or hasattr(unc, "values") else _num(unc))
     settings = [["robot", _e(r.name)], ["joints (nq, nv)", f"{r.nq}, {r.nv}"], ["horizon", f"{design.horizon:g} s"],
                 ["uncertainty (plant.theta)", _e(unc)]]
     for key in ("saturation", "payload", "sampling", "sensor", "actuator"):

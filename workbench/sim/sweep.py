@@ -32,6 +32,9 @@ Varied quantities are named
   the runs are grouped by distinct nominal masses and the design is rebuilt and compiled once per
   group (at most :data:`MAX_NOMINAL_GROUPS` groups: use ``grid=`` or few sample values).
 
+Over an identified region (``uncertainty=ident.region(0.95), samples=N``) every run is a robot
+drawn from the region (:mod:`workbench.sim.sweep_region`).
+
 Values come from explicit ``samples`` (arrays ``(runs, size)``), a ``grid`` (the product of value
 lists) or ``n`` random draws of distributions (:func:`uniform`, :func:`normal`, or the strings
 ``"uniform(lo, hi)"`` / ``"normal(mu, sd)"``) seeded by ``seed``. Grid and samples combine as an
@@ -67,7 +70,8 @@ MAX_NOMINAL_GROUPS = 16
 
 # ---------------------------------------------------------------------------
 def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client=None, workers=None, progress=None,
-          worst=3, worst_metric="peak_abs_tau", backend="auto", plant=None, mujoco=None):
+          worst=3, worst_metric="peak_abs_tau", backend="auto", plant=None, mujoco=None, uncertainty=None,
+          distribution="normal", out=None):
     """Run a design over many parameter values and initial states (module docstring).
 
     Parameters
@@ -95,6 +99,14 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     plant, mujoco : optional
         ``plant="mujoco"`` (and its options): every run on MuJoCo's physics
         (:mod:`workbench.sim.mujoco_plant`, a sampled-data run), over the design's ``plant`` and ``mujoco``.
+    uncertainty : workbench.ident.estimate.Region, optional
+        Draw the true plant from this identified region: ``samples`` is then the number of
+        robots (:mod:`workbench.sim.sweep_region`); ``grid=`` may vary other quantities.
+    distribution : {"normal", "uniform"}
+        How a region's points are drawn (:mod:`workbench.ident.draws`).
+    out : str or pathlib.Path, optional
+        With ``uncertainty``: write ``table.csv``, ``summary.json`` and ``draws/<i>.urdf``,
+        ``draws/<i>.json`` (every draw's base parameters and drive terms) there.
 
     Returns
     -------
@@ -106,6 +118,13 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     design = as_design(scenario_or_design)
     if plant is not None or mujoco is not None:
         design = design.with_changes(plant=plant or design.plant, mujoco={**(design.mujoco or {}), **(mujoco or {})})
+    draws = None
+    if uncertainty is not None:
+        from .sweep_region import region_plan
+
+        design, samples, draws = region_plan(design, uncertainty, samples, seed, distribution)
+    elif out is not None:
+        raise WorkbenchError("out= is for a sweep over a region (uncertainty=); use workbench sweep --out otherwise")
     columns, V, random_cols, targets = run_table(design, samples, grid, n, seed)
     runs = len(V)
     # groups of distinct nominal masses (one design each)
@@ -219,6 +238,10 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
         "grid": {k: [np.asarray(x).tolist() for x in v] for k, v in (grid or {}).items()},
         "wall_s": time.perf_counter() - wall0, "interrupted": interrupted,
     }
+    if draws is not None:
+        from .sweep_region import annotate
+
+        annotate(res, draws, out)
     return res
 
 

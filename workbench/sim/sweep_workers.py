@@ -97,6 +97,10 @@ def _recipe_design(recipe):
         d = d.with_changes(robot=nominal_robot(d.robot, recipe["nominal"]))
     # the sampled-data tables do not show in the right-hand side probe: carried explicitly
     tables = {k: recipe[k] for k in ("sampling", "sensor", "actuator", "plant", "mujoco") if k in recipe}
+    if recipe.get("plant_offsets") is not None:  # a design over an identified region (plant.dpi)
+        from ..loop.plant import PlantOffsets
+
+        tables["uncertainty"] = PlantOffsets(recipe["plant_offsets"])
     return d.with_changes(horizon=recipe["horizon"], grid_step=recipe["grid_step"], solver=recipe["solver"], **tables)
 
 
@@ -132,9 +136,11 @@ def recipe(design, runner, nominal, backend):
     x = design.initial_state(p=design.parameter_values()) + 1e-3 * rng.standard_normal(cl.nx)
     p = design.parameter_values()
     f = np.array(runner.rhs(0.3, x, p)).ravel()
+    from ..loop.plant import plant_offsets_of
     from .sampled import SampledRunner
 
-    return {"source": str(src), "horizon": design.horizon, "grid_step": design.grid_step, "solver": dict(design.solver),
+    dpi = plant_offsets_of(design.robot, design.uncertainty)
+    return {"plant_offsets": None if dpi is None else [float(v) for v in dpi], "source": str(src), "horizon": design.horizon, "grid_step": design.grid_step, "solver": dict(design.solver),
             "nominal": None if nominal is None else [float(v) for v in nominal], "backend": backend,
             "probe": (0.3, x, p, f), "sampled": isinstance(runner, SampledRunner),
             **{k: getattr(design, k, None) for k in ("sampling", "sensor", "actuator", "plant", "mujoco")}}

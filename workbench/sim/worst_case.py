@@ -17,6 +17,7 @@ counterexample), otherwise ``holds`` -- evidence from sampling plus optimisation
 """
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from ..errors import WorkbenchError
 
-__all__ = ["WorstCase", "worst_case", "metric_graph", "SURROGATES"]
+__all__ = ["WorstCase", "worst_case", "resimulation_overrides", "metric_graph", "SURROGATES"]
 
 
 @dataclass
@@ -113,7 +114,7 @@ def _expand_box(box, targets):
     return out
 
 
-def _overrides(cl, p, x0):
+def resimulation_overrides(cl, p, x0):
     """simulate_design overrides reproducing ``(p, x0)`` exactly."""
     ov = {b: {k: v for k, v in vals.items()} for b, vals in cl.unpack_params(p).items()}
     parts = cl.split_state(x0)
@@ -122,8 +123,8 @@ def _overrides(cl, p, x0):
     return ov
 
 
-def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, start=None, starts=3, budget=60,
-               method="Nelder-Mead", seed=0):
+def worst_case(scenario_or_design, box=None, *, metric="peak_abs_tau", bound=None, start=None, starts=3, budget=60,
+               method="Nelder-Mead", seed=0, over=None):
     """Maximise ``metric`` over ``box`` (module docstring).
 
     Parameters
@@ -146,11 +147,22 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
         state and the integration breaks unchanged.
     seed : int
         Seed of the random start (when the sweep gives fewer than ``starts``).
+    over : workbench.ident.estimate.Region, optional
+        Search the robots of an identified region instead of a box
+        (:func:`workbench.sim.sweep_region.region_worst_case`; returns its ``RegionWorstCase``).
 
     Returns
     -------
     WorstCase
     """
+    if over is not None:
+        from .sweep_plan import as_design
+        from .sweep_region import region_worst_case
+
+        if box is not None:
+            raise WorkbenchError("worst_case: give a box or over=region, not both")
+        return region_worst_case(as_design(scenario_or_design), over, metric=metric, bound=bound, start=start,
+                                 starts=starts, budget=budget, method=method, seed=seed)
     from scipy.optimize import minimize
 
     from .simulation import simulate_design
@@ -245,7 +257,7 @@ def worst_case(scenario_or_design, box, *, metric="peak_abs_tau", bound=None, st
     point = dict(zip(cols, [float(v) for v in best_x]))
     status, value_re, t, tau, e = "ok", np.inf, None, None, None
     try:
-        res = simulate_design(design, overrides=_overrides(runner.cl, p, x0))
+        res = simulate_design(design, overrides=resimulation_overrides(runner.cl, p, x0))
         from .signals import flatten_summary
 
         value_re = metric_value(flatten_summary(res.summary), metric)
@@ -393,3 +405,13 @@ def metric_graph(runner, plan, surrogate, i_sel, breaks):
         entries = [A[i, c] for i in rows for c in range(A.size2())]
     a = ca.vertcat(*entries)
     return v, a
+
+
+# ``wb.worst_case`` is this module (imported on first use, workbench.__init__): callable as
+# :func:`worst_case`, as ``wb.sweep`` is.
+class _CallableModule(type(sys)):
+    def __call__(self, scenario_or_design, box=None, **kwargs):
+        return worst_case(scenario_or_design, box, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
