@@ -53,7 +53,13 @@ class Claim:
 
     def evaluate(self):
         """Compute the verdict (never raises for a mathematical outcome)."""
-        v = self._evaluate()
+        v = None
+        if getattr(self.domain, "regions", None):  # base parameters in an identified region: .region first
+            from .region import over_region
+
+            v = over_region(self)
+        if v is None:
+            v = self._evaluate()
         v.evidence.setdefault("domain", self.domain.describe())
         v.evidence.setdefault("seed", self.seed)
         v.evidence.setdefault("tolerance", self.tol)

@@ -3,7 +3,8 @@ r"""The domain of a claim: named variables in boxes, constraints, and fixed para
 Beyond boxes, a domain may carry constraints ``lo <= c(x) <= hi`` (SX expressions of its
 variables): :meth:`Domain.ball`, :meth:`Domain.annulus`, :meth:`Domain.sublevel`
 (:math:`\{V \le c\}`), :meth:`Domain.exclude_ball` (the box minus a neighbourhood of a
-point), :meth:`Domain.require` (any condition on the variables, e.g. gains
+point), :meth:`Domain.region` (the base parameters of an identified robot in its confidence
+ellipsoid, :mod:`.region`), :meth:`Domain.require` (any condition on the variables, e.g. gains
 :math:`\lambda_i \ge 1/2`), and :meth:`Domain.punctured` (a point, e.g. ``x = 0``, left
 out: "strict except at x = 0").
 
@@ -54,6 +55,7 @@ class Domain:
         self.params: dict[str, object] = {}
         self.constraints: list[tuple] = []  # (label, SX expression, lo, hi)
         self.punctures: list[tuple] = []  # (label, SX vector z, point z0)
+        self.regions: list[tuple] = []  # (name, SX vector beta, workbench.ident.estimate.Region)
 
     # ------------------------------------------------------------------
     def var(self, name, size=1, lo=-1.0, hi=1.0):
@@ -82,6 +84,27 @@ class Domain:
             raise WorkbenchError(f"domain constraint {label or ''}: expression must be scalar, got shape {e.shape}")
         self.constraints.append((label or f"{lo:g} <= c(x) <= {hi:g}", e, float(lo), float(hi)))
         return self
+
+    def region(self, name, region, label=None):
+        r"""Add the variable ``name``: the base parameters :math:`\beta` in the ellipsoid of ``region``
+        (an identification's :meth:`~workbench.ident.identify.Identification.region`).
+
+        Its box is the ellipsoid's bounding box; the constraint :math:`(\beta - \hat\beta)^T
+        \Sigma^{-1} (\beta - \hat\beta) \le \chi^2_p` keeps samples and searches inside, and
+        a claim over it is proven over the ellipsoid itself (:mod:`.region`). Returns the SX vector.
+        """
+        if not (hasattr(region, "covariance") and hasattr(region, "centre")):
+            raise WorkbenchError(f"domain region {name!r}: expected an identified region, got {type(region).__name__}")
+        if self.regions:
+            raise WorkbenchError(f"domain region {name!r}: a domain takes one region (it has {self.regions[0][0]!r})")
+        lo, hi = region.bounding_box()
+        b = self.var(name, len(region.centre), lo, hi)
+        dlt = b - ca.DM(region.centre)
+        P = np.linalg.pinv(0.5 * (region.covariance + region.covariance.T))
+        self.require(ca.mtimes(dlt.T, ca.mtimes(ca.DM(P), dlt)), -np.inf, region.radius2,
+                     label or f"{name} in the {region.level:g} confidence ellipsoid")
+        self.regions.append((name, b, region))
+        return b
 
     def ball(self, z, radius, center=None, label=None):
         r""":math:`\|z - z_0\|_2 \le r`."""
@@ -183,6 +206,9 @@ class Domain:
         out = {"variables": box, "parameters": dict(self.params)}
         if self.constraints:
             out["constraints"] = [{"label": c[0], "lo": c[2], "hi": c[3]} for c in self.constraints]
+        if self.regions:
+            out["regions"] = [{"variable": nm, "level": r.level, "parameters": len(r.centre), "radius2": r.radius2,
+                               "robot": getattr(r.robot, "name", None)} for nm, _, r in self.regions]
         if self.punctures:
             out["punctured"] = [{"label": p[0], "point": p[2].tolist()} for p in self.punctures]
         if self.description:

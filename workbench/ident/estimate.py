@@ -244,6 +244,12 @@ class Region:
         c = np.asarray(c, float)
         return float(c @ self.centre + np.sqrt(self.radius2 * max(float(c @ self.covariance @ c), 0.0)))
 
+    def dynamics(self):
+        """The identified model in the base parameters (:class:`workbench.ident.region_model.RegionDynamics`)."""
+        from .region_model import RegionDynamics
+
+        return RegionDynamics(self)
+
     def bounding_box(self):
         """``(lo, hi)``: the smallest box containing the ellipsoid (``centre -+ sqrt(radius2 Sigma_ii)``)."""
         h = np.sqrt(self.radius2 * np.maximum(np.diag(self.covariance), 0.0))
