@@ -135,6 +135,23 @@ def _sub_claim(claim, id_suffix, h, domain, strict):
     return sub.share_caches(claim)
 
 
+def _evaluate_sub(claim, id_suffix, h, domain, strict, tol=None):
+    """``(sub-claim, verdict)`` of ``h <= 0`` (``< 0`` if strict). A non-strict claim is first tried strictly
+    (a proof of ``h < 0`` proves ``h <= 0``, and skips the identity routes, which have nothing to show for a
+    support function); only if that is not proven is it evaluated as stated."""
+    sub = _sub_claim(claim, id_suffix, h, domain, True)
+    v = sub.evaluate()
+    if strict or (v.verdict == "holds" and v.proven):
+        return sub, v
+    sub = _sub_claim(claim, id_suffix, h, domain, False)
+    if tol is not None:
+        sub.tol = tol
+    try:
+        return sub, sub.evaluate()
+    except (OverflowError, RecursionError, ValueError) as exc:  # SymPy on the support function's constants
+        return sub, Verdict("inconclusive", "region", {"note": f"reduced claim not decided ({type(exc).__name__})"})
+
+
 def _info(region, name):
     return {"variable": name, "level": region.level, "parameters": len(region.centre), "radius2": region.radius2,
             "route": "exact maximum of an affine functional over the ellipsoid: g(beta0) + sqrt(chi2 c^T Sigma c)"}
@@ -187,8 +204,7 @@ def _inequality(claim, beta, region, name):
         return None
     h, c = red
     sd = reduced_domain(claim.domain, beta)
-    sub = _sub_claim(claim, "over-region", h, sd, strict)
-    v = sub.evaluate()
+    sub, v = _evaluate_sub(claim, "over-region", h, sd, strict)
     w = _verdict_of(claim, [(sub, v)], beta, region, name)
     if w is not None:
         return w
@@ -216,9 +232,7 @@ def _definiteness(claim, beta, region, name):
         vv = ca.vertcat(*[1 if j == k else free[j - (j > k)] for j in range(n)])
         quad = s * ca.mtimes(vv.T, ca.mtimes(P, vv))  # >= 0 claimed; g = -quad <= 0
         h, c = support_expression(-quad, beta, region)
-        sub = _sub_claim(claim, f"over-region/v{k + 1}", h, sd, strict)
-        sub.tol = claim._shift() if not strict else claim.tol
-        v = sub.evaluate()
+        sub, v = _evaluate_sub(claim, f"over-region/v{k + 1}", h, sd, strict, tol=None if strict else claim._shift())
         subs.append((sub, v))
         if v.verdict == "fails" and v.counterexample is not None:
             ys = sd.flat(v.counterexample["point"])
