@@ -66,7 +66,7 @@ def support_expression(g, beta, region):
 
 
 def _whitening(region):
-    """``(L, e)`` with :math:`c^T \Sigma c \le \lVert L^T c\rVert^2 + e \lVert c\rVert^2` for every ``c``.
+    r"""``(L, e)`` with :math:`c^T \Sigma c \le \lVert L^T c\rVert^2 + e \lVert c\rVert^2` for every ``c``.
 
     ``L`` is the float symmetric square root; ``e`` bounds :math:`\lambda_{max}(\Sigma - L L^T)` by the
     row sums of the float residual plus the rounding bound of computing it (``(p + 2) u |L| |L|^T``,
