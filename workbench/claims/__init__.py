@@ -38,6 +38,7 @@ from .reduction import Reduction
 from .certify import verify_certificate
 from .reporting import counts, record, table, to_json
 from .sources import load_claims, source_files
+from . import region  # noqa: E402,F401  registers the route of a domain over an identified region
 
 __all__ = [
     "Domain",

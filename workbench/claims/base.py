@@ -9,7 +9,7 @@ from .domain import Domain
 from .engine import seed_of
 from .ties import rank
 
-__all__ = ["Claim", "derivative", "claim_sides", "RTOL", "POLY_MAX_ANGLES", "BB_MAX_DIM"]
+__all__ = ["Claim", "derivative", "claim_sides", "RTOL", "POLY_MAX_ANGLES", "BB_MAX_DIM", "DOMAIN_ROUTES"]
 
 #: Default relative tolerance: a residual ``r`` with ``|r| / (1 + |lhs| + |rhs|)`` above this is a failure.
 RTOL = 1e-9
@@ -18,6 +18,9 @@ RTOL = 1e-9
 POLY_MAX_ANGLES = 4
 #: Interval branch-and-bound is tried up to this many scalar variables.
 BB_MAX_DIM = 8
+#: Routes tried before a claim kind's own when the domain has a non-empty attribute of this name:
+#: ``{attribute: route(claim) -> Verdict or None}`` (:mod:`.region` registers ``"regions"``).
+DOMAIN_ROUTES = {}
 
 class Claim:
     """Base class: ``id``, ``statement``, ``reading``, ``domain``; subclasses implement ``_evaluate``.
@@ -54,10 +57,11 @@ class Claim:
     def evaluate(self):
         """Compute the verdict (never raises for a mathematical outcome)."""
         v = None
-        if getattr(self.domain, "regions", None):  # base parameters in an identified region: .region first
-            from .region import over_region
-
-            v = over_region(self)
+        for attr, route in DOMAIN_ROUTES.items():  # e.g. base parameters in an identified region (.region)
+            if getattr(self.domain, attr, None):
+                v = route(self)
+                if v is not None:
+                    break
         if v is None:
             v = self._evaluate()
         v.evidence.setdefault("domain", self.domain.describe())

@@ -40,7 +40,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .base import claim_sides
+from .base import DOMAIN_ROUTES, claim_sides
 from .conclude import recheck
 from .domain import Domain, Var
 from .verdict import Verdict
@@ -232,7 +232,7 @@ def _definiteness(claim, beta, region, name):
         vv = ca.vertcat(*[1 if j == k else free[j - (j > k)] for j in range(n)])
         quad = s * ca.mtimes(vv.T, ca.mtimes(P, vv))  # >= 0 claimed; g = -quad <= 0
         h, c = support_expression(-quad, beta, region)
-        sub, v = _evaluate_sub(claim, f"over-region/v{k + 1}", h, sd, strict, tol=None if strict else claim._shift())
+        sub, v = _evaluate_sub(claim, f"over-region/v{k + 1}", h, sd, strict, tol=None if strict else claim.tol)
         subs.append((sub, v))
         if v.verdict == "fails" and v.counterexample is not None:
             ys = sd.flat(v.counterexample["point"])
@@ -264,3 +264,6 @@ def over_region(claim):
     if getattr(claim, "kind", None) == "definiteness":
         return _definiteness(claim, beta, region, name)
     return _inequality(claim, beta, region, name)
+
+
+DOMAIN_ROUTES["regions"] = over_region

@@ -132,10 +132,7 @@ class RobotMap:
 
 def robot_map(region):
     """The :class:`RobotMap` of ``region`` (cached on it)."""
-    m = region.__dict__.get("_robot_map")
-    if m is None:
-        m = region.__dict__["_robot_map"] = RobotMap(region)
-    return m
+    return region.cached("robot_map", lambda: RobotMap(region))
 
 
 @dataclass

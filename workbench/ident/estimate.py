@@ -211,6 +211,14 @@ class Region:
         if len(self.names) != p:
             raise WorkbenchError(f"region: {len(self.names)} names for {p} parameters")
 
+    def cached(self, key, build):
+        """The value cached under ``key`` on this region, built by ``build()`` on first use (e.g. its
+        :class:`workbench.ident.draws.RobotMap`)."""
+        cache = self.__dict__.setdefault("_cache", {})
+        if key not in cache:
+            cache[key] = build()
+        return cache[key]
+
     def __repr__(self):
         who = f" of robot '{self.robot.name}'" if self.robot is not None else ""
         import zlib

@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import WorkbenchError
 
 __all__ = ["SETTING_KEYS", "Distribution", "uniform", "normal", "parse_distribution", "parse_name", "Target",
-           "sweep_targets", "resolve_name", "column_name", "run_table", "Plan", "as_design"]
+           "sweep_targets", "resolve_name", "column_name", "run_table", "Plan", "as_design", "resimulation_overrides"]
 
 #: Sampled-data settings a sweep may vary (top-level tables of workbench.sim.sampled).
 SETTING_KEYS = ("sampling.rate", "sampling.dt", "sampling.delay", "sampling.substeps", "sensor.encoder_counts",
@@ -372,3 +372,12 @@ def as_design(scenario_or_design):
             raise WorkbenchError(f"scenario {src} is a comparison; sweep one of its scenarios ({', '.join(sc['compare'])})")
         return design_from_scenario(resolve_scenario(sc, {}))
     raise WorkbenchError(f"sweep() needs a scenario name, a TOML/design file or a workbench.Design, got {type(scenario_or_design).__name__}")
+
+
+def resimulation_overrides(cl, p, x0):
+    """simulate_design overrides reproducing ``(p, x0)`` exactly."""
+    ov = {b: {k: v for k, v in vals.items()} for b, vals in cl.unpack_params(p).items()}
+    parts = cl.split_state(x0)
+    ov["q0"], ov["qd0"] = parts["q"], parts["qd"]
+    ov["initial"] = {k: v for k, v in parts.items() if k not in ("q", "qd")}
+    return ov

@@ -179,7 +179,7 @@ def region_worst_case(design, region, *, metric="peak_abs_tau", bound=None, star
     x, beta, _ = robot(best_u)
     status, value_re = "ok", np.inf
     try:
-        from .worst_case import resimulation_overrides
+        from .sweep_plan import resimulation_overrides
 
         p, x0 = plan.point(plant_offsets(region, d.robot, x))
         res = simulate_design(d, overrides=resimulation_overrides(runner.cl, p, x0))

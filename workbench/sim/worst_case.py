@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import WorkbenchError
 
-__all__ = ["WorstCase", "worst_case", "resimulation_overrides", "metric_graph", "SURROGATES"]
+__all__ = ["WorstCase", "worst_case", "metric_graph", "SURROGATES"]
 
 
 @dataclass
@@ -114,15 +114,6 @@ def _expand_box(box, targets):
     return out
 
 
-def resimulation_overrides(cl, p, x0):
-    """simulate_design overrides reproducing ``(p, x0)`` exactly."""
-    ov = {b: {k: v for k, v in vals.items()} for b, vals in cl.unpack_params(p).items()}
-    parts = cl.split_state(x0)
-    ov["q0"], ov["qd0"] = parts["q"], parts["qd"]
-    ov["initial"] = {k: v for k, v in parts.items() if k not in ("q", "qd")}
-    return ov
-
-
 def worst_case(scenario_or_design, box=None, *, metric="peak_abs_tau", bound=None, start=None, starts=3, budget=60,
                method="Nelder-Mead", seed=0, over=None):
     """Maximise ``metric`` over ``box`` (module docstring).
@@ -166,7 +157,7 @@ def worst_case(scenario_or_design, box=None, *, metric="peak_abs_tau", bound=Non
     from scipy.optimize import minimize
 
     from .simulation import simulate_design
-    from .sweep_plan import Plan, as_design, sweep_targets
+    from .sweep_plan import Plan, as_design, resimulation_overrides, sweep_targets
     from .sweep_runner import metric_value, runner_for
 
     if method not in ("Nelder-Mead", "Powell", "ipopt"):
