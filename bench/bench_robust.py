@@ -5,8 +5,9 @@ parameters), its 95 % region, and a PD + gravity design (horizon :data:`HORIZON`
 
 - **sweep**: :data:`DRAWS` robots drawn from the region (``wb.sweep(design, uncertainty=region,
   samples=N)``), serially, beside the same number of runs over the scalar uncertainty
-  (``samples={"plant.theta": "uniform(-0.2, 0.2)"}``), one after the other in this process: wall
-  time per run of each, and the draws' own cost (consistent robots: null-space or projection);
+  (``samples={"plant.theta": "uniform(-0.2, 0.2)"}``), in interleaved blocks of 100 in this
+  process (both see the same load): wall time per run of each, and the draws' own cost
+  (consistent robots: null-space or projection);
 - **claim**: ``g_2(q; beta) <= bound`` over a box of ``q_2`` and ``q_3`` and the whole 52-dimensional
   ellipsoid (:mod:`workbench.claims.region`), beside the same claim over the ellipsoid's bounding
   box (a domain variable with that box and no region): time and verdict of each.
@@ -58,20 +59,31 @@ def run(out_dir):
     ident = wb.identify(ur5, D)
     region = ident.region(0.95)
     design = wb.Design(ur5, wb.controllers.pd_gravity(Kp=200.0, Kd=30.0), horizon=HORIZON, name="ur5_pd")
+    design_r = design.with_changes(uncertainty=region)
     t0 = time.perf_counter()
     dr = draw(region, DRAWS, seed=1)
     t_draws = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    a = wb.sweep(design, uncertainty=region, samples=DRAWS, seed=1, workers=1, worst=0, progress=False)
-    t_region = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    b = wb.sweep(design, samples={"plant.theta": "uniform(-0.2, 0.2)"}, n=DRAWS, seed=1, workers=1, worst=0, progress=False)
-    t_scalar = time.perf_counter() - t0
-    sweep = {"draws": DRAWS, "horizon_s": HORIZON, "region_sweep_s": t_region, "scalar_sweep_s": t_scalar,
-             "region_per_run_ms": 1e3 * t_region / DRAWS, "scalar_per_run_ms": 1e3 * t_scalar / DRAWS,
+    kw = dict(workers=1, worst=0, progress=False)
+    wb.sweep(design_r, uncertainty=region, samples=2, seed=0, **kw)  # warm-up: build and compile both once
+    wb.sweep(design, samples={"plant.theta": "uniform(-0.2, 0.2)"}, n=2, seed=0, **kw)
+    t_region = t_scalar = 0.0
+    failed = [0, 0]
+    block = min(100, DRAWS)
+    for k in range(DRAWS // block):  # interleaved blocks: both sweeps see the same load
+        t0 = time.perf_counter()
+        a = wb.sweep(design_r, uncertainty=region, samples=block, seed=1 + k, **kw)
+        t_region += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        b = wb.sweep(design, samples={"plant.theta": "uniform(-0.2, 0.2)"}, n=block, seed=1 + k, **kw)
+        t_scalar += time.perf_counter() - t0
+        failed[0] += int(a.info["failed"])
+        failed[1] += int(b.info["failed"])
+    runs = block * (DRAWS // block)
+    sweep = {"draws": runs, "block": block, "horizon_s": HORIZON, "region_sweep_s": t_region, "scalar_sweep_s": t_scalar,
+             "region_per_run_ms": 1e3 * t_region / runs, "scalar_per_run_ms": 1e3 * t_scalar / runs,
              "ratio_region_over_scalar": t_region / t_scalar, "draws_alone_s": t_draws,
-             "draws_per_robot_ms": 1e3 * t_draws / DRAWS, "region_info": dr.info(),
-             "failed": [int(a.info["failed"]), int(b.info["failed"])]}
+             "draws_per_robot_ms": 1e3 * t_draws / DRAWS, "region_info": dr.info(), "failed": failed,
+             "note": "the region sweep's time includes drawing its robots (draws_per_robot_ms of it)"}
     print(json.dumps({k: v for k, v in sweep.items() if k != "region_info"}), flush=True)
 
     def claim(over_region, bound):

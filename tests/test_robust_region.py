@@ -211,3 +211,23 @@ def test_lyapunov_decrease_with_model_error(case):
     assert v.verdict == "holds" and v.proven, (SEED, v.label, v.evidence)
     w = claim("lyap/small", 0.001, 0.01)
     assert w.verdict == "fails" and reg.contains(w.counterexample["point"]["beta"]), (SEED, w.label)
+
+
+def test_quadratic_form_by_the_s_procedure(case):
+    """A weighted distance from the centre over the ellipsoid: its exact maximum is
+    chi2 * lambda_max(L^T W L); 1 % above is proven (S-procedure, checked in ball arithmetic),
+    1 % below fails at the maximiser, inside the region."""
+    reg = case.region
+    W = np.diag(1.0 / np.diag(reg.covariance))
+    exact = reg.radius2 * np.linalg.eigvalsh(reg.factor() @ W @ reg.factor())[-1]
+    for f, verdict in ((1.01, "holds"), (0.99, "fails")):
+        d = Domain("region")
+        b = d.region("beta", reg)
+        dl = b - reg.centre
+        v = Inequality(f"quad/{f}", "weighted distance <= bound", ca.mtimes(dl.T, ca.mtimes(ca.DM(W), dl)), f * exact, d).evaluate()
+        assert v.verdict == verdict, (SEED, f, exact, v.label, v.evidence)
+        if verdict == "holds":
+            assert v.proven and v.certificate["method"] == "region-s-procedure", (SEED, v.label)
+        else:
+            ce = v.counterexample
+            assert reg.contains(ce["point"]["beta"]) and ce["lhs"] > f * exact, (SEED, ce["lhs"], exact)

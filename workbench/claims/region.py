@@ -31,6 +31,14 @@ ellipsoid in 50-digit arithmetic (mpmath), and the counterexample carries the ro
 URDF, or the note that no consistent robot has them). Unconfirmed: ``"inconclusive"``. A strict
 claim whose reduced supremum is 0 is never proven (the reduced claim's strict rules).
 
+A claim **quadratic** in :math:`\beta` with no other variable, :math:`g = g_0 + \nabla g_0^T d +
+\frac12 d^T H d` (:math:`d = \beta - \hat\beta`), is proven by the S-procedure (lossless for one
+ellipsoid): some :math:`\lambda \ge 0` makes :math:`-g + \lambda (d^T \Sigma^{-1} d - \chi^2)`
+a positive definite form in :math:`(d, 1)`. Clarabel (cvxpy) finds :math:`\lambda` in whitened
+coordinates; the matrix is then checked positive definite in ball arithmetic (its entries, and
+:math:`\Sigma^{-1}`, as 200-bit balls; :func:`workbench.claims.interval.interval_matrix_pd`).
+Not proven: the claim falls back as below (which may find a counterexample).
+
 Claims **not affine** in :math:`\beta` fall back to the engine's routes over the ellipsoid's
 bounding box with the ellipsoid as a constraint (sound, as the box contains the ellipsoid;
 interval branch-and-bound only up to :data:`workbench.claims.base.BB_MAX_DIM` variables).
@@ -201,7 +209,7 @@ def _inequality(claim, beta, region, name):
     lhs, rhs, strict = sides
     red = support_expression(ca.SX(lhs) - ca.SX(rhs), beta, region)
     if red is None:
-        return None
+        return s_procedure(claim, ca.SX(lhs) - ca.SX(rhs), beta, region, name)
     h, c = red
     sd = reduced_domain(claim.domain, beta)
     sub, v = _evaluate_sub(claim, "over-region", h, sd, strict)
@@ -217,6 +225,113 @@ def _inequality(claim, beta, region, name):
             return Verdict("fails", "region", ev, ce)
         ev["note"] = "the reduced claim fails but no violation inside the ellipsoid was confirmed in ball arithmetic"
     return Verdict("inconclusive" if v.verdict == "fails" else v.verdict, "region+" + v.method, ev, v.counterexample)
+
+
+def s_procedure(claim, g, beta, region, name):
+    """The S-procedure proof of ``g(beta) <= 0`` (``< 0``) over the ellipsoid for ``g`` quadratic in ``beta``
+    alone (module docstring): a proven :class:`Verdict`, or None."""
+    import cvxpy as cp
+    import flint
+
+    from . import certify as cert
+
+    if reduced_domain(claim.domain, beta).nx:
+        return None
+    H = ca.hessian(g, beta)[0]
+    if ca.depends_on(H, beta):
+        return None
+    f = ca.Function("quad", [beta], [ca.densify(g), ca.densify(ca.gradient(g, beta)), ca.densify(H)])
+    g0, gr, Hm = (np.asarray(v, float) for v in f(region.centre))
+    g0, gr = float(g0.ravel()[0]), gr.ravel()
+    L, p, r2 = region.factor(), len(region.centre), region.radius2
+    Hw, gw = L.T @ Hm @ L, L.T @ gr
+    lam, t = cp.Variable(nonneg=True), cp.Variable()
+    scale = max(1.0, abs(g0), float(np.max(np.abs(Hw))), float(np.max(np.abs(gw))))
+    Mx = cp.bmat([[lam * np.eye(p) - 0.5 * Hw / scale, -0.5 * gw[:, None] / scale],
+                  [-0.5 * gw[None, :] / scale, cp.reshape(-g0 / scale - lam * r2, (1, 1), order="F")]])
+    prob = cp.Problem(cp.Maximize(t), [0.5 * (Mx + Mx.T) >> t * np.eye(p + 1), t <= 1])
+    try:
+        prob.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError:
+        return None
+    if prob.status not in ("optimal", "optimal_inaccurate") or t.value is None:
+        return None
+    if t.value <= 0:  # no multiplier: the S-lemma is lossless, so look for the maximiser (a counterexample)
+        return _quadratic_counterexample(claim, g, beta, region, name, g0, Hw, gw, L)
+    lam_v = float(lam.value) * scale
+    old = flint.ctx.prec
+    try:
+        flint.ctx.prec = cert.HP_BITS
+        (vals,) = cert.hp_eval(ca.Function("quad_all", [beta], [ca.vertcat(ca.densify(g), ca.densify(ca.gradient(g, beta)),
+                                                                             ca.vec(ca.densify(H)))]), region.centre)
+        G0, GR, HB = vals[0], vals[1:1 + p], vals[1 + p:]
+        Lb = flint.arb_mat([[float(a) for a in row] for row in L])
+        K = Lb.transpose() * flint.arb_mat([[float(a) for a in row] for row in region.covariance]).inv() * Lb
+        Hb = flint.arb_mat([[HB[i + j * p] for j in range(p)] for i in range(p)])
+        HwB = Lb.transpose() * Hb * Lb
+        gwB = Lb.transpose() * flint.arb_mat([[a] for a in GR])
+        lb = flint.arb(lam_v)
+        n = p + 1
+        Mv = [None] * (n * n)
+        for i in range(p):
+            for j in range(p):
+                Mv[i + j * n] = lb * K[i, j] - HwB[i, j] / 2
+            Mv[i + p * n] = Mv[p + i * n] = -gwB[i, 0] / 2
+        Mv[p + p * n] = -G0 - lb * flint.arb(r2)
+        ok = cert.interval_matrix_pd(Mv, n, 0.0)
+    finally:
+        flint.ctx.prec = old
+    if not ok:
+        return None
+    cert_ = {"method": "region-s-procedure", "data": {"region": _info(region, name), "lambda": lam_v,
+                                                       "sdp_margin": float(t.value) * scale}}
+    ev = {"region": dict(_info(region, name), route="S-procedure: lambda >= 0 with -g + lambda (d^T Sigma^-1 d - chi2) "
+                         "positive definite, checked in ball arithmetic"), "lambda": lam_v}
+    return Verdict("holds", "region+s-procedure", ev, proven=True, certificate=cert_)
+
+
+def _trust_region_max(g0, H, b, r2):
+    """``y`` maximising ``g0 + b^T y + y^T H y / 2`` over ``|y|^2 <= r2`` (eigenvalues and a bisection on the multiplier)."""
+    w, Q = np.linalg.eigh(0.5 * (H + H.T))
+    c = Q.T @ b
+    r = np.sqrt(r2)
+    if w[-1] < 0:
+        y = -c / w
+        if y @ y <= r2:
+            return Q @ y
+    lo = max(w[-1], 0.0) + 1e-15 * max(1.0, abs(w[-1]))
+    if np.all(np.abs(c[w >= w[-1] - 1e-12 * max(1.0, abs(w[-1]))]) < 1e-300):  # the hard case: the top eigenvector
+        y = c / np.where(w < w[-1], w[-1] - w, np.inf)
+        extra = max(r2 - y @ y, 0.0)
+        y[-1] += np.sqrt(extra)
+        return Q @ y
+    hi = lo + np.linalg.norm(c) / r + abs(w[-1]) + 1.0
+    for _ in range(200):  # |c / (mu - w)| decreases in mu > w_max
+        mu = 0.5 * (lo + hi)
+        y = c / (mu - w)
+        lo, hi = (mu, hi) if y @ y > r2 else (lo, mu)
+    return Q @ (c / (hi - w))
+
+
+def _quadratic_counterexample(claim, g, beta, region, name, g0, Hw, gw, L):
+    """The maximiser of a quadratic claim over the ellipsoid, confirmed as a counterexample, or None."""
+    from .inequality import Inequality
+
+    u = _trust_region_max(g0, Hw, gw, region.radius2)
+    b = region.centre + (1 - INSIDE) * (L @ u)
+    ok, m2 = _inside_hp(region, b)
+    if not ok:
+        return None
+    d = claim.domain
+    pt = {v.name: [float(a) for a in b] for v in d.vars if ca.depends_on(v.sym, beta)}
+    lhs, rhs, strict = claim_sides(claim)
+    ce = recheck(Inequality(claim.id, claim.statement, lhs, rhs, d, strict=strict, tol=claim.tol), None, pt, residual=False)
+    if ce is None:
+        return None
+    ce.update({"found_by": "region", "mahalanobis2": m2, "radius2": region.radius2, "robot": robot_of(region, b)})
+    ev = {"region": dict(_info(region, name), route="quadratic: no S-procedure multiplier; the maximiser over the "
+                         "ellipsoid (trust-region subproblem) confirmed in ball arithmetic")}
+    return Verdict("fails", "region", ev, ce)
 
 
 def _definiteness(claim, beta, region, name):

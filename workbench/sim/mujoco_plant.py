@@ -377,6 +377,9 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
                              f"(max relative difference of M, h {chk['max_rel_diff']:.3g} > {CHECK_TOL:g}; "
                              "inertias MuJoCo re-derives or joints it cannot map)")
     sl = cl.param_slices()
+    if "plant.dpi" in sl:  # a design over an identified region: MuJoCo's bodies would stay the nominal ones
+        raise WorkbenchError(f"design {design.name}: plant='mujoco' does not take an identified region as the uncertainty "
+                             "yet (use the workbench's plant, or a drawn robot's URDF: draws/<i>.urdf)")
     theta = p[sl["plant.theta"]]
     payload = float(p[sl["plant.payload"]][0]) if "plant.payload" in sl else None
     m = plant.true_model(theta, payload, opts)
