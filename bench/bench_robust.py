@@ -119,7 +119,15 @@ def run(out_dir):
               "bounding_box": {"verdict": vb.label, "method": vb.method, "s": tb,
                                "not_proven": str(vb.evidence.get("not_proven", ""))[:200]}}
     print(json.dumps(claims), flush=True)
-    result = {"robot": "ur5", "sweep": sweep, "claim": claims, "load_average_before": load0, "load_average_after": _load(),
+    summary = {"region sweep, ms per run (1 s UR5 PD + gravity, draws included)": sweep["region_per_run_ms"],
+               "scalar-uncertainty sweep, ms per run": sweep["scalar_per_run_ms"],
+               "region / scalar time per run": sweep["ratio_region_over_scalar"],
+               "consistent robot per draw, ms": sweep["draws_per_robot_ms"],
+               "draws rejected (no consistent robot), share": sweep["region_info"]["rejected_share"],
+               "draws projected (Clarabel), share": sweep["region_info"]["projected_share"],
+               f"claim over the {claims['parameters']}-dimensional region, s ({claims['region']['verdict']})": claims["region"]["s"],
+               f"same claim over its bounding box, s ({claims['bounding_box']['verdict']})": claims["bounding_box"]["s"]}
+    result = {"robot": "ur5", "summary": summary, "sweep": sweep, "claim": claims, "load_average_before": load0, "load_average_after": _load(),
               "machine": {"cpus": os.cpu_count()}}
     (out_dir / "robust.json").write_text(json.dumps(result, indent=2, default=float) + "\n")
     return result

@@ -76,6 +76,10 @@ def test_bad_input(case):
         wb.sweep(other, uncertainty=reg, samples=2, seed=SEED)
     with pytest.raises(WorkbenchError, match="the region is of robot"):
         wb.Design("thesis-arm", wb.controllers.pd_gravity(), uncertainty=reg).closed_loop()
+    # the identified URDF as the design's model is the region's robot too: its plant offsets vanish
+    d = wb.Design(case.ident.robot, wb.controllers.pd_gravity(), uncertainty=reg)
+    dpi = d.parameter_values()[d.closed_loop().param_slices()["plant.dpi"]]
+    assert np.allclose(dpi, 0, atol=1e-12), (SEED, np.abs(dpi).max())
 
 
 # --- draws --------------------------------------------------------------------------------------

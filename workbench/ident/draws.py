@@ -56,17 +56,21 @@ _DRIVE_FILE = {"Ia": "armature", "Fv": "damping", "Fc": "friction", "Fo": "offse
 
 
 def check_region_robot(region, robot, what="design"):
-    """A one-line error unless ``region`` was identified on ``robot`` (same joints and nominal parameters)."""
+    """A one-line error unless ``region`` was identified on a robot with ``robot``'s joints and kinematics
+    (its inertial parameters may differ: a design may use the identified URDF as its model)."""
     if getattr(region, "robot", None) is None or getattr(region, "columns", None) is None:
         raise WorkbenchError("the region has no robot: use an identification's region (ident.region(level))")
     r = region.robot
     if list(r.joint_names) != list(robot.joint_names) or r.nv != robot.nv:
         raise WorkbenchError(f"the region is of robot '{r.name}' ({', '.join(r.joint_names)}), "
                              f"the {what} of robot '{robot.name}' ({', '.join(robot.joint_names)})")
-    a, b = np.asarray(r.symbolic().pi, float).ravel(), np.asarray(robot.symbolic().pi, float).ravel()
-    if a.shape != b.shape or not np.allclose(a, b, rtol=1e-9, atol=1e-12):
-        raise WorkbenchError(f"the region is of robot '{r.name}', the {what}'s robot '{robot.name}' has other "
-                             "inertial parameters")
+    a, b = r.model, robot.model
+    same = a.njoints == b.njoints and all(
+        np.allclose(a.jointPlacements[i].homogeneous, b.jointPlacements[i].homogeneous, rtol=1e-9, atol=1e-12)
+        for i in range(1, a.njoints))
+    if not same:
+        raise WorkbenchError(f"the region is of robot '{r.name}', whose joint placements differ from the {what}'s robot "
+                             f"'{robot.name}'")
 
 
 class RobotMap:
