@@ -120,3 +120,40 @@ def test_a_started_pool_draws_the_run_and_matplotlib_stays_out(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     for name in ("positions.png", "velocities.png", "tracking_errors.png", "torques.png", "trajectory.csv"):
         assert name in p.stdout, (name, p.stdout)
+
+
+@pytest.mark.parametrize("title", [None, "a title"])
+def test_one_pass_layout_equals_tight_layout(title):
+    """:func:`workbench.sim.figures.tight_params` (one measurement) gives the subplot parameters
+    ``fig.tight_layout(pad, rect)`` (two measurements) sets, on the shapes of the run figures:
+    one panel, a column of six, a 2 x 2 grid with a zoom (seeded curves, seed 11)."""
+    plt = F.pyplot()
+    import matplotlib
+
+    t = np.linspace(0.0, 5.0, 501)
+    pad_in = F.LAYOUT_PAD * float(matplotlib.rcParams["font.size"]) / 72.0
+    for rows, cols in ((1, 1), (6, 1), (2, 2)):
+        figs = []
+        for _ in range(2):
+            fig, axs = plt.subplots(rows, cols, figsize=(6.4 * cols, 2.6 * rows), squeeze=False)
+            r2 = np.random.default_rng(11 + rows + cols)
+            for ax in axs.ravel():
+                y = np.cumsum(r2.standard_normal((t.size, 3)), axis=0) * 10.0 ** r2.integers(-3, 3)
+                F.panel(ax, t, [(y[:, k], f"curve {k} of a long label", "-") for k in range(3)], "signal (rad)", "panel")
+            st = fig.suptitle(title, fontsize=10, y=1.0 - pad_in / fig.get_figheight(), va="top") if title else None
+            figs.append((fig, st))
+        top = 1.0 - (pad_in + F.TITLE_HEIGHT) / figs[0][0].get_figheight() if title else 1.0
+        (a, st), (b, _) = figs
+        mine = F.tight_params(a, pad=F.LAYOUT_PAD, rect=(0.0, 0.0, 1.0, top), suptitle=st)
+        b.tight_layout(pad=F.LAYOUT_PAD, rect=(0.0, 0.0, 1.0, top))
+        sp = b.subplotpars
+        want = {"left": sp.left, "right": sp.right, "bottom": sp.bottom, "top": sp.top}
+        if cols > 1:
+            want["wspace"] = sp.wspace
+        if rows > 1:
+            want["hspace"] = sp.hspace
+        assert mine.keys() == want.keys(), (rows, cols, mine, want)
+        for k in want:
+            assert abs(mine[k] - want[k]) < 1e-12, f"{rows}x{cols} {k}: {mine[k]} vs tight_layout's {want[k]} (seed 11)"
+        plt.close(a)
+        plt.close(b)

@@ -19,7 +19,7 @@ import numpy as np
 
 from .figure_pool import draw, figure_workers
 
-__all__ = ["pyplot", "ROUNDOFF", "LAYOUT_PAD", "TITLE_HEIGHT", "save_figure", "figure_workers", "panel", "observer_label",
+__all__ = ["pyplot", "ROUNDOFF", "LAYOUT_PAD", "TITLE_HEIGHT", "save_figure", "tight_params", "figure_workers", "panel", "observer_label",
            "joint_positions", "joint_velocity_units", "run_figure_data", "run_figure_plan", "run_figure", "draw_run_figures",
            "run_jobs", "run_figures", "COMPARISON_ROWS", "comparison_data", "draw_comparison", "comparison_jobs",
            "comparison_figures"]
@@ -47,9 +47,10 @@ def save_figure(fig, path, *, title=None, dpi=100, plt=None):
     """Lay ``fig`` out once and write it to ``path`` in one draw (and close it).
 
     ``title`` (10 pt) goes one pad (0.1 in at 10 pt) below the top edge and the panels below it:
-    ``fig.tight_layout(pad=LAYOUT_PAD, rect=...)`` measures the labels, titles and legends (the
-    one layout pass) and the figure is saved as laid out, with ``savefig`` without
-    ``bbox_inches="tight"`` (which would draw it a second time to find its bounding box).
+    :func:`tight_params` (``fig.tight_layout(pad=LAYOUT_PAD, rect=...)``'s parameters from one
+    measurement) places the labels, titles and legends, and the figure is saved as laid out, with
+    ``savefig`` without ``bbox_inches="tight"`` (which would draw it a second time to find its
+    bounding box).
     """
     import matplotlib
 
@@ -57,11 +58,85 @@ def save_figure(fig, path, *, title=None, dpi=100, plt=None):
     margin = LAYOUT_PAD * float(matplotlib.rcParams["font.size"]) / 72.0  # tight_layout's pad, in inches
     top = 1.0
     if title:
-        fig.suptitle(title, fontsize=10, y=1.0 - margin / h, va="top")
+        suptitle = fig.suptitle(title, fontsize=10, y=1.0 - margin / h, va="top")
         top = 1.0 - (margin + TITLE_HEIGHT) / h
-    fig.tight_layout(pad=LAYOUT_PAD, rect=(0.0, 0.0, 1.0, top))
+    else:
+        suptitle = None
+    params = tight_params(fig, pad=LAYOUT_PAD, rect=(0.0, 0.0, 1.0, top), suptitle=suptitle)
+    if params:
+        fig.subplots_adjust(**params)
     fig.savefig(path, dpi=dpi)
     (plt or pyplot()).close(fig)
+
+
+def tight_params(fig, *, pad=LAYOUT_PAD, rect=(0.0, 0.0, 1.0, 1.0), suptitle=None):
+    """The subplot parameters ``fig.tight_layout(pad=pad, rect=rect)`` sets, from one measurement.
+
+    matplotlib's tight layout with a ``rect`` measures every Axes' decorations twice (once for
+    the margins, then again, with the same figure, to fit them into ``rect``); this measures once
+    (``Axes.get_tightbbox(for_layout_only=True)``, the public form of the same measurement) and
+    does both steps' arithmetic, so that the parameters are the same
+    (``tests/test_figures_parallel.py`` compares them with ``tight_layout``'s) at half the cost.
+    For a grid of Axes of one gridspec, as the workbench's figures are; ``suptitle``: the
+    figure's suptitle Text if it has one (``fig.suptitle``'s return value: the measured top margin
+    makes room for it, as ``tight_layout`` does). ``None`` when the decorations do not fit
+    (``tight_layout`` then warns and does nothing).
+    """
+    import matplotlib
+
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    specs = [ax.get_subplotspec() for ax in axes]
+    if not axes or any(ss is None for ss in specs):
+        return None
+    renderer = fig.canvas.get_renderer()
+    rows, cols = specs[0].get_gridspec().get_geometry()
+    inv = fig.transFigure.inverted()
+    vspaces, hspaces = np.zeros((rows + 1, cols)), np.zeros((rows, cols + 1))
+    for ax, ss in zip(axes, specs):
+        box = ss.get_position(fig)
+        tight = inv.transform_bbox(ax.get_tightbbox(renderer, for_layout_only=True))
+        r, c = ss.rowspan, ss.colspan
+        hspaces[r, c.start] += box.xmin - tight.xmin
+        hspaces[r, c.stop] += tight.xmax - box.xmax
+        vspaces[r.start, c] += tight.ymax - box.ymax
+        vspaces[r.stop, c] += box.ymin - tight.ymin
+    w, h = fig.get_size_inches()
+    pad_inch = pad * float(matplotlib.rcParams["font.size"]) / 72.0
+
+    def fit(margins):
+        """``_auto_adjust_subplotpars``' arithmetic: the margins given (or measured), then the spaces."""
+        left, bottom, right, top = margins
+        left = left or max(hspaces[:, 0].max(), 0) + pad_inch / w
+        right = right or max(hspaces[:, -1].max(), 0) + pad_inch / w
+        if not top:
+            top = max(vspaces[0, :].max(), 0) + pad_inch / h
+            if suptitle is not None and suptitle.get_in_layout():
+                top += inv.transform_bbox(suptitle.get_window_extent(renderer)).height + pad_inch / h
+        bottom = bottom or max(vspaces[-1, :].max(), 0) + pad_inch / h
+        if left + right >= 1 or bottom + top >= 1:
+            return None
+        out = {"left": left, "right": 1 - right, "bottom": bottom, "top": 1 - top}
+        if cols > 1:
+            hs = hspaces[:, 1:-1].max() + pad_inch / w
+            wa = (1 - right - left - hs * (cols - 1)) / cols
+            if wa < 0:
+                return None
+            out["wspace"] = hs / wa
+        if rows > 1:
+            vs = vspaces[1:-1, :].max() + pad_inch / h
+            ha = (1 - top - bottom - vs * (rows - 1)) / rows
+            if ha < 0:
+                return None
+            out["hspace"] = vs / ha
+        return out
+
+    first = fit((None, None, None, None))
+    if first is None or rect is None:
+        return first
+    left, bottom, right, top = rect
+    left, bottom = left + first["left"], bottom + first["bottom"]
+    right, top = right - (1 - first["right"]), top - (1 - first["top"])
+    return fit((left, bottom, 1 - right if right else None, 1 - top if top else None))
 
 
 #: Below this largest magnitude a panel holds only floating-point round-off (it is flagged and log-scaled).
