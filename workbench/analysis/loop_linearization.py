@@ -25,7 +25,9 @@ class Linearizer:
 
         self.design = design
         cl = self.cl = design.closed_loop()
-        dc = self.dc = design.discretize("euler")
+        from ..codegen.discrete import discretize
+
+        dc = self.dc = discretize(design, "euler")  # the law's step (no safety layer: inactive about the reference)
         self.p = design.parameter_values()
         self.pz = dc.p0
         robot = cl.robot

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..errors import WorkbenchError
 
-__all__ = ["DiscreteController", "discretize", "rk4", "METHODS", "DEFAULT_METHOD", "STEP_INPUTS", "STEP_OUTPUTS", "ZOH_SQUARINGS", "ZOH_TAYLOR"]
+__all__ = ["DiscreteController", "discretize", "rk4", "METHODS", "DEFAULT_METHOD", "STEP_INPUTS", "STEP_OUTPUTS", "STEP_OUTPUTS_LIMITED", "ZOH_SQUARINGS", "ZOH_TAYLOR"]
 
 #: The discretization methods.
 METHODS = ("euler", "rk4", "zoh")
@@ -61,6 +61,9 @@ DEFAULT_METHOD = "euler"
 #: ``controller_step`` inputs and outputs (the public C and Python contract).
 STEP_INPUTS = ("dt", "t", "y", "yd", "qr", "qrd", "qrdd", "z", "p")
 STEP_OUTPUTS = ("tau", "z_next")
+#: The outputs of a step with limits (:mod:`workbench.codegen.limits`): ``status`` is the bitmask of
+#: :data:`workbench.codegen.limits.STATUS_BITS` (an integer-valued double).
+STEP_OUTPUTS_LIMITED = ("tau", "z_next", "status")
 #: Scaling and squaring of the ``zoh`` matrix exponential: ``2**-ZOH_SQUARINGS`` scaling.
 ZOH_SQUARINGS = 40
 #: Degree of the Taylor polynomial of the scaled exponential.
@@ -90,7 +93,7 @@ class DiscreteController:
     """
 
     def __init__(self, function, p0, z0, z_layout, p_layout, method, substeps, nq, nv, measures_qd, design=None,
-                 f=None, estimates=None):
+                 f=None, estimates=None, limits=None, nz_law=None):
         self.function = function
         self.p0 = np.asarray(p0, dtype=float)
         self.z0 = np.asarray(z0, dtype=float)
@@ -106,10 +109,18 @@ class DiscreteController:
         self.f = f
         #: ``estimates(t, z, y, yd, p) -> (q_c, qd_c)``: what feeds the controller.
         self.estimates = estimates
+        #: The normalized limits table (:func:`workbench.codegen.limits.resolve_limits`), or None.
+        self.limits = limits
+        #: The entries of ``z`` that are the observer's and controller's states (``f`` and
+        #: ``estimates`` take these, ``z[:nz_law]``; a rate limit appends ``safety.tau_prev``).
+        self.nz_law = self.nz if nz_law is None else int(nz_law)
+        #: The outputs of :attr:`function`.
+        self.outputs = tuple(function.name_out())
 
     def __repr__(self):
+        lim = "" if self.limits is None else f", limits={self.limits}"
         return (f"DiscreteController({self.method}{'' if self.substeps == 1 else f' x{self.substeps}'}, "
-                f"nz={self.nz}, np={self.p0.size}, z_layout={self.z_layout})")
+                f"nz={self.nz}, np={self.p0.size}, z_layout={self.z_layout}{lim})")
 
     def _repr_html_(self):
         from ..report.display import discrete_html
@@ -122,9 +133,11 @@ class DiscreteController:
         return discrete_latex(self)
 
     def step(self, dt, t, y, yd, qr, qrd, qrdd, z, p=None):
-        """One call of :attr:`function` on numpy values: ``(tau, z_next)`` as 1-D arrays."""
+        """One call of :attr:`function` on numpy values: ``(tau, z_next)`` as 1-D arrays (with
+        limits ``(tau, z_next, status)``, ``status`` an int)."""
         out = self.function(dt, t, y, yd, qr, qrd, qrdd, z, self.p0 if p is None else p)
-        return np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()
+        res = (np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel())
+        return res if len(out) == 2 else res + (int(float(out[2])),)
 
 
 def _check_period(dt, what="dt"):
@@ -173,7 +186,7 @@ def rk4(f, t, x, h, steps, *args):
     return x
 
 
-def discretize(design, method=DEFAULT_METHOD, *, substeps=1):
+def discretize(design, method=DEFAULT_METHOD, *, substeps=1, limits=None, target=None):
     """The design's controller (and observer) as a fixed-rate ``controller_step``.
 
     Parameters
@@ -183,6 +196,14 @@ def discretize(design, method=DEFAULT_METHOD, *, substeps=1):
         See the module docstring; default :data:`DEFAULT_METHOD` (``"euler"``).
     substeps : int
         RK4 steps per period (``method="rk4"`` only; ``>= 1``).
+    limits : dict, optional
+        The safety layer (:mod:`workbench.codegen.limits`: ``torque``, ``torque_rate``,
+        ``ramp``, ``nan_guard``, ``gravity``, ``target``). Exactly what is given: this function
+        does not read ``design.limits`` (:meth:`workbench.Design.discretize` does). With
+        limits the step has a third output ``status``; without (``None``, ``{}``) it is
+        unchanged.
+    target : {"franka", "ur", "generic"}, optional
+        A robot profile (:mod:`workbench.codegen.targets`), as ``limits["target"]``.
 
     Returns
     -------
@@ -192,8 +213,9 @@ def discretize(design, method=DEFAULT_METHOD, *, substeps=1):
     ------
     WorkbenchError
         An unknown method, ``substeps`` that is not a positive whole number (or given with
-        another method than ``rk4``), ``zoh`` on a state equation not linear in ``z``, or an
-        observer whose estimates depend on ``tau``.
+        another method than ``rk4``), ``zoh`` on a state equation not linear in ``z``, an
+        observer whose estimates depend on ``tau``, or bad limits (an unknown key or target,
+        a wrong length or sign).
     """
     if method not in METHODS:
         raise WorkbenchError(f"unknown step method {method!r}; known: {', '.join(METHODS)}")
@@ -204,6 +226,9 @@ def discretize(design, method=DEFAULT_METHOD, *, substeps=1):
     cl = design.closed_loop()
     robot = cl.robot
     nq, nv = robot.nq, robot.nv
+    from .limits import resolve_limits
+
+    lim = resolve_limits(limits, nv, target=target, where=f"design {design.name}: ")
     cfn, ofn = cl.controller_fn, cl.observer_fn
     obs = cl.components.get("observer")
     ctrl = cl.components["controller"]
@@ -245,6 +270,15 @@ def discretize(design, method=DEFAULT_METHOD, *, substeps=1):
                              "the torque is computed")
     tau_k, _ = controller(t, z)
     tau_k = ca.substitute(tau_k, tau_s, ca.SX.zeros(nv))  # no dependence (checked above)
+    tau_fed = tau_k  # the torque the observer is fed, held over the period
+    if lim is not None:  # the safety layer (workbench.codegen.limits)
+        from .limits import apply_limits
+
+        tprev = ca.SX.sym("tau_prev", nv) if lim["torque_rate"] is not None else None
+        ghat = robot.symbolic().g(qc0) if lim["gravity"] == "robot" else None
+        ghat = ca.substitute(ghat, tau_s, ca.SX.zeros(nv)) if ghat is not None else None
+        tau_k, flags = apply_limits(lim, dt=dt, t=t, tau=tau_k, tau_prev=tprev, g_hat=ghat)
+        tau_fed = tau_k + ghat if ghat is not None else tau_k
 
     def f(s, zz, u):
         parts = []
@@ -261,11 +295,11 @@ def discretize(design, method=DEFAULT_METHOD, *, substeps=1):
     if nz == 0:
         z_next = ca.SX(0, 1)
     elif method == "euler":
-        z_next = z + dt * f(t, z, tau_k)
+        z_next = z + dt * f(t, z, tau_fed)
     elif method == "rk4":
-        z_next = rk4(f, t, z, dt / substeps, substeps, tau_k)
-    else:  # zoh
-        fz = f(t, z, tau_k)
+        z_next = rk4(f, t, z, dt / substeps, substeps, tau_fed)
+    else:  # zoh (with limits the torque is held: a symbol, substituted after)
+        fz = f(t, z, tau_k if lim is None else tau_s)
         A = ca.jacobian(fz, z)
         if ca.depends_on(A, z):
             raise WorkbenchError(f"design {design.name}: step method 'zoh' needs a state equation linear in z; "
@@ -274,8 +308,13 @@ def discretize(design, method=DEFAULT_METHOD, *, substeps=1):
         X = ca.vertcat(ca.horzcat(A, b), ca.SX.zeros(1, nz + 1)) * dt
         W = _expm_minus_identity(X)
         z_next = z + ca.mtimes(W[:nz, :nz], z) + W[:nz, nz]
-    fun = ca.Function("controller_step", [dt, t, y, yd, qr, qrd, qrdd, z, p], [tau_k, z_next],
-                      list(STEP_INPUTS), list(STEP_OUTPUTS))
+        if lim is not None:
+            z_next = ca.substitute(z_next, tau_s, tau_fed)
+    if lim is None:
+        fun = ca.Function("controller_step", [dt, t, y, yd, qr, qrd, qrdd, z, p], [tau_k, z_next],
+                          list(STEP_INPUTS), list(STEP_OUTPUTS))
+    else:
+        fun, z_in = _limited_function(lim, flags, [dt, t, y, yd, qr, qrd, qrdd, z, p], tau_k, z, z_next, tprev)
     f_fun = ca.Function("z_dot", [t, z, y, yd, tau_s, qr, qrd, qrdd, p], [f(t, z, tau_s)],
                         ["t", "z", "y", "yd", "tau", "qr", "qrd", "qrdd", "p"], ["z_dot"])
     qe, qde = estimates(t, z, ca.SX.zeros(nv))
@@ -286,5 +325,29 @@ def discretize(design, method=DEFAULT_METHOD, *, substeps=1):
     x0 = design.initial_state(p=pfull)
     sl = cl.state_slices()
     z0 = np.concatenate([np.asarray(x0[sl[k]], dtype=float) for k, _ in zo_layout + zc_layout]) if nz else np.zeros(0)
-    return DiscreteController(fun, p0, z0, zo_layout + zc_layout, pc_layout + po_layout, method, substeps, nq, nv,
-                              measures_qd, design=design, f=f_fun, estimates=est_fun)
+    z_layout = zo_layout + zc_layout
+    if lim is not None and lim["torque_rate"] is not None:
+        from .limits import TAU_PREV
+
+        z0, z_layout = np.concatenate([z0, np.zeros(nv)]), z_layout + [(TAU_PREV, nv)]
+    return DiscreteController(fun, p0, z0, z_layout, pc_layout + po_layout, method, substeps, nq, nv,
+                              measures_qd, design=design, f=f_fun, estimates=est_fun, limits=lim, nz_law=nz)
+
+
+def _limited_function(lim, flags, ins, tau, z, z_next, tprev):
+    """``controller_step`` with the safety layer: ``(tau, z_next, status)``, ``z`` extended by
+    ``safety.tau_prev`` when rate limited (:mod:`workbench.codegen.limits`); returns ``(function, z input)``."""
+    from .limits import STATUS_BITS, finite_expr
+
+    ok_z = finite_expr(z_next) if lim["nan_guard"] else ca.SX(1)
+    if lim["nan_guard"] and z.numel():
+        z_next = ca.if_else(ok_z, z_next, z)  # a non-finite update keeps the states
+    guarded = ca.logic_not(ca.logic_and(flags["guard_ok"], ok_z))
+    status = (STATUS_BITS["saturated"] * flags["saturated"] + STATUS_BITS["rate_limited"] * flags["rate_limited"]
+              + STATUS_BITS["non_finite_guarded"] * guarded + STATUS_BITS["ramping"] * flags["ramping"])
+    z_in = z if tprev is None else ca.vertcat(z, tprev)
+    zn = z_next if tprev is None else ca.vertcat(z_next, tau)
+    ins = list(ins)
+    ins[7] = z_in
+    fun = ca.Function("controller_step", ins, [tau, zn, status], list(STEP_INPUTS), list(STEP_OUTPUTS_LIMITED))
+    return fun, z_in

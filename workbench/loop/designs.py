@@ -67,6 +67,11 @@ class Design:
         The plant of a sampled-data run: the workbench's own model (default) or MuJoCo's
         physics (:mod:`workbench.sim.mujoco_plant`), with the options ``mujoco`` (a dict).
     mujoco : dict, optional
+    limits : dict, optional
+        The safety layer of the design's ``controller_step`` (:mod:`workbench.codegen.limits`:
+        ``torque``, ``torque_rate``, ``ramp``, ``nan_guard``, ``gravity``, ``target``): used by
+        :meth:`discretize`, ``workbench codegen`` and sampled-data runs unless they are given
+        their own. A scenario's ``[limits]`` table.
     name, title : str
     """
 
@@ -93,6 +98,7 @@ class Design:
     actuator: dict | None = None
     plant: str | None = None
     mujoco: dict | None = None
+    limits: dict | None = None
 
     def __post_init__(self):
         from ..model.robots import Robot, load_robot
@@ -122,6 +128,10 @@ class Design:
             errors = table_errors({"sampling": self.sampling, "sensor": self.sensor, "actuator": self.actuator}, self.robot.nv)
             if errors:
                 raise WorkbenchError(f"design {self.name}: " + "; ".join(errors))
+        if self.limits is not None:
+            from ..codegen.limits import resolve_limits
+
+            resolve_limits(self.limits, self.robot.nv, where=f"design {self.name}: ")  # one line on bad limits
         if self.plant is not None or self.mujoco is not None:
             from ..sim.mujoco_settings import plant_kind
 
@@ -245,13 +255,18 @@ class Design:
             out._cl = self.closed_loop()
         return out
 
-    def discretize(self, method=None, *, substeps=1):
+    def discretize(self, method=None, *, substeps=1, limits=None, target=None):
         """The controller and observer as a fixed-rate ``controller_step``
         (:func:`workbench.codegen.discrete.discretize`; a :class:`workbench.DiscreteController`);
-        ``method=None`` is :data:`workbench.codegen.discrete.DEFAULT_METHOD` (``"euler"``)."""
+        ``method=None`` is :data:`workbench.codegen.discrete.DEFAULT_METHOD` (``"euler"``).
+        ``limits=None`` (and no ``target``) takes the design's own :attr:`limits`; ``limits={}``
+        asks for none (:mod:`workbench.codegen.limits`)."""
         from ..codegen.discrete import DEFAULT_METHOD, discretize
 
-        return discretize(self, DEFAULT_METHOD if method is None else method, substeps=substeps)
+        if limits is None and target is None:
+            limits = self.limits
+        return discretize(self, DEFAULT_METHOD if method is None else method, substeps=substeps, limits=limits,
+                          target=target)
 
     def rate_limits(self, rate=None, *, samples=None, substeps=1, delay=0):
         """The largest stable period per step method, of the observer and of the sampled-data
@@ -432,7 +447,7 @@ def design_from_scenario(sc):
         params={}, grid_step=sc.get("grid_step"), solver=dict(sc.get("solver", {})), name=name,
         title=sc.get("title", ""), source=sc.get("path"),
         sampling=sc.get("sampling"), sensor=sc.get("sensor"), actuator=sc.get("actuator"),
-        plant=kind, mujoco=sc.get("mujoco"),
+        plant=kind, mujoco=sc.get("mujoco"), limits=sc.get("limits"),
     )
     # every wrong key, size and value of the file in one message
     cl = d.closed_loop()

@@ -19,6 +19,9 @@ A scenario file (``tomllib``) has the top-level keys ``title``, ``description``,
 * ``[solver]``: ``abstol``, ``reltol``, ``max_num_steps`` (CVODES, BDF);
 * ``[sampling]``, ``[sensor]``, ``[actuator]``: a sampled-data run (the controller at a fixed
   rate, encoder quantization and noise, delay, actuator limits; :mod:`workbench.sim.sampled`);
+* ``[limits]``: the safety layer inside the design's ``controller_step`` (``torque``,
+  ``torque_rate``, ``ramp``, ``nan_guard``, ``gravity``, ``target``; :mod:`workbench.codegen.limits`),
+  used by ``workbench codegen`` and by sampled-data runs (a ``[limits]`` table alone makes a run sampled);
 
 or, for a comparison, ``compare = ["scenario-a", "scenario-b"]``. ``extends = "name"`` starts
 from another scenario (looked up beside the file, then in :data:`SCENARIO_DIR`) and overrides
@@ -61,7 +64,8 @@ SCENARIO_DIR = _study_scenarios()
 
 COMPONENT_TABLES = ("controller", "observer", "reference", "disturbance")
 TOP_KEYS = {"title", "description", "extends", "robot", "horizon", "grid_step", "compare"}
-TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver", "sampling", "sensor", "actuator", "mujoco"}
+TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver", "sampling", "sensor", "actuator", "mujoco",
+                                   "limits"}
 SOLVER_KEYS = {"abstol", "reltol", "max_num_steps"}
 PLANT_KEYS = {"theta", "payload", "kind"}
 
@@ -260,7 +264,7 @@ def validate(sc):
         errors.append(f"unknown [saturation] key(s) {', '.join(sorted(bad))} (known: u_max)")
     from ..sim.sampled_settings import table_errors
 
-    errors += table_errors({k: sc.get(k) for k in ("sampling", "sensor", "actuator") if isinstance(sc.get(k), dict)})
+    errors += table_errors({k: sc.get(k) for k in ("sampling", "sensor", "actuator", "limits") if isinstance(sc.get(k), dict)})
     from ..sim.mujoco_settings import KINDS as PLANT_KINDS, table_errors as mujoco_errors
 
     if plant.get("kind", "model") not in PLANT_KINDS:

@@ -231,7 +231,9 @@ def fused_for(step, plant, sensor, backend, dist=None):
         return "backend 'vm'"
     if plant.cont or not sensor.simple:
         return "continuous joints"
-    return build_loop(step.function, dist)
+    from .sampled_parts import robot_side_step
+
+    return build_loop(robot_side_step(step), dist)  # with gravity = "robot": the robot adds g(y)
 
 
 def run_fused(fused, m, d, plant, sensor, v, snaps, said):

@@ -387,7 +387,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     if plant.passive_note():
         warnings.warn(plant.passive_note(), MujocoPlantWarning, stacklevel=4)
         warn.append(plant.passive_note())
-    step, stepf = sp.compiled_step(design, s["method"], s["substeps"], backend)
+    step, stepf = sp.compiled_step(design, s["method"], s["substeps"], backend, s.get("limits"))
     dt, T, nsub, h = s["dt"], float(grid[-1]), opts["substeps"], opts["timestep"]
     ts = np.arange(int(math.ceil(T / dt - 1e-9))) * dt
     K = len(ts)
@@ -403,7 +403,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     TC, TA = np.full((K, nv), np.nan), np.full((K, nv), np.nan)
     Z = np.full((K + 1, nz), np.nan)
     x0 = np.asarray(x0, dtype=float)
-    Z[0] = x0[nxp : nxp + nz]
+    Z[0] = np.concatenate([x0[nxp : nxp + step.nz_law], step.z0[step.nz_law :]])
     # a grid time t = (a + f) h between physics steps a and a + 1: MuJoCo's state there, interpolated
     gt = np.asarray(grid, dtype=float) / h
     ga = np.floor(gt + 1e-9).astype(np.int64)
@@ -508,6 +508,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
         progress(float(cur * h))
     wall = time.perf_counter() - wall1
     samples = {"t": ts, "y": Y, "yd": YD, "tau": TA, "tau_c": TC, "z": Z[:K]}
+    warn += sp.limits_lines(design, step, s, samples, (QR0, QR1, QR2), pstep)
     XG = _grid_states(plant, ga, gf, h, snaps)
     sig = sp.held_signals(cl, p, grid, XG, samples, step, pstep, dt, compiled=backend != "vm")
     rec = {"kind": "mujoco", "mujoco_version": plant.version, "timestep": opts["timestep"], "integrator": opts["integrator"],

@@ -91,6 +91,9 @@ def write_run(res, folder, *, figures=True):
             a = res.samples[k]
             cols += [f"{k}{i + 1}" for i in range(a.shape[1])]
             data.append(a)
+        if "status" in res.samples:  # a run with limits: controller_step's status bits (workbench.codegen.limits)
+            cols.append("status")
+            data.append(np.asarray(res.samples["status"], dtype=float)[:, None])
         np.savetxt(folder / "samples.csv", np.hstack(data), delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
     (folder / "summary.json").write_text(
         json.dumps({"parameters": res.parameters, "summary": res.summary}, indent=2, default=json_default) + "\n"

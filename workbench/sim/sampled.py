@@ -111,7 +111,7 @@ import numpy as np
 
 from ..errors import WorkbenchError
 from .sampled_parts import (DIVERGED, MAX_STEPS_PER_INTERVAL, STEP0, Diverged, SampledDataWarning,
-                            Sensor, actuator_limits, apply_actuator, compiled_step, held_signals, mapped,
+                            Sensor, actuator_limits, apply_actuator, compiled_step, held_signals, limits_lines, mapped, robot_side_step,
                             plant_integrator, plant_loop, plant_rk4, reference_function, sample_events, stability_warnings)
 from .sampled_settings import (DEFAULTS, KEYS, SETTING_TARGETS, TABLES, resolve_settings, setting_layout,
                                settings_given, settings_record, settings_tables, table_errors)
@@ -141,13 +141,13 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
     warn = stability_warnings(design, cl, s)
     for w in warn:
         warnings.warn(w, SampledDataWarning, stacklevel=4)
-    step, stepf = compiled_step(design, s["method"], s["substeps"], backend)
+    step, stepf = compiled_step(design, s["method"], s["substeps"], backend, s.get("limits"))
     pl = plant_loop(design)
     fused = s["plant_solver"] == "dopri5"
     if fused:
         from .sampled_loop import fused_loop
 
-        integ, kind = fused_loop(design, step.function, pl), "c"
+        integ, kind = fused_loop(design, robot_side_step(step), pl), "c"
     elif s["plant_solver"] == "rk4":
         integ, kind = plant_rk4(cl, pl, s["plant_substeps"], backend)
     else:
@@ -184,7 +184,7 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
     TC = np.full((K, nv), np.nan)
     TA = np.full((K, nv), np.nan)
     Z = np.full((K + 1, nz), np.nan)
-    Z[0] = np.asarray(x0, dtype=float)[nxp : nxp + nz]
+    Z[0] = np.concatenate([np.asarray(x0, dtype=float)[nxp : nxp + step.nz_law], step.z0[step.nz_law :]])
     XG = np.full((len(grid), nxp), np.nan)
     x = np.ascontiguousarray(np.asarray(x0, dtype=float)[:nxp]).copy()
     xf = np.zeros(nxp)
@@ -267,6 +267,7 @@ def run_sampled(design, cl, p, x0, grid, breaks, solver, s, *, progress=None, ba
         st1 = _counts(ib)
         stats = {"intervals": n_int, **{k: st1.get(k, 0) - st0.get(k, 0) for k in st1}}
     samples = {"t": ts, "y": Y, "yd": YD, "tau": TA, "tau_c": TC, "z": Z[:K]}
+    warn += limits_lines(design, step, s, samples, QR, pstep)
     sig = held_signals(cl, p, grid, XG, samples, step, pstep, dt, compiled=kind == "c")
     info = {"status": status, "stats": stats, "backend": kind, "wall": wall, "wall_build": wall_build,
             "warnings": warn, "n_samples": K, "last_sample": k_cur}
@@ -323,6 +324,10 @@ def sampled_summary(summary, samples, info, s):
         summary["peak_abs_tau"] = [float(v) for v in np.max(np.abs(TA[ok]), axis=0)]
         summary["saturated_fraction"] = float(np.mean(np.any(np.abs(TA[ok] - TC[ok]) > 1e-12, axis=1)))
     summary["status"] = info["status"]
+    if "status" in samples:  # a run with limits: the samples at which each status bit was set
+        from ..codegen.limits import status_counts
+
+        summary["limits"] = status_counts(samples["status"], samples["t"])
     summary["sampling"] = settings_record(s)
     summary["n_samples"] = int(info["n_samples"])
     summary["warnings"] = list(info["warnings"])
@@ -399,7 +404,8 @@ def runner_for(design, backend="auto"):
     cl = design.closed_loop()
     cache = cl.cached("sampled_runners", dict)
     key = (design.horizon, design.grid_step, tuple(sorted(design.solver_options().items())), backend,
-           repr(design.sampling), repr(design.sensor), repr(design.actuator), design.plant, repr(design.mujoco))
+           repr(design.sampling), repr(design.sensor), repr(design.actuator), design.plant, repr(design.mujoco),
+           repr(design.limits))
     if key not in cache:
         cache[key] = SampledRunner(design, backend=backend)
     return cache[key]

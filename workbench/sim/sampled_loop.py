@@ -146,6 +146,7 @@ int wb_sampled_loop(int nq, int nv, int nz, int nx, int np_plant, int np_step, i
   double *k, *xs, *x5, h = h0, dtv = dt, tk;
   int i, e, code = 0;
   long nsteps = 0, nrej = 0, nrhs = 0, nint = 0;
+  memset(&W, 0, sizeof W); memset(&WS, 0, sizeof WS); /* outputs not asked for (a step's status) stay NULL */
   controller_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   wb_plant_rhs_work(&a2, &r2, &i2, &w2);
   if (sz_arg > 16 || sz_res > 16 || a2 > 16 || r2 > 16) return 6;

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import warnings
+import weakref
 
 import casadi as ca
 import numpy as np
@@ -14,7 +15,8 @@ import numpy as np
 from ..errors import WorkbenchError
 
 __all__ = ["DIVERGED", "MAX_STEPS_PER_INTERVAL", "STEP0", "WARNING_SAMPLES", "rate_limits_key", "SampledDataWarning", "Diverged",
-           "plant_loop", "plant_functions", "plant_integrator", "plant_rk4", "compiled_step", "reference_function",
+           "plant_loop", "plant_functions", "plant_integrator", "plant_rk4", "compiled_step", "robot_side_step",
+           "limits_check", "limits_lines", "reference_function",
            "mapped", "stability_warnings", "sample_events", "Sensor", "apply_actuator", "actuator_limits", "held_signals"]
 
 #: A run has diverged when a plant state, a controller state or a torque exceeds this (or is not finite).
@@ -138,25 +140,88 @@ def plant_rk4(cl, pl, substeps, backend):
     return cache[key]
 
 
-def compiled_step(design, method, substeps, backend):
-    """``(step, function)``: the design's discretized controller (:meth:`workbench.Design.discretize`,
-    ``method``, ``substeps``) and its Function compiled to C (the CasADi VM's with ``backend="vm"`` or
-    without a compiler); cached on the closed loop."""
+def compiled_step(design, method, substeps, backend, limits=None):
+    """``(step, function)``: the design's discretized controller
+    (:func:`workbench.codegen.discrete.discretize`, ``method``, ``substeps``, ``limits`` -- a run's
+    normalized ``s["limits"]``) and its Function compiled to C (the CasADi VM's with ``backend="vm"``
+    or without a compiler); cached on the closed loop. With ``gravity = "robot"`` the function is
+    the robot's side of the interface, :func:`robot_side_step`: the run's plant gets the command
+    plus the robot's own gravity compensation."""
+    import json
+
     cl = design.closed_loop()
     cache = cl.cached("sampled_steps", dict)
-    key = (method, substeps, backend)
+    key = (method, substeps, backend) if limits is None else (method, substeps, backend, json.dumps(limits, sort_keys=True))
     if key not in cache:
-        step = design.discretize(method, substeps=substeps)
-        fun = step.function
+        from ..codegen.discrete import discretize
+
+        step = discretize(design, method, substeps=substeps, limits=limits)
+        fun = robot_side_step(step)
         if backend != "vm":
             try:
                 from ..codegen import compiled
 
-                fun = compiled(step.function, jacobian=False)
+                fun = compiled(fun, jacobian=False)
             except (ImportError, WorkbenchError):
-                fun = step.function
+                pass
         cache[key] = (step, fun)
     return cache[key]
+
+
+_ROBOT_SIDE = weakref.WeakKeyDictionary()
+
+
+def robot_side_step(step):
+    """What a sampled-data run calls at each sample (a CasADi SX Function, built once per step):
+    the step's Function, or with ``gravity = "robot"`` (:mod:`workbench.codegen.limits`)
+    ``controller_step`` with the robot's gravity compensation added, ``tau + g(y)``. A robot that
+    compensates gravity itself (libfranka, UR's ``direct_torque``) adds *its own model's* gravity
+    at the configuration it measures; the simulation takes the design's model ``g`` at the reading
+    ``y_k`` (held over the period, and delayed with the command by ``sampling.delay``). The run's
+    ``tau_c`` is then that sum."""
+    f = step.function
+    if step.limits is None or step.limits["gravity"] != "robot":
+        return f
+    if step not in _ROBOT_SIDE:
+        ins = f.sx_in()
+        out = f.call(ins)
+        g = step.design.robot.symbolic().g(ins[2])
+        _ROBOT_SIDE[step] = ca.Function("controller_step", ins, [out[0] + g] + list(out[1:]), f.name_in(), f.name_out())
+    return _ROBOT_SIDE[step]
+
+
+def limits_check(design, step, s, samples, QR, pstep):
+    """``(status, lines)``: the step's ``status`` at every sample of a run with limits (the step
+    evaluated again on the inputs it was given: the readings, the reference and ``z_k``; NaN where a
+    sample was not reached) and the :class:`workbench.codegen.limits.LimitsWarning` lines: a target
+    run at another rate than its interface's, and a run in which the safety layer saturated, rate
+    limited or guarded the law's torque."""
+    from ..codegen.limits import status_counts
+
+    lim = s.get("limits")
+    if lim is None or step.limits is None:
+        return None, []
+    ts, Y, YD, Z = samples["t"], samples["y"], samples["yd"], samples["z"]
+    K = len(ts)
+    status = np.full(K, np.nan)
+    ok = np.all(np.isfinite(Y), axis=1) & np.all(np.isfinite(YD), axis=1) & np.all(np.isfinite(Z), axis=1)
+    if ok.any():
+        idx = np.flatnonzero(ok)
+        out = mapped(step.function, [np.array([s["dt"]]), ts[idx][:, None], Y[idx], YD[idx], QR[0][idx], QR[1][idx],
+                                     QR[2][idx], Z[idx], pstep], len(idx))
+        status[idx] = out[2].ravel()
+    lines = []
+    name = f"target {lim['target']}" if lim.get("target") else "the limits"
+    tr = s.get("target_rate")
+    if tr is not None and abs(s["rate"] - tr) > 1e-9 * tr:
+        lines.append(f"design {design.name}: {name} is an interface at {tr:g} Hz; this run samples at {s['rate']:g} Hz")
+    c = status_counts(status, ts)
+    acted = [(k, what) for k, what in (("saturated", "torque saturated"), ("rate_limited", "rate limited"),
+                                       ("non_finite_guarded", "non-finite torque or state guarded")) if c[k]]
+    if acted:
+        parts = [f"{what} at {c[k]} of {int(ok.sum())} samples (first at t = {c['first_' + k]:.6g} s)" for k, what in acted]
+        lines.append(f"design {design.name}: the law exceeds {name} at {s['rate']:g} Hz: " + "; ".join(parts))
+    return status, lines
 
 
 def reference_function(cl):
@@ -382,6 +447,19 @@ def actuator_limits(cl, p, s):
     return umax, (None if s["rate_limit"] is None else s["rate_limit"] * s["dt"])
 
 
+def limits_lines(design, step, s, samples, QR, pstep):
+    """:func:`limits_check` of a run: ``samples["status"]`` set (with limits), the
+    :class:`workbench.codegen.limits.LimitsWarning` lines warned and returned."""
+    status, lines = limits_check(design, step, s, samples, QR, pstep)
+    if status is not None:
+        from ..codegen.limits import LimitsWarning
+
+        samples["status"] = status
+        for ln in lines:
+            warnings.warn(ln, LimitsWarning, stacklevel=4)
+    return lines
+
+
 def held_signals(cl, p, grid, XG, samples, step, pstep, dt, *, compiled=False):
     """The signals on the output ``grid`` of a sampled-data run: the plant states ``XG``
     (``len(grid) x (nq + nv)``) with the sample at or before each grid time held
@@ -391,6 +469,7 @@ def held_signals(cl, p, grid, XG, samples, step, pstep, dt, *, compiled=False):
     robot = cl.robot
     nq, nv = robot.nq, robot.nv
     ts, Y, YD, TA, TC, Z = (samples[k] for k in ("t", "y", "yd", "tau", "tau_c", "z"))
+    Z = Z[:, : step.nz_law]  # the law's states (a rate limit appends safety.tau_prev)
     K = len(ts)
     kg = np.clip(np.searchsorted(ts, np.asarray(grid) + 1e-9 * dt, side="right") - 1, 0, K - 1)
     XF = np.hstack([XG, Z[kg]])

@@ -1,5 +1,7 @@
-"""The sampled-data tables ``[sampling]``, ``[sensor]``, ``[actuator]``: their keys and defaults,
-their validation, and a run's resolved settings (what each key means: :mod:`workbench.sim.sampled`)."""
+"""The sampled-data tables ``[sampling]``, ``[sensor]``, ``[actuator]`` and ``[limits]``: their keys
+and defaults, their validation, and a run's resolved settings (what each key means:
+:mod:`workbench.sim.sampled`; ``[limits]``, the safety layer inside ``controller_step``:
+:mod:`workbench.codegen.limits`)."""
 from __future__ import annotations
 
 import math
@@ -7,6 +9,7 @@ import math
 import numpy as np
 
 from ..codegen.discrete import DEFAULT_METHOD
+from ..codegen.limits import LIMIT_KEYS, limits_errors, merge_limits, resolve_limits, target_rate
 from ..errors import WorkbenchError
 
 __all__ = ["KEYS", "TABLES", "DEFAULTS", "PLANT_SOLVERS", "SETTING_TARGETS", "settings_given", "table_errors",
@@ -17,6 +20,7 @@ KEYS = {
     "sampling": ("rate", "dt", "method", "substeps", "delay", "plant_solver", "plant_substeps"),
     "sensor": ("encoder_counts", "linear_resolution", "noise_std", "velocity_noise_std", "seed"),
     "actuator": ("u_max", "rate_limit"),
+    "limits": LIMIT_KEYS,
 }
 TABLES = tuple(KEYS)
 #: The defaults: ``method`` is :data:`workbench.codegen.discrete.DEFAULT_METHOD` (the one step method of
@@ -24,7 +28,7 @@ TABLES = tuple(KEYS)
 #: plant, ``"adams"`` or ``"bdf"``, is an option: :mod:`workbench.sim.sampled`, "Accuracy").
 DEFAULTS = {"rate": 1000.0, "method": DEFAULT_METHOD, "substeps": 1, "delay": 0, "plant_solver": "dopri5", "plant_substeps": 4,
             "encoder_counts": 0, "linear_resolution": 0.0, "noise_std": 0.0, "velocity_noise_std": 0.0, "seed": 0,
-            "u_max": None, "rate_limit": None}
+            "u_max": None, "rate_limit": None, "limits": None}
 PLANT_SOLVERS = ("adams", "bdf", "rk4", "dopri5")
 #: The numeric settings a sweep may vary: ``"table.key"`` -> size (``"n"``: one per joint).
 SETTING_TARGETS = {"sampling.rate": 1, "sampling.dt": 1, "sampling.delay": 1, "sampling.substeps": 1,
@@ -65,10 +69,10 @@ def _whole(v):
 def table_errors(tables, nv=None):
     """The problems of sampled-data tables ``{"sampling": {...}, "sensor": ..., "actuator": ...}``
     (absent or None tables are fine), as a list of strings."""
-    errors = []
+    errors = limits_errors(tables.get("limits"), nv)
     for name in TABLES:
         tab = tables.get(name)
-        if tab is None:
+        if tab is None or name == "limits":
             continue
         if not isinstance(tab, dict):
             errors.append(f"[{name}] must be a table")
@@ -120,24 +124,32 @@ def table_errors(tables, nv=None):
     return errors
 
 
-def resolve_settings(design, sampling=None, sensor=None, actuator=None):
-    """The run's sampled-data settings (the design's tables, then these over them, key by key),
-    or None for a continuous run. Raises a one-line :class:`WorkbenchError` on bad input."""
+def resolve_settings(design, sampling=None, sensor=None, actuator=None, limits=None):
+    """The run's sampled-data settings (the design's tables, then these over them, key by key;
+    ``limits`` over ``design.limits``, a ``target`` replacing the design's table), or None for a
+    continuous run. ``out["limits"]`` is the normalized limits table or None; a target's rate is
+    the run's rate unless ``rate`` or ``dt`` is given (``out["target_rate"]``: the target's rate).
+    Raises a one-line :class:`WorkbenchError` on bad input."""
     tabs = {name: _merge(getattr(design, name, None), over) for name, over in
             (("sampling", sampling), ("sensor", sensor), ("actuator", actuator))}
+    tabs["limits"] = merge_limits(getattr(design, "limits", None), limits)
     if not settings_given(*tabs.values()):
         return None
     errors = table_errors(tabs, design.robot.nv)
     if errors:
         raise WorkbenchError(f"design {design.name}: " + "; ".join(errors))
     out = dict(DEFAULTS)
-    for tab in tabs.values():
-        out.update(tab or {})
+    for name, tab in tabs.items():
+        if name != "limits":
+            out.update(tab or {})
+    out["limits"] = resolve_limits(tabs["limits"], design.robot.nv, where=f"design {design.name}: ")
+    out["target_rate"] = target_rate(out["limits"])
     if "dt" in (tabs["sampling"] or {}):
         out["dt"] = float(out["dt"])
         out["rate"] = 1.0 / out["dt"]
     else:
-        out["rate"] = float(out["rate"])
+        given = "rate" in (tabs["sampling"] or {})
+        out["rate"] = float(out["rate"] if given or out["target_rate"] is None else out["target_rate"])
         out["dt"] = 1.0 / out["rate"]
     for k in ("substeps", "delay", "encoder_counts", "seed", "plant_substeps"):
         out[k] = int(out[k])
@@ -162,6 +174,8 @@ def settings_record(s):
               "noise_std", "velocity_noise_std", "seed", "u_max", "rate_limit"):
         v = s[k]
         out[k] = None if v is None else ([float(x) for x in v] if isinstance(v, np.ndarray) else v)
+    if s.get("limits") is not None:  # only with limits (a run without has the record it had)
+        out["limits"] = dict(s["limits"])
     return out
 
 
