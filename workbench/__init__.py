@@ -32,6 +32,7 @@ every other module is imported from its subpackage (``workbench.sim.simulation``
 from .components import Component, Context, Controller, Disturbance, Observer, Param, Reference
 from .components import controllers, disturbances, observers, references
 from .codegen.discrete import DiscreteController
+from .codegen.limits import LimitsWarning
 from .loop.designs import Design, load_design
 from .errors import WorkbenchError
 from .model.robots import Robot, known_robots, load_robot, register_robot
@@ -104,7 +105,7 @@ def __getattr__(name):
 __all__ = [
     "WorkbenchError", "Robot", "load_robot", "known_robots", "register_robot", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
-    "controllers", "observers", "references", "disturbances", "DiscreteController", "mujoco_check",
+    "controllers", "observers", "references", "disturbances", "DiscreteController", "LimitsWarning", "mujoco_check",
     "excitation", "identify", "log",
 ]
 __version__ = "0.1.0"

@@ -108,7 +108,8 @@ def makefile(sources):
                             objs=objs, large_rule=rule)
 
 
-def generate_bundle(robot, out_dir, *, functions=None, design=None, step_method=None, substeps=None):
+def generate_bundle(robot, out_dir, *, functions=None, design=None, step_method=None, substeps=None, limits=None,
+                    target=None):
     """Write the self-contained C bundle of ``robot`` (and ``design``) into ``out_dir`` (atomically).
 
     Parameters
@@ -134,6 +135,13 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None, step_method=
         ``functions.json`` says why (``"controller_step": {"skipped": ...}``). Needs a design.
     substeps : int, optional
         RK4 steps per period (``step_method="rk4"`` only).
+    limits : dict, optional
+        The safety layer of ``controller_step`` (:mod:`workbench.codegen.limits`); default the
+        design's own ``limits``; ``{}``: none. With limits the step has a ``status`` output and
+        ``functions.json`` a ``"limits"`` entry. Needs a design.
+    target : {"franka", "ur", "generic"}, optional
+        A robot profile (:mod:`workbench.codegen.targets`): its limits, gravity handling and
+        rate (``functions.json`` ``"rate"`` when the design gives none).
 
     Returns
     -------
@@ -152,9 +160,11 @@ def generate_bundle(robot, out_dir, *, functions=None, design=None, step_method=
     if design is not None:  # the fixed-rate step, checked (zoh on a nonlinear design...) before writing
         from .step import prepare_step
 
-        step = prepare_step(design, step_method, substeps)
+        step = prepare_step(design, step_method, substeps, limits=limits, target=target)
     elif step_method is not None or substeps is not None:
         raise WorkbenchError("a step method needs a design (--design or --scenario), not a robot alone")
+    elif limits is not None or target is not None:
+        raise WorkbenchError("limits and a target need a design (--design or --scenario), not a robot alone")
     example_fun = funs.get("controller") or next(iter(funs.values()))
     inputs, defaulted = example_point(robot, example_fun, design)
     with atomic_output_dir(out_dir, command="workbench codegen") as tmp:

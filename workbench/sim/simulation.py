@@ -28,6 +28,7 @@ import click
 import numpy as np
 
 from ..loop import scenarios as scn
+from ..codegen.targets import TARGET_NAMES
 from ..errors import WorkbenchError
 from ..loop.checks import check_nominal_mass_matrix
 from ..io.output import atomic_output_dir, check_output_dir
@@ -181,7 +182,10 @@ def simulate(design, out=None, *, progress=None, backend="auto", figures=True, *
         ``solver`` and parameter blocks, e.g. ``controller={"Kp": 50.0}``; ``sampling``,
         ``sensor``, ``actuator`` (tables over the design's own, key by key): a sampled-data
         run, the discrete controller at a fixed rate on the continuous plant
-        (:mod:`workbench.sim.sampled`; ``.samples`` and ``summary["status"]``).
+        (:mod:`workbench.sim.sampled`; ``.samples`` and ``summary["status"]``); ``limits``
+        (over the design's ``limits``; one with a ``target`` replaces them): the safety layer
+        inside that controller (:mod:`workbench.codegen.limits`; ``.samples["status"]``,
+        ``summary["limits"]``, a :class:`~workbench.codegen.limits.LimitsWarning` when it acted).
 
     Returns
     -------
@@ -290,21 +294,32 @@ def _comparison(runs):
 @click.option("--seed", type=int, default=None, help="Seed of the sensor noise [sensor.seed].")
 @click.option("--u-max", default=None, help="Actuator saturation (N m): V or V1,V2,... [actuator.u_max].")
 @click.option("--rate-limit", default=None, help="Actuator rate limit (N m/s): V or V1,V2,... [actuator.rate_limit].")
+@click.option("--limits", "limits_text", default=None,
+              help="The safety layer inside controller_step: a TOML table body ('torque = 50, torque_rate = 1000') or a "
+                   ".toml file [limits] (workbench.codegen.limits); makes it a sampled-data run.")
+@click.option("--target", type=click.Choice(TARGET_NAMES), default=None,
+              help="A robot profile: its rate, limits and gravity handling (workbench.codegen.targets) [limits.target].")
 @click.option("--plant", "plant_kind", type=click.Choice(["model", "mujoco"]), default=None,
               help="The plant of a sampled-data run: the workbench's model or MuJoCo's physics [plant.kind; options in [mujoco]].")
 @click.option("--no-figures", "no_figures", is_flag=True,
               help="Write the data only (trajectory.csv, samples.csv, summary.json): no PNG figures, matplotlib not imported.")
 def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, plant_solver,
-                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, plant_kind, no_figures):
+                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, limits_text, target, plant_kind,
+                     no_figures):
     """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
     generated C; write trajectory.csv, summary.json, figures (data first; --no-figures: the data only).
 
-    Any of --rate, --step-method, --delay, --plant-solver, --encoder-counts, --noise-std, --seed, --u-max, --rate-limit
-    makes it a sampled-data run (the discrete controller at a fixed rate on the continuous plant; see
+    Any of --rate, --step-method, --delay, --plant-solver, --encoder-counts, --noise-std, --seed, --u-max, --rate-limit,
+    --limits, --target makes it a sampled-data run (the discrete controller at a fixed rate on the continuous plant; see
     workbench.sim.sampled); they go over the scenario's [sampling], [sensor], [actuator] tables."""
     sampled = _sampled_options(rate=rate, method=step_method, substeps=substeps, delay=delay, plant_solver=plant_solver,
                                encoder_counts=encoder_counts, noise_std=noise_std,
                                velocity_noise_std=velocity_noise_std, seed=seed, u_max=u_max, rate_limit=rate_limit)
+    from ..codegen.limits import parse_limits_option
+
+    limits = parse_limits_option(limits_text, target)
+    if limits is not None:
+        sampled["limits"] = limits
     if plant_kind is not None:
         sampled["plant"] = {"kind": plant_kind}
     if list_only:
@@ -341,16 +356,18 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
 
         import warnings
 
+        from ..codegen.limits import LimitsWarning
         from .sampled import SampledDataWarning
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", SampledDataWarning)
+            warnings.simplefilter("always", LimitsWarning)
             if design_file:
                 res = simulate(design, out, progress=progress, figures=not no_figures, **sampled)
             else:
                 res = run_scenario(scenario, out=out, progress=progress, figures=not no_figures, **sampled)
     for w in caught:
-        if issubclass(w.category, SampledDataWarning):
+        if issubclass(w.category, (SampledDataWarning, LimitsWarning)):
             click.echo(f"workbench: warning: {w.message}", err=True)
         else:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
