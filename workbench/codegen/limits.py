@@ -20,7 +20,8 @@ Keys of a limits table (all optional; unknown keys are refused):
     Seconds (>= 0; 0 = none): the command is scaled by :math:`\min(\max(t, 0)/\mathrm{ramp}, 1)`
     (``t`` the step's input).
 ``nan_guard``
-    Bool, default ``True`` when any limit is given. When the law's torque is not finite
+    Bool, default ``True`` when any limit is given (``false``: a non-finite torque passes through
+    the layer unchanged, saturation does not turn a NaN into a limit). When the law's torque is not finite
     (NaN or inf in any joint) the step outputs the *safe torque* -- the previous torque when
     ``torque_rate`` is given, else zero (with ``gravity = "robot"`` a zero command leaves the
     robot holding its own gravity; with ``"model"`` it is a zero joint torque) -- and when
@@ -258,6 +259,14 @@ def finite_expr(v):
     return ok
 
 
+def _clip(x, lo, hi):
+    """``x`` clipped to ``[lo, hi]`` by comparisons: a NaN passes through (``fmin``/``fmax`` would turn
+    it into a limit, a full torque, when the NaN guard is off)."""
+    import casadi as ca
+
+    return ca.if_else(x > hi, hi, ca.if_else(x < lo, lo, x))
+
+
 def _any(conds):
     import casadi as ca
 
@@ -303,7 +312,7 @@ def apply_limits(lim, *, dt, t, tau, tau_prev, g_hat):
             L = lim["torque"][i]
             if math.isfinite(L):
                 over.append(ca.fabs(cmd[i]) > L)
-                parts.append(ca.fmin(ca.fmax(cmd[i], -L), L))
+                parts.append(_clip(cmd[i], -L, L))
             else:
                 parts.append(cmd[i])
         cmd = ca.vertcat(*parts)
@@ -318,7 +327,7 @@ def apply_limits(lim, *, dt, t, tau, tau_prev, g_hat):
             if math.isfinite(r):
                 lo, hi = tau_prev[i] - r * dt, tau_prev[i] + r * dt
                 over.append(ca.logic_or(cmd[i] < lo, cmd[i] > hi))
-                parts.append(ca.fmin(ca.fmax(cmd[i], lo), hi))
+                parts.append(_clip(cmd[i], lo, hi))
             else:
                 parts.append(cmd[i])
         cmd = ca.vertcat(*parts)
