@@ -361,3 +361,16 @@ def test_scenario_limits_table_and_simulate_cli(tmp_path):
     p = _cli("simulate", "--scenario", str(bad), "--out", str(tmp_path / "r2"))
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "6 entries" in p.stderr, p.stderr
     assert not (tmp_path / "r2").exists()
+
+
+def test_rate_limits_see_the_robots_gravity():
+    """About the reference only gravity = "robot" changes the loop: the command tau - g(q_c) plus the
+    robot's g(y). Without an observer q_c = y and they cancel exactly; with one they do not."""
+    p = _panda()
+    a, b = p.rate_limits(samples=3), p.rate_limits(samples=3, limits={"gravity": "robot", "torque": 5.0})
+    assert a["closed_loop"] == b["closed_loop"], (a["closed_loop"], b["closed_loop"])
+    u = _ur5()
+    a, c = u.rate_limits(samples=3), u.rate_limits(samples=3, limits={"torque": 5.0, "torque_rate": 10.0})
+    assert a["closed_loop"] == c["closed_loop"]  # inactive about the reference
+    r = u.rate_limits(samples=3, limits={"gravity": "robot"})
+    assert r["closed_loop"] != a["closed_loop"] and r["observer"] == a["observer"], (r, a)

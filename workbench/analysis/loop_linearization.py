@@ -18,9 +18,14 @@ __all__ = ["Linearizer", "linearizer", "reference_state", "linearize"]
 
 
 class Linearizer:
-    """The casadi Jacobian Functions of one design (built once per design object)."""
+    """The casadi Jacobian Functions of one design (built once per design object).
 
-    def __init__(self, design):
+    ``gravity="robot"`` (:mod:`workbench.codegen.limits`): the torque the plant gets is the step's
+    command, the law's torque minus the model's :math:`g(q_c)`, plus the robot's own gravity
+    compensation :math:`g(y)`, as in a sampled-data run. The other limits are inactive about the
+    reference (a small signal inside them) and do not enter the linearization."""
+
+    def __init__(self, design, gravity="model"):
         from ..loop.closed_loop import true_model
 
         self.design = design
@@ -52,6 +57,10 @@ class Linearizer:
         self.f_jac = ca.Function("f_jac", [t, z, y, yd, tau, qr, qrd, qrdd, pz],
                                  [ca.jacobian(zd, v) for v in (z, y, yd, tau)])
         tk = dc.function(0.0, t, y, yd, qr, qrd, qrdd, z, pz)[0]
+        self.gravity = gravity
+        if gravity == "robot":  # the command excludes g(q_c); the robot adds g(y)
+            g = robot.symbolic().g
+            tk = tk - g(dc.estimates(t, z, y, yd, pz)[0]) + g(y)
         self.tau_jac = ca.Function("tau_jac", [t, y, yd, qr, qrd, qrdd, z, pz],
                                    [ca.jacobian(tk, v) for v in (z, y, yd)])
         qc, qdc = dc.estimates(t, z, y, yd, pz)
@@ -109,13 +118,15 @@ class Linearizer:
         return dict(t=t, x=x, J=J, Ap=Ap, Bp=Bp, Fz=Fz, Fy=Fy, Fyd=Fyd, Ft=Ft, Tz=Tz, Ty=Ty, Tyd=Tyd, Ez=Ez, Ey=Ey)
 
 
-def linearizer(design):
+def linearizer(design, gravity="model"):
     """The design's :class:`Linearizer` (rebuilt when its closed loop changed; parameters
-    always re-read, so a changed ``design.params`` is seen)."""
-    lz = design.cached("rates_linearizer", lambda: Linearizer(design))
+    always re-read, so a changed ``design.params`` is seen); ``gravity="robot"``: the loop with the
+    robot's gravity compensation (:class:`Linearizer`)."""
+    key = "rates_linearizer" if gravity == "model" else "rates_linearizer_robot_gravity"
+    lz = design.cached(key, lambda: Linearizer(design, gravity))
     if lz.cl is not design.closed_loop():  # the design's closed loop was rebuilt
-        design.clear_cache("rates_linearizer")
-        lz = design.cached("rates_linearizer", lambda: Linearizer(design))
+        design.clear_cache(key)
+        lz = design.cached(key, lambda: Linearizer(design, gravity))
     else:
         lz.p = design.parameter_values()
         lz.pz = np.concatenate([lz.cl.block_vector("controller", lz.p)]

@@ -49,8 +49,10 @@ Jacobians at a fixed torque (:math:`B_p = [0; M_\mathrm{true}(q)^{-1}]`), :math:
 of :attr:`DiscreteController.f`. So ``closed_loop["zoh"]`` is finite in general: holding
 the torque for a period destabilizes a loop at some period even when every update is exact.
 (The plant is never integrated by the method: that would be a simulation, not a robot.)
-Torque saturation is not in this map (the step has none; actuator limits belong to the
-simulation).
+Torque saturation is not in this map (actuator limits belong to the simulation; a step's
+safety layer, :mod:`workbench.codegen.limits`, is inactive about the reference, except
+``gravity = "robot"``, which ``limits=`` puts in: the torque is then
+:math:`\tau_\ell - g(\hat q) + g(y)`).
 
 **Largest stable period.** A sample's limit is the first :math:`\Delta t` at which
 :math:`\rho(\Phi(\Delta t)) > 1 + 10^{-12}` (:data:`RHO_TOL`, a round-off margin): a
@@ -293,7 +295,7 @@ def check_rate(rate):
     return r
 
 
-def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0):
+def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0, limits=None):
     """The largest stable period per method, of the observer and of the sampled-data loop.
 
     Parameters
@@ -310,6 +312,12 @@ def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0):
         Computation delay in whole samples (the torque computed at :math:`t_k` applied from
         :math:`t_{k+d}`, as ``sampling.delay``): the closed-loop map carries the last ``d``
         commanded torques. The observer's limits do not depend on it.
+    limits : dict, optional
+        The step's safety layer (:mod:`workbench.codegen.limits`). About the reference its
+        saturation, rate limit, ramp and NaN guard are inactive and change nothing; with
+        ``gravity = "robot"`` the loop's torque is the command plus the robot's own gravity
+        compensation at the reading, :math:`\tau_\ell - g(\hat q) + g(y)`, which differs from
+        the law's with an observer.
 
     Returns
     -------
@@ -325,7 +333,13 @@ def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0):
         raise WorkbenchError(f"delay must be a whole number of samples >= 0, got {delay!r}")
     delay = int(delay)
     ts = _sample_times(design, samples)
-    lz = linearizer(design)
+    gravity = "model"
+    if limits:
+        from ..codegen.limits import resolve_limits
+
+        lim = resolve_limits(limits, design.robot.nv, where=f"design {design.name}: ")
+        gravity = lim["gravity"] if lim is not None else "model"
+    lz = linearizer(design, gravity)
     mats = [lz.at(float(t)) for t in ts]
     notes = []
     if lz.nz:

@@ -268,12 +268,14 @@ class Design:
         return discretize(self, DEFAULT_METHOD if method is None else method, substeps=substeps, limits=limits,
                           target=target)
 
-    def rate_limits(self, rate=None, *, samples=None, substeps=1, delay=0):
+    def rate_limits(self, rate=None, *, samples=None, substeps=1, delay=0, limits=None):
         """The largest stable period per step method, of the observer and of the sampled-data
-        loop (and the noise gain at ``rate``): :func:`workbench.analysis.rates.rate_limits`."""
+        loop (and the noise gain at ``rate``): :func:`workbench.analysis.rates.rate_limits`
+        (``limits=None``: the design's own :attr:`limits`)."""
         from ..analysis.rates import rate_limits
 
-        return rate_limits(self, rate, samples=samples, substeps=substeps, delay=delay)
+        return rate_limits(self, rate, samples=samples, substeps=substeps, delay=delay,
+                           limits=self.limits if limits is None else limits)
 
     def linearize(self, t=0.0, x=None):
         """The closed loop linearized about the reference at ``t`` (or about ``x``) as a

@@ -46,6 +46,14 @@ Keys (defaults in brackets; every table optional, unknown keys refused):
     ``u_max`` (N m, a scalar or one per joint; ``<= 0``: no limit on that joint) [none;
     the design's ``saturation`` when it has one]; ``rate_limit`` (N m/s, a scalar or one per
     joint) [none].
+``[limits]``
+    The safety layer *inside* ``controller_step`` (:mod:`workbench.codegen.limits`: ``torque``,
+    ``torque_rate``, ``ramp``, ``nan_guard``, ``gravity``, ``target``) [the design's
+    ``limits``]; a target's rate is the run's unless ``rate`` or ``dt`` is given. With
+    ``gravity = "robot"`` the plant gets the command plus the model's ``g(y_k)``, the robot's own
+    compensation (:func:`workbench.sim.sampled_parts.robot_side_step`); ``res.samples["status"]``
+    holds the step's status per sample, ``summary["limits"]`` the counts, and a
+    :class:`~workbench.codegen.limits.LimitsWarning` says when the layer acted.
 
 **Quantization** ``Q``: a revolute (or continuous) joint angle is rounded to the nearest
 multiple of :math:`2\pi/\mathrm{counts}` (a continuous joint's angle

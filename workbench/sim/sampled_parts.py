@@ -283,12 +283,14 @@ def mapped(fun, args, N):
 WARNING_SAMPLES = 21
 
 
-def rate_limits_key(design, method, substeps=1, delay=0):
+def rate_limits_key(design, method, substeps=1, delay=0, gravity="model"):
     """The key of the limits :func:`stability_warnings` caches on a closed loop
-    (``cl.cached("sampled_rate_limits", dict)``): ``(method, substeps, delay, horizon)``. Designs
+    (``cl.cached("sampled_rate_limits", dict)``): ``(method, substeps, delay, horizon)``, and
+    ``"robot_gravity"`` last for a step with ``gravity = "robot"`` (its loop differs). Designs
     that share a closed loop (``Design.with_changes(keep_closed_loop=True)``) may differ in their
     horizon, and the limits are the worst over the reference's samples in it."""
-    return (method, int(substeps), int(delay), float(design.horizon))
+    key = (method, int(substeps), int(delay), float(design.horizon))
+    return key if gravity == "model" else key + ("robot_gravity",)
 
 
 def stability_warnings(design, cl, s):
@@ -297,7 +299,9 @@ def stability_warnings(design, cl, s):
     :func:`rate_limits_key`: the settings and the design's horizon, over which the reference is
     sampled)."""
     cache = cl.cached("sampled_rate_limits", dict)
-    key = rate_limits_key(design, s["method"], s["substeps"], s["delay"])
+    lim = s.get("limits")
+    gravity = lim["gravity"] if lim else "model"
+    key = rate_limits_key(design, s["method"], s["substeps"], s["delay"], gravity)
     if key not in cache:
         try:
             from ..analysis.rates import rate_limits
@@ -305,7 +309,8 @@ def stability_warnings(design, cl, s):
             cache[key] = None
         else:
             try:
-                cache[key] = rate_limits(design, substeps=s["substeps"], samples=WARNING_SAMPLES, delay=s["delay"])
+                cache[key] = rate_limits(design, substeps=s["substeps"], samples=WARNING_SAMPLES, delay=s["delay"],
+                                         limits={"gravity": "robot"} if gravity == "robot" else None)
             except WorkbenchError as exc:
                 cache[key] = f"sample-rate limits unavailable: {exc}"
     lim = cache[key]
