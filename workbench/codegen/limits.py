@@ -61,7 +61,8 @@ import numpy as np
 from ..errors import WorkbenchError
 
 __all__ = ["LIMIT_KEYS", "STATUS_BITS", "TAU_PREV", "LimitsWarning", "resolve_limits", "limits_errors", "merge_limits",
-           "parse_limits_option", "apply_limits", "finite_expr", "target_rate", "status_counts"]
+           "parse_limits_option", "apply_limits", "finite_expr", "target_rate", "status_counts", "header_lines",
+           "deploy_with_status"]
 
 #: The keys of a limits table.
 LIMIT_KEYS = ("torque", "torque_rate", "ramp", "nan_guard", "gravity", "target")
@@ -349,3 +350,43 @@ def status_counts(status, ts=None):
             tk = np.asarray(ts, dtype=float)[ok][hit]
             out[f"first_{name}"] = float(tk[0]) if tk.size else None
     return out
+
+
+# ---------------------------------------------------------------------------
+# the bundle: controller_step.h and deploy.c with limits
+def header_lines(lim):
+    """The lines of ``controller_step.h`` on a step's safety layer (a normalized table)."""
+    def v(x):
+        return "none" if x is None else ("[" + ", ".join(f"{a:g}" for a in x) + "]" if isinstance(x, list) else f"{x:g}")
+
+    bits = ", ".join(f"{b} {k.replace('_', ' ')}" for k, b in STATUS_BITS.items())
+    return [
+        " *",
+        " * Safety layer (workbench.codegen.limits)" + (f", target {lim['target']}" if lim["target"] else "") + ":",
+        f" *   torque {v(lim['torque'])} N m; torque_rate {v(lim['torque_rate'])} N m/s"
+        + (" (the previous torque is z's safety.tau_prev)" if lim["torque_rate"] else "")
+        + f"; ramp {v(lim['ramp'])} s; nan_guard {'on' if lim['nan_guard'] else 'off'}; gravity {lim['gravity']}"
+        + (" (tau excludes the model's g(qhat): the robot adds its own)" if lim["gravity"] == "robot" else ""),
+        f" *   status (a double holding an integer): the OR of {bits}",
+    ]
+
+
+#: The edits of ``deploy.c``'s loop for a step with limits (its third output, ``status``); a step
+#: without limits keeps the loop it had, byte for byte.
+_STATUS_EDITS = (
+    ("controller_step_n_out() != 2", "controller_step_n_out() != 3"),
+    ("p[NP1], tau[NV];\n", "p[NP1], tau[NV], status = 0;\n    long limited = 0;\n"),
+    ("res[0] = tau; res[1] = z_next;\n", "res[0] = tau; res[1] = z_next; res[2] = &status; /* the safety layer's bits */\n"),
+    ("        if (!all_finite(tau, NV)", "        if (status != 0.0) ++limited;\n        if (!all_finite(tau, NV)"),
+    ("    if (realtime) printf(\"overruns", "    printf(\"safety layer: status != 0 at %ld of %ld calls\\n\", limited, calls);\n"
+     "    if (realtime) printf(\"overruns"),
+)
+
+
+def deploy_with_status(body):
+    """``deploy.c``'s loop (:func:`workbench.codegen.step.deploy_c`) reading the third output, ``status``."""
+    for old, new in _STATUS_EDITS:
+        if body.count(old) != 1:
+            raise WorkbenchError(f"internal: deploy.c's loop has no single {old.strip()!r}")
+        body = body.replace(old, new)
+    return body

@@ -217,7 +217,9 @@ class BundleStep:
         return out
 
     def _limits_doc(self):
-        return _limits_lines(self.dc.limits) if self.limited else []
+        from .limits import header_lines
+
+        return header_lines(self.dc.limits) if self.limited else []
 
     def _header_doc(self):
         dc, f = self.dc, self.fun
@@ -253,25 +255,6 @@ class BundleStep:
             " */",
             "",
         ])
-
-
-def _limits_lines(lim):
-    """The header's lines on a step's safety layer (:mod:`workbench.codegen.limits`)."""
-    from .limits import STATUS_BITS
-
-    def v(x):
-        return "none" if x is None else ("[" + ", ".join(f"{a:g}" for a in x) + "]" if isinstance(x, list) else f"{x:g}")
-
-    bits = ", ".join(f"{b} {k.replace('_', ' ')}" for k, b in STATUS_BITS.items())
-    return [
-        " *",
-        " * Safety layer (workbench.codegen.limits)" + (f", target {lim['target']}" if lim["target"] else "") + ":",
-        f" *   torque {v(lim['torque'])} N m; torque_rate {v(lim['torque_rate'])} N m/s"
-        + (" (the previous torque is z's safety.tau_prev)" if lim["torque_rate"] else "")
-        + f"; ramp {v(lim['ramp'])} s; nan_guard {'on' if lim['nan_guard'] else 'off'}; gravity {lim['gravity']}"
-        + (" (tau excludes the model's g(qhat): the robot adds its own)" if lim["gravity"] == "robot" else ""),
-        f" *   status (a double holding an integer): the OR of {bits}",
-    ]
 
 
 def prepare_step(design, method=None, substeps=None, *, limits=None, target=None):
@@ -613,28 +596,10 @@ int main(int argc, char** argv) {
             f"#define DESIGN_NAME \"{_c_string(step.design.name)}\"\n#define STEP_METHOD \"{method}\"\n"
             )
     if step.limited:
-        body = _with_status(body)
+        from .limits import deploy_with_status
+
+        body = deploy_with_status(body)
     return head + defs + body
-
-
-#: The edits of ``deploy.c``'s loop for a step with limits (its third output, ``status``); a step
-#: without limits keeps the loop it had, byte for byte.
-_STATUS_EDITS = (
-    ("controller_step_n_out() != 2", "controller_step_n_out() != 3"),
-    ("p[NP1], tau[NV];\n", "p[NP1], tau[NV], status = 0;\n    long limited = 0;\n"),
-    ("res[0] = tau; res[1] = z_next;\n", "res[0] = tau; res[1] = z_next; res[2] = &status; /* the safety layer's bits */\n"),
-    ("        if (!all_finite(tau, NV)", "        if (status != 0.0) ++limited;\n        if (!all_finite(tau, NV)"),
-    ("    if (realtime) printf(\"overruns", "    printf(\"safety layer: status != 0 at %ld of %ld calls\\n\", limited, calls);\n"
-     "    if (realtime) printf(\"overruns"),
-)
-
-
-def _with_status(body):
-    for old, new in _STATUS_EDITS:
-        if body.count(old) != 1:
-            raise WorkbenchError(f"internal: deploy.c's loop has no single {old.strip()!r}")
-        body = body.replace(old, new)
-    return body
 
 
 def _c_string(s):
