@@ -356,6 +356,14 @@ def test_scenario_limits_table_and_simulate_cli(tmp_path):
     summ = json.loads((out / "summary.json").read_text())["summary"]
     assert summ["sampling"]["rate"] == 500.0 and summ["sampling"]["limits"]["target"] == "ur"
     assert (out / "samples.csv").read_text().splitlines()[0].endswith(",status")
+    # --limits FILE.toml: its [limits] table, over the design's (a bundle with the merged table)
+    lf = tmp_path / "robot_limits.toml"
+    lf.write_text("[limits]\ntorque_rate = 900.0\nramp = 0.25\n")
+    p = _cli("codegen", "--scenario", str(sc), "--out", str(tmp_path / "bundle"), "--limits", str(lf))
+    assert p.returncode == 0, p.stderr
+    lim = json.loads((tmp_path / "bundle" / "functions.json").read_text())["controller_step"]["limits"]
+    assert lim["torque"] == [40.0] * 6 and lim["torque_rate"] == [900.0] * 6 and lim["ramp"] == 0.25, lim
+    assert lim["gravity"] == "robot" and "safety layer" in p.stdout
     bad = tmp_path / "bad.toml"
     bad.write_text(sc.read_text().replace("torque = 40.0", "torque = [1.0, 2.0]"))
     p = _cli("simulate", "--scenario", str(bad), "--out", str(tmp_path / "r2"))

@@ -296,7 +296,7 @@ def check_rate(rate):
 
 
 def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0, limits=None):
-    """The largest stable period per method, of the observer and of the sampled-data loop.
+    r"""The largest stable period per method, of the observer and of the sampled-data loop.
 
     Parameters
     ----------
