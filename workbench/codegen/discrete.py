@@ -33,6 +33,16 @@ observer's (:attr:`DiscreteController.p_layout`). One call
 
 The estimates of an observer must not depend on ``tau`` (they are read before the torque
 is computed); an observer whose estimates do is refused.
+
+With ``limits=`` (:mod:`workbench.codegen.limits`: saturation, rate limit, NaN guard, ramp-in,
+``gravity = "robot"``; robot profiles in :mod:`workbench.codegen.targets`) the torque of step 1
+passes through the safety layer, the observer is fed the limited torque, and the step has a
+third output::
+
+    controller_step(dt, t, y, yd, qr, qrd, qrdd, z, p) -> (tau, z_next, status)
+
+(a rate limit appends ``safety.tau_prev`` to ``z``). Without limits the step is the one above,
+unchanged.
 """
 from __future__ import annotations
 
@@ -314,7 +324,7 @@ def discretize(design, method=DEFAULT_METHOD, *, substeps=1, limits=None, target
         fun = ca.Function("controller_step", [dt, t, y, yd, qr, qrd, qrdd, z, p], [tau_k, z_next],
                           list(STEP_INPUTS), list(STEP_OUTPUTS))
     else:
-        fun, z_in = _limited_function(lim, flags, [dt, t, y, yd, qr, qrd, qrdd, z, p], tau_k, z, z_next, tprev)
+        fun = _limited_function(lim, flags, [dt, t, y, yd, qr, qrd, qrdd, z, p], tau_k, z, z_next, tprev)
     f_fun = ca.Function("z_dot", [t, z, y, yd, tau_s, qr, qrd, qrdd, p], [f(t, z, tau_s)],
                         ["t", "z", "y", "yd", "tau", "qr", "qrd", "qrdd", "p"], ["z_dot"])
     qe, qde = estimates(t, z, ca.SX.zeros(nv))
@@ -336,7 +346,7 @@ def discretize(design, method=DEFAULT_METHOD, *, substeps=1, limits=None, target
 
 def _limited_function(lim, flags, ins, tau, z, z_next, tprev):
     """``controller_step`` with the safety layer: ``(tau, z_next, status)``, ``z`` extended by
-    ``safety.tau_prev`` when rate limited (:mod:`workbench.codegen.limits`); returns ``(function, z input)``."""
+    ``safety.tau_prev`` when rate limited (:mod:`workbench.codegen.limits`)."""
     from .limits import STATUS_BITS, finite_expr
 
     ok_z = finite_expr(z_next) if lim["nan_guard"] else ca.SX(1)
@@ -349,5 +359,4 @@ def _limited_function(lim, flags, ins, tau, z, z_next, tprev):
     zn = z_next if tprev is None else ca.vertcat(z_next, tau)
     ins = list(ins)
     ins[7] = z_in
-    fun = ca.Function("controller_step", ins, [tau, zn, status], list(STEP_INPUTS), list(STEP_OUTPUTS_LIMITED))
-    return fun, z_in
+    return ca.Function("controller_step", ins, [tau, zn, status], list(STEP_INPUTS), list(STEP_OUTPUTS_LIMITED))
