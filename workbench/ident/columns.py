@@ -18,8 +18,10 @@ order). Per joint ``k`` (1-based) the drive terms append one column each, non-ze
   excitation design, which needs gradients (:data:`SMOOTH_VELOCITY`);
 - offset ``Fo_k`` (optional): column ``1`` (a torque-sensor or current offset).
 
-The drive terms are *not* in the model (``M``, ``h``, the plant and the generated C have
-none); they live here, in the identification only.
+The columns are the model's own (:func:`workbench.model.regressor.drive_columns` and
+:func:`~workbench.model.regressor.drive_block`): the rigid part is the first ``10 nb`` columns
+of the model's ``Y``, the drive terms those asked for here, whatever the robot's own drive
+terms (:mod:`workbench.model.drive`) are.
 
 **Standard names.** ``m_k mx_k my_k mz_k Ixx_k Ixy_k Iyy_k Ixz_k Iyz_k Izz_k`` (Pinocchio's
 dynamic parameters of link ``k`` about its joint frame: ``mx = m c_x``, inertia about the
@@ -37,14 +39,15 @@ import casadi as ca
 import numpy as np
 
 from ..errors import WorkbenchError
+from ..model.regressor import DRIVE_COLUMNS as _DRIVE_COLUMNS, drive_block, drive_columns, stacked
 
 __all__ = ["STANDARD", "DRIVE_TERMS", "FRICTION_KINDS", "SMOOTH_VELOCITY", "Columns", "columns", "standard_names",
            "drive_terms", "BaseSet", "base_set", "combination_text"]
 
 #: Pinocchio's dynamic parameters of one link, as named in identification outputs.
 STANDARD = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
-#: The drive terms, in column order: armature, viscous, Coulomb, offset.
-DRIVE_TERMS = ("Ia", "Fv", "Fc", "Fo")
+#: The drive terms, in column order: armature, viscous, Coulomb, offset (the model's).
+DRIVE_TERMS = _DRIVE_COLUMNS
 #: Friction kinds a user may ask for, and the drive term of each.
 FRICTION_KINDS = {"viscous": "Fv", "coulomb": "Fc", "offset": "Fo"}
 #: :math:`v_s` (rad/s or m/s) of the smooth Coulomb column :math:`\tanh(\dot q / v_s)` used by the
@@ -97,19 +100,8 @@ class Columns:
 
     def symbolic(self, q, v, a, *, smooth=SMOOTH_VELOCITY):
         """The augmented regressor (SX or MX, nv x n) at one state; ``smooth=None``: ``sign(qd)``."""
-        Y = self.robot.symbolic().Y(q, v, a)
-        cols = [Y]
-        for t in self.terms:
-            if t == "Ia":
-                d = a
-            elif t == "Fv":
-                d = v
-            elif t == "Fc":
-                d = ca.sign(v) if smooth is None else ca.tanh(v / smooth)
-            else:
-                d = ca.DM.ones(self.robot.nv)
-            cols.append(ca.diag(d))
-        return ca.horzcat(*cols)
+        Y = self.robot.symbolic().Y(q, v, a)[:, : self.nrigid]
+        return ca.horzcat(Y, drive_columns(v, a, self.terms, smooth))
 
     def numeric(self, Q, V, A, *, coulomb_mask=None):
         """The stacked regressor ``W`` ((N nv) x n, sample-major: rows ``i nv .. i nv + nv - 1`` are
@@ -119,24 +111,10 @@ class Columns:
         to 0 (a sample too slow for ``sign(qd)``; its row is dropped by the caller)."""
         Q, V, A = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (Q, V, A))
         nv, N = V.shape
-        Y = np.asarray(self.robot.symbolic().Y.map(N)(Q, V, A))  # nv x (10 nv N)
-        nr = self.nrigid
-        W = Y.reshape(nv, nr, N, order="F").transpose(2, 0, 1)  # N x nv x nr
-        blocks = [W]
-        eye = np.eye(nv)
-        for t in self.terms:
-            if t == "Ia":
-                d = A
-            elif t == "Fv":
-                d = V
-            elif t == "Fc":
-                d = np.sign(V)
-                if coulomb_mask is not None:
-                    d = np.where(coulomb_mask, d, 0.0)
-            else:
-                d = np.ones_like(V)
-            blocks.append(d.T[:, :, None] * eye[None, :, :])
-        return np.concatenate(blocks, axis=2).reshape(N * nv, -1)
+        sym = self.robot.symbolic()
+        W = stacked(sym.Y, Q, V, A, sym.np)[:, :, : self.nrigid]  # N x nv x nr
+        D = drive_block(V, A, self.terms, coulomb_mask=coulomb_mask)
+        return np.concatenate([W, D], axis=2).reshape(N * nv, -1)
 
     def nominal(self):
         """The URDF's standard parameters (drive terms: the URDF's ``<dynamics>`` damping and
@@ -144,7 +122,7 @@ class Columns:
         m = self.robot.model
         vals = {"Ia": np.asarray(m.armature, float), "Fv": np.asarray(m.damping, float),
                 "Fc": np.asarray(m.friction, float), "Fo": np.zeros(m.nv)}
-        return np.concatenate([self.robot.symbolic().pi] + [vals[t] for t in self.terms])
+        return np.concatenate([self.robot.symbolic().pi[: self.nrigid]] + [vals[t] for t in self.terms])
 
 
 def columns(robot, friction=("viscous", "coulomb"), armature=True):

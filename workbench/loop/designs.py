@@ -501,5 +501,5 @@ def apply_nominal(robot, nominal):
         fr = model.frames[robot.tip_id]
         j = fr.parentJoint
         model.inertias[j] = model.inertias[j] + pin.Inertia(mp, np.asarray(fr.placement.translation), np.zeros((3, 3)))
-    r = Robot(robot.name + "*", robot.urdf, model, robot.tip_id, note="nominal parameters overridden")
+    r = Robot(robot.name + "*", robot.urdf, model, robot.tip_id, note="nominal parameters overridden", drive=robot.drive)
     return r

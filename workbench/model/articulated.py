@@ -125,6 +125,8 @@ class ArticulatedBodies:
             self.IA[i] = IA[i]
             U = _joint_u(j, IA[i])
             D = ca.dot(j.S, U)
+            if kin.armature is not None:  # Pinocchio's ABA: D_i = S_i^T U_i + armature_i
+                D = D + kin.armature[j.idx_v]
             Dinv = 1 / D
             self.U[i], self.Dinv[i] = U, Dinv
             Ia = _rank1_down(IA[i], U, Dinv)

@@ -230,4 +230,6 @@ def rnea_derivatives_analytic(kin, q, v, a):
             if jj.parent == 0:
                 break
             jj = byid[jj.parent]
+    if kin.armature is not None:
+        M = M + ca.diag(kin.armature)
     return dq, dv, M

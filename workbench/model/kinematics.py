@@ -56,7 +56,9 @@ class Kinematics:
 
     Entries may be numeric (``DM``) or symbolic (``SX``): placements, the
     10-vector of dynamic parameters of each body, the gravity vector and the tip
-    placement. ``pis[i]`` belongs to joint ``i + 1``.
+    placement. ``pis[i]`` belongs to joint ``i + 1``. ``armature`` (nv, or None: none) is
+    the joints' rotor inertia, added to ``M``'s diagonal as Pinocchio does
+    (:mod:`workbench.model.drive`).
     """
 
     joints: list
@@ -67,6 +69,7 @@ class Kinematics:
     nq: int
     nv: int
     extra: dict = field(default_factory=dict)
+    armature: object = None
 
 
 def joints_of(model):
@@ -124,6 +127,7 @@ def kinematics_of(model, tip_frame_id):
         tip_placement=SE3.from_pin(frame.placement),
         nq=model.nq,
         nv=model.nv,
+        armature=ca.DM(np.asarray(model.armature, dtype=float)) if np.any(np.asarray(model.armature) != 0) else None,
     )
 
 

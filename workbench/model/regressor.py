@@ -10,7 +10,22 @@ independent ones (``b``) and the rest (``d``). Then
     Y \\pi = Y_b \\beta,\\qquad \\beta = \\pi_b + K \\pi_d,\\qquad
     K = R_{bb}^{-1} R_{bd},
 
-and the grouping matrix ``G`` (r x 10 nb) gives ``beta = G pi``.
+and the grouping matrix ``G`` (r x np) gives ``beta = G pi``.
+
+**Drive-term columns** (:mod:`workbench.model.drive`). Per joint ``k`` each drive term adds one
+column, non-zero in row ``k`` only, after the ``10 nb`` rigid ones, term after term
+(:data:`DRIVE_COLUMNS`), joint after joint:
+
+.. math::
+
+    \tau_k + \tau_{f,k} = Y_k \pi + I_{a,k} \ddot q_k + F_{v,k} \dot q_k
+        + F_{c,k} \sigma(\dot q_k) + F_{o,k}
+
+with :math:`\sigma(\dot q) = \tanh(\dot q / v_s)` (the model's smooth Coulomb form) or
+``sign(qd)`` (identification from data, :mod:`workbench.ident`). The model's ``Y`` carries the
+columns of the terms the robot has (``sym.drive_terms``); :func:`drive_columns` and
+:func:`drive_block` build any set. The base parameters group them like the rest (the armature
+of a first joint with a vertical axis joins that link's ``Izz``).
 """
 from __future__ import annotations
 
@@ -20,7 +35,66 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-__all__ = ["BaseParameters", "base_parameters", "pivoted_base", "random_states"]
+__all__ = ["BaseParameters", "base_parameters", "pivoted_base", "random_states", "drive_columns", "drive_block",
+           "stacked", "DRIVE_COLUMNS"]
+
+#: The drive terms in column order: armature, viscous, Coulomb, offset.
+DRIVE_COLUMNS = ("Ia", "Fv", "Fc", "Fo")
+
+
+def drive_columns(v, a, terms, coulomb_velocity=None):
+    """The drive-term columns (nv x nv len(terms), SX/MX) at one state, in ``terms`` order.
+
+    ``Ia``: ``diag(a)``; ``Fv``: ``diag(v)``; ``Fc``: ``diag(tanh(v / coulomb_velocity))``
+    (``coulomb_velocity=None``: ``diag(sign(v))``); ``Fo``: the identity.
+    """
+    cols = []
+    for t in terms:
+        if t == "Ia":
+            d = a
+        elif t == "Fv":
+            d = v
+        elif t == "Fc":
+            d = ca.sign(v) if coulomb_velocity is None else ca.tanh(v / coulomb_velocity)
+        elif t == "Fo":
+            d = ca.DM.ones(v.shape[0])
+        else:
+            raise ValueError(f"unknown drive term {t!r}")
+        cols.append(ca.diag(d))
+    return ca.horzcat(*cols) if cols else type(v).zeros(v.shape[0], 0)
+
+
+def drive_block(V, A, terms, *, coulomb_velocity=None, coulomb_mask=None):
+    """The drive-term columns at ``N`` samples (``V, A``: nv x N) as an ``N x nv x (nv len(terms))``
+    array (numpy); ``coulomb_mask`` (nv x N of bool): where False the Coulomb column is 0."""
+    V, A = np.atleast_2d(np.asarray(V, float)), np.atleast_2d(np.asarray(A, float))
+    nv, N = V.shape
+    eye = np.eye(nv)
+    blocks = []
+    for t in terms:
+        if t == "Ia":
+            d = A
+        elif t == "Fv":
+            d = V
+        elif t == "Fc":
+            d = np.sign(V) if coulomb_velocity is None else np.tanh(V / coulomb_velocity)
+            if coulomb_mask is not None:
+                d = np.where(coulomb_mask, d, 0.0)
+        elif t == "Fo":
+            d = np.ones_like(V)
+        else:
+            raise ValueError(f"unknown drive term {t!r}")
+        blocks.append(d.T[:, :, None] * eye[None, :, :])
+    return np.concatenate(blocks, axis=2) if blocks else np.zeros((N, nv, 0))
+
+
+def stacked(Y, Q, V, A, ncols):
+    """The regressor Function ``Y(q, v, a)`` (nv x ``ncols``) at the columns of ``Q, V, A`` as one
+    ``N x nv x ncols`` array (sample-major)."""
+    N = np.atleast_2d(V).shape[1]
+    nv = np.atleast_2d(V).shape[0]
+    W = np.asarray(Y.map(N)(Q, V, A))  # nv x (ncols N)
+    return W.reshape(nv, ncols, N, order="F").transpose(2, 0, 1)
 
 
 @dataclass
@@ -117,9 +191,7 @@ def base_parameters(sym, *, samples=None, seed=20150401, tolerance=None):
         from ..errors import WorkbenchError
 
         raise WorkbenchError("base parameters are computed on the numeric model (parameters=None)")
-    Ym = Y.map(samples)
-    W = np.asarray(Ym(Q, V, A))  # nv x (np * samples)
-    W = W.reshape(nv, npar, samples, order="F").transpose(2, 0, 1).reshape(samples * nv, npar)
+    W = stacked(Y, Q, V, A, npar).reshape(samples * nv, npar)
     b, G, tolerance = pivoted_base(W, tolerance)
     r = len(b)
     names = []

@@ -19,7 +19,8 @@ def rnea(kin, q, v, a, *, gravity=True):
         f_i = \\mathcal{I}_i a_i + v_i \\times^* \\mathcal{I}_i v_i,\\quad
         \\tau_i = S_i^T f_i,\\quad f_{\\lambda(i)} \\mathrel{+}= {}^{\\lambda(i)}X_i^* f_i,
 
-    with the base acceleration ``a_0 = -g`` (gravity as a fictitious acceleration).
+    with the base acceleration ``a_0 = -g`` (gravity as a fictitious acceleration), plus
+    ``armature * a`` when the joints have an armature (Pinocchio's ``rnea``).
     """
     n = len(kin.joints)
     liMi, _ = forward_kinematics(kin, q)
@@ -43,7 +44,8 @@ def rnea(kin, q, v, a, *, gravity=True):
         tau[j.idx_v] = ca.dot(j.S, f[i])
         if p > 0:
             f[p] = f[p] + liMi[i].act_force(f[i])
-    return ca.vertcat(*tau)
+    out = ca.vertcat(*tau)
+    return out + kin.armature * a if kin.armature is not None else out
 
 
 def crba(kin, q):
@@ -55,11 +57,13 @@ def crba(kin, q):
         M_{ij} = S_i^T\\, {}^iX_j^*\\, \\mathcal{I}^c_j S_j .
 
     Built by :func:`workbench.model.composite.crba_local` (inertias as 10 numbers, the
-    transforms as elementary steps, structural zeros of unit joint axes kept out of the graph).
+    transforms as elementary steps, structural zeros of unit joint axes kept out of the graph),
+    plus ``diag(armature)`` when the joints have one (Pinocchio's ``crba``).
     """
     from .composite import crba_local
 
-    return crba_local(kin, q)
+    M = crba_local(kin, q)
+    return M + ca.diag(kin.armature) if kin.armature is not None else M
 
 
 def frame_jacobian(kin, q):

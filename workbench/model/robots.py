@@ -333,9 +333,13 @@ class Robot:
     parameterization : str or None
         The symbolic parameterization the robot declares (its registry entry), accepted by
         :meth:`symbolic` besides ``"inertial"``.
+    drive : workbench.model.drive.Drive
+        The joints' drive terms (armature, viscous, Coulomb, offset; :mod:`workbench.model.drive`):
+        armature, viscous and Coulomb are the Pinocchio model's ``armature``, ``damping`` and
+        ``friction``. A ``drive`` given to the constructor is written into ``model``.
     """
 
-    def __init__(self, name, urdf, model, tip_id, note="", *, parameterization=None):
+    def __init__(self, name, urdf, model, tip_id, note="", *, parameterization=None, drive=None):
         self.name = name
         self.parameterization = _check_parameterization(parameterization, f"robot '{name}'")
         self.urdf = Path(urdf)
@@ -346,6 +350,13 @@ class Robot:
         self.tip = model.frames[tip_id].name
         self.note = note
         self._symbolic = {}
+        from .drive import Drive, drive_from
+
+        base = Drive(np.asarray(model.armature, float).copy(), np.asarray(model.damping, float).copy(),
+                     np.asarray(model.friction, float).copy(), np.zeros(model.nv))
+        d = drive_from(drive, model.nv, base, what=f"robot '{name}': drive")
+        model.armature, model.damping, model.friction = d.armature.copy(), d.viscous.copy(), d.coulomb.copy()
+        self._offset, self._coulomb_velocity = d.offset.copy(), d.coulomb_velocity
 
     def __repr__(self):
         return f"Robot({self.name!r}, nq={self.nq}, nv={self.nv}, tip={self.tip!r})"
@@ -353,6 +364,32 @@ class Robot:
     @property
     def gravity(self):
         return np.asarray(self.model.gravity.linear).copy()
+
+    @property
+    def drive(self):
+        """The joints' :class:`~workbench.model.drive.Drive` (a copy; see the class docstring)."""
+        from .drive import Drive
+
+        m = self.model
+        return Drive(np.asarray(m.armature, float).copy(), np.asarray(m.damping, float).copy(),
+                     np.asarray(m.friction, float).copy(), self._offset.copy(), self._coulomb_velocity)
+
+    def with_drive(self, drive=None, *, name=None):
+        """A copy of this robot with other drive terms (its Pinocchio model copied).
+
+        Parameters
+        ----------
+        drive : dict, Drive or None
+            A table of :data:`workbench.model.drive.DRIVE_KEYS` over this robot's values, a
+            :class:`~workbench.model.drive.Drive`, or None: no drive terms at all.
+        name : str, optional
+            The copy's name (default: this robot's).
+        """
+        from .drive import Drive, drive_from
+
+        d = drive_from(drive, self.nv, self.drive, what=f"robot '{self.name}': drive") if drive is not None else Drive.zero(self.nv)
+        return Robot(name or self.name, self.urdf, self.model.copy(), self.tip_id, self.note,
+                     parameterization=self.parameterization, drive=d)
 
     @property
     def joint_names(self):
@@ -421,7 +458,7 @@ class Robot:
         return random_states(self, n, seed)
 
 
-def load_robot(source, *, gravity=None, tip=None):
+def load_robot(source, *, gravity=None, tip=None, drive=None):
     """Load a robot from a URDF path or a known name.
 
     Parameters
@@ -435,6 +472,10 @@ def load_robot(source, *, gravity=None, tip=None):
     tip : str, optional
         Name of the tip frame. Default: the last frame attached to the last
         joint of the chain.
+    drive : dict or workbench.model.drive.Drive, optional
+        Drive terms over the URDF's ``<dynamics damping friction>``: ``{"armature": [...],
+        "viscous": [...], "coulomb": [...], "offset": [...], "coulomb_velocity": vs}`` (a scalar
+        broadcasts; keys not given keep the URDF's values), see :mod:`workbench.model.drive`.
 
     Returns
     -------
@@ -464,4 +505,5 @@ def load_robot(source, *, gravity=None, tip=None):
     g = _gravity_vector(gravity) if gravity is not None else _gravity_vector(entry.gravity)
     if g is not None:
         model.gravity = pin.Motion(np.asarray(g, dtype=float), np.zeros(3))
-    return Robot(name, path, model, _tip_frame(model, tip), entry.note, parameterization=entry.parameterization)
+    return Robot(name, path, model, _tip_frame(model, tip), entry.note, parameterization=entry.parameterization,
+                 drive=drive)

@@ -7,16 +7,26 @@ code generation and outside checks:
 =========  ==========================  ==========================================
 name       inputs                      meaning
 =========  ==========================  ==========================================
-``M``      ``q``                       joint-space inertia (3.3)
-``h``      ``q, v``                    ``C(q, v) v + g(q)`` (3.4), (3.20)
+``M``      ``q``                       joint-space inertia (3.3), ``+ diag(armature)``
+``h``      ``q, v``                    ``C(q, v) v + g(q)`` (3.4), (3.20), no friction
 ``g``      ``q``                       generalized gravity (output ``tau_g``)
 ``C``      ``q, v``                    Christoffel form (3.11)
 ``Mdot``   ``q, v``                    ``dM/dt`` along ``v``
 ``J``      ``q``                       tip Jacobian, 6 x nv, LOCAL_WORLD_ALIGNED (3.25)
-``Y``      ``q, v, a``                 regressor, ``tau = Y pi`` (3.5)-(3.7)
-``Ysl``    ``q, v, vr, ar``            Slotine-Li: ``M ar + C vr + g = Ysl pi``
-``tau``    ``q, v, a``                 inverse dynamics ``M a + h``
+``Y``      ``q, v, a``                 regressor, ``tau + tau_f = Y pi`` (3.5)-(3.7)
+``Ysl``    ``q, v, vr, ar``            Slotine-Li: ``M ar + C vr + g + tau_f = Ysl pi``
+``tau``    ``q, v, a``                 inverse dynamics ``M a + h`` (no friction)
 =========  ==========================  ==========================================
+
+**Drive terms** (:mod:`workbench.model.drive`, ``robot.drive``) follow Pinocchio's conventions:
+the armature is in ``M`` (as ``pin.crba``), ``tau`` (as ``pin.rnea``), ``aba``, ``Minv`` and the
+derivatives; friction is in none of them but in its own Function ``friction(v) -> tau_f``
+(:math:`F_v \dot q + F_c \tanh(\dot q / v_s) + F_o`), which the workbench's plant subtracts
+from the applied torque, ``qdd = aba(q, v, tau - friction(v))``. ``h`` stays ``C v + g``: a
+controller built on ``h`` does not compensate friction unless it adds ``model.friction(qd)``. The
+regressors carry one column per joint for each drive term the robot has (``sym.drive_terms``):
+``pi`` is then the rigid parameters followed by those values, so that ``Y pi = tau +
+friction(v)``.
 
 Every Function is built on first use (a simulation needs few of them). Forward dynamics and
 derivatives (:data:`DYNAMICS_FUNCTION_NAMES`):
@@ -28,6 +38,7 @@ name                  inputs         outputs
 ``Minv``              ``q``          ``Minv``, by ABA on unit torques
 ``rnea_derivatives``  ``q, v, a``    ``dtau_dq, dtau_dv, dtau_da``
 ``aba_derivatives``   ``q, v, tau``  ``dqdd_dq, dqdd_dv, dqdd_dtau``
+``friction``          ``v``          ``tau_f``, the joints' friction torque
 ====================  =============  ===============================================
 
 Derivatives with respect to ``q`` are on the tangent space (``nv`` columns,
@@ -61,7 +72,7 @@ __all__ = [
 FUNCTION_NAMES = ("M", "h", "g", "C", "Mdot", "J", "Y", "Ysl", "tau")
 
 #: Forward dynamics and derivative Functions, built lazily on first access.
-DYNAMICS_FUNCTION_NAMES = ("aba", "Minv", "rnea_derivatives", "aba_derivatives", "C_analytic")
+DYNAMICS_FUNCTION_NAMES = ("aba", "Minv", "rnea_derivatives", "aba_derivatives", "C_analytic", "friction")
 
 PI_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
@@ -169,6 +180,7 @@ def copy_kinematics(kin):
         nq=kin.nq,
         nv=kin.nv,
         extra=dict(kin.extra),
+        armature=kin.armature,
     )
 
 
@@ -185,7 +197,11 @@ class SymbolicModel:
         nq, nv = kin.nq, kin.nv
         self.nq, self.nv = nq, nv
         self.nbodies = len(kin.joints)
-        self.np = 10 * self.nbodies
+        #: The robot's :class:`~workbench.model.drive.Drive` and its non-zero terms (regressor columns).
+        self.drive = robot.drive
+        self.drive_terms = self.drive.terms
+        self.nrigid = 10 * self.nbodies
+        self.np = self.nrigid + nv * len(self.drive_terms)
         pnames = [n for n, _ in parameterization.inputs] if parameterization else []
         psyms = [s for _, s in parameterization.inputs] if parameterization else []
         self.parameter_names = pnames
@@ -228,12 +244,17 @@ class SymbolicModel:
                 return self._lazy[name]
             else:
                 # Regressors: the same algorithms with pi symbolic, differentiated (exact:
-                # every quantity is linear in pi).
-                pi = ca.SX.sym("pi", self.np)
+                # every quantity is linear in pi); the drive terms' columns appended.
+                from .regressor import drive_columns
+
+                pi = ca.SX.sym("pi", self.nrigid)
                 kpi = copy_kinematics(kin)
                 kpi.pis = [pi[10 * b : 10 * b + 10] for b in range(self.nbodies)]
+                kpi.armature = None
+                terms, vs = self.drive_terms, self.drive.coulomb_velocity
                 if name == "Y":
-                    f = fn("Y", [q, v, a], ["q", "v", "a"], [ca.jacobian(dyn.rnea(kpi, q, v, a), pi)], ["Y"])
+                    Yr = ca.jacobian(dyn.rnea(kpi, q, v, a), pi)
+                    f = fn("Y", [q, v, a], ["q", "v", "a"], [ca.horzcat(Yr, drive_columns(v, a, terms, vs))], ["Y"])
                 else:
                     vr = ca.SX.sym("vr", nv)
                     ar = ca.SX.sym("ar", nv)
@@ -241,7 +262,8 @@ class SymbolicModel:
                     Cpi, _ = _christoffel(kpi, Mpi, q, v)
                     gpi = dyn.rnea(kpi, q, ca.DM.zeros(nv), ca.DM.zeros(nv))
                     sl = ca.mtimes(Mpi, ar) + ca.mtimes(Cpi, vr) + gpi
-                    f = fn("Ysl", [q, v, vr, ar], ["q", "v", "vr", "ar"], [ca.jacobian(sl, pi)], ["Ysl"])
+                    Ysl = ca.horzcat(ca.jacobian(sl, pi), drive_columns(v, ar, terms, vs))
+                    f = fn("Ysl", [q, v, vr, ar], ["q", "v", "vr", "ar"], [Ysl], ["Ysl"])
             self._lazy[name] = f
         return self._lazy[name]
 
@@ -282,12 +304,14 @@ class SymbolicModel:
 
     @property
     def Y(self):
-        """``Y(q, v, a[, params]) -> Y``: the regressor, ``tau = Y pi`` (3.5)-(3.7)."""
+        """``Y(q, v, a[, params]) -> Y``: the regressor, ``tau + friction(v) = Y pi`` (3.5)-(3.7),
+        with the columns of the robot's drive terms after the ``10 nb`` rigid ones."""
         return self._model_function("Y")
 
     @property
     def Ysl(self):
-        """``Ysl(q, v, vr, ar[, params]) -> Ysl``: Slotine-Li, ``M ar + C vr + g = Ysl pi``."""
+        """``Ysl(q, v, vr, ar[, params]) -> Ysl``: Slotine-Li, ``M ar + C vr + g + friction(v) = Ysl pi``
+        (armature column ``ar``, friction columns of the actual ``v``)."""
         return self._model_function("Ysl")
 
     # ------------------------------------------------------------------
@@ -297,7 +321,9 @@ class SymbolicModel:
             kin, fn, nq, nv = self.kinematics, self._fn, self.nq, self.nv
             q = ca.SX.sym("q", nq)
             v = ca.SX.sym("v", nv)
-            if name == "aba":
+            if name == "friction":
+                f = fn("friction", [v], ["v"], [self.drive.friction(v)], ["tau_f"])
+            elif name == "aba":
                 tau = ca.SX.sym("tau", nv)
                 f = fn("aba", [q, v, tau], ["q", "v", "tau"], [dyn.aba(kin, q, v, tau)], ["qdd"])
             elif name == "C_analytic":
@@ -379,6 +405,15 @@ class SymbolicModel:
         return self._dynamics("C_analytic")
 
     @property
+    def friction(self):
+        r"""``friction(v[, params]) -> tau_f``: the joints' friction torque (:mod:`workbench.model.drive`),
+        in none of the other Functions (the plant subtracts it from the applied torque).
+
+        .. math:: \tau_f = F_v \dot q + F_c \tanh(\dot q / v_s) + F_o
+        """
+        return self._dynamics("friction")
+
+    @property
     def dynamics_functions(self):
         """``{name: casadi.Function}`` of :data:`DYNAMICS_FUNCTION_NAMES` (built on access)."""
         return {n: getattr(self, n) for n in DYNAMICS_FUNCTION_NAMES}
@@ -390,11 +425,13 @@ class SymbolicModel:
 
     @property
     def pi(self):
-        """The URDF's dynamic parameters (10 per body, Pinocchio's order)."""
+        """The URDF's dynamic parameters (10 per body, Pinocchio's order), then the values of the
+        drive terms the robot has (:attr:`drive_terms`, one per joint each)."""
         if self._pi_value is None:
             model = self.robot.model
             self._pi_value = np.concatenate(
                 [np.asarray(model.inertias[i].toDynamicParameters()) for i in range(1, model.njoints)]
+                + [self.drive.value(t) for t in self.drive_terms]
             )
         return self._pi_value
 
@@ -402,7 +439,8 @@ class SymbolicModel:
     def pi_names(self):
         """Names of the entries of ``pi``: ``"<joint>.<param>"``."""
         model = self.robot.model
-        return [f"{model.names[i]}.{p}" for i in range(1, model.njoints) for p in PI_NAMES]
+        names = [f"{model.names[i]}.{p}" for i in range(1, model.njoints) for p in PI_NAMES]
+        return names + [f"{j}.{t}" for t in self.drive_terms for j in self.robot.joint_names]
 
     @property
     def base(self):
