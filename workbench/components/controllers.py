@@ -143,9 +143,10 @@ def slotine_li(Lambda=5.0, K=10.0, Gamma=1.0, theta0=None):
     def truth(robot, plant):
         from ..loop.plant import true_pi
 
+        sym = robot.symbolic()
         pi = np.asarray(ca.DM(true_pi(robot, np.asarray(plant["theta"], float),
                                       plant["payload"][0] if "payload" in plant else None))).ravel()
-        return {"thetahat": robot.symbolic().base.values(pi)}
+        return {"thetahat": sym.base.values(np.concatenate([pi, sym.pi[sym.nrigid:]]))}  # drive terms as the model's
 
     return Controller(
         "slotine_li",

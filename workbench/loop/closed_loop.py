@@ -20,7 +20,11 @@ with, in this order::
 
 **True plant** (block ``plant``): ``theta`` (one entry per body) scales every body's ten
 inertial parameters, ``pi_b -> (1 + theta_b) pi_b``; ``payload`` (kg) adds a point mass at the
-tip frame's origin. The controller and observer use the nominal model ``robot.symbolic()``.
+tip frame's origin, over the plant's robot (``plant_robot``: the nominal robot by default, or
+another robot of the same kinematic tree, its own inertias and drive terms,
+:func:`workbench.loop.plant.plant_robot_of`); the plant subtracts its robot's friction from the
+applied torque (:mod:`workbench.loop.plant`). The controller and observer use the nominal model
+``robot.symbolic()``.
 
 Parameters ``p`` are one flat vector of blocks ``controller, observer, disturbance, reference,
 plant, saturation`` (:attr:`ClosedLoop.param_layout`, names ``"block.name"``), each parameter
@@ -36,7 +40,7 @@ import numpy as np
 from ..components.base import Context, Controller, Disturbance, Observer, ParamDict, Reference
 from ..errors import WorkbenchError, check_vector
 from .parameters import BLOCKS, ParameterVector, numeric_value
-from .plant import difference, difference_np, forward_dynamics, from_coordinates, qdot_of, true_model, true_pi
+from .plant import difference, difference_np, forward_dynamics, from_coordinates, plant_robot_of, qdot_of, true_model, true_pi
 
 __all__ = ["ClosedLoop", "ParameterVector", "true_model", "build_closed_loop", "difference", "BLOCKS",
            "true_pi", "forward_dynamics", "from_coordinates", "qdot_of", "difference_np"]
@@ -66,6 +70,8 @@ class ClosedLoop(ParameterVector):
         ``tau_ext`` (``J(q)^T F`` for a tip force/wrench ``F`` in world axes, or ``F`` itself for
         joint torques) and ``fext = F``, with ``p`` the ``disturbance`` block
         (:meth:`block_vector`); the Function :attr:`rhs` calls (None without a disturbance).
+    plant_robot : workbench.Robot
+        The true plant's robot (``robot`` unless another was given).
     state_layout, param_layout : list of (str, int)
     p0 : numpy.ndarray
 
@@ -90,6 +96,7 @@ class ClosedLoop(ParameterVector):
     blocks: dict = field(default_factory=dict)
     saturation: bool = False
     disturbance_fn: object = None
+    plant_robot: object = None
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def cached(self, key, build):
@@ -320,7 +327,7 @@ def _reference_terms(rc, robot, t, p_parts, z_parts):
 
 
 def build_closed_loop(robot, controller, *, observer=None, reference=None, disturbance=None, saturation=False,
-                      uncertainty=None, payload=False, params=None, symbolic="auto"):
+                      uncertainty=None, payload=False, params=None, symbolic="auto", plant_robot=None):
     """Compose the closed loop (module docstring) as CasADi Functions.
 
     Parameters
@@ -348,6 +355,9 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         so each is generated once (but CasADi then also generates the called functions'
         derivatives, which for 6-7 joints makes more C than the flat SX graph);
         ``"auto"``: SX (measured: UR5 rhs + d xdot/dx 0.94 MB of C as SX, 2.2 MB as MX).
+    plant_robot : workbench.Robot, str or path, optional
+        The true plant's robot (default ``robot``): same joints (names, types, order), its own
+        inertias and drive terms (:func:`workbench.loop.plant.plant_robot_of`).
 
     Returns
     -------
@@ -367,6 +377,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         raise WorkbenchError(f"disturbance must be a workbench.Disturbance, got {type(disturbance).__name__}")
     n, nq = robot.nv, robot.nq
     nb = robot.model.njoints - 1
+    probot = plant_robot_of(robot, plant_robot)
     comps = {"controller": controller.resolve(robot)}
     if observer is not None:
         comps["observer"] = observer.resolve(robot)
@@ -473,8 +484,8 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         fext = T.zeros(3, 1)
         tau_ext = dist_fn = None
 
-    pi_true = true_pi(robot, ps["plant.theta"], ps.get("plant.payload"))
-    qdd = forward_dynamics(robot, q, qd, tau if tau_ext is None else tau + tau_ext, pi_true)
+    pi_true = true_pi(probot, ps["plant.theta"], ps.get("plant.payload"))
+    qdd = forward_dynamics(probot, q, qd, tau if tau_ext is None else tau + tau_ext, pi_true)
 
     if "observer" in comps:
         zo_dot = _state_dot(observer, oc, _call(oc, octx, pparts("observer"), zparts("observer")), zparts("observer"))
@@ -499,7 +510,8 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     observer_fn = _observer_function(robot, observer, comps.get("observer"), blocks) if observer is not None else None
     cl = ClosedLoop(robot=robot, components=comps, rhs=rhs, jac=jac, outputs=outputs, controller_fn=controller_fn,
                     observer_fn=observer_fn, state_layout=state_layout, param_layout=param_layout,
-                    p0=np.zeros(npar), n=n, blocks=blocks, saturation=bool(saturation), disturbance_fn=dist_fn)
+                    p0=np.zeros(npar), n=n, blocks=blocks, saturation=bool(saturation), disturbance_fn=dist_fn,
+                    plant_robot=probot)
     base = np.zeros(npar)
     sl = cl.param_slices()
     for role, rc in comps.items():

@@ -23,7 +23,8 @@ __all__ = ["Design", "load_design", "design_from_scenario", "component_from_tabl
 COMPONENT_ROLES = ROLES  # the roles of a design (workbench.components.ROLES)
 DEFAULT_SOLVER = {"abstol": 1e-9, "reltol": 1e-7, "max_num_steps": 500000}
 #: The fields of a :class:`Design` its closed loop is built from (:meth:`Design.closed_loop`).
-CLOSED_LOOP_FIELDS = ("robot", "controller", "observer", "reference", "disturbance", "saturation", "uncertainty", "payload")
+CLOSED_LOOP_FIELDS = ("robot", "controller", "observer", "reference", "disturbance", "saturation", "uncertainty", "payload",
+                      "plant_robot")
 
 
 @dataclass
@@ -67,6 +68,11 @@ class Design:
         The plant of a sampled-data run: the workbench's own model (default) or MuJoCo's
         physics (:mod:`workbench.sim.mujoco_plant`), with the options ``mujoco`` (a dict).
     mujoco : dict, optional
+    plant_robot : workbench.Robot, str or path, optional
+        The true plant's robot, if not ``robot``: another robot of the same kinematic tree (same
+        joint names, types and order), with its own inertias and drive terms
+        (:func:`workbench.loop.plant.plant_robot_of`), on either plant. ``robot`` stays the
+        model the controller and observer know.
     name, title : str
     """
 
@@ -93,12 +99,16 @@ class Design:
     actuator: dict | None = None
     plant: str | None = None
     mujoco: dict | None = None
+    plant_robot: object = None
 
     def __post_init__(self):
         from ..model.robots import Robot, load_robot
+        from .plant import plant_robot_of
 
         if not isinstance(self.robot, Robot):
             self.robot = load_robot(self.robot)
+        if self.plant_robot is not None:
+            self.plant_robot = plant_robot_of(self.robot, self.plant_robot, f"design {self.name}: plant robot")
         for role, cls in COMPONENT_ROLES.items():
             v = getattr(self, role)
             if v is None and role != "controller":
@@ -142,7 +152,7 @@ class Design:
             self._cl = build_closed_loop(
                 self.robot, self.controller, observer=self.observer, reference=self.reference,
                 disturbance=self.disturbance, saturation=self.saturation is not None, uncertainty=self.uncertainty,
-                payload=self.payload is not None,
+                payload=self.payload is not None, plant_robot=self.plant_robot,
             )
         return self._cl
 
@@ -412,15 +422,16 @@ def design_from_scenario(sc):
             errors.append(str(exc).replace(where, ""))
     if "controller" not in comps and not any("[controller]" in e for e in errors):
         errors.append("missing [controller] table")
+    plant = dict(sc.get("plant", {}))
     try:
-        robot = load_robot(sc["robot"])
+        robot = _scenario_robot(sc)
         robot = apply_nominal(robot, sc.get("nominal", {}))
+        plant_robot = _scenario_plant_robot(robot, plant.pop("robot", None), plant.pop("drive", None))
     except WorkbenchError as exc:
         errors.append(str(exc))
-        robot = None
+        robot = plant_robot = None
     if errors:
         raise WorkbenchError(where + "; ".join(errors))
-    plant = dict(sc.get("plant", {}))
     kind = plant.pop("kind", None)
     sat = sc.get("saturation", {})
     ini = dict(sc.get("initial", {}))
@@ -432,7 +443,7 @@ def design_from_scenario(sc):
         params={}, grid_step=sc.get("grid_step"), solver=dict(sc.get("solver", {})), name=name,
         title=sc.get("title", ""), source=sc.get("path"),
         sampling=sc.get("sampling"), sensor=sc.get("sensor"), actuator=sc.get("actuator"),
-        plant=kind, mujoco=sc.get("mujoco"),
+        plant=kind, mujoco=sc.get("mujoco"), plant_robot=plant_robot,
     )
     # every wrong key, size and value of the file in one message
     cl = d.closed_loop()
@@ -456,6 +467,37 @@ def design_from_scenario(sc):
     if errors:
         raise WorkbenchError(where + "; ".join(errors))
     return d
+
+
+def _scenario_robot(sc):
+    """The design's robot of a scenario: ``robot = "name or URDF"`` with an optional ``[drive]``
+    table, or a ``[robot]`` table (``name`` or ``urdf``) with ``[robot.drive]``."""
+    from ..model.robots import load_robot
+
+    spec, drive = sc["robot"], sc.get("drive")
+    if isinstance(spec, dict):
+        bad = sorted(set(spec) - {"name", "urdf", "drive"})
+        if bad or ("name" in spec) == ("urdf" in spec):
+            raise WorkbenchError(f"[robot] takes 'name' or 'urdf' (one of them) and a [robot.drive] table"
+                                 + (f"; unknown key(s) {', '.join(bad)}" if bad else ""))
+        if drive is not None and "drive" in spec:
+            raise WorkbenchError("give the drive terms once: [drive] or [robot.drive]")
+        drive = spec.get("drive", drive)
+        spec = spec.get("name", spec.get("urdf"))
+    return load_robot(spec, drive=drive)
+
+
+def _scenario_plant_robot(robot, source, drive):
+    """``[plant] robot`` (another robot of the same tree) and ``[plant] drive`` (its drive terms,
+    over that robot's), or None when neither is given."""
+    from .plant import plant_robot_of
+
+    if source is None and drive is None:
+        return None
+    probot = plant_robot_of(robot, source, "[plant] robot") if source is not None else robot
+    if drive is not None:
+        probot = probot.with_drive(drive, name=probot.name)
+    return probot
 
 
 def _vec(v, what):

@@ -9,7 +9,12 @@ A scenario file (``tomllib``) has the top-level keys ``title``, ``description``,
   one, or a plain law), the other entries being its parameter values. Scalars broadcast to a
   parameter's size;
 * ``[plant]``: ``theta`` (relative error of every body of the true plant), ``payload`` (kg),
-  ``kind`` (``"model"``, the workbench's own, or ``"mujoco"``: :mod:`workbench.sim.mujoco_plant`);
+  ``kind`` (``"model"``, the workbench's own, or ``"mujoco"``: :mod:`workbench.sim.mujoco_plant`),
+  ``robot`` (the true plant's robot, another of the same kinematic tree) and ``drive`` (the true
+  plant's drive terms, a table as ``[drive]``);
+* ``[drive]`` (or ``[robot.drive]`` with ``[robot] name = ...``): the design robot's drive terms
+  (:mod:`workbench.model.drive`: ``armature``, ``viscous``, ``coulomb``, ``offset``,
+  ``coulomb_velocity``) over its URDF's;
 * ``[mujoco]``: the MuJoCo plant's options (``timestep``, ``integrator``, ``armature``, ...);
 * ``[nominal]``: ``masses`` (one per body) and ``payload`` (kg at the tip) override the nominal
   model (what the controller and observer know);
@@ -61,9 +66,10 @@ SCENARIO_DIR = _study_scenarios()
 
 COMPONENT_TABLES = ("controller", "observer", "reference", "disturbance")
 TOP_KEYS = {"title", "description", "extends", "robot", "horizon", "grid_step", "compare"}
-TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver", "sampling", "sensor", "actuator", "mujoco"}
+TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver", "sampling", "sensor", "actuator", "mujoco",
+                                   "drive"}
 SOLVER_KEYS = {"abstol", "reltol", "max_num_steps"}
-PLANT_KEYS = {"theta", "payload", "kind"}
+PLANT_KEYS = {"theta", "payload", "kind", "robot", "drive"}
 
 
 def list_scenarios(directory=None):

@@ -23,12 +23,15 @@ contacts) and the compiler options ``discardvisual="true" fusestatic="false"
 balanceinertia="false" inertiafromgeom="false"``: the URDF's inertials are used as written and
 fixed joints keep their links as bodies (the joint set is the URDF's moving joints). A moving
 joint that the workbench's model locks (the panda's fingers) becomes a fixed joint at its
-neutral value 0. Joint ``<dynamics damping friction>`` are kept (MuJoCo's ``damping`` and
-``frictionloss``): **the workbench's own plant has neither yet**, so on a URDF with them (panda,
-xarm7, z1, double_pendulum) the two plants differ by these terms; a run warns
-(:class:`MujocoPlantWarning`, also in ``summary["warnings"]``) and :func:`mujoco_check` reports
-them (``urdf_passive``, ``passive_note``; ``M`` and ``h`` do not contain them). Joint limits are dropped (the
-workbench's plant has none). Gravity is the robot's. Joints are matched by name; a MuJoCo
+neutral value 0. **Drive terms** (:mod:`workbench.model.drive`, ``robot.drive``: the URDF's
+``<dynamics damping friction>`` and a ``drive`` table) are MuJoCo's per dof: ``armature`` =
+armature, ``damping`` = viscous, ``frictionloss`` = Coulomb (the values MuJoCo compiled from the
+URDF are replaced by the robot's). MuJoCo's ``frictionloss`` is a friction *constraint* (it
+sticks at rest), the workbench's plant the smooth :math:`F_c \tanh(\dot q / v_s)`: the two agree
+once :math:`|\dot q| \gg v_s` and differ at low speed, so a run with Coulomb friction warns
+(:class:`MujocoPlantWarning`, also in ``summary["warnings"]``; ``passive_note`` of
+:func:`mujoco_check`). A drive offset has no MuJoCo counterpart: such a robot is refused. Joint
+limits are dropped (the workbench's plant has none). Gravity is the robot's. Joints are matched by name; a MuJoCo
 joint with no workbench joint, or one of another type, is refused.
 
 **Continuous joints** are mapped: MuJoCo's hinge angle :math:`\theta` is the workbench's
@@ -51,7 +54,10 @@ principal inertia re-derived).
 **Options** (``mujoco={...}`` / ``[mujoco]``; unknown keys refused): ``timestep`` (s) [the smaller
 of 1 ms and half the control period; the period must be a whole number of steps];
 ``integrator`` ``"Euler" | "RK4" | "implicit" | "implicitfast"`` ["implicitfast"];
-``armature``, ``damping``, ``frictionloss`` (a scalar or one per joint, added to the URDF's) [0].
+``armature``, ``damping``, ``frictionloss`` (a scalar or one per joint, added to the robot's drive terms) [0].
+
+**Another true plant.** With ``plant_robot`` (:attr:`workbench.Design.plant_robot`) MuJoCo imports
+that robot's URDF and drive terms; the controller keeps the design's model.
 
 **Output grid.** MuJoCo's state exists at its steps only: between two steps a grid time's ``qpos``
 is their cubic Hermite interpolant (``qvel`` the slopes) and ``qvel`` the linear one.
@@ -90,7 +96,8 @@ MOVING = ("revolute", "continuous", "prismatic")
 
 
 class MujocoPlantWarning(UserWarning):
-    """MuJoCo's plant has terms the workbench's own plant lacks (the URDF's joint damping or friction)."""
+    """MuJoCo's plant differs from the workbench's own by design: its Coulomb friction (``frictionloss``) is
+    a constraint that sticks at low speed, the workbench's the smooth ``Fc tanh(qd / vs)``."""
 
 
 def _mujoco():
@@ -211,17 +218,21 @@ class MujocoPlant:
         self.model = m
         self.version = mj.__version__
         self.urdf_passive = {k: [float(x) for x in getattr(m, f"dof_{k}")[self.vadr]] for k in ("damping", "frictionloss")}
+        self.drive = robot.drive  # MuJoCo's per-dof values are the robot's drive terms (module docstring)
+        m.dof_armature[self.vadr] = self.drive.armature
+        m.dof_damping[self.vadr] = self.drive.viscous
+        m.dof_frictionloss[self.vadr] = self.drive.coulomb
         self._check = None
 
     def passive_note(self):
-        """One line naming the URDF's joint damping and friction that MuJoCo applies and the workbench's
-        own plant lacks, or None when the URDF has none."""
-        bad = [(k, v) for k, v in self.urdf_passive.items() if any(x != 0 for x in v)]
-        if not bad:
+        """One line on the Coulomb friction the two plants model differently (MuJoCo's ``frictionloss``
+        constraint, the workbench's smooth form), or None when the robot has none."""
+        fc = self.drive.coulomb
+        if not np.any(fc):
             return None
-        what = "; ".join(f"{'damping' if k == 'damping' else 'friction (frictionloss)'} {v}" for k, v in bad)
-        return (f"robot '{self.robot.name}': MuJoCo applies the URDF's joint <dynamics> {what}, which the workbench's own "
-                "plant lacks: the two plants differ by these terms")
+        return (f"robot '{self.robot.name}': Coulomb friction {[float(x) for x in fc]} N m is MuJoCo's frictionloss "
+                f"constraint (it sticks at rest) and the workbench plant's smooth Fc tanh(qd / {self.drive.coulomb_velocity:g}): "
+                "the two plants agree at speed and differ near rest")
 
     # coordinates ------------------------------------------------------------
     def to_qpos(self, q, qpos):
@@ -298,7 +309,8 @@ def mujoco_model(robot):
 
     if not isinstance(robot, Robot):
         robot = load_robot(robot)
-    key = (str(robot.urdf), tuple(robot.joint_names), tuple(robot.gravity), tuple(np.asarray(robot.symbolic().pi).ravel()))
+    key = (str(robot.urdf), tuple(robot.joint_names), tuple(robot.gravity), tuple(np.asarray(robot.symbolic().pi).ravel()),
+           tuple(x for v in robot.drive.as_dict().values() for x in np.atleast_1d(v)))
     if key not in _MODELS:
         _MODELS[key] = MujocoPlant(robot)
     return _MODELS[key]
@@ -333,7 +345,7 @@ def _check(pl, n, seed):
     return {"robot": robot.name, "mujoco": pl.version, "seed": seed, "n": n, "max_rel_diff": mx,
             "M_max_rel_diff": max(dM), "h_max_rel_diff": max(dh), "tolerance": CHECK_TOL, "passes": bool(mx <= CHECK_TOL),
             "states": states, "joints": {j: int(i) for j, i in zip(robot.joint_names, pl.vadr)}, "import": pl.notes,
-            "urdf_passive": pl.urdf_passive, "passive_note": pl.passive_note()}
+            "urdf_passive": pl.urdf_passive, "drive": pl.drive.as_dict(), "passive_note": pl.passive_note()}
 
 
 def mujoco_check(robot, *, n=8, seed=0):
@@ -347,9 +359,10 @@ def mujoco_check(robot, *, n=8, seed=0):
         :math:`\\max|X^{mj} - X| / \\max|X|`), ``M_max_rel_diff``, ``h_max_rel_diff``, ``states``
         (``q``, ``qd`` and the two differences of each), ``passes`` (``max_rel_diff <=``
         :data:`CHECK_TOL`), ``seed``, ``n``, the MuJoCo version, the joint map and the import notes;
-        ``urdf_passive`` (the URDF's joint ``damping`` and ``frictionloss`` per joint, which MuJoCo
-        applies and the workbench's own plant does not: outside ``M`` and ``h``, so outside the check)
-        and ``passive_note`` (one line saying so when they are not zero, else None).
+        ``urdf_passive`` (the URDF's joint ``damping`` and ``frictionloss`` per joint as MuJoCo compiled
+        them, replaced by the robot's drive terms), ``drive`` (the drive terms both plants apply; the
+        armature is in both ``M``, friction outside ``M`` and ``h``, so outside the check) and
+        ``passive_note`` (one line on Coulomb friction, which the two plants model differently, else None).
     """
     return mujoco_model(robot).check(n=n, seed=seed)
 
@@ -366,10 +379,12 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     from . import sampled_parts as sp
 
     mj = _mujoco()
-    robot = design.robot
+    robot = cl.plant_robot if cl.plant_robot is not None else design.robot  # the true plant's robot
     nq, nv, nxp = robot.nq, robot.nv, robot.nq + robot.nv
     opts = resolve_options(design, tab, s)
     wall0 = time.perf_counter()
+    if np.any(robot.drive.offset):
+        raise WorkbenchError(f"design {design.name}: robot '{robot.name}' has drive offsets, which MuJoCo's plant cannot apply")
     plant = mujoco_model(robot)
     chk = plant.check()
     if not chk["passes"]:
@@ -514,6 +529,7 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
            "physics_steps_per_sample": nsub, **{k: [float(x) for x in opts[k]] for k in ("armature", "damping", "frictionloss")},
            "urdf_damping": [float(x) for x in plant.model.dof_damping[vadr]],
            "urdf_frictionloss": [float(x) for x in plant.model.dof_frictionloss[vadr]],
+           "drive": plant.drive.as_dict(), "plant_robot": robot.name,
            "gravity": [float(x) for x in m.opt.gravity], "import": plant.notes,
            "check": {k: chk[k] for k in ("max_rel_diff", "M_max_rel_diff", "h_max_rel_diff", "seed", "n", "tolerance")},
            "output_grid": "between physics steps: cubic Hermite of qpos, linear of qvel",

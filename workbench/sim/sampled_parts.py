@@ -54,7 +54,8 @@ def plant_loop(design):
 
     return design.closed_loop().cached("sampled_plant_loop", lambda: build_closed_loop(
         design.robot, _held_torque(), reference=design.reference, disturbance=design.disturbance,
-        saturation=False, uncertainty=design.uncertainty, payload=design.payload is not None))
+        saturation=False, uncertainty=design.uncertainty, payload=design.payload is not None,
+        plant_robot=design.plant_robot))
 
 
 def plant_functions(pl):

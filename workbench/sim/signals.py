@@ -57,6 +57,11 @@ def run_parameters(design, cl, p, x0, grid, breaks, solver):
         "solver": {**solver, "method": "cvodes BDF, Newton (direct), exact Jacobian"},
         "breaks": [float(b) for b in breaks],
     }
+    if design.robot.drive.terms:  # the model's drive terms (workbench.model.drive)
+        parameters["drive"] = design.robot.drive.as_dict()
+    pr = cl.plant_robot
+    if pr is not None and pr is not design.robot:
+        parameters["plant_robot"] = {"name": pr.name, "urdf": pr.urdf.name, "drive": pr.drive.as_dict()}
     return parameters, truth
 
 

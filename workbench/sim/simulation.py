@@ -75,6 +75,14 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     sampled = {k: ov.pop(k) for k in SAMPLED_TABLES if k in ov}
     from .mujoco_settings import plant_kind
 
+    if isinstance(ov.get("plant"), dict) and "robot" in ov["plant"]:  # plant={"robot": R} as [plant] robot = R
+        ov["plant"] = dict(ov["plant"])
+        ov.setdefault("plant_robot", ov["plant"].pop("robot"))
+        if not ov["plant"]:
+            ov.pop("plant")
+    if ov.get("plant_robot") is not None:  # another true plant: a copy of the design (its own closed loop)
+        design = design.with_changes(plant_robot=ov.pop("plant_robot"))
+    ov.pop("plant_robot", None)
     plant = plant_kind(design, ov)  # (kind, mujoco options): pops plant="mujoco" and mujoco={...}
     bad = set(ov) - DESIGN_OVERRIDES - BLOCK_OVERRIDES
     if bad:
@@ -181,7 +189,10 @@ def simulate(design, out=None, *, progress=None, backend="auto", figures=True, *
         ``solver`` and parameter blocks, e.g. ``controller={"Kp": 50.0}``; ``sampling``,
         ``sensor``, ``actuator`` (tables over the design's own, key by key): a sampled-data
         run, the discrete controller at a fixed rate on the continuous plant
-        (:mod:`workbench.sim.sampled`; ``.samples`` and ``summary["status"]``).
+        (:mod:`workbench.sim.sampled`; ``.samples`` and ``summary["status"]``); ``plant_robot``
+        (a :class:`workbench.Robot`, name or URDF path): the true plant is that robot (same
+        kinematic tree, its own inertias and drive terms) while the controller keeps the
+        design's model, on either plant (``plant="mujoco"``).
 
     Returns
     -------
@@ -292,10 +303,13 @@ def _comparison(runs):
 @click.option("--rate-limit", default=None, help="Actuator rate limit (N m/s): V or V1,V2,... [actuator.rate_limit].")
 @click.option("--plant", "plant_kind", type=click.Choice(["model", "mujoco"]), default=None,
               help="The plant of a sampled-data run: the workbench's model or MuJoCo's physics [plant.kind; options in [mujoco]].")
+@click.option("--plant-robot", "plant_robot", default=None,
+              help="The true plant's robot (a name or URDF of the same kinematic tree), while the controller keeps the "
+                   "design's model [plant.robot].")
 @click.option("--no-figures", "no_figures", is_flag=True,
               help="Write the data only (trajectory.csv, samples.csv, summary.json): no PNG figures, matplotlib not imported.")
 def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, plant_solver,
-                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, plant_kind, no_figures):
+                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, plant_kind, plant_robot, no_figures):
     """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
     generated C; write trajectory.csv, summary.json, figures (data first; --no-figures: the data only).
 
@@ -307,6 +321,8 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
                                velocity_noise_std=velocity_noise_std, seed=seed, u_max=u_max, rate_limit=rate_limit)
     if plant_kind is not None:
         sampled["plant"] = {"kind": plant_kind}
+    if plant_robot is not None and design_file is None:
+        sampled.setdefault("plant", {})["robot"] = plant_robot
     if list_only:
         for nm in scn.list_scenarios():
             try:
@@ -346,7 +362,7 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", SampledDataWarning)
             if design_file:
-                res = simulate(design, out, progress=progress, figures=not no_figures, **sampled)
+                res = simulate(design, out, progress=progress, figures=not no_figures, plant_robot=plant_robot, **sampled)
             else:
                 res = run_scenario(scenario, out=out, progress=progress, figures=not no_figures, **sampled)
     for w in caught:
