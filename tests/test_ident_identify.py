@@ -87,13 +87,26 @@ def test_consistent_model_and_urdf(case, tmp_path):
     pi = np.concatenate([np.asarray(rob.model.inertias[i].toDynamicParameters()) for i in range(1, 7)])
     assert np.allclose(pi, x[:60], rtol=1e-8, atol=1e-9), SEED
     assert np.allclose(rob.model.damping, ident.drive("Fv")) and np.allclose(rob.model.friction, ident.drive("Fc"))
-    # the identified model predicts what its URDF's model computes (rigid part)
+    assert np.allclose(rob.model.armature, ident.drive("Ia")) and np.allclose(rob.drive.armature, ident.drive("Ia")), SEED
+    # the identified model predicts what its model computes: Pinocchio's rnea (armature included) + friction
     import pinocchio as pin
 
     q, v, a = case.ur5.random_state(SEED, 1)
     tau = pin.rnea(rob.model, rob.model.createData(), q[:, 0], v[:, 0], a[:, 0])
-    drive = ident.drive("Ia") * a[:, 0] + ident.drive("Fv") * v[:, 0] + ident.drive("Fc") * np.sign(v[:, 0])
+    drive = ident.drive("Fv") * v[:, 0] + ident.drive("Fc") * np.sign(v[:, 0])
     assert np.allclose(ident.predict(q.T, v.T, a.T)[0], tau + drive), SEED
+    # and the workbench's model of the identified robot: M with the armature, friction(v) with tanh(v / vs)
+    sym = rob.symbolic()
+    vs = rob.drive.coulomb_velocity
+    want = tau + ident.drive("Fv") * v[:, 0] + ident.drive("Fc") * np.tanh(v[:, 0] / vs)
+    got = np.asarray(sym.tau(q[:, 0], v[:, 0], a[:, 0])).ravel() + np.asarray(sym.friction(v[:, 0])).ravel()
+    assert np.allclose(got, want, rtol=1e-10, atol=1e-10), SEED
+    # identified.urdf + the drive table of identification.json round-trip through load_robot
+    ident.write(tmp_path)
+    table = json.loads((tmp_path / "identification.json").read_text())["drive"]
+    back = wb.load_robot(tmp_path / "identified.urdf", gravity=rob.gravity, drive=table)
+    assert back.drive.same(rob.drive), (SEED, back.drive, rob.drive)
+    assert np.allclose(back.symbolic().pi, sym.pi, rtol=1e-12, atol=1e-12), SEED
     # identified M is positive definite at sampled configurations
     Q, _, _ = case.ur5.random_state(SEED + 1, 50)
     d = rob.model.createData()
@@ -186,8 +199,9 @@ def test_log_writes_samples(tmp_path):
 
 
 def test_own_plant_tracking_the_excitation_is_identified(tmp_path):
-    """The workbench's sampled-data plant (no drive terms) tracking ``ex.reference()``: the log
-    that ``wb.log`` writes gives back the URDF's base parameters."""
+    """The workbench's sampled-data plant (the URDF's joint damping 0.05 N m s/rad, its only drive term)
+    tracking ``ex.reference()``: the log that ``wb.log`` writes gives back the URDF's base parameters and
+    that damping."""
     r = wb.load_robot("double_pendulum")
     seed = 0
     ex = wb.ident.random_excitation(r, harmonics=3, base_frequency=0.2, limits={"velocity": 2.0, "acceleration": 6.0},
@@ -198,7 +212,8 @@ def test_own_plant_tracking_the_excitation_is_identified(tmp_path):
                   horizon=ex.duration, q0=ex.samples()[1][0].tolist(), name="excite_pendulum")
     res = wb.simulate(d, sampling={"rate": 1000.0})
     path = wb.log(res, tmp_path / "log.csv")
-    ident = wb.identify(r, path, friction=(), armature=False)
+    assert r.drive.terms == ("Fv",) and np.allclose(r.drive.viscous, 0.05)
+    ident = wb.identify(r, path, friction=("viscous",), armature=False)
     truth = ident.base.grouping @ ident.columns.nominal()
     assert np.allclose(ident.fit.beta, truth, rtol=1e-3, atol=1e-6), (seed, ident.fit.beta, truth)
     assert ident.to_json()["consistent"] is True

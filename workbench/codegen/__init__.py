@@ -33,6 +33,7 @@ name                     what                                          equations
 ``inverse_mass_matrix``  ``M^{-1}(q)`` by ABA on unit torques          (3.3)
 ``rnea_derivatives``     ``dtau_dq, dtau_dv, dtau_da``                 at ``(q, v, a)``
 ``aba_derivatives``      ``dqdd_dq, dqdd_dv, dqdd_dtau``               at ``(q, v, tau)``
+``friction``             ``tau_f(v)``, only for a robot with friction  drive terms
 ``controller``           robust adaptive controller                    (5.4)-(5.11)
 ``observer_chgo``        constant-gain high-gain observer              (5.28)-(5.29)
 ``observer_tvhgo``       time-varying-gain high-gain observer          (5.40)

@@ -16,6 +16,7 @@ from ..errors import WorkbenchError
 
 __all__ = [
     "MODEL_FUNCTIONS",
+    "FRICTION_FUNCTIONS",
     "INLINE_MAX_OPS",
     "renamed",
     "as_robot",
@@ -39,6 +40,8 @@ MODEL_FUNCTIONS = {
     "rnea_derivatives": "rnea_derivatives",
     "aba_derivatives": "aba_derivatives",
 }
+#: Model Functions in the bundle only of a robot with friction (:mod:`workbench.model.drive`).
+FRICTION_FUNCTIONS = {"friction": "friction"}
 
 
 def renamed(fun, name):
@@ -82,10 +85,13 @@ def model_functions(robot, *, inline_max_ops=None):
         (\partial_q \tau, \partial_v \tau) = \mathrm{RNEA}'(q, v, \ddot q),\;
         \partial \ddot q = (-M^{-1} \partial_q \tau,\, -M^{-1} \partial_v \tau,\, M^{-1})
 
-    calling the bundle's other Functions.
+    calling the bundle's other Functions. A robot with friction (``robot.drive``) adds
+    ``friction(v) -> tau_f`` (:data:`FRICTION_FUNCTIONS`); the armature is in ``mass_matrix``,
+    ``forward_dynamics`` and the rest, as in the model.
     """
     sym = as_robot(robot).symbolic()
-    funs = {name: renamed(getattr(sym, attr), name) for name, attr in MODEL_FUNCTIONS.items()}
+    table = {**MODEL_FUNCTIONS, **(FRICTION_FUNCTIONS if sym.drive.has_friction else {})}
+    funs = {name: renamed(getattr(sym, attr), name) for name, attr in table.items()}
     limit = INLINE_MAX_OPS if inline_max_ops is None else inline_max_ops
     if funs["aba_derivatives"].n_instructions() > limit:
         fused = funs["aba_derivatives"]

@@ -114,16 +114,30 @@ class Identification:
     def urdf_text(self):
         return identified_urdf(self.robot_nominal, self.standard, self.columns.terms)
 
+    def drive_table(self):
+        """The identified drive terms as a ``drive`` table of :func:`workbench.load_robot`
+        (``armature``, ``viscous``, ``coulomb``, ``offset``: those identified); ``identification.json``
+        holds it as ``"drive"``, so ``load_robot("identified.urdf", drive=json["drive"])`` is
+        :attr:`robot` again."""
+        out = {}
+        for t, key in (("Ia", "armature"), ("Fv", "viscous"), ("Fc", "coulomb"), ("Fo", "offset")):
+            v = self.drive(t)
+            if v is not None:
+                out[key] = [float(x) if t == "Fo" else max(float(x), 0.0) for x in v]
+        return out
+
     @property
     def robot(self):
-        """The identified robot (a :class:`workbench.Robot` from the identified URDF, in a temporary folder)."""
+        """The identified robot (a :class:`workbench.Robot` from the identified URDF, in a temporary folder,
+        with the identified drive terms, :meth:`drive_table`: armature, viscous and Coulomb friction in
+        its model, so that ``wb.Design``, codegen and MuJoCo use them)."""
         if self._robot is None:
             from ..model.robots import load_robot
 
             folder = Path(tempfile.mkdtemp(prefix="workbench-identified-"))
             path = folder / f"{self.robot_nominal.name}_identified.urdf"
             path.write_text(self.urdf_text())
-            self._robot = load_robot(path, gravity=self.robot_nominal.gravity)
+            self._robot = load_robot(path, gravity=self.robot_nominal.gravity, drive=self.drive_table())
         return self._robot
 
     def to_json(self):
@@ -146,6 +160,7 @@ class Identification:
             "condition_number": self.condition_number,
             "friction": {"viscous": lst(self.drive("Fv")), "coulomb": lst(self.drive("Fc")), "offset": lst(self.drive("Fo"))},
             "armature": lst(self.drive("Ia")),
+            "drive": self.drive_table(),
             "validation": self.validation["raw"] if self.validation else None,
             "validation_filtered": self.validation["filtered"] if self.validation else None,
             "consistent": bool(self.consistent_info.get("status", "").startswith("optimal")),

@@ -18,10 +18,10 @@ column, non-zero in row ``k`` only, after the ``10 nb`` rigid ones, term after t
 
 .. math::
 
-    \tau_k + \tau_{f,k} = Y_k \pi + I_{a,k} \ddot q_k + F_{v,k} \dot q_k
-        + F_{c,k} \sigma(\dot q_k) + F_{o,k}
+    \\tau_k + \\tau_{f,k} = Y_k \\pi + I_{a,k} \\ddot q_k + F_{v,k} \\dot q_k
+        + F_{c,k} \\sigma(\\dot q_k) + F_{o,k}
 
-with :math:`\sigma(\dot q) = \tanh(\dot q / v_s)` (the model's smooth Coulomb form) or
+with :math:`\\sigma(\\dot q) = \\tanh(\\dot q / v_s)` (the model's smooth Coulomb form) or
 ``sign(qd)`` (identification from data, :mod:`workbench.ident`). The model's ``Y`` carries the
 columns of the terms the robot has (``sym.drive_terms``); :func:`drive_columns` and
 :func:`drive_block` build any set. The base parameters group them like the rest (the armature

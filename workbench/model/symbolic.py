@@ -21,7 +21,7 @@ name       inputs                      meaning
 **Drive terms** (:mod:`workbench.model.drive`, ``robot.drive``) follow Pinocchio's conventions:
 the armature is in ``M`` (as ``pin.crba``), ``tau`` (as ``pin.rnea``), ``aba``, ``Minv`` and the
 derivatives; friction is in none of them but in its own Function ``friction(v) -> tau_f``
-(:math:`F_v \dot q + F_c \tanh(\dot q / v_s) + F_o`), which the workbench's plant subtracts
+(:math:`F_v \\dot q + F_c \\tanh(\\dot q / v_s) + F_o`), which the workbench's plant subtracts
 from the applied torque, ``qdd = aba(q, v, tau - friction(v))``. ``h`` stays ``C v + g``: a
 controller built on ``h`` does not compensate friction unless it adds ``model.friction(qd)``. The
 regressors carry one column per joint for each drive term the robot has (``sym.drive_terms``):
