@@ -141,7 +141,7 @@ def test_names_shapes_and_size_checks():
         f = getattr(sym, name)
         assert f.size_in(0) == (nq, 1)
         for i in range(f.n_out()):
-            assert f.size_out(i) == ((nv, 1) if name == "aba" else (nv, nv)), (name, i)
+            assert f.size_out(i) == ((nv, 1) if name in ("aba", "friction") else (nv, nv)), (name, i)
     with pytest.raises(WorkbenchError, match=r"aba: input 'tau' must have shape \(7, 1\)"):
         sym.aba(np.zeros(nq), np.zeros(nv), np.zeros(3))
     with pytest.raises(WorkbenchError, match="takes 1 inputs"):

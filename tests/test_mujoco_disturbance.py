@@ -2,8 +2,7 @@
 (ClosedLoop.disturbance_fn, the one the workbench's plant calls) written to qfrc_applied by MuJoCo's control
 callback at every evaluation of the dynamics; against the workbench's sampled plant (dopri5, tight tolerances)
 with the convergence order of MuJoCo's integrator, its frame convention against MuJoCo's own mj_applyFT, the
-Python loop and continuous joints, the sweep path; and the URDF joint damping MuJoCo applies and the
-workbench's plant lacks (warned, and reproduced on the workbench's plant as a joint disturbance -b qd)."""
+Python loop and continuous joints, the sweep path; and the URDF joint damping, a drive term both plants apply."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -143,22 +142,25 @@ def test_sweep_on_mujoco_with_a_disturbance():
     assert np.max(np.abs(tab[2] - tab[0])) > 1.0, tab
 
 
-def test_urdf_damping_is_mujocos_only():
-    """double_pendulum's URDF has joint damping 0.05 N m s/rad: MuJoCo applies it (and says so, in a warning and
-    in mujoco_check), the workbench's plant does not. The difference is exactly that damping: the workbench's
-    plant with the joint disturbance -0.05 qd gives MuJoCo's run (RK4 accuracy), without it the runs differ."""
+def test_urdf_damping_is_in_both_plants():
+    """double_pendulum's URDF has joint damping 0.05 N m s/rad: a drive term of the robot (workbench.model.drive),
+    MuJoCo's dof_damping and the workbench plant's viscous friction alike, so the two plants agree (RK4 accuracy,
+    issue 28 part 5) with no warning; the same robot without drive terms differs."""
     c = wb.mujoco_check("double_pendulum")
     assert c["passes"] and c["urdf_passive"] == {"damping": [0.05, 0.05], "frictionloss": [0.0, 0.0]}
-    assert "damping [0.05, 0.05]" in c["passive_note"] and "lacks" in c["passive_note"]
+    assert c["drive"]["viscous"] == [0.05, 0.05] and c["passive_note"] is None
     assert wb.mujoco_check("ur5")["passive_note"] is None
     ctrl = wb.controllers.pd_gravity(Kp=2.0, Kd=0.3)  # M is about 1e-2 kg m^2: stable at 1 kHz
     ref = wb.references.sinusoid(amplitude=0.6, omega=4.0)
     base = {"reference": ref, "horizon": 1.0, "q0": [0.2, -0.3], "qd0": [2.0, -3.0]}
     d = wb.Design("double_pendulum", ctrl, name="dp_mujoco", **base)
-    with pytest.warns(MujocoPlantWarning, match="double_pendulum.*damping"):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MujocoPlantWarning)
         mj = wb.simulate(d, plant="mujoco", mujoco={"timestep": 2.5e-4, "integrator": "RK4"}, **OWN)
-    assert any("damping" in w for w in mj.summary["warnings"])
+    assert not any("damping" in w for w in mj.summary["warnings"])
     own = wb.simulate(d, **OWN)
-    damp = wb.Disturbance("urdf_damping", lambda c: -c.p["b"] * c.qd, params={"b": wb.Param(0.05)}, target="joint")
-    damped = wb.simulate(wb.Design("double_pendulum", ctrl, name="dp_damped", disturbance=damp, **base), **OWN)
-    assert _dq(mj, damped) < 2e-9 and _dq(mj, own) > 1e-2, (_dq(mj, damped), _dq(mj, own))  # RK4 at 0.25 ms: 5e-10
+    bare = wb.load_robot("double_pendulum").with_drive(None)
+    undamped = wb.simulate(wb.Design(bare, ctrl, name="dp_undamped", **base), **OWN)
+    assert _dq(mj, own) < 2e-9 and _dq(mj, undamped) > 1e-2, (_dq(mj, own), _dq(mj, undamped))  # RK4 at 0.25 ms: 5e-10
