@@ -151,12 +151,25 @@ def _mdot_fd(model, data, q, v):
     return (Mp - Mm) / (2 * h)
 
 
-def _ysl_ref(model, data, pi, q, v, vr, ar):
-    """Pinocchio's ``M ar + C vr + g`` (the oracle of ``Ysl pi``)."""
+def _drive_cols(robot, v, a):
+    """The drive terms' regressor columns of ``robot`` in closed form (workbench.model.drive): per term of
+    ``robot.drive.terms`` a diagonal block, ``diag(a)``, ``diag(v)``, ``diag(tanh(v / vs))``, the identity."""
+    d = robot.drive
+    cols = {"Ia": a, "Fv": v, "Fc": np.tanh(v / d.coulomb_velocity), "Fo": np.ones_like(v)}
+    return np.hstack([np.diag(cols[t]) for t in d.terms]) if d.terms else np.zeros((v.size, 0))
+
+
+def _friction(robot, v):
+    d = robot.drive
+    return d.viscous * v + d.coulomb * np.tanh(v / d.coulomb_velocity) + d.offset
+
+
+def _ysl_ref(model, data, pi, q, v, vr, ar, robot=None):
+    """Pinocchio's ``M ar + C vr + g`` (its ``M`` has the armature) plus the friction (the oracle of ``Ysl pi``)."""
     M = _crba(model, data, q)
     C = _coriolis(model, data, q, v)
     g = np.array(pin.computeGeneralizedGravity(model, data, q))
-    return M @ ar + C @ vr + g
+    return M @ ar + C @ vr + g + (_friction(robot, v) if robot is not None else 0.0)
 
 
 ORACLES = {
@@ -168,7 +181,8 @@ ORACLES = {
     "Mdot_fd": lambda m, d, r, q, v, a, vr, ar: _mdot_fd(m, d, q, v),
     "J": lambda m, d, r, q, v, a, vr, ar: _jacobian(m, d, r, q),
     "tau": lambda m, d, r, q, v, a, vr, ar: np.array(pin.rnea(m, d, q, v, a))[:, None],
-    "Y": lambda m, d, r, q, v, a, vr, ar: np.array(pin.computeJointTorqueRegressor(m, d, q, v, a)),
+    "Y": lambda m, d, r, q, v, a, vr, ar: np.hstack([np.array(pin.computeJointTorqueRegressor(m, d, q, v, a)),
+                                                     _drive_cols(r, v, a)]),
 }
 
 
@@ -204,7 +218,7 @@ def _reference_values(robot, sym, fname, S):
     for k in range(S.n):
         q, v, a, vr, ar = S.Q[:, k], S.V[:, k], S.A[:, k], S.VR[:, k], S.AR[:, k]
         if fname == "Ysl":
-            r = _ysl_ref(model, data, sym.pi, q, v, vr, ar)
+            r = _ysl_ref(model, data, sym.pi, q, v, vr, ar, robot)
         else:
             r = ORACLES[fname](model, data, robot, q, v, a, vr, ar)
         r = np.asarray(r, dtype=float)
@@ -286,7 +300,8 @@ class ModelVsPinocchio:
         got = Yb @ beta[:, None]
         Ys = np.array(
             [
-                np.reshape(pin.computeJointTorqueRegressor(model, data, F.Q[:, k], F.V[:, k], F.A[:, k]), (robot.nv, -1))
+                np.hstack([np.reshape(pin.computeJointTorqueRegressor(model, data, F.Q[:, k], F.V[:, k], F.A[:, k]),
+                                      (robot.nv, -1)), _drive_cols(robot, F.V[:, k], F.A[:, k])])
                 for k in range(F.n)
             ]
         )

@@ -12,8 +12,9 @@ The modules::
     identify.py    ``wb.identify`` and its result; ``workbench identify``
     synthetic.py   logs with a known truth: a changed URDF and drive terms run on MuJoCo
 
-The drive terms are not in the workbench's model (``M``, ``h``, the plant, the C code): they
-exist here only.
+The drive-term columns are the model's (:mod:`workbench.model.regressor`); the identified robot
+(``ident.robot``) carries the identified drive terms (:mod:`workbench.model.drive`) into the model,
+the plants and the C code.
 """
 from __future__ import annotations
 

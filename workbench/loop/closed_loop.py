@@ -22,7 +22,7 @@ with, in this order::
 inertial parameters, ``pi_b -> (1 + theta_b) pi_b``; ``payload`` (kg) adds a point mass at the
 tip frame's origin, over the plant's robot (``plant_robot``: the nominal robot by default, or
 another robot of the same kinematic tree, its own inertias and drive terms,
-:func:`workbench.loop.plant.plant_robot_of`); the plant subtracts its robot's friction from the
+:func:`workbench.model.trees.plant_robot_of`); the plant subtracts its robot's friction from the
 applied torque (:mod:`workbench.loop.plant`). The controller and observer use the nominal model
 ``robot.symbolic()``.
 
@@ -40,7 +40,8 @@ import numpy as np
 from ..components.base import Context, Controller, Disturbance, Observer, ParamDict, Reference
 from ..errors import WorkbenchError, check_vector
 from .parameters import BLOCKS, ParameterVector, numeric_value
-from .plant import difference, difference_np, forward_dynamics, from_coordinates, plant_robot_of, qdot_of, true_model, true_pi
+from ..model.trees import plant_robot_of
+from .plant import difference, difference_np, forward_dynamics, from_coordinates, qdot_of, true_model, true_pi
 
 __all__ = ["ClosedLoop", "ParameterVector", "true_model", "build_closed_loop", "difference", "BLOCKS",
            "true_pi", "forward_dynamics", "from_coordinates", "qdot_of", "difference_np"]
@@ -357,7 +358,7 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
         ``"auto"``: SX (measured: UR5 rhs + d xdot/dx 0.94 MB of C as SX, 2.2 MB as MX).
     plant_robot : workbench.Robot, str or path, optional
         The true plant's robot (default ``robot``): same joints (names, types, order), its own
-        inertias and drive terms (:func:`workbench.loop.plant.plant_robot_of`).
+        inertias and drive terms (:func:`workbench.model.trees.plant_robot_of`).
 
     Returns
     -------

@@ -71,7 +71,7 @@ class Design:
     plant_robot : workbench.Robot, str or path, optional
         The true plant's robot, if not ``robot``: another robot of the same kinematic tree (same
         joint names, types and order), with its own inertias and drive terms
-        (:func:`workbench.loop.plant.plant_robot_of`), on either plant. ``robot`` stays the
+        (:func:`workbench.model.trees.plant_robot_of`), on either plant. ``robot`` stays the
         model the controller and observer know.
     name, title : str
     """
@@ -103,7 +103,7 @@ class Design:
 
     def __post_init__(self):
         from ..model.robots import Robot, load_robot
-        from .plant import plant_robot_of
+        from ..model.trees import plant_robot_of
 
         if not isinstance(self.robot, Robot):
             self.robot = load_robot(self.robot)
@@ -490,7 +490,7 @@ def _scenario_robot(sc):
 def _scenario_plant_robot(robot, source, drive):
     """``[plant] robot`` (another robot of the same tree) and ``[plant] drive`` (its drive terms,
     over that robot's), or None when neither is given."""
-    from .plant import plant_robot_of
+    from ..model.trees import plant_robot_of
 
     if source is None and drive is None:
         return None

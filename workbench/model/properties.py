@@ -157,22 +157,25 @@ def check_properties(robot, sym=None, *, samples=200, seed=20150402, rtol=1e-10)
     symi = robot.symbolic("inertial")
     v = ca.SX.sym("v", nv)
     a = ca.SX.sym("a", nv)
-    p1 = ca.SX.sym("pi1", sym.np)
-    p2 = ca.SX.sym("pi2", sym.np)
+    p1 = ca.SX.sym("pi1", sym.nrigid)
+    p2 = ca.SX.sym("pi2", sym.nrigid)
     s = ca.SX.sym("s")
     lin = symi.tau(q, v, a, p1 + s * p2) - symi.tau(q, v, a, p1) - s * symi.tau(q, v, a, p2)
-    P1 = rng.uniform(-1, 1, (sym.np, samples))
-    P2 = rng.uniform(-1, 1, (sym.np, samples))
+    P1 = rng.uniform(-1, 1, (sym.nrigid, samples))
+    P2 = rng.uniform(-1, 1, (sym.nrigid, samples))
     S_ = rng.uniform(-2, 2, (1, samples))
     add("tau-linear-pi", "tau(pi1 + s pi2) = tau(pi1) + s tau(pi2)", lin, [q, v, a, p1, p2, s], ["q", "qd", "qdd", "pi1", "pi2", "s"], [Q, V, A, P1, P2, S_])
 
-    # Y pi = RNEA (Pinocchio, an independent route)
+    # Y pi = RNEA (Pinocchio, an independent route; armature included, friction added: workbench.model.drive)
     model = robot.model
     data = model.createData()
     worst, kw = 0.0, 0
     pi = sym.pi
+    drive = robot.drive
     for i in range(samples):
         r = np.asarray(sym.Y(Q[:, i], V[:, i], A[:, i])) @ pi - pin.rnea(model, data, Q[:, i], V[:, i], A[:, i])
+        if drive.has_friction:
+            r = r - drive.friction(V[:, i])
         e = float(np.abs(r).max())
         if e > worst:
             worst, kw = e, i
