@@ -61,7 +61,7 @@ class Linearizer:
         q = ca.SX.sym("q", self.nq)
         theta = P[sl["plant.theta"]]
         payload = P[sl["plant.payload"]] if "plant.payload" in sl else None
-        M, _ = true_model(robot, theta, payload)
+        M, _ = true_model(cl.plant_robot if cl.plant_robot is not None else robot, theta, payload)  # the true plant's
         self.M_true = ca.Function("M_true", [q, P], [M(q)])
         # the estimation and configuration errors as functions of x (linearize)
         from ..loop.closed_loop import difference
