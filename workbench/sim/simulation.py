@@ -76,6 +76,14 @@ def simulate_design(design, *, progress=None, backend="auto", overrides=None):
     sampled = {k: ov.pop(k) for k in SAMPLED_TABLES if k in ov}
     from .mujoco_settings import plant_kind
 
+    if isinstance(ov.get("plant"), dict) and "robot" in ov["plant"]:  # plant={"robot": R} as [plant] robot = R
+        ov["plant"] = dict(ov["plant"])
+        ov.setdefault("plant_robot", ov["plant"].pop("robot"))
+        if not ov["plant"]:
+            ov.pop("plant")
+    if ov.get("plant_robot") is not None:  # another true plant: a copy of the design (its own closed loop)
+        design = design.with_changes(plant_robot=ov.pop("plant_robot"))
+    ov.pop("plant_robot", None)
     plant = plant_kind(design, ov)  # (kind, mujoco options): pops plant="mujoco" and mujoco={...}
     bad = set(ov) - DESIGN_OVERRIDES - BLOCK_OVERRIDES
     if bad:
@@ -185,7 +193,10 @@ def simulate(design, out=None, *, progress=None, backend="auto", figures=True, *
         (:mod:`workbench.sim.sampled`; ``.samples`` and ``summary["status"]``); ``limits``
         (over the design's ``limits``; one with a ``target`` replaces them): the safety layer
         inside that controller (:mod:`workbench.codegen.limits`; ``.samples["status"]``,
-        ``summary["limits"]``, a :class:`~workbench.codegen.limits.LimitsWarning` when it acted).
+        ``summary["limits"]``, a :class:`~workbench.codegen.limits.LimitsWarning` when it acted);
+        ``plant_robot`` (a :class:`workbench.Robot`, name or URDF path): the true plant is that
+        robot (same kinematic tree, its own inertias and drive terms) while the controller keeps
+        the design's model, on either plant (``plant="mujoco"``).
 
     Returns
     -------
@@ -301,11 +312,14 @@ def _comparison(runs):
               help="A robot profile: its rate, limits and gravity handling (workbench.codegen.targets) [limits.target].")
 @click.option("--plant", "plant_kind", type=click.Choice(["model", "mujoco"]), default=None,
               help="The plant of a sampled-data run: the workbench's model or MuJoCo's physics [plant.kind; options in [mujoco]].")
+@click.option("--plant-robot", "plant_robot", default=None,
+              help="The true plant's robot (a name or URDF of the same kinematic tree), while the controller keeps the "
+                   "design's model [plant.robot].")
 @click.option("--no-figures", "no_figures", is_flag=True,
               help="Write the data only (trajectory.csv, samples.csv, summary.json): no PNG figures, matplotlib not imported.")
 def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, plant_solver,
                      encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, limits_text, target, plant_kind,
-                     no_figures):
+                     plant_robot, no_figures):
     """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
     generated C; write trajectory.csv, summary.json, figures (data first; --no-figures: the data only).
 
@@ -322,6 +336,8 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
         sampled["limits"] = limits
     if plant_kind is not None:
         sampled["plant"] = {"kind": plant_kind}
+    if plant_robot is not None and design_file is None:
+        sampled.setdefault("plant", {})["robot"] = plant_robot
     if list_only:
         for nm in scn.list_scenarios():
             try:
@@ -372,7 +388,7 @@ def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures):
             warnings.simplefilter("always", SampledDataWarning)
             warnings.simplefilter("always", LimitsWarning)
             if design_file:
-                res = simulate(design, out, progress=progress, figures=not no_figures, **sampled)
+                res = simulate(design, out, progress=progress, figures=not no_figures, plant_robot=plant_robot, **sampled)
             else:
                 res = run_scenario(scenario, out=out, progress=progress, figures=not no_figures, **sampled)
     for w in caught:
