@@ -68,19 +68,16 @@ class Design:
         The plant of a sampled-data run: the workbench's own model (default) or MuJoCo's
         physics (:mod:`workbench.sim.mujoco_plant`), with the options ``mujoco`` (a dict).
     mujoco : dict, optional
-<<<<<<< HEAD
     limits : dict, optional
         The safety layer of the design's ``controller_step`` (:mod:`workbench.codegen.limits`:
         ``torque``, ``torque_rate``, ``ramp``, ``nan_guard``, ``gravity``, ``target``): used by
         :meth:`discretize`, ``workbench codegen`` and sampled-data runs unless they are given
         their own. A scenario's ``[limits]`` table.
-=======
     plant_robot : workbench.Robot, str or path, optional
         The true plant's robot, if not ``robot``: another robot of the same kinematic tree (same
         joint names, types and order), with its own inertias and drive terms
         (:func:`workbench.model.trees.plant_robot_of`), on either plant. ``robot`` stays the
         model the controller and observer know.
->>>>>>> drive
     name, title : str
     """
 
@@ -107,11 +104,8 @@ class Design:
     actuator: dict | None = None
     plant: str | None = None
     mujoco: dict | None = None
-<<<<<<< HEAD
     limits: dict | None = None
-=======
     plant_robot: object = None
->>>>>>> drive
 
     def __post_init__(self):
         from ..model.robots import Robot, load_robot
@@ -466,11 +460,7 @@ def design_from_scenario(sc):
         params={}, grid_step=sc.get("grid_step"), solver=dict(sc.get("solver", {})), name=name,
         title=sc.get("title", ""), source=sc.get("path"),
         sampling=sc.get("sampling"), sensor=sc.get("sensor"), actuator=sc.get("actuator"),
-<<<<<<< HEAD
-        plant=kind, mujoco=sc.get("mujoco"), limits=sc.get("limits"),
-=======
-        plant=kind, mujoco=sc.get("mujoco"), plant_robot=plant_robot,
->>>>>>> drive
+        plant=kind, mujoco=sc.get("mujoco"), limits=sc.get("limits"), plant_robot=plant_robot,
     )
     # every wrong key, size and value of the file in one message
     cl = d.closed_loop()

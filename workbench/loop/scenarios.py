@@ -70,11 +70,7 @@ SCENARIO_DIR = _study_scenarios()
 COMPONENT_TABLES = ("controller", "observer", "reference", "disturbance")
 TOP_KEYS = {"title", "description", "extends", "robot", "horizon", "grid_step", "compare"}
 TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver", "sampling", "sensor", "actuator", "mujoco",
-<<<<<<< HEAD
-                                   "limits"}
-=======
-                                   "drive"}
->>>>>>> drive
+                                   "limits", "drive"}
 SOLVER_KEYS = {"abstol", "reltol", "max_num_steps"}
 PLANT_KEYS = {"theta", "payload", "kind", "robot", "drive"}
 
