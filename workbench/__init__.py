@@ -81,6 +81,13 @@ def log(res, path):
     return _log(res, path)
 
 
+def export_fmu(design, out, rate=None, method=None, **kwargs):
+    """FMI 2.0 FMUs of a design's controller and plant; see :func:`workbench.fmu.export.export_fmu`."""
+    from .fmu.export import export_fmu as _export
+
+    return _export(design, out, rate, method, **kwargs)
+
+
 #: Names resolved on first use (:func:`__getattr__`): ``{name: module}``.
 _LAZY_MODULES = {"sweep": "workbench.sim.sweep", "worst_case": "workbench.sim.worst_case",
                  "ident": "workbench.ident"}
@@ -105,6 +112,6 @@ __all__ = [
     "WorkbenchError", "Robot", "load_robot", "known_robots", "register_robot", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
     "controllers", "observers", "references", "disturbances", "DiscreteController", "mujoco_check",
-    "excitation", "identify", "log",
+    "excitation", "identify", "log", "export_fmu",
 ]
 __version__ = "0.1.0"

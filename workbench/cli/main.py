@@ -30,6 +30,7 @@ COMMANDS = {
     "sweep": "workbench.sim.sweep:sweep_command",
     "excite": "workbench.ident.excite:excite_command",
     "identify": "workbench.ident.identify:identify_command",
+    "fmu": "workbench.fmu.command:fmu_command",
 }
 
 

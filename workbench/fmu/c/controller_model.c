@@ -10,7 +10,7 @@
  * t_k. fmi2DoStep(t_k, m * period) runs m periods with the inputs held: each evaluates the step at the
  * current sample time and state and sets z to z_next. After a step, until an input or a parameter is set
  * again, the outputs hold the values of the last period evaluated (the torque the zero-order hold applied
- * over it); any other step size is refused. No allocation here: the work arrays are made at instantiation.
+ * over it); any other step size is refused (fmi2Error, logged; the instance is unchanged and may go on). No allocation here: the work arrays are made at instantiation.
  */
 #include <math.h>
 #include <string.h>
@@ -94,6 +94,7 @@ fmi2Status model_do_step(Instance* c, double t, double h) {
     if (n < 1 || fabs(q - (double) n) > 1e-9 * (double) n) {
         glue_log(c, fmi2Error, "fmi2DoStep: the communication step %.17g s is not a whole number of periods "
                  "(the controller runs at a fixed period of %.17g s)", h, period);
+        c->refused = 1;
         return fmi2Error;
     }
     for (j = 0; j < n; ++j) {

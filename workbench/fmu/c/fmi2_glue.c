@@ -339,7 +339,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     fmi2Status st;
     (void) noSetPrior;
     if (!allowed(c, "fmi2DoStep", MODE_STEP)) return fmi2Error;
-    if (!(h > 0.0)) {
+    if (!(h > 0.0)) { /* refused: nothing changes */
         glue_log(c, fmi2Error, "fmi2DoStep: the communication step size must be > 0, got %g", h);
         return fmi2Error;
     }
@@ -347,9 +347,10 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
         glue_log(c, fmi2Error, "fmi2DoStep: the communication point %.17g is not the FMU's time %.17g", t, c->time);
         return fmi2Error;
     }
+    c->refused = 0;
     st = model_do_step(c, c->time, h);
     if (st == fmi2OK || st == fmi2Warning) c->time = t + h;
-    else if (st == fmi2Error || st == fmi2Fatal) c->mode = MODE_ERROR;
+    else if ((st == fmi2Error && !c->refused) || st == fmi2Fatal) c->mode = MODE_ERROR; /* a refusal changes nothing */
     return st;
 }
 

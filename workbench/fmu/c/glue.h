@@ -28,6 +28,7 @@ typedef struct Instance {
     double time;       /* the current communication point */
     double* r;         /* every Real variable, by value reference (N_REALS) */
     void* model;       /* the model's work memory, allocated at instantiation */
+    int refused;       /* set by model_do_step when it refused a step before changing anything */
 } Instance;
 
 /* log through the importer's logger (category "logStatusError" for errors, "logAll" otherwise) */
@@ -40,6 +41,6 @@ void model_reset(Instance* c);                         /* after r[] = START[] */
 int model_exit_initialization(Instance* c);            /* 0 on success */
 void model_changed(Instance* c, fmi2ValueReference vr); /* an input or a parameter was set */
 int model_refresh(Instance* c);                        /* before outputs are read; 0 on success */
-fmi2Status model_do_step(Instance* c, double t, double h);
+fmi2Status model_do_step(Instance* c, double t, double h); /* a refusal: fmi2Error with c->refused = 1 */
 
 #endif
