@@ -65,6 +65,7 @@ BENCHMARKS = {
     "identify": bench_file("bench_identify.py"),
     "cli": bench_file("bench_cli.py"),
     "step_method": bench_file("bench_step_method.py"),
+    "fmu": bench_file("bench_fmu.py"),
 }
 
 
