@@ -203,8 +203,9 @@ def _umax(design, cl, p, nv):
     return np.where(u > 0, u, np.inf)
 
 
-def plant_sources(design, dt):
-    """:class:`FmuSources` of the plant FMU of ``design`` (module docstring)."""
+def plant_sources(design, dt, *, robot_gravity=False):
+    """:class:`FmuSources` of the plant FMU of ``design`` (module docstring); ``robot_gravity``: the
+    robot adds its model's gravity ``g(q)`` to the command (the safety layer's ``gravity = "robot"``)."""
     from ..sim.sampled_loop import DRIVER
     from ..sim.sampled_parts import MAX_STEPS_PER_INTERVAL, STEP0, plant_loop
 
@@ -246,20 +247,30 @@ def plant_sources(design, dt):
                          " * (workbench/sim/sampled_loop.py, DRIVER: the same C text). */\n#ifndef WB_DOPRI5_H\n"
                          f"#define WB_DOPRI5_H\n{DRIVER[:cut]}#endif\n")
     files["model.c"] = _c_text("plant_model.c")
-    defines = {"NX": pl.nx, "NQ": nq, "NV": nv, "VR_TAU": vr["tau"], "VR_Q": vr["q"], "VR_QD": vr["qd"],
+    c_files = ["fmi2_glue.c", "model.c", f"{fn}.c"]
+    includes = [f'#include "{fn}.h"']
+    gdef = {"ROBOT_GRAVITY": int(bool(robot_gravity))}
+    if robot_gravity:
+        q = ca.SX.sym("q", nq)
+        gname = f"{ident}_gravity"
+        files.update(_generate(ca.Function("g", [q], [robot.symbolic().g(q)], ["q"], ["g"]), gname))
+        c_files.append(f"{gname}.c")
+        includes.append(f'#include "{gname}.h"')
+        gdef.update({"GRAV_FN": gname, "GRAV_WORK": f"{gname}_work"})
+    defines = {**gdef, "NX": pl.nx, "NQ": nq, "NV": nv, "VR_TAU": vr["tau"], "VR_Q": vr["q"], "VR_QD": vr["qd"],
                "VR_Q0": vr["q0"], "VR_QD0": vr["qd0"], "VR_X": vr["x"], "VR_H": vr["h"], "NP_PLANT": pl.np,
                "TAU_OFF": tau_off, "HAS_UMAX": int(umax is not None), "N_BREAKS": len(breaks),
                "RTOL": repr(float(solver["reltol"])), "ATOL": repr(float(solver["abstol"])),
                "MAX_STEPS": f"{MAX_STEPS_PER_INTERVAL}L", "STEP0": repr(float(STEP0)),
                "wb_plant_rhs": fn, "wb_plant_rhs_work": f"{fn}_work"}
     big = lambda v: "1e308" if not math.isfinite(v) else repr(float(v))  # noqa: E731
-    extra = "\n".join([f'#include "{fn}.h"', "/* the plant's parameters (the held torque at TAU_OFF), saturation, breaks */",
+    extra = "\n".join([*includes, "/* the plant's parameters (the held torque at TAU_OFF), saturation, breaks */",
                        c_array("double", "P_PLANT", P), c_array("double", "UMAX", [] if umax is None else umax, fmt=big),
                        c_array("double", "BREAKS", breaks)])
     description = (f"design {design.name}: the true plant (model error, disturbance), Dormand-Prince 5(4) to reltol "
-                   f"{solver['reltol']:g}, abstol {solver['abstol']:g}; tau held over a step")
-    return _finish(t, ident, f"{design.name} plant", description, defines, extra, files,
-                   ["fmi2_glue.c", "model.c", f"{fn}.c"], dt=dt, stop=design.horizon, tol=float(solver["reltol"]),
+                   f"{solver['reltol']:g}, abstol {solver['abstol']:g}; tau held over a step"
+                   + ("; the robot adds its model's gravity g(q) at each step's start" if robot_gravity else ""))
+    return _finish(t, ident, f"{design.name} plant", description, defines, extra, files, c_files, dt=dt, stop=design.horizon, tol=float(solver["reltol"]),
                    variable_step=True)
 
 
@@ -290,14 +301,17 @@ def build_fmu(src, path, *, cc=None):
     return Path(path)
 
 
-def fmu_rate(design, rate=None):
-    """The rate (Hz) of the FMUs: ``rate``, else the design's ``[sampling]`` rate (or ``1/dt``)."""
+def fmu_rate(design, rate=None, fallback=None):
+    """The rate (Hz) of the FMUs: ``rate``, else the design's ``[sampling]`` rate (or ``1/dt``), else
+    ``fallback`` (a robot profile's rate)."""
     if rate is None:
         s = design.sampling or {}
         if s.get("rate") is not None:
             rate = s["rate"]
         elif s.get("dt") is not None:
             rate = 1.0 / float(s["dt"])
+        elif fallback is not None:
+            rate = fallback
         else:
             raise WorkbenchError(f"design {design.name}: no rate: give --rate HZ (rate=) or a [sampling] rate in the design")
     try:
@@ -320,6 +334,18 @@ def _discretize(design, method, substeps, limits, target):
     return design.discretize(method, substeps=substeps, **extra)
 
 
+def _target_rate(dc):
+    """The rate of the step's robot profile (the safety layer's ``target``), or ``None``."""
+    lim = getattr(dc, "limits", None)
+    if not isinstance(lim, dict) or not lim.get("target"):
+        return None
+    try:
+        from ..codegen.limits import target_rate
+    except ImportError:
+        return None
+    return target_rate(lim)
+
+
 def export_fmu(design, out, rate=None, method=None, *, substeps=None, limits=None, target=None):
     """Write ``<design>_controller.fmu`` and ``<design>_plant.fmu`` (FMI 2.0 Co-Simulation) into ``out``.
 
@@ -329,7 +355,8 @@ def export_fmu(design, out, rate=None, method=None, *, substeps=None, limits=Non
     out : str or pathlib.Path
         The output folder (:mod:`workbench.io.output`'s rules).
     rate : float, optional
-        Hz; default the design's ``[sampling]`` rate (an error when it has none).
+        Hz; default the design's ``[sampling]`` rate, else its robot profile's (``target``); an
+        error when there is none.
     method : {"euler", "rk4", "zoh"}, optional
         The step method; default the design's ``[sampling]`` method, else ``"euler"``.
     substeps : int, optional
@@ -352,13 +379,16 @@ def export_fmu(design, out, rate=None, method=None, *, substeps=None, limits=Non
     from ..io.output import check_output_dir, output_dir
 
     s = design.sampling or {}
-    dt = 1.0 / fmu_rate(design, rate)
+    if rate is not None:
+        fmu_rate(design, rate)  # a bad rate is refused before the work
     method = method or s.get("method") or DEFAULT_METHOD
     substeps = int(substeps if substeps is not None else s.get("substeps", 1))
     check_output_dir(out)
     dc = _discretize(design, method, substeps, limits, target)
+    dt = 1.0 / fmu_rate(design, rate, _target_rate(dc))
     ctrl = controller_sources(design, dc, dt)
-    plant = plant_sources(design, dt)
+    lim = getattr(dc, "limits", None)  # the safety layer's normalized limits, where discretize has them
+    plant = plant_sources(design, dt, robot_gravity=isinstance(lim, dict) and lim.get("gravity") == "robot")
     name = _identifier(design.name)
     with output_dir(out, command="workbench fmu") as tmp:
         paths = {"controller": build_fmu(ctrl, Path(tmp) / f"{name}_controller.fmu"),

@@ -4,7 +4,9 @@
  * (workbench.sim.sampled_parts.plant_loop: the true plant with the held torque a parameter), generated
  * into plant_rhs.c; the integrator is that loop's Dormand-Prince 5(4) with error control (dopri5.h, the
  * same C text), to the design's tolerances RTOL/ATOL. fmi2DoStep(t, h) integrates from t to t + h with the
- * input tau held (clamped to the design's saturation when it has one), stopping exactly at the design's
+ * input tau held (plus, for a design whose limits say gravity = "robot", the robot's own gravity
+ * compensation g(q) at the step's start, as the workbench's sampled runs add it at the reading; then
+ * clamped to the design's saturation when it has one), stopping exactly at the design's
  * breaks inside the step; the step size carries over between calls. The state x (q, then qd) is a hidden
  * block of r[], started at the fixed parameters q0, qd0 (the design's initial state by default) when the
  * initialization ends; the outputs q and qd are copied from it after each step (they depend on no input).
@@ -20,6 +22,10 @@
 typedef struct {
     wb_work W;
     double *k, *xs, *x5, *P;
+#if ROBOT_GRAVITY
+    wb_work G;
+    double g[NV];
+#endif
 } Work;
 
 int model_instantiate(Instance* c) {
@@ -35,6 +41,13 @@ int model_instantiate(Instance* c) {
     m->xs = (double*) c->cb->allocateMemory(NX, sizeof(double));
     m->x5 = (double*) c->cb->allocateMemory(NX, sizeof(double));
     m->P = (double*) c->cb->allocateMemory(NP_PLANT + 1, sizeof(double));
+#if ROBOT_GRAVITY
+    GRAV_WORK(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (sz_arg > 16 || sz_res > 16) return 1;
+    m->G.iw = (casadi_int*) c->cb->allocateMemory((size_t) sz_iw + 1, sizeof(casadi_int));
+    m->G.w = (casadi_real*) c->cb->allocateMemory((size_t) sz_w + 1, sizeof(casadi_real));
+    if (!m->G.iw || !m->G.w) return 1;
+#endif
     return !m->W.iw || !m->W.w || !m->k || !m->xs || !m->x5 || !m->P;
 }
 
@@ -47,6 +60,10 @@ void model_free(Instance* c) {
     if (m->xs) c->cb->freeMemory(m->xs);
     if (m->x5) c->cb->freeMemory(m->x5);
     if (m->P) c->cb->freeMemory(m->P);
+#if ROBOT_GRAVITY
+    if (m->G.iw) c->cb->freeMemory(m->G.iw);
+    if (m->G.w) c->cb->freeMemory(m->G.w);
+#endif
     c->cb->freeMemory(m);
     c->model = NULL;
 }
@@ -89,8 +106,20 @@ fmi2Status model_do_step(Instance* c, double t, double h) {
     long nsteps = 0, nrej = 0, nrhs = 0;
     int i, code = 0;
     memcpy(m->P, P_PLANT, sizeof(double) * (NP_PLANT > 0 ? NP_PLANT : 1));
+#if ROBOT_GRAVITY
+    /* the robot compensates gravity itself: its model's g at the configuration of this step's start */
+    m->G.arg[0] = x;
+    m->G.res[0] = m->g;
+    if (GRAV_FN(m->G.arg, m->G.res, m->G.iw, m->G.w, 0)) {
+        glue_log(c, fmi2Error, "fmi2DoStep: the robot's gravity compensation failed at t = %g", t);
+        return fmi2Error;
+    }
+#endif
     for (i = 0; i < NV; ++i) {
         double a = c->r[VR_TAU + i];
+#if ROBOT_GRAVITY
+        a += m->g[i];
+#endif
         if (HAS_UMAX) a = a > UMAX[i] ? UMAX[i] : (a < -UMAX[i] ? -UMAX[i] : a);
         m->P[TAU_OFF + i] = a;
     }
