@@ -9,6 +9,7 @@ binds at the start.
 from __future__ import annotations
 
 import shutil
+import warnings
 import zipfile
 
 import casadi as ca
@@ -229,7 +230,7 @@ def test_a_status_output_is_exposed(design, tmp_path):
     assert validate_fmu(str(path)) == []
     s = _slave(path)
     s.fmu.setReal(s.refs("y"), [0.3, -0.4])
-    assert s.fmu.getReal([s.vr["status[1]"]]) == pytest.approx([0.25], abs=1e-15)
+    assert s.fmu.getReal([s.vr["status"]]) == pytest.approx([0.25], abs=1e-15)
     s.close()
 
 
@@ -271,3 +272,33 @@ def test_cli_writes_into_its_folder_by_the_output_rules(tmp_path):
     assert {v.name: v for v in md.modelVariables}["period"].start in ("0.004", 0.004)
     res = _cli("--design", src, "--out", out)  # a rebuild replaces the workbench's own files
     assert res.exit_code == 0, res.output
+
+
+def _has_safety_layer():
+    import inspect
+
+    from workbench.codegen.discrete import discretize
+
+    return "limits" in inspect.signature(discretize).parameters
+
+
+@pytest.mark.skipif(not _has_safety_layer(), reason="the safety layer (discretize(limits=...)) is not in this build")
+@pytest.mark.parametrize("gravity", ["model", "robot"])
+def test_limits_reach_the_fmus(tmp_path, gravity):
+    """With limits the step has a status output; the FMU exposes it as ``status``, the previous torque is
+    in z, and the closed loop of the two FMUs (the plant adding the robot's gravity when gravity = "robot")
+    is the sampled run with the same limits."""
+    lim = {"torque": 15.0, "torque_rate": 2000.0, "ramp": 0.02, "gravity": gravity}
+    d = _design().with_changes(disturbance=None, uncertainty=None, saturation=None, name="pd_lim")
+    paths = wb.export_fmu(d, tmp_path / "o", rate=RATE, limits=lim)
+    from fmpy.validation import validate_fmu
+
+    assert [validate_fmu(str(p)) for p in paths.values()] == [[], []]
+    v = {x.name: x for x in fmpy.read_model_description(str(paths["controller"])).modelVariables}
+    assert v["status"].causality == "output" and "z.safety.tau_prev[1]" in v
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", wb.LimitsWarning)  # the limits act: what is compared
+        s = wb.simulate(d, sampling={"rate": RATE, "method": "euler", "delay": 0}, limits=lim).samples
+    r = _cosim().closed_loop_fmpy(paths["controller"], paths["plant"], d, RATE, s["t"].size)
+    assert np.max(np.abs(r["q"] - s["y"])) < 1e-6
+    assert np.max(np.abs(r["tau"])) <= 15.0 + 1e-12

@@ -153,9 +153,13 @@ def controller_sources(design, dc, dt):
         oi = fun.index_out(name)
         n = int(fun.sparsity_out(oi).nnz())
         deps = _dependencies(fun, oi, names_in)
-        what = {"tau": "commanded torque", "status": "the safety layer's status"}.get(name, f"step output {name}")
-        vr[name] = t.block(name, n, "output", "discrete", None, initial="calculated", description=what,
-                           depends=deps if n else ())
+        what = {"tau": "commanded torque", "status": "the safety layer's status bits"}.get(name, f"step output {name}")
+        if n == 1 and name != "tau":  # a scalar output (status): no index
+            vr[name] = t.scalar(name, "output", "discrete", None, initial="calculated", description=what,
+                                depends=deps[0])
+        else:
+            vr[name] = t.block(name, n, "output", "discrete", None, initial="calculated", description=what,
+                               depends=deps if n else ())
     k = 0
     for name, size in dc.p_layout:
         v0 = t.block(name, size, "parameter", "tunable", dc.p0[k:k + size], description="controller_step parameter")

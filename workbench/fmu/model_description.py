@@ -67,9 +67,10 @@ class VariableTable:
                                                depends[0], str) else tuple(depends)))
         return vr0
 
-    def scalar(self, name, causality, variability, start=None, *, initial=None, description="", unit=None):
+    def scalar(self, name, causality, variability, start=None, *, initial=None, description="", unit=None, depends=()):
         vr = self.n_declared
-        self.variables.append(Variable(name, vr, causality, variability, start, initial, description, unit))
+        self.variables.append(Variable(name, vr, causality, variability, start, initial, description, unit,
+                                       tuple(depends)))
         return vr
 
     def hide(self, name, size, starts=None):
