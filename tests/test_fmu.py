@@ -302,3 +302,27 @@ def test_limits_reach_the_fmus(tmp_path, gravity):
     r = _cosim().closed_loop_fmpy(paths["controller"], paths["plant"], d, RATE, s["t"].size)
     assert np.max(np.abs(r["q"] - s["y"])) < 1e-6
     assert np.max(np.abs(r["tau"])) <= 15.0 + 1e-12
+
+
+def _has_drive_terms():
+    import inspect
+
+    return "drive" in inspect.signature(wb.load_robot).parameters
+
+
+@pytest.mark.skipif(not _has_drive_terms(), reason="drive terms (load_robot(drive=...)) are not in this build")
+def test_drive_terms_reach_the_plant_fmu(tmp_path):
+    """Armature, viscous and Coulomb friction of the robot are in the plant FMU (its right-hand side is
+    the sampled loop's): the two-FMU loop is the sampled run, and differs from the run without them."""
+    r = wb.load_robot("double_pendulum", drive={"armature": 0.01, "viscous": 0.2, "coulomb": 0.1})
+    pd = wb.Controller("pd", lambda c: c.p["Kp"] * c.e + c.p["Kd"] * c.ed,
+                       params={"Kp": wb.Param(2.0, lo=0, size="n"), "Kd": wb.Param(0.3, lo=0, size="n")})
+    d = wb.Design(r, pd, reference=wb.references.sinusoid(amplitude=0.6, omega=4.0), horizon=0.3, q0=[0.2, -0.3],
+                  name="dp")
+    paths = wb.export_fmu(d, tmp_path / "o", rate=1000.0)
+    s = wb.simulate(d, sampling={"rate": 1000.0, "method": "euler", "delay": 0}).samples
+    run = _cosim().closed_loop_fmpy(paths["controller"], paths["plant"], d, 1000.0, s["t"].size)
+    assert np.max(np.abs(run["q"] - s["y"])) < 1e-6
+    bare = wb.simulate(d.with_changes(robot=wb.load_robot("double_pendulum")),
+                       sampling={"rate": 1000.0, "method": "euler", "delay": 0}).samples
+    assert np.max(np.abs(bare["y"] - s["y"])) > 1e-2  # the drive terms matter here
