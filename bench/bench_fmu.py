@@ -83,6 +83,88 @@ def _bare_step(slave, dc, ident):
     return call, keep
 
 
+#: The C-level harness: the FMU's library by dlopen, fmi2DoStep of one period against the bare step
+#: compiled into the harness from the FMU's own sources (inputs: the FMU's start values, as model.c
+#: points the step's arguments into its value array), thread CPU time, median over the repeats.
+HARNESS = r"""
+#define _POSIX_C_SOURCE 200112L
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include "fmi2Functions.h"
+#include "config.h"
+
+static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c, fmi2String m, ...) {
+    (void) e; (void) n; (void) s; (void) c; (void) m;
+}
+static double now(void) {
+    struct timespec ts; clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts); return ts.tv_sec * 1e9 + ts.tv_nsec;
+}
+static int cmp(const void* a, const void* b) { double x = *(const double*) a, y = *(const double*) b; return (x > y) - (x < y); }
+
+int main(int argc, char** argv) {
+    long n = atol(argv[2]), reps = atol(argv[3]), i, r;
+    void* lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    double *ds = malloc(sizeof(double) * reps), *bs = malloc(sizeof(double) * reps), t0, t = 0.0, period = START[VR_PERIOD];
+    double rr[N_REALS];
+    const casadi_real* arg[STEP_SZ_ARG + 1];
+    casadi_real* res[STEP_SZ_RES + 1];
+    casadi_int sz_arg, sz_res, sz_iw, sz_w;
+    casadi_int* iw; casadi_real* w;
+    fmi2InstantiateTYPE* inst; fmi2SetupExperimentTYPE* setup; fmi2EnterInitializationModeTYPE* enter;
+    fmi2ExitInitializationModeTYPE* leave; fmi2DoStepTYPE* step;
+    fmi2Component c;
+    if (!lib) { fprintf(stderr, "%s\n", dlerror()); return 1; }
+    inst = (fmi2InstantiateTYPE*) dlsym(lib, "fmi2Instantiate");
+    setup = (fmi2SetupExperimentTYPE*) dlsym(lib, "fmi2SetupExperiment");
+    enter = (fmi2EnterInitializationModeTYPE*) dlsym(lib, "fmi2EnterInitializationMode");
+    leave = (fmi2ExitInitializationModeTYPE*) dlsym(lib, "fmi2ExitInitializationMode");
+    step = (fmi2DoStepTYPE*) dlsym(lib, "fmi2DoStep");
+    c = inst("bench", fmi2CoSimulation, MODEL_GUID, "", &cb, fmi2False, fmi2False);
+    if (!c || setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) || enter(c) || leave(c)) return 1;
+    STEP_WORK(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    iw = malloc(sizeof(casadi_int) * (sz_iw + 1)); w = malloc(sizeof(casadi_real) * (sz_w + 1));
+    memcpy(rr, START, sizeof rr);
+    for (i = 0; i < STEP_N_IN; ++i) arg[i] = rr + STEP_IN_VR[i];
+    for (i = 0; i < STEP_N_OUT; ++i) res[i] = rr + STEP_OUT_VR[i];
+    for (r = 0; r < reps; ++r) {
+        t0 = now();
+        for (i = 0; i < n; ++i) { if (step(c, t, period, fmi2True)) return 1; t += period; }
+        ds[r] = (now() - t0) / n;
+        t0 = now();
+        for (i = 0; i < n; ++i) if (STEP_FN(arg, res, iw, w, 0)) return 1;
+        bs[r] = (now() - t0) / n;
+    }
+    qsort(ds, reps, sizeof(double), cmp); qsort(bs, reps, sizeof(double), cmp);
+    printf("{\"fmi2DoStep_ns\": %.1f, \"bare_step_ns\": %.1f}\n", ds[reps / 2], bs[reps / 2]);
+    return 0;
+}
+"""
+
+
+def _c_level(unzipdir, ident, calls=20000, repeats=15):
+    """The harness (:data:`HARNESS`) on an extracted controller FMU: ``{"fmi2DoStep_ns", "bare_step_ns"}``."""
+    import shutil
+    import subprocess
+
+    from workbench.fmu.export import C_FLAGS
+
+    cc = shutil.which("gcc") or shutil.which("cc")
+    src = Path(unzipdir, "sources")
+    with tempfile.TemporaryDirectory() as tmp:
+        Path(tmp, "harness.c").write_text(HARNESS)
+        exe = Path(tmp, "harness")
+        flags = [f for f in C_FLAGS if f not in ("-shared", "-fPIC", "-fvisibility=hidden")]
+        subprocess.run([cc, *flags, "-I", str(src), str(Path(tmp, "harness.c")), str(src / f"{ident}_step.c"),
+                        "-o", str(exe), "-ldl", "-lm"], check=True, capture_output=True, text=True)
+        lib = Path(unzipdir, "binaries", "linux64", f"{ident}.so")
+        out = subprocess.run([str(exe), str(lib), str(calls), str(repeats)], check=True, capture_output=True, text=True)
+    return json.loads(out.stdout)
+
+
 def _per_call_ns(fn, n):
     """ns per call by the thread's CPU time (the cost of the call without the time slices other
     processes get on the shared cores) and by the wall clock."""
@@ -121,6 +203,7 @@ def run(out_dir):
             c.fmu.doStep(clock["t"], dt)
             clock["t"] += dt
 
+        c_level = _c_level(c.unzipdir, ident)
         bare, keep = _bare_step(c, dc, ident)
         sides = {"bare_step": bare, "fmi2DoStep": do_step, "period": period}
         for fn in sides.values():
@@ -174,6 +257,8 @@ def run(out_dir):
         "overhead_ratio_dostep_wall": wmed["fmi2DoStep"] / wmed["bare_step"],
         "overhead_ratio_dostep": med["fmi2DoStep"] / med["bare_step"],
         "overhead_ratio_period": med["period"] / med["bare_step"],
+        "c_level_ns": c_level,
+        "c_level_overhead_ratio_dostep": c_level["fmi2DoStep_ns"] / c_level["bare_step_ns"],
         "loop_s": lmed,
         "loop_s_runs": loops,
         "ratio_fmpy": lmed["fmpy_two_fmus"] / lmed["compiled_sampled_loop"],
@@ -189,7 +274,8 @@ def run(out_dir):
                   "and getReal. The compiled sampled loop is one C call for the whole run; the two-FMU loops make about "
                   "six importer calls per sample from Python (libcosim: one execution step per sample from Python)."),
     }
-    print(json.dumps({k: result[k] for k in ("call_ns", "overhead_ratio_dostep", "overhead_ratio_period", "ratio_fmpy",
+    print(json.dumps({k: result[k] for k in ("call_ns", "overhead_ratio_dostep", "overhead_ratio_period", "c_level_ns",
+                                             "c_level_overhead_ratio_dostep", "ratio_fmpy",
                                              "ratio_libcosim")}), flush=True)
     (out_dir / "fmu.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
