@@ -89,8 +89,12 @@ def test_files_and_validation(fmus):
     deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
     assert deps["tau[1]"] == ["qr[1]", "qrd[1]"], deps
     mp = fmpy.read_model_description(str(fmus["plant"]))
-    deps = {u.variable.name: u.dependencies for u in mp.outputs}
-    assert set(deps) == {"q[1]", "q[2]", "qd[1]", "qd[2]"} and all(d == [] for d in deps.values()), deps
+    assert mp.modelExchange is not None and md.modelExchange is None  # the plant has both interfaces
+    # no feedthrough: each output depends on no input (in Model Exchange it is a state, depending on itself)
+    deps = {u.variable.name: [x.name for x in u.dependencies] for u in mp.outputs}
+    assert deps == {n: [n] for n in ("q[1]", "q[2]", "qd[1]", "qd[2]")}, deps
+    assert [d.variable.name for d in mp.derivatives] == ["der(q[1])", "der(q[2])", "der(qd[1])", "der(qd[2])"]
+    assert [x.name for x in mp.derivatives[0].dependencies] == ["qd[1]"]
 
 
 def test_own_master_equals_the_sampled_run(design, fmus, sampled):
@@ -124,10 +128,29 @@ def test_simulate_fmu_drives_each_fmu(design, fmus, sampled):
     assert np.max(np.abs(tau[1:] - s["tau_c"][:-1])) < 1e-9
     tin = np.array([(t, a, b) for t, (a, b) in zip(s["t"], s["tau"])], dtype=[("time", float), ("tau[1]", float),
                                                                             ("tau[2]", float)])
-    res = fmpy.simulate_fmu(str(fmus["plant"]), stop_time=(K - 1) * DT, output_interval=DT, input=tin,
-                            output=["q[1]", "q[2]"])
+    res = fmpy.simulate_fmu(str(fmus["plant"]), fmi_type="CoSimulation", stop_time=(K - 1) * DT, output_interval=DT,
+                            input=tin, output=["q[1]", "q[2]"])
     q = np.column_stack([res["q[1]"], res["q[2]"]])
     assert np.max(np.abs(q - s["y"])) < 1e-6, np.max(np.abs(q - s["y"]))
+
+
+def test_plant_model_exchange_in_fmpy(fmus, sampled):
+    """The plant's Model Exchange interface, integrated by FMPy's CVode (the input torque a step signal,
+    the disturbance's break a time event): its q at the samples is the sampled run's."""
+    s = sampled[0]
+    K = s["t"].size
+    rows = []
+    for k, t in enumerate(s["t"]):
+        if k:
+            rows.append((t, *s["tau"][k - 1]))  # a step of the held torque at t_k: an input event
+        rows.append((t, *s["tau"][k]))
+    tin = np.array(rows, dtype=[("time", float), ("tau[1]", float), ("tau[2]", float)])
+    res = fmpy.simulate_fmu(str(fmus["plant"]), fmi_type="ModelExchange", stop_time=(K - 1) * DT, output_interval=DT,
+                            input=tin, output=["q[1]", "q[2]"], relative_tolerance=1e-10)
+    q = np.column_stack([res["q[1]"], res["q[2]"]])
+    at = [np.flatnonzero(np.abs(res["time"] - t) < 1e-12)[-1] for t in s["t"]]  # after the event at t_k
+    err = np.max(np.abs(q[at] - s["y"]))
+    assert err < 1e-6, err
 
 
 def test_libcosim_is_the_sampled_run_with_one_sample_delay(design, fmus, sampled):

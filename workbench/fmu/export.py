@@ -22,8 +22,10 @@ direct feedthrough (Mealy); see ``c/controller_model.c``.
 compiled sampled loop integrates) with that loop's Dormand-Prince 5(4) C code, to the design's
 tolerances. Input ``tau[i]`` (clamped to the design's saturation, or the ``[actuator]`` table's
 ``u_max``), outputs ``q[i], qd[i]``, fixed parameters ``q0[i], qd0[i]`` (the start; the design's
-initial state). The sensor model (quantization, noise) and the actuator's rate limit are the
-importer's: they are not in the FMUs.
+initial state). The plant also has a Model Exchange interface: its states are ``q, qd``
+(``der(q[i])``, ``der(qd[i])`` declared), the design's breaks are time events; not with the safety
+layer's ``gravity = "robot"`` (the robot's compensation is sampled). The sensor model
+(quantization, noise) and the actuator's rate limit are the importer's: they are not in the FMUs.
 """
 from __future__ import annotations
 
@@ -98,12 +100,12 @@ def _common_files():
 
 
 def _finish(table, identifier, model_name, description, defines, extra, files, c_files, *, dt, stop, tol,
-            variable_step):
+            variable_step, model_exchange):
     """The GUID over everything generated, then ``config.h``, ``modelDescription.xml`` and ``buildDescription.xml``."""
     def xml_of(guid):
         return model_description_xml(table, model_name=model_name, model_identifier=identifier, guid=guid,
                                       description=description, step_size=dt, stop_time=stop, source_files=c_files,
-                                      tolerance=tol, variable_step=variable_step)
+                                      tolerance=tol, variable_step=variable_step, model_exchange=model_exchange)
 
     guid = guid_of(xml_of("{}"), extra, *(files[k] for k in sorted(files)), repr(sorted(defines.items())))
     files = dict(files)
@@ -183,7 +185,7 @@ def controller_sources(design, dc, dt):
     files = _common_files()
     files.update(_generate(fun, step))
     files["model.c"] = _c_text("controller_model.c")
-    defines = {"STEP_FN": step, "STEP_WORK": f"{step}_work", "STEP_N_IN": fun.n_in(), "STEP_N_OUT": fun.n_out(),
+    defines = {"HAS_ME": 0, "STEP_FN": step, "STEP_WORK": f"{step}_work", "STEP_N_IN": fun.n_in(), "STEP_N_OUT": fun.n_out(),
                "STEP_SZ_ARG": int(fun.sz_arg()), "STEP_SZ_RES": int(fun.sz_res()), "NZ": dc.nz, "VR_Z": vr["z"],
                "VR_ZNEXT": vr["z_next"], "VR_PERIOD": vr["dt"], "VR_TIME": vr["t"], "VR_K": hid["k"],
                "VR_FRESH": hid["fresh"], "VR_HOLD": hid["hold"]}
@@ -193,7 +195,8 @@ def controller_sources(design, dc, dt):
     description = (f"design {design.name}: controller_step ({method}) at {1 / dt:g} Hz; Mealy, direct feedthrough: "
                    "outputs from z_k and the inputs at t_k; doStep over whole periods only")
     return _finish(t, ident, f"{design.name} controller", description, defines, extra, files,
-                   ["fmi2_glue.c", "model.c", f"{step}.c"], dt=dt, stop=design.horizon, tol=None, variable_step=False)
+                   ["fmi2_glue.c", "model.c", f"{step}.c"], dt=dt, stop=design.horizon, tol=None, variable_step=False,
+                   model_exchange=False)
 
 
 def _umax(design, cl, p, nv):
@@ -234,15 +237,35 @@ def plant_sources(design, dt, *, robot_gravity=False):
     ident = f"{_identifier(design.name)}_plant"
     t = VariableTable()
     vr = {"tau": t.block("tau", nv, "input", "continuous", np.zeros(nv), description="applied torque")}
-    vr["q"] = t.block("q", nq, "output", "continuous", None, initial="calculated", description="configuration")
-    vr["qd"] = t.block("qd", nv, "output", "continuous", None, initial="calculated", description="velocity")
+    me = not robot_gravity  # the robot's gravity compensation is sampled: no Model Exchange then
+    # outputs with no input among their dependencies (no feedthrough); in Model Exchange each is a state
+    own = (lambda name, n: [[f"{name}[{i + 1}]"] for i in range(n)]) if me else (lambda name, n: ())
+    vr["q"] = t.block("q", nq, "output", "continuous", None, initial="calculated", description="configuration",
+                      depends=own("q", nq))
+    vr["qd"] = t.block("qd", nv, "output", "continuous", None, initial="calculated", description="velocity",
+                       depends=own("qd", nv))
     vr["q0"] = t.block("q0", nq, "parameter", "fixed", x0[:nq], description="initial configuration")
     vr["qd0"] = t.block("qd0", nv, "parameter", "fixed", x0[nq:], description="initial velocity")
-    vr["x"] = t.hide("x", nq + nv, x0)
-    vr["h"] = t.hide("h", 1)
     sym = ca.SX if pl.rhs.is_a("SXFunction") else ca.MX
     ts, xs, ps = sym.sym("t"), sym.sym("x", pl.nx), sym.sym("p", pl.np)
-    rhs = ca.Function("wb_plant_rhs", [ts, xs, ps], [pl.rhs(ts, xs, ps)], ["t", "x", "p"], ["xdot"])
+    xdot = pl.rhs(ts, xs, ps)
+    rhs = ca.Function("wb_plant_rhs", [ts, xs, ps], [xdot], ["t", "x", "p"], ["xdot"])
+    if me:  # Model Exchange: the states are q, qd; their derivatives der(q[i]), der(qd[i])
+        states = [f"q[{i + 1}]" for i in range(nq)] + [f"qd[{i + 1}]" for i in range(nv)]
+        taus = [f"tau[{i + 1}]" for i in range(nv)]
+        sp = ca.jacobian(xdot, ca.vertcat(xs, ps[tau_off:tau_off + nv])).sparsity()
+        rows, cols = sp.get_triplet()
+        dep = [[] for _ in range(pl.nx)]
+        for r_, c_ in zip(rows, cols):
+            dep[r_].append(c_)
+        order = {n: t.index(n) for n in states + taus}
+        for i, name in enumerate(states):
+            d = sorted({(states + taus)[c_] for c_ in dep[i]}, key=order.get)
+            v0 = t.scalar(f"der({name})", "local", "continuous", None, initial="calculated", depends=d,
+                          derivative_of=name, description="the state's derivative")
+            vr.setdefault("der", v0)
+    vr["x"] = t.hide("x", nq + nv, x0)
+    vr["h"] = t.hide("h", 1)
     fn = f"{ident}_rhs"
     files = _common_files()
     files.update(_generate(rhs, fn))
@@ -253,7 +276,9 @@ def plant_sources(design, dt, *, robot_gravity=False):
     files["model.c"] = _c_text("plant_model.c")
     c_files = ["fmi2_glue.c", "model.c", f"{fn}.c"]
     includes = [f'#include "{fn}.h"']
-    gdef = {"ROBOT_GRAVITY": int(bool(robot_gravity))}
+    gdef = {"ROBOT_GRAVITY": int(bool(robot_gravity)), "HAS_ME": int(me)}
+    if me:
+        gdef.update({"N_STATES": pl.nx, "VR_STATES": vr["q"], "VR_DER": vr["der"]})
     if robot_gravity:
         q = ca.SX.sym("q", nq)
         gname = f"{ident}_gravity"
@@ -274,8 +299,8 @@ def plant_sources(design, dt, *, robot_gravity=False):
     description = (f"design {design.name}: the true plant (model error, disturbance), Dormand-Prince 5(4) to reltol "
                    f"{solver['reltol']:g}, abstol {solver['abstol']:g}; tau held over a step"
                    + ("; the robot adds its model's gravity g(q) at each step's start" if robot_gravity else ""))
-    return _finish(t, ident, f"{design.name} plant", description, defines, extra, files, c_files, dt=dt, stop=design.horizon, tol=float(solver["reltol"]),
-                   variable_step=True)
+    return _finish(t, ident, f"{design.name} plant", description, defines, extra, files, c_files, dt=dt,
+                   stop=design.horizon, tol=float(solver["reltol"]), variable_step=True, model_exchange=me)
 
 
 def build_fmu(src, path, *, cc=None):

@@ -35,8 +35,11 @@ class Variable:
     initial: str | None = None
     description: str = ""
     unit: str | None = None
-    #: For an output: the names of the inputs it depends on directly (``ModelStructure``).
+    #: For an output: the names of the inputs it depends on directly (``ModelStructure``); for a
+    #: derivative (Model Exchange), the states and inputs it depends on.
     depends: tuple = ()
+    #: For a derivative: the name of its state.
+    derivative: str | None = None
 
 
 @dataclass
@@ -55,7 +58,7 @@ class VariableTable:
         return self.n_declared + sum(n for _, n, _ in self.hidden)
 
     def block(self, name, size, causality, variability, starts=None, *, initial=None, description="", unit=None,
-              depends=()):
+              depends=(), derivative_of=None):
         """Declare ``name[1..size]`` (structured names); return the value reference of the first."""
         if self.hidden:
             raise ValueError("internal: declared variables come before the hidden slots")
@@ -64,13 +67,15 @@ class VariableTable:
             start = None if starts is None else float(starts[i])
             self.variables.append(Variable(f"{name}[{i + 1}]", vr0 + i, causality, variability, start, initial,
                                            description, unit, tuple(depends[i]) if depends and not isinstance(
-                                               depends[0], str) else tuple(depends)))
+                                               depends[0], str) else tuple(depends),
+                                           None if derivative_of is None else f"{derivative_of}[{i + 1}]"))
         return vr0
 
-    def scalar(self, name, causality, variability, start=None, *, initial=None, description="", unit=None, depends=()):
+    def scalar(self, name, causality, variability, start=None, *, initial=None, description="", unit=None, depends=(),
+               derivative_of=None):
         vr = self.n_declared
         self.variables.append(Variable(name, vr, causality, variability, start, initial, description, unit,
-                                       tuple(depends)))
+                                       tuple(depends), derivative_of))
         return vr
 
     def hide(self, name, size, starts=None):
@@ -114,21 +119,26 @@ def guid_of(*texts):
 
 
 def model_description_xml(table, *, model_name, model_identifier, guid, description, step_size, stop_time,
-                          source_files, tolerance=None, variable_step=True, generation_tool="workbench"):
-    """``modelDescription.xml`` (FMI 2.0, Co-Simulation) of the table."""
+                          source_files, tolerance=None, variable_step=True, model_exchange=False,
+                          generation_tool="workbench"):
+    """``modelDescription.xml`` (FMI 2.0: Co-Simulation, and Model Exchange with ``model_exchange``) of the table."""
     units = sorted({v.unit for v in table.variables if v.unit})
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              f'<fmiModelDescription fmiVersion="2.0" modelName={quoteattr(model_name)} guid="{guid}"',
              f'  description={quoteattr(description)} generationTool={quoteattr(generation_tool)}',
-             '  variableNamingConvention="structured" numberOfEventIndicators="0">',
-             f'  <CoSimulation modelIdentifier="{model_identifier}" canHandleVariableCommunicationStepSize='
+             '  variableNamingConvention="structured" numberOfEventIndicators="0">']
+    files = [f'      <File name="{f}"/>' for f in source_files]
+    if model_exchange:
+        lines += [f'  <ModelExchange modelIdentifier="{model_identifier}" completedIntegratorStepNotNeeded="true"',
+                  '    canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"',
+                  '    canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="false">',
+                  '    <SourceFiles>', *files, '    </SourceFiles>', '  </ModelExchange>']
+    lines += [f'  <CoSimulation modelIdentifier="{model_identifier}" canHandleVariableCommunicationStepSize='
              + ('"true"' if variable_step else '"false"'),
              '    canInterpolateInputs="false" maxOutputDerivativeOrder="0" canGetAndSetFMUstate="true"',
              '    canSerializeFMUstate="true" providesDirectionalDerivative="false"'
              ' canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="false">',
-             '    <SourceFiles>']
-    lines += [f'      <File name="{f}"/>' for f in source_files]
-    lines += ['    </SourceFiles>', '  </CoSimulation>']
+             '    <SourceFiles>', *files, '    </SourceFiles>', '  </CoSimulation>']
     if units:
         lines.append('  <UnitDefinitions>')
         lines += [f'    <Unit name={quoteattr(u)}/>' for u in units]
@@ -146,6 +156,8 @@ def model_description_xml(table, *, model_name, model_identifier, guid, descript
         if v.initial:
             attrs += f' initial="{v.initial}"'
         real = ""
+        if v.derivative:
+            real += f' derivative="{table.index(v.derivative)}"'
         if v.unit:
             real += f' unit={quoteattr(v.unit)}'
         if v.start is not None:
@@ -163,7 +175,15 @@ def model_description_xml(table, *, model_name, model_identifier, guid, descript
             dep = " ".join(str(table.index(n)) for n in v.depends)
             lines.append(f'      <Unknown index="{i}" dependencies="{dep}"/>')
         lines.append('    </Outputs>')
-        init = [(i, v) for i, v in outs if v.initial in (None, "calculated", "approx")]
+    ders = [(i + 1, v) for i, v in enumerate(table.variables) if v.derivative]
+    if ders:
+        lines.append('    <Derivatives>')
+        for i, v in ders:
+            dep = " ".join(str(table.index(n)) for n in v.depends)
+            lines.append(f'      <Unknown index="{i}" dependencies="{dep}"/>')
+        lines.append('    </Derivatives>')
+    if outs or ders:
+        init = sorted([(i, v) for i, v in outs + ders if v.initial in (None, "calculated", "approx")], key=lambda iv: iv[0])
         if init:
             lines.append('    <InitialUnknowns>')
             for i, v in init:  # no dependencies attribute: depends on any input and parameter

@@ -83,6 +83,7 @@ void model_changed(Instance* c, fmi2ValueReference vr) {
 }
 
 int model_refresh(Instance* c) {
+    if (c->mode == MODE_INIT) c->r[VR_TIME] = c->start_time; /* outputs read in initialization: the first sample */
     if (c->r[VR_FRESH] == 0.0 && c->r[VR_HOLD] == 0.0) return evaluate(c);
     return 0;
 }

@@ -1,7 +1,8 @@
 /* fmi2_glue.c -- the generic FMI 2.0 Co-Simulation interface of the workbench's FMUs (see glue.h).
  *
- * Every fmi2 function of the standard is exported; the Model Exchange ones and the input/output
- * derivatives refuse with fmi2Error (the FMUs declare Co-Simulation only). Memory is allocated in
+ * Every fmi2 function of the standard is exported; the Model Exchange ones work for a model with
+ * HAS_ME (its continuous states and time events, config.h) and refuse with fmi2Error otherwise; the
+ * input/output derivatives and directional derivatives refuse. Memory is allocated in
  * fmi2Instantiate (and fmi2GetFMUstate) through the importer's allocateMemory, never in a step.
  */
 #include <stdarg.h>
@@ -76,8 +77,9 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     n = strlen(name ? name : "") + 1;
     c->name = (char*) cb->allocateMemory(n, 1);
     if (c->name) memcpy(c->name, name ? name : "", n);
-    if (type != fmi2CoSimulation) {
-        glue_log(c, fmi2Error, "fmi2Instantiate: %s has a Co-Simulation interface only", MODEL_IDENTIFIER_STR);
+    if (type != fmi2CoSimulation && !(HAS_ME && type == fmi2ModelExchange)) {
+        glue_log(c, fmi2Error, "fmi2Instantiate: %s has no %s interface", MODEL_IDENTIFIER_STR,
+                 type == fmi2ModelExchange ? "Model Exchange" : "such");
         wb_release(c, c->name); cb->freeMemory(c);
         return NULL;
     }
@@ -297,7 +299,68 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     return fmi2Error;
 }
 
-/* ---- Model Exchange: not provided ------------------------------------------------------------ */
+/* ---- Model Exchange (HAS_ME: the model's continuous states and time events) ------------------- */
+#define ME_MODES (MODE_STEP | MODE_INIT)
+#if HAS_ME
+fmi2Status fmi2EnterEventMode(fmi2Component c) { return allowed((Instance*) c, "fmi2EnterEventMode", ME_MODES) ? fmi2OK : fmi2Error; }
+fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo* e) {
+    Instance* c = (Instance*) comp;
+    double next;
+    if (!allowed(c, "fmi2NewDiscreteStates", ME_MODES)) return fmi2Error;
+    next = model_next_event(c);
+    e->newDiscreteStatesNeeded = fmi2False;
+    e->terminateSimulation = fmi2False;
+    e->nominalsOfContinuousStatesChanged = fmi2False;
+    e->valuesOfContinuousStatesChanged = fmi2False;
+    e->nextEventTimeDefined = next >= 0.0 ? fmi2True : fmi2False;
+    e->nextEventTime = next >= 0.0 ? next : 0.0;
+    return fmi2OK;
+}
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    return allowed((Instance*) c, "fmi2EnterContinuousTimeMode", ME_MODES) ? fmi2OK : fmi2Error;
+}
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean a, fmi2Boolean* enter, fmi2Boolean* stop) {
+    (void) a;
+    if (!allowed((Instance*) c, "fmi2CompletedIntegratorStep", ME_MODES)) return fmi2Error;
+    *enter = fmi2False;
+    *stop = fmi2False;
+    return fmi2OK;
+}
+fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real t) {
+    Instance* c = (Instance*) comp;
+    if (!allowed(c, "fmi2SetTime", ME_MODES | MODE_INSTANTIATED)) return fmi2Error;
+    c->time = t;
+    return fmi2OK;
+}
+fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_t n) {
+    Instance* c = (Instance*) comp;
+    if (!allowed(c, "fmi2SetContinuousStates", ME_MODES)) return fmi2Error;
+    if (n != N_STATES) { glue_log(c, fmi2Error, "fmi2SetContinuousStates: %u states, not %d", (unsigned) n, N_STATES); return fmi2Error; }
+    memcpy(c->r + VR_STATES, x, sizeof(double) * n);
+    model_states_changed(c);
+    return fmi2OK;
+}
+fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real d[], size_t n) {
+    Instance* c = (Instance*) comp;
+    if (!allowed(c, "fmi2GetDerivatives", ME_MODES)) return fmi2Error;
+    if (n != N_STATES) { glue_log(c, fmi2Error, "fmi2GetDerivatives: %u states, not %d", (unsigned) n, N_STATES); return fmi2Error; }
+    if (model_derivatives(c, d)) { glue_log(c, fmi2Error, "fmi2GetDerivatives: the right-hand side failed at t = %g", c->time); return fmi2Error; }
+    return fmi2OK;
+}
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real e[], size_t n) { (void) e; return none((Instance*) c, "fmi2GetEventIndicators", n); }
+fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t n) {
+    Instance* c = (Instance*) comp;
+    if (!c || n != N_STATES) return fmi2Error;
+    memcpy(x, c->r + VR_STATES, sizeof(double) * n);
+    return fmi2OK;
+}
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x[], size_t n) {
+    size_t i;
+    if (!comp || n != N_STATES) return fmi2Error;
+    for (i = 0; i < n; ++i) x[i] = 1.0;
+    return fmi2OK;
+}
+#else
 static fmi2Status no_me(fmi2Component c, const char* f) {
     glue_log((Instance*) c, fmi2Error, "%s: this FMU has no Model Exchange interface", f);
     return fmi2Error;
@@ -316,6 +379,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n) { (v
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
     (void) x; (void) n; return no_me(c, "fmi2GetNominalsOfContinuousStates");
 }
+#endif
 
 /* ---- Co-Simulation ---------------------------------------------------------------------------- */
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,

@@ -42,5 +42,11 @@ int model_exit_initialization(Instance* c);            /* 0 on success */
 void model_changed(Instance* c, fmi2ValueReference vr); /* an input or a parameter was set */
 int model_refresh(Instance* c);                        /* before outputs are read; 0 on success */
 fmi2Status model_do_step(Instance* c, double t, double h); /* a refusal: fmi2Error with c->refused = 1 */
+#if HAS_ME
+/* Model Exchange (a model with HAS_ME 1 in config.h): N_STATES continuous states at r[VR_STATES] */
+int model_derivatives(Instance* c, double* dx);        /* at c->time, r[]; 0 on success */
+void model_states_changed(Instance* c);                /* after fmi2SetContinuousStates */
+double model_next_event(Instance* c);                  /* the next time event after c->time, or -1 */
+#endif
 
 #endif

@@ -89,7 +89,45 @@ int model_exit_initialization(Instance* c) {
 
 void model_changed(Instance* c, fmi2ValueReference vr) { (void) c; (void) vr; }
 
+#if HAS_ME
+int model_derivatives(Instance* c, double* dx);
+/* the derivative variables der(q[i]), der(qd[i]) at the current time and state */
+int model_refresh(Instance* c) { return model_derivatives(c, c->r + VR_DER); }
+#else
 int model_refresh(Instance* c) { (void) c; return 0; }
+#endif
+
+#if HAS_ME
+/* Model Exchange: the states are x; tau held by the importer, clamped as in a step */
+static void held_parameters(Instance* c) {
+    Work* m = (Work*) c->model;
+    int i;
+    memcpy(m->P, P_PLANT, sizeof(double) * (NP_PLANT > 0 ? NP_PLANT : 1));
+    for (i = 0; i < NV; ++i) {
+        double a = c->r[VR_TAU + i];
+        if (HAS_UMAX) a = a > UMAX[i] ? UMAX[i] : (a < -UMAX[i] ? -UMAX[i] : a);
+        m->P[TAU_OFF + i] = a;
+    }
+}
+
+int model_derivatives(Instance* c, double* dx) {
+    Work* m = (Work*) c->model;
+    held_parameters(c);
+    return wb_rhs(&m->W, c->time, c->r + VR_X, m->P, dx);
+}
+
+/* the importer set the states (r[VR_STATES] = q, qd): the hidden state follows */
+void model_states_changed(Instance* c) {
+    memcpy(c->r + VR_X, c->r + VR_STATES, sizeof(double) * N_STATES);
+}
+
+double model_next_event(Instance* c) {
+    int i;
+    for (i = 0; i < N_BREAKS; ++i)
+        if (BREAKS[i] > c->time + 1e-14 * (fabs(BREAKS[i]) + 1.0)) return BREAKS[i];
+    return -1.0;
+}
+#endif
 
 static const char* failure(int code) {
     switch (code) {
