@@ -89,7 +89,7 @@ def test_files_and_validation(fmus):
     deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
     assert deps["tau[1]"] == ["qr[1]", "qrd[1]"], deps
     mp = fmpy.read_model_description(str(fmus["plant"]))
-    assert mp.modelExchange is not None and md.modelExchange is None  # the plant has both interfaces
+    assert mp.modelExchange is not None and md.modelExchange is not None  # both have both interfaces
     # no feedthrough: each output depends on no input (in Model Exchange it is a state, depending on itself)
     deps = {u.variable.name: [x.name for x in u.dependencies] for u in mp.outputs}
     assert deps == {n: [n] for n in ("q[1]", "q[2]", "qd[1]", "qd[2]")}, deps
@@ -132,6 +132,25 @@ def test_simulate_fmu_drives_each_fmu(design, fmus, sampled):
                             input=tin, output=["q[1]", "q[2]"])
     q = np.column_stack([res["q[1]"], res["q[2]"]])
     assert np.max(np.abs(q - s["y"])) < 1e-6, np.max(np.abs(q - s["y"]))
+
+
+def test_controller_model_exchange_in_fmpy(design, fmus, sampled):
+    """The controller's Model Exchange interface: a time event at every sample, where the step runs on
+    the inputs of t_k; FMPy's ME loop driven by the sampled run's readings gives its torques exactly."""
+    s = sampled[0]
+    K = s["t"].size
+    R = _cosim().reference_samples(design, s["t"])
+    names = ["y[1]", "y[2]", "yd[1]", "yd[2]"] + [f"{n}[{i + 1}]" for n in ("qr", "qrd", "qrdd") for i in range(2)]
+    data = np.column_stack([s["y"], s["yd"], R])
+    inp = np.array([(t, *row) for t, row in zip(s["t"], data)], dtype=[("time", float)] + [(n, float) for n in names])
+    res = fmpy.simulate_fmu(str(fmus["controller"]), fmi_type="ModelExchange", stop_time=(K - 1) * DT,
+                            output_interval=DT, input=inp, output=["tau[1]", "tau[2]"])
+    tau = np.column_stack([res["tau[1]"], res["tau[2]"]])
+    at = [np.flatnonzero(np.abs(res["time"] - t) < 1e-12)[-1] for t in s["t"]]  # after the event at t_k
+    err = np.max(np.abs(tau[at] - s["tau_c"]))
+    assert err < 1e-9, err
+    mid = [np.flatnonzero(np.abs(res["time"] - t) < 1e-12)[0] for t in s["t"][1:]]  # before the event: held
+    assert np.max(np.abs(tau[mid] - s["tau_c"][:-1])) < 1e-9
 
 
 def test_plant_model_exchange_in_fmpy(fmus, sampled):

@@ -1,7 +1,8 @@
 r"""FMI 2.0 Co-Simulation FMUs of a design's controller and plant (``workbench fmu``).
 
 :func:`export_fmu` writes ``<design>_controller.fmu`` and ``<design>_plant.fmu`` into a folder
-(:func:`workbench.io.output.output_dir`'s rules: a user's file is never overwritten). Each holds
+(:func:`workbench.io.output.output_dir`'s rules: a user's file is never overwritten), FMI 2.0 with
+a Co-Simulation and a Model Exchange interface. Each holds
 ``modelDescription.xml``, a ``binaries/linux64`` shared library built here with the C compiler, and
 its complete C sources (``sources/``, with ``buildDescription.xml``: FMPy and other importers
 rebuild it elsewhere). The layout is the Modelica Association's Reference-FMUs': the model in one
@@ -15,7 +16,8 @@ by CasADi as ``<id>_step.c``. Its inputs ``y[i], yd[i], qr[i], qrd[i], qrdd[i]``
 outputs are the step's outputs but ``z_next`` (``tau[i]``; ``status`` when the step has one), every
 entry of the step's ``p_layout`` is a tunable parameter (``controller.Kp[1]``, ...), ``period`` a
 fixed parameter and ``z`` discrete locals named by the ``z_layout`` (``z.qhat[1]``, ...). Timing:
-direct feedthrough (Mealy); see ``c/controller_model.c``.
+direct feedthrough (Mealy); see ``c/controller_model.c``. Its Model Exchange interface has a time
+event at every sample, where the step runs on the inputs then set; ``tau`` is held between events.
 
 **The plant FMU** integrates the right-hand side of :func:`workbench.sim.sampled_parts.plant_loop`
 (the design's true plant with model error and disturbance, the torque a parameter: the function the
@@ -185,7 +187,7 @@ def controller_sources(design, dc, dt):
     files = _common_files()
     files.update(_generate(fun, step))
     files["model.c"] = _c_text("controller_model.c")
-    defines = {"HAS_ME": 0, "STEP_FN": step, "STEP_WORK": f"{step}_work", "STEP_N_IN": fun.n_in(), "STEP_N_OUT": fun.n_out(),
+    defines = {"HAS_ME": 1, "N_STATES": 0, "VR_STATES": 0, "STEP_FN": step, "STEP_WORK": f"{step}_work", "STEP_N_IN": fun.n_in(), "STEP_N_OUT": fun.n_out(),
                "STEP_SZ_ARG": int(fun.sz_arg()), "STEP_SZ_RES": int(fun.sz_res()), "NZ": dc.nz, "VR_Z": vr["z"],
                "VR_ZNEXT": vr["z_next"], "VR_PERIOD": vr["dt"], "VR_TIME": vr["t"], "VR_K": hid["k"],
                "VR_FRESH": hid["fresh"], "VR_HOLD": hid["hold"]}
@@ -196,7 +198,7 @@ def controller_sources(design, dc, dt):
                    "outputs from z_k and the inputs at t_k; doStep over whole periods only")
     return _finish(t, ident, f"{design.name} controller", description, defines, extra, files,
                    ["fmi2_glue.c", "model.c", f"{step}.c"], dt=dt, stop=design.horizon, tol=None, variable_step=False,
-                   model_exchange=False)
+                   model_exchange=True)
 
 
 def _umax(design, cl, p, nv):
@@ -368,11 +370,13 @@ def _target_rate(dc):
     lim = getattr(dc, "limits", None)
     if not isinstance(lim, dict) or not lim.get("target"):
         return None
-    try:
-        from ..codegen.limits import target_rate
+    import importlib
+
+    try:  # the safety layer's module (it comes with discretize(limits=)); without it there is no target
+        limits_module = importlib.import_module("workbench.codegen.limits")
     except ImportError:
         return None
-    return target_rate(lim)
+    return limits_module.target_rate(lim)
 
 
 def export_fmu(design, out, rate=None, method=None, *, substeps=None, limits=None, target=None):

@@ -79,7 +79,7 @@ int model_exit_initialization(Instance* c) {
 void model_changed(Instance* c, fmi2ValueReference vr) {
     (void) vr;
     c->r[VR_FRESH] = 0.0;
-    c->r[VR_HOLD] = 0.0;
+    if (c->type == fmi2CoSimulation || c->mode == MODE_INIT) c->r[VR_HOLD] = 0.0; /* ME: tau changes at events only */
 }
 
 int model_refresh(Instance* c) {
@@ -112,3 +112,27 @@ fmi2Status model_do_step(Instance* c, double t, double h) {
     c->r[VR_HOLD] = 1.0; /* the outputs hold the last period's values until an input is set */
     return fmi2OK;
 }
+
+#if HAS_ME
+/* Model Exchange: no continuous states; a time event at every sample t_k = start + k * period. At the
+ * event (fmi2NewDiscreteStates with the inputs of t_k set) the step is evaluated: tau = the torque of
+ * t_k, held until the next event, and z becomes z_next. */
+int model_derivatives(Instance* c, double* dx) { (void) c; (void) dx; return 0; }
+
+void model_states_changed(Instance* c) { (void) c; }
+
+double model_next_event(Instance* c) { return c->r[VR_TIME]; }
+
+int model_event(Instance* c) {
+    double period = c->r[VR_PERIOD], k;
+    if (c->time < c->r[VR_TIME] - 1e-9 * (period + fabs(c->r[VR_TIME]))) return 0; /* not at a sample */
+    if (evaluate(c)) return 1;
+    if (NZ > 0) memcpy(c->r + VR_Z, c->r + VR_ZNEXT, sizeof(double) * (NZ > 0 ? NZ : 1));
+    k = c->r[VR_K] + 1.0;
+    c->r[VR_K] = k;
+    c->r[VR_TIME] = c->start_time + k * period;
+    c->r[VR_FRESH] = 0.0;
+    c->r[VR_HOLD] = 1.0;
+    return 0;
+}
+#endif

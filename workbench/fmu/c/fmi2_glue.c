@@ -1,7 +1,8 @@
 /* fmi2_glue.c -- the generic FMI 2.0 Co-Simulation interface of the workbench's FMUs (see glue.h).
  *
  * Every fmi2 function of the standard is exported; the Model Exchange ones work for a model with
- * HAS_ME (its continuous states and time events, config.h) and refuse with fmi2Error otherwise; the
+ * HAS_ME (its continuous states and time events, config.h: model.c's model_derivatives,
+ * model_event, model_next_event) and refuse with fmi2Error otherwise; the
  * input/output derivatives and directional derivatives refuse. Memory is allocated in
  * fmi2Instantiate (and fmi2GetFMUstate) through the importer's allocateMemory, never in a step.
  */
@@ -73,6 +74,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     c = (Instance*) cb->allocateMemory(1, sizeof(Instance));
     if (!c) return NULL;
     c->cb = cb;
+    c->type = type;
     c->logging = logging ? 1 : 0;
     n = strlen(name ? name : "") + 1;
     c->name = (char*) cb->allocateMemory(n, 1);
@@ -307,6 +309,10 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo* e) {
     Instance* c = (Instance*) comp;
     double next;
     if (!allowed(c, "fmi2NewDiscreteStates", ME_MODES)) return fmi2Error;
+    if (model_event(c)) {
+        glue_log(c, fmi2Error, "fmi2NewDiscreteStates: the model's update failed at t = %g", c->time);
+        return fmi2Error;
+    }
     next = model_next_event(c);
     e->newDiscreteStatesNeeded = fmi2False;
     e->terminateSimulation = fmi2False;
@@ -403,6 +409,10 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     fmi2Status st;
     (void) noSetPrior;
     if (!allowed(c, "fmi2DoStep", MODE_STEP)) return fmi2Error;
+    if (c->type != fmi2CoSimulation) {
+        glue_log(c, fmi2Error, "fmi2DoStep: this instance is Model Exchange");
+        return fmi2Error;
+    }
     if (!(h > 0.0)) { /* refused: nothing changes */
         glue_log(c, fmi2Error, "fmi2DoStep: the communication step size must be > 0, got %g", h);
         return fmi2Error;

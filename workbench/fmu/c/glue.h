@@ -29,6 +29,7 @@ typedef struct Instance {
     double* r;         /* every Real variable, by value reference (N_REALS) */
     void* model;       /* the model's work memory, allocated at instantiation */
     int refused;       /* set by model_do_step when it refused a step before changing anything */
+    int type;          /* fmi2ModelExchange or fmi2CoSimulation */
 } Instance;
 
 /* log through the importer's logger (category "logStatusError" for errors, "logAll" otherwise) */
@@ -47,6 +48,7 @@ fmi2Status model_do_step(Instance* c, double t, double h); /* a refusal: fmi2Err
 int model_derivatives(Instance* c, double* dx);        /* at c->time, r[]; 0 on success */
 void model_states_changed(Instance* c);                /* after fmi2SetContinuousStates */
 double model_next_event(Instance* c);                  /* the next time event after c->time, or -1 */
+int model_event(Instance* c);                          /* in fmi2NewDiscreteStates: a time event's update; 0 on success */
 #endif
 
 #endif

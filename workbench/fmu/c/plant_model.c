@@ -121,6 +121,8 @@ void model_states_changed(Instance* c) {
     memcpy(c->r + VR_X, c->r + VR_STATES, sizeof(double) * N_STATES);
 }
 
+int model_event(Instance* c) { (void) c; return 0; }
+
 double model_next_event(Instance* c) {
     int i;
     for (i = 0; i < N_BREAKS; ++i)
