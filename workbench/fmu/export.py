@@ -187,8 +187,9 @@ def controller_sources(design, dc, dt):
     files = _common_files()
     files.update(_generate(fun, step))
     files["model.c"] = _c_text("controller_model.c")
-    defines = {"HAS_ME": 1, "N_STATES": 0, "VR_STATES": 0, "STEP_FN": step, "STEP_WORK": f"{step}_work", "STEP_N_IN": fun.n_in(), "STEP_N_OUT": fun.n_out(),
-               "STEP_SZ_ARG": int(fun.sz_arg()), "STEP_SZ_RES": int(fun.sz_res()), "NZ": dc.nz, "VR_Z": vr["z"],
+    defines = {"HAS_ME": 1, "N_STATES": 0, "VR_STATES": 0, "STEP_FN": step, "STEP_WORK": f"{step}_work",
+               "STEP_N_IN": fun.n_in(), "STEP_N_OUT": fun.n_out(), "STEP_SZ_ARG": int(fun.sz_arg()),
+               "STEP_SZ_RES": int(fun.sz_res()), "NZ": dc.nz, "VR_Z": vr["z"],
                "VR_ZNEXT": vr["z_next"], "VR_PERIOD": vr["dt"], "VR_TIME": vr["t"], "VR_K": hid["k"],
                "VR_FRESH": hid["fresh"], "VR_HOLD": hid["hold"]}
     extra = "\n".join([f'#include "{step}.h"', "/* where each input of the step starts in r[], and each output goes */",
