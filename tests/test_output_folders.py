@@ -45,6 +45,7 @@ def _fake_bench(out_dir):
 WRITERS = {
     "derive": (lambda d, o: ["derive", "--robot", "thesis-arm", "--no-closed-forms", "--out", o], True),
     "codegen": (lambda d, o: ["codegen", "--robot", "thesis-arm", "--out", o], True),
+    "fmu": (lambda d, o: ["fmu", "--design", d, "--out", o, "--rate", "500"], True),
     "simulate": (lambda d, o: ["simulate", "--design", d, "--out", o], True),
     "sweep": (lambda d, o: ["sweep", "--scenario", d, "--grid", "controller.Kd=6,8", "--workers", "1", "--out", o], True),
     "design": (lambda d, o: ["design", "observer", "--robot", "thesis-arm", "--method", "hgo", "--out", o], True),
