@@ -316,15 +316,6 @@ def test_cli_writes_into_its_folder_by_the_output_rules(tmp_path):
     assert res.exit_code == 0, res.output
 
 
-def _has_safety_layer():
-    import inspect
-
-    from workbench.codegen.discrete import discretize
-
-    return "limits" in inspect.signature(discretize).parameters
-
-
-@pytest.mark.skipif(not _has_safety_layer(), reason="the safety layer (discretize(limits=...)) is not in this build")
 @pytest.mark.parametrize("gravity", ["model", "robot"])
 def test_limits_reach_the_fmus(tmp_path, gravity):
     """With limits the step has a status output; the FMU exposes it as ``status``, the previous torque is
@@ -346,13 +337,6 @@ def test_limits_reach_the_fmus(tmp_path, gravity):
     assert np.max(np.abs(r["tau"])) <= 15.0 + 1e-12
 
 
-def _has_drive_terms():
-    import inspect
-
-    return "drive" in inspect.signature(wb.load_robot).parameters
-
-
-@pytest.mark.skipif(not _has_drive_terms(), reason="drive terms (load_robot(drive=...)) are not in this build")
 def test_drive_terms_reach_the_plant_fmu(tmp_path):
     """Armature, viscous and Coulomb friction of the robot are in the plant FMU (its right-hand side is
     the sampled loop's): the two-FMU loop is the sampled run, and differs from the run without them."""

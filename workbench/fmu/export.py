@@ -31,7 +31,6 @@ layer's ``gravity = "robot"`` (the robot's compensation is sampled). The sensor 
 """
 from __future__ import annotations
 
-import inspect
 import math
 import os
 import re
@@ -357,12 +356,6 @@ def fmu_rate(design, rate=None, fallback=None):
 
 def _discretize(design, method, substeps, limits, target):
     extra = {k: v for k, v in (("limits", limits), ("target", target)) if v is not None}
-    if extra:
-        params = inspect.signature(design.discretize).parameters
-        missing = [k for k in extra if k not in params]
-        if missing:
-            raise WorkbenchError(f"{missing[0]}= needs the safety layer of controller_step (discretize(..., "
-                                 f"{missing[0]}=...)), which this workbench does not have")
     return design.discretize(method, substeps=substeps, **extra)
 
 
@@ -371,13 +364,9 @@ def _target_rate(dc):
     lim = getattr(dc, "limits", None)
     if not isinstance(lim, dict) or not lim.get("target"):
         return None
-    import importlib
+    from ..codegen.limits import target_rate
 
-    try:  # the safety layer's module (it comes with discretize(limits=)); without it there is no target
-        limits_module = importlib.import_module("workbench.codegen.limits")
-    except ImportError:
-        return None
-    return limits_module.target_rate(lim)
+    return target_rate(lim)
 
 
 def export_fmu(design, out, rate=None, method=None, *, substeps=None, limits=None, target=None):

@@ -353,11 +353,11 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
     from .figure_pool import figure_pool
 
     with figure_pool(enabled=not no_figures):  # drawing processes import matplotlib while the run is simulated
-        res, out = _simulate_cli(scenario, design_file, out_dir, sampled, no_figures)
+        res, out = _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, plant_robot)
     _echo_result(res, out)
 
 
-def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures):
+def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, plant_robot=None):
     """The run of ``workbench simulate``, with its progress bar; its sampled-data warnings on stderr."""
     if design_file:
         from ..loop.designs import load_design
