@@ -18,6 +18,7 @@ The pipeline, one subpackage per step (URDF to report, or to a deployed step)::
                  worst case (`workbench simulate`, `workbench sweep`)
     ident/       identification: excitation design, identification from logs (`workbench excite`,
                  `workbench identify`)
+    viz/         offline 3D animations of runs (MeshCat's viewer embedded in one HTML file)
     report/      study and design reports, a robot's derivation, notebook displays
                  (`workbench report`, `workbench derive`)
     cli/         the command line; `workbench bench`
@@ -51,6 +52,13 @@ def simulate(design, out=None, **overrides):
     from .sim.simulation import simulate as _sim
 
     return _sim(design, out, **overrides)
+
+
+def animate(runs, path=None, **options):
+    """An offline 3D animation of one or several runs in one scene; see :func:`workbench.viz.animation.animate`."""
+    from .viz.animation import animate as _animate
+
+    return _animate(runs, path, **options)
 
 
 def mujoco_check(robot, **kwargs):
@@ -105,6 +113,6 @@ __all__ = [
     "WorkbenchError", "Robot", "load_robot", "known_robots", "register_robot", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
     "controllers", "observers", "references", "disturbances", "DiscreteController", "mujoco_check",
-    "excitation", "identify", "log",
+    "excitation", "identify", "log", "animate",
 ]
 __version__ = "0.1.0"

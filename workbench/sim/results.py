@@ -49,13 +49,25 @@ class SimulationResult:
 
         return simulation_html(self)
 
+    def animate(self, path=None, **options):
+        """An offline 3D animation of the run (a comparison: its runs in one scene), a
+        :class:`workbench.viz.animation.Animation`; written to ``path`` if given. Options: those of
+        :func:`workbench.viz.animation.animate` (``geometry``, ``ghosts``, ``fps``, ``speed``, ...).
 
-def write_result(res, folder, *, figures=True):
+        In a notebook the returned animation displays as a small player (its ``_repr_html_``; the
+        result's own display stays its summary table and figure)."""
+        from ..viz.animation import animate
+
+        return animate(self, path, **options)
+
+
+def write_result(res, folder, *, figures=True, animate=False):
     """Write a result into ``folder``: a comparison's runs each in a subfolder with the comparison's
     ``summary.json`` and ``comparison.png``, else :func:`write_run`.
 
     The data (CSV and JSON files) are written first, the figures after them; ``figures=False``
-    writes the data only (matplotlib is then not imported).
+    writes the data only (matplotlib is then not imported). ``animate=True`` also writes
+    ``animation.html`` (:meth:`SimulationResult.animate`; a comparison's runs in one scene).
     """
     folder = Path(folder)
     if res.runs:
@@ -72,6 +84,8 @@ def write_result(res, folder, *, figures=True):
                  + comparison_jobs(res.runs, folder))
     else:
         write_run(res, folder, figures=figures)
+    if animate:
+        res.animate(folder / "animation.html")
 
 
 def write_run(res, folder, *, figures=True):

@@ -165,7 +165,7 @@ def simulate_scenario(sc, *, progress=None, backend="auto"):
     return simulate_design(design_from_scenario(sc), progress=progress, backend=backend)
 
 
-def simulate(design, out=None, *, progress=None, backend="auto", figures=True, **overrides):
+def simulate(design, out=None, *, progress=None, backend="auto", figures=True, animate=False, **overrides):
     """Simulate a :class:`workbench.Design` (CVODES on the generated C right-hand side).
 
     Parameters
@@ -176,6 +176,8 @@ def simulate(design, out=None, *, progress=None, backend="auto", figures=True, *
         workbench-written folder, see :mod:`workbench.io.output`).
     figures : bool
         ``False``: write the data files only (no PNG; matplotlib is not imported).
+    animate : bool
+        Also write ``animation.html`` into ``out`` (:meth:`SimulationResult.animate`).
     **overrides
         ``horizon``, ``grid_step``, ``q0``, ``qd0``, ``initial`` (component states),
         ``solver`` and parameter blocks, e.g. ``controller={"Kp": 50.0}``; ``sampling``,
@@ -195,12 +197,12 @@ def simulate(design, out=None, *, progress=None, backend="auto", figures=True, *
     res = simulate_design(design, progress=progress, backend=backend, overrides=overrides)
     if out is not None:
         with atomic_output_dir(out, command="workbench simulate") as tmp:
-            write_result(res, tmp, figures=figures)
+            write_result(res, tmp, figures=figures, animate=animate)
         res.out = Path(out).resolve()
     return res
 
 
-def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", figures=True, **overrides):
+def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", figures=True, animate=False, **overrides):
     """Run a scenario by name or path; optionally write its outputs.
 
     Parameters
@@ -217,6 +219,9 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", figur
     figures : bool
         ``False``: write the data files only (no PNG; matplotlib is not imported). A scenario
         run by its own runner module gets ``figures=False`` only if its ``run_scenario`` takes it.
+    animate : bool
+        Also write ``animation.html`` into ``out`` (a comparison's runs in one scene); a scenario
+        run by its own runner module: only if its ``run_scenario`` takes ``animate=``.
     **overrides
         Top-level scenario keys (``horizon=2.0``) or tables (``force={"t_on": 1.0}``),
         merged into the scenario before validation.
@@ -229,6 +234,8 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", figur
     if runner is not None:
         if not figures:
             overrides["figures"] = _runner_figures(runner, name_or_path)
+        if animate:
+            overrides["animate"] = _runner_takes(runner, name_or_path, "animate", "--animate / animate=True")
         return runner.run_scenario(name_or_path, out=out, progress=progress, backend=backend, **overrides)
     if out is not None:
         check_output_dir(out)  # refuse before the work, not after
@@ -248,9 +255,18 @@ def run_scenario(name_or_path, *, out=None, progress=None, backend="auto", figur
         res = simulate_scenario(sc, progress=progress, backend=backend)
     if out is not None:
         with atomic_output_dir(out, command="workbench simulate") as tmp:
-            write_result(res, tmp, figures=figures)
+            write_result(res, tmp, figures=figures, animate=animate)
         res.out = Path(out).resolve()
     return res
+
+
+def _runner_takes(runner, name, arg, what):
+    """``True`` if a scenario's runner module's ``run_scenario`` takes ``arg``, else one clear error."""
+    import inspect
+
+    if arg not in inspect.signature(runner.run_scenario).parameters:
+        raise WorkbenchError(f"scenario {name}: its runner ({Path(runner.__file__).name}) takes no {arg}=; run it without {what}")
+    return True
 
 
 def _runner_figures(runner, name):
@@ -294,8 +310,11 @@ def _comparison(runs):
               help="The plant of a sampled-data run: the workbench's model or MuJoCo's physics [plant.kind; options in [mujoco]].")
 @click.option("--no-figures", "no_figures", is_flag=True,
               help="Write the data only (trajectory.csv, samples.csv, summary.json): no PNG figures, matplotlib not imported.")
+@click.option("--animate", "animate", is_flag=True,
+              help="Also write animation.html: the run in 3D (the URDF's meshes), offline, with play/pause and a time scrubber.")
 def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, plant_solver,
-                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, plant_kind, no_figures):
+                     encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, plant_kind, no_figures,
+                     animate=False):
     """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
     generated C; write trajectory.csv, summary.json, figures (data first; --no-figures: the data only).
 
@@ -322,11 +341,11 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
     from .figure_pool import figure_pool
 
     with figure_pool(enabled=not no_figures):  # drawing processes import matplotlib while the run is simulated
-        res, out = _simulate_cli(scenario, design_file, out_dir, sampled, no_figures)
-    _echo_result(res, out)
+        res, out = _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, animate)
+    _echo_result(res, out, animate)
 
 
-def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures):
+def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, animate=False):
     """The run of ``workbench simulate``, with its progress bar; its sampled-data warnings on stderr."""
     if design_file:
         from ..loop.designs import load_design
@@ -350,23 +369,25 @@ def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures):
 
         import warnings
 
+        from ..viz.scene import AnimationWarning
         from .sampled import SampledDataWarning
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", SampledDataWarning)
+            warnings.simplefilter("always", AnimationWarning)
             if design_file:
-                res = simulate(design, out, progress=progress, figures=not no_figures, **sampled)
+                res = simulate(design, out, progress=progress, figures=not no_figures, animate=animate, **sampled)
             else:
-                res = run_scenario(scenario, out=out, progress=progress, figures=not no_figures, **sampled)
+                res = run_scenario(scenario, out=out, progress=progress, figures=not no_figures, animate=animate, **sampled)
     for w in caught:
-        if issubclass(w.category, SampledDataWarning):
+        if issubclass(w.category, (SampledDataWarning, AnimationWarning)):
             click.echo(f"workbench: warning: {w.message}", err=True)
         else:
             warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     return res, out
 
 
-def _echo_result(res, out):
+def _echo_result(res, out, animate=False):
     """``workbench simulate``'s lines on stdout: the run's key numbers and where it was written."""
     s = res.summary
     if res.runs:
@@ -384,6 +405,9 @@ def _echo_result(res, out):
             click.echo(f"{res.name}: backend {s['backend']}, {s['solver_stats'].get('nsteps', '?')} steps, "
                        f"{s['wall_time_s']:.2f} s wall; peak |tau| = {_fmtv(s['peak_abs_tau'])} N m; "
                        f"rms tracking error = {_fmtv(s['rms_tracking_error'])} rad")
+    anim = Path(out) / "animation.html"
+    if animate and anim.is_file():
+        click.echo(f"wrote {anim} ({anim.stat().st_size / 1e6:.2f} MB)")
     click.echo(f"wrote {out}")
 
 
