@@ -479,6 +479,7 @@ def test_design_report_cli(tmp_path):
     ex = json.loads((out / "data" / "design-example.json").read_text())
     assert ex["rows"][0][1] == "holds"
     assert html.count("<img") >= 4 and str(tmp_path) not in html
+    assert html.count('class="wb-animation"') == 1  # the run in 3D (issue 33), no machine path in it
 
 
 def test_initial_scalars_broadcast():

@@ -5,7 +5,8 @@ Sections, each built from a live computation (nothing typed):
 * **model** -- the robot (joints, nq, nv, tip), the symbolic model's operation counts and the
   structural property checks with their evidence (:func:`workbench.report.derive.derive`);
 * **claims** -- the design file's ``claims()``, if it has one, through the claims engine;
-* **simulation** -- the design simulated with CVODES on the generated C (figures, summary);
+* **simulation** -- the design simulated with CVODES on the generated C (figures, summary, the run
+  in 3D: :mod:`workbench.viz`);
 * **generated code** -- the C bundle of the design: its functions, the example client built
   with ``make`` and run, its output compared with the CasADi virtual machine, and the hashes.
   The bundle is generated right after the model section and gcc compiles it in the background
@@ -16,6 +17,7 @@ waiting for gcc and running the example) and the whole command's.
 """
 from __future__ import annotations
 
+import html
 import os
 import subprocess
 import tempfile
@@ -90,6 +92,7 @@ def simulation_section(design, quick=False):
         for f in figs:
             s.blocks.append(Figure(f"{design.name}-{f.name}", f.read_bytes(), f"{design.name}: {f.stem.replace('_', ' ')}.",
                                    f"workbench simulate --design {Path(design.source).name if design.source else design.name}"))
+    s.blocks.append(animation_block(design, res))
     sm = res.summary
     rows = [["peak |tau| (N m)", _fmt(sm["peak_abs_tau"])], ["rms tracking error", _fmt(sm["rms_tracking_error"])],
             ["final tracking error", _fmt(sm["final_tracking_error"])], ["solver steps", str(sm["solver_stats"].get("nsteps"))]]
@@ -105,6 +108,26 @@ def simulation_section(design, quick=False):
     s.blocks.append(table)
     s.data["design-mujoco-run"] = data
     return s
+
+
+def animation_block(design, res):
+    """The run in 3D (:meth:`workbench.sim.results.SimulationResult.animate`: the URDF's collision meshes,
+    the reference's and the estimate's ghosts, the tool path) as an ``("html", iframe, markdown)`` block:
+    the page embedded in ``index.html`` (offline), a sentence in ``README.md``."""
+    import warnings
+
+    from ..viz.scene import AnimationWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", AnimationWarning)  # a missing mesh is said on the page and below
+        anim = res.animate(geometry="collision", fps=25)
+    cmd = f"workbench simulate --design {Path(design.source).name if design.source else design.name} --animate"
+    say = (f"The run in 3D: the plant's arm, translucent ghosts of the reference and of the observer's estimate, "
+           f"the tool's path; play, pause, scrub the time, or slow it down ({sum(anim.frames)} frames, "
+           f"{anim.size / 1e6:.1f} MB, no network).") + (" " + "; ".join(anim.problems) + "." if anim.problems else "")
+    frame = (f'<figure id="fig-{design.name}-animation">{anim.iframe(height=460)}'
+             f"<figcaption>{html.escape(say)} Produced by <code>{html.escape(cmd)}</code>.</figcaption></figure>")
+    return ("html", frame, f"*{say.replace('The run in 3D', 'The run in 3D (in index.html)')}* Produced by `{cmd}`.")
 
 
 def mujoco_block(design, cont, sampled):

@@ -238,7 +238,7 @@ def animate(runs, path=None, *, labels=None, geometry=None, ghosts=None, fps=50.
     geometry = geometry or ("visual" if path is not None else "collision")
     if not (np.isfinite(speed) and speed > 0):
         raise WorkbenchError(f"speed must be a positive number, got {speed!r}")
-    scene = {}  # robot urdf -> (robot, shapes, mesh keys)
+    scene = {}  # (urdf, robot name) -> (robot, shapes, id on the page)
     mesh_files, groups, tracks, notes, problems, frames = {}, [], [], [], [], []
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
     for i, res in enumerate(runs):
@@ -253,8 +253,8 @@ def animate(runs, path=None, *, labels=None, geometry=None, ghosts=None, fps=50.
             problems += probs
             for k, m in meshes.items():
                 mesh_files.setdefault(k, m)
-            scene[key] = (robot, shapes)
-        robot, shapes = scene[key]
+            scene[key] = (robot, shapes, f"r{len(scene)}")  # no machine path on the page
+        robot, shapes, sid = scene[key]
         q = np.asarray(res.x["q"], dtype=float)
         last, note = _diverged(res, q)
         if note:
@@ -278,7 +278,7 @@ def animate(runs, path=None, *, labels=None, geometry=None, ghosts=None, fps=50.
             lo, hi = np.minimum(lo, tool.min(axis=0)), np.maximum(hi, tool.max(axis=0))
             lo, hi = np.minimum(lo, P[:, :, :3].min(axis=(0, 1))), np.maximum(hi, P[:, :, :3].max(axis=(0, 1)))
             g = {"id": f"run{i}_{kind}", "label": label, "kind": kind, "color": c, "opacity": a, "track": i,
-                 "shapes": str(key), "poses": _b64(P), "tool": _b64(tool) if tool_path else None, "samples": None}
+                 "shapes": sid, "poses": _b64(P), "tool": _b64(tool) if tool_path else None, "samples": None}
             if kind == "plant" and samples and getattr(res, "samples", None) is not None and len(res.samples["t"]):
                 ts = np.asarray(res.samples["t"], dtype=float)
                 ts = ts[ts <= res.t[last]]
@@ -295,7 +295,7 @@ def animate(runs, path=None, *, labels=None, geometry=None, ghosts=None, fps=50.
     table = _mesh_table(mesh_files)
     for mid, m in table.items():
         keys[m.pop("key")] = mid
-    bodies = {str(k): [_body(s, keys) for s in v[1]] for k, v in scene.items()}
+    bodies = {v[2]: [_body(s, keys) for s in v[1]] for v in scene.values()}
     centre = (lo + hi) / 2 if np.all(np.isfinite(lo)) else np.zeros(3)
     radius = float(max(np.max(hi - lo) / 2, 0.2)) if np.all(np.isfinite(lo)) else 1.0
     t_end = max(float(np.frombuffer(base64.b64decode(tr["t"]), "<f8")[-1]) for tr in tracks)

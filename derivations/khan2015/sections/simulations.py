@@ -12,6 +12,21 @@ from .common import RATIO_BAND, THESIS_VALUES, thesis_ratio, thesis_values
 __all__ = ["simulations_section"]
 
 
+def _animation(res, cmd):
+    """The arm in 3D (:mod:`workbench.viz`): the point masses as spheres on rods, a comparison's two
+    runs in two colours, the reference's ghost and the tool path; embedded (offline) in index.html."""
+    import html
+
+    anim = res.animate(geometry="skeleton", fps=25)
+    say = (f"{res.name} in 3D: the thesis arm's point masses as spheres on massless rods, "
+           + ("the two observers' runs in two colours, " if res.runs else "")
+           + f"the reference as a translucent ghost, the tool's path; play, pause, scrub or slow the time "
+           f"({sum(anim.frames)} frames, {anim.size / 1e6:.1f} MB, no network).")
+    frame = (f'<figure id="fig-{res.name}-animation">{anim.iframe(height=440)}'
+             f"<figcaption>{html.escape(say)} Produced by <code>{html.escape(cmd)} --animate</code>.</figcaption></figure>")
+    return ("html", frame, f"*{say} (in index.html)* Produced by `{cmd} --animate`.")
+
+
 def simulations_section(quick=False, progress=None):
     """Every chapter 5 scenario, its thesis-style figures, and the comparison with the thesis's figures."""
     import tempfile
@@ -54,6 +69,8 @@ def simulations_section(quick=False, progress=None):
                     f.name for f in Path(tmp).glob("*.png"))
             for fn in files:
                 figs.append(Figure(f"{name}-{fn}", (Path(tmp) / fn).read_bytes(), f"{name}: {fn[:-4].replace('_', ' ')}.", cmd))
+        if name == ("ch5-chgo-case4" if quick else "ch5-compare"):
+            figs.append(_animation(res, cmd))
         obs = res.parameters.get("observer", "") if getattr(res, "parameters", None) else ""
         per_scenario.append((name, f"{name} ({obs})" if obs else name, figs))
         if "compare" in summ:
