@@ -305,3 +305,18 @@ def test_sampled_run_marks_its_sample_instants(plant):
     g = blob["groups"][0]
     assert g["samples"] and g["sampleTimes"]
     assert ("MuJoCo plant" in g["label"]) == (plant == "mujoco"), g["label"]
+
+
+def test_comparison_writes_one_animation_and_a_runner_refuses(tmp_path):
+    """A comparison scenario's animation.html holds its runs in one scene; a scenario run by its own
+    runner module, which takes no animate=, is one clear error line (exit 2) and writes nothing."""
+    from workbench.cli import cli
+
+    res = wb.run_scenario("ch5-compare", horizon=0.2, out=tmp_path / "cmp", figures=False, animate=True)
+    page = (tmp_path / "cmp" / "animation.html").read_text()
+    assert page.count('"kind":"plant"') == len(res.runs) == 2
+    r = CliRunner().invoke(cli, ["simulate", "--scenario", "ch6-sync", "--out", str(tmp_path / "s"), "--animate"])
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "takes no animate=" in lines[0], r.stderr
+    assert not (tmp_path / "s").exists()
