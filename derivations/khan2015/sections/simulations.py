@@ -24,7 +24,7 @@ def _animation(res, cmd):
            f"({sum(anim.frames)} frames, {anim.size / 1e6:.1f} MB, no network).")
     frame = (f'<figure id="fig-{res.name}-animation">{anim.iframe(height=440)}'
              f"<figcaption>{html.escape(say)} Produced by <code>{html.escape(cmd)} --animate</code>.</figcaption></figure>")
-    return ("html", frame, f"*{say} (in index.html)* Produced by `{cmd} --animate`.")
+    return ("html", frame, f"*{say[:-1]}; in index.html.* Produced by `{cmd} --animate`.")
 
 
 def simulations_section(quick=False, progress=None):
