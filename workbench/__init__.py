@@ -18,6 +18,7 @@ The pipeline, one subpackage per step (URDF to report, or to a deployed step)::
                  worst case (`workbench simulate`, `workbench sweep`)
     ident/       identification: excitation design, identification from logs (`workbench excite`,
                  `workbench identify`)
+    viz/         offline 3D animations of runs (MeshCat's viewer embedded in one HTML file)
     report/      study and design reports, a robot's derivation, notebook displays
                  (`workbench report`, `workbench derive`)
     cli/         the command line; `workbench bench`
@@ -32,6 +33,7 @@ every other module is imported from its subpackage (``workbench.sim.simulation``
 from .components import Component, Context, Controller, Disturbance, Observer, Param, Reference
 from .components import controllers, disturbances, observers, references
 from .codegen.discrete import DiscreteController
+from .codegen.limits import LimitsWarning
 from .loop.designs import Design, load_design
 from .errors import WorkbenchError
 from .model.robots import Robot, known_robots, load_robot, register_robot
@@ -51,6 +53,13 @@ def simulate(design, out=None, **overrides):
     from .sim.simulation import simulate as _sim
 
     return _sim(design, out, **overrides)
+
+
+def animate(runs, path=None, **options):
+    """An offline 3D animation of one or several runs in one scene; see :func:`workbench.viz.animation.animate`."""
+    from .viz.animation import animate as _animate
+
+    return _animate(runs, path, **options)
 
 
 def mujoco_check(robot, **kwargs):
@@ -81,6 +90,13 @@ def log(res, path):
     return _log(res, path)
 
 
+def export_fmu(design, out, rate=None, method=None, **kwargs):
+    """FMI 2.0 FMUs of a design's controller and plant; see :func:`workbench.fmu.export.export_fmu`."""
+    from .fmu.export import export_fmu as _export
+
+    return _export(design, out, rate, method, **kwargs)
+
+
 #: Names resolved on first use (:func:`__getattr__`): ``{name: module}``.
 _LAZY_MODULES = {"sweep": "workbench.sim.sweep", "worst_case": "workbench.sim.worst_case",
                  "ident": "workbench.ident"}
@@ -104,7 +120,7 @@ def __getattr__(name):
 __all__ = [
     "WorkbenchError", "Robot", "load_robot", "known_robots", "register_robot", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
-    "controllers", "observers", "references", "disturbances", "DiscreteController", "mujoco_check",
-    "excitation", "identify", "log",
+    "controllers", "observers", "references", "disturbances", "DiscreteController", "LimitsWarning", "mujoco_check",
+    "excitation", "identify", "log", "export_fmu", "animate",
 ]
 __version__ = "0.1.0"

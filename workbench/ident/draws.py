@@ -32,8 +32,9 @@ robot whose base parameters (``G x``, what is recorded) fall outside the region 
 rejected too.
 
 **Drive terms.** The draws carry the drive terms of ``x`` (armature, friction) in their records
-and files; the workbench's plant has no drive terms yet, so only the rigid part goes into the
-simulated plant (:func:`plant_offsets`; the hook marked ``DRIVE HOOK`` there).
+and files; the plant's drive terms are constants of its robot (:mod:`workbench.model.drive`),
+so a region sweep simulates the rigid part of each draw only (:func:`plant_offsets`; the hook
+marked ``DRIVE HOOK`` there).
 """
 from __future__ import annotations
 
@@ -281,10 +282,12 @@ def plant_offsets(region, robot, standard):
     minus ``robot``'s parameters, per body (the closed loop adds them to :func:`workbench.loop.plant.true_pi`)."""
     x = np.atleast_2d(np.asarray(standard, float))
     nr = 10 * robot.nv
-    pi0 = np.asarray(robot.symbolic().pi, float).ravel()
+    pi0 = np.asarray(robot.symbolic().pi, float).ravel()[:nr]  # the rigid part (drive terms follow it)
     # DRIVE HOOK: the drive terms x[:, nr:] (region.columns.terms: armature, viscous, Coulomb) are
-    # recorded with every draw (Draws.drive, draws/<i>.json) but not simulated: the plant has no
-    # drive terms yet. Once the model and plant have them (branch `drive`), return them here as
-    # their plant parameters too.
+    # recorded with every draw (Draws.drive, draws/<i>.json) but not simulated by a region sweep:
+    # the plant's drive terms (branch `drive`, now on main: workbench.model.drive) are constants of
+    # the plant's robot, not plant parameters. A draw's drive terms reach a single run through
+    # plant_robot= (draws/<i>.urdf carries damping and friction; armature by a drive table); for a
+    # sweep, make them plant parameters and return them here as well.
     out = x[:, :nr] - pi0[None, :]
     return out if np.ndim(standard) > 1 else out[0]

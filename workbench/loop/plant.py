@@ -3,7 +3,10 @@ r"""The plant's coordinates and its true dynamics.
 Joint coordinates on the configuration manifold (continuous joints stored as ``(cos, sin)``),
 and the **true plant**: ``theta`` (one entry per body) scales every body's ten inertial
 parameters, ``pi_b -> (1 + theta_b) pi_b``; ``payload`` (kg) adds a point mass at the tip
-frame's origin. A design whose ``uncertainty`` is an identified region
+frame's origin. The true plant's drive terms (:mod:`workbench.model.drive`) are those of
+the plant's robot: its armature is in ``M_true``, its friction ``tau_f`` is subtracted from the
+applied torque (Coulomb in the smooth form :math:`F_c \tanh(\dot q / v_s)`).
+A design whose ``uncertainty`` is an identified region
 (:class:`~workbench.ident.estimate.Region`) has one more plant parameter, ``dpi`` (ten per body):
 the true plant's parameters are then ``(1 + theta_b) pi_b + dpi_b`` (+ the payload's), with
 ``dpi`` of the region's identified robot by default and of a drawn robot in a sweep
@@ -11,7 +14,10 @@ the true plant's parameters are then ``(1 + theta_b) pi_b + dpi_b`` (+ the paylo
 
 .. math::
 
-    \ddot q = M_\mathrm{true}(q)^{-1} [\tau - h_\mathrm{true}(q, \dot q)]
+    \ddot q = M_\mathrm{true}(q)^{-1} [\tau - \tau_{f,\mathrm{true}}(\dot q) - h_\mathrm{true}(q, \dot q)]
+
+The plant's robot is the design's, or another robot of the same kinematic tree
+(:func:`workbench.model.trees.same_tree`, ``wb.simulate(design, plant_robot=...)``).
 """
 from __future__ import annotations
 
@@ -147,9 +153,11 @@ def difference_np(robot, q):
 
 
 def forward_dynamics(robot, q, qd, tau, pi):
-    """``qdd`` of the plant with dynamic parameters ``pi``: ABA when the model has it, else ``M \\ (tau - h)``."""
+    """``qdd`` of the plant with dynamic parameters ``pi`` and ``robot``'s drive terms: ABA of
+    ``tau - friction(qd)`` (module docstring)."""
     symi = robot.symbolic("inertial")
-    aba = getattr(symi, "aba", None)
-    if aba is not None:
-        return aba(q, qd, tau, pi)
-    return ca.solve(symi.M(q, pi), tau - symi.h(q, qd, pi))
+    drive = robot.drive
+    if drive.has_friction:
+        tau = tau - drive.friction(qd)
+    return symi.aba(q, qd, tau, pi)
+

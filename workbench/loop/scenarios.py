@@ -9,7 +9,12 @@ A scenario file (``tomllib``) has the top-level keys ``title``, ``description``,
   one, or a plain law), the other entries being its parameter values. Scalars broadcast to a
   parameter's size;
 * ``[plant]``: ``theta`` (relative error of every body of the true plant), ``payload`` (kg),
-  ``kind`` (``"model"``, the workbench's own, or ``"mujoco"``: :mod:`workbench.sim.mujoco_plant`);
+  ``kind`` (``"model"``, the workbench's own, or ``"mujoco"``: :mod:`workbench.sim.mujoco_plant`),
+  ``robot`` (the true plant's robot, another of the same kinematic tree) and ``drive`` (the true
+  plant's drive terms, a table as ``[drive]``);
+* ``[drive]`` (or ``[robot.drive]`` with ``[robot] name = ...``): the design robot's drive terms
+  (:mod:`workbench.model.drive`: ``armature``, ``viscous``, ``coulomb``, ``offset``,
+  ``coulomb_velocity``) over its URDF's;
 * ``[mujoco]``: the MuJoCo plant's options (``timestep``, ``integrator``, ``armature``, ...);
 * ``[nominal]``: ``masses`` (one per body) and ``payload`` (kg at the tip) override the nominal
   model (what the controller and observer know);
@@ -19,6 +24,9 @@ A scenario file (``tomllib``) has the top-level keys ``title``, ``description``,
 * ``[solver]``: ``abstol``, ``reltol``, ``max_num_steps`` (CVODES, BDF);
 * ``[sampling]``, ``[sensor]``, ``[actuator]``: a sampled-data run (the controller at a fixed
   rate, encoder quantization and noise, delay, actuator limits; :mod:`workbench.sim.sampled`);
+* ``[limits]``: the safety layer inside the design's ``controller_step`` (``torque``,
+  ``torque_rate``, ``ramp``, ``nan_guard``, ``gravity``, ``target``; :mod:`workbench.codegen.limits`),
+  used by ``workbench codegen`` and by sampled-data runs (a ``[limits]`` table alone makes a run sampled);
 
 or, for a comparison, ``compare = ["scenario-a", "scenario-b"]``. ``extends = "name"`` starts
 from another scenario (looked up beside the file, then in :data:`SCENARIO_DIR`) and overrides
@@ -61,9 +69,10 @@ SCENARIO_DIR = _study_scenarios()
 
 COMPONENT_TABLES = ("controller", "observer", "reference", "disturbance")
 TOP_KEYS = {"title", "description", "extends", "robot", "horizon", "grid_step", "compare"}
-TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver", "sampling", "sensor", "actuator", "mujoco"}
+TABLES = set(COMPONENT_TABLES) | {"plant", "nominal", "saturation", "initial", "solver", "sampling", "sensor", "actuator", "mujoco",
+                                   "limits", "drive"}
 SOLVER_KEYS = {"abstol", "reltol", "max_num_steps"}
-PLANT_KEYS = {"theta", "payload", "kind"}
+PLANT_KEYS = {"theta", "payload", "kind", "robot", "drive"}
 
 
 def list_scenarios(directory=None):
@@ -260,7 +269,7 @@ def validate(sc):
         errors.append(f"unknown [saturation] key(s) {', '.join(sorted(bad))} (known: u_max)")
     from ..sim.sampled_settings import table_errors
 
-    errors += table_errors({k: sc.get(k) for k in ("sampling", "sensor", "actuator") if isinstance(sc.get(k), dict)})
+    errors += table_errors({k: sc.get(k) for k in ("sampling", "sensor", "actuator", "limits") if isinstance(sc.get(k), dict)})
     from ..sim.mujoco_settings import KINDS as PLANT_KINDS, table_errors as mujoco_errors
 
     if plant.get("kind", "model") not in PLANT_KINDS:
