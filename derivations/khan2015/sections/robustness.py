@@ -25,8 +25,8 @@ is *identified*:
    its plant (``uncertainty=region``): the robust gain :math:`\hat a` it reaches is compared with
    :math:`\alpha`.
 
-About 25 s on the shared 2-core machine (identification 4 s, bounds and proofs 10 s, the closed
-loop 8 s). Not wired into the report yet: :func:`robustness_section` follows the report's section
+About 9 s on the idle 2-core machine (25 s when it was loaded): identification 4 s, bounds and
+proofs and the closed loop the rest. Not wired into the report yet: :func:`robustness_section` follows the report's section
 protocol (``report_sections.SECTION_NAMES``/``ORDER``).
 """
 from __future__ import annotations
