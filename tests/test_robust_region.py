@@ -235,3 +235,12 @@ def test_quadratic_form_by_the_s_procedure(case):
         else:
             ce = v.counterexample
             assert reg.contains(ce["point"]["beta"]) and ce["lhs"] > f * exact, (SEED, ce["lhs"], exact)
+
+
+def test_out_refuses_a_users_folder(case, tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    with pytest.raises(WorkbenchError):
+        wb.sweep(case.design, uncertainty=case.region, samples=2, seed=SEED, worst=0, out=mine)
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"], SEED

@@ -122,6 +122,10 @@ def sweep(scenario_or_design, *, samples=None, grid=None, n=None, seed=0, client
     if uncertainty is not None:
         from .sweep_region import region_plan
 
+        if out is not None:
+            from ..io.output import check_output_dir
+
+            check_output_dir(out)  # refuse a user's folder before the work, not after
         design, samples, draws = region_plan(design, uncertainty, samples, seed, distribution)
     elif out is not None:
         raise WorkbenchError("out= is for a sweep over a region (uncertainty=); use workbench sweep --out otherwise")
