@@ -27,7 +27,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SECTIONS = ["summary", "model", "audit", "stability", "codegen", "simulations", "rates", "reproduction", "synchronization",
-            "performance"]
+            "robustness", "performance"]
 COMMITTED = ROOT / "reports" / "khan2015"
 
 

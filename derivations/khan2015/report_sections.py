@@ -18,6 +18,7 @@ from .sections.model import model_section
 from .sections.performance import performance_section
 from .sections.rates import rates_section
 from .sections.reproduction import reproduction_section
+from .sections.robustness import robustness_section
 from .sections.simulations import simulations_section
 from .sections.stability import stability_section
 from .sections.synchronization import synchronization_section
@@ -36,6 +37,7 @@ __all__ = [
     "rates_section",
     "reproduction_section",
     "synchronization_section",
+    "robustness_section",
     "performance_section",
     "audit_pairs",
     "pretty_statement",
@@ -52,9 +54,9 @@ PROGRESS_SECTIONS = ("audit", "simulations")
 #: Section builders in build order (the summary is built last: it reads the audit's verdicts),
 #: and the order on the page; the report's title (the study protocol of workbench.report).
 SECTION_NAMES = ("audit", "model", "stability", "codegen", "simulations", "rates", "reproduction", "synchronization",
-                 "performance", "summary")
+                 "robustness", "performance", "summary")
 ORDER = ("summary", "model", "audit", "stability", "codegen", "simulations", "rates", "reproduction", "synchronization",
-         "performance")
+         "robustness", "performance")
 META = {
     "title": "Khan (2015), audited: derivations, verdicts, generated code and simulations",
     "subtitle": "M. A. R. Khan, Observer based robust adaptive tracking for uncertain robot manipulators with "
