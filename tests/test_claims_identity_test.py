@@ -117,11 +117,28 @@ def _eliminate(M, b):
     return ca.vertcat(*x)
 
 
-def test_sqrt_falls_back():
+def test_solve_and_inv_proven_through_their_square_roots():
+    """casadi.solve / casadi.inv on SX are a QR with sqrt: every value is c * prod r_j, evaluated exactly."""
     sym, n, d, q, qd, v = _arm("ur5")
     M = sym.M(q)
-    ok, why = identity_test(ca.solve(M, ca.mtimes(M, v)) - v, d)
-    assert ok is None and "sqrt" in why, why
+    for r in (ca.solve(M, ca.mtimes(M, v)) - v, ca.mtimes(ca.inv(M), ca.mtimes(M, v)) - v):
+        ok, c = identity_test(r, d, seed=2)
+        assert ok is True and c["data"]["bounds"]["square_roots"] >= n, c
+        assert verify_identity_test(r, d, c)
+    ok, why = identity_test(ca.solve(M, ca.mtimes(M, v)) - 1.0000001 * v, d, seed=2)
+    assert ok is False, why
+
+
+def test_sqrt_that_does_not_cancel_falls_back():
+    d = Domain("x in [1, 2]")
+    x = d.var("x", 1, 1, 2)
+    for r in (ca.sqrt(x) + x - 3, ca.sqrt(x * x + 1) - x, ca.sqrt(x) * ca.sqrt(2 * x) - ca.sqrt(2) * x):
+        ok, why = identity_test(r, d, seed=1)
+        assert ok is None and "sqrt" in why, why
+    ok, c = identity_test(ca.sqrt(x) * ca.sqrt(x) - x, d, seed=1)   # r^2 = A: exact
+    assert ok is True and verify_identity_test(ca.sqrt(x) * ca.sqrt(x) - x, d, c)
+    ok, why = identity_test(ca.sqrt(x) * ca.sqrt(x) - 2 * x, d, seed=1)
+    assert ok is False, why
 
 
 @pytest.mark.parametrize("robot", ["ur5", "panda"])

@@ -8,6 +8,7 @@ from ..errors import WorkbenchError
 from .base import Claim
 from .conclude import conclude, ipopt_constraints, relative_residual
 from .engine import evaluate, maximise
+from .exact_model import prove_on_exact_model
 from .verdict import Verdict
 from .zero import prove_zero
 
@@ -32,11 +33,15 @@ class Identity(Claim):
     def residual_expr(self):
         return self.lhs - self.rhs
 
+    def exact_sides(self, rewrite):
+        """``(lhs, rhs)`` rebuilt by ``rewrite`` (the exact model, :mod:`.exact_model`)."""
+        return rewrite(self.lhs), rewrite(self.rhs)
+
     def _evaluate(self):
         d = self.domain
         self.check_free(self.lhs, self.rhs)
         r = self.lhs - self.rhs
-        note = None
+        note, blocked = None, None
         f = self._fun(self.lhs, self.rhs)
         X = d.samples(self.samples, self.seed)
         L, R = evaluate(f, X)
@@ -55,10 +60,22 @@ class Identity(Claim):
                                        + ", ".join(c["data"]["point_box_variables"]) + " (any value, not only the nominal one)")
                 return Verdict("holds", "symbolic", ev, proven=True, certificate=c)
             note = how
+            ok, how, c = prove_on_exact_model(self, self.budget, self.seed)
+            if ok:
+                ev = {"exact": how, "proof_kind": "probabilistic (randomized identity test; error probability in the certificate)",
+                      "exact_model": c["data"]["exact_model"]["statement"], "direct_route": note}
+                if c["data"].get("point_box_variables"):
+                    ev["for_every"] = ("formal identity in every variable, including the point-box variables "
+                                       + ", ".join(c["data"]["point_box_variables"]) + " (any value, not only the nominal one)")
+                return Verdict("holds", "symbolic", ev, proven=True, certificate=c)
+            blocked = {"graph as built (identity test, polynomial reduction, SymPy)": note, "exact model": how}
+            note = f"{note}; {how}"
         ev = {"samples": int(X.shape[1])}
         if note:
             ev["exact"] = note
             ev["not_proven"] = note
+        if blocked:
+            ev["blocked"] = blocked  # which operation blocked which method
         finite = np.isfinite(rel)
         if d.nx and finite.any() and self.starts > 0:
             l, rr = self.lhs, self.rhs

@@ -142,7 +142,7 @@ def _angles(lin):
 class _LinearShadow:
     """Tracks, beside every value, its exact linear form ``{input index | None: Fraction}``."""
 
-    _UNSUPPORTED = ("sqrt", "exp", "log", "tan", "fabs", "sign", "not_", "atan", "tanh", "sinh", "cosh", "asin", "acos", "erf",
+    _UNSUPPORTED = ("exp", "log", "tan", "fabs", "sign", "not_", "atan", "tanh", "sinh", "cosh", "asin", "acos", "erf",
                     "fmin", "fmax", "lt", "le", "eq", "ne", "and_", "or_", "if_else_zero", "atan2", "copysign")
 
     def __getattr__(self, op):
@@ -153,20 +153,40 @@ class _LinearShadow:
         raise AttributeError(op)
 
 
+def _bits(m):
+    """The indices of the set bits of ``m`` (a square-root monomial)."""
+    out, j = [], 0
+    while m:
+        if m & 1:
+            out.append(j)
+        m >>= 1
+        j += 1
+    return out
+
+
+def _sqrt_mismatch():
+    return Unsupported("sqrt whose square roots do not cancel (a sum of terms with different square-root factors; "
+                       "a linear solve's QR, casadi.solve / casadi.inv, has none)")
+
+
 class DegreeBackend(_LinearShadow):
-    r"""Degree and coefficient-size bounds: values ``(deg N, deg D, bits N, bits D, lin)``.
+    r"""Degree and coefficient-size bounds: values ``(deg N, deg D, bits N, bits D, lin, S)``.
 
     ``bits`` bounds :math:`\log_2` of the 1-norm of the integer-scaled numerator/denominator;
     ``div_degree`` accumulates the degree of every divisor's numerator (the points where one
-    vanishes are redrawn); ``angles`` lists the base angles in order of appearance.
+    vanishes are redrawn); ``angles`` lists the base angles in order of appearance. ``S`` is
+    the value's square-root monomial (a bitmask over the ``sqrt`` nodes, :mod:`identity_test`):
+    the value is ``c * prod_{j in S} r_j`` and the bounds are those of the coefficient ``c``;
+    ``roots`` holds the bounds of every ``r_j``'s argument ``A_j``.
     """
 
     def __init__(self):
         self.div_degree = 0
         self.angles = []
+        self.roots = []
 
     def inputs(self, n):
-        return [(1, 0, 0.0, 0.0, {j: Fraction(1)}) for j in range(n)]
+        return [(1, 0, 0.0, 0.0, {j: Fraction(1)}, 0) for j in range(n)]
 
     def const(self, v):
         v = float(v)
@@ -174,56 +194,94 @@ class DegreeBackend(_LinearShadow):
             raise Unsupported("non-finite constant")
         fr = Fraction(v)
         bn = math.log2(abs(fr.numerator)) if fr.numerator else 0.0
-        return (0, 0, bn, math.log2(fr.denominator), {None: fr} if fr else {})
+        return (0, 0, bn, math.log2(fr.denominator), {None: fr} if fr else {}, 0)
+
+    def _times_roots(self, a, m, den=False):
+        """``a``'s coefficient bounds times (``den``: divided by) the arguments ``A_j``, ``j`` in ``m``."""
+        n, d, bn, bd = a[:4]
+        for j in _bits(m):
+            rn, rd, rbn, rbd = self.roots[j]
+            if den:
+                n, d, bn, bd = n + rd, d + rn, bn + rbd, bd + rbn
+            else:
+                n, d, bn, bd = n + rn, d + rd, bn + rbn, bd + rbd
+        return (n, d, bn, bd)
 
     def neg(self, a):
-        return a[:4] + (_lin_scale(a[4], -1),)
+        return a[:4] + (_lin_scale(a[4], -1), a[5])
 
     def twice(self, a):
-        return (a[0], a[1], a[2] + 1, a[3], _lin_scale(a[4], 2))
+        return (a[0], a[1], a[2] + 1, a[3], _lin_scale(a[4], 2), a[5])
 
     def add(self, a, b):
+        if a[5] != b[5]:
+            raise _sqrt_mismatch()
+        lin = _lin_add(a[4], b[4]) if not a[5] else None
         if a[1] == 0 and b[1] == 0 and a[3] == 0 and b[3] == 0:
-            return (max(a[0], b[0]), 0, max(a[2], b[2]) + 1, 0.0, _lin_add(a[4], b[4]))
-        return (max(a[0] + b[1], b[0] + a[1]), a[1] + b[1], max(a[2] + b[3], b[2] + a[3]) + 1, a[3] + b[3], _lin_add(a[4], b[4]))
+            return (max(a[0], b[0]), 0, max(a[2], b[2]) + 1, 0.0, lin, a[5])
+        return (max(a[0] + b[1], b[0] + a[1]), a[1] + b[1], max(a[2] + b[3], b[2] + a[3]) + 1, a[3] + b[3], lin, a[5])
 
     def sub(self, a, b):
         s = self.add(a, b)
-        return s[:4] + (_lin_add(a[4], b[4], -1),)
+        return s[:4] + (_lin_add(a[4], b[4], -1) if not a[5] else None, a[5])
 
     def mul(self, a, b):
-        return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], _lin_mul(a[4], b[4]))
+        if not (a[5] or b[5]):
+            return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], _lin_mul(a[4], b[4]), 0)
+        c = self._times_roots((a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]), a[5] & b[5])
+        return c + (None, a[5] ^ b[5])
 
     def sq(self, a):
-        return self.mul(a, a)[:4] + (None if _lin_const(a[4]) is None else {None: _lin_const(a[4]) ** 2},)
+        if a[5]:
+            return self.mul(a, a)
+        return self.mul(a, a)[:4] + (None if _lin_const(a[4]) is None else {None: _lin_const(a[4]) ** 2}, 0)
 
     def div(self, a, b):
+        # c_a r^Sa / (c_b r^Sb) = c_a / (c_b prod_{Sb \ Sa} A_j) r^(Sa xor Sb)
         self.div_degree += b[0]
-        cb = _lin_const(b[4])
-        lin = _lin_scale(a[4], 1 / cb) if cb else None
-        return (a[0] + b[1], a[1] + b[0], a[2] + b[3], a[3] + b[2], lin)
+        if not (a[5] or b[5]):
+            cb = _lin_const(b[4])
+            lin = _lin_scale(a[4], 1 / cb) if cb else None
+            return (a[0] + b[1], a[1] + b[0], a[2] + b[3], a[3] + b[2], lin, 0)
+        c = self._times_roots((a[0] + b[1], a[1] + b[0], a[2] + b[3], a[3] + b[2]), b[5] & ~a[5], den=True)
+        return c + (None, a[5] ^ b[5])
 
     def inv(self, a):
         return self.div(self.const(1.0), a)
 
     def pow(self, a, b):
-        e = _lin_const(b[4])
+        e = _lin_const(b[4]) if not b[5] else None
         if e is None or e.denominator != 1 or abs(e) > 64:
             raise Unsupported("power with a non-integer or symbolic exponent")
         n = int(e)
         if n < 0:
             a = self.inv(a)
             n = -n
-        return (n * a[0], n * a[1], n * a[2], n * a[3], {None: Fraction(1)} if n == 0 else (a[4] if n == 1 else None))
+        if a[5]:
+            out = self.const(1.0)
+            for _ in range(n):
+                out = self.mul(out, a)
+            return out
+        return (n * a[0], n * a[1], n * a[2], n * a[3], {None: Fraction(1)} if n == 0 else (a[4] if n == 1 else None), 0)
+
+    def sqrt(self, a):
+        """A new square root ``r_j`` of ``a`` (``a != 0`` at the point: a divisor): the value ``1 * r_j``."""
+        if a[5]:
+            raise Unsupported("sqrt of an expression that has a square-root factor")
+        self.div_degree += a[0]
+        self.roots.append(a[:4])
+        return (0, 0, 0.0, 0.0, None, 1 << (len(self.roots) - 1))
 
     def _trig(self, a):
+        if a[5]:
+            raise Unsupported("sin/cos of an expression with a square-root factor")
         ang = _angles(a[4])
         m = 0
         for key, k in ang:
             if key not in self.angles:
                 self.angles.append(key)
             m += abs(k)
-        return (2 * m, 2 * m, 2.0 * m, float(m), None)
+        return (2 * m, 2 * m, 2.0 * m, float(m), None, 0)
 
     def sin(self, a):
         return self._trig(a)
@@ -233,15 +291,18 @@ class DegreeBackend(_LinearShadow):
 
 
 class ModBackend(_LinearShadow):
-    """Arithmetic modulo the prime ``p``; values ``(v mod p, lin)``; ``circle``: base-angle key -> ``(c, s)``."""
+    """Arithmetic modulo the prime ``p``; values ``(c mod p, lin, S)`` meaning ``c * prod_{j in S} r_j``
+    (``r_j``: the ``sqrt`` nodes, ``r_j^2 = A_j``, ``roots[j] = A_j mod p``); ``circle``: base-angle
+    key -> ``(c, s)``."""
 
     def __init__(self, p, circle):
         self.p = p
         self.circle = circle
         self._consts = {}
+        self.roots = []
 
     def inputs(self, xs):
-        return [(x % self.p, {j: Fraction(1)}) for j, x in enumerate(xs)]
+        return [(x % self.p, {j: Fraction(1)}, 0) for j, x in enumerate(xs)]
 
     def const(self, v):
         v = float(v)
@@ -250,48 +311,80 @@ class ModBackend(_LinearShadow):
         if not math.isfinite(v):
             raise Unsupported("non-finite constant")
         fr = Fraction(v)
-        out = (fr.numerator * pow(fr.denominator, -1, self.p) % self.p, {None: fr} if fr else {})
+        out = (fr.numerator * pow(fr.denominator, -1, self.p) % self.p, {None: fr} if fr else {}, 0)
         self._consts[v] = out
         return out
 
+    def _roots(self, m):
+        out = 1
+        for j in _bits(m):
+            out = out * self.roots[j] % self.p
+        return out
+
     def neg(self, a):
-        return ((-a[0]) % self.p, _lin_scale(a[1], -1))
+        return ((-a[0]) % self.p, _lin_scale(a[1], -1), a[2])
 
     def twice(self, a):
-        return ((2 * a[0]) % self.p, _lin_scale(a[1], 2))
+        return ((2 * a[0]) % self.p, _lin_scale(a[1], 2), a[2])
 
     def add(self, a, b):
-        return ((a[0] + b[0]) % self.p, _lin_add(a[1], b[1]))
+        if a[2] != b[2]:
+            raise _sqrt_mismatch()
+        return ((a[0] + b[0]) % self.p, _lin_add(a[1], b[1]) if not a[2] else None, a[2])
 
     def sub(self, a, b):
-        return ((a[0] - b[0]) % self.p, _lin_add(a[1], b[1], -1))
+        if a[2] != b[2]:
+            raise _sqrt_mismatch()
+        return ((a[0] - b[0]) % self.p, _lin_add(a[1], b[1], -1) if not a[2] else None, a[2])
 
     def mul(self, a, b):
-        return ((a[0] * b[0]) % self.p, _lin_mul(a[1], b[1]))
+        if not (a[2] or b[2]):
+            return ((a[0] * b[0]) % self.p, _lin_mul(a[1], b[1]), 0)
+        return ((a[0] * b[0] * self._roots(a[2] & b[2])) % self.p, None, a[2] ^ b[2])
 
     def sq(self, a):
+        if a[2]:
+            return self.mul(a, a)
         c = _lin_const(a[1])
-        return ((a[0] * a[0]) % self.p, None if c is None else {None: c * c})
+        return ((a[0] * a[0]) % self.p, None if c is None else {None: c * c}, 0)
 
     def div(self, a, b):
         if b[0] == 0:
             raise BadPoint("a divisor vanishes at the point")
-        cb = _lin_const(b[1])
-        return ((a[0] * pow(b[0], -1, self.p)) % self.p, _lin_scale(a[1], 1 / cb) if cb else None)
+        if not (a[2] or b[2]):
+            cb = _lin_const(b[1])
+            return ((a[0] * pow(b[0], -1, self.p)) % self.p, _lin_scale(a[1], 1 / cb) if cb else None, 0)
+        den = b[0] * self._roots(b[2] & ~a[2]) % self.p
+        return ((a[0] * pow(den, -1, self.p)) % self.p, None, a[2] ^ b[2])
 
     def inv(self, a):
         return self.div(self.const(1.0), a)
 
     def pow(self, a, b):
-        e = _lin_const(b[1])
+        e = _lin_const(b[1]) if not b[2] else None
         if e is None or e.denominator != 1 or abs(e) > 64:
             raise Unsupported("power with a non-integer or symbolic exponent")
         n = int(e)
         if n < 0:
             a, n = self.inv(a), -n
-        return (pow(a[0], n, self.p), {None: Fraction(1)} if n == 0 else (a[1] if n == 1 else None))
+        if a[2]:
+            out = self.const(1.0)
+            for _ in range(n):
+                out = self.mul(out, a)
+            return out
+        return (pow(a[0], n, self.p), {None: Fraction(1)} if n == 0 else (a[1] if n == 1 else None), 0)
+
+    def sqrt(self, a):
+        if a[2]:
+            raise Unsupported("sqrt of an expression that has a square-root factor")
+        if a[0] == 0:
+            raise BadPoint("the argument of a square root vanishes at the point")
+        self.roots.append(a[0])
+        return (1, None, 1 << (len(self.roots) - 1))
 
     def _eit(self, a):
+        if a[2]:
+            raise Unsupported("sin/cos of an expression with a square-root factor")
         p = self.p
         re, im = 1, 0
         for key, k in _angles(a[1]):
@@ -303,10 +396,10 @@ class ModBackend(_LinearShadow):
         return re, im
 
     def sin(self, a):
-        return (self._eit(a)[1], None)
+        return (self._eit(a)[1], None, 0)
 
     def cos(self, a):
-        return (self._eit(a)[0], None)
+        return (self._eit(a)[0], None, 0)
 
 
 def _function(expr, domain):
@@ -319,7 +412,10 @@ def _bounds(f, nx, decisions=None):
     vals = _run(f, [be.inputs(nx)], be, decisions)
     deg = max((v[0] for v in vals), default=0)
     bits = max((v[2] for v in vals), default=0.0)
-    return {"degree_numerator": int(deg), "degree_divisors": int(be.div_degree), "content_bits": math.ceil(bits)}, be.angles
+    out = {"degree_numerator": int(deg), "degree_divisors": int(be.div_degree), "content_bits": math.ceil(bits)}
+    if be.roots:
+        out["square_roots"] = len(be.roots)
+    return out, be.angles
 
 
 def prime_bits(bounds):

@@ -73,6 +73,7 @@ class LyapunovStep(Claim):
         super().__init__(id, statement, domain, reading, **kw)
         self.via = via
         self.V = ca.SX(V)
+        self.flow, self.t, self.constants = list(flow), t, list(constants or [])
         self.Vdot = derivative(V, flow, t)
         self.printed = ca.SX(printed)
         if constants:
@@ -90,10 +91,22 @@ class LyapunovStep(Claim):
         kw = dict(samples=self.samples, starts=self.starts, seed=self.seed, tol=self.tol, budget=self.budget, prove=self.prove)
         if self.relation == "==":
             sub = Identity(self.id, self.statement, self.Vdot, self.printed, self.domain, **kw)
+            sub.exact_sides = self.exact_sides
         else:
             sub = Inequality(self.id, self.statement, self.Vdot, self.printed, self.domain, strict=self.relation == "<", **kw)
             sub.detect_quadratic = self.via is None
         return sub.share_caches(self)
+
+    def exact_sides(self, rewrite):
+        """``(Vdot, printed)`` with ``V``, the flow and the printed expression rebuilt by ``rewrite``
+        (the exact model, :mod:`.exact_model`), ``Vdot`` differentiated again."""
+        vdot = derivative(rewrite(self.V), [(x, rewrite(f)) for x, f in self.flow], self.t)
+        printed = rewrite(self.printed)
+        if self.constants:
+            syms = ca.vertcat(*[c for c, _ in self.constants])
+            vals = ca.vertcat(*[rewrite(ca.SX(v)) for _, v in self.constants])
+            vdot, printed = ca.substitute(vdot, syms, vals), ca.substitute(printed, syms, vals)
+        return vdot, printed
 
     def _evaluate(self):
         note = None

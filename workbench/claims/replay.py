@@ -58,6 +58,11 @@ def verify_certificate(claim, cert):
     if m == "identity-test":
         from .identity_test import verify_identity_test
 
+        if "exact_model" in data:  # the residual read on robot.symbolic("constants") (.exact_model)
+            from .exact_model import exact_residual
+
+            r, dom, _ = exact_residual(claim, replace_constants=bool(data["exact_model"].get("constants_replaced")))
+            return r is not None and bool(verify_identity_test(r, dom, cert))
         return bool(verify_identity_test(claim.residual_expr(), claim.domain, cert))
     if m == "ldl-exact":
         P = np.asarray(claim.constant_matrix(), float)

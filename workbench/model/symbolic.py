@@ -99,7 +99,13 @@ class CheckedFunction(ca.Function):
                 if key not in names:
                     raise WorkbenchError(f"{self.name()} has no input '{key}'; inputs: {', '.join(names)}")
                 _check_arg(self, names.index(key), a)
-        return super().__call__(*args, **kwargs)
+        out = super().__call__(*args, **kwargs)
+        origin = getattr(self, "origin", None)
+        if origin is not None and args and not kwargs:
+            from .calls import record
+
+            record(origin[0], origin[1], args, out)
+        return out
 
 
 def _check_arg(f, k, a):
@@ -195,7 +201,10 @@ class SymbolicModel:
         self.kinematics = kin
 
         def fn(name, ins, innames, outs, outnames):
-            return CheckedFunction(ca.Function(name, ins + psyms, outs, innames + pnames, outnames))
+            f = CheckedFunction(ca.Function(name, ins + psyms, outs, innames + pnames, outnames))
+            if parameterization is None:  # the numeric model: its SX calls are recorded (model/calls.py)
+                f.origin = (self, name)
+            return f
 
         self._fn = fn
         self._lazy = {}

@@ -1,0 +1,273 @@
+r"""Claims on the numeric model read on the exact model (:func:`exact_residual`).
+
+``robot.symbolic()`` folds its float constants when CasADi builds the graph, in different
+orders along different algorithms (CRBA ``M``, RNEA ``h``, ABA ``Minv``): ``h - C v - g`` is
+about ``1e-16``, not 0, in exact arithmetic, so an identity that holds by the structure of
+rigid-body dynamics is not a formal identity of the claim's graph. Every call of the numeric
+model's Functions on SX arguments is recorded (:mod:`workbench.model.calls`); this module
+rebuilds the claim's graph with every recorded output replaced by the same Function of
+``robot.symbolic("constants")`` (every placement, inertia and gravity a symbol of ``kappa``,
+:mod:`workbench.model.generic`) on the rebuilt arguments, and appends ``kappa`` (a point box
+at the URDF's values) to the domain. The identity test then proves the rebuilt residual for
+every value of ``kappa``: for every arm with the robot's kinematic tree, in particular the
+URDF's one, whose numeric model is the float graph of the claim up to the rounding of its
+folded constants.
+
+The rewrite walks the claim's SX nodes (``SX.dep``, ``SX.op``) above the recorded outputs.
+A node that the user's arithmetic built *from inside* a model Function (a ``jacobian`` of
+``M(q)`` taken by the user) is not a recorded output and stays a float graph: such a claim is
+not rebuilt exactly, and the evidence says so. A constant entry of a model output (a
+structural zero of the URDF's arm) stays the constant.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..errors import WorkbenchError
+from ..model.calls import lookup
+from .domain import Domain, Var
+
+__all__ = ["ExactModel", "exact_residual", "prove_on_exact_model", "MAX_NODES"]
+
+#: Graphs with more nodes than this are not rebuilt (the walk is in Python).
+MAX_NODES = 400_000
+
+
+def _check_constants(name, num, ex, kappa, k0, args):
+    """A constant entry of a numeric output: 0 must be 0 in the exact model; another constant must
+    be a constant of the arm there (a function of ``kappa`` alone) equal to it at the nominal values.
+    Returns ``{element hash of the float constant: its exact-model expression}``."""
+    out = {}
+    for i in range(num.shape[0]):
+        for j in range(num.shape[1]):
+            a, b = num[i, j], ex[i, j]
+            if not a.is_constant():
+                continue
+            if b.is_constant() and float(a) == float(b):
+                continue
+            ok = float(a) != 0 and not ca.depends_on(b, args)
+            if ok:
+                val = float(ca.Function("c", [kappa], [b])(k0))
+                ok = abs(val - float(a)) <= 1e-9 * (1 + abs(float(a)))
+            if not ok:
+                raise WorkbenchError(f"{name}[{i}, {j}] is the constant {float(a):g} in the numeric model but not a constant of "
+                                     "the arm in the exact one (a structure of the URDF's arm that the exact model does not have)")
+            out[a.element_hash()] = b
+    return out
+
+
+def _kappa_name(robot_name):
+    return "kappa_exact_" + "".join(c if c.isalnum() else "_" for c in robot_name)
+
+
+class ExactModel:
+    """Rewrites SX expressions with the recorded numeric-model calls replaced by the exact model."""
+
+    def __init__(self, replace_constants=False):
+        self.replace_constants = replace_constants
+        self.memo = {}  # element hash -> rebuilt scalar SX
+        self.kappas = {}  # robot name -> (kappa symbol, nominal values, exact model)
+        self.calls = {}  # Function name -> number of recorded calls replaced
+        self.twins = {}  # id(CallRecord) -> (record, its outputs on the exact model)
+        self.constants = {}  # element hash of a float constant output (a constant of the arm) -> its exact expression
+        self.pending_constants = False  # constants found after the walk began: walk again
+        self.visited = 0
+
+    def restart(self):
+        """Forget the rebuilt nodes (not the constants found): the next walk replaces those too."""
+        self.memo, self.twins, self.calls, self.pending_constants, self.visited = {}, {}, {}, False, 0
+
+    # ------------------------------------------------------------------
+    def _kappa(self, model):
+        """``(kappa symbol, its nominal values, the kappa argument, the exact model)`` of ``model``'s robot:
+        the constants that are 0 in the URDF (zero offsets, products of inertia, quaternion
+        components) stay 0, the others are the symbol's entries."""
+        name = model.robot.name
+        if name not in self.kappas:
+            exact = model.robot.symbolic("constants")
+            k0 = np.asarray(exact.parameterization.nominal["kappa"], float)
+            live = np.flatnonzero(k0 != 0)
+            sym = ca.SX.sym(_kappa_name(name), live.size)
+            arg = [ca.SX(0)] * k0.size
+            for j, i in enumerate(live):
+                arg[i] = sym[j]
+            self.kappas[name] = (sym, k0[live], ca.vertcat(*arg), exact)
+        return self.kappas[name]
+
+    def _twin(self, rec):
+        key = id(rec)
+        if key not in self.twins:
+            _, _, kappa, exact = self._kappa(rec.model)
+            args = [self.matrix(a) for a in rec.args]
+            f = getattr(exact, rec.name)
+            outs = ca.Function.__call__(f, *args, kappa)
+            outs = [ca.densify(ca.SX(o)) for o in (list(outs) if isinstance(outs, (list, tuple)) else [outs])]
+            sym, k0, _, _ = self._kappa(rec.model)
+            free = ca.symvar(ca.vertcat(*[ca.vec(a) for a in args]))
+            free = ca.vertcat(*free) if free else ca.SX(0, 1)
+            for o_num, o_ex in zip(rec.outs, outs):
+                for h, b in _check_constants(rec.name, ca.densify(o_num), o_ex, sym, k0, free).items():
+                    if h not in self.constants:
+                        self.constants[h] = b
+                        self.pending_constants = self.replace_constants
+            self.twins[key] = (rec, outs)
+            self.calls[rec.name] = self.calls.get(rec.name, 0) + 1
+        return self.twins[key][1]
+
+    def scalar(self, e):
+        """The rebuilt scalar SX of the scalar node ``e`` (iterative post-order walk)."""
+        memo = self.memo
+        h0 = e.element_hash()
+        if h0 in memo:
+            return memo[h0]
+        stack = [e]
+        while stack:
+            n = stack[-1]
+            h = n.element_hash()
+            if h in memo:
+                stack.pop()
+                continue
+            if n.is_leaf():
+                memo[h] = self.constants.get(h, n) if (self.replace_constants and n.is_constant()) else n
+                stack.pop()
+                continue
+            hit = lookup(h)
+            if hit is not None:  # (the record keeps the node alive: its hash is not reused)
+                rec, i, k = hit
+                # the twin's arguments first
+                pending = [a for arg in rec.args for a in arg.nonzeros() if not a.is_leaf() and a.element_hash() not in memo]
+                if pending:
+                    stack.extend(pending)
+                    continue
+                out = rec.outs[i]
+                rows, cols = out.sparsity().get_triplet()
+                memo[h] = self._twin(rec)[i][rows[k], cols[k]]
+                stack.pop()
+                continue
+            nd = n.n_dep()
+            deps = [n.dep(j) for j in range(nd)]
+            pending = [d for d in deps if d.element_hash() not in memo]
+            if pending:
+                stack.extend(pending)
+                continue
+            self.visited += 1
+            if self.visited > MAX_NODES:
+                raise WorkbenchError(f"graph above {MAX_NODES} nodes")
+            new = [memo[d.element_hash()] for d in deps]
+            if all(a.element_hash() == d.element_hash() for a, d in zip(new, deps)):
+                memo[h] = n
+            elif nd == 1:
+                memo[h] = ca.SX.unary(n.op(), new[0])
+            elif nd == 2:
+                memo[h] = ca.SX.binary(n.op(), new[0], new[1])
+            else:
+                raise WorkbenchError(f"SX operation {n.op()} with {nd} arguments")
+            stack.pop()
+        return memo[h0]
+
+    def matrix(self, x):
+        """The rebuilt SX matrix of ``x`` (same sparsity)."""
+        x = ca.SX(x)
+        nz = x.nonzeros()
+        if not nz:
+            return x
+        return ca.SX(x.sparsity(), ca.vertcat(*[self.scalar(e) for e in nz]))
+
+    def domain(self, d):
+        """``d`` with the ``kappa`` of every exact model used appended (a point box at its nominal values)."""
+        out = Domain(d.description)
+        out.vars = list(d.vars) + [Var(_kappa_name(name), k, k0.copy(), k0.copy()) for name, (k, k0, _, _) in self.kappas.items()]
+        out.params = dict(d.params)
+        return out
+
+    def leaks(self):
+        """``{Function name: n}``: nodes of the claim's graph from *inside* a replaced call's outputs
+        (CasADi simplified an expression of an output into the output's own operands, e.g.
+        ``(a / b) * c``), which stay float graphs."""
+        inner, seen = {}, set()
+        for rec, _ in self.twins.values():
+            args = {e.element_hash() for a in rec.args for e in a.nonzeros()}
+            stack = [e for o in rec.outs for e in o.nonzeros() if not e.is_leaf()]
+            outs = {e.element_hash() for e in stack}
+            while stack:
+                n = stack.pop()
+                h = n.element_hash()
+                if h in seen or h in args or n.is_leaf():
+                    continue
+                seen.add(h)
+                if h not in outs:
+                    inner[h] = rec.name
+                stack.extend(n.dep(j) for j in range(n.n_dep()))
+        out = {}
+        for h in self.memo:
+            if h in inner:
+                out[inner[h]] = out.get(inner[h], 0) + 1
+        return out
+
+    def describe(self):
+        return {"models": {name: f'robot.symbolic("constants") of {name}: {k.numel()} constants symbolic, those that are 0 in the URDF kept 0'
+                           for name, (k, _, _, _) in self.kappas.items()},
+                "calls_replaced": dict(sorted(self.calls.items())),
+                "constants_replaced": len(self.constants) if self.replace_constants else 0,
+                "statement": "every recorded call of the numeric model's Functions (robot.symbolic()) in the claim's graph is replaced "
+                             "by the same Function of robot.symbolic('constants') on the rebuilt arguments; the rebuilt residual is "
+                             "proven for every kappa (every arm with this kinematic tree, any placements, inertias and gravity whose "
+                             "constants that are 0 in the URDF stay 0), the URDF's arm among them, whose numeric model is the claim's float graph up to the rounding of its folded constants"}
+
+
+def exact_residual(claim, replace_constants=False):
+    """``(residual, domain, ExactModel)`` of ``claim`` read on the exact model, or ``(None, reason, None)``.
+
+    ``replace_constants``: also read the float constants of the arm among the outputs (``M[n-1, n-1]``,
+    a function of ``kappa`` alone in the exact model) on the exact model, wherever that float node
+    stands in the claim's graph; without it they stay floats (consistent wherever the claim's
+    arithmetic folded them with other constants, e.g. inside the QR of ``casadi.solve``).
+
+    ``claim.exact_sides(rewrite)`` (an :class:`~.identity.Identity`; a Lyapunov step's sub-claim
+    differentiates the rebuilt ``V`` along the rebuilt flow) gives the rebuilt ``(lhs, rhs)``.
+    """
+    em = ExactModel(replace_constants)
+    try:
+        lhs, rhs = claim.exact_sides(em.matrix)
+        if em.pending_constants:  # a float constant of the arm (M[n-1, n-1]): read it on the exact model too
+            em.restart()
+            lhs, rhs = claim.exact_sides(em.matrix)
+    except WorkbenchError as exc:
+        return None, f"exact model not built ({exc})", None
+    if not em.kappas:
+        return None, "no call of the numeric model's Functions (robot.symbolic()) recorded in the claim's graph", None
+    return ca.SX(lhs) - ca.SX(rhs), em.domain(claim.domain), em
+
+
+def prove_on_exact_model(claim, budget, seed):
+    """``(True, how, certificate)`` if the claim's residual read on the exact model passes the
+    identity test, else ``(None, why, None)``."""
+    import time
+
+    from .identity_test import identity_test
+
+    t0 = time.monotonic()
+    r, dom, em = exact_residual(claim)
+    if r is None:
+        return None, dom, None
+    ok, c = identity_test(r, dom, seed=seed, deadline=t0 + 20.0 * budget)
+    if not ok and em.constants:  # the arm's float constants read on the exact model too
+        r2, dom2, em2 = exact_residual(claim, replace_constants=True)
+        if r2 is not None:
+            ok2, c2 = identity_test(r2, dom2, seed=seed, deadline=t0 + 20.0 * budget)
+            if ok2:
+                ok, c, em = ok2, c2, em2
+            else:
+                c = f"{c}; with the arm's {len(em.constants)} float constants read on it too: {c2}"
+    if not ok:
+        leaks = em.leaks()
+        if leaks:
+            c += ("; the claim's graph uses nodes from inside the outputs of " + ", ".join(f"{k} ({v})" for k, v in sorted(leaks.items()))
+                  + " (CasADi simplified an expression of an output, e.g. (a / b) * c, into the output's own operands): "
+                  "those stay float graphs, not read on the exact model")
+        return None, f"on the exact model (robot.symbolic('constants')): {c}", None
+    c["data"]["exact_model"] = em.describe()
+    b = c["data"]
+    return True, (f"identity test on the exact model (robot.symbolic('constants'), kappa symbolic) mod {len(b['primes'])} random "
+                  f"{b['prime_bits']}-bit primes gives 0 (error probability {b['error_bound']})"), c

@@ -1,0 +1,62 @@
+"""Symbolic calls of the numeric model's Functions, recorded for the claims engine.
+
+``robot.symbolic()`` (no parameterization) is a graph of float constants that CasADi folds
+when it builds the graph, differently along different algorithms (CRBA for ``M``, RNEA for
+``h``): an identity that holds by the structure of rigid-body dynamics is not a formal
+identity of those graphs. Each call of one of its Functions on SX arguments is recorded here
+(:func:`record`): the call's Function name, arguments and outputs. The claims engine
+(:mod:`workbench.claims.exact_model`) reads a claim's graph back through this record and
+replaces every recorded output by the same Function of ``robot.symbolic("constants")`` (the
+exact model: every constant a symbol of ``kappa``) on the rewritten arguments.
+
+Recording changes nothing in the user's graph, in the numeric results or in the generated C
+(the outputs are the ones CasADi built); it keeps the recorded SX objects alive, at most
+:data:`MAX_ELEMENTS` output elements (the oldest records are dropped first).
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import casadi as ca
+
+__all__ = ["CallRecord", "record", "lookup", "MAX_ELEMENTS"]
+
+#: At most this many recorded output elements (oldest dropped first).
+MAX_ELEMENTS = 500_000
+
+_BY_ELEMENT = OrderedDict()  # element hash -> (CallRecord, output index, nonzero index)
+
+
+class CallRecord:
+    """One call ``model.<name>(*args) -> outs`` on SX arguments (``model``: the numeric model)."""
+
+    __slots__ = ("model", "name", "args", "outs", "elements", "twins")
+
+    def __init__(self, model, name, args, outs):
+        self.model, self.name, self.args, self.outs = model, name, args, outs
+        self.elements = []  # the recorded output nodes (kept alive: their hashes stay unique)
+        self.twins = {}  # cache for the claims engine
+
+
+def record(model, name, args, result):
+    """Record ``model.<name>(*args) == result`` when an argument is SX (no-op otherwise)."""
+    if not any(isinstance(a, ca.SX) for a in args):
+        return
+    outs = list(result) if isinstance(result, (list, tuple)) else [result]
+    if not all(isinstance(o, ca.SX) for o in outs):
+        return
+    rec = CallRecord(model, name, [ca.SX(a) for a in args], outs)
+    for i, o in enumerate(outs):
+        for k, e in enumerate(o.nonzeros()):
+            if e.is_leaf():  # a symbol or a constant (small constants are shared nodes): never recorded
+                continue
+            rec.elements.append(e)
+            _BY_ELEMENT[e.element_hash()] = (rec, i, k)
+            _BY_ELEMENT.move_to_end(e.element_hash())
+    while len(_BY_ELEMENT) > MAX_ELEMENTS:
+        _BY_ELEMENT.popitem(last=False)
+
+
+def lookup(element_hash):
+    """``(CallRecord, output index, nonzero index)`` of a recorded output node, or None."""
+    return _BY_ELEMENT.get(element_hash)
