@@ -115,17 +115,18 @@ def test_minv_of_the_model_stays_unproven_and_says_why():
 
 
 def test_unproven_claim_says_which_operation_blocked_which_method():
-    """A true identity through an operation no route evaluates: the verdict names it per method."""
+    """A true identity through an operation no route evaluates: the verdict names it per route."""
     robot = wb.load_robot("ur5")
     sym, n = robot.symbolic(), robot.nv
-    d = Domain("ur5: q in [-pi, pi]^6, v in [-2, 2]^6")
-    q, v = d.var("q", n, -np.pi, np.pi), d.var("v", n, -2, 2)
-    M = sym.M(q)
-    lhs = ca.solve(M, M @ v) + ca.exp(ca.log(1 + v.T @ v)) - v.T @ v - 1   # exp(log(.)): no route evaluates it
-    claim = Identity("natural/blocked", "M^-1 M v + exp(log(1 + |v|^2)) - |v|^2 - 1 = v", lhs, v, d, samples=30, starts=1)
+    d = Domain("ur5: q in [-pi, pi]^6, qd in [-2, 2]^6")
+    q, qd = d.var("q", n, -np.pi, np.pi), d.var("qd", n, -2, 2)
+    w = qd.T @ qd
+    lhs = sym.h(q, qd) + ca.exp(ca.log(1 + w)) - 1 - w     # h = C qd + g needs the exact model; exp(log(.)) blocks it
+    claim = Identity("natural/blocked", "h + exp(log(1 + |qd|^2)) - 1 - |qd|^2 = C qd + g", lhs, sym.C(q, qd) @ qd + sym.g(q), d,
+                     samples=30, starts=1, exact=False)
     ver = claim.evaluate()
     msg = f"{claim.id} (seed {claim.seed}): {ver.label}; {ver.evidence}"
     assert ver.verdict == "holds" and not ver.proven, msg
     blocked = ver.evidence["blocked"]
-    assert "exp" in blocked["graph as built (identity test, polynomial reduction, SymPy)"], msg
-    assert "exp" in blocked["exact model"], msg
+    assert "non-rational operation log" in blocked["graph as built (identity test, polynomial reduction, SymPy)"], msg
+    assert "non-rational operation log" in blocked["exact model"] and "inside the outputs" not in blocked["exact model"], msg

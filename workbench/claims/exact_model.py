@@ -8,16 +8,21 @@ model's Functions on SX arguments is recorded (:mod:`workbench.model.calls`); th
 rebuilds the claim's graph with every recorded output replaced by the same Function of
 ``robot.symbolic("constants")`` (every placement, inertia and gravity a symbol of ``kappa``,
 :mod:`workbench.model.generic`) on the rebuilt arguments, and appends ``kappa`` (a point box
-at the URDF's values) to the domain. The identity test then proves the rebuilt residual for
-every value of ``kappa``: for every arm with the robot's kinematic tree, in particular the
-URDF's one, whose numeric model is the float graph of the claim up to the rounding of its
-folded constants.
+at the URDF's values) to the domain; the constants that are 0 in the URDF (zero offsets,
+products of inertia, quaternion components) stay 0, so that the numeric outputs' structural
+zeros are zeros of the exact model too (checked per call). The identity test then proves the
+rebuilt residual for every value of ``kappa``: for every arm with the robot's kinematic tree
+(those zeros kept), in particular the URDF's one, whose numeric model is the float graph of the
+claim up to the rounding of its folded constants.
 
 The rewrite walks the claim's SX nodes (``SX.dep``, ``SX.op``) above the recorded outputs.
 A node that the user's arithmetic built *from inside* a model Function (a ``jacobian`` of
 ``M(q)`` taken by the user) is not a recorded output and stays a float graph: such a claim is
-not rebuilt exactly, and the evidence says so. A constant entry of a model output (a
-structural zero of the URDF's arm) stays the constant.
+not rebuilt exactly; so is an expression that CasADi simplified into an output's own operands
+(``Minv[i, j] * c``, a division), and the evidence counts those nodes (:meth:`ExactModel.leaks`).
+A non-zero constant entry of a model output (a constant of the arm, ``M[n-1, n-1]``) stays the
+float first (consistent where the claim's arithmetic folded it with other constants); if that
+fails it is read on the exact model too (``replace_constants``).
 """
 from __future__ import annotations
 
@@ -134,7 +139,7 @@ class ExactModel:
                 continue
             hit = lookup(h)
             if hit is not None:  # (the record keeps the node alive: its hash is not reused)
-                rec, i, k = hit
+                rec, i, k, sign = hit
                 # the twin's arguments first
                 pending = [a for arg in rec.args for a in arg.nonzeros() if not a.is_leaf() and a.element_hash() not in memo]
                 if pending:
@@ -142,7 +147,8 @@ class ExactModel:
                     continue
                 out = rec.outs[i]
                 rows, cols = out.sparsity().get_triplet()
-                memo[h] = self._twin(rec)[i][rows[k], cols[k]]
+                t = self._twin(rec)[i][rows[k], cols[k]]
+                memo[h] = t if sign > 0 else -t
                 stack.pop()
                 continue
             nd = n.n_dep()
@@ -190,6 +196,7 @@ class ExactModel:
             args = {e.element_hash() for a in rec.args for e in a.nonzeros()}
             stack = [e for o in rec.outs for e in o.nonzeros() if not e.is_leaf()]
             outs = {e.element_hash() for e in stack}
+            outs |= {e.dep(0).element_hash() for e in stack if e.op() == ca.OP_NEG}
             while stack:
                 n = stack.pop()
                 h = n.element_hash()

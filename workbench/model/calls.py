@@ -51,12 +51,18 @@ def record(model, name, args, result):
             if e.is_leaf():  # a symbol or a constant (small constants are shared nodes): never recorded
                 continue
             rec.elements.append(e)
-            _BY_ELEMENT[e.element_hash()] = (rec, i, k)
+            _BY_ELEMENT[e.element_hash()] = (rec, i, k, 1)
             _BY_ELEMENT.move_to_end(e.element_hash())
+            if e.op() == ca.OP_NEG and not e.dep(0).is_leaf():
+                # CasADi simplifies x + (-y) into x - y: the operand y of a negated output is minus the output
+                y = e.dep(0)
+                rec.elements.append(y)
+                _BY_ELEMENT.setdefault(y.element_hash(), (rec, i, k, -1))
     while len(_BY_ELEMENT) > MAX_ELEMENTS:
         _BY_ELEMENT.popitem(last=False)
 
 
 def lookup(element_hash):
-    """``(CallRecord, output index, nonzero index)`` of a recorded output node, or None."""
+    """``(CallRecord, output index, nonzero index, sign)`` of a recorded output node (``sign = -1``:
+    the operand of a negated output), or None."""
     return _BY_ELEMENT.get(element_hash)
