@@ -10,7 +10,11 @@ panda and UR5 designs among them) timed as the CLI runs it (:func:`workbench.cla
 goal <= 120 s on two cores and >= 90 % of its holds proven; the proof kinds (deterministic /
 probabilistic) of both sources are counted.
 
-Run: ``python bench/bench_check.py [--source khan2015] [--no-examples | --examples-only]``
+Issue 32 adds ``natural``: the proof time of each claim of the outside check
+``tests/test_claims_natural.py`` (claims written as users write them: ``robot.symbolic()``,
+``ca.solve``), its verdict and method.
+
+Run: ``python bench/bench_check.py [--source khan2015] [--no-examples | --examples-only | --natural-only]``
 (``--examples-only`` re-measures the ``examples`` section alone and keeps the rest of the
 existing ``check.json``).
 """
@@ -72,6 +76,28 @@ def examples(source=None):
     }
 
 
+def natural():
+    """Time every claim of the outside check (``tests/test_claims_natural.py``), one by one."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("wb_bench_natural", HERE.parent / "tests" / "test_claims_natural.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rows = []
+    for name, make in {**mod.TRUE, **mod.FALSE}.items():
+        t0 = time.perf_counter()
+        c = make()
+        t1 = time.perf_counter()
+        v = c.evaluate()
+        t2 = time.perf_counter()
+        rows.append({"id": c.id, "expected": "holds" if name in mod.TRUE else "fails", "label": v.label, "build_seconds": round(t1 - t0, 3),
+                     "evaluate_seconds": round(t2 - t1, 3),
+                     "exact_model": bool(v.proven and "exact_model" in v.certificate.get("data", {}))})
+    return {"benchmark": "tests/test_claims_natural.py claims (robot.symbolic(), ca.solve)", "claims": rows,
+            "proven_true": sum(r["expected"] == "holds" and r["label"].startswith("holds (proven") for r in rows),
+            "failed_false": sum(r["expected"] == "fails" and r["label"] == "fails" for r in rows)}
+
+
 def run(out_dir=None, source="khan2015", with_examples=True):
     """Time the full check of ``source``; write ``<out_dir>/check.json`` and return it."""
     t0 = time.perf_counter()
@@ -108,6 +134,7 @@ def run(out_dir=None, source="khan2015", with_examples=True):
     }
     if with_examples:
         res["examples"] = examples()
+        res["natural"] = natural()
     res["summary"] = {"total_seconds": res["total_seconds"], "goal_seconds": GOAL_S, "claims": len(claims), **counts, **{f"holds_{k}": n for k, n in proof.items() if k in ("proven", "unrefuted")}}
     out = Path(out_dir or HERE / "results") / "check.json"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -125,20 +152,32 @@ def run_examples_only(out_dir=None, previous=None):
     return res
 
 
+def run_natural_only(out_dir=None, previous=None):
+    """Re-measure only the ``natural`` section; the rest is ``previous`` (the existing check.json)."""
+    res = dict(previous)
+    res["natural"] = natural()
+    out = Path(out_dir or HERE / "results") / "check.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=1))
+    return res
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--source", default="khan2015")
     ap.add_argument("--out", default=str(HERE / "results"))
     ap.add_argument("--no-examples", action="store_true", help="skip the derivations/examples run")
     ap.add_argument("--examples-only", action="store_true", help="re-measure only the derivations/examples section of check.json")
+    ap.add_argument("--natural-only", action="store_true", help="re-measure only the natural-claims section of check.json")
     args = ap.parse_args(argv)
     from workbench.cli.bench import run_into
 
-    if args.examples_only:
+    if args.examples_only or args.natural_only:
         prev = Path(args.out) / "check.json"
         if not prev.is_file():
-            raise SystemExit(f"--examples-only needs an existing {prev}")
-        res = run_into(run_examples_only, args.out, json.loads(prev.read_text()), name="check")
+            raise SystemExit(f"--examples-only / --natural-only need an existing {prev}")
+        again = run_examples_only if args.examples_only else run_natural_only
+        res = run_into(again, args.out, json.loads(prev.read_text()), name="check")
     else:
         res = run_into(run, args.out, args.source, not args.no_examples, name="check")
     print(f"{res['claims']} claims in {res['total_seconds']:.1f} s (goal <= {GOAL_S:g} s): {res['verdicts']}; {res['proof']}")
@@ -146,6 +185,10 @@ def main(argv=None):
         e = res["examples"]
         print(f"examples: {e['claims']} claims in {e['total_seconds']:.1f} s (goal <= {EXAMPLES_GOAL_S:g} s): {e['proof']}, "
               f"{e['proven_share_of_holds']:.1%} of holds proven (goal >= {EXAMPLES_GOAL_SHARE:.0%}, met: {e['meets_share_goal']}); {e['proof_kinds']}")
+    if "natural" in res:
+        nat = res["natural"]
+        print(f"natural: {nat['proven_true']} true claims proven, {nat['failed_false']} false ones fail; "
+              + ", ".join(f"{r['id']} {r['evaluate_seconds']:.1f} s" for r in nat["claims"]))
     return 0 if res["meets_goal"] else 1
 
 
