@@ -130,3 +130,20 @@ def test_unproven_claim_says_which_operation_blocked_which_method():
     blocked = ver.evidence["blocked"]
     assert "non-rational operation log" in blocked["graph as built (identity test, polynomial reduction, SymPy)"], msg
     assert "non-rational operation log" in blocked["exact model"] and "inside the outputs" not in blocked["exact model"], msg
+
+
+def test_call_records_are_bounded_and_dropped_whole():
+    """Recording keeps at most MAX_RECORDS calls alive; a dropped call's nodes are not looked up."""
+    from workbench.model import calls
+
+    sym = wb.load_robot("thesis-arm").symbolic()
+    q = ca.SX.sym("q", 2)
+    first = sym.M(q)
+    h = [e.element_hash() for e in first.nonzeros() if not e.is_leaf()]
+    assert h and calls.lookup(h[0]) is not None and calls.lookup(h[0])[0].name == "M"
+    for _ in range(calls.MAX_RECORDS):
+        last = sym.g(q)
+    assert all(calls.lookup(x) is None for x in h), "the oldest record must be dropped with its entries"
+    assert calls.lookup(last.nonzeros()[0].element_hash())[0].name == "g"
+    num = sym.M(np.zeros(2))  # numeric calls are not recorded
+    assert isinstance(num, ca.DM)

@@ -10,8 +10,9 @@ replaces every recorded output by the same Function of ``robot.symbolic("constan
 exact model: every constant a symbol of ``kappa``) on the rewritten arguments.
 
 Recording changes nothing in the user's graph, in the numeric results or in the generated C
-(the outputs are the ones CasADi built); it keeps the recorded SX objects alive, at most
-:data:`MAX_ELEMENTS` output elements (the oldest records are dropped first).
+(the outputs are the ones CasADi built); it keeps the recorded SX objects alive, at most the
+last :data:`MAX_RECORDS` calls (older records are dropped with their entries: a claim whose
+calls were dropped is not read on the exact model, and stays unproven rather than wrong).
 """
 from __future__ import annotations
 
@@ -19,12 +20,13 @@ from collections import OrderedDict
 
 import casadi as ca
 
-__all__ = ["CallRecord", "record", "lookup", "MAX_ELEMENTS"]
+__all__ = ["CallRecord", "record", "lookup", "MAX_RECORDS"]
 
-#: At most this many recorded output elements (oldest dropped first).
-MAX_ELEMENTS = 500_000
+#: At most this many recorded calls (oldest dropped first).
+MAX_RECORDS = 1024
 
-_BY_ELEMENT = OrderedDict()  # element hash -> (CallRecord, output index, nonzero index)
+_BY_ELEMENT = {}  # element hash -> (CallRecord, output index, nonzero index, sign)
+_RECORDS = OrderedDict()  # id(CallRecord) -> CallRecord, oldest first
 
 
 class CallRecord:
@@ -52,14 +54,18 @@ def record(model, name, args, result):
                 continue
             rec.elements.append(e)
             _BY_ELEMENT[e.element_hash()] = (rec, i, k, 1)
-            _BY_ELEMENT.move_to_end(e.element_hash())
             if e.op() == ca.OP_NEG and not e.dep(0).is_leaf():
                 # CasADi simplifies x + (-y) into x - y: the operand y of a negated output is minus the output
                 y = e.dep(0)
                 rec.elements.append(y)
                 _BY_ELEMENT.setdefault(y.element_hash(), (rec, i, k, -1))
-    while len(_BY_ELEMENT) > MAX_ELEMENTS:
-        _BY_ELEMENT.popitem(last=False)
+    _RECORDS[id(rec)] = rec
+    while len(_RECORDS) > MAX_RECORDS:
+        _, old = _RECORDS.popitem(last=False)
+        for e in old.elements:
+            h = e.element_hash()
+            if h in _BY_ELEMENT and _BY_ELEMENT[h][0] is old:
+                del _BY_ELEMENT[h]
 
 
 def lookup(element_hash):

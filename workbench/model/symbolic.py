@@ -72,7 +72,9 @@ class CheckedFunction(ca.Function):
     A wrong size raises :class:`~workbench.errors.WorkbenchError` naming the
     Function, the input and the expected shape, instead of CasADi's multi-line
     error. Everything else (``map``, code generation, derivatives) is the
-    plain ``casadi.Function``.
+    plain ``casadi.Function``. A call of the numeric model's Function (``origin`` set) on SX
+    arguments is recorded (:mod:`workbench.model.calls`), for the claims engine's exact model;
+    the result is the same.
     """
 
     def _repr_html_(self):
