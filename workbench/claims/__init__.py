@@ -10,7 +10,8 @@ Composition routes (``via=``): :class:`Quadratic` (:mod:`.quadratic`) and :class
 (:mod:`.reduction`); without ``via=``, a quadratic form detected automatically (:mod:`.autoquad`).
 
 Proofs (:mod:`.certify` re-exports them): identity routes (:mod:`.zero`, :mod:`.polyzero`,
-:mod:`.identity_test`, :mod:`.piecewise`), exact linear algebra (:mod:`.exact`), interval
+:mod:`.identity_test`, :mod:`.piecewise`; a claim on ``robot.symbolic()`` read on the exact
+model, :mod:`.exact_model`), exact linear algebra (:mod:`.exact`), interval
 branch-and-bound (:mod:`.interval`), LMIs (:mod:`.lmi`), SOS (:mod:`.sos`), exact Hurwitz
 (:mod:`.hurwitz`), strict margins (:mod:`.strict`), ball arithmetic (:mod:`.balls`) and the
 replay of certificates (:mod:`.replay`). The SX walk (:mod:`.walk`) runs one instruction loop
