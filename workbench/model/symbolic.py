@@ -83,7 +83,9 @@ class CheckedFunction(ca.Function):
     A wrong size raises :class:`~workbench.errors.WorkbenchError` naming the
     Function, the input and the expected shape, instead of CasADi's multi-line
     error. Everything else (``map``, code generation, derivatives) is the
-    plain ``casadi.Function``.
+    plain ``casadi.Function``. A call of the numeric model's Function (``origin`` set) on SX
+    arguments is recorded (:mod:`workbench.model.calls`), for the claims engine's exact model;
+    the result is the same.
     """
 
     def _repr_html_(self):
@@ -110,7 +112,13 @@ class CheckedFunction(ca.Function):
                 if key not in names:
                     raise WorkbenchError(f"{self.name()} has no input '{key}'; inputs: {', '.join(names)}")
                 _check_arg(self, names.index(key), a)
-        return super().__call__(*args, **kwargs)
+        out = super().__call__(*args, **kwargs)
+        origin = getattr(self, "origin", None)
+        if origin is not None and args and not kwargs:
+            from .calls import record
+
+            record(origin[0], origin[1], args, out)
+        return out
 
 
 def _check_arg(f, k, a):
@@ -211,7 +219,10 @@ class SymbolicModel:
         self.kinematics = kin
 
         def fn(name, ins, innames, outs, outnames):
-            return CheckedFunction(ca.Function(name, ins + psyms, outs, innames + pnames, outnames))
+            f = CheckedFunction(ca.Function(name, ins + psyms, outs, innames + pnames, outnames))
+            if parameterization is None:  # the numeric model: its SX calls are recorded (model/calls.py)
+                f.origin = (self, name)
+            return f
 
         self._fn = fn
         self._lazy = {}
