@@ -111,12 +111,14 @@ class Columns:
             cols.append(ca.diag(d))
         return ca.horzcat(*cols)
 
-    def numeric(self, Q, V, A, *, coulomb_mask=None):
+    def numeric(self, Q, V, A, *, coulomb_mask=None, smooth=None):
         """The stacked regressor ``W`` ((N nv) x n, sample-major: rows ``i nv .. i nv + nv - 1`` are
         sample ``i``) at the columns of ``Q, V, A`` (nq x N, nv x N, nv x N).
 
         ``coulomb_mask`` (nv x N of bool, optional): where ``False`` the Coulomb column is set
-        to 0 (a sample too slow for ``sign(qd)``; its row is dropped by the caller)."""
+        to 0 (a sample too slow for ``sign(qd)``; its row is dropped by the caller).
+        ``smooth`` (per joint, optional): the Coulomb column is ``tanh(qd_k / smooth_k)`` where
+        ``smooth_k > 0`` (``sign(qd_k)`` where 0 or without ``smooth``)."""
         Q, V, A = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (Q, V, A))
         nv, N = V.shape
         Y = np.asarray(self.robot.symbolic().Y.map(N)(Q, V, A))  # nv x (10 nv N)
@@ -131,6 +133,9 @@ class Columns:
                 d = V
             elif t == "Fc":
                 d = np.sign(V)
+                if smooth is not None:
+                    vs = np.broadcast_to(np.asarray(smooth, float), (nv,))[:, None]
+                    d = np.where(vs > 0, np.tanh(V / np.where(vs > 0, vs, 1.0)), d)
                 if coulomb_mask is not None:
                     d = np.where(coulomb_mask, d, 0.0)
             else:

@@ -34,7 +34,7 @@ import numpy as np
 from ..errors import WorkbenchError
 
 __all__ = ["TORQUE_KINDS", "CUTOFF", "ORDER", "TRIM_PERIODS", "KEEP_PER_CUTOFF", "MIN_SAMPLES", "Log", "read_log", "as_log",
-           "prepare", "Prepared", "lowpass", "log"]
+           "prepare", "Prepared", "lowpass", "impulse_support", "SUPPORT_LEVEL", "log"]
 
 #: Default low-pass cutoff (Hz) of positions and torques.
 CUTOFF = 5.0
@@ -46,6 +46,9 @@ TRIM_PERIODS = 2.0
 KEEP_PER_CUTOFF = 4.0
 #: Fewest samples a log may have.
 MIN_SAMPLES = 50
+#: Relative level of the filter's impulse-response envelope that bounds its support
+#: (:func:`impulse_support`).
+SUPPORT_LEVEL = 0.01
 
 
 @dataclass
@@ -162,6 +165,23 @@ def lowpass(x, rate, cutoff):
 
     b, a = butter(ORDER, cutoff / (0.5 * rate))
     return filtfilt(b, a, x, axis=0, padtype="odd", padlen=min(x.shape[0] - 1, 3 * max(len(a), len(b))))
+
+
+def impulse_support(rate, cutoff, level=SUPPORT_LEVEL):
+    """Half-width (s) of the zero-phase filter's impulse response: the farthest lag at which its
+    magnitude is above ``level`` times its peak (0.36 s, 1.8 cutoff periods, for order 4 at 5 Hz).
+
+    A disturbance at one instant (a joint sticking) reaches the filtered torque this far away.
+    """
+    from scipy.signal import butter, filtfilt
+
+    half = int(np.ceil(8.0 * rate / cutoff))
+    x = np.zeros(2 * half + 1)
+    x[half] = 1.0
+    b, a = butter(ORDER, cutoff / (0.5 * rate))
+    h = np.abs(filtfilt(b, a, x))
+    far = np.nonzero(h > level * h.max())[0]
+    return float(max(far.max() - half, half - far.min()) / rate)
 
 
 @dataclass

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..errors import WorkbenchError
 
-__all__ = ["ACF_CUTOFF", "Fit", "wls", "hac_covariance", "Region"]
+__all__ = ["ACF_CUTOFF", "Fit", "wls", "hac_covariance", "leverage_adjusted", "jackknife_covariance", "processing_covariance", "Region"]
 
 #: Autocorrelation below which residuals count as uncorrelated (bandwidth choice).
 ACF_CUTOFF = 0.1
@@ -50,7 +50,8 @@ class Fit:
     ----------
     beta : ndarray (p)
     cov : ndarray (p x p)
-        HAC covariance (module docstring).
+        Leverage-corrected (CR3) HAC covariance (module docstring); :func:`workbench.ident.identify`
+        adds :attr:`cov_processing` to it.
     cov_naive : ndarray (p x p)
     sigma : ndarray (n)
         Per-joint residual standard deviation of the OLS fit (the weights).
@@ -67,6 +68,13 @@ class Fit:
     bandwidth: int
     rows: int
     cov_jackknife: np.ndarray = None
+    cov_hac: np.ndarray = None
+    cov_processing: np.ndarray = None
+
+    @property
+    def std_hac(self):
+        """Std of the HAC covariance without the leverage correction (None if not kept)."""
+        return None if self.cov_hac is None else np.sqrt(np.diag(self.cov_hac))
 
     @property
     def std(self):
@@ -94,13 +102,31 @@ def _autocorrelation_lag(E, cutoff=ACF_CUTOFF, max_lag=None):
 def hac_covariance(Wt, Et, bandwidth):
     """HAC sandwich covariance from per-sample blocks: ``Wt`` (N x n x p) weighted rows, ``Et`` (N x n) residuals."""
     N, _, p = Wt.shape
-    Winv = np.linalg.pinv(np.einsum("ijk,ijl->kl", Wt, Wt))
+    A = Wt.reshape(-1, p)
+    Winv = np.linalg.pinv(A.T @ A)
     g = np.einsum("ijk,ij->ik", Wt, Et)  # N x p scores
     S = g.T @ g
     for lag in range(1, bandwidth + 1):
         G = g[lag:].T @ g[:-lag]
         S += (1 - lag / (bandwidth + 1)) * (G + G.T)
     return Winv @ S @ Winv * N / max(N - p, 1)
+
+
+def leverage_adjusted(Wt, Et):
+    """Residuals with every sample's block divided by its leverage: :math:`(I - H_{ii})^{-1} e_i` (CR3).
+
+    ``Wt`` (N x n x p) weighted rows (zero rows for left-out entries), ``Et`` (N x n) residuals.
+    """
+    p = Wt.shape[2]
+    A = Wt.reshape(-1, p)
+    F = np.linalg.pinv(A.T @ A)
+    H = (Wt @ F) @ Wt.transpose(0, 2, 1)  # N x n x n diagonal blocks of the hat matrix
+    n = Wt.shape[1]
+    A = np.eye(n)[None] - H
+    # a sample whose residual the fit explains entirely (leverage ~1) would blow up: cap at 20x
+    w, V = np.linalg.eigh(0.5 * (A + A.transpose(0, 2, 1)))
+    w = np.maximum(w, 0.05)
+    return np.einsum("iab,ib,icb,ic->ia", V, 1.0 / w, V, Et)
 
 
 def jackknife_covariance(Wt, yt, mask, blocks):
@@ -117,8 +143,19 @@ def jackknife_covariance(Wt, yt, mask, blocks):
     return (blocks - 1) / blocks * d.T @ d
 
 
-def wls(W, y, mask=None, blocks=None):
-    """OLS, then WLS with per-joint weights and its HAC covariance (module docstring).
+def processing_covariance(beta, variants):
+    """Covariance of a systematic effect from the same fit under other, equally defensible settings:
+    :math:`\frac1m \sum_v (\beta_v - \beta)(\beta_v - \beta)^T` over the ``m`` estimates
+    ``variants`` (zeros if there are none). The changes also hold some noise, so it errs wide."""
+    beta = np.asarray(beta, float)
+    if not len(variants):
+        return np.zeros((beta.size, beta.size))
+    d = np.asarray(variants, float) - beta
+    return d.T @ d / len(variants)
+
+
+def wls(W, y, mask=None, blocks=None, covariance=True):
+    """OLS, then WLS with per-joint weights and its leverage-corrected HAC covariance (module docstring).
 
     Parameters
     ----------
@@ -127,6 +164,8 @@ def wls(W, y, mask=None, blocks=None):
     y : ndarray, shape (N, n)
     mask : ndarray of bool, shape (N, n), optional
         Rows to use (others are left out, e.g. samples too slow for the Coulomb model).
+    covariance : bool
+        Without it only the estimates are computed (the covariances are None).
     blocks : int, optional
         Also compute a delete-a-block jackknife covariance over this many blocks
         (:attr:`Fit.cov_jackknife`; a cross-check of the HAC one, about 10 % wider on MuJoCo data).
@@ -144,16 +183,20 @@ def wls(W, y, mask=None, blocks=None):
     Wt = np.where(mask[:, :, None], W / sigma[None, :, None], 0.0)
     yt = np.where(mask, y / sigma[None, :], 0.0)
     beta = np.linalg.lstsq(Wt[mask], yt[mask], rcond=None)[0]
+    if not covariance:
+        return Fit(beta, None, None, sigma, ols, 0, int(mask.sum()))
     Et = np.where(mask, yt - Wt @ beta, 0.0)
     dof = max(int(mask.sum()) - p, 1)
     s2 = float(np.sum(Et ** 2)) / dof
-    F = np.einsum("ijk,ijl->kl", Wt, Wt)
+    Wf = Wt.reshape(-1, p)
+    F = Wf.T @ Wf
     cov_naive = s2 * np.linalg.pinv(F)
     nw = int(np.floor(4 * (N / 100.0) ** (2.0 / 9.0)))
     L = max(nw, 2 * _autocorrelation_lag(Et))
     L = min(L, N // 2)
-    cov = hac_covariance(Wt, Et, L)
-    fit = Fit(beta, cov, cov_naive, sigma, ols, int(L), int(mask.sum()))
+    cov_hac = hac_covariance(Wt, Et, L)
+    cov = hac_covariance(Wt, leverage_adjusted(Wt, Et), L)
+    fit = Fit(beta, cov, cov_naive, sigma, ols, int(L), int(mask.sum()), cov_hac=cov_hac)
     if blocks:
         fit.cov_jackknife = jackknife_covariance(Wt, yt, mask, blocks)
     return fit

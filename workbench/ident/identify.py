@@ -9,15 +9,28 @@ The steps, each documented where it is done:
 3. **Coulomb friction at low speed.** A real joint's (and MuJoCo's ``frictionloss``) friction is
    not ``sign(qd)`` near zero speed: it sticks, with any torque up to the friction level. As
    practitioners do, the rows of joint ``k`` at samples with :math:`|\dot q_k| <`
-   ``coulomb_threshold`` (:data:`COULOMB_THRESHOLD`), or within ``coulomb_window`` periods of the
-   cutoff of such a sample (the low-passed torque smears the stiction into its neighbours), are
-   left out of the fit when Coulomb friction is identified; the prediction uses ``sign(qd)``
-   everywhere. (MuJoCo's ``frictionloss`` on a UR5 at 1 kHz was measured to be exactly
-   ``frictionloss * sign(qd)`` above 0.1 rad/s and up to twice off below 0.05 rad/s);
+   ``coulomb_threshold`` (:data:`COULOMB_THRESHOLD`), or within the support of the filter's
+   impulse response of such a sample (:func:`workbench.ident.data.impulse_support`, 1.8 cutoff
+   periods: the low-passed torque smears the stiction that far), are left out of the fit when
+   Coulomb friction is identified. (MuJoCo's ``frictionloss`` on a UR5 at 1 kHz was measured to be
+   exactly ``frictionloss * sign(qd)`` above 0.1 rad/s and up to twice off below 0.05 rad/s.) The
+   *prediction* at low speed uses :math:`F_{c,k} \tanh(\dot q_k / v_{s,k})`, with the smoothing
+   velocity :math:`v_{s,k}` chosen per joint on the data (all samples, the slow ones included;
+   :data:`SMOOTHING_GRID`); a joint whose data prefer ``sign`` keeps ``v_s = 0``. On the UR5's
+   wrist joint, whose torque is mostly friction, this takes the held-out NRMSE from 11-13 % to
+   about 5 % (with the true parameters, ``sign`` gives 11 %: the floor is the friction model);
 4. the data must excite every base parameter: a parameter whose column of the column-scaled
    regressor is (numerically) a combination of the others (:data:`EXCITATION_TOL` on the pivoted
    QR's diagonal) is named in a one-line error, rather than fitted;
-5. OLS, WLS and the autocorrelation-corrected (HAC) covariance (:mod:`workbench.ident.estimate`);
+5. OLS, WLS and the autocorrelation- and leverage-corrected (HAC, CR3) covariance
+   (:mod:`workbench.ident.estimate`), plus a **processing term**: the filter and the stiction
+   exclusion leave a small model mismatch whose effect on the estimate is a bias, not noise, and
+   no residual-based covariance sees it (on MuJoCo truths it is about half a standard deviation
+   per parameter, RMS, and takes the coverage of the 95 % intervals down to 0.88). Its size is
+   measured as metrologists do for a systematic effect: the whole fit is repeated at cutoffs
+   :data:`SENSITIVITY_CUTOFFS` times the one used (equally defensible choices, each with its own
+   window, trimming and decimation), and the mean outer product of the changes in the estimate
+   is added to the covariance (:func:`workbench.ident.estimate.processing_covariance`);
 6. the physically consistent fit and the identified URDF (:mod:`workbench.ident.consistent`);
 7. with ``validate``: the identified model's prediction on the validation log (processed as the
    data, not decimated) against the torque as logged, per joint: ``rmse`` and ``nrmse`` (over
@@ -38,16 +51,23 @@ from ..errors import WorkbenchError
 from . import data as logs
 from .columns import base_set, columns
 from .consistent import PRIOR, consistent_fit, identified_urdf
-from .estimate import Region, wls
+from .estimate import Region, processing_covariance, wls
 from .excite import condition_number
 
-__all__ = ["COULOMB_THRESHOLD", "EXCITATION_TOL", "Identification", "identify", "identify_command"]
+__all__ = ["COULOMB_THRESHOLD", "EXCITATION_TOL", "SMOOTHING_GRID", "SENSITIVITY_CUTOFFS", "Identification", "identify", "identify_command",
+           "coulomb_smoothing"]
 
 #: Speed (rad/s or m/s) below which a joint's rows are left out of a fit with Coulomb friction.
 COULOMB_THRESHOLD = 0.1
 #: Relative size of a pivoted QR diagonal entry of the column-scaled regressor below which a
 #: base parameter counts as not excited.
 EXCITATION_TOL = 1e-6
+#: Cutoffs, as factors of the one used, at which the fit is repeated for the processing term of
+#: the covariance (module docstring, step 5).
+SENSITIVITY_CUTOFFS = (0.8, 1.25)
+#: Candidate smoothing velocities :math:`v_s` of the predicted Coulomb friction, as fractions of
+#: ``coulomb_threshold`` (0: ``sign``).
+SMOOTHING_GRID = (0.0,) + tuple(np.geomspace(0.01, 0.5, 18))
 
 
 def _clean(c):
@@ -73,6 +93,9 @@ class Identification:
         Of the column-scaled base regressor over the rows used.
     validation : dict or None
     processing : dict
+    smoothing : ndarray or None
+        Per joint, the smoothing velocity :math:`v_s` of the predicted Coulomb friction
+        (``tanh(qd / v_s)``; 0: ``sign``), see the module docstring.
     """
 
     robot_nominal: object
@@ -85,6 +108,7 @@ class Identification:
     validation: dict = None
     processing: dict = field(default_factory=dict)
     _robot: object = None
+    smoothing: np.ndarray = None
 
     @property
     def joints(self):
@@ -106,9 +130,9 @@ class Identification:
         return self.standard[i:i + nv].copy()
 
     def predict(self, q, qd, qdd):
-        """Torques (N x n) of the identified model (consistent fit, ``sign(qd)`` Coulomb) at N states (N x n each)."""
+        """Torques (N x n) of the identified model (consistent fit, Coulomb ``tanh(qd / v_s)``) at N states (N x n each)."""
         q, qd, qdd = (np.atleast_2d(np.asarray(a, float)) for a in (q, qd, qdd))
-        W = self.columns.numeric(q.T, qd.T, qdd.T)
+        W = self.columns.numeric(q.T, qd.T, qdd.T, smooth=self.smoothing)
         return (W @ self.standard).reshape(q.shape[0], -1)
 
     def urdf_text(self):
@@ -134,6 +158,7 @@ class Identification:
             v = float(self.fit.beta[i])
             base.append({"name": nm, "combination": _clean(self.base.combination(i, names)), "value": v,
                          "std": float(std[i]), "std_naive": float(self.fit.std_naive[i]),
+                         "std_hac": None if self.fit.cov_hac is None else float(self.fit.std_hac[i]),
                          "relative_std": float(std[i] / abs(v)) if v != 0 else None, "value_ols": float(self.fit.ols[i])})
 
         def lst(a):
@@ -144,14 +169,15 @@ class Identification:
             "joints": self.joints,
             "base": base,
             "condition_number": self.condition_number,
-            "friction": {"viscous": lst(self.drive("Fv")), "coulomb": lst(self.drive("Fc")), "offset": lst(self.drive("Fo"))},
+            "friction": {"viscous": lst(self.drive("Fv")), "coulomb": lst(self.drive("Fc")), "offset": lst(self.drive("Fo")),
+                         "coulomb_smoothing_velocity": lst(self.smoothing)},
             "armature": lst(self.drive("Ia")),
             "validation": self.validation["raw"] if self.validation else None,
             "validation_filtered": self.validation["filtered"] if self.validation else None,
             "consistent": bool(self.consistent_info.get("status", "").startswith("optimal")),
             "consistent_fit": self.consistent_info,
             "standard": dict(zip(names, map(float, self.standard))),
-            "covariance": {"method": "HAC (Newey-West, Bartlett weights) on the WLS rows",
+            "covariance": {"method": "HAC (Newey-West, Bartlett weights) on the WLS rows, leverage-corrected residuals (CR3)",
                            "bandwidth": self.fit.bandwidth, "rows": self.fit.rows},
             "weights": {"sigma": lst(self.fit.sigma)},
             "processing": self.processing,
@@ -180,6 +206,30 @@ def _excitation_check(Wb, mask, names):
     return condition_number(A)
 
 
+def coulomb_smoothing(cols, x, prep, threshold, grid=SMOOTHING_GRID):
+    """Per joint, the smoothing velocity :math:`v_s` (from ``grid`` times ``threshold``) whose
+    prediction ``Fc_k tanh(qd_k / v_s)``, low-pass filtered as the torque was, best fits the
+    torque at all of ``prep``'s samples (module docstring); zeros without Coulomb friction."""
+    n = cols.robot.nv
+    out = np.zeros(n)
+    if "Fc" not in cols.terms or threshold <= 0:
+        return out
+    N = prep.q.shape[0]
+    W = cols.numeric(prep.q.T, prep.qd.T, prep.qdd.T).reshape(N, n, -1)
+    i0 = cols.nrigid + cols.terms.index("Fc") * n
+    fc = x[i0:i0 + n]
+    rest = prep.tau - np.einsum("ijk,k->ij", W, x) + fc * np.sign(prep.qd)
+    v = prep.qd_full
+    for k in range(n):
+        sse = []
+        for g in grid:  # the friction column at the full rate, filtered as the torque was
+            f = np.sign(v[:, k]) if g == 0 else np.tanh(v[:, k] / (g * threshold))
+            f = logs.lowpass(f[:, None], prep.rate, prep.cutoff)[prep.keep, 0]
+            sse.append(float(np.sum((rest[:, k] - fc[k] * f) ** 2)))
+        out[k] = grid[int(np.argmin(sse))] * threshold
+    return out
+
+
 def _validation(ident, vl, cutoff, torque):
     p = logs.prepare(vl, cutoff=cutoff, decimate=1, torque=torque, what="validate")
     pred = ident.predict(p.q, p.qd, p.qdd)
@@ -193,8 +243,26 @@ def _validation(ident, vl, cutoff, torque):
     return {"raw": stats(p.tau_raw, pred), "filtered": stats(p.tau, pred_f), "samples": int(p.t.size)}
 
 
+def _rows(cols, base, lg, cutoff, decimate, torque, threshold, coulomb_window):
+    """The processed log, its base-regressor blocks ``W`` (N x n x p), the rows used and the
+    Coulomb exclusion window (s)."""
+    prep = logs.prepare(lg, cutoff=cutoff, decimate=decimate, torque=torque)
+    N, n = prep.q.shape
+    W = cols.numeric(prep.q.T, prep.qd.T, prep.qdd.T)[:, base.columns].reshape(N, n, base.rank)
+    if coulomb_window is None:
+        window = logs.impulse_support(prep.rate, prep.cutoff)
+    elif np.isfinite(coulomb_window) and coulomb_window >= 0:
+        window = float(coulomb_window) / prep.cutoff
+    else:
+        raise WorkbenchError(f"coulomb_window must be >= 0, got {coulomb_window!r}")
+    mask = np.ones((N, n), bool)
+    if "Fc" in cols.terms and threshold > 0:
+        mask = ~prep.slow(threshold, window)
+    return prep, W, mask, window
+
+
 def identify(robot, data, validate=None, friction=("viscous", "coulomb"), armature=True, *, cutoff=None,
-             decimate=None, coulomb_threshold=COULOMB_THRESHOLD, coulomb_window=1.0, torque="held", prior=PRIOR):
+             decimate=None, coulomb_threshold=COULOMB_THRESHOLD, coulomb_window=None, torque="held", prior=PRIOR):
     """Identify a robot's base and (consistent) standard parameters from a log (module docstring).
 
     Parameters
@@ -211,9 +279,10 @@ def identify(robot, data, validate=None, friction=("viscous", "coulomb"), armatu
     decimate : int, optional
     coulomb_threshold : float
         :data:`COULOMB_THRESHOLD`.
-    coulomb_window : float
+    coulomb_window : float, optional
         Rows within ``coulomb_window / cutoff`` seconds of a slow sample are left out too (the
-        filtered torque there still carries the stiction).
+        filtered torque there still carries the stiction); default: the filter's impulse-response
+        support (:func:`workbench.ident.data.impulse_support`).
     torque : {"held", "sampled"}
         How the torque was logged (:func:`workbench.ident.data.prepare`).
     prior : float
@@ -231,22 +300,32 @@ def identify(robot, data, validate=None, friction=("viscous", "coulomb"), armatu
     vl = logs.as_log(robot, validate, "validate") if validate is not None else None
     if not (np.isfinite(coulomb_threshold) and coulomb_threshold >= 0):
         raise WorkbenchError(f"coulomb_threshold must be >= 0, got {coulomb_threshold!r}")
-    prep = logs.prepare(lg, cutoff=cutoff, decimate=decimate, torque=torque)
     base = base_set(cols)
-    N, n = prep.q.shape
-    W = cols.numeric(prep.q.T, prep.qd.T, prep.qdd.T)[:, base.columns].reshape(N, n, base.rank)
-    mask = np.ones((N, n), bool)
-    if "Fc" in cols.terms and coulomb_threshold > 0:
-        mask = ~prep.slow(coulomb_threshold, coulomb_window * (1.0 / prep.cutoff))
+    prep, W, mask, window = _rows(cols, base, lg, cutoff, decimate, torque, coulomb_threshold, coulomb_window)
     kappa = _excitation_check(W, mask, base.names)
     fit = wls(W, prep.tau, mask)
+    variants, skipped = [], []
+    for fac in SENSITIVITY_CUTOFFS:  # the same pipeline at neighbouring cutoffs (module docstring, step 5)
+        c = fac * prep.cutoff
+        try:
+            if not c < 0.45 * prep.rate:
+                raise WorkbenchError(f"{c:g} Hz is too close to half the sample rate")
+            pv, Wv, mv, _ = _rows(cols, base, lg, c, decimate, torque, coulomb_threshold, coulomb_window)
+            variants.append(wls(Wv, pv.tau, mv, covariance=False).beta)
+        except WorkbenchError as exc:
+            skipped.append(f"{c:g} Hz: {exc}")
+    fit.cov_processing = processing_covariance(fit.beta, variants)
+    fit.cov = fit.cov + fit.cov_processing
     x, info = consistent_fit(cols, base, fit.beta, fit.cov, prior=prior)
+    N = prep.q.shape[0]
     processing = {"rate_hz": prep.rate, "cutoff_hz": prep.cutoff, "filter": f"Butterworth order {logs.ORDER}, filtfilt",
                   "derivatives": "central differences of the filtered positions", "trim_samples": prep.trim,
                   "decimate": prep.step, "samples_used": int(N), "rows_used": int(mask.sum()),
-                  "coulomb_threshold": float(coulomb_threshold), "coulomb_window": float(coulomb_window),
-                  "torque": torque, "drive_terms": list(cols.terms)}
-    ident = Identification(robot, cols, base, fit, x, info, kappa, None, processing)
+                  "coulomb_threshold": float(coulomb_threshold), "coulomb_window_s": float(window),
+                  "torque": torque, "drive_terms": list(cols.terms),
+                  "sensitivity_cutoffs_hz": [f * prep.cutoff for f in SENSITIVITY_CUTOFFS], "sensitivity_skipped": skipped}
+    ident = Identification(robot, cols, base, fit, x, info, kappa, None, processing,
+                           smoothing=coulomb_smoothing(cols, x, prep, coulomb_threshold))
     if vl is not None:
         ident.validation = _validation(ident, vl, prep.cutoff, torque)
     return ident
