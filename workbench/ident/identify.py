@@ -183,6 +183,12 @@ class Identification:
             "processing": self.processing,
         }
 
+    def write_report(self, folder, validate=None, data=None):
+        """Write ``report.html`` (:func:`workbench.ident.report.write_report`) into an existing ``folder``."""
+        from .report import write_report
+
+        return write_report(self, folder, validate=validate, data=data)
+
     def write(self, folder):
         """Write ``identification.json`` and ``identified.urdf`` into an existing ``folder``."""
         folder = Path(folder)
@@ -342,7 +348,9 @@ def identify(robot, data, validate=None, friction=("viscous", "coulomb"), armatu
 @click.option("--torque", type=click.Choice(logs.TORQUE_KINDS), default="held", show_default=True,
               help="held: commanded, held over the next interval; sampled: read at the instants.")
 @click.option("--json", "as_json", is_flag=True, help="Print identification.json on stdout.")
-def identify_command(robot_name, data, validate, out, friction, armature, cutoff, torque, as_json):
+@click.option("--report", "report", is_flag=True,
+              help="Also write report.html: predictions, residuals, parameters, feasibility of M.")
+def identify_command(robot_name, data, validate, out, friction, armature, cutoff, torque, as_json, report):
     """Identify a robot's parameters from logged positions and torques."""
     from ..io.output import output_dir
 
@@ -350,6 +358,10 @@ def identify_command(robot_name, data, validate, out, friction, armature, cutoff
     ident = identify(robot_name, data, validate, kinds, armature, cutoff=cutoff, torque=torque)
     with output_dir(out, command="workbench identify") as folder:
         ident.write(folder)
+        if report:
+            from .report import write_report
+
+            write_report(ident, folder, validate=validate, data=data)
     if as_json:
         click.echo(json.dumps(ident.to_json(), indent=2))
     else:
