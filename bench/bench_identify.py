@@ -12,9 +12,15 @@ at 1 kHz) and a random validation trajectory (half the limits, 10 s). Per seed:
 
 - ``wb.identify`` (filtering, WLS, HAC covariance, consistent fit): wall time, NRMSE per joint,
   coverage of its 95 % intervals and of the naive WLS ones; the URDF model's NRMSE;
-- the baseline: the same prepared rows, plain OLS only (``numpy.linalg.lstsq``), its time.
+- the baseline: the same prepared rows, plain OLS only (``numpy.linalg.lstsq``), its time;
+- FIGAROH (PyPI ``figaroh``, when it imports) on the same log, as its ``BaseIdentification.solve``
+  does it (``bench/figaroh_pipeline.py``: its filter, differentiation, regressor, decimation,
+  double QR, OLS and relative std): its wall time, the ratio ``identify_s / figaroh_s``, and its
+  held-out NRMSE on the same metric. FIGAROH's SDP is not run (it needs its YAML robot
+  configuration), so the workbench's time includes a consistent fit that FIGAROH's does not.
 
-FIGAROH is not run (not installed here). Load averages are recorded (2 shared cores).
+Also the median relative standard deviation of the base parameters (the reported one and the
+HAC one without the leverage correction and processing term), against the coverage.
 
 Run: ``python bench/bench_identify.py [out_dir]`` or ``workbench bench --only identify``.
 """
@@ -47,7 +53,22 @@ def _nrmse(pred, ref):
     return np.sqrt(np.mean((pred - ref) ** 2, 0)) / np.sqrt(np.mean(ref ** 2, 0))
 
 
+def _figaroh():
+    """The FIGAROH pipeline module, or the reason it cannot run."""
+    try:
+        import figaroh  # noqa: F401
+
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        import figaroh_pipeline
+
+        return figaroh_pipeline, None
+    except ImportError as exc:
+        return None, f"not run: {exc}"
+
+
 def run(out_dir):
+    from importlib.metadata import version
+
     import pinocchio as pin
 
     import workbench as wb
@@ -60,6 +81,7 @@ def run(out_dir):
     ur5 = wb.load_robot("ur5")
     ex = wb.excitation(ur5, periods=2, seed=0)
     va = wb.ident.random_excitation(ur5, seed=5, fraction=0.5)
+    fig, why = _figaroh()
     rows = []
     for seed in SEEDS:
         with tempfile.TemporaryDirectory() as tmp:
@@ -86,13 +108,23 @@ def run(out_dir):
         d = ur5.model.createData()
         nom = np.array([pin.rnea(ur5.model, d, pv.q[i], pv.qd[i], pv.qdd[i]) for i in range(pv.t.size)])
         nom = logs.lowpass(nom, pv.rate, pv.cutoff)
-        rows.append({"seed": seed, "identify_s": t_ident, "ols_baseline_s": t_ols,
+        extra = {}
+        if fig is not None:
+            fpredict, finfo = fig.identify(ur5, D["t"], D["q"], D["tau"], cutoff=pv.cutoff)
+            fpred = logs.lowpass(fpredict(pv.q, pv.qd, pv.qdd), pv.rate, pv.cutoff)
+            extra = {"figaroh_s": finfo["seconds"], "time_ratio_identify_over_figaroh": t_ident / finfo["seconds"],
+                     "nrmse_figaroh": _nrmse(fpred, pv.tau).tolist(), "figaroh": finfo}
+        rel = np.abs(ident.fit.beta)
+        rows.append({"seed": seed, "identify_s": t_ident, "ols_baseline_s": t_ols, **extra,
+                     "median_relative_std": float(np.median(ident.fit.std / rel)),
+                     "median_relative_std_hac": float(np.median(ident.fit.std_hac / rel)),
+                     "coverage_95_hac": float(np.mean(z <= 1.959964 * ident.fit.std_hac)),
                      "nrmse": _nrmse(pred, pv.tau).tolist(), "nrmse_ols_baseline": _nrmse(pred_ols, pv.tau).tolist(),
                      "nrmse_urdf_model": _nrmse(nom, pv.tau).tolist(),
                      "coverage_95": float(np.mean(z <= 1.959964 * ident.fit.std)),
                      "coverage_95_naive": float(np.mean(z <= 1.959964 * ident.fit.std_naive)),
                      "condition_number": ident.condition_number, "consistent": ident.consistent_info["status"]})
-        print(json.dumps({k: rows[-1][k] for k in ("seed", "identify_s", "coverage_95", "coverage_95_naive")}
+        print(json.dumps({k: rows[-1].get(k) for k in ("seed", "identify_s", "figaroh_s", "coverage_95", "coverage_95_naive")}
                          | {"nrmse": np.round(rows[-1]["nrmse"], 4).tolist()}), flush=True)
     result = {
         "robot": "ur5", "drive": DRIVE, "excitation_condition_number": ex.condition_number,
@@ -101,7 +133,12 @@ def run(out_dir):
         "coverage_95_naive": [r["coverage_95_naive"] for r in rows],
         "max_nrmse_per_joint": np.max([r["nrmse"] for r in rows], axis=0).tolist(),
         "median_identify_s": float(np.median([r["identify_s"] for r in rows])),
-        "figaroh": "not run (not installed)",
+        "min_coverage_95": min(r["coverage_95"] for r in rows),
+        "median_relative_std": float(np.median([r["median_relative_std"] for r in rows])),
+        "median_relative_std_hac": float(np.median([r["median_relative_std_hac"] for r in rows])),
+        "figaroh": why or f"figaroh {version('figaroh')}, bench/figaroh_pipeline.py",
+        **({"median_time_ratio_identify_over_figaroh": float(np.median([r["time_ratio_identify_over_figaroh"] for r in rows])),
+            "max_nrmse_per_joint_figaroh": np.max([r["nrmse_figaroh"] for r in rows], axis=0).tolist()} if fig else {}),
         "load_average_before": load0, "load_average_after": _load(),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
     }

@@ -32,7 +32,7 @@ def case(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("ident")
     ur5 = wb.load_robot("ur5")
     true = wb.load_robot(synthetic.perturbed_urdf(ur5, tmp / "true_ur5.urdf", seed=SEED))
-    ex = wb.excitation(ur5, periods=2, seed=SEED)
+    ex = wb.excitation(ur5, periods=2, seed=SEED)  # about 9: the designed excitation
     va = wb.ident.random_excitation(ur5, seed=SEED + 5, fraction=0.5)
     D = synthetic.mujoco_log(ur5, true, ex, DRIVE, seed=SEED + 10)
     V = synthetic.mujoco_log(ur5, true, va, DRIVE, seed=SEED + 20)
@@ -40,7 +40,7 @@ def case(tmp_path_factory):
     data = write_csv(tmp / "data.csv", D["t"], D["q"], D["tau"], j)
     val = write_csv(tmp / "validate.csv", V["t"], V["q"], V["tau"], j)
     ident = wb.identify(ur5, data, validate=val)
-    return SimpleNamespace(ur5=ur5, true=true, D=D, V=V, data=data, val=val, ident=ident, tmp=tmp)
+    return SimpleNamespace(ur5=ur5, true=true, D=D, V=V, data=data, val=val, ident=ident, tmp=tmp, ex=ex)
 
 
 def test_validation_nrmse(case):
@@ -54,28 +54,49 @@ def test_validation_nrmse(case):
     d = r.model.createData()
     nom = logs.lowpass(np.array([pin.rnea(r.model, d, p.q[i], p.qd[i], p.qdd[i]) for i in range(p.t.size)]), p.rate, p.cutoff)
     nominal = np.sqrt(np.mean((nom - p.tau) ** 2, 0)) / np.sqrt(np.mean(p.tau ** 2, 0))
-    # joints 1-5 reach the issue's 0.6-3.4 % floor; the wrist's last joint is dominated by friction
-    # (stiction at every reversal, which sign(qd) cannot predict): measured about 12.5 %
+    # joints 1-5 reach the issue's 0.6-3.4 % floor; the wrist's last joint is mostly friction:
+    # sign(qd) gives 11 % even with the true parameters, the fitted tanh(qd / v_s) about 4 %
+    # (bench/bench_identify.py, 20 seeded truths: 3.7-4.8 %)
     assert np.all(nrmse[:5] <= 0.034), (SEED, nrmse)
-    assert nrmse[5] <= 0.15, (SEED, nrmse)
+    assert nrmse[5] <= 0.06, (SEED, nrmse)
+    sign = case.ident.columns.numeric(p.q.T, p.qd.T, p.qdd.T) @ case.ident.standard
+    sign = logs.lowpass(sign.reshape(-1, 6), p.rate, p.cutoff)
+    nrmse_sign = np.sqrt(np.mean((sign - p.tau) ** 2, 0)) / np.sqrt(np.mean(p.tau ** 2, 0))
+    assert nrmse[5] < 0.6 * nrmse_sign[5], (SEED, nrmse, nrmse_sign)
     assert np.all(nrmse < 0.25 * nominal), (SEED, nrmse, nominal)
     raw = case.ident.validation["raw"]["nrmse"]
     assert len(raw) == 6 and all(0 < x < 0.25 for x in raw), (SEED, raw)
 
 
-def test_interval_coverage(case):
-    """95 % intervals against the true base parameters (the truth through the base grouping)."""
-    ident = case.ident
-    xt = synthetic.true_parameters(ident.columns, case.true, DRIVE)
+COVERAGE_SEEDS = (0, 1, 2, 3, 4)
+
+
+def _coverage(ident, true):
+    xt = synthetic.true_parameters(ident.columns, true, DRIVE)
     bt = ident.base.grouping @ xt
     iv = ident.region(0.95).intervals()
     inside = (bt >= iv[:, 0]) & (bt <= iv[:, 1])
-    z_naive = np.abs(ident.fit.beta - bt) / ident.fit.std_naive
-    naive = np.mean(z_naive < 1.959964)
-    # bench/bench_identify.py, seeded truths 0..4: HAC 0.96 0.94 0.96 0.79 0.85, naive 0.88 0.87 0.85
-    # 0.75 0.83 (the issue asks >= 0.90: not met on every seed; see docs/guide/identification.md)
-    assert inside.mean() >= 0.8, (SEED, inside.mean(), [ident.base.names[i] for i in np.nonzero(~inside)[0]])
-    assert inside.mean() >= naive, (SEED, inside.mean(), naive)
+    naive = np.mean(np.abs(ident.fit.beta - bt) <= 1.959964 * ident.fit.std_naive)
+    return inside, naive
+
+
+@pytest.mark.parametrize("seed", COVERAGE_SEEDS)
+def test_interval_coverage(case, seed, tmp_path):
+    """95 % intervals against the true base parameters (the truth through the base grouping), on
+    seeded truths: every seed's coverage >= 0.90, the issue's goal (bench/bench_identify.py, 20
+    seeds: 0.90-1.0; without the leverage correction and the processing term 0.83-1.0)."""
+    if seed == SEED:
+        ident, true = case.ident, case.true
+    else:
+        true = wb.load_robot(synthetic.perturbed_urdf(case.ur5, tmp_path / "true.urdf", seed=seed))
+        ident = wb.identify(case.ur5, synthetic.mujoco_log(case.ur5, true, case.ex, DRIVE, seed=seed + 10))
+    inside, naive = _coverage(ident, true)
+    assert inside.mean() >= 0.9, (seed, inside.mean(), [ident.base.names[i] for i in np.nonzero(~inside)[0]])
+    assert inside.mean() >= naive, (seed, inside.mean(), naive)
+    # not uselessly wide: the median relative std stays below 1 % (measured 0.40-0.53 %)
+    assert np.median(ident.fit.std / np.abs(ident.fit.beta)) < 0.01, seed
+    json_base = ident.to_json()["base"]
+    assert all(b["std"] >= b["std_hac"] > 0 for b in json_base), seed
 
 
 def test_consistent_model_and_urdf(case, tmp_path):
@@ -92,7 +113,10 @@ def test_consistent_model_and_urdf(case, tmp_path):
 
     q, v, a = case.ur5.random_state(SEED, 1)
     tau = pin.rnea(rob.model, rob.model.createData(), q[:, 0], v[:, 0], a[:, 0])
-    drive = ident.drive("Ia") * a[:, 0] + ident.drive("Fv") * v[:, 0] + ident.drive("Fc") * np.sign(v[:, 0])
+    vs = ident.smoothing
+    assert vs.shape == (6,) and np.all(vs >= 0), SEED
+    fric = np.where(vs > 0, np.tanh(v[:, 0] / np.where(vs > 0, vs, 1.0)), np.sign(v[:, 0]))
+    drive = ident.drive("Ia") * a[:, 0] + ident.drive("Fv") * v[:, 0] + ident.drive("Fc") * fric
     assert np.allclose(ident.predict(q.T, v.T, a.T)[0], tau + drive), SEED
     # identified M is positive definite at sampled configurations
     Q, _, _ = case.ur5.random_state(SEED + 1, 50)
@@ -121,6 +145,36 @@ def test_cli_writes_the_fields(case, tmp_path):
     assert set(meta["validation"]) == {"rmse", "nrmse"}
     assert (out / "identified.urdf").is_file()
     assert json.loads(r.output)["condition_number"] == meta["condition_number"]
+
+
+def test_report(case, tmp_path):
+    """``workbench identify --report``: report.html with the figures, the parameter table and the
+    feasibility of M; the check can fail (a parameter vector with its sign flipped)."""
+    from click.testing import CliRunner
+
+    from workbench.cli.main import cli
+    from workbench.ident.report import mass_feasibility
+
+    out = tmp_path / "rep"
+    r = CliRunner().invoke(cli, ["identify", "--robot", "ur5", "--data", str(case.data), "--validate", str(case.val),
+                                 "--out", str(out), "--report"])
+    assert r.exit_code == 0, r.output
+    page = (out / "report.html").read_text()
+    for fig in ("ident_prediction.png", "ident_residuals.png"):
+        assert (out / "figures" / fig).stat().st_size > 10000, fig
+        assert f'id="fig-{fig}"' in page, fig
+    for sec in ("summary", "prediction", "residuals", "parameters", "feasibility"):
+        assert f'<section id="{sec}">' in page, sec
+    assert "relative std" in page and "Izz_1" in page and "condition number" in page
+    assert "http://" not in page and "https://" not in page  # offline
+    ident = case.ident
+    feas = mass_feasibility(ident, samples=100, seed=SEED)
+    assert feas["consistent"] == 0.0 and feas["min_eigenvalue"]["consistent"] > 0, (SEED, feas)
+    assert 0.0 <= feas["ols"] <= 1.0 and 0.0 <= feas["wls"] <= 1.0, (SEED, feas)
+    flipped = SimpleNamespace(robot_nominal=ident.robot_nominal, columns=ident.columns, base=ident.base,
+                              standard=-ident.standard, fit=SimpleNamespace(ols=-ident.fit.ols, beta=-ident.fit.beta))
+    bad = mass_feasibility(flipped, samples=20, seed=SEED)
+    assert bad["ols"] == bad["wls"] == bad["consistent"] == 1.0, (SEED, bad)
 
 
 def _bad(tmp_path, name, header, rows):

@@ -144,7 +144,7 @@ def jackknife_covariance(Wt, yt, mask, blocks):
 
 
 def processing_covariance(beta, variants):
-    """Covariance of a systematic effect from the same fit under other, equally defensible settings:
+    r"""Covariance of a systematic effect from the same fit under other, equally defensible settings:
     :math:`\frac1m \sum_v (\beta_v - \beta)(\beta_v - \beta)^T` over the ``m`` estimates
     ``variants`` (zeros if there are none). The changes also hold some noise, so it errs wide."""
     beta = np.asarray(beta, float)
