@@ -13,7 +13,12 @@ For each robot (the UR5: 6 joints, the panda: 7) and each of :data:`SEEDS`:
   both ends, scaled to half of the same limits (position half-range about the middle, velocity,
   acceleration), and its condition number on the same samples.
 
-FIGAROH's trajectory design is not run (not installed here). Load averages before and after are
+- FIGAROH's trajectory design (PyPI ``figaroh`` with ``cyipopt``; ``bench/figaroh_excite.py``: its
+  ``BaseOptimalTrajectory``, IPOPT with numerical gradients, 2 segments of 7 waypoints) in a
+  subprocess capped at :data:`FIGAROH_TIMEOUT` seconds per robot: its wall time (or the timeout)
+  and the condition number of its trajectory on the same metric.
+
+Load averages before and after are
 recorded (2 shared cores: a load above 2 means other processes ran meanwhile, and the wall times
 are then upper bounds).
 
@@ -36,6 +41,33 @@ ROBOTS = ("ur5", "panda")
 SEEDS = (0, 1, 2)
 GOAL_CONDITION = 20.0
 GOAL_SECONDS = 60.0
+#: Seconds FIGAROH's trajectory design may take per robot before it is stopped.
+FIGAROH_TIMEOUT = 600.0
+
+
+def _figaroh(name):
+    """FIGAROH's trajectory design on robot ``name`` in a subprocess (module docstring)."""
+    import subprocess
+    import tempfile
+
+    try:
+        import cyipopt  # noqa: F401
+        import figaroh  # noqa: F401
+    except ImportError as exc:
+        return {"status": f"not run: {exc}"}
+    script = Path(__file__).resolve().parent / "figaroh_excite.py"
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "figaroh.json"
+        t0 = time.perf_counter()
+        try:
+            proc = subprocess.run([sys.executable, str(script), name, str(out)], capture_output=True, text=True,
+                                  timeout=FIGAROH_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            return {"status": f"timed out after {FIGAROH_TIMEOUT:g} s", "seconds": time.perf_counter() - t0}
+        if proc.returncode != 0 or not out.is_file():
+            tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+            return {"status": f"failed (exit {proc.returncode}): {tail[:300]}", "seconds": time.perf_counter() - t0}
+        return {"status": "ran", **json.loads(out.read_text())}
 
 
 def _load():
@@ -66,8 +98,11 @@ def run(out_dir):
             print(json.dumps({"robot": name, **{k: rows[-1][k] for k in ("seed", "seconds", "condition_number",
                                                                           "random_half_limits_condition_number")}}),
                   flush=True)
+        fig = _figaroh(name)
+        print(json.dumps({"robot": name, "figaroh": fig}), flush=True)
         robots[name] = {
             "joints": robot.nv,
+            "figaroh": fig,
             "runs": rows,
             "median_seconds": float(np.median([r["seconds"] for r in rows])),
             "max_seconds": float(max(r["seconds"] for r in rows)),
@@ -84,7 +119,7 @@ def run(out_dir):
         "settings": {"harmonics": 5, "base_frequency_hz": 0.1, "periods": 1, "output_rate_hz": 100.0,
                      "drive_terms": ["Ia", "Fv", "Fc"], "starts": 1},
         "robots": robots,
-        "figaroh": "not run (not installed)",
+        "figaroh_timeout_s": FIGAROH_TIMEOUT,
         "load_average_before": load0,
         "load_average_after": _load(),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},

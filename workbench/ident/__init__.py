@@ -7,9 +7,12 @@ The modules::
     fourier.py     finite Fourier series trajectories
     excite.py      excitation design (``wb.excitation``, ``workbench excite``)
     data.py        logs: reading and checking, filtering, derivatives, decimation (``wb.log``)
-    estimate.py    OLS, WLS and an autocorrelation-corrected covariance; confidence regions
+    estimate.py    OLS, WLS and an autocorrelation- and leverage-corrected covariance, the
+                   processing term; confidence regions
     consistent.py  the physically consistent fit (pseudo-inertia PSD) and the identified URDF
     identify.py    ``wb.identify`` and its result; ``workbench identify``
+    report.py      ``workbench identify --report``: report.html (predictions, residuals,
+                   parameters, feasibility of M)
     synthetic.py   logs with a known truth: a changed URDF and drive terms run on MuJoCo
 
 The drive terms are not in the workbench's model (``M``, ``h``, the plant, the C code): they
