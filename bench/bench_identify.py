@@ -38,6 +38,18 @@ import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results"
 SEEDS = (0, 1, 2, 3, 4)
+#: ``BENCH_IDENTIFY_SEEDS=0-19`` (or ``0,3,7``) runs other seeds (the guide's twenty-seed study).
+SEEDS_ENV = "BENCH_IDENTIFY_SEEDS"
+
+
+def _seeds():
+    text = os.environ.get(SEEDS_ENV, "").strip()
+    if not text:
+        return SEEDS
+    if "-" in text:
+        a, b = (int(x) for x in text.split("-"))
+        return tuple(range(a, b + 1))
+    return tuple(int(x) for x in text.split(","))
 DRIVE = {"armature": [0.5, 0.5, 0.3, 0.05, 0.05, 0.05], "damping": [2.0, 2.0, 1.5, 0.3, 0.3, 0.3],
          "frictionloss": [3.0, 3.0, 2.0, 0.5, 0.5, 0.5]}
 
@@ -83,7 +95,7 @@ def run(out_dir):
     va = wb.ident.random_excitation(ur5, seed=5, fraction=0.5)
     fig, why = _figaroh()
     rows = []
-    for seed in SEEDS:
+    for seed in _seeds():
         with tempfile.TemporaryDirectory() as tmp:
             true = wb.load_robot(synthetic.perturbed_urdf(ur5, Path(tmp) / "true.urdf", seed=seed))
             D = synthetic.mujoco_log(ur5, true, ex, DRIVE, seed=10 + seed)
