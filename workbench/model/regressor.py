@@ -66,7 +66,9 @@ def drive_columns(v, a, terms, coulomb_velocity=None):
 
 def drive_block(V, A, terms, *, coulomb_velocity=None, coulomb_mask=None):
     """The drive-term columns at ``N`` samples (``V, A``: nv x N) as an ``N x nv x (nv len(terms))``
-    array (numpy); ``coulomb_mask`` (nv x N of bool): where False the Coulomb column is 0."""
+    array (numpy); ``coulomb_velocity`` (scalar or per joint, optional): the Coulomb column is
+    ``tanh(qd_k / v_k)`` where ``v_k > 0``, ``sign(qd_k)`` where 0 or without it; ``coulomb_mask``
+    (nv x N of bool): where False the Coulomb column is 0."""
     V, A = np.atleast_2d(np.asarray(V, float)), np.atleast_2d(np.asarray(A, float))
     nv, N = V.shape
     eye = np.eye(nv)
@@ -77,7 +79,10 @@ def drive_block(V, A, terms, *, coulomb_velocity=None, coulomb_mask=None):
         elif t == "Fv":
             d = V
         elif t == "Fc":
-            d = np.sign(V) if coulomb_velocity is None else np.tanh(V / coulomb_velocity)
+            d = np.sign(V)
+            if coulomb_velocity is not None:
+                vs = np.broadcast_to(np.asarray(coulomb_velocity, float), (nv,))[:, None]
+                d = np.where(vs > 0, np.tanh(V / np.where(vs > 0, vs, 1.0)), d)
             if coulomb_mask is not None:
                 d = np.where(coulomb_mask, d, 0.0)
         elif t == "Fo":
