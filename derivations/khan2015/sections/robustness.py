@@ -183,9 +183,12 @@ def robustness_numbers(seed=SEED, simulate=True):
     claims = spectral_claims(region, robot, 1.05 * a1)
     alpha = max(bounds[k][0] for k in ("a1", "a2", "a3"))
     alpha_thesis = max(bounds[k][0] for k in ("a1", "a2", "a3 (Theta = thesis)"))
-    out = {"identification_s": t_id, "base_parameters": len(region.centre), "level": region.level,
+    out = {"identification_seconds": t_id, "base_parameters": len(region.centre), "level": region.level,
            "truth_inside": region.contains(bt), "truth_mahalanobis2": region.mahalanobis2(bt), "radius2": region.radius2,
-           "bounds": {k: {"value": v[0], "state": v[1].tolist(), "beta": v[3].tolist()} for k, v in bounds.items()},
+           # where the maximum is, to 2 digits and without its beta: a flat maximum fixes its place only to about
+           # the square root of the rounding (the value agrees to 10 digits under another BLAS kernel, the
+           # maximiser's state and beta moved in their 4th-6th digits)
+           "bounds": {k: {"value": v[0], "state": [float(f"{x:.2g}") for x in v[1]]} for k, v in bounds.items()},
            "alpha": alpha, "alpha_thesis_theta": alpha_thesis, "claims": [{"claim": lbl, "verdict": v.label, "method": v.method} for lbl, v in claims],
            "a1_claimed": 1.05 * a1}
     if simulate:
@@ -210,7 +213,7 @@ def robustness_section(quick=False):
                 "The model-error constants the robust controller assumes (Properties 5.1-5.3), computed over the 95 % "
                 "confidence region of an identification of the thesis arm (its truth: masses +20 %, as in section 5.6, "
                 "with joint friction and armature, run on MuJoCo), and whether the controller's robust gain covers them.")
-    rows = [[k, f"{v['value']:.4g}", ", ".join(f"{x:.3g}" for x in v["state"])] for k, v in r["bounds"].items()]
+    rows = [[k, f"{v['value']:.4g}", ", ".join(f"{x:.2g}" for x in v["state"])] for k, v in r["bounds"].items()]
     s.blocks.append(Table("robust-bounds", ["constant", "largest found over the region", "at the state (q, qd)"], rows,
                           "Frobenius norms of M_Delta, dM_Delta/dt and h_Delta (readings Theta = 0 and Theta = thesis) over q in [-pi, pi]^2, "
                           "qd in [-2, 2]^2: exact over the ellipsoid for each state and direction, sampled over those.",
