@@ -160,6 +160,11 @@ def spectral_claims(region, robot, a1, budget=5.0):
     return out
 
 
+def _r4(x):
+    """``x`` to 4 significant digits (what the section prints)."""
+    return float(f"{float(x):.4g}")
+
+
 def robustness_numbers(seed=SEED, simulate=True):
     """Everything the section shows, as plain data (module docstring)."""
     t0 = time.perf_counter()
@@ -180,17 +185,19 @@ def robustness_numbers(seed=SEED, simulate=True):
     xt = synthetic.true_parameters(ident.columns, truth, {k: np.full(n, v) for k, v in DRIVE.items()})
     bt = ident.base.grouping @ xt
     a1 = bounds["a1"][0]
-    claims = spectral_claims(region, robot, 1.05 * a1)
+    claims = spectral_claims(region, robot, _r4(1.05 * a1))  # the bound as printed
     alpha = max(bounds[k][0] for k in ("a1", "a2", "a3"))
     alpha_thesis = max(bounds[k][0] for k in ("a1", "a2", "a3 (Theta = thesis)"))
+    # Reported to 4 digits (the tables' digits): the identification behind them (filtering, least squares, an SDP
+    # solved to its tolerance) moves in the 7th digit under another BLAS kernel. Where a maximum is attained is not
+    # reported: the norms are flat in some coordinates (a1 does not depend on q1), so that place is not unique.
     out = {"identification_seconds": t_id, "base_parameters": len(region.centre), "level": region.level,
-           "truth_inside": region.contains(bt), "truth_mahalanobis2": region.mahalanobis2(bt), "radius2": region.radius2,
-           # where the maximum is, to 2 digits and without its beta: a flat maximum fixes its place only to about
-           # the square root of the rounding (the value agrees to 10 digits under another BLAS kernel, the
-           # maximiser's state and beta moved in their 4th-6th digits)
-           "bounds": {k: {"value": v[0], "state": [float(f"{x:.2g}") for x in v[1]]} for k, v in bounds.items()},
-           "alpha": alpha, "alpha_thesis_theta": alpha_thesis, "claims": [{"claim": lbl, "verdict": v.label, "method": v.method} for lbl, v in claims],
-           "a1_claimed": 1.05 * a1}
+           "truth_inside": region.contains(bt), "truth_mahalanobis2": _r4(region.mahalanobis2(bt)),
+           "radius2": _r4(region.radius2),
+           "bounds": {k: {"value": _r4(v[0])} for k, v in bounds.items()},
+           "alpha": _r4(alpha), "alpha_thesis_theta": _r4(alpha_thesis),
+           "claims": [{"claim": lbl, "verdict": v.label, "method": v.method} for lbl, v in claims],
+           "a1_claimed": _r4(1.05 * a1)}
     if simulate:
         import workbench as wb
         from workbench.sim.sweep_plan import as_design
@@ -198,8 +205,8 @@ def robustness_numbers(seed=SEED, simulate=True):
         d = as_design("ch5-chgo-case1").with_changes(uncertainty=region)
         res = wb.simulate(d)
         ahat = np.asarray(res.x["ahat"]).ravel()
-        out["ahat"] = {"initial": float(ahat[0]), "final": float(ahat[-1]), "horizon": d.horizon,
-                       "max_abs_error": float(np.max(np.abs(np.asarray(res.x["e"]))))}
+        out["ahat"] = {"initial": _r4(ahat[0]), "final": _r4(ahat[-1]), "horizon": d.horizon,
+                       "max_abs_error": _r4(np.max(np.abs(np.asarray(res.x["e"]))))}
     out["wall_s"] = time.perf_counter() - t0
     return out
 
@@ -213,8 +220,8 @@ def robustness_section(quick=False):
                 "The model-error constants the robust controller assumes (Properties 5.1-5.3), computed over the 95 % "
                 "confidence region of an identification of the thesis arm (its truth: masses +20 %, as in section 5.6, "
                 "with joint friction and armature, run on MuJoCo), and whether the controller's robust gain covers them.")
-    rows = [[k, f"{v['value']:.4g}", ", ".join(f"{x:.2g}" for x in v["state"])] for k, v in r["bounds"].items()]
-    s.blocks.append(Table("robust-bounds", ["constant", "largest found over the region", "at the state (q, qd)"], rows,
+    rows = [[k, f"{v['value']:.4g}"] for k, v in r["bounds"].items()]
+    s.blocks.append(Table("robust-bounds", ["constant", "largest found over the region"], rows,
                           "Frobenius norms of M_Delta, dM_Delta/dt and h_Delta (readings Theta = 0 and Theta = thesis) over q in [-pi, pi]^2, "
                           "qd in [-2, 2]^2: exact over the ellipsoid for each state and direction, sampled over those.",
                           "derivations/khan2015/sections/robustness.py"))
