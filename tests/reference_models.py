@@ -181,7 +181,8 @@ ORACLES = {
     "Mdot_fd": lambda m, d, r, q, v, a, vr, ar: _mdot_fd(m, d, q, v),
     "J": lambda m, d, r, q, v, a, vr, ar: _jacobian(m, d, r, q),
     "tau": lambda m, d, r, q, v, a, vr, ar: np.array(pin.rnea(m, d, q, v, a))[:, None],
-    "Y": lambda m, d, r, q, v, a, vr, ar: np.hstack([np.array(pin.computeJointTorqueRegressor(m, d, q, v, a)),
+    # (nv x 10 nb; eigenpy returns a 1 x n matrix of a one-joint tree as a vector: reshaped)
+    "Y": lambda m, d, r, q, v, a, vr, ar: np.hstack([np.array(pin.computeJointTorqueRegressor(m, d, q, v, a)).reshape(m.nv, -1),
                                                      _drive_cols(r, v, a)]),
 }
 

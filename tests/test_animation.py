@@ -15,10 +15,7 @@ unless WORKBENCH_REQUIRE_BROWSER=1).
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -30,34 +27,15 @@ import workbench as wb
 from workbench.sim.results import SimulationResult
 from workbench.viz import AnimationWarning
 
+from browser import chromium_driver
+
 POS_TOL = 1e-6  # m
 ROT_TOL = 1e-6  # rad
 
 
 def _driver(width=900, height=600):
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    chromium = shutil.which("chromium") or "/usr/bin/chromium"
-    driver_path = shutil.which("chromedriver") or "/usr/bin/chromedriver"
-    if not (Path(chromium).exists() and Path(driver_path).exists()):
-        why = "headless Chromium test needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver; see .ci/run)"
-        if os.environ.get("WORKBENCH_REQUIRE_BROWSER") == "1":
-            pytest.fail(why + " and WORKBENCH_REQUIRE_BROWSER=1")
-        pytest.skip(why)
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = chromium
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-              "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              "--disable-dev-shm-usage", f"--window-size={width},{height}", "--force-device-scale-factor=1",
-              "--enable-unsafe-swiftshader", f"--user-data-dir={tempfile.mkdtemp()}"):
-        opts.add_argument(a)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
-    d = webdriver.Chrome(service=Service(driver_path), options=opts)
-    d.execute_cdp_cmd("Network.enable", {})
-    d.execute_cdp_cmd("Network.emulateNetworkConditions",
-                      {"offline": True, "latency": 0, "downloadThroughput": -1, "uploadThroughput": -1})
-    return d
+    return chromium_driver(width, height, args=("--enable-unsafe-swiftshader",), logs=("browser", "performance"),
+                           offline=True)
 
 
 def _open(d, path):

@@ -15,15 +15,14 @@ protocol of a build is tested on a small study of three sections.
 """
 import io
 import json
-import os
 import re
-import shutil
 import sys
-import tempfile
 import types
 from pathlib import Path
 
 import pytest
+
+from browser import chromium_driver
 
 ROOT = Path(__file__).resolve().parent.parent
 SECTIONS = ["summary", "model", "audit", "stability", "codegen", "simulations", "rates", "reproduction", "synchronization",
@@ -196,25 +195,7 @@ def test_report_files_are_self_contained(report):
 
 
 def _driver(width=1280, height=2000):
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    chromium = shutil.which("chromium") or "/usr/bin/chromium"
-    driver_path = shutil.which("chromedriver") or "/usr/bin/chromedriver"
-    if not (Path(chromium).exists() and Path(driver_path).exists()):
-        why = "headless Chromium test needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver; see .ci/run)"
-        if os.environ.get("WORKBENCH_REQUIRE_BROWSER") == "1":
-            pytest.fail(why + " and WORKBENCH_REQUIRE_BROWSER=1")
-        pytest.skip(why)
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = chromium
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-              "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              "--disable-dev-shm-usage", f"--window-size={width},{height}", "--force-device-scale-factor=1",
-              "--hide-scrollbars", f"--user-data-dir={tempfile.mkdtemp()}"):
-        opts.add_argument(a)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    return webdriver.Chrome(service=Service(driver_path), options=opts)
+    return chromium_driver(width, height, args=("--hide-scrollbars",))
 
 
 def test_report_renders_in_headless_chromium(report, tmp_path):
