@@ -21,7 +21,22 @@ the plants and the C code.
 """
 from __future__ import annotations
 
+import sys
+import types
+
 __all__ = ["excitation", "random_excitation", "identify", "log"]
+
+
+class _Package(types.ModuleType):
+    """This package, whose name ``identify`` stays the function: the first import of the submodule
+    ``identify.py`` would otherwise rebind it to that module (the import system sets a package's
+    attribute to each submodule it loads), so that ``workbench.ident.identify(...)`` failed after
+    any import of :mod:`workbench.ident.identify`. The submodule stays in ``sys.modules``."""
+
+    def __setattr__(self, name, value):
+        if name == "identify" and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
 
 
 def excitation(*args, **kwargs):
@@ -50,3 +65,6 @@ def log(*args, **kwargs):
     from .data import log as _log
 
     return _log(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _Package

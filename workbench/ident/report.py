@@ -1,4 +1,4 @@
-r"""The identification report: ``workbench identify ... --report`` writes ``DIR/report.html``.
+r"""The identification report (``workbench identify --report`` writes ``DIR/report.html``).
 
 One self-contained page (the design reports' renderer, :func:`workbench.report.render.render_html`)
 with:
