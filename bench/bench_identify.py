@@ -16,8 +16,10 @@ at 1 kHz) and a random validation trajectory (half the limits, 10 s). Per seed:
 - FIGAROH (PyPI ``figaroh``, when it imports) on the same log, as its ``BaseIdentification.solve``
   does it (``bench/figaroh_pipeline.py``: its filter, differentiation, regressor, decimation,
   double QR, OLS and relative std): its wall time, the ratio ``identify_s / figaroh_s``, and its
-  held-out NRMSE on the same metric. FIGAROH's SDP is not run (it needs its YAML robot
-  configuration), so the workbench's time includes a consistent fit that FIGAROH's does not.
+  held-out NRMSE on the same metric; then FIGAROH's physically consistent fit (its
+  ``physical_fit.solve_direct_effort_fit``, an LMI per link, picos + CVXOPT) on the same rows: the
+  ratio against FIGAROH's OLS plus SDP (``time_ratio_identify_over_figaroh_with_sdp``, the like-for-
+  like comparison, since ``wb.identify`` includes a consistent fit) and its NRMSE.
 
 Also the median relative standard deviation of the base parameters (the reported one and the
 HAC one without the leverage correction and processing term), against the coverage.
@@ -122,10 +124,18 @@ def run(out_dir):
         nom = logs.lowpass(nom, pv.rate, pv.cutoff)
         extra = {}
         if fig is not None:
-            fpredict, finfo = fig.identify(ur5, D["t"], D["q"], D["tau"], cutoff=pv.cutoff)
+            fpredict, finfo = fig.identify(ur5, D["t"], D["q"], D["tau"], cutoff=pv.cutoff, sdp=True)
             fpred = logs.lowpass(fpredict(pv.q, pv.qd, pv.qdd), pv.rate, pv.cutoff)
+            sdp = finfo.pop("sdp")
+            spredict = sdp.pop("predict")
             extra = {"figaroh_s": finfo["seconds"], "time_ratio_identify_over_figaroh": t_ident / finfo["seconds"],
-                     "nrmse_figaroh": _nrmse(fpred, pv.tau).tolist(), "figaroh": finfo}
+                     "nrmse_figaroh": _nrmse(fpred, pv.tau).tolist(), "figaroh": finfo,
+                     "figaroh_with_sdp_s": sdp["seconds_with_ols"],
+                     "time_ratio_identify_over_figaroh_with_sdp": t_ident / sdp["seconds_with_ols"],
+                     "figaroh_sdp": sdp}
+            if spredict is not None:
+                spred = logs.lowpass(spredict(pv.q, pv.qd, pv.qdd), pv.rate, pv.cutoff)
+                extra["nrmse_figaroh_sdp"] = _nrmse(spred, pv.tau).tolist()
         rel = np.abs(ident.fit.beta)
         rows.append({"seed": seed, "identify_s": t_ident, "ols_baseline_s": t_ols, **extra,
                      "median_relative_std": float(np.median(ident.fit.std / rel)),
@@ -136,7 +146,8 @@ def run(out_dir):
                      "coverage_95": float(np.mean(z <= 1.959964 * ident.fit.std)),
                      "coverage_95_naive": float(np.mean(z <= 1.959964 * ident.fit.std_naive)),
                      "condition_number": ident.condition_number, "consistent": ident.consistent_info["status"]})
-        print(json.dumps({k: rows[-1].get(k) for k in ("seed", "identify_s", "figaroh_s", "coverage_95", "coverage_95_naive")}
+        print(json.dumps({k: rows[-1].get(k) for k in ("seed", "identify_s", "figaroh_s", "figaroh_with_sdp_s", "coverage_95",
+                                                        "coverage_95_naive", "nrmse_figaroh_sdp")}
                          | {"nrmse": np.round(rows[-1]["nrmse"], 4).tolist()}), flush=True)
     result = {
         "robot": "ur5", "drive": DRIVE, "excitation_condition_number": ex.condition_number,
@@ -150,7 +161,12 @@ def run(out_dir):
         "median_relative_std_hac": float(np.median([r["median_relative_std_hac"] for r in rows])),
         "figaroh": why or f"figaroh {version('figaroh')}, bench/figaroh_pipeline.py",
         **({"median_time_ratio_identify_over_figaroh": float(np.median([r["time_ratio_identify_over_figaroh"] for r in rows])),
-            "max_nrmse_per_joint_figaroh": np.max([r["nrmse_figaroh"] for r in rows], axis=0).tolist()} if fig else {}),
+            "max_nrmse_per_joint_figaroh": np.max([r["nrmse_figaroh"] for r in rows], axis=0).tolist(),
+            "median_time_ratio_identify_over_figaroh_with_sdp": float(np.median(
+                [r["time_ratio_identify_over_figaroh_with_sdp"] for r in rows])),
+            "figaroh_sdp_accepted": [r["figaroh_sdp"]["accepted"] for r in rows],
+            **({"max_nrmse_per_joint_figaroh_sdp": np.max([r["nrmse_figaroh_sdp"] for r in rows], axis=0).tolist()}
+               if all("nrmse_figaroh_sdp" in r for r in rows) else {})} if fig else {}),
         "load_average_before": load0, "load_average_after": _load(),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
     }

@@ -16,9 +16,15 @@ files; the bench calls the functions those classes call, in the same order, on t
 6. ``QRDecomposer.double_decomposition`` (base parameters and their OLS estimate);
 7. ``identification_tools.relative_stdev`` (the textbook covariance).
 
-FIGAROH's SDP (physical consistency) needs its YAML configuration and is not run: the time
-compared is that of steps 1-7 against the workbench's whole ``wb.identify`` (filtering, WLS,
-covariance with its two variant fits, consistent fit, smoothing).
+8. with ``sdp=True``, its physically consistent fit: ``physical_fit.build_problem`` on the decimated
+   full regressor (every standard column steps 3-4 kept, the URDF's inertial parameters as its
+   prior, zero drive terms) and ``physical_fit.solve_direct_effort_fit`` (a pseudo-inertia LMI per
+   link, picos with CVXOPT: FIGAROH's ``select_stage: physical_fit`` estimator). Its YAML-driven
+   classes call the same functions; the array API needs no YAML.
+
+The time compared is that of steps 1-8 against the workbench's whole ``wb.identify`` (filtering,
+WLS, covariance with its two variant fits, consistent fit, smoothing); steps 1-7 alone are timed
+too.
 """
 from __future__ import annotations
 
@@ -39,10 +45,12 @@ def _names(nv):
     return names
 
 
-def identify(robot, t, q, tau, cutoff=5.0):
+def identify(robot, t, q, tau, cutoff=5.0, sdp=False):
     """FIGAROH's base parameters from a log; returns ``(predict, info)``.
 
-    ``predict(Q, V, A)`` gives the torques (N x n) of the estimate at states (N x n each).
+    ``predict(Q, V, A)`` gives the torques (N x n) of the estimate at states (N x n each). With
+    ``sdp=True`` also ``info["sdp"]``: its physically consistent fit (step 8), with its own
+    ``predict`` under ``"predict"`` (``None`` when the solve is not optimal).
     """
     import warnings
 
@@ -94,4 +102,42 @@ def identify(robot, t, q, tau, cutoff=5.0):
     info = {"seconds": seconds, "base_parameters": int(len(phi_b)), "rows": int(yd.size),
             "median_relative_std_percent": float(np.median(rel)),
             "cutoff_argument": cfg["cut_off_frequency_butterworth"]}
+    if sdp:
+        info["sdp"] = _physical_fit(robot, Wd, yd, params_r, keep, cfg)
+        info["sdp"]["seconds_with_ols"] = seconds + info["sdp"]["seconds"]
     return predict, info
+
+
+def _physical_fit(robot, Wd, yd, params_r, keep, cfg):
+    """Step 8 (module docstring): FIGAROH's direct effort fit with a pseudo-inertia LMI per link."""
+    from figaroh.identification.physical_fit import build_problem, solve_direct_effort_fit
+    from figaroh.tools.regressor import build_regressor_basic
+
+    t0 = time.perf_counter()
+    model = robot.model
+    nv = model.nv
+    joints = [str(k) for k in range(1, nv + 1)]
+    split = [(p.rstrip("0123456789"), p[len(p.rstrip("0123456789")):]) for p in params_r]
+    names = [f"{key}_{k}" for key, k in split]  # FIGAROH's physical-fit naming: <key>_<joint>
+    prior_of = {}
+    for k in range(1, nv + 1):
+        dyn = np.asarray(model.inertias[k].toDynamicParameters(), float)
+        for key, v in zip(["m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz"], dyn):
+            prior_of[f"{key}_{k}"] = float(v)
+    prior = np.array([prior_of.get(n, 0.0) for n in names])
+    problem = build_problem(Wd, yd, names, joints, prior=prior)
+    rec = solve_direct_effort_fit(problem, solver="cvxopt")
+    seconds = time.perf_counter() - t0
+    out = {"seconds": seconds, "status": rec.solver_status, "accepted": bool(rec.accepted),
+           "solver": "picos + cvxopt", "predict": None}
+    if rec.theta is not None:
+        order = [problem.params_std.index(n) for n in names]
+        theta = np.asarray(rec.theta, float)[order]
+
+        def predict(Q, V, A):
+            N = Q.shape[0]
+            Wv = build_regressor_basic(SimpleNamespace(model=model, data=model.createData()), Q, V, A, cfg)
+            return (Wv[:, keep] @ theta).reshape(nv, N).T
+
+        out["predict"] = predict
+    return out
