@@ -16,7 +16,8 @@ For each robot (the UR5: 6 joints, the panda: 7) and each of :data:`SEEDS`:
 - FIGAROH's trajectory design (PyPI ``figaroh`` with ``cyipopt``; ``bench/figaroh_excite.py``: its
   ``BaseOptimalTrajectory``, IPOPT with numerical gradients, 2 segments of 7 waypoints) in a
   subprocess capped at :data:`FIGAROH_TIMEOUT` seconds per robot: its wall time (or the timeout)
-  and the condition number of its trajectory on the same metric.
+  and the condition number of its trajectory on the same metric. It runs after every workbench
+  run, so that it does not share their cores.
 
 Load averages before and after are
 recorded (2 shared cores: a load above 2 means other processes ran meanwhile, and the wall times
@@ -41,8 +42,9 @@ ROBOTS = ("ur5", "panda")
 SEEDS = (0, 1, 2)
 GOAL_CONDITION = 20.0
 GOAL_SECONDS = 60.0
-#: Seconds FIGAROH's trajectory design may take per robot before it is stopped.
-FIGAROH_TIMEOUT = 600.0
+#: Seconds FIGAROH's trajectory design may take per robot before it is stopped
+#: (``BENCH_EXCITE_FIGAROH_TIMEOUT`` overrides it; 0 skips FIGAROH).
+FIGAROH_TIMEOUT = float(os.environ.get("BENCH_EXCITE_FIGAROH_TIMEOUT", "600"))
 
 
 def _figaroh(name):
@@ -55,6 +57,8 @@ def _figaroh(name):
         import figaroh  # noqa: F401
     except ImportError as exc:
         return {"status": f"not run: {exc}"}
+    if FIGAROH_TIMEOUT <= 0:
+        return {"status": "not run (BENCH_EXCITE_FIGAROH_TIMEOUT=0)"}
     script = Path(__file__).resolve().parent / "figaroh_excite.py"
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "figaroh.json"
@@ -98,11 +102,8 @@ def run(out_dir):
             print(json.dumps({"robot": name, **{k: rows[-1][k] for k in ("seed", "seconds", "condition_number",
                                                                           "random_half_limits_condition_number")}}),
                   flush=True)
-        fig = _figaroh(name)
-        print(json.dumps({"robot": name, "figaroh": fig}), flush=True)
         robots[name] = {
             "joints": robot.nv,
-            "figaroh": fig,
             "runs": rows,
             "median_seconds": float(np.median([r["seconds"] for r in rows])),
             "max_seconds": float(max(r["seconds"] for r in rows)),
@@ -111,6 +112,10 @@ def run(out_dir):
             "median_random_condition_number": float(np.median([r["random_half_limits_condition_number"] for r in rows])),
             "limits": {k: np.asarray(v).tolist() for k, v in ex.limits.items()},
         }
+    load_workbench = _load()
+    for name in ROBOTS:  # after every workbench run, so that its subprocess does not share their cores
+        robots[name]["figaroh"] = _figaroh(name)
+        print(json.dumps({"robot": name, "figaroh": robots[name]["figaroh"]}), flush=True)
     ur5 = robots["ur5"]
     result = {
         "goal": f"UR5: condition number <= {GOAL_CONDITION:g} in <= {GOAL_SECONDS:g} s",
@@ -121,6 +126,7 @@ def run(out_dir):
         "robots": robots,
         "figaroh_timeout_s": FIGAROH_TIMEOUT,
         "load_average_before": load0,
+        "load_average_after_workbench_runs": load_workbench,
         "load_average_after": _load(),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count()},
         "shared_machine_note": "load averages above the core count mean other processes shared the cores while "
