@@ -90,6 +90,14 @@ def log(res, path):
     return _log(res, path)
 
 
+def load_region(path, level=0.95, *, robot=None):
+    """The confidence region an identification wrote (``workbench identify --out DIR``); see
+    :func:`workbench.ident.region_file.load_region`."""
+    from .ident.region_file import load_region as _load
+
+    return _load(path, level, robot=robot)
+
+
 def export_fmu(design, out, rate=None, method=None, **kwargs):
     """FMI 2.0 FMUs of a design's controller and plant; see :func:`workbench.fmu.export.export_fmu`."""
     from .fmu.export import export_fmu as _export
@@ -121,6 +129,6 @@ __all__ = [
     "WorkbenchError", "Robot", "load_robot", "known_robots", "register_robot", "run_scenario", "simulate", "sweep",
     "Design", "load_design", "Controller", "Observer", "Reference", "Disturbance", "Param", "Component", "Context",
     "controllers", "observers", "references", "disturbances", "DiscreteController", "LimitsWarning", "mujoco_check",
-    "excitation", "identify", "log", "export_fmu", "animate",
+    "excitation", "identify", "log", "load_region", "export_fmu", "animate",
 ]
 __version__ = "0.1.0"

@@ -96,6 +96,9 @@ class Identification:
     smoothing : ndarray or None
         Per joint, the smoothing velocity :math:`v_s` of the predicted Coulomb friction
         (``tanh(qd / v_s)``; 0: ``sign``), see the module docstring.
+    robot_source : str or None
+        The robot as given to :func:`identify` (a name or URDF path; None for a ``Robot``),
+        recorded in ``identification.json`` for :func:`workbench.ident.region_file.load_region`.
     """
 
     robot_nominal: object
@@ -109,6 +112,7 @@ class Identification:
     processing: dict = field(default_factory=dict)
     _robot: object = None
     smoothing: np.ndarray = None
+    robot_source: object = None
 
     @property
     def joints(self):
@@ -165,7 +169,9 @@ class Identification:
             self._robot = load_robot(path, gravity=self.robot_nominal.gravity, drive=self.drive_table())
         return self._robot
 
-    def to_json(self):
+    def to_json(self, folder=None):
+        """The contents of ``identification.json`` (``folder``: where it is written, for the URDF path
+        relative to it; :func:`workbench.ident.region_file.region_record` adds what a region needs)."""
         std = self.fit.std
         names = self.columns.names
         base = []
@@ -179,7 +185,7 @@ class Identification:
         def lst(a):
             return None if a is None else [float(x) for x in a]
 
-        return {
+        out = {
             "robot": self.robot_nominal.name,
             "joints": self.joints,
             "base": base,
@@ -198,6 +204,11 @@ class Identification:
             "weights": {"sigma": lst(self.fit.sigma)},
             "processing": self.processing,
         }
+        from .region_file import region_record
+
+        for key, val in region_record(self, folder).items():  # the covariance matrix, robot, options, base set
+            out[key] = {**out[key], **val} if isinstance(out.get(key), dict) else val
+        return out
 
     def write_report(self, folder, validate=None, data=None):
         """Write ``report.html`` (:func:`workbench.ident.report.write_report`) into an existing ``folder``."""
@@ -208,7 +219,7 @@ class Identification:
     def write(self, folder):
         """Write ``identification.json`` and ``identified.urdf`` into an existing ``folder``."""
         folder = Path(folder)
-        (folder / "identification.json").write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        (folder / "identification.json").write_text(json.dumps(self.to_json(folder), indent=2) + "\n")
         (folder / "identified.urdf").write_text(self.urdf_text())
 
 
@@ -316,6 +327,7 @@ def identify(robot, data, validate=None, friction=("viscous", "coulomb"), armatu
     """
     from ..model.robots import Robot, load_robot
 
+    source = None if isinstance(robot, Robot) else str(robot)  # recorded in identification.json
     robot = robot if isinstance(robot, Robot) else load_robot(robot)
     cols = columns(robot, friction, armature)
     lg = logs.as_log(robot, data, "data")
@@ -347,7 +359,7 @@ def identify(robot, data, validate=None, friction=("viscous", "coulomb"), armatu
                   "torque": torque, "drive_terms": list(cols.terms),
                   "sensitivity_cutoffs_hz": [f * prep.cutoff for f in SENSITIVITY_CUTOFFS], "sensitivity_skipped": skipped}
     ident = Identification(robot, cols, base, fit, x, info, kappa, None, processing,
-                           smoothing=coulomb_smoothing(cols, x, prep, coulomb_threshold))
+                           smoothing=coulomb_smoothing(cols, x, prep, coulomb_threshold), robot_source=source)
     if vl is not None:
         ident.validation = _validation(ident, vl, prep.cutoff, torque)
     return ident
@@ -379,7 +391,7 @@ def identify_command(robot_name, data, validate, out, friction, armature, cutoff
 
             write_report(ident, folder, validate=validate, data=data)
     if as_json:
-        click.echo(json.dumps(ident.to_json(), indent=2))
+        click.echo(json.dumps(ident.to_json(out), indent=2))
     else:
         v = ident.validation
         tail = f", validation NRMSE {', '.join(f'{x:.3f}' for x in v['raw']['nrmse'])}" if v else ""
