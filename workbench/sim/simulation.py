@@ -331,13 +331,17 @@ def _comparison(runs):
 @click.option("--plant-robot", "plant_robot", default=None,
               help="The true plant's robot (a name or URDF of the same kinematic tree), while the controller keeps the "
                    "design's model [plant.robot].")
+@click.option("--region", "region_path", default=None, type=click.Path(path_type=Path), metavar="PATH",
+              help="The design's uncertainty is an identified region (a workbench identify output folder or its "
+                   "identification.json): the true plant is the identified robot, the region's centre.")
+@click.option("--level", type=float, default=0.95, show_default=True, help="Probability content of the --region.")
 @click.option("--no-figures", "no_figures", is_flag=True,
               help="Write the data only (trajectory.csv, samples.csv, summary.json): no PNG figures, matplotlib not imported.")
 @click.option("--animate", "animate", is_flag=True,
               help="Also write animation.html: the run in 3D (the URDF's meshes), offline, with play/pause and a time scrubber.")
 def simulate_command(scenario, design_file, out_dir, list_only, rate, step_method, substeps, delay, plant_solver,
                      encoder_counts, noise_std, velocity_noise_std, seed, u_max, rate_limit, limits_text, target, plant_kind,
-                     plant_robot, no_figures, animate=False):
+                     plant_robot, region_path=None, level=0.95, no_figures=False, animate=False):
     """Simulate a scenario (chapter 5 or 6 of the study, or your own) or a design file with CVODES on the
     generated C; write trajectory.csv, summary.json, figures (data first; --no-figures: the data only).
 
@@ -354,6 +358,13 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
         sampled["limits"] = limits
     if plant_kind is not None:
         sampled["plant"] = {"kind": plant_kind}
+    region = None
+    if region_path is not None:
+        from ..ident.region_file import load_region
+
+        if plant_robot is not None:
+            raise WorkbenchError("give --region or --plant-robot, not both")
+        region = load_region(region_path, level)
     if plant_robot is not None and design_file is None:
         sampled.setdefault("plant", {})["robot"] = plant_robot
     if list_only:
@@ -371,16 +382,23 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
     from .figure_pool import figure_pool
 
     with figure_pool(enabled=not no_figures):  # drawing processes import matplotlib while the run is simulated
-        res, out = _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, plant_robot, animate)
+        res, out = _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, plant_robot, animate, region)
     _echo_result(res, out, animate)
 
 
-def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, plant_robot=None, animate=False):
-    """The run of ``workbench simulate``, with its progress bar; its sampled-data warnings on stderr."""
-    if design_file:
+def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, plant_robot=None, animate=False, region=None):
+    """The run of ``workbench simulate``, with its progress bar; its sampled-data warnings on stderr
+    (``region``: the design's ``uncertainty``, a scenario's design taken as :func:`workbench.sim.sweep_plan.as_design`)."""
+    if design_file or region is not None:
         from ..loop.designs import load_design
+        from .sweep_plan import as_design
 
-        design = load_design(design_file)
+        design = load_design(design_file) if design_file else as_design(scenario)
+        if region is not None:
+            from ..ident.draws import check_region_robot
+
+            check_region_robot(region, design.robot)
+            design = design.with_changes(uncertainty=region)
         name, total, subs = design.name, float(design.horizon), None
     else:
         sc = scn.load_scenario(scenario)
@@ -407,7 +425,7 @@ def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, plant_rob
             warnings.simplefilter("always", SampledDataWarning)
             warnings.simplefilter("always", LimitsWarning)
             warnings.simplefilter("always", AnimationWarning)
-            if design_file:
+            if design_file or region is not None:
                 res = simulate(design, out, progress=progress, figures=not no_figures, plant_robot=plant_robot,
                                animate=animate, **sampled)
             else:

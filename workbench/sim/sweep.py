@@ -263,7 +263,8 @@ def _kv(text, what):
     return k.strip(), v.strip()
 
 
-def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget, method="Nelder-Mead"):
+def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget, method="Nelder-Mead",
+               region=None):
     samples, grid = {}, {}
     for s in sample:
         k, v = _kv(s, "--sample")
@@ -274,20 +275,36 @@ def _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, 
             grid[k] = [float(x) for x in v.split(",") if x.strip()]
         except ValueError:
             raise WorkbenchError(f"--grid {g!r}: values must be comma-separated numbers") from None
+    if region is not None:
+        if samples:
+            raise WorkbenchError("--region draws the plant from the region: give --grid for other quantities, not --sample")
+        if n is None:
+            raise WorkbenchError("--region needs --n N (the number of robots drawn from the region)")
+        if search and method == "ipopt":
+            raise WorkbenchError("--worst-case over a region: --method must be Nelder-Mead or Powell")
     client = connect(scheduler) if scheduler else None
     try:
-        res = sweep(scenario, samples=samples, grid=grid, n=n, seed=seed, client=client, workers=workers,
-                    worst_metric=metric)
+        if region is not None:
+            res = sweep(scenario, samples=n, grid=grid or None, seed=seed, client=client, workers=workers,
+                        worst_metric=metric, uncertainty=region)
+        else:
+            res = sweep(scenario, samples=samples, grid=grid, n=n, seed=seed, client=client, workers=workers,
+                        worst_metric=metric)
         wc = None
         if search and not res.interrupted:
             from .worst_case import worst_case
 
-            box = {}
-            for k, d in samples.items():
-                box[k] = d.bounds()
-            for k, v in grid.items():
-                box[k] = (min(v), max(v))
-            wc = worst_case(res.design, box, metric=metric, bound=bound, start=res, budget=budget, seed=seed, method=method)
+            if region is not None:
+                wc = worst_case(res.design, over=region, metric=metric, bound=bound, start=res, budget=budget, seed=seed,
+                                method=method)
+            else:
+                box = {}
+                for k, d in samples.items():
+                    box[k] = d.bounds()
+                for k, v in grid.items():
+                    box[k] = (min(v), max(v))
+                wc = worst_case(res.design, box, metric=metric, bound=bound, start=res, budget=budget, seed=seed,
+                                method=method)
     finally:
         if client is not None:
             client.close()
@@ -308,7 +325,12 @@ def _build_command():
     @click.option("--workers", type=int, default=None, help="Local worker processes (default: CPU count).")
     @click.option("--scheduler", default=None, metavar="ADDRESS", help="Run on an existing Dask cluster.")
     @click.option("--metric", default="peak_abs_tau", show_default=True, help="Metric ranking the worst runs.")
-    @click.option("--worst-case", "search", is_flag=True, help="Then maximise the metric over the box (worst_case.json).")
+    @click.option("--region", "region_path", default=None, type=click.Path(path_type=Path), metavar="PATH",
+                  help="Draw the true plant from an identified region: a workbench identify output folder or its "
+                       "identification.json (--n robots; draws/ under --out).")
+    @click.option("--level", type=float, default=0.95, show_default=True, help="Probability content of the --region.")
+    @click.option("--worst-case", "search", is_flag=True,
+                  help="Then maximise the metric over the box, or the --region's robots (worst_case.json).")
     @click.option("--bound", type=float, default=None, help="Claimed bound: metric <= BOUND over the box.")
     @click.option("--budget", type=int, default=60, show_default=True, help="Simulations of the worst-case search.")
     @click.option("--method", type=click.Choice(["Nelder-Mead", "Powell", "ipopt"]), default="Nelder-Mead", show_default=True,
@@ -316,16 +338,26 @@ def _build_command():
     @click.option("--out", required=True, type=click.Path(path_type=Path), help="Output folder.")
     @click.option("--no-figures", "no_figures", is_flag=True,
                   help="Write the data only (table.csv, table.parquet, summary.json, worst/): no PNG figures.")
-    def sweep_command(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, search, bound, budget, method, out,
-                      no_figures):
-        """Sweep / Monte Carlo of a scenario: table, figures, summary (and a worst-case search)."""
+    def sweep_command(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, region_path, level, search, bound,
+                      budget, method, out, no_figures):
+        """Sweep / Monte Carlo of a scenario: table, figures, summary (and a worst-case search).
+
+        With --region, every run is a robot drawn from an identified region (wb.load_region): --n robots, seeded by
+        --seed; each is written as draws/<i>.urdf and draws/<i>.json under --out."""
         from ..io.output import check_output_dir
 
         check_output_dir(out)  # refuse before the work, not after
+        region = None
+        if region_path is not None:
+            from ..ident.region_file import load_region
+
+            region = load_region(region_path, level)
         res, wc = _sweep_cli(scenario, sample, grid_opt, n, seed, workers, scheduler, metric, out, search, bound, budget,
-                             method)
+                             method, region)
         with atomic_output_dir(out, command="workbench sweep") as tmp:
             write_outputs(res, tmp, worst_case=wc, figures=not no_figures)
+            if region is not None:
+                res.draws.write(tmp)
             if wc is not None:
                 import json
 

@@ -102,7 +102,9 @@ class RegionWorstCase:
         claim = f"{self.metric} <= {self.bound:g} over {over}" if self.bound is not None else f"max {self.metric} over {over}"
         return f"{claim}: {self.verdict} (worst found {self.value:.6g})"
 
-    def to_dict(self):
+    def to_dict(self, trajectory=False):
+        """The result as JSON-ready data (``trajectory`` is accepted as by
+        :meth:`workbench.sim.worst_case.WorstCase.to_dict`: a region's worst case keeps none)."""
         return {"claim": self.statement(), "metric": self.metric, "value": self.value, "bound": self.bound,
                 "verdict": self.verdict, "status": self.status, "mahalanobis2": self.mahalanobis2, "radius2": self.radius2,
                 "base": dict(zip(self.region.names, map(float, self.beta))),
