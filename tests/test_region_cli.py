@@ -269,7 +269,9 @@ def test_cli_simulate_bad_input(case, tmp_path):
              (["--design", case.tmp / "dp_design.py", "--region", _tampered(case, tmp_path, _not_psd, "psd")],
               "not positive semidefinite"),
              (["--design", case.tmp / "dp_design.py", "--region", case.folder, "--plant-robot", "double_pendulum"],
-              "not both")]
+              "not both"),
+             (["--scenario", "ch5-compare", "--region", case.folder], "is a comparison"),
+             (["--scenario", "ch5-chgo-case1", "--region", case.folder, "--rate", 500], "is of robot 'double_pendulum'")]
     for args, msg in cases:
         r = _run("simulate", *args, "--out", out, "--no-figures")
         lines = r.stderr.strip().splitlines()

@@ -388,12 +388,20 @@ def simulate_command(scenario, design_file, out_dir, list_only, rate, step_metho
 
 def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, plant_robot=None, animate=False, region=None):
     """The run of ``workbench simulate``, with its progress bar; its sampled-data warnings on stderr
-    (``region``: the design's ``uncertainty``, a scenario's design taken as :func:`workbench.sim.sweep_plan.as_design`)."""
+    (``region``: the design's ``uncertainty``; a scenario then becomes its design, the options merged into it)."""
+    extra = sampled
     if design_file or region is not None:
-        from ..loop.designs import load_design
-        from .sweep_plan import as_design
+        from ..loop.designs import design_from_scenario, load_design
 
-        design = load_design(design_file) if design_file else as_design(scenario)
+        if design_file:
+            design = load_design(design_file)
+        else:
+            if scn.runner_of(scenario) is not None:
+                raise WorkbenchError(f"--region: scenario {scenario} has its own runner; give a --design file")
+            sc = resolve_scenario(scn.load_scenario(scenario), sampled)
+            if "compare" in sc:
+                raise WorkbenchError(f"--region: scenario {scenario} is a comparison; give one of {', '.join(sc['compare'])}")
+            design, extra = design_from_scenario(sc), {}
         if region is not None:
             from ..ident.draws import check_region_robot
 
@@ -427,7 +435,7 @@ def _simulate_cli(scenario, design_file, out_dir, sampled, no_figures, plant_rob
             warnings.simplefilter("always", AnimationWarning)
             if design_file or region is not None:
                 res = simulate(design, out, progress=progress, figures=not no_figures, plant_robot=plant_robot,
-                               animate=animate, **sampled)
+                               animate=animate, **extra)
             else:
                 res = run_scenario(scenario, out=out, progress=progress, figures=not no_figures, animate=animate, **sampled)
     for w in caught:
