@@ -151,6 +151,8 @@ def _recorded_robot(data, f):
 def _check_robot(data, robot, f):
     joints = _get(data, f, "joints")
     name = data.get("robot", "?")
+    if not (isinstance(joints, list) and all(isinstance(j, str) for j in joints)):
+        raise WorkbenchError(f"region file {f}: 'joints' is not a list of joint names")
     if list(joints) != list(robot.joint_names):
         raise WorkbenchError(f"the region in {f} is of robot '{name}' ({', '.join(map(str, joints))}), "
                              f"not of robot '{robot.name}' ({', '.join(robot.joint_names)})")
@@ -195,6 +197,10 @@ def load_region(path, level=0.95, *, robot=None):
     opts = _get(data, f, "options")
     std = _get(data, f, "standard")
     bcols = _get(data, f, "base_set", "columns")
+    if not (isinstance(opts, dict) and isinstance(opts.get("friction", []), list)):
+        raise WorkbenchError(f"region file {f}: 'options' is not {{friction: [...], armature: ...}}")
+    if not (isinstance(bcols, list) and all(isinstance(c, int) and not isinstance(c, bool) for c in bcols)):
+        raise WorkbenchError(f"region file {f}: 'base_set.columns' is not a list of column indices")
     G = _array(_get(data, f, "base_set", "grouping"), f, "base_set.grouping", 2)
     if robot is None:
         rb = _recorded_robot(data, f)
@@ -205,7 +211,7 @@ def load_region(path, level=0.95, *, robot=None):
     if not isinstance(std, dict) or list(std) != cols.names:
         raise WorkbenchError(f"region file {f}: 'standard' does not name the {cols.n} standard parameters of robot "
                              f"'{rb.name}' with drive terms {', '.join(cols.terms) or 'none'}")
-    if G.shape != (len(names), cols.n) or len(bcols) != len(names):
+    if G.shape != (len(names), cols.n) or len(bcols) != len(names) or not all(0 <= c < cols.n for c in bcols):
         raise WorkbenchError(f"region file {f}: 'base_set' is not {len(names)} x {cols.n}")
     x = _array(list(std.values()), f, "standard", 1)
     region = Region(centre, cov, float(level), names, robot=rb, columns=cols,
