@@ -134,6 +134,15 @@ def test_loader_bad_input(case, tmp_path):
             wb.load_region(case.folder, level)
     with pytest.raises(WorkbenchError, match="not found"):
         wb.load_region(tmp_path / "nowhere")
+    # malformed fields of a valid JSON: one line each, never a traceback
+    edits = {"joints": lambda m: m.__setitem__("joints", None), "options": lambda m: m.__setitem__("options", "x"),
+             "base_set.columns": lambda m: m["base_set"].__setitem__("columns", "x"),
+             "standard": lambda m: m.__setitem__("standard", [1.0]),
+             "kinematics": lambda m: m["kinematics"].__setitem__("joint_placements", [[1.0]]),
+             "base": lambda m: m.__setitem__("base", {"a": 1})}
+    for key, edit in edits.items():
+        with pytest.raises(WorkbenchError, match="region file|is of robot"):
+            wb.load_region(_tampered(case, tmp_path, edit, key.replace(".", "_")))
 
 
 def _other_kinematics(case, tmp_path):
