@@ -116,6 +116,11 @@ def test_urdf_relative_to_the_json_folder(case, tmp_path):
     assert r.exit_code == 0, r.output
     meta = json.loads((src / "id" / "identification.json").read_text())
     assert meta["robot_source"]["kind"] == "urdf" and meta["robot_source"]["urdf_relative"] == "../dp.urdf"
+    # again into the same folder (staged inside it): still relative to the folder itself
+    r = _run("identify", "--robot", src / "dp.urdf", "--data", case.tmp / "log.csv", "--out", src / "id")
+    assert r.exit_code == 0, r.output
+    meta = json.loads((src / "id" / "identification.json").read_text())
+    assert meta["robot_source"]["urdf_relative"] == "../dp.urdf", meta["robot_source"]
     dst = tmp_path / "b"
     shutil.move(src, dst)
     reg = wb.load_region(dst / "id")

@@ -216,10 +216,11 @@ class Identification:
 
         return write_report(self, folder, validate=validate, data=data)
 
-    def write(self, folder):
-        """Write ``identification.json`` and ``identified.urdf`` into an existing ``folder``."""
+    def write(self, folder, *, final=None):
+        """Write ``identification.json`` and ``identified.urdf`` into an existing ``folder`` (``final``: the
+        folder they end up in, when ``folder`` is a staging folder; the URDF path is recorded relative to it)."""
         folder = Path(folder)
-        (folder / "identification.json").write_text(json.dumps(self.to_json(folder), indent=2) + "\n")
+        (folder / "identification.json").write_text(json.dumps(self.to_json(final or folder), indent=2) + "\n")
         (folder / "identified.urdf").write_text(self.urdf_text())
 
 
@@ -385,7 +386,7 @@ def identify_command(robot_name, data, validate, out, friction, armature, cutoff
     kinds = [f.strip() for f in friction.split(",") if f.strip()] if friction.strip().lower() != "none" else []
     ident = identify(robot_name, data, validate, kinds, armature, cutoff=cutoff, torque=torque)
     with output_dir(out, command="workbench identify") as folder:
-        ident.write(folder)
+        ident.write(folder, final=out)
         if report:
             from .report import write_report
 
