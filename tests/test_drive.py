@@ -155,6 +155,42 @@ def test_generated_c(ur5d):
         assert np.allclose(np.asarray(c(*args)), np.asarray(ref(*args)), rtol=1e-13, atol=1e-13), name
 
 
+def test_per_joint_coulomb_velocity():
+    """coulomb_velocity per joint (0: sign) in Drive.friction, the symbolic friction and Y's Coulomb column,
+    the generated C and the plant's right-hand side, against the closed form; a number still broadcasts."""
+    from workbench.codegen import compiled
+    from workbench.codegen.functions import model_functions
+
+    d = drive_from({"coulomb_velocity": 0.1}, 3)
+    assert np.array_equal(d.coulomb_velocity, [0.1] * 3) and d.as_dict()["coulomb_velocity"] == 0.1
+    vs = np.array([0.05, 0.1, 0.0, 0.02, 0.05, 0.2])
+    r = wb.load_robot("ur5", drive={"coulomb": DRIVE["coulomb"], "viscous": 0.5, "coulomb_velocity": vs.tolist()})
+    assert np.array_equal(r.drive.coulomb_velocity, vs) and r.drive.as_dict()["coulomb_velocity"] == vs.tolist()
+    rng = np.random.default_rng(SEED)
+    v = rng.uniform(-0.3, 0.3, 6)
+    shape = np.where(vs > 0, np.tanh(v / np.where(vs > 0, vs, 1.0)), np.sign(v))
+    want = 0.5 * v + np.multiply(DRIVE["coulomb"], shape)
+    sym = r.symbolic()
+    assert np.allclose(np.asarray(sym.friction(v)).ravel(), want, rtol=1e-14, atol=1e-14), SEED
+    assert np.allclose(r.drive.friction(v), want, rtol=1e-14, atol=1e-14), SEED
+    q, _, a = r.random_state(SEED, 1)
+    Y = np.asarray(sym.Y(q[:, 0], v, a[:, 0]))
+    i = sym.pi_names.index("shoulder_pan_joint.Fc")
+    assert np.allclose(np.diag(Y[:, i:i + 6]), shape, rtol=1e-14, atol=1e-14), SEED
+    c = compiled(model_functions(r)["friction"], progress=False, jacobian=False)
+    assert np.allclose(np.asarray(c(v)).ravel(), want, rtol=1e-13, atol=1e-13), SEED
+    # the plant: qdd = M^-1 (tau - friction(qd) - h) at a seeded state
+    cl = _ur5_design(r).closed_loop()
+    x = np.concatenate([q[:, 0], v, np.zeros(cl.nx - 12)])
+    tau = np.asarray(cl.outputs(0.1, x, cl.p0)[0]).ravel()
+    qdd = np.asarray(cl.rhs(0.1, x, cl.p0)).ravel()[6:12]
+    ref = np.linalg.solve(np.asarray(sym.M(q[:, 0])), tau - want - np.asarray(sym.h(q[:, 0], v)).ravel())
+    assert np.allclose(qdd, ref, rtol=1e-10, atol=1e-10), SEED
+    for bad in (0.0, -0.1, [0.1, -0.1, 0, 0, 0, 0], [0.1, 0.1]):
+        with pytest.raises(WorkbenchError, match="coulomb_velocity"):
+            wb.load_robot("ur5", drive={"coulomb_velocity": bad})
+
+
 # ---------------------------------------------------------------------------
 # both plants
 # ---------------------------------------------------------------------------

@@ -119,12 +119,21 @@ def test_consistent_model_and_urdf(case, tmp_path):
     fric = np.where(vs > 0, np.tanh(v[:, 0] / np.where(vs > 0, vs, 1.0)), np.sign(v[:, 0]))
     drive = ident.drive("Fv") * v[:, 0] + ident.drive("Fc") * fric  # the armature is in rob.model (pin.rnea adds it)
     assert np.allclose(ident.predict(q.T, v.T, a.T)[0], tau + drive), SEED
-    # and the workbench's model of the identified robot: M with the armature, friction(v) with tanh(v / vs)
+    # and the workbench's model of the identified robot: M with the armature, friction(v) with the
+    # identification's per-joint smoothing (tanh(v / vs_k), sign where vs_k = 0)
     sym = rob.symbolic()
-    vs = rob.drive.coulomb_velocity
-    want = tau + ident.drive("Fv") * v[:, 0] + ident.drive("Fc") * np.tanh(v[:, 0] / vs)
+    assert np.array_equal(rob.drive.coulomb_velocity, vs), (SEED, rob.drive.coulomb_velocity, vs)
+    want = tau + drive
     got = np.asarray(sym.tau(q[:, 0], v[:, 0], a[:, 0])).ravel() + np.asarray(sym.friction(v[:, 0])).ravel()
     assert np.allclose(got, want, rtol=1e-10, atol=1e-10), SEED
+    # ident.robot's torque (its symbolic model: tau + friction) is ident.predict's at seeded random states,
+    # slow ones included (where the smoothing shows)
+    Q, V, A = case.ur5.random_state(SEED + 7, 40)
+    V[:, :20] *= 0.02
+    tau_f = sym.tau.map(40)(Q, V, A) + sym.friction.map(40)(V)
+    pred = ident.predict(Q.T, V.T, A.T)
+    err = np.max(np.abs(np.asarray(tau_f).T - pred)) / np.max(np.abs(pred))
+    assert err < 1e-10, (SEED + 7, err)
     # identified.urdf + the drive table of identification.json round-trip through load_robot
     ident.write(tmp_path)
     table = json.loads((tmp_path / "identification.json").read_text())["drive"]

@@ -45,7 +45,7 @@ def case(tmp_path_factory):
     ident = wb.identify(r, log)
     (tmp / "dp_design.py").write_text(DESIGN_FILE)
     design = wb.load_design(tmp / "dp_design.py")
-    return SimpleNamespace(robot=r, true=true, ident=ident, region=ident.region(0.95), design=design, tmp=tmp)
+    return SimpleNamespace(robot=r, true=true, ident=ident, region=ident.region(0.95), design=design, tmp=tmp, log=log)
 
 
 def _linear_claim(region, q0, joint):
@@ -149,6 +149,49 @@ def test_region_worst_case(case):
     assert "<robot" in wc.urdf_text()
     lo = wb.worst_case(d, over=reg, metric="peak_abs_tau", bound=0.0, starts=1, budget=4, seed=SEED)
     assert lo.verdict == "fails", (SEED, lo.value)
+
+
+def _draw_robot(folder, i):
+    """Draw ``i`` as an outside user re-runs it: ``draws/<i>.urdf`` (inertias, damping, friction) read by
+    load_robot, with the armature of ``draws/<i>.json`` as a drive table."""
+    rec = json.loads((folder / "draws" / f"{i}.json").read_text())
+    return wb.load_robot(folder / "draws" / f"{i}.urdf", drive={"armature": rec["drive"]["armature"]})
+
+
+@pytest.mark.parametrize("sampling", [None, {"rate": 2000.0}], ids=["continuous", "sampled"])
+def test_region_sweep_runs_each_draws_drive_terms(case, tmp_path, sampling):
+    """A region sweep's row of a draw equals wb.simulate(design, plant_robot=that draw's robot, read back
+    from its files): the draw's armature, viscous and Coulomb friction reach the plant, on the continuous
+    and the sampled-data plant. Without its drive terms the draw's run differs (they matter here)."""
+    from workbench.sim.signals import flatten_summary
+
+    reg = case.region
+    d = case.design if sampling is None else case.design.with_changes(sampling=sampling)
+    assert set(reg.columns.terms) == {"Ia", "Fv", "Fc"}, reg.columns.terms
+    res = wb.sweep(d, uncertainty=reg, samples=2, seed=SEED + 5, worst=0, out=tmp_path / "sw")
+    t = res.table
+    assert {"plant.armature[1]", "plant.viscous[0]", "plant.coulomb[1]"} <= set(t.columns), list(t.columns)
+    keys = ["rms_tracking_error[0]", "rms_tracking_error[1]", "final_tracking_error[0]", "final_tracking_error[1]"]
+    for i in range(2):
+        pr = _draw_robot(tmp_path / "sw", i)
+        assert np.allclose(pr.drive.armature, t.loc[i, ["plant.armature[0]", "plant.armature[1]"]].to_numpy(float),
+                           rtol=1e-12), (SEED, i)
+        one = flatten_summary(wb.simulate(d, plant_robot=pr).summary)
+        for k in keys:  # the URDF's 12-15 significant digits: equal to far below the tolerances
+            assert abs(one[k] - t.loc[i, k]) <= 1e-7 * abs(one[k]), (SEED, i, k, one[k], t.loc[i, k])
+        rigid = flatten_summary(wb.simulate(d, plant_robot=pr.with_drive(None)).summary)
+        assert abs(rigid["rms_tracking_error[1]"] - one["rms_tracking_error[1]"]) > 1e-4 * one["rms_tracking_error[1]"], \
+            (SEED, i, rigid["rms_tracking_error[1]"], one["rms_tracking_error[1]"])
+
+
+def test_region_without_drive_terms_adds_no_plant_parameters(case):
+    """A region identified without drive terms gives the plant plant.dpi only (the runs of such a region
+    are those of before the drive terms became plant parameters)."""
+    ident = wb.identify(case.robot, case.log, friction=(), armature=False)
+    reg = ident.region(0.95)
+    assert reg.columns.terms == ()
+    sl = case.design.with_changes(uncertainty=reg).closed_loop().param_slices()
+    assert [k for k in sl if k.startswith("plant.")] == ["plant.theta", "plant.dpi"], list(sl)
 
 
 # --- claims over the region ---------------------------------------------------------------------

@@ -31,10 +31,14 @@ stream; :attr:`Draws.rejected` counts them and :meth:`Draws.info` reports the sh
 robot whose base parameters (``G x``, what is recorded) fall outside the region by rounding is
 rejected too.
 
-**Drive terms.** The draws carry the drive terms of ``x`` (armature, friction) in their records
-and files; the plant's drive terms are constants of its robot (:mod:`workbench.model.drive`),
-so a region sweep simulates the rigid part of each draw only (:func:`plant_offsets`; the hook
-marked ``DRIVE HOOK`` there).
+**Drive terms.** The draws carry the drive terms of ``x`` (armature, viscous and Coulomb
+friction, the offset: those the region identifies) in their records and files, and a region
+sweep simulates them: they are the plant parameters ``plant.armature``, ``plant.viscous``,
+``plant.coulomb``, ``plant.offset`` (:func:`plant_drive`, :mod:`workbench.loop.plant`) beside
+the rigid part's ``plant.dpi`` (:func:`plant_offsets`). The plant keeps its robot's drive terms
+that the region does not identify, and its robot's Coulomb smoothing ``coulomb_velocity``. So a
+draw's run is the run of ``plant_robot=`` the robot of ``draws/<i>.urdf`` (its damping and
+friction) with the armature (and offset) of ``draws/<i>.json`` as a ``drive`` table.
 """
 from __future__ import annotations
 
@@ -47,7 +51,8 @@ import numpy as np
 from ..errors import WorkbenchError
 from .consistent import identified_urdf, parameter_scales, pseudo_inertia
 
-__all__ = ["MARGIN", "DISTRIBUTIONS", "Draws", "RobotMap", "robot_map", "draw", "plant_offsets", "check_region_robot"]
+__all__ = ["MARGIN", "DISTRIBUTIONS", "Draws", "RobotMap", "robot_map", "draw", "plant_offsets", "plant_drive",
+           "check_region_robot"]
 
 #: Smallest pseudo-inertia eigenvalue of a drawn robot, relative to the largest of the identified fit's.
 MARGIN = 1e-7
@@ -283,11 +288,22 @@ def plant_offsets(region, robot, standard):
     x = np.atleast_2d(np.asarray(standard, float))
     nr = 10 * robot.nv
     pi0 = np.asarray(robot.symbolic().pi, float).ravel()[:nr]  # the rigid part (drive terms follow it)
-    # DRIVE HOOK: the drive terms x[:, nr:] (region.columns.terms: armature, viscous, Coulomb) are
-    # recorded with every draw (Draws.drive, draws/<i>.json) but not simulated by a region sweep:
-    # the plant's drive terms (branch `drive`, now on main: workbench.model.drive) are constants of
-    # the plant's robot, not plant parameters. A draw's drive terms reach a single run through
-    # plant_robot= (draws/<i>.urdf carries damping and friction; armature by a drive table); for a
-    # sweep, make them plant parameters and return them here as well.
-    out = x[:, :nr] - pi0[None, :]
+    out = x[:, :nr] - pi0[None, :]  # the drive terms x[:, nr:]: plant_drive
     return out if np.ndim(standard) > 1 else out[0]
+
+
+def plant_drive(region, standard):
+    """``{"plant.armature" | "plant.viscous" | "plant.coulomb" | "plant.offset": values}`` of standard-parameter
+    rows (``(N, n)``: arrays ``(N, nv)``; ``(n,)``: ``(nv,)``): the drive terms the region identifies
+    (``region.columns.terms``), armature and friction clipped at 0 as in the draws' files; ``{}`` without."""
+    from ..model.drive import DRIVE_TERMS
+
+    x = np.atleast_2d(np.asarray(standard, float))
+    cols = region.columns
+    nv, nr = cols.robot.nv, cols.nrigid
+    out = {}
+    for j, t in enumerate(cols.terms):
+        v = x[:, nr + j * nv:nr + (j + 1) * nv]
+        v = v if t == "Fo" else np.maximum(v, 0.0)
+        out[f"plant.{DRIVE_TERMS[t]}"] = v if np.ndim(standard) > 1 else v[0]
+    return out

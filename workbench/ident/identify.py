@@ -141,14 +141,17 @@ class Identification:
 
     def drive_table(self):
         """The identified drive terms as a ``drive`` table of :func:`workbench.load_robot`
-        (``armature``, ``viscous``, ``coulomb``, ``offset``: those identified); ``identification.json``
-        holds it as ``"drive"``, so ``load_robot("identified.urdf", drive=json["drive"])`` is
-        :attr:`robot` again."""
+        (``armature``, ``viscous``, ``coulomb``, ``offset``: those identified; with Coulomb friction,
+        ``coulomb_velocity``: the per-joint :attr:`smoothing` the prediction uses, 0 for ``sign``);
+        ``identification.json`` holds it as ``"drive"``, so ``load_robot("identified.urdf",
+        drive=json["drive"])`` is :attr:`robot` again and its torque is :meth:`predict`'s."""
         out = {}
         for t, key in (("Ia", "armature"), ("Fv", "viscous"), ("Fc", "coulomb"), ("Fo", "offset")):
             v = self.drive(t)
             if v is not None:
                 out[key] = [float(x) if t == "Fo" else max(float(x), 0.0) for x in v]
+        if "coulomb" in out and self.smoothing is not None:
+            out["coulomb_velocity"] = [float(x) for x in self.smoothing]
         return out
 
     @property

@@ -25,7 +25,8 @@ another robot of the same kinematic tree, its own inertias and drive terms,
 :func:`workbench.model.trees.plant_robot_of`); the plant subtracts its robot's friction from the
 applied torque (:mod:`workbench.loop.plant`). The controller and observer use the nominal model
 ``robot.symbolic()``. With an identified region as ``uncertainty``, ``dpi`` (ten per body) is
-added to the plant's parameters (:mod:`workbench.loop.plant`).
+added to the plant's parameters, and the drive terms the region identifies are parameters
+``armature``, ``viscous``, ``coulomb``, ``offset`` (one per joint each; :mod:`workbench.loop.plant`).
 
 Parameters ``p`` are one flat vector of blocks ``controller, observer, disturbance, reference,
 plant, saturation`` (:attr:`ClosedLoop.param_layout`, names ``"block.name"``), each parameter
@@ -42,8 +43,8 @@ from ..components.base import Context, Controller, Disturbance, Observer, ParamD
 from ..errors import WorkbenchError, check_vector
 from .parameters import BLOCKS, ParameterVector, numeric_value
 from ..model.trees import plant_robot_of
-from .plant import (difference, difference_np, forward_dynamics, from_coordinates, plant_offsets_of, qdot_of, true_model,
-                    true_pi)
+from .plant import (difference, difference_np, forward_dynamics, from_coordinates, plant_drive_of, plant_offsets_of, qdot_of,
+                    true_model, true_pi)
 
 __all__ = ["ClosedLoop", "ParameterVector", "true_model", "build_closed_loop", "difference", "BLOCKS",
            "true_pi", "forward_dynamics", "from_coordinates", "qdot_of", "difference_np"]
@@ -392,7 +393,9 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     dpi0 = plant_offsets_of(probot, uncertainty)
     if dpi0 is not None and dpi0.size != 10 * nb:
         raise WorkbenchError(f"plant offsets have {dpi0.size} entries, robot '{robot.name}' has {nb} bodies (10 each)")
+    drive0 = plant_drive_of(uncertainty) if dpi0 is not None else {}  # the region's drive terms (workbench.loop.plant)
     play = [("theta", nb)] + ([("payload", 1)] if payload else []) + ([("dpi", 10 * nb)] if dpi0 is not None else [])
+    play += [(name, n) for name in drive0]
     blocks = {role: comps[role].param_layout for role in ("controller", "observer", "disturbance", "reference") if role in comps}
     blocks["plant"] = play
     if saturation:
@@ -495,7 +498,8 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     pi_true = true_pi(probot, ps["plant.theta"], ps.get("plant.payload"))
     if dpi0 is not None:
         pi_true = pi_true + ps["plant.dpi"]
-    qdd = forward_dynamics(probot, q, qd, tau if tau_ext is None else tau + tau_ext, pi_true)
+    qdd = forward_dynamics(probot, q, qd, tau if tau_ext is None else tau + tau_ext, pi_true,
+                           {name: ps[f"plant.{name}"] for name in drive0})
 
     if "observer" in comps:
         zo_dot = _state_dot(observer, oc, _call(oc, octx, pparts("observer"), zparts("observer")), zparts("observer"))
@@ -533,6 +537,8 @@ def build_closed_loop(robot, controller, *, observer=None, reference=None, distu
     base[sl["plant.theta"]] = th if th.size > 1 else float(th[0])
     if dpi0 is not None:
         base[sl["plant.dpi"]] = dpi0
+    for name, v in drive0.items():
+        base[sl[f"plant.{name}"]] = v
     bad = [cl.check_value(k, base[s]) for k, s in sl.items()]
     bad = [b for b in bad if b]
     if bad:  # defaults given to a component factory are checked like any other value

@@ -10,7 +10,11 @@ A design whose ``uncertainty`` is an identified region
 (:class:`~workbench.ident.estimate.Region`) has one more plant parameter, ``dpi`` (ten per body):
 the true plant's parameters are then ``(1 + theta_b) pi_b + dpi_b`` (+ the payload's), with
 ``dpi`` of the region's identified robot by default and of a drawn robot in a sweep
-(:mod:`workbench.ident.draws`).
+(:mod:`workbench.ident.draws`). The drive terms the region identifies (its ``columns.terms``)
+are plant parameters too, one per joint each: ``plant.armature``, ``plant.viscous``,
+``plant.coulomb``, ``plant.offset`` (:data:`DRIVE_PARAMETERS`), the true plant's values of
+those terms in place of the plant robot's (its other drive terms, and its ``coulomb_velocity``,
+stay), by default the region's identified values. A region without drive terms adds none.
 
 .. math::
 
@@ -24,20 +28,30 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["PlantOffsets", "plant_offsets_of", "difference", "difference_np", "from_coordinates", "qdot_of", "true_model", "true_pi", "forward_dynamics"]
+from ..model.drive import DRIVE_TERMS
+
+__all__ = ["DRIVE_PARAMETERS", "PlantOffsets", "plant_offsets_of", "plant_drive_of", "difference", "difference_np", "from_coordinates", "qdot_of", "true_model", "true_pi", "forward_dynamics"]
+
+
+#: The plant parameter of each drive term an identified region can carry (module docstring).
+DRIVE_PARAMETERS = dict(DRIVE_TERMS)
 
 
 class PlantOffsets:
-    """The default of ``plant.dpi`` (ten per body): a picklable stand-in of an identified region in a
-    design rebuilt elsewhere (a Dask worker)."""
+    """The default of ``plant.dpi`` (ten per body) and of the plant's drive-term parameters
+    (``{"armature": [...], ...}``, module docstring): a picklable stand-in of an identified region
+    in a design rebuilt elsewhere (a Dask worker)."""
 
-    def __init__(self, values):
+    def __init__(self, values, drive=None):
         self.values = np.asarray(values, float).ravel()
+        self.drive = {k: np.asarray(v, float).ravel() for k, v in (drive or {}).items()}
 
     def __repr__(self):
         import zlib
 
-        return f"PlantOffsets({self.values.size} entries, crc32 {zlib.crc32(self.values.tobytes()) & 0xFFFFFFFF:08x})"
+        a = np.concatenate([self.values] + list(self.drive.values()))
+        return (f"PlantOffsets({self.values.size} entries, drive {sorted(self.drive)}, "
+                f"crc32 {zlib.crc32(a.tobytes()) & 0xFFFFFFFF:08x})")
 
 
 def plant_offsets_of(robot, uncertainty):
@@ -50,6 +64,18 @@ def plant_offsets_of(robot, uncertainty):
         check_region_robot(uncertainty, robot)
         return plant_offsets(uncertainty, robot, uncertainty.standard)
     return None
+
+
+def plant_drive_of(uncertainty):
+    """``{name: default (nv)}`` of the plant's drive-term parameters (:data:`DRIVE_PARAMETERS`) when
+    ``uncertainty`` is a region with drive terms or :class:`PlantOffsets`, else ``{}``."""
+    if isinstance(uncertainty, PlantOffsets):
+        return {k: v.copy() for k, v in uncertainty.drive.items()}
+    if hasattr(uncertainty, "covariance") and hasattr(uncertainty, "standard"):
+        from ..ident.draws import plant_drive
+
+        return {k.split(".", 1)[1]: v for k, v in plant_drive(uncertainty, uncertainty.standard).items()}
+    return {}
 
 
 def difference(robot, q0, q1):
@@ -152,12 +178,60 @@ def difference_np(robot, q):
     return np.asarray(out)
 
 
-def forward_dynamics(robot, q, qd, tau, pi):
+def forward_dynamics(robot, q, qd, tau, pi, drive=None):
     """``qdd`` of the plant with dynamic parameters ``pi`` and ``robot``'s drive terms: ABA of
-    ``tau - friction(qd)`` (module docstring)."""
-    symi = robot.symbolic("inertial")
-    drive = robot.drive
-    if drive.has_friction:
-        tau = tau - drive.friction(qd)
-    return symi.aba(q, qd, tau, pi)
+    ``tau - friction(qd)`` (module docstring).
+
+    ``drive`` (optional): ``{"armature" | "viscous" | "coulomb" | "offset": expression (nv)}``,
+    those terms' values in place of ``robot``'s (plant parameters; the Coulomb form keeps
+    ``robot``'s ``coulomb_velocity``)."""
+    d = robot.drive
+    if not drive:
+        symi = robot.symbolic("inertial")
+        if d.has_friction:
+            tau = tau - d.friction(qd)
+        return symi.aba(q, qd, tau, pi)
+    from ..model.drive import coulomb_form
+
+    bad = sorted(set(drive) - set(DRIVE_PARAMETERS.values()))
+    if bad:
+        raise ValueError(f"unknown drive parameter(s) {bad}")
+    val = {f: drive[f] if f in drive else (ca.DM(d.value(f)) if np.any(d.value(f)) else None)
+           for f in ("viscous", "coulomb", "offset")}
+    if val["viscous"] is not None:
+        tau = tau - val["viscous"] * qd
+    if val["coulomb"] is not None:
+        tau = tau - val["coulomb"] * coulomb_form(qd, d.coulomb_velocity)
+    if val["offset"] is not None:
+        tau = tau - val["offset"]
+    if "armature" not in drive:
+        return robot.symbolic("inertial").aba(q, qd, tau, pi)
+    return _armature_model(robot).aba(q, qd, tau, pi, drive["armature"])
+
+
+_ARMATURE = {}
+
+
+def _armature_model(robot):
+    """``robot``'s symbolic model with inputs ``pi`` (ten per body) and ``armature`` (nv), built once per robot."""
+    import weakref
+
+    from ..model.symbolic import Parameterization, copy_kinematics
+
+    key = id(robot)
+    hit = _ARMATURE.get(key)
+    if hit is not None and hit[0]() is robot:
+        return robot.symbolic(hit[1])
+    nb, nv = robot.model.njoints - 1, robot.nv
+    pi, ia = ca.SX.sym("pi", 10 * nb), ca.SX.sym("armature", nv)
+
+    def apply(kin):
+        k = copy_kinematics(kin)
+        k.pis = [pi[10 * b : 10 * b + 10] for b in range(nb)]
+        k.armature = ia
+        return k
+
+    par = Parameterization("inertial+armature", [("pi", pi), ("armature", ia)], apply)
+    _ARMATURE[key] = (weakref.ref(robot, lambda _r, key=key: _ARMATURE.pop(key, None)), par)
+    return robot.symbolic(par)
 

@@ -46,8 +46,11 @@ def drive_columns(v, a, terms, coulomb_velocity=None):
     """The drive-term columns (nv x nv len(terms), SX/MX) at one state, in ``terms`` order.
 
     ``Ia``: ``diag(a)``; ``Fv``: ``diag(v)``; ``Fc``: ``diag(tanh(v / coulomb_velocity))``
-    (``coulomb_velocity=None``: ``diag(sign(v))``); ``Fo``: the identity.
+    (``coulomb_velocity`` a number or one per joint, a joint's 0 or ``None``: ``sign``,
+    :func:`workbench.model.drive.coulomb_form`); ``Fo``: the identity.
     """
+    from .drive import coulomb_form
+
     cols = []
     for t in terms:
         if t == "Ia":
@@ -55,7 +58,7 @@ def drive_columns(v, a, terms, coulomb_velocity=None):
         elif t == "Fv":
             d = v
         elif t == "Fc":
-            d = ca.sign(v) if coulomb_velocity is None else ca.tanh(v / coulomb_velocity)
+            d = ca.sign(v) if coulomb_velocity is None else coulomb_form(v, coulomb_velocity)
         elif t == "Fo":
             d = ca.DM.ones(v.shape[0])
         else:

@@ -100,6 +100,10 @@ class MujocoPlantWarning(UserWarning):
     a constraint that sticks at low speed, the workbench's the smooth ``Fc tanh(qd / vs)``."""
 
 
+def _fmt(vs):
+    return f"{vs:g}" if isinstance(vs, float) else "[" + ", ".join(f"{x:g}" for x in vs) + "]"
+
+
 def _mujoco():
     try:
         import mujoco
@@ -231,7 +235,7 @@ class MujocoPlant:
         if not np.any(fc):
             return None
         return (f"robot '{self.robot.name}': Coulomb friction {[float(x) for x in fc]} N m is MuJoCo's frictionloss "
-                f"constraint (it sticks at rest) and the workbench plant's smooth Fc tanh(qd / {self.drive.coulomb_velocity:g}): "
+                f"constraint (it sticks at rest) and the workbench plant's smooth Fc tanh(qd / {_fmt(self.drive.smoothing)}): "
                 "the two plants agree at speed and differ near rest")
 
     # coordinates ------------------------------------------------------------

@@ -3,8 +3,10 @@ r"""Sweeps and worst cases over an identified region: every run a robot the data
 ``wb.sweep(design, uncertainty=region, samples=N, seed=s)`` draws ``N`` robots from the region
 (:func:`workbench.ident.draws.draw`: physically consistent, drive terms >= 0, inconsistent
 points rejected and counted) and runs the design on each: the design's plant gets the parameter
-``plant.dpi`` (:mod:`workbench.loop.plant`), which the sweep varies like any other parameter, so
-serial, local-process and Dask runs give the same table. Each row records its draw: ``draw``
+``plant.dpi`` and, for the drive terms the region identifies, ``plant.armature``,
+``plant.viscous``, ``plant.coulomb``, ``plant.offset`` (:mod:`workbench.loop.plant`), which the
+sweep varies like any other parameter, so serial, local-process and Dask runs give the same
+table (with the ``plant.*`` columns of every draw). Each row records its draw: ``draw``
 (the index of ``draws/<i>.urdf`` and ``draws/<i>.json`` under ``out=``) and the draw's base
 parameters ``beta.<name>``; ``res.info["region"]`` holds the share of rejected and projected
 draws (:meth:`workbench.ident.draws.Draws.info`).
@@ -37,14 +39,30 @@ def _checked(design, region):
 
 
 def region_plan(design, region, samples, seed, distribution="normal"):
-    """``(design with the region, {"plant.dpi": array (N, 10 nb)}, draws)`` of a region sweep."""
-    from ..ident.draws import draw, plant_offsets
+    """``(design with the region, {"plant.dpi": array (N, 10 nb), "plant.<drive term>": array (N, nv), ...}, draws)``
+    of a region sweep."""
+    from ..ident.draws import draw, plant_drive, plant_offsets
 
     if isinstance(samples, dict) or samples is None:
         raise WorkbenchError("a sweep over a region needs samples=N (the number of robots drawn)")
     d = _checked(design, region)
     draws = draw(region, samples, seed, distribution)
-    return d, {"plant.dpi": plant_offsets(region, d.robot, draws.standard)}, draws
+    return d, {"plant.dpi": plant_offsets(region, d.robot, draws.standard), **plant_drive(region, draws.standard)}, draws
+
+
+def _plan_columns(d, region):
+    """The plan's columns of a region worst case and ``values(x)``: a robot's values of them."""
+    from ..ident.draws import plant_drive, plant_offsets
+
+    nv = d.robot.model.nv
+    drive = list(plant_drive(region, region.standard))
+    cols = [f"plant.dpi[{i}]" for i in range(10 * nv)] + [f"{k}[{i}]" for k in drive for i in range(nv)]
+
+    def values(x):
+        dr = plant_drive(region, x)
+        return np.concatenate([plant_offsets(region, d.robot, x)] + [dr[k] for k in drive])
+
+    return cols, values
 
 
 def annotate(res, draws, out=None):
@@ -114,7 +132,7 @@ def region_worst_case(design, region, *, metric="peak_abs_tau", bound=None, star
     """Maximise ``metric`` over the robots of ``region`` (module docstring): :class:`RegionWorstCase`."""
     from scipy.optimize import minimize
 
-    from ..ident.draws import draw, plant_offsets, robot_map
+    from ..ident.draws import draw, robot_map
     from .simulation import simulate_design
     from .signals import flatten_summary
     from .sweep_plan import Plan, sweep_targets
@@ -126,7 +144,8 @@ def region_worst_case(design, region, *, metric="peak_abs_tau", bound=None, star
         raise WorkbenchError(f"budget must be a positive integer, got {budget!r}")
     d = _checked(design, region)
     rmap = robot_map(region)
-    plan = Plan(d, [f"plant.dpi[{i}]" for i in range(10 * d.robot.model.nv)], sweep_targets(d))
+    cols, values = _plan_columns(d, region)
+    plan = Plan(d, cols, sweep_targets(d))
     runner = runner_for(d)
     L, r = region.factor(), np.sqrt(region.radius2)
     evals, skipped = [], []
@@ -144,7 +163,7 @@ def region_worst_case(design, region, *, metric="peak_abs_tau", bound=None, star
         if x is None or not region.contains(beta):
             skipped.append(how)
             return -np.inf
-        p, x0 = plan.point(plant_offsets(region, d.robot, x))
+        p, x0 = plan.point(values(x))
         row, status, _ = runner.run(x0, p)
         m = np.inf if status != "ok" else metric_value(row, metric)
         evals.append(m)
@@ -181,7 +200,7 @@ def region_worst_case(design, region, *, metric="peak_abs_tau", bound=None, star
     try:
         from .sweep_plan import resimulation_overrides
 
-        p, x0 = plan.point(plant_offsets(region, d.robot, x))
+        p, x0 = plan.point(values(x))
         res = simulate_design(d, overrides=resimulation_overrides(runner.cl, p, x0))
         value_re = metric_value(flatten_summary(res.summary), metric)
     except WorkbenchError as exc:

@@ -100,7 +100,7 @@ def _recipe_design(recipe):
     if recipe.get("plant_offsets") is not None:  # a design over an identified region (plant.dpi)
         from ..loop.plant import PlantOffsets
 
-        tables["uncertainty"] = PlantOffsets(recipe["plant_offsets"])
+        tables["uncertainty"] = PlantOffsets(recipe["plant_offsets"], recipe.get("plant_drive"))
     return d.with_changes(horizon=recipe["horizon"], grid_step=recipe["grid_step"], solver=recipe["solver"], **tables)
 
 
@@ -136,11 +136,12 @@ def recipe(design, runner, nominal, backend):
     x = design.initial_state(p=design.parameter_values()) + 1e-3 * rng.standard_normal(cl.nx)
     p = design.parameter_values()
     f = np.array(runner.rhs(0.3, x, p)).ravel()
-    from ..loop.plant import plant_offsets_of
+    from ..loop.plant import plant_drive_of, plant_offsets_of
     from .sampled import SampledRunner
 
     dpi = plant_offsets_of(design.robot, design.uncertainty)
-    return {"plant_offsets": None if dpi is None else [float(v) for v in dpi], "source": str(src), "horizon": design.horizon, "grid_step": design.grid_step, "solver": dict(design.solver),
+    drive = {k: [float(x) for x in v] for k, v in plant_drive_of(design.uncertainty).items()} if dpi is not None else None
+    return {"plant_offsets": None if dpi is None else [float(v) for v in dpi], "plant_drive": drive or None, "source": str(src), "horizon": design.horizon, "grid_step": design.grid_step, "solver": dict(design.solver),
             "nominal": None if nominal is None else [float(v) for v in nominal], "backend": backend,
             "probe": (0.3, x, p, f), "sampled": isinstance(runner, SampledRunner),
             **{k: getattr(design, k, None) for k in ("sampling", "sensor", "actuator", "plant", "mujoco")}}
