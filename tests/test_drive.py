@@ -229,6 +229,24 @@ def test_plants_agree_with_armature_and_damping(ur5d):
     assert mj.parameters["plant"]["drive"]["armature"] == DRIVE["armature"]
 
 
+def test_plants_agree_with_offset(ur5d):
+    """A drive offset on MuJoCo is a constant joint force (a bias actuator, -Fo): its run equals the
+    workbench's sampled plant's (RK4 at 0.1 ms) with armature, viscous friction and the offset; without the
+    offset the run differs."""
+    pytest.importorskip("mujoco")
+    r = ur5d.with_drive({"coulomb": 0.0})
+    assert r.drive.terms == ("Ia", "Fv", "Fo")
+    d = _ur5_design(r)
+    own = wb.simulate(d, sampling={"rate": 1000.0})
+    mj = wb.simulate(d, sampling={"rate": 1000.0}, plant="mujoco", mujoco={"integrator": "RK4", "timestep": 1e-4})
+    none = wb.simulate(d, sampling={"rate": 1000.0}, plant="mujoco", mujoco={"integrator": "RK4", "timestep": 1e-4},
+                       plant_robot=r.with_drive({"offset": 0.0}))
+    dq = np.max(np.abs(own.x["q"] - mj.x["q"]))
+    assert dq < 1e-10, dq
+    assert np.max(np.abs(mj.x["q"] - none.x["q"])) > 1e-4
+    assert mj.parameters["plant"]["drive"]["offset"] == DRIVE["offset"] and "bias actuator" in mj.parameters["plant"]["offset"]
+
+
 def test_coulomb_agrees_where_saturated(ur5d):
     """MuJoCo's frictionloss is a soft constraint at the acceleration level; the workbench's plant is
     Fc tanh(qd / vs). Where MuJoCo's friction is saturated against the motion (qfrc_constraint = -Fc sign(qd),

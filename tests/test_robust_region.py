@@ -151,6 +151,15 @@ def test_region_worst_case(case):
     assert lo.verdict == "fails", (SEED, lo.value)
 
 
+def _metrics(res, keys):
+    """``{"name[i]": value}`` of a run's summary (its warnings left out)."""
+    out = {}
+    for k in keys:
+        name, i = k[:-1].split("[")
+        out[k] = float(res.summary[name][int(i)])
+    return out
+
+
 def _draw_robot(folder, i):
     """Draw ``i`` as an outside user re-runs it: ``draws/<i>.urdf`` (inertias, damping, friction) read by
     load_robot, with the armature of ``draws/<i>.json`` as a drive table."""
@@ -163,8 +172,6 @@ def test_region_sweep_runs_each_draws_drive_terms(case, tmp_path, sampling):
     """A region sweep's row of a draw equals wb.simulate(design, plant_robot=that draw's robot, read back
     from its files): the draw's armature, viscous and Coulomb friction reach the plant, on the continuous
     and the sampled-data plant. Without its drive terms the draw's run differs (they matter here)."""
-    from workbench.sim.signals import flatten_summary
-
     reg = case.region
     d = case.design if sampling is None else case.design.with_changes(sampling=sampling)
     assert set(reg.columns.terms) == {"Ia", "Fv", "Fc"}, reg.columns.terms
@@ -176,10 +183,10 @@ def test_region_sweep_runs_each_draws_drive_terms(case, tmp_path, sampling):
         pr = _draw_robot(tmp_path / "sw", i)
         assert np.allclose(pr.drive.armature, t.loc[i, ["plant.armature[0]", "plant.armature[1]"]].to_numpy(float),
                            rtol=1e-12), (SEED, i)
-        one = flatten_summary(wb.simulate(d, plant_robot=pr).summary)
+        one = _metrics(wb.simulate(d, plant_robot=pr), keys)
         for k in keys:  # the URDF's 12-15 significant digits: equal to far below the tolerances
             assert abs(one[k] - t.loc[i, k]) <= 1e-7 * abs(one[k]), (SEED, i, k, one[k], t.loc[i, k])
-        rigid = flatten_summary(wb.simulate(d, plant_robot=pr.with_drive(None)).summary)
+        rigid = _metrics(wb.simulate(d, plant_robot=pr.with_drive(None)), keys)
         assert abs(rigid["rms_tracking_error[1]"] - one["rms_tracking_error[1]"]) > 1e-4 * one["rms_tracking_error[1]"], \
             (SEED, i, rigid["rms_tracking_error[1]"], one["rms_tracking_error[1]"])
 
@@ -192,6 +199,44 @@ def test_region_without_drive_terms_adds_no_plant_parameters(case):
     assert reg.columns.terms == ()
     sl = case.design.with_changes(uncertainty=reg).closed_loop().param_slices()
     assert [k for k in sl if k.startswith("plant.")] == ["plant.theta", "plant.dpi"], list(sl)
+
+
+MUJOCO = {"integrator": "RK4", "timestep": 1e-4}
+
+
+def test_region_sweep_on_mujoco(case, tmp_path):
+    """plant='mujoco' over a region: a draw's sweep row equals the MuJoCo run of plant_robot= that draw's robot
+    read back from its files (inertias, damping, friction, armature); the draws differ from one another."""
+    pytest.importorskip("mujoco")
+    d = case.design.with_changes(sampling={"rate": 2000.0}, plant="mujoco", mujoco=MUJOCO)
+    res = wb.sweep(d, uncertainty=case.region, samples=2, seed=SEED + 13, worst=0, out=tmp_path / "sw")
+    t = res.table
+    assert (t["status"] == "ok").all(), t["status"].tolist()
+    k = "rms_tracking_error[1]"
+    assert t.loc[0, k] != t.loc[1, k], (SEED, t[k].tolist())
+    for i in range(2):
+        keys = ("rms_tracking_error[0]", k, "final_tracking_error[1]")
+        one = _metrics(wb.simulate(d, plant_robot=_draw_robot(tmp_path / "sw", i)), keys)
+        for key in keys:
+            assert abs(one[key] - t.loc[i, key]) <= 1e-7 * abs(one[key]), (SEED, i, key, one[key], t.loc[i, key])
+
+
+def test_region_on_mujoco_matches_the_model_plant(case):
+    """A region with armature, viscous friction and an offset (no Coulomb, which MuJoCo models as a
+    constraint): MuJoCo's run of the region's identified robot (the offset a bias actuator) equals the
+    workbench's sampled plant's (RK4 at 0.1 ms)."""
+    pytest.importorskip("mujoco")
+    reg = wb.identify(case.robot, case.log, friction=("viscous", "offset"), armature=True).region(0.95)
+    assert reg.columns.terms == ("Ia", "Fv", "Fo"), reg.columns.terms
+    d = case.design.with_changes(uncertainty=reg, sampling={"rate": 2000.0})
+    own = wb.simulate(d)
+    mj = wb.simulate(d, plant="mujoco", mujoco=MUJOCO)
+    nominal = wb.simulate(case.design.with_changes(sampling={"rate": 2000.0}), plant="mujoco", mujoco=MUJOCO)
+    dq = np.max(np.abs(own.x["q"] - mj.x["q"]))
+    assert dq < 1e-9, (SEED, dq)
+    assert np.max(np.abs(mj.x["q"] - nominal.x["q"])) > 1e-5, SEED
+    assert mj.parameters["plant"]["region"] is not None and mj.parameters["plant"]["offset"] is not None
+    assert np.any(np.asarray(mj.parameters["plant"]["drive"]["offset"]) != 0), mj.parameters["plant"]["drive"]
 
 
 # --- claims over the region ---------------------------------------------------------------------

@@ -30,8 +30,12 @@ URDF are replaced by the robot's). MuJoCo's ``frictionloss`` is a friction *cons
 sticks at rest), the workbench's plant the smooth :math:`F_c \tanh(\dot q / v_s)`: the two agree
 once :math:`|\dot q| \gg v_s` and differ at low speed, so a run with Coulomb friction warns
 (:class:`MujocoPlantWarning`, also in ``summary["warnings"]``; ``passive_note`` of
-:func:`mujoco_check`). A drive offset has no MuJoCo counterpart: such a robot is refused. Joint
-limits are dropped (the workbench's plant has none). Gravity is the robot's. Joints are matched by name; a MuJoCo
+:func:`mujoco_check`). A drive **offset** ``Fo`` (a constant torque the workbench's plant
+subtracts) is a constant joint force: one actuator per joint with an offset, named
+``workbench_offset_<joint>``, with gain 0 and the affine bias ``-Fo`` (``biasprm = (-Fo, 0, 0)``,
+added with :class:`mujoco.MjSpec` after the import), so ``qfrc_actuator = -Fo`` at every
+evaluation of the dynamics, in the Python and the compiled loop alike, and ``qfrc_applied`` stays
+the command's. Joint limits are dropped (the workbench's plant has none). Gravity is the robot's. Joints are matched by name; a MuJoCo
 joint with no workbench joint, or one of another type, is refused.
 
 **Continuous joints** are mapped: MuJoCo's hinge angle :math:`\theta` is the workbench's
@@ -59,6 +63,15 @@ of 1 ms and half the control period; the period must be a whole number of steps]
 **Another true plant.** With ``plant_robot`` (:attr:`workbench.Design.plant_robot`) MuJoCo imports
 that robot's URDF and drive terms; the controller keeps the design's model.
 
+**An identified region as the uncertainty** (:mod:`workbench.sim.sweep_region`): a run's true plant
+is the robot of its parameters ``plant.dpi`` (and ``plant.theta``: ``(1 + theta_b) pi_b + dpi_b``,
+as :func:`workbench.loop.plant.true_pi` plus the offsets) and of its drive-term parameters
+(``plant.armature``, ``plant.viscous``, ``plant.coulomb``, ``plant.offset``; the plant robot's
+other drive terms kept). It is written as a URDF (:func:`workbench.ident.consistent.identified_urdf`:
+each body's inertial on its joint's link, links fixed to it massless) in a temporary folder,
+imported as above (the equivalence check run on it), its drive terms set per dof, and the folder
+removed: every draw of a region sweep is its own MuJoCo model (:mod:`workbench.sim.mujoco_drive`).
+
 **Output grid.** MuJoCo's state exists at its steps only: between two steps a grid time's ``qpos``
 is their cubic Hermite interpolant (``qvel`` the slopes) and ``qvel`` the linear one.
 
@@ -84,6 +97,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..errors import WorkbenchError
+from .mujoco_drive import offset_model, region_robot
 from .mujoco_settings import INTEGRATORS, KEYS, KINDS, plant_kind, resolve_options, table_errors
 
 __all__ = ["KEYS", "KINDS", "INTEGRATORS", "CHECK_TOL", "mujoco_check", "mujoco_model", "import_urdf", "table_errors",
@@ -182,9 +196,10 @@ class MujocoPlant:
         mj = _mujoco()
         self.robot = robot
         text, self.notes = import_urdf(robot)
+        offset = robot.drive.offset
         try:
             with _Quiet() as q:
-                m = mj.MjModel.from_xml_string(text)
+                m = mj.MjModel.from_xml_string(text) if not np.any(offset) else offset_model(text, robot, offset)
             self.notes["mujoco_warnings"] = q.said
         except ValueError as exc:
             msg = " ".join(str(exc).split())
@@ -387,19 +402,19 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
     nq, nv, nxp = robot.nq, robot.nv, robot.nq + robot.nv
     opts = resolve_options(design, tab, s)
     wall0 = time.perf_counter()
-    if np.any(robot.drive.offset):
-        raise WorkbenchError(f"design {design.name}: robot '{robot.name}' has drive offsets, which MuJoCo's plant cannot apply")
-    plant = mujoco_model(robot)
+    sl = cl.param_slices()
+    region = "plant.dpi" in sl  # a design over an identified region: the run's robot is its own model
+    if region:
+        with region_robot(robot, cl, p) as rob:
+            plant = MujocoPlant(rob)
+    else:
+        plant = mujoco_model(robot)
     chk = plant.check()
     if not chk["passes"]:
         raise WorkbenchError(f"design {design.name}: MuJoCo's model of robot '{robot.name}' differs from the workbench's "
                              f"(max relative difference of M, h {chk['max_rel_diff']:.3g} > {CHECK_TOL:g}; "
                              "inertias MuJoCo re-derives or joints it cannot map)")
-    sl = cl.param_slices()
-    if "plant.dpi" in sl:  # a design over an identified region: MuJoCo's bodies would stay the nominal ones
-        raise WorkbenchError(f"design {design.name}: plant='mujoco' does not take an identified region as the uncertainty "
-                             "yet (use the workbench's plant, or a drawn robot's URDF: draws/<i>.urdf)")
-    theta = p[sl["plant.theta"]]
+    theta = None if region else p[sl["plant.theta"]]  # a region's robot has theta in its inertias
     payload = float(p[sl["plant.payload"]][0]) if "plant.payload" in sl else None
     m = plant.true_model(theta, payload, opts)
     d = mj.MjData(m)
@@ -538,6 +553,8 @@ def run_mujoco(design, cl, p, x0, grid, s, tab, *, progress=None, backend="auto"
            "urdf_damping": [float(x) for x in plant.model.dof_damping[vadr]],
            "urdf_frictionloss": [float(x) for x in plant.model.dof_frictionloss[vadr]],
            "drive": plant.drive.as_dict(), "plant_robot": robot.name,
+           "offset": "qfrc_actuator = -Fo (a bias actuator per joint with an offset)" if np.any(plant.drive.offset) else None,
+           "region": "the run's robot of plant.dpi and the drive-term parameters, written as a URDF" if region else None,
            "gravity": [float(x) for x in m.opt.gravity], "import": plant.notes,
            "check": {k: chk[k] for k in ("max_rel_diff", "M_max_rel_diff", "h_max_rel_diff", "seed", "n", "tolerance")},
            "output_grid": "between physics steps: cubic Hermite of qpos, linear of qvel",
