@@ -206,32 +206,30 @@ def forward_dynamics(robot, q, qd, tau, pi, drive=None):
         tau = tau - val["offset"]
     if "armature" not in drive:
         return robot.symbolic("inertial").aba(q, qd, tau, pi)
-    return _armature_model(robot).aba(q, qd, tau, pi, drive["armature"])
+    return _armature_model(robot)(q, qd, tau, pi, drive["armature"])
 
 
 _ARMATURE = {}
 
 
 def _armature_model(robot):
-    """``robot``'s symbolic model with inputs ``pi`` (ten per body) and ``armature`` (nv), built once per robot."""
+    """``aba(q, v, tau, pi, armature) -> qdd`` of ``robot`` with its ``10 nb`` dynamic parameters and its
+    armature (nv) as inputs, built once per robot (the closed loop calls it like ``symbolic("inertial").aba``)."""
+    import dataclasses
     import weakref
 
-    from ..model.symbolic import Parameterization, copy_kinematics
+    from ..model.articulated import aba
 
     key = id(robot)
     hit = _ARMATURE.get(key)
     if hit is not None and hit[0]() is robot:
-        return robot.symbolic(hit[1])
-    nb, nv = robot.model.njoints - 1, robot.nv
+        return hit[1]
+    kin = robot.symbolic().kinematics
+    nb, nq, nv = len(kin.joints), robot.nq, robot.nv
+    q, v, tau = ca.SX.sym("q", nq), ca.SX.sym("v", nv), ca.SX.sym("tau", nv)
     pi, ia = ca.SX.sym("pi", 10 * nb), ca.SX.sym("armature", nv)
-
-    def apply(kin):
-        k = copy_kinematics(kin)
-        k.pis = [pi[10 * b : 10 * b + 10] for b in range(nb)]
-        k.armature = ia
-        return k
-
-    par = Parameterization("inertial+armature", [("pi", pi), ("armature", ia)], apply)
-    _ARMATURE[key] = (weakref.ref(robot, lambda _r, key=key: _ARMATURE.pop(key, None)), par)
-    return robot.symbolic(par)
-
+    k = dataclasses.replace(kin, pis=[pi[10 * b : 10 * b + 10] for b in range(nb)], armature=ia, joints=list(kin.joints),
+                            extra=dict(kin.extra))
+    f = ca.Function("aba", [q, v, tau, pi, ia], [aba(k, q, v, tau)], ["q", "v", "tau", "pi", "armature"], ["qdd"])
+    _ARMATURE[key] = (weakref.ref(robot, lambda _r, key=key: _ARMATURE.pop(key, None)), f)
+    return f
