@@ -191,6 +191,21 @@ def test_region_sweep_runs_each_draws_drive_terms(case, tmp_path, sampling):
             (SEED, i, rigid["rms_tracking_error[1]"], one["rms_tracking_error[1]"])
 
 
+def test_region_worst_case_robot_is_rerun_with_its_drive_terms(case, tmp_path):
+    """The worst robot found over the region, written as its URDF (damping, friction) plus its armature,
+    run by wb.simulate(plant_robot=...) gives the worst case's re-simulated value."""
+    reg, d = case.region, case.design
+    wc = wb.worst_case(d, over=reg, metric="rms_tracking_error[1]", starts=1, budget=6, seed=SEED + 2)
+    assert wc.status == "ok" and reg.contains(wc.beta), (SEED, wc.status)
+    path = tmp_path / "worst.urdf"
+    path.write_text(wc.urdf_text())
+    nv = case.robot.nv
+    ia = wc.standard[10 * nv + reg.columns.terms.index("Ia") * nv:][:nv]
+    one = wb.simulate(d, plant_robot=wb.load_robot(path, drive={"armature": ia.tolist()}))
+    v = float(one.summary["rms_tracking_error"][1])
+    assert abs(v - wc.value) <= 1e-7 * abs(v), (SEED, v, wc.value)
+
+
 def test_region_without_drive_terms_adds_no_plant_parameters(case):
     """A region identified without drive terms gives the plant plant.dpi only (the runs of such a region
     are those of before the drive terms became plant parameters)."""
