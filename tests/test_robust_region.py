@@ -45,7 +45,7 @@ def case(tmp_path_factory):
     ident = wb.identify(r, log)
     (tmp / "dp_design.py").write_text(DESIGN_FILE)
     design = wb.load_design(tmp / "dp_design.py")
-    return SimpleNamespace(robot=r, true=true, ident=ident, region=ident.region(0.95), design=design, tmp=tmp)
+    return SimpleNamespace(robot=r, true=true, ident=ident, region=ident.region(0.95), design=design, tmp=tmp, log=log)
 
 
 def _linear_claim(region, q0, joint):
@@ -149,6 +149,109 @@ def test_region_worst_case(case):
     assert "<robot" in wc.urdf_text()
     lo = wb.worst_case(d, over=reg, metric="peak_abs_tau", bound=0.0, starts=1, budget=4, seed=SEED)
     assert lo.verdict == "fails", (SEED, lo.value)
+
+
+def _metrics(res, keys):
+    """``{"name[i]": value}`` of a run's summary (its warnings left out)."""
+    out = {}
+    for k in keys:
+        name, i = k[:-1].split("[")
+        out[k] = float(res.summary[name][int(i)])
+    return out
+
+
+def _draw_robot(folder, i):
+    """Draw ``i`` as an outside user re-runs it: ``draws/<i>.urdf`` (inertias, damping, friction) read by
+    load_robot, with the armature of ``draws/<i>.json`` as a drive table."""
+    rec = json.loads((folder / "draws" / f"{i}.json").read_text())
+    return wb.load_robot(folder / "draws" / f"{i}.urdf", drive={"armature": rec["drive"]["armature"]})
+
+
+@pytest.mark.parametrize("sampling", [None, {"rate": 2000.0}], ids=["continuous", "sampled"])
+def test_region_sweep_runs_each_draws_drive_terms(case, tmp_path, sampling):
+    """A region sweep's row of a draw equals wb.simulate(design, plant_robot=that draw's robot, read back
+    from its files): the draw's armature, viscous and Coulomb friction reach the plant, on the continuous
+    and the sampled-data plant. Without its drive terms the draw's run differs (they matter here)."""
+    reg = case.region
+    d = case.design if sampling is None else case.design.with_changes(sampling=sampling)
+    assert set(reg.columns.terms) == {"Ia", "Fv", "Fc"}, reg.columns.terms
+    res = wb.sweep(d, uncertainty=reg, samples=2, seed=SEED + 5, worst=0, out=tmp_path / "sw")
+    t = res.table
+    assert {"plant.armature[1]", "plant.viscous[0]", "plant.coulomb[1]"} <= set(t.columns), list(t.columns)
+    keys = ["rms_tracking_error[0]", "rms_tracking_error[1]", "final_tracking_error[0]", "final_tracking_error[1]"]
+    for i in range(2):
+        pr = _draw_robot(tmp_path / "sw", i)
+        assert np.allclose(pr.drive.armature, t.loc[i, ["plant.armature[0]", "plant.armature[1]"]].to_numpy(float),
+                           rtol=1e-12), (SEED, i)
+        one = _metrics(wb.simulate(d, plant_robot=pr), keys)
+        for k in keys:  # the URDF's 12-15 significant digits: equal to far below the tolerances
+            assert abs(one[k] - t.loc[i, k]) <= 1e-7 * abs(one[k]), (SEED, i, k, one[k], t.loc[i, k])
+        rigid = _metrics(wb.simulate(d, plant_robot=pr.with_drive(None)), keys)
+        assert abs(rigid["rms_tracking_error[1]"] - one["rms_tracking_error[1]"]) > 1e-4 * one["rms_tracking_error[1]"], \
+            (SEED, i, rigid["rms_tracking_error[1]"], one["rms_tracking_error[1]"])
+
+
+def test_region_worst_case_robot_is_rerun_with_its_drive_terms(case, tmp_path):
+    """The worst robot found over the region, written as its URDF (damping, friction) plus its armature,
+    run by wb.simulate(plant_robot=...) gives the worst case's re-simulated value."""
+    reg, d = case.region, case.design
+    wc = wb.worst_case(d, over=reg, metric="rms_tracking_error[1]", starts=1, budget=6, seed=SEED + 2)
+    assert wc.status == "ok" and reg.contains(wc.beta), (SEED, wc.status)
+    path = tmp_path / "worst.urdf"
+    path.write_text(wc.urdf_text())
+    nv = case.robot.nv
+    ia = wc.standard[10 * nv + reg.columns.terms.index("Ia") * nv:][:nv]
+    one = wb.simulate(d, plant_robot=wb.load_robot(path, drive={"armature": ia.tolist()}))
+    v = float(one.summary["rms_tracking_error"][1])
+    assert abs(v - wc.value) <= 1e-7 * abs(v), (SEED, v, wc.value)
+
+
+def test_region_without_drive_terms_adds_no_plant_parameters(case):
+    """A region identified without drive terms gives the plant plant.dpi only (the runs of such a region
+    are those of before the drive terms became plant parameters)."""
+    ident = wb.identify(case.robot, case.log, friction=(), armature=False)
+    reg = ident.region(0.95)
+    assert reg.columns.terms == ()
+    sl = case.design.with_changes(uncertainty=reg).closed_loop().param_slices()
+    assert [k for k in sl if k.startswith("plant.")] == ["plant.theta", "plant.dpi"], list(sl)
+
+
+MUJOCO = {"integrator": "RK4", "timestep": 1e-4}
+
+
+def test_region_sweep_on_mujoco(case, tmp_path):
+    """plant='mujoco' over a region: a draw's sweep row equals the MuJoCo run of plant_robot= that draw's robot
+    read back from its files (inertias, damping, friction, armature); the draws differ from one another."""
+    pytest.importorskip("mujoco")
+    d = case.design.with_changes(sampling={"rate": 2000.0}, plant="mujoco", mujoco=MUJOCO)
+    res = wb.sweep(d, uncertainty=case.region, samples=2, seed=SEED + 13, worst=0, out=tmp_path / "sw")
+    t = res.table
+    assert (t["status"] == "ok").all(), t["status"].tolist()
+    k = "rms_tracking_error[1]"
+    assert t.loc[0, k] != t.loc[1, k], (SEED, t[k].tolist())
+    for i in range(2):
+        keys = ("rms_tracking_error[0]", k, "final_tracking_error[1]")
+        one = _metrics(wb.simulate(d, plant_robot=_draw_robot(tmp_path / "sw", i)), keys)
+        for key in keys:
+            assert abs(one[key] - t.loc[i, key]) <= 1e-7 * abs(one[key]), (SEED, i, key, one[key], t.loc[i, key])
+
+
+def test_region_on_mujoco_matches_the_model_plant(case):
+    """A region with armature, viscous friction and an offset (no Coulomb, which MuJoCo models as a
+    constraint): MuJoCo's run of the region's identified robot (the offset a bias actuator) equals the
+    workbench's sampled plant's (RK4 at 0.1 ms)."""
+    pytest.importorskip("mujoco")
+    reg = wb.identify(case.robot, case.log, friction=("viscous", "offset"), armature=True).region(0.95)
+    assert reg.columns.terms == ("Ia", "Fv", "Fo"), reg.columns.terms
+    d = case.design.with_changes(uncertainty=reg, sampling={"rate": 2000.0})
+    own = wb.simulate(d)
+    mj = wb.simulate(d, plant="mujoco", mujoco=MUJOCO)
+    nominal = wb.simulate(case.design.with_changes(sampling={"rate": 2000.0}), plant="mujoco", mujoco=MUJOCO)
+    dq = np.max(np.abs(own.x["q"] - mj.x["q"]))
+    assert dq < 1e-9, (SEED, dq)
+    assert np.max(np.abs(mj.x["q"] - nominal.x["q"])) > 1e-5, SEED
+    assert mj.parameters["plant"]["region"] is not None and mj.parameters["plant"]["offset"] is not None
+    assert np.any(np.asarray(mj.parameters["plant"]["drive"]["offset"]) != 0), mj.parameters["plant"]["drive"]
 
 
 # --- claims over the region ---------------------------------------------------------------------
