@@ -19,7 +19,7 @@ from .observer_linearisation import MODELS, OUTPUTS
 from .peaking import peaking_sweep
 from .separation import separation_check
 
-__all__ = ["design_group", "design_command", "observer_command", "rate_command", "design_of"]
+__all__ = ["design_group", "design_command", "observer_command", "rate_command", "design_of", "region_of"]
 
 
 def _peak_words(hn):
@@ -238,10 +238,25 @@ def _echo_summary(d, rep):
 @click.option("--substeps", default=1, type=int, show_default=True, help="RK4 steps per period.")
 @click.option("--delay", default=0, type=int, show_default=True,
               help="Computation delay in whole samples (the closed-loop limits only).")
+@click.option("--limits", "limits_text", default=None,
+              help="The step's safety layer: a TOML table body ('torque = 50, gravity = \"robot\"') or a .toml file "
+                   "[limits] (workbench.codegen.limits) [default: the design's own].")
+@click.option("--region", "region_ref", default=None, metavar="FILE.py:NAME|design",
+              help="The worst case over an identified region: a Region (or a function returning one) in a Python file, "
+                   "or 'design' for the design's own uncertainty region.")
+@click.option("--draws", default=None, type=int, help="--region: robots drawn from the region [default: 16].")
+@click.option("--seed", default=0, type=int, show_default=True, help="--region: seed of the draws.")
+@click.option("--distribution", type=click.Choice(["normal", "uniform"]), default="normal", show_default=True,
+              help="--region: how the region's points are drawn.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (inf as the string \"inf\").")
-def rate_command(design_file, scenario, rate, samples, substeps, delay, as_json):
-    """Largest stable sample period per step method (euler, rk4, zoh), observer and sampled-data loop."""
+def rate_command(design_file, scenario, rate, samples, substeps, delay, limits_text, region_ref, draws, seed,
+                 distribution, as_json):
+    """Largest stable sample period per step method (euler, rk4, zoh), observer and sampled-data loop;
+    with --region the worst over robots drawn from an identified region, with the worst draw."""
+    from ..codegen.limits import parse_limits_option
     from . import rates
+    from .rate_report import format_region_table
+    from .rates_region import check_draws
 
     if rate is not None:
         try:
@@ -255,12 +270,55 @@ def rate_command(design_file, scenario, rate, samples, substeps, delay, as_json)
         raise WorkbenchError(f"--substeps must be >= 1, got {substeps}")
     if delay < 0:
         raise WorkbenchError(f"--delay must be a whole number of samples >= 0, got {delay}")
+    if draws is not None:
+        if region_ref is None:
+            raise WorkbenchError("--draws is the number of robots drawn from a region: give --region too")
+        if draws < 1:
+            raise WorkbenchError(f"--draws must be >= 1, got {draws}")
+    check_draws(draws)
+    limits = parse_limits_option(limits_text)
     design = design_of(design_file, scenario)
-    res = rates.rate_limits(design, rate, samples=samples, substeps=substeps, delay=delay)
+    region = region_of(region_ref, design) if region_ref is not None else None
+    if region is not None:
+        res = design.rate_limits(rate, samples=samples, substeps=substeps, delay=delay, limits=limits, over=region,
+                                 draws=draws, seed=seed, distribution=distribution)
+    else:
+        res = design.rate_limits(rate, samples=samples, substeps=substeps, delay=delay, limits=limits)
     if as_json:
         click.echo(json.dumps(rates.json_ready(res), indent=2))
     else:
-        click.echo(rates.format_table(design, res))
+        click.echo((format_region_table if region is not None else rates.format_table)(design, res))
+
+
+def region_of(ref, design=None):
+    """The identified region of ``--region``: ``FILE.py:NAME`` (a Region, or a function without arguments
+    returning one) or ``design`` (the design's own ``uncertainty``); checked against ``design``'s robot."""
+    from ..ident.draws import check_region_robot
+
+    if ref == "design":
+        if design is None:
+            raise WorkbenchError("--region design: no design")
+        region = design.uncertainty
+        if not (hasattr(region, "covariance") and hasattr(region, "standard")):
+            raise WorkbenchError(f"--region design: the design's uncertainty is not an identified region "
+                                 f"({type(region).__name__})")
+    else:
+        from ..io.files import load_object
+
+        region = load_object(ref, what="region")
+        if callable(region) and not hasattr(region, "covariance"):
+            try:
+                region = region()
+            except WorkbenchError:
+                raise
+            except Exception as exc:
+                msg = (str(exc).strip().splitlines() or [""])[-1][:200]
+                raise WorkbenchError(f"--region {ref}: the function failed: {type(exc).__name__}: {msg}") from None
+        if not (hasattr(region, "covariance") and hasattr(region, "standard")):
+            raise WorkbenchError(f"--region {ref}: not an identified region (ident.region(level)), got {type(region).__name__}")
+    if design is not None:
+        check_region_robot(region, design.robot)
+    return region
 
 
 def design_of(design_file=None, scenario=None):

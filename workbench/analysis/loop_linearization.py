@@ -72,8 +72,15 @@ class Linearizer:
         q = ca.SX.sym("q", self.nq)
         theta = P[sl["plant.theta"]]
         payload = P[sl["plant.payload"]] if "plant.payload" in sl else None
-        M, _ = true_model(cl.plant_robot if cl.plant_robot is not None else robot, theta, payload)  # the true plant's
-        self.M_true = ca.Function("M_true", [q, P], [M(q)])
+        probot = cl.plant_robot if cl.plant_robot is not None else robot
+        if "plant.dpi" in sl:  # an identified region's plant: (1 + theta) pi + dpi (workbench.loop.plant)
+            from ..loop.plant import true_pi
+
+            Mq = probot.symbolic("inertial").M(q, true_pi(probot, theta, payload) + P[sl["plant.dpi"]])
+        else:
+            M, _ = true_model(probot, theta, payload)  # the true plant's
+            Mq = M(q)
+        self.M_true = ca.Function("M_true", [q, P], [Mq])
         # the estimation and configuration errors as functions of x (linearize)
         from ..loop.closed_loop import difference
 

@@ -295,7 +295,7 @@ def check_rate(rate):
     return r
 
 
-def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0, limits=None):
+def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0, limits=None, overrides=None):
     r"""The largest stable period per method, of the observer and of the sampled-data loop.
 
     Parameters
@@ -318,6 +318,10 @@ def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0, limits=
         ``gravity = "robot"`` the loop's torque is the command plus the robot's own gravity
         compensation at the reading, :math:`\tau_\ell - g(\hat q) + g(y)`, which differs from
         the law's with an observer.
+    overrides : dict, optional
+        Parameter values over the design's (``{block: {name: value}}``, as
+        :meth:`workbench.Design.parameter_values`): e.g. ``{"plant": {"dpi": ...}}``, the plant of
+        one robot drawn from an identified region (:mod:`workbench.analysis.rates_region`).
 
     Returns
     -------
@@ -340,6 +344,8 @@ def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0, limits=
         lim = resolve_limits(limits, design.robot.nv, where=f"design {design.name}: ")
         gravity = lim["gravity"] if lim is not None else "model"
     lz = linearizer(design, gravity)
+    if overrides:
+        lz.p = design.parameter_values(overrides)  # re-read by the next linearizer() call
     mats = [lz.at(float(t)) for t in ts]
     notes = []
     if lz.nz:

@@ -278,14 +278,27 @@ class Design:
         return discretize(self, DEFAULT_METHOD if method is None else method, substeps=substeps, limits=limits,
                           target=target)
 
-    def rate_limits(self, rate=None, *, samples=None, substeps=1, delay=0, limits=None):
+    def rate_limits(self, rate=None, *, samples=None, substeps=1, delay=0, limits=None, over=None, draws=None, seed=0,
+                    distribution="normal"):
         """The largest stable period per step method, of the observer and of the sampled-data
         loop (and the noise gain at ``rate``): :func:`workbench.analysis.rates.rate_limits`
-        (``limits=None``: the design's own :attr:`limits`)."""
+        (``limits=None``: the design's own :attr:`limits`; ``samples``: reference samples over
+        the horizon).
+
+        ``over=region`` (an identification's region of this robot): the worst case over ``draws``
+        robots drawn from it with ``seed`` and ``distribution``, the worst draw reported beside the
+        design as given (:func:`workbench.analysis.rates_region.region_rate_limits`)."""
+        lim = self.limits if limits is None else limits
+        if over is not None:
+            from ..analysis.rates_region import region_rate_limits
+
+            return region_rate_limits(self, over, rate, draws=draws, seed=seed, distribution=distribution,
+                                      samples=samples, substeps=substeps, delay=delay, limits=lim)
+        if draws is not None:
+            raise WorkbenchError("draws= is the number of robots drawn from a region: give over=region too")
         from ..analysis.rates import rate_limits
 
-        return rate_limits(self, rate, samples=samples, substeps=substeps, delay=delay,
-                           limits=self.limits if limits is None else limits)
+        return rate_limits(self, rate, samples=samples, substeps=substeps, delay=delay, limits=lim)
 
     def linearize(self, t=0.0, x=None):
         """The closed loop linearized about the reference at ``t`` (or about ``x``) as a
