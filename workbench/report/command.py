@@ -56,17 +56,22 @@ class Progress:
 @click.option("--quick", is_flag=True, help="Cases 1 and 4, shorter horizons, fewer samples (about half the time).")
 @click.option("--check", "check", is_flag=True,
               help="Build into a temporary folder and compare its JSON files under data/ with OUT; exit 1 if OUT is stale.")
-def report_command(out, study, design_file, quick, check):
+@click.option("--tracking-bound", "tracking_bound", type=float, default=None,
+              help="--design with an identified region: the tracking-error bound (rad) of the robustness section "
+                   "[robustness() of the design file: tracking_bound].")
+def report_command(out, study, design_file, quick, check, tracking_bound=None):
     """Build an offline report (index.html, README.md, data/, figures/): a study's, or a design file's."""
     import tempfile
 
+    if tracking_bound is not None and not design_file:
+        raise WorkbenchError("--tracking-bound is for --design FILE (the robustness section of a design's report)")
     if design_file:
         if study or check:
             raise WorkbenchError("--design builds a design's report: do not combine it with --study or --check")
         from .design import build_design_report
 
         target = out or (Path("reports") / Path(design_file).stem)  # build_design_report refuses a bad one first
-        path = build_design_report(design_file, target, quick=quick,
+        path = build_design_report(design_file, target, quick=quick, robustness={"tracking_bound": tracking_bound},
                                    progress=lambda name: print(f"report: {name}", file=sys.stderr, flush=True))
         click.echo(f"wrote {Path(path) / 'index.html'}")
         return

@@ -7,6 +7,9 @@ Sections, each built from a live computation (nothing typed):
 * **claims** -- the design file's ``claims()``, if it has one, through the claims engine;
 * **simulation** -- the design simulated with CVODES on the generated C (figures, summary, the run
   in 3D: :mod:`workbench.viz`);
+* **robustness over the identified set** -- with an identified region (the design's
+  ``uncertainty``): tracking over drawn robots, the worst robot, claims over the region and the
+  rate limits over it (:mod:`workbench.report.robust`);
 * **generated code** -- the C bundle of the design: its functions, the example client built
   with ``make`` and run, its output compared with the CasADi virtual machine, and the hashes.
   The bundle is generated right after the model section and gcc compiles it in the background
@@ -56,7 +59,8 @@ def model_section(design):
     return s
 
 
-def claims_section(design):
+def claims_section(design, keep=None):
+    """The claims section; ``keep`` (a dict) receives the evaluated ``(claim, verdict)`` pairs under ``"pairs"``."""
     s = Section("claims", "Claims", "The design file's claims(), decided by the claims engine (workbench check).")
     if not design.source:
         s.blocks.append("The design has no file: no claims.")
@@ -71,6 +75,8 @@ def claims_section(design):
     from ..claims import record
 
     pairs = run_check(source=str(design.source))
+    if keep is not None:
+        keep["pairs"] = pairs
     recs = [record(c, v) for c, v in pairs]
     rows = [[r["id"], r["statement"], r["verdict"] + (" (proven)" if r.get("proven") else ""), r.get("method", "")]
             for r in recs]
@@ -365,12 +371,18 @@ def codegen_section(design, build=None):
     return s
 
 
-def design_sections(design, *, quick=False, progress=None, times=None):
+def design_sections(design, *, quick=False, progress=None, times=None, robustness=None):
     """The report's sections for ``design`` (module docstring); ``times`` (a dict) receives each
-    section's wall time, s."""
+    section's wall time, s; ``robustness``: options of the section over the identified region
+    (:mod:`workbench.report.robust`, over the design file's ``robustness()``; checked first)."""
+    from .robust import region_of_design, robustness_options, robustness_section
+
     progress = progress or (lambda name: None)
     times = {} if times is None else times
-    out, bundle = [], {}
+    out, bundle, kept = [], {}, {}
+    ropts = robustness_options(design, robustness)  # bad options: one line, before any work
+    robust = (lambda: robustness_section(design, ropts, pairs=kept.get("pairs"))) \
+        if region_of_design(design, ropts) is not None else (lambda: None)
 
     def timed(name, build):
         t0 = time.perf_counter()
@@ -384,7 +396,8 @@ def design_sections(design, *, quick=False, progress=None, times=None):
 
     try:
         for name, build in (("model", lambda: model_section(design)), ("codegen", start),
-                            ("claims", lambda: claims_section(design)), ("simulation", lambda: simulation_section(design, quick)),
+                            ("claims", lambda: claims_section(design, kept)), ("simulation", lambda: simulation_section(design, quick)),
+                            ("robustness", robust),
                             ("codegen", lambda: codegen_section(design, bundle.pop("build")))):
             if build is not start:
                 progress(name)
@@ -397,8 +410,9 @@ def design_sections(design, *, quick=False, progress=None, times=None):
     return out
 
 
-def build_design_report(design_file, out, *, quick=False, progress=None):
-    """Build the offline report of a design file into ``out`` (atomically)."""
+def build_design_report(design_file, out, *, quick=False, progress=None, robustness=None):
+    """Build the offline report of a design file into ``out`` (atomically); ``robustness``: options of
+    the section over the identified region (:data:`workbench.report.robust.OPTIONS`)."""
     from ..loop.designs import load_design
     from .document import write_report
 
@@ -408,7 +422,7 @@ def build_design_report(design_file, out, *, quick=False, progress=None):
     started = time.perf_counter()
     design = load_design(design_file)
     times = {"load design": time.perf_counter() - started}
-    sections = design_sections(design, quick=quick, progress=progress, times=times)
+    sections = design_sections(design, quick=quick, progress=progress, times=times, robustness=robustness)
     meta = {"title": f"Design report: {design.name}", "subtitle": design.title or f"{design.name} on robot '{design.robot.name}'",
             "command": f"workbench report --design {Path(design_file).name}" + (" --quick" if quick else "")}
     return write_report(out, sections, meta, section_seconds=times, started=started)

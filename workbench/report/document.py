@@ -223,6 +223,12 @@ def write_report(out, sections, meta, *, section_seconds=None, started=None):
                         clean, machine = _split_machine(_plain_json(d))
                         timings["values"].update({f"{name}{k}": v for k, v in machine.items()})
                     (tmp / "data" / f"{name}.json").write_text(json.dumps(clean, indent=2) + "\n")
+                for rel, text in s.files.items():
+                    rp = Path(rel)
+                    if rp.is_absolute() or ".." in rp.parts or rp.parts[0] in ("data", "figures"):
+                        raise WorkbenchError(f"report section {s.id}: file {rel!r} must be a new relative path in the folder")
+                    (tmp / rp).parent.mkdir(parents=True, exist_ok=True)
+                    (tmp / rp).write_text(text)
                 for b in s.blocks:
                     if isinstance(b, Figure):
                         (tmp / "figures" / b.name).write_bytes(b.png)

@@ -48,6 +48,7 @@ class Section:
     # Figure | Table | str (paragraph) | ("math", mathml, latex) | ("heading", id, title) | ("html", html, markdown)
     blocks: list = field(default_factory=list)
     data: dict = field(default_factory=dict)  # name -> JSON-serialisable, written to data/<name>.json
+    files: dict = field(default_factory=dict)  # relative path -> text, written as is (e.g. robust/worst_case.urdf)
 
 
 # ----------------------------------------------------------------------------
