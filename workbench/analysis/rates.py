@@ -7,7 +7,8 @@ continuous loop looks like to python-control.
 The limits are computed here (:func:`rate_limits`); the linearization is in
 :mod:`~workbench.analysis.loop_linearization`, the one-period maps in
 :mod:`~workbench.analysis.sampled_maps` and the table and JSON of ``workbench design rate`` in
-:mod:`~workbench.analysis.rate_report`; their public names are importable from here too.
+:mod:`~workbench.analysis.rate_report`; their public names are importable from here too. The
+worst case over an identified region's robots is :mod:`~workbench.analysis.rates_region`.
 
 **Reference state** :math:`x_r(t)` (:func:`reference_state`): the plant on the reference
 (:math:`q = q_r(t),\ \dot q = \dot q_r(t)`), every observer state declared ``"q"``/``"qd"``
