@@ -7,7 +7,8 @@ continuous loop looks like to python-control.
 The limits are computed here (:func:`rate_limits`); the linearization is in
 :mod:`~workbench.analysis.loop_linearization`, the one-period maps in
 :mod:`~workbench.analysis.sampled_maps` and the table and JSON of ``workbench design rate`` in
-:mod:`~workbench.analysis.rate_report`; their public names are importable from here too.
+:mod:`~workbench.analysis.rate_report`; their public names are importable from here too. The
+worst case over an identified region's robots is :mod:`~workbench.analysis.rates_region`.
 
 **Reference state** :math:`x_r(t)` (:func:`reference_state`): the plant on the reference
 (:math:`q = q_r(t),\ \dot q = \dot q_r(t)`), every observer state declared ``"q"``/``"qd"``
@@ -295,7 +296,7 @@ def check_rate(rate):
     return r
 
 
-def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0, limits=None):
+def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0, limits=None, overrides=None):
     r"""The largest stable period per method, of the observer and of the sampled-data loop.
 
     Parameters
@@ -318,6 +319,10 @@ def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0, limits=
         ``gravity = "robot"`` the loop's torque is the command plus the robot's own gravity
         compensation at the reading, :math:`\tau_\ell - g(\hat q) + g(y)`, which differs from
         the law's with an observer.
+    overrides : dict, optional
+        Parameter values over the design's (``{block: {name: value}}``, as
+        :meth:`workbench.Design.parameter_values`): e.g. ``{"plant": {"dpi": ...}}``, the plant of
+        one robot drawn from an identified region (:mod:`workbench.analysis.rates_region`).
 
     Returns
     -------
@@ -340,6 +345,8 @@ def rate_limits(design, rate=None, *, samples=None, substeps=1, delay=0, limits=
         lim = resolve_limits(limits, design.robot.nv, where=f"design {design.name}: ")
         gravity = lim["gravity"] if lim is not None else "model"
     lz = linearizer(design, gravity)
+    if overrides:
+        lz.p = design.parameter_values(overrides)  # re-read by the next linearizer() call
     mats = [lz.at(float(t)) for t in ts]
     notes = []
     if lz.nz:
