@@ -72,7 +72,7 @@ def _source(ident, folder):
             "name": rb.name, "urdf": str(urdf), "urdf_relative": rel,
             "gravity": [float(x) for x in rb.model.gravity.linear], "tip": rb.tip,
             "drive": {"armature": d.armature.tolist(), "viscous": d.viscous.tolist(), "coulomb": d.coulomb.tolist(),
-                      "offset": d.offset.tolist(), "coulomb_velocity": float(d.coulomb_velocity)}}
+                      "offset": d.offset.tolist(), "coulomb_velocity": d.smoothing}}
 
 
 def region_record(ident, folder=None):
