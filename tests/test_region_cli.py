@@ -291,3 +291,19 @@ def test_cli_simulate_bad_input(case, tmp_path):
         lines = r.stderr.strip().splitlines()
         assert r.exit_code == 2 and len(lines) == 1 and re.search(msg, lines[0]), (args, r.stderr)
         assert not out.exists(), args
+
+
+def test_design_rate_takes_the_identify_folder(case):
+    """``workbench design rate --region DIR`` (an identify output folder) gives the limits of the loaded region."""
+    r = _run("design", "rate", "--design", case.tmp / "dp_design.py", "--region", case.folder, "--level", 0.9,
+             "--draws", 2, "--seed", SEED, "--samples", 3, "--json")
+    assert r.exit_code == 0, r.output
+    got = json.loads(r.output)
+    want = case.design.rate_limits(samples=3, over=case.ident.region(0.9), draws=2, seed=SEED)
+    for part in ("observer", "closed_loop"):
+        for m in ("euler", "rk4", "zoh"):
+            w, g = want["worst"][part][m], got["worst"][part][m]
+            assert g["draw"] == w["draw"], (part, m, f"seed {SEED}")
+            assert (g["value"] == "inf") if w["value"] == np.inf else np.isclose(g["value"], w["value"], rtol=1e-12), (part, m)
+    r = _run("design", "rate", "--design", case.tmp / "arm_design.py", "--region", case.folder, "--draws", 2)
+    assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1, r.output

@@ -102,10 +102,8 @@ def test_worst_case_recomputed_and_its_robot(case):
     assert d["value"] == pytest.approx(wc.value, rel=1e-6) and d["verdict"] == wc.verdict, f"seed {SEED}"
     assert wc.value >= case.rms.max() - 1e-9 * case.rms.max(), (wc.value, case.rms.max())  # started from the sweep's worst
     assert d["verdict"] == ("fails" if d["value"] > case.bound else "holds")
-    # the written robot: its URDF's inertias are the reported standard parameters; re-simulated as the plant's
-    # rigid part (with the nominal robot's viscous friction, which a region's plant keeps) it gives the value
-    from workbench.ident.consistent import identified_urdf
-
+    # the written robot: its URDF's inertias are the reported standard parameters; re-simulated as the plant
+    # (its URDF's damping and friction, the armature of its standard parameters) it gives the value
     urdf = case.out / "robust" / "worst_case.urdf"
     rob = wb.load_robot(urdf)
     nv = case.robot.nv
@@ -113,9 +111,9 @@ def test_worst_case_recomputed_and_its_robot(case):
     pi = np.asarray(rob.symbolic().pi, float).ravel()[:10 * nv]
     assert np.allclose(pi, x[:10 * nv], rtol=1e-9, atol=1e-12)
     assert case.region.contains(np.array(list(d["base"].values())))
-    rigid = case.tmp / "worst_rigid.urdf"
-    rigid.write_text(identified_urdf(case.robot, np.concatenate([x[:10 * nv], case.robot.drive.viscous]), ("Fv",)))
-    plain = wb.Design(case.robot, wb.controllers.pd_gravity(Kp=20.0, Kd=4.0), horizon=0.5, plant_robot=rigid)
+    ia = x[10 * nv + case.region.columns.terms.index("Ia") * nv:][:nv]
+    plain = wb.Design(case.robot, wb.controllers.pd_gravity(Kp=20.0, Kd=4.0), horizon=0.5,
+                      plant_robot=wb.load_robot(urdf, drive={"armature": ia.tolist()}))
     rms = max(wb.simulate(plain).summary["rms_tracking_error"])
     assert rms == pytest.approx(d["value"], rel=1e-5), (rms, d["value"], f"seed {SEED}")
 

@@ -241,15 +241,18 @@ def _echo_summary(d, rep):
 @click.option("--limits", "limits_text", default=None,
               help="The step's safety layer: a TOML table body ('torque = 50, gravity = \"robot\"') or a .toml file "
                    "[limits] (workbench.codegen.limits) [default: the design's own].")
-@click.option("--region", "region_ref", default=None, metavar="FILE.py:NAME|design",
-              help="The worst case over an identified region: a Region (or a function returning one) in a Python file, "
+@click.option("--region", "region_ref", default=None, metavar="PATH|FILE.py:NAME|design",
+              help="The worst case over an identified region: a workbench identify output folder or its "
+                   "identification.json (wb.load_region), a Region (or a function returning one) in a Python file, "
                    "or 'design' for the design's own uncertainty region.")
+@click.option("--level", type=float, default=0.95, show_default=True,
+              help="--region PATH: probability content of the region.")
 @click.option("--draws", default=None, type=int, help="--region: robots drawn from the region [default: 16].")
 @click.option("--seed", default=0, type=int, show_default=True, help="--region: seed of the draws.")
 @click.option("--distribution", type=click.Choice(["normal", "uniform"]), default="normal", show_default=True,
               help="--region: how the region's points are drawn.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (inf as the string \"inf\").")
-def rate_command(design_file, scenario, rate, samples, substeps, delay, limits_text, region_ref, draws, seed,
+def rate_command(design_file, scenario, rate, samples, substeps, delay, limits_text, region_ref, level, draws, seed,
                  distribution, as_json):
     """Largest stable sample period per step method (euler, rk4, zoh), observer and sampled-data loop;
     with --region the worst over robots drawn from an identified region, with the worst draw."""
@@ -278,7 +281,7 @@ def rate_command(design_file, scenario, rate, samples, substeps, delay, limits_t
     check_draws(draws)
     limits = parse_limits_option(limits_text)
     design = design_of(design_file, scenario)
-    region = region_of(region_ref, design) if region_ref is not None else None
+    region = region_of(region_ref, design, level) if region_ref is not None else None
     if region is not None:
         res = design.rate_limits(rate, samples=samples, substeps=substeps, delay=delay, limits=limits, over=region,
                                  draws=draws, seed=seed, distribution=distribution)
@@ -290,12 +293,21 @@ def rate_command(design_file, scenario, rate, samples, substeps, delay, limits_t
         click.echo((format_region_table if region is not None else rates.format_table)(design, res))
 
 
-def region_of(ref, design=None):
-    """The identified region of ``--region``: ``FILE.py:NAME`` (a Region, or a function without arguments
-    returning one) or ``design`` (the design's own ``uncertainty``); checked against ``design``'s robot."""
+def region_of(ref, design=None, level=0.95):
+    """The identified region of ``--region``: a ``workbench identify`` output folder or its
+    ``identification.json`` (:func:`workbench.load_region` at ``level``), ``FILE.py:NAME`` (a Region, or
+    a function without arguments returning one) or ``design`` (the design's own ``uncertainty``); checked
+    against ``design``'s robot."""
+    from pathlib import Path
+
     from ..ident.draws import check_region_robot
 
-    if ref == "design":
+    path = Path(str(ref))
+    if ref != "design" and ":" not in path.name and (path.is_dir() or path.suffix == ".json"):
+        from ..ident.region_file import load_region
+
+        region = load_region(path, level)
+    elif ref == "design":
         if design is None:
             raise WorkbenchError("--region design: no design")
         region = design.uncertainty

@@ -186,8 +186,8 @@ def _worst_block(design, region, opts, metric, sweep_res, files):
              + ", ".join(f"{k} = {v:.6g}" for k, v in zip(region.names, wc.beta))]]
     table = Table("design-robust-worst", ["quantity", "value"], rows,
                   "The worst robot of the region found by the search (Nelder-Mead in whitened coordinates from the sweep's "
-                  "worst rows), re-simulated. Its URDF carries the draw's identified friction; the runs simulate its rigid "
-                  "part with the design robot's drive terms (the DRIVE HOOK of workbench.ident.draws).", f"wb.worst_case(design, over=region, metric={metric!r}, "
+                  "worst rows), re-simulated with its drive terms (armature, viscous and Coulomb friction). Its URDF carries "
+                  "its inertias, damping and friction; its armature is in the standard parameters of the report data.", f"wb.worst_case(design, over=region, metric={metric!r}, "
                   f"bound={opts['tracking_bound']}, budget={opts['budget']}, seed={opts['seed']})")
     return table, wc.to_dict()
 
