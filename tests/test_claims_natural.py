@@ -24,9 +24,10 @@ def _tracking_domain(robot, n):
     return d, q, qd, qr, qrd, qrdd
 
 
-def panda_passivity(sign=-1.0):
+def panda_passivity(sign=-1.0, minv=False):
     """Slotine-Li passivity-based control on the panda: ``Vdot = -ed^T K ed - e^T Lam K Lam e``
-    (``sign=+1``: the second term's sign wrong, a false claim)."""
+    (``sign=+1``: the second term's sign wrong, a false claim; ``minv``: the plant by the model's
+    ``Minv`` instead of ``ca.solve``)."""
     robot = wb.load_robot("panda")
     sym, n = robot.symbolic(), robot.nv
     Lam, K = 2.0 * np.eye(n), 5.0 * np.eye(n)
@@ -35,11 +36,11 @@ def panda_passivity(sign=-1.0):
     s, vr, ar = ed + Lam @ e, qrd + Lam @ e, qrdd + Lam @ ed
     M = sym.M(q)
     tau = M @ ar + sym.C(q, qd) @ vr + sym.g(q) + K @ s
-    qdd = ca.solve(M, tau - sym.h(q, qd))
+    qdd = sym.Minv(q) @ (tau - sym.h(q, qd)) if minv else ca.solve(M, tau - sym.h(q, qd))
     V = 0.5 * s.T @ M @ s + e.T @ Lam @ K @ e
     flow = [(q, qd), (qd, qdd), (qr, qrd), (qrd, qrdd)]
     printed = -ed.T @ K @ ed + sign * e.T @ Lam @ K @ Lam @ e
-    tag = "" if sign < 0 else "-wrong-sign"
+    tag = ("" if sign < 0 else "-wrong-sign") + ("-Minv" if minv else "")
     return LyapunovStep("natural/panda-passivity-Vdot" + tag, "Vdot = -ed^T K ed - e^T Lam K Lam e", V, flow, printed, "==", d)
 
 
@@ -67,14 +68,28 @@ def ur5_skew(c=2.0):
     return Identity("natural/ur5-skew" + tag, f"qd^T (Mdot - {c:g} C) qd = 0", qd.T @ (sym.Mdot(q, qd) - c * sym.C(q, qd)) @ qd, 0, d)
 
 
+def ur5_energy_balance(minv=True):
+    """The skew identity's passivity form on the UR5: ``d/dt (qd^T M qd / 2) = qd^T (tau - g)`` along
+    ``qdd = Minv(q) (tau - h)`` (true because ``qd^T (Mdot - 2 C) qd = 0``; ``tau`` free)."""
+    robot = wb.load_robot("ur5")
+    sym, n = robot.symbolic(), robot.nv
+    d = Domain("ur5: q in [-pi, pi]^6, qd in [-2, 2]^6, tau in [-50, 50]^6")
+    q, qd, tau = d.var("q", n, -np.pi, np.pi), d.var("qd", n, -2, 2), d.var("tau", n, -50, 50)
+    qdd = sym.Minv(q) @ (tau - sym.h(q, qd)) if minv else ca.solve(sym.M(q), tau - sym.h(q, qd))
+    return LyapunovStep("natural/ur5-energy-balance" + ("-Minv" if minv else ""), "d/dt (qd^T M qd / 2) = qd^T (tau - g)",
+                        0.5 * qd.T @ sym.M(q) @ qd, [(q, qd), (qd, qdd)], qd.T @ (tau - sym.g(q)), "==", d)
+
+
 TRUE = {"ur5-skew": ur5_skew, "ur5-computed-torque": ur5_computed_torque, "panda-passivity": panda_passivity}
 FALSE = {"ur5-skew-Mdot-minus-C": lambda: ur5_skew(1.0), "panda-passivity-wrong-sign": lambda: panda_passivity(+1.0)}
+# The same claims with M^-1 by the model's own Minv (ABA on unit torques); the skew identity in its
+# passivity form (the energy balance along qdd = Minv (tau - h)).
+TRUE_MINV = {"ur5-energy-balance-Minv": ur5_energy_balance, "ur5-computed-torque-Minv": lambda: ur5_computed_torque(minv=True),
+             "panda-passivity-Minv": lambda: panda_passivity(minv=True)}
+FALSE_MINV = {"panda-passivity-wrong-sign-Minv": lambda: panda_passivity(+1.0, minv=True)}
 
 
-@pytest.mark.parametrize("name", list(TRUE))
-def test_true_natural_claims_are_proven(name):
-    claim = TRUE[name]()
-    v = claim.evaluate()
+def _proven_with_replayable_certificate(claim, v):
     msg = f"{claim.id} (seed {claim.seed}): {v.label}; {v.evidence.get('not_proven', '')}"
     assert v.verdict == "holds" and v.proven, msg
     assert v.certificate["method"] == "identity-test" and v.certificate["probabilistic"], msg
@@ -83,6 +98,14 @@ def test_true_natural_claims_are_proven(name):
     bad = copy.deepcopy(v.certificate)
     bad["data"]["points"][0]["x"][0] = str(int(bad["data"]["points"][0]["x"][0]) + 1)
     assert not verify_certificate(claim, bad), f"{claim.id} (seed {claim.seed}): a tampered point must be rejected"
+    return msg
+
+
+@pytest.mark.parametrize("name", list(TRUE))
+def test_true_natural_claims_are_proven(name):
+    claim = TRUE[name]()
+    v = claim.evaluate()
+    msg = _proven_with_replayable_certificate(claim, v)
     data = v.certificate["data"]
     if name == "ur5-computed-torque":  # the QR of ca.solve: square roots evaluated exactly, same float graph
         assert data["bounds"].get("square_roots", 0) >= 6, msg
@@ -103,15 +126,55 @@ def test_subtly_false_natural_claims_fail_with_confirmed_counterexamples(name):
     assert hp["bits"] >= 200 and low is not None and low > claim.tol, f"{msg}: not confirmed in ball arithmetic: {hp}"
 
 
-def test_minv_of_the_model_stays_unproven_and_says_why():
-    """``M^-1`` by the model's ``Minv`` (ABA on unit torques: other folded constants than CRBA's
-    ``M``): CasADi rewrites ``Minv[i, j] * c`` (a division) into the output's own operands, so the
-    claim's graph reaches inside ``Minv`` and cannot be read on the exact model; the verdict says so."""
-    claim = ur5_computed_torque(minv=True)
+@pytest.mark.parametrize("name", list(TRUE_MINV))
+def test_true_claims_with_the_models_minv_are_proven(name):
+    """``M^-1`` by the model's ``Minv`` (ABA on unit torques): CasADi rewrites ``Minv[i, j] * c``
+    into ``c / x`` for an entry ``1 / x`` and ``c * (-y)`` into ``-(c * y)``; those operands are
+    recorded with the steps back to the output (model/calls.py), so the claim is read on the exact
+    model; the UR5's constant entry ``M[5, 5]`` is pinned to its float there (the same float in ``M``
+    and folded into ``Minv``'s reading)."""
+    claim = TRUE_MINV[name]()
     v = claim.evaluate()
-    msg = f"{claim.id} (seed {claim.seed}): {v.label}; {v.evidence.get('not_proven', '')}"
-    assert v.verdict == "holds" and not v.proven, msg
-    assert "inside the outputs of Minv" in v.evidence["blocked"]["exact model"], msg
+    msg = _proven_with_replayable_certificate(claim, v)
+    em = v.certificate["data"]["exact_model"]
+    assert "Minv" in em["calls_replaced"] and "M" in em["calls_replaced"], msg
+    assert em["constants_pinned"], msg
+    # a tampered pin (the description says no pin): the rebuilt residual differs, the replay fails
+    bad = copy.deepcopy(v.certificate)
+    bad["data"]["exact_model"]["constants_pinned"] = {}
+    assert not verify_certificate(claim, bad), f"{msg}: a certificate without its pins must not replay"
+
+
+@pytest.mark.parametrize("name", list(FALSE_MINV))
+def test_subtly_false_claims_with_the_models_minv_fail(name):
+    claim = FALSE_MINV[name]()
+    v = claim.evaluate()
+    msg = f"{claim.id} (seed {claim.seed}): {v.label}"
+    assert v.verdict == "fails" and not v.proven, msg
+    hp = v.counterexample["high_precision"]
+    low = hp.get("relative_residual_lower_bound", hp.get("relative_violation_lower_bound"))
+    assert hp["bits"] >= 200 and low is not None and low > claim.tol, f"{msg}: not confirmed in ball arithmetic: {hp}"
+
+
+def test_operands_of_minv_outputs_are_read_back_through_their_steps():
+    """The recorded steps from an output to its operands (``-y``, ``1 / x``, ``d * y``, ``y / d``)
+    give the operand's value: checked numerically on the UR5's ``Minv`` at a seeded point (seed 7)."""
+    from workbench.model import calls
+
+    sym = wb.load_robot("ur5").symbolic()
+    q = ca.SX.sym("q", 6)
+    out = sym.Minv(q)
+    rng = np.random.default_rng(7)
+    q0 = rng.uniform(-np.pi, np.pi, 6)
+    steps = 0
+    for e in out.nonzeros():
+        for y, how in calls.operands(e):
+            assert calls.lookup(y.element_hash()) is not None, "seed 7: an operand of Minv is not recorded"
+            f = ca.Function("f", [q], [y, calls.apply_steps(e, how)])
+            a, b = (float(z) for z in f(q0))
+            assert abs(a - b) <= 1e-12 * (1 + abs(a)), f"seed 7: {how}: {a} != {b}"
+            steps += 1
+    assert steps > 0, "seed 7: UR5's Minv has no negated / reciprocal entries to test"
 
 
 def test_unproven_claim_says_which_operation_blocked_which_method():

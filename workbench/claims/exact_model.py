@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import WorkbenchError
-from ..model.calls import lookup
+from ..model.calls import apply_steps, lookup, operands
 from .domain import Domain, Var
 
 __all__ = ["ExactModel", "exact_residual", "prove_on_exact_model", "MAX_NODES"]
@@ -62,6 +62,16 @@ def _check_constants(name, num, ex, kappa, k0, args):
     return out
 
 
+def _constant_value(num, b, ex):
+    """The float value of the numeric output's constant entry whose exact expression is ``b``."""
+    num, ex = ca.densify(num), ca.densify(ex)
+    for i in range(num.shape[0]):
+        for j in range(num.shape[1]):
+            if num[i, j].is_constant() and ex[i, j].element_hash() == b.element_hash():
+                return float(num[i, j])
+    raise WorkbenchError("constant entry not found")
+
+
 def _kappa_name(robot_name):
     return "kappa_exact_" + "".join(c if c.isalnum() else "_" for c in robot_name)
 
@@ -77,6 +87,8 @@ class ExactModel:
         self.twins = {}  # id(CallRecord) -> (record, its outputs on the exact model)
         self.constants = {}  # element hash of a float constant output (a constant of the arm) -> its exact expression
         self.pending_constants = False  # constants found after the walk began: walk again
+        self.constant_entries = []  # (robot name, exact expression, float value) of the constant entries of outputs
+        self.pinned = {}  # robot name -> [(kappa name, float value of the output entry pinned)]
         self.visited = 0
 
     def restart(self):
@@ -100,6 +112,49 @@ class ExactModel:
             self.kappas[name] = (sym, k0[live], ca.vertcat(*arg), exact)
         return self.kappas[name]
 
+    def pin_constants(self):
+        """Pin the constant entries of the outputs (a constant of the arm, ``M[n-1, n-1] = I_zz + armature``)
+        to their float values in the numeric model: one constant ``kappa_j`` that the entry is affine in
+        (a constant coefficient) is solved for, ``kappa_j = (c - rest) / coef``, and leaves ``kappa``.
+
+        The exact model's entry is then formally the claim's float ``c``, wherever the claim's arithmetic
+        folded it; the proof holds for every arm whose entry is ``c``, the URDF's arm among them (up to the
+        rounding of ``c``). Call :meth:`restart` and walk again after it. Raises WorkbenchError if an entry
+        is affine in no free constant."""
+        by_robot = {}
+        for name, b, c in self.constant_entries:
+            by_robot.setdefault(name, []).append((b, c))
+        for name, entries in by_robot.items():
+            sym, k0, arg, exact = self.kappas[name]
+            free, syms, vals, idx = list(range(sym.numel())), [], [], []
+            for b, c in entries:
+                if syms:
+                    b = ca.substitute(b, ca.vertcat(*syms), ca.vertcat(*vals))
+                for j in free:
+                    s = sym[j]
+                    if not ca.depends_on(b, s) or not ca.is_linear(b, s):
+                        continue
+                    coef = ca.jacobian(b, s)
+                    if not coef.is_constant() or float(coef) == 0:
+                        continue
+                    val = (c - ca.substitute(b, s, 0)) / float(coef)
+                    vals = [ca.substitute(v, s, val) for v in vals]
+                    syms.append(s)
+                    vals.append(val)
+                    idx.append(j)
+                    free.remove(j)
+                    break
+                else:
+                    raise WorkbenchError(f"a constant entry {c:g} of an output is affine in no free constant of the exact model")
+            arg = ca.substitute(arg, ca.vertcat(*syms), ca.vertcat(*vals))
+            kf = ca.vertcat(*[sym[j] for j in free])
+            at = np.array(ca.Function("pin", [kf], [ca.vertcat(*vals)])(k0[free])).ravel()
+            want = k0[idx]
+            if not np.allclose(at, want, rtol=1e-9, atol=1e-12):  # the URDF's arm must satisfy the pins
+                raise WorkbenchError(f"pinned constants {at} differ from the URDF's {want}")
+            self.pinned[name] = [(str(s), c) for s, (_, c) in zip(syms, entries)]
+            self.kappas[name] = (ca.vertcat(*[sym[j] for j in free]), k0[free], arg, exact)
+
     def _twin(self, rec):
         key = id(rec)
         if key not in self.twins:
@@ -115,6 +170,7 @@ class ExactModel:
                 for h, b in _check_constants(rec.name, ca.densify(o_num), o_ex, sym, k0, free).items():
                     if h not in self.constants:
                         self.constants[h] = b
+                        self.constant_entries.append((rec.model.robot.name, b, _constant_value(o_num, b, o_ex)))
                         self.pending_constants = self.replace_constants
             self.twins[key] = (rec, outs)
             self.calls[rec.name] = self.calls.get(rec.name, 0) + 1
@@ -139,7 +195,7 @@ class ExactModel:
                 continue
             hit = lookup(h)
             if hit is not None:  # (the record keeps the node alive: its hash is not reused)
-                rec, i, k, sign = hit
+                rec, i, k, how = hit
                 # the twin's arguments first
                 pending = [a for arg in rec.args for a in arg.nonzeros() if not a.is_leaf() and a.element_hash() not in memo]
                 if pending:
@@ -148,7 +204,7 @@ class ExactModel:
                 out = rec.outs[i]
                 rows, cols = out.sparsity().get_triplet()
                 t = self._twin(rec)[i][rows[k], cols[k]]
-                memo[h] = t if sign > 0 else -t
+                memo[h] = apply_steps(t, how)
                 stack.pop()
                 continue
             nd = n.n_dep()
@@ -196,7 +252,7 @@ class ExactModel:
             args = {e.element_hash() for a in rec.args for e in a.nonzeros()}
             stack = [e for o in rec.outs for e in o.nonzeros() if not e.is_leaf()]
             outs = {e.element_hash() for e in stack}
-            outs |= {e.dep(0).element_hash() for e in stack if e.op() == ca.OP_NEG}
+            outs |= {y.element_hash() for e in stack for y, _ in operands(e)}
             while stack:
                 n = stack.pop()
                 h = n.element_hash()
@@ -217,19 +273,23 @@ class ExactModel:
                            for name, (k, _, _, _) in self.kappas.items()},
                 "calls_replaced": dict(sorted(self.calls.items())),
                 "constants_replaced": len(self.constants) if self.replace_constants else 0,
+                "constants_pinned": {name: [f"{k} solved so that the output's constant entry is {c!r}" for k, c in pins]
+                                     for name, pins in self.pinned.items()},
                 "statement": "every recorded call of the numeric model's Functions (robot.symbolic()) in the claim's graph is replaced "
                              "by the same Function of robot.symbolic('constants') on the rebuilt arguments; the rebuilt residual is "
                              "proven for every kappa (every arm with this kinematic tree, any placements, inertias and gravity whose "
                              "constants that are 0 in the URDF stay 0), the URDF's arm among them, whose numeric model is the claim's float graph up to the rounding of its folded constants"}
 
 
-def exact_residual(claim, replace_constants=False):
+def exact_residual(claim, replace_constants=False, pin=False):
     """``(residual, domain, ExactModel)`` of ``claim`` read on the exact model, or ``(None, reason, None)``.
 
     ``replace_constants``: also read the float constants of the arm among the outputs (``M[n-1, n-1]``,
     a function of ``kappa`` alone in the exact model) on the exact model, wherever that float node
     stands in the claim's graph; without it they stay floats (consistent wherever the claim's
     arithmetic folded them with other constants, e.g. inside the QR of ``casadi.solve``).
+    ``pin``: instead, solve one constant of the exact model per such entry so that the entry is
+    formally the float (:meth:`ExactModel.pin_constants`): consistent wherever the float stands.
 
     ``claim.exact_sides(rewrite)`` (an :class:`~.identity.Identity`; a Lyapunov step's sub-claim
     differentiates the rebuilt ``V`` along the rebuilt flow) gives the rebuilt ``(lhs, rhs)``.
@@ -238,6 +298,12 @@ def exact_residual(claim, replace_constants=False):
     try:
         lhs, rhs = claim.exact_sides(em.matrix)
         if em.pending_constants:  # a float constant of the arm (M[n-1, n-1]): read it on the exact model too
+            em.restart()
+            lhs, rhs = claim.exact_sides(em.matrix)
+        if pin:
+            if not em.constant_entries:
+                return None, "no constant entry of an output to pin", None
+            em.pin_constants()
             em.restart()
             lhs, rhs = claim.exact_sides(em.matrix)
     except WorkbenchError as exc:
@@ -259,14 +325,18 @@ def prove_on_exact_model(claim, budget, seed):
     if r is None:
         return None, dom, None
     ok, c = identity_test(r, dom, seed=seed, deadline=t0 + 20.0 * budget)
-    if not ok and em.constants:  # the arm's float constants read on the exact model too
-        r2, dom2, em2 = exact_residual(claim, replace_constants=True)
-        if r2 is not None:
-            ok2, c2 = identity_test(r2, dom2, seed=seed, deadline=t0 + 20.0 * budget)
-            if ok2:
-                ok, c, em = ok2, c2, em2
-            else:
-                c = f"{c}; with the arm's {len(em.constants)} float constants read on it too: {c2}"
+    # the arm's float constants among the outputs (M[n-1, n-1]): pinned, or else read on the exact model
+    for mode in ("pin", "replace_constants") if not ok and em.constants else ():
+        r2, dom2, em2 = exact_residual(claim, **{mode: True})
+        if r2 is None:
+            c = f"{c}; {mode}: {dom2}"
+            continue
+        ok2, c2 = identity_test(r2, dom2, seed=seed, deadline=t0 + 20.0 * budget)
+        if ok2:
+            ok, c, em = ok2, c2, em2
+            break
+        what = "pinned to their floats" if mode == "pin" else "read on it too"
+        c = f"{c}; with the arm's {len(em.constants)} float constants {what}: {c2}"
     if not ok:
         leaks = em.leaks()
         if leaks:

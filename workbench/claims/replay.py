@@ -61,7 +61,8 @@ def verify_certificate(claim, cert):
         if "exact_model" in data:  # the residual read on robot.symbolic("constants") (.exact_model)
             from .exact_model import exact_residual
 
-            r, dom, _ = exact_residual(claim, replace_constants=bool(data["exact_model"].get("constants_replaced")))
+            how = data["exact_model"]
+            r, dom, _ = exact_residual(claim, replace_constants=bool(how.get("constants_replaced")), pin=bool(how.get("constants_pinned")))
             return r is not None and bool(verify_identity_test(r, dom, cert))
         return bool(verify_identity_test(claim.residual_expr(), claim.domain, cert))
     if m == "ldl-exact":

@@ -20,12 +20,12 @@ from collections import OrderedDict
 
 import casadi as ca
 
-__all__ = ["CallRecord", "record", "lookup", "MAX_RECORDS"]
+__all__ = ["CallRecord", "record", "lookup", "operands", "apply_steps", "MAX_RECORDS"]
 
 #: At most this many recorded calls (oldest dropped first).
 MAX_RECORDS = 1024
 
-_BY_ELEMENT = {}  # element hash -> (CallRecord, output index, nonzero index, sign)
+_BY_ELEMENT = {}  # element hash -> (CallRecord, output index, nonzero index, steps from the output)
 _RECORDS = OrderedDict()  # id(CallRecord) -> CallRecord, oldest first
 
 
@@ -53,12 +53,10 @@ def record(model, name, args, result):
             if e.is_leaf():  # a symbol or a constant (small constants are shared nodes): never recorded
                 continue
             rec.elements.append(e)
-            _BY_ELEMENT[e.element_hash()] = (rec, i, k, 1)
-            if e.op() == ca.OP_NEG and not e.dep(0).is_leaf():
-                # CasADi simplifies x + (-y) into x - y: the operand y of a negated output is minus the output
-                y = e.dep(0)
+            _BY_ELEMENT[e.element_hash()] = (rec, i, k, ())
+            for y, how in operands(e):
                 rec.elements.append(y)
-                _BY_ELEMENT.setdefault(y.element_hash(), (rec, i, k, -1))
+                _BY_ELEMENT.setdefault(y.element_hash(), (rec, i, k, how))
     _RECORDS[id(rec)] = rec
     while len(_RECORDS) > MAX_RECORDS:
         _, old = _RECORDS.popitem(last=False)
@@ -68,7 +66,54 @@ def record(model, name, args, result):
                 del _BY_ELEMENT[h]
 
 
+def operands(e):
+    """``[(y, how)]``: the operands ``y`` of the output node ``e`` that CasADi's simplifications can
+    put in a user's graph in the output's place, each with ``how``, the steps that give ``y`` from
+    the output (``("neg",)``, ``("inv",)``, ``("mul", c)``, ``("div", c)``, applied in order).
+
+    CasADi rewrites ``x + (-y)`` into ``x - y`` and ``c * (-y)`` into ``-(c * y)`` (``y = -e``),
+    ``c * (1 / y)`` into ``c / y`` (``y = 1 / e``: an entry of ``Minv`` that is a reciprocal), and
+    ``(1 / d) * (d * y)``, ``d * (y / d)`` into ``y`` (``y = e / d``, ``y = e * d``; ``d`` a constant).
+    The chain is followed through nested unary steps (``-(1 / y)``)."""
+    out, how = [], ()
+    while not e.is_leaf():
+        op = e.op()
+        if op == ca.OP_NEG:
+            y, step = e.dep(0), ("neg",)
+        elif op == ca.OP_INV:
+            y, step = e.dep(0), ("inv",)
+        elif op == ca.OP_MUL and e.dep(0).is_constant() and not e.dep(1).is_leaf():
+            y, step = e.dep(1), ("div", float(e.dep(0)))
+        elif op == ca.OP_MUL and e.dep(1).is_constant() and not e.dep(0).is_leaf():
+            y, step = e.dep(0), ("div", float(e.dep(1)))
+        elif op == ca.OP_DIV and e.dep(1).is_constant() and not e.dep(0).is_leaf():
+            y, step = e.dep(0), ("mul", float(e.dep(1)))
+        else:
+            break
+        if y.is_leaf():
+            break
+        how = how + (step,)
+        out.append((y, how))
+        e = y
+    return out
+
+
+def apply_steps(t, how):
+    """The SX ``t`` (an output's value) taken through the steps ``how`` of :func:`lookup`."""
+    for step in how:
+        if step[0] == "neg":
+            t = -t
+        elif step[0] == "inv":
+            t = 1 / t
+        elif step[0] == "mul":
+            t = t * step[1]
+        else:
+            t = t / step[1]
+    return t
+
+
 def lookup(element_hash):
-    """``(CallRecord, output index, nonzero index, sign)`` of a recorded output node (``sign = -1``:
-    the operand of a negated output), or None."""
+    """``(CallRecord, output index, nonzero index, how)`` of a recorded output node (``how = ()``)
+    or of an operand of one that a user's graph may hold in its place (``how``: the steps from the
+    output to it, :func:`apply_steps`), or None."""
     return _BY_ELEMENT.get(element_hash)
