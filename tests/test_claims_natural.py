@@ -80,6 +80,39 @@ def ur5_energy_balance(minv=True):
                         0.5 * qd.T @ sym.M(q) @ qd, [(q, qd), (qd, qdd)], qd.T @ (tau - sym.g(q)), "==", d)
 
 
+def skew_by_jacobian(robot_name, c=2.0, form="C", jacobian=None):
+    """``qd^T (Mdot - c C) qd = 0`` with ``Mdot`` the user's ``ca.jacobian(M(q) @ qd, q) @ qd``
+    (``form="h"``: ``C qd`` as ``h - g``, RNEA's other folded constants; ``c=1``: a false claim)."""
+    robot = wb.load_robot(robot_name)
+    sym, n = robot.symbolic(), robot.nv
+    d = Domain(f"{robot_name}: q in [-pi, pi]^n, qd in [-2, 2]^n")
+    q, qd = d.var("q", n, -np.pi, np.pi), d.var("qd", n, -2, 2)
+    Mdot = (jacobian or ca.jacobian)(sym.M(q) @ qd, q) @ qd
+    Cqd = sym.C(q, qd) @ qd if form == "C" else sym.h(q, qd) - sym.g(q)
+    return Identity(f"natural/{robot_name}-skew-jacobian-{form}-{c:g}", f"qd^T (Mdot - {c:g} C) qd = 0, Mdot by ca.jacobian",
+                    qd.T @ Mdot - c * qd.T @ Cqd, 0, d)
+
+
+def pd_gravity(robot_name="ur5", compensated=True, minv=False):
+    """PD + gravity compensation (a constant reference ``qr``, user gain matrices): along the closed
+    loop, ``Vdot = -qd^T Kd qd`` for ``V = qd^T M qd / 2 + e^T Kp e / 2`` (``compensated=False``: the
+    law without ``g(q)``, a false claim)."""
+    robot = wb.load_robot(robot_name)
+    sym, n = robot.symbolic(), robot.nv
+    d = Domain(f"{robot_name}: q, qr in [-pi, pi]^n, qd in [-2, 2]^n")
+    q, qd, qr = d.var("q", n, -np.pi, np.pi), d.var("qd", n, -2, 2), d.var("qr", n, -np.pi, np.pi)
+    A = np.tril(np.ones((n, n))) / n
+    Kp, Kd = 50.0 * np.eye(n) + 10.0 * A @ A.T, 8.0 * np.eye(n) + A @ A.T   # symmetric positive definite
+    e = qr - q
+    tau = Kp @ e - Kd @ qd + (sym.g(q) if compensated else 0)
+    M = sym.M(q)
+    qdd = sym.Minv(q) @ (tau - sym.h(q, qd)) if minv else ca.solve(M, tau - sym.h(q, qd))
+    V = 0.5 * qd.T @ M @ qd + 0.5 * e.T @ Kp @ e
+    tag = ("" if compensated else "-uncompensated") + ("-Minv" if minv else "")
+    return LyapunovStep(f"natural/{robot_name}-pd-gravity" + tag, "Vdot = -qd^T Kd qd", V, [(q, qd), (qd, qdd)],
+                        -qd.T @ Kd @ qd, "==", d)
+
+
 TRUE = {"ur5-skew": ur5_skew, "ur5-computed-torque": ur5_computed_torque, "panda-passivity": panda_passivity}
 FALSE = {"ur5-skew-Mdot-minus-C": lambda: ur5_skew(1.0), "panda-passivity-wrong-sign": lambda: panda_passivity(+1.0)}
 # The same claims with M^-1 by the model's own Minv (ABA on unit torques); the skew identity in its
@@ -210,3 +243,51 @@ def test_call_records_are_bounded_and_dropped_whole():
     assert calls.lookup(last.nonzeros()[0].element_hash())[0].name == "g"
     num = sym.M(np.zeros(2))  # numeric calls are not recorded
     assert isinstance(num, ca.DM)
+
+
+@pytest.mark.parametrize("robot_name", ["ur5", "panda"])
+@pytest.mark.parametrize("form", ["C", "h"])
+def test_skew_identity_with_the_users_jacobian_is_proven(robot_name, form):
+    """``Mdot`` by the user's ``ca.jacobian`` of a model output: against ``C`` (the same float graph
+    as ``M``'s derivative) proven as built; against ``h - g`` (RNEA's folded constants) proven on the
+    exact model, where the recorded ``casadi.jacobian`` call differentiates the rebuilt ``M(q) @ qd``."""
+    claim = skew_by_jacobian(robot_name, form=form)
+    v = claim.evaluate()
+    msg = _proven_with_replayable_certificate(claim, v)
+    if form == "h":
+        assert v.certificate["data"]["exact_model"]["calls_replaced"].get("casadi.jacobian") == 1, msg
+
+
+@pytest.mark.parametrize("robot_name", ["ur5", "panda"])
+def test_false_skew_identity_with_the_users_jacobian_fails(robot_name):
+    claim = skew_by_jacobian(robot_name, c=1.0, form="h")
+    v = claim.evaluate()
+    msg = f"{claim.id} (seed {claim.seed}): {v.label}"
+    assert v.verdict == "fails" and not v.proven, msg
+    hp = v.counterexample["high_precision"]
+    assert hp["bits"] >= 200 and hp["relative_residual_lower_bound"] > claim.tol, f"{msg}: {hp}"
+
+
+def test_unrecorded_derivative_of_a_model_output_is_named_in_blocked():
+    """A jacobian the recording does not see (the unwrapped casadi function, as when ``jacobian``
+    was imported from casadi before the first recorded call): unproven, and the verdict says why."""
+    from workbench.model import calls
+
+    claim = skew_by_jacobian("ur5", form="h", jacobian=calls.original("jacobian"))
+    v = claim.evaluate()
+    msg = f"{claim.id} (seed {claim.seed}): {v.label}; {v.evidence.get('blocked')}"
+    assert v.verdict == "holds" and not v.proven, msg
+    assert "a derivative through the model's graph not taken by casadi.jacobian" in v.evidence["blocked"]["exact model"], msg
+
+
+@pytest.mark.parametrize("minv", [False, True])
+def test_pd_gravity_lyapunov_derivative_mixing_model_and_user_matrices_is_proven(minv):
+    """``g(q)`` from the model in the law, user gain matrices, ``M``, ``h`` and ``M^-1`` (``ca.solve``
+    or ``Minv``) from the model: ``Vdot = -qd^T Kd qd`` proven; without ``g(q)`` it fails."""
+    claim = pd_gravity(minv=minv)
+    v = claim.evaluate()
+    msg = _proven_with_replayable_certificate(claim, v)
+    assert {"g", "h", "M"} <= set(v.certificate["data"]["exact_model"]["calls_replaced"]), msg
+    bad = pd_gravity(compensated=False, minv=minv)
+    vb = bad.evaluate()
+    assert vb.verdict == "fails" and vb.counterexample["high_precision"]["bits"] >= 200, f"{bad.id} (seed {bad.seed}): {vb.label}"

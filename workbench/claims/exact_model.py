@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import WorkbenchError
-from ..model.calls import apply_steps, lookup, operands
+from ..model.calls import DERIVATIVES, apply_steps, lookup, operands, original
 from .domain import Domain, Var
 
 __all__ = ["ExactModel", "exact_residual", "prove_on_exact_model", "MAX_NODES"]
@@ -90,10 +90,13 @@ class ExactModel:
         self.constant_entries = []  # (robot name, exact expression, float value) of the constant entries of outputs
         self.pinned = {}  # robot name -> [(kappa name, float value of the output entry pinned)]
         self.visited = 0
+        self.active = set()  # records whose arguments are being rebuilt
+        self.nodes = {}  # element hash -> the operands of a node rebuilt by its operation (for leaks)
 
     def restart(self):
         """Forget the rebuilt nodes (not the constants found): the next walk replaces those too."""
-        self.memo, self.twins, self.calls, self.pending_constants, self.visited = {}, {}, {}, False, 0
+        self.memo, self.twins, self.calls, self.pending_constants, self.visited, self.active = {}, {}, {}, False, 0, set()
+        self.nodes = {}
 
     # ------------------------------------------------------------------
     def _kappa(self, model):
@@ -155,8 +158,21 @@ class ExactModel:
             self.pinned[name] = [(str(s), c) for s, (_, c) in zip(syms, entries)]
             self.kappas[name] = (ca.vertcat(*[sym[j] for j in free]), k0[free], arg, exact)
 
+    def _derivative_twin(self, rec):
+        """``casadi.<name>`` of the rebuilt arguments (the outputs unchanged if no argument changed)."""
+        args = [self.matrix(a) if isinstance(a, ca.SX) else a for a in rec.args]
+        same = all(not isinstance(a, ca.SX) or all(x.element_hash() == y.element_hash() for x, y in zip(a.nonzeros(), b.nonzeros()))
+                   for a, b in zip(args, rec.args))
+        if same:
+            return [ca.densify(o) for o in rec.outs]
+        outs = original(rec.name)(*args)
+        self.calls["casadi." + rec.name] = self.calls.get("casadi." + rec.name, 0) + 1
+        return [ca.densify(ca.SX(o)) for o in (list(outs) if isinstance(outs, (list, tuple)) else [outs])]
+
     def _twin(self, rec):
         key = id(rec)
+        if key not in self.twins and rec.model is None:
+            self.twins[key] = (rec, self._derivative_twin(rec))
         if key not in self.twins:
             _, _, kappa, exact = self._kappa(rec.model)
             args = [self.matrix(a) for a in rec.args]
@@ -197,10 +213,16 @@ class ExactModel:
             if hit is not None:  # (the record keeps the node alive: its hash is not reused)
                 rec, i, k, how = hit
                 # the twin's arguments first
-                pending = [a for arg in rec.args for a in arg.nonzeros() if not a.is_leaf() and a.element_hash() not in memo]
-                if pending:
+                pending = [a for arg in rec.args if isinstance(arg, ca.SX) for a in arg.nonzeros()
+                           if not a.is_leaf() and a.element_hash() not in memo]
+                if pending and id(rec) in self.active:
+                    hit = None  # a node of a derivative's own expression: read it as it is built
+                elif pending:
+                    self.active.add(id(rec))
                     stack.extend(pending)
                     continue
+            if hit is not None:
+                self.active.discard(id(rec))
                 out = rec.outs[i]
                 rows, cols = out.sparsity().get_triplet()
                 t = self._twin(rec)[i][rows[k], cols[k]]
@@ -213,6 +235,7 @@ class ExactModel:
             if pending:
                 stack.extend(pending)
                 continue
+            self.nodes[h] = deps
             self.visited += 1
             if self.visited > MAX_NODES:
                 raise WorkbenchError(f"graph above {MAX_NODES} nodes")
@@ -244,15 +267,21 @@ class ExactModel:
         return out
 
     def leaks(self):
-        """``{Function name: n}``: nodes of the claim's graph from *inside* a replaced call's outputs
-        (CasADi simplified an expression of an output into the output's own operands, e.g.
-        ``(a / b) * c``), which stay float graphs."""
-        inner, seen = {}, set()
+        """``{Function name: (inside, derived)}``, nodes of the claim's graph that stay float graphs:
+        ``inside``, nodes from inside a replaced call's outputs (CasADi simplified an expression of
+        an output into the output's own operands, e.g. ``(a / b) * c``); ``derived``, nodes built
+        from the model's inner nodes deeper than an output's operands (a derivative taken through
+        the model's graph that is not recorded, :mod:`workbench.model.calls`)."""
+        inner, shallow, seen = {}, set(), set()
         for rec, _ in self.twins.values():
+            if rec.model is None:  # a recorded derivative
+                continue
             args = {e.element_hash() for a in rec.args for e in a.nonzeros()}
             stack = [e for o in rec.outs for e in o.nonzeros() if not e.is_leaf()]
             outs = {e.element_hash() for e in stack}
-            outs |= {y.element_hash() for e in stack for y, _ in operands(e)}
+            chain = [y for e in stack for y, _ in operands(e)]
+            outs |= {y.element_hash() for y in chain}
+            shallow |= {n.dep(j).element_hash() for n in stack + chain for j in range(n.n_dep())}
             while stack:
                 n = stack.pop()
                 h = n.element_hash()
@@ -265,7 +294,13 @@ class ExactModel:
         out = {}
         for h in self.memo:
             if h in inner:
-                out[inner[h]] = out.get(inner[h], 0) + 1
+                a, b = out.get(inner[h], (0, 0))
+                out[inner[h]] = (a + 1, b)
+            elif h in self.nodes:
+                deep = [d.element_hash() for d in self.nodes[h] if d.element_hash() in inner and d.element_hash() not in shallow]
+                if deep:
+                    a, b = out.get(inner[deep[0]], (0, 0))
+                    out[inner[deep[0]]] = (a, b + 1)
         return out
 
     def describe(self):
@@ -339,8 +374,16 @@ def prove_on_exact_model(claim, budget, seed):
         c = f"{c}; with the arm's {len(em.constants)} float constants {what}: {c2}"
     if not ok:
         leaks = em.leaks()
-        if leaks:
-            c += ("; the claim's graph uses nodes from inside the outputs of " + ", ".join(f"{k} ({v})" for k, v in sorted(leaks.items()))
+        inside = {k: a for k, (a, _) in leaks.items() if a}
+        derived = {k: b for k, (_, b) in leaks.items() if b}
+        if derived:
+            c += ("; the claim's graph computes nodes from the inner graph of "
+                  + ", ".join(f"{k} ({v}, using {inside.get(k, 0)} inner nodes)" for k, v in sorted(derived.items()))
+                  + ": a derivative through the model's graph not taken by casadi." + "/".join(DERIVATIVES)
+                  + " (those are recorded and differentiated on the exact model), e.g. Function.jacobian() / forward / reverse, "
+                  "or a jacobian bound from casadi before the first recorded model call; it stays a float graph")
+        elif inside:
+            c += ("; the claim's graph uses nodes from inside the outputs of " + ", ".join(f"{k} ({v})" for k, v in sorted(inside.items()))
                   + " (CasADi simplified an expression of an output, e.g. (a / b) * c, into the output's own operands): "
                   "those stay float graphs, not read on the exact model")
         return None, f"on the exact model (robot.symbolic('constants')): {c}", None

@@ -13,6 +13,15 @@ Recording changes nothing in the user's graph, in the numeric results or in the 
 (the outputs are the ones CasADi built); it keeps the recorded SX objects alive, at most the
 last :data:`MAX_RECORDS` calls (older records are dropped with their entries: a claim whose
 calls were dropped is not read on the exact model, and stays unproven rather than wrong).
+
+Derivatives a user takes of a model output (``ca.jacobian(M(q) @ v, q)``) are built by CasADi's
+AD from the nodes *inside* the model's graph, not from its outputs. Once a model call is
+recorded, ``casadi.jacobian``, ``gradient``, ``jtimes`` and ``hessian`` are wrapped (same
+arguments, same results; :func:`original` gives the unwrapped one): a call on an SX expression of
+the recorded calls' argument symbols is recorded too (``model`` None, ``name`` the CasADi
+function), at most :data:`MAX_RECORDS` of them, and the claims engine differentiates the
+rebuilt expression instead. A derivative by ``Function.jacobian()`` / ``forward`` / ``reverse``,
+or by a ``jacobian`` imported from casadi before the first recorded call, is not recorded.
 """
 from __future__ import annotations
 
@@ -20,24 +29,30 @@ from collections import OrderedDict
 
 import casadi as ca
 
-__all__ = ["CallRecord", "record", "lookup", "operands", "apply_steps", "MAX_RECORDS"]
+__all__ = ["CallRecord", "record", "lookup", "operands", "apply_steps", "original", "DERIVATIVES", "MAX_RECORDS"]
 
 #: At most this many recorded calls (oldest dropped first).
 MAX_RECORDS = 1024
 
 _BY_ELEMENT = {}  # element hash -> (CallRecord, output index, nonzero index, steps from the output)
 _RECORDS = OrderedDict()  # id(CallRecord) -> CallRecord, oldest first
+_DERIVATIVE_RECORDS = OrderedDict()  # the same for the recorded casadi derivatives
+_SYMBOLS = {}  # element hash of a symbol in a recorded model call's arguments -> number of live records
+#: The casadi functions whose SX calls on recorded model outputs are recorded.
+DERIVATIVES = ("jacobian", "gradient", "jtimes", "hessian")
+_ORIGINAL = {}  # name -> the unwrapped casadi function
 
 
 class CallRecord:
-    """One call ``model.<name>(*args) -> outs`` on SX arguments (``model``: the numeric model)."""
+    """One call ``model.<name>(*args) -> outs`` on SX arguments (``model``: the numeric model), or
+    ``casadi.<name>(*args) -> outs`` (``model`` None: a derivative, :data:`DERIVATIVES`)."""
 
-    __slots__ = ("model", "name", "args", "outs", "elements", "twins")
+    __slots__ = ("model", "name", "args", "outs", "elements", "symbols")
 
     def __init__(self, model, name, args, outs):
         self.model, self.name, self.args, self.outs = model, name, args, outs
         self.elements = []  # the recorded output nodes (kept alive: their hashes stay unique)
-        self.twins = {}  # cache for the claims engine
+        self.symbols = []  # element hashes of the argument symbols (model calls)
 
 
 def record(model, name, args, result):
@@ -57,13 +72,77 @@ def record(model, name, args, result):
             for y, how in operands(e):
                 rec.elements.append(y)
                 _BY_ELEMENT.setdefault(y.element_hash(), (rec, i, k, how))
-    _RECORDS[id(rec)] = rec
-    while len(_RECORDS) > MAX_RECORDS:
-        _, old = _RECORDS.popitem(last=False)
+    rec.symbols = [x.element_hash() for a in rec.args for x in ca.symvar(a)]
+    for x in rec.symbols:
+        _SYMBOLS[x] = _SYMBOLS.get(x, 0) + 1
+    _keep(_RECORDS, rec)
+    _wrap_derivatives()
+
+
+def _register(rec):
+    for i, o in enumerate(rec.outs):
+        for k, e in enumerate(o.nonzeros()):
+            if e.is_leaf():
+                continue
+            rec.elements.append(e)
+            _BY_ELEMENT.setdefault(e.element_hash(), (rec, i, k, ()))
+            for y, how in operands(e):
+                rec.elements.append(y)
+                _BY_ELEMENT.setdefault(y.element_hash(), (rec, i, k, how))
+
+
+def _keep(ring, rec):
+    """Append ``rec`` to ``ring``; drop the oldest records (with their entries) above MAX_RECORDS."""
+    ring[id(rec)] = rec
+    while len(ring) > MAX_RECORDS:
+        _, old = ring.popitem(last=False)
         for e in old.elements:
             h = e.element_hash()
             if h in _BY_ELEMENT and _BY_ELEMENT[h][0] is old:
                 del _BY_ELEMENT[h]
+        for x in old.symbols:
+            _SYMBOLS[x] -= 1
+            if not _SYMBOLS[x]:
+                del _SYMBOLS[x]
+
+
+def original(name):
+    """The unwrapped ``casadi.<name>`` (one of :data:`DERIVATIVES`)."""
+    return _ORIGINAL.get(name) or getattr(ca, name)
+
+
+def _record_derivative(name, args, result):
+    ex = args[0] if args else None
+    if not isinstance(ex, ca.SX) or not _SYMBOLS or ex.is_constant():
+        return
+    if not any(x.element_hash() in _SYMBOLS for x in ca.symvar(ex)):
+        return
+    outs = list(result) if isinstance(result, (list, tuple)) else [result]
+    if not all(isinstance(o, ca.SX) for o in outs):
+        return
+    rec = CallRecord(None, name, [ca.SX(a) if isinstance(a, ca.SX) else a for a in args], outs)
+    _register(rec)
+    _keep(_DERIVATIVE_RECORDS, rec)
+
+
+def _wrap_derivatives():
+    if _ORIGINAL:
+        return
+    import casadi.casadi as cc
+
+    for name in DERIVATIVES:
+        orig = getattr(ca, name)
+
+        def wrapped(*args, _orig=orig, _name=name):
+            out = _orig(*args)
+            _record_derivative(_name, args, out)
+            return out
+
+        wrapped.__name__, wrapped.__doc__, wrapped.__wrapped__ = name, orig.__doc__, orig
+        _ORIGINAL[name] = orig
+        for mod in (ca, cc):
+            if getattr(mod, name, None) is orig:
+                setattr(mod, name, wrapped)
 
 
 def operands(e):
