@@ -291,3 +291,27 @@ def test_pd_gravity_lyapunov_derivative_mixing_model_and_user_matrices_is_proven
     bad = pd_gravity(compensated=False, minv=minv)
     vb = bad.evaluate()
     assert vb.verdict == "fails" and vb.counterexample["high_precision"]["bits"] >= 200, f"{bad.id} (seed {bad.seed}): {vb.label}"
+
+
+def test_derivative_records_same_results_bounded_and_dropped_whole():
+    """The wrapped ``casadi.jacobian`` returns the unwrapped one's graph; its records of model
+    outputs are bounded like the model calls' (the oldest dropped with its entries); expressions
+    of other symbols are not recorded."""
+    from workbench.model import calls
+
+    sym = wb.load_robot("thesis-arm").symbolic()
+    q, v = ca.SX.sym("q", 2), ca.SX.sym("v", 2)
+    ex = sym.M(q) @ v
+    J = ca.jacobian(ex, q)
+    J0 = calls.original("jacobian")(ex, q)
+    assert ca.jacobian is not calls.original("jacobian") and str(J) == str(J0)
+    h = [e.element_hash() for e in J.nonzeros() if not e.is_leaf()]
+    assert h and calls.lookup(h[0])[0].name == "jacobian"
+    other = ca.SX.sym("w", 2)
+    K = ca.jacobian(ca.sin(other) * 3.0, other)
+    assert all(calls.lookup(e.element_hash()) is None for e in K.nonzeros())
+    x = sym.g(q)
+    for _ in range(calls.MAX_RECORDS):
+        last = ca.jacobian(x * 1.5, q)
+    assert all(calls.lookup(k) is None for k in h), "the oldest derivative record must be dropped with its entries"
+    assert calls.lookup(next(e for e in last.nonzeros() if not e.is_leaf()).element_hash())[0].name == "jacobian"

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import WorkbenchError
-from ..model.calls import DERIVATIVES, apply_steps, lookup, operands, original
+from ..model.calls import DERIVATIVES, EXACT_PREFIX, apply_steps, lookup, operands, original
 from .domain import Domain, Var
 
 __all__ = ["ExactModel", "exact_residual", "prove_on_exact_model", "MAX_NODES"]
@@ -73,7 +73,7 @@ def _constant_value(num, b, ex):
 
 
 def _kappa_name(robot_name):
-    return "kappa_exact_" + "".join(c if c.isalnum() else "_" for c in robot_name)
+    return EXACT_PREFIX + "".join(c if c.isalnum() else "_" for c in robot_name)
 
 
 class ExactModel:

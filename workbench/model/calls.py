@@ -29,7 +29,7 @@ from collections import OrderedDict
 
 import casadi as ca
 
-__all__ = ["CallRecord", "record", "lookup", "operands", "apply_steps", "original", "DERIVATIVES", "MAX_RECORDS"]
+__all__ = ["CallRecord", "record", "lookup", "operands", "apply_steps", "original", "DERIVATIVES", "EXACT_PREFIX", "MAX_RECORDS"]
 
 #: At most this many recorded calls (oldest dropped first).
 MAX_RECORDS = 1024
@@ -38,6 +38,9 @@ _BY_ELEMENT = {}  # element hash -> (CallRecord, output index, nonzero index, st
 _RECORDS = OrderedDict()  # id(CallRecord) -> CallRecord, oldest first
 _DERIVATIVE_RECORDS = OrderedDict()  # the same for the recorded casadi derivatives
 _SYMBOLS = {}  # element hash of a symbol in a recorded model call's arguments -> number of live records
+#: Names of the claims engine's exact-model constants (``kappa_exact_<robot>``): expressions of
+#: them are the engine's rebuilt ones, whose derivatives are not recorded.
+EXACT_PREFIX = "kappa_exact_"
 #: The casadi functions whose SX calls on recorded model outputs are recorded.
 DERIVATIVES = ("jacobian", "gradient", "jtimes", "hessian")
 _ORIGINAL = {}  # name -> the unwrapped casadi function
@@ -115,8 +118,9 @@ def _record_derivative(name, args, result):
     ex = args[0] if args else None
     if not isinstance(ex, ca.SX) or not _SYMBOLS or ex.is_constant():
         return
-    if not any(x.element_hash() in _SYMBOLS for x in ca.symvar(ex)):
-        return
+    syms = ca.symvar(ex)
+    if not any(x.element_hash() in _SYMBOLS for x in syms) or any(x.name().startswith(EXACT_PREFIX) for x in syms):
+        return  # not on a recorded call, or the claims engine's own rebuilt (exact-model) expression
     outs = list(result) if isinstance(result, (list, tuple)) else [result]
     if not all(isinstance(o, ca.SX) for o in outs):
         return
@@ -133,8 +137,8 @@ def _wrap_derivatives():
     for name in DERIVATIVES:
         orig = getattr(ca, name)
 
-        def wrapped(*args, _orig=orig, _name=name):
-            out = _orig(*args)
+        def wrapped(*args, _orig=orig, _name=name, **kwargs):
+            out = _orig(*args, **kwargs)
             _record_derivative(_name, args, out)
             return out
 
