@@ -12,7 +12,7 @@ probabilistic) of both sources are counted.
 
 Issue 32 adds ``natural``: the proof time of each claim of the outside check
 ``tests/test_claims_natural.py`` (claims written as users write them: ``robot.symbolic()``,
-``ca.solve``), its verdict and method.
+``ca.solve``, the model's ``Minv``, a user's ``ca.jacobian``, PD + ``g(q)``), its verdict and method.
 
 Run: ``python bench/bench_check.py [--source khan2015] [--no-examples | --examples-only | --natural-only]``
 (``--examples-only`` re-measures the ``examples`` section alone and keeps the rest of the
@@ -84,16 +84,17 @@ def natural():
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     rows = []
-    for name, make in {**mod.TRUE, **mod.FALSE}.items():
+    true, false = getattr(mod, "ALL_TRUE", mod.TRUE), getattr(mod, "ALL_FALSE", mod.FALSE)
+    for name, make in {**true, **false}.items():
         t0 = time.perf_counter()
         c = make()
         t1 = time.perf_counter()
         v = c.evaluate()
         t2 = time.perf_counter()
-        rows.append({"id": c.id, "expected": "holds" if name in mod.TRUE else "fails", "label": v.label, "build_seconds": round(t1 - t0, 3),
+        rows.append({"id": c.id, "expected": "holds" if name in true else "fails", "label": v.label, "build_seconds": round(t1 - t0, 3),
                      "evaluate_seconds": round(t2 - t1, 3),
                      "exact_model": bool(v.proven and "exact_model" in v.certificate.get("data", {}))})
-    return {"benchmark": "tests/test_claims_natural.py claims (robot.symbolic(), ca.solve)", "claims": rows,
+    return {"benchmark": "tests/test_claims_natural.py claims (robot.symbolic(), ca.solve, Minv, ca.jacobian, PD + g(q))", "claims": rows,
             "proven_true": sum(r["expected"] == "holds" and r["label"].startswith("holds (proven") for r in rows),
             "failed_false": sum(r["expected"] == "fails" and r["label"] == "fails" for r in rows)}
 

@@ -120,6 +120,12 @@ FALSE = {"ur5-skew-Mdot-minus-C": lambda: ur5_skew(1.0), "panda-passivity-wrong-
 TRUE_MINV = {"ur5-energy-balance-Minv": ur5_energy_balance, "ur5-computed-torque-Minv": lambda: ur5_computed_torque(minv=True),
              "panda-passivity-Minv": lambda: panda_passivity(minv=True)}
 FALSE_MINV = {"panda-passivity-wrong-sign-Minv": lambda: panda_passivity(+1.0, minv=True)}
+# Every claim of the outside check, as timed by bench/bench_check.py (the ``natural`` block).
+ALL_TRUE = {**TRUE, **TRUE_MINV, "ur5-skew-jacobian-h": lambda: skew_by_jacobian("ur5", form="h"),
+            "panda-skew-jacobian-h": lambda: skew_by_jacobian("panda", form="h"), "ur5-pd-gravity": pd_gravity,
+            "ur5-pd-gravity-Minv": lambda: pd_gravity(minv=True)}
+ALL_FALSE = {**FALSE, **FALSE_MINV, "ur5-skew-jacobian-h-Mdot-minus-C": lambda: skew_by_jacobian("ur5", c=1.0, form="h"),
+             "ur5-pd-gravity-uncompensated": lambda: pd_gravity(compensated=False)}
 
 
 def _proven_with_replayable_certificate(claim, v):
