@@ -2,8 +2,8 @@
 seed=s)`` and ``workbench design rate --region``.
 
 The worst case is the smallest period over the draws and is reported with its draw; each draw is
-re-evaluated by another route (the draw's rigid robot written as a URDF and given as the design's
-``plant_robot``, no region involved); the identified robot's limit lies inside the draws' range;
+re-evaluated by another route (the draw's robot written as a URDF with its drive terms and given as
+the design's ``plant_robot``, no region involved); the identified robot's limit lies inside the draws' range;
 bad input is one line on stderr and exit 2, with nothing written.
 
 The identification: the double pendulum of example-robot-data, its truth changed by a seeded factor
@@ -69,15 +69,18 @@ def case(tmp_path_factory):
     return SimpleNamespace(robot=r, region=region, design=design, res=res, tmp=tmp)
 
 
-def _rigid_plant_limits(case, standard, name):
+def _draw_plant_limits(case, standard, name):
     """The limits of the design with the robot of standard parameters ``standard`` as its plant robot
-    (a URDF of its rigid part with the nominal robot's viscous friction, which a region's plant keeps:
-    the route without a region)."""
+    (a URDF of its inertias, damping and friction, its armature as a drive table: the route without a
+    region)."""
     nv = case.robot.nv
-    x = np.concatenate([np.asarray(standard, float)[:10 * nv], case.robot.drive.viscous])
+    terms = case.region.columns.terms
+    x = np.asarray(standard, float)
     path = case.tmp / f"{name}.urdf"
-    path.write_text(identified_urdf(case.robot, x, ("Fv",)))
-    d = wb.Design(case.robot, wb.controllers.pd_gravity(Kp=20.0, Kd=4.0), horizon=0.5, name=name, plant_robot=path)
+    path.write_text(identified_urdf(case.robot, x, terms))
+    drive = {"armature": x[10 * nv + terms.index("Ia") * nv:][:nv].tolist()} if "Ia" in terms else None
+    d = wb.Design(case.robot, wb.controllers.pd_gravity(Kp=20.0, Kd=4.0), horizon=0.5, name=name,
+                  plant_robot=wb.load_robot(path, drive=drive))
     return d.rate_limits(samples=SAMPLES)
 
 
@@ -104,7 +107,7 @@ def test_worst_is_the_smallest_draw_and_reevaluates(case):
     assert np.allclose(list(rob["standard"].values()), dr.standard[i], rtol=0, atol=1e-14), f"seed {SEED}"
     assert rob["mahalanobis2"] <= case.region.radius2
     for k in (i, (i + 1) % DRAWS):  # the worst and another draw
-        got = _rigid_plant_limits(case, dr.standard[k], f"draw{k}")["closed_loop"]["euler"]
+        got = _draw_plant_limits(case, dr.standard[k], f"draw{k}")["closed_loop"]["euler"]
         want = res["per_draw"]["closed_loop"]["euler"][k]
         assert got == pytest.approx(want, rel=2e-5), (k, got, want, f"seed {SEED}")
 
@@ -115,7 +118,7 @@ def test_nominal_is_the_identified_robot_inside_the_range(case):
     lo, hi = res["range"]["closed_loop"]["euler"]
     assert lo <= nom <= hi, (lo, nom, hi, f"seed {SEED}")
     # the identified robot (the fit the draws start from) as a plant robot gives the same limit
-    got = _rigid_plant_limits(case, case.region.standard, "identified")["closed_loop"]["euler"]
+    got = _draw_plant_limits(case, case.region.standard, "identified")["closed_loop"]["euler"]
     assert got == pytest.approx(nom, rel=2e-5), (got, nom)
     # the design as given (the nominal URDF's inertias: another robot) is reported beside it
     assert res["given"]["closed_loop"]["euler"] == case.design.rate_limits(samples=SAMPLES)["closed_loop"]["euler"]

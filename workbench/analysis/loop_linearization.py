@@ -77,6 +77,8 @@ class Linearizer:
             from ..loop.plant import true_pi
 
             Mq = probot.symbolic("inertial").M(q, true_pi(probot, theta, payload) + P[sl["plant.dpi"]])
+            if "plant.armature" in sl:  # the region's armature replaces the plant robot's (loop.plant)
+                Mq = Mq + ca.diag(P[sl["plant.armature"]] - ca.DM(probot.drive.armature))
         else:
             M, _ = true_model(probot, theta, payload)  # the true plant's
             Mq = M(q)

@@ -4,7 +4,7 @@ r"""Sample-rate limits over an identified region: the worst robot the data allow
 robots from the region (:func:`workbench.ident.draws.draw`: seeded, every draw a physically
 consistent robot, inconsistent points rejected and counted), evaluates
 :func:`workbench.analysis.rates.rate_limits` of the design on each (the plant of draw ``i`` is
-the region's plant with ``plant.dpi`` of that robot, :mod:`workbench.loop.plant`; the controller
+the region's plant with ``plant.dpi`` and the drive terms of that robot, :mod:`workbench.loop.plant`; the controller
 and observer keep the design's model), and reports per part (observer, closed loop) and step
 method the **worst draw**: the smallest largest-stable period, its draw index, the draw's base
 and standard parameters, beside the value of the region's identified robot (``"nominal"``: the
@@ -87,7 +87,7 @@ def region_rate_limits(design, region, rate=None, *, draws=None, seed=0, distrib
         with its ``"worst"["noise_gain"]``, ``"warnings"``). Periods in seconds, ``inf``: every
         period stable.
     """
-    from ..ident.draws import DISTRIBUTIONS, draw, plant_offsets
+    from ..ident.draws import DISTRIBUTIONS, draw, plant_drive, plant_offsets
 
     n = check_draws(draws)
     if distribution not in DISTRIBUTIONS:
@@ -101,7 +101,9 @@ def region_rate_limits(design, region, rate=None, *, draws=None, seed=0, distrib
     given = None if d is design else rate_limits(design, r, **kw)
     dr = draw(region, n, int(seed), distribution)
     offsets = plant_offsets(region, d.robot, dr.standard)
-    per = [rate_limits(d, r, overrides={"plant": {"dpi": offsets[i]}}, **kw) for i in range(n)]
+    drive = {k.split(".", 1)[1]: v for k, v in plant_drive(region, dr.standard).items()}  # the draws' drive terms
+    per = [rate_limits(d, r, overrides={"plant": {"dpi": offsets[i], **{k: v[i] for k, v in drive.items()}}}, **kw)
+           for i in range(n)]
     out = {part: {} for part in PARTS}
     worst = {part: {} for part in PARTS}
     per_draw = {part: {} for part in PARTS}
