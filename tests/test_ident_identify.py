@@ -11,6 +11,7 @@ import workbench as wb
 from workbench.ident import data as logs
 from workbench.ident import synthetic
 from workbench.ident.consistent import is_consistent
+from workbench.io.output import MANIFEST, read_manifest
 
 SEED = 0
 DRIVE = {"armature": [0.5, 0.5, 0.3, 0.05, 0.05, 0.05], "damping": [2.0, 2.0, 1.5, 0.3, 0.3, 0.3],
@@ -248,6 +249,21 @@ def test_log_writes_samples(tmp_path):
     with pytest.raises(wb.WorkbenchError):
         wb.log(res, user)
     assert user.read_text() == "precious\n"
+    # a user's CSV with exactly a log's header is still the user's: only the manifest decides
+    header = p.read_text().split("\n", 1)[0]
+    theirs = tmp_path / "theirs.csv"
+    theirs.write_text(header + "\n1,2,3,4,5\n")
+    with pytest.raises(wb.WorkbenchError, match="did not write"):
+        wb.log(res, theirs)
+    assert theirs.read_text() == header + "\n1,2,3,4,5\n"
+    assert read_manifest(tmp_path)["files"] == ["log.csv"]
+    p.write_text("changed\n")  # the workbench's own log (the manifest lists it) is replaced
+    assert wb.log(res, p) == p and np.allclose(logs.read_log(robot, p).q, s["y"])
+    wb.log(res, tmp_path / "log2.csv")
+    assert read_manifest(tmp_path)["files"] == ["log.csv", "log2.csv"]
+    assert sorted(f.name for f in tmp_path.iterdir() if f.name.startswith(".")) == [MANIFEST]
+    with pytest.raises(wb.WorkbenchError):
+        wb.log(res, tmp_path / "no_such_folder" / "log.csv")
     with pytest.raises(wb.WorkbenchError):
         wb.log(SimpleNamespace(samples=None), tmp_path / "x.csv")
 

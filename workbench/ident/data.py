@@ -261,7 +261,10 @@ def log(res, path):
 
     ``q_<joint>`` is what the sensor read (``res.samples["y"]``, quantized if the sensor
     quantizes), ``tau_<joint>`` the torque applied to the plant (``res.samples["tau"]``).
-    Returns the path written.
+    Returns the path written. The file is recorded in the output manifest of its folder
+    (:func:`workbench.io.output.write_file`): an existing file is replaced only if that
+    manifest lists it, so a user's own file (a CSV with the same header included) is never
+    overwritten.
     """
     s = getattr(res, "samples", None)
     if s is None:
@@ -276,16 +279,7 @@ def log(res, path):
     data = np.column_stack([s["t"], s["y"], s["tau"]])
     if not np.all(np.isfinite(data)):
         raise WorkbenchError("log: the simulation's samples are not all finite (did it diverge?); nothing written")
-    p = Path(path)
-    if p.is_dir():
-        raise WorkbenchError(f"log: {p} is a folder")
-    if p.exists():  # only a log of the same joints (one the workbench wrote) is replaced
-        try:
-            first = p.read_text().split("\n", 1)[0].strip()
-        except (OSError, UnicodeDecodeError):
-            first = None
-        if first != ",".join(header):
-            raise WorkbenchError(f"log: {p.name} exists and is not a log of these joints; not overwritten")
+    from ..io.output import write_file
+
     text = ",".join(header) + "\n" + "\n".join(",".join(f"{x:.17g}" for x in row) for row in data) + "\n"
-    p.write_text(text)
-    return p
+    return write_file(path, text, command="wb.log", what="log")

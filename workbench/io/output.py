@@ -22,6 +22,10 @@ through :func:`output_dir`, which follows one set of rules:
   those signals deferred and are rolled back on an error. A staging folder left by a
   process killed outright (``SIGKILL``) is removed by the next run into the same target.
 
+A single file (``wb.log(res, path)``) is written by :func:`write_file` under the same rule: the
+manifest of the file's folder lists it, and an existing file is replaced only if that manifest
+already lists it (the folder's other files are the user's and are left alone).
+
 The staging folders are named ``.workbench-tmp-<pid>-*`` (inside the target) or
 ``.<target>.workbench-tmp-<pid>-*`` (beside it); a live process's folder is never
 removed.
@@ -39,7 +43,8 @@ from pathlib import Path
 
 from ..errors import WorkbenchError
 
-__all__ = ["MANIFEST", "OutputPlan", "output_dir", "atomic_output_dir", "check_output_dir", "read_manifest", "written_files"]
+__all__ = ["MANIFEST", "OutputPlan", "output_dir", "atomic_output_dir", "check_output_dir", "read_manifest", "written_files",
+           "write_file"]
 
 #: The manifest file of every folder the workbench writes.
 MANIFEST = ".workbench-output.json"
@@ -443,3 +448,67 @@ def atomic_output_dir(target, *, command=None, merge=False):
     overwritten; every written folder holds a ``.workbench-output.json`` manifest).
     """
     return output_dir(target, command=command, merge=merge)
+
+
+def write_file(path, text, *, command=None, what="write"):
+    """Write one file ``path`` into a folder that may hold the user's files, by the rules above.
+
+    An existing ``path`` is replaced only if the manifest of its folder (:data:`MANIFEST`)
+    lists it, i.e. the workbench wrote it; the file is then added to that manifest (created if
+    the folder has none; the other files it lists keep their place). The text goes to a
+    temporary file first and is moved into place complete.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+    text : str
+    command : str, optional
+        What wrote it, for the manifest (default: the running click command's path).
+    what : str
+        Names the writer in the one-line error.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    WorkbenchError
+        ``path`` is a folder, its folder does not exist, it exists and the workbench did not
+        write it, the folder's manifest is not the workbench's, or the file system refuses.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise WorkbenchError(f"{what}: {p} is a folder; give a file name")
+    folder = p.parent
+    if not folder.is_dir():
+        raise WorkbenchError(f"{what}: folder {folder} does not exist")
+    manifest = read_manifest(folder)
+    owned = set(manifest["files"]) if manifest else set()
+    existed = p.exists() or p.is_symlink()
+    if existed and (p.name not in owned or p.is_symlink()):
+        raise WorkbenchError(f"{what}: {p} exists and the workbench did not write it ({folder / MANIFEST} "
+                             f"does not list it); not overwritten")
+    tmp = folder / f".{p.name}.{_TMP}{os.getpid()}"
+    mtmp = folder / f".{MANIFEST}.{_TMP}{os.getpid()}"
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, p)
+        try:
+            mtmp.write_text(_manifest_text(command or (manifest or {}).get("command") or _current_command(),
+                                           owned | {p.name}), encoding="utf-8")
+            os.replace(mtmp, folder / MANIFEST)
+        except BaseException:
+            if not existed:  # not listed: a file the manifest does not own must not stay behind
+                p.unlink(missing_ok=True)
+            raise
+    except OSError as exc:
+        raise WorkbenchError(f"{what}: cannot write {p}: {exc.strerror or exc}") from None
+    finally:
+        for f in (tmp, mtmp):
+            try:
+                f.unlink()
+            except OSError:
+                pass
+    return p
