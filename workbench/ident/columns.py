@@ -103,19 +103,25 @@ class Columns:
         Y = self.robot.symbolic().Y(q, v, a)[:, : self.nrigid]
         return ca.horzcat(Y, drive_columns(v, a, self.terms, smooth))
 
-    def numeric(self, Q, V, A, *, coulomb_mask=None, smooth=None):
+    def numeric(self, Q, V, A, *, coulomb_mask=None, smooth=None, lead=None):
         """The stacked regressor ``W`` ((N nv) x n, sample-major: rows ``i nv .. i nv + nv - 1`` are
         sample ``i``) at the columns of ``Q, V, A`` (nq x N, nv x N, nv x N).
 
         ``coulomb_mask`` (nv x N of bool, optional): where ``False`` the Coulomb column is set
         to 0 (a sample too slow for ``sign(qd)``; its row is dropped by the caller).
         ``smooth`` (per joint, optional): the Coulomb column is ``tanh(qd_k / smooth_k)`` where
-        ``smooth_k > 0`` (``sign(qd_k)`` where 0 or without ``smooth``)."""
+        ``smooth_k > 0`` (``sign(qd_k)`` where 0 or without ``smooth``). ``lead`` (per joint, s,
+        optional): the Coulomb column is taken at ``qd_k + lead_k qdd_k`` (the velocity ``lead_k``
+        ahead; :func:`workbench.ident.identify.coulomb_smoothing`)."""
         Q, V, A = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (Q, V, A))
         nv, N = V.shape
         sym = self.robot.symbolic()
         W = stacked(sym.Y, Q, V, A, sym.np)[:, :, : self.nrigid]  # N x nv x nr
         D = drive_block(V, A, self.terms, coulomb_velocity=smooth, coulomb_mask=coulomb_mask)
+        if lead is not None and "Fc" in self.terms:
+            ahead = V + np.broadcast_to(np.asarray(lead, float), (nv,))[:, None] * A
+            i = self.terms.index("Fc") * nv
+            D[:, :, i:i + nv] = drive_block(ahead, A, ("Fc",), coulomb_velocity=smooth, coulomb_mask=coulomb_mask)
         return np.concatenate([W, D], axis=2).reshape(N * nv, -1)
 
     def nominal(self):

@@ -186,7 +186,9 @@ def impulse_support(rate, cutoff, level=SUPPORT_LEVEL):
 
 @dataclass
 class Prepared:
-    """A processed log: filtered states and torque at the kept samples, and how they were made."""
+    """A processed log: filtered states and torque at the kept samples, and how they were made
+    (``qd_full``, ``qdd_full``: the filtered velocities and accelerations at every sample; ``keep``:
+    the indices of the kept ones)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -200,6 +202,7 @@ class Prepared:
     trim: int
     qd_full: np.ndarray = None
     keep: np.ndarray = None
+    qdd_full: np.ndarray = None
 
     def slow(self, threshold, window):
         """``(N, n)`` bool at the kept samples: the joint is slower than ``threshold`` somewhere within
@@ -253,7 +256,7 @@ def prepare(lg, *, cutoff=None, decimate=None, torque="held", what="data"):
         raise WorkbenchError(f"{what}: decimate must be a positive integer, got {decimate!r}")
     keep = np.arange(trim, lg.t.size - trim, step)
     return Prepared(lg.t[keep], q[keep], qd[keep], qdd[keep], tau[keep], lg.tau[keep], rate, cutoff, step, trim,
-                    qd, keep)
+                    qd, keep, qdd)
 
 
 def log(res, path):

@@ -54,7 +54,7 @@ from .consistent import PRIOR, consistent_fit, identified_urdf
 from .estimate import Region, processing_covariance, wls
 from .excite import condition_number
 
-__all__ = ["COULOMB_THRESHOLD", "EXCITATION_TOL", "SMOOTHING_GRID", "SENSITIVITY_CUTOFFS", "Identification", "identify", "identify_command",
+__all__ = ["COULOMB_THRESHOLD", "EXCITATION_TOL", "SMOOTHING_GRID", "LEAD_GRID", "SENSITIVITY_CUTOFFS", "Identification", "identify", "identify_command",
            "coulomb_smoothing"]
 
 #: Speed (rad/s or m/s) below which a joint's rows are left out of a fit with Coulomb friction.
@@ -68,6 +68,9 @@ SENSITIVITY_CUTOFFS = (0.8, 1.25)
 #: Candidate smoothing velocities :math:`v_s` of the predicted Coulomb friction, as fractions of
 #: ``coulomb_threshold`` (0: ``sign``).
 SMOOTHING_GRID = (0.0,) + tuple(np.geomspace(0.01, 0.5, 18))
+#: Candidate leads :math:`\tau_\ell` (s) of the predicted Coulomb friction ``tanh((qd + lead qdd) / v_s)``
+#: (negative: a lag; module docstring, step 3).
+LEAD_GRID = (-0.02, -0.01, -0.005, 0.0, 0.0025, 0.005, 0.0075, 0.01, 0.0125, 0.015, 0.02, 0.03, 0.04)
 
 
 def _clean(c):
@@ -96,6 +99,9 @@ class Identification:
     smoothing : ndarray or None
         Per joint, the smoothing velocity :math:`v_s` of the predicted Coulomb friction
         (``tanh(qd / v_s)``; 0: ``sign``), see the module docstring.
+    lead : ndarray or None
+        Per joint, the lead :math:`\tau_\ell` (s) of the predicted Coulomb friction: it is taken at
+        ``qd + lead qdd`` (module docstring, step 3).
     """
 
     robot_nominal: object
@@ -109,6 +115,7 @@ class Identification:
     processing: dict = field(default_factory=dict)
     _robot: object = None
     smoothing: np.ndarray = None
+    lead: np.ndarray = None
 
     @property
     def joints(self):
@@ -131,9 +138,10 @@ class Identification:
         return self.standard[i:i + nv].copy()
 
     def predict(self, q, qd, qdd):
-        """Torques (N x n) of the identified model (consistent fit, Coulomb ``tanh(qd / v_s)``) at N states (N x n each)."""
+        """Torques (N x n) of the identified model (consistent fit, Coulomb ``tanh((qd + lead qdd) / v_s)``)
+        at N states (N x n each)."""
         q, qd, qdd = (np.atleast_2d(np.asarray(a, float)) for a in (q, qd, qdd))
-        W = self.columns.numeric(q.T, qd.T, qdd.T, smooth=self.smoothing)
+        W = self.columns.numeric(q.T, qd.T, qdd.T, smooth=self.smoothing, lead=self.lead)
         return (W @ self.standard).reshape(q.shape[0], -1)
 
     def urdf_text(self):
@@ -185,7 +193,7 @@ class Identification:
             "base": base,
             "condition_number": self.condition_number,
             "friction": {"viscous": lst(self.drive("Fv")), "coulomb": lst(self.drive("Fc")), "offset": lst(self.drive("Fo")),
-                         "coulomb_smoothing_velocity": lst(self.smoothing)},
+                         "coulomb_smoothing_velocity": lst(self.smoothing), "coulomb_lead_s": lst(self.lead)},
             "armature": lst(self.drive("Ia")),
             "drive": self.drive_table(),
             "validation": self.validation["raw"] if self.validation else None,
@@ -228,28 +236,54 @@ def _excitation_check(Wb, mask, names):
     return condition_number(A)
 
 
-def coulomb_smoothing(cols, x, prep, threshold, grid=SMOOTHING_GRID):
-    """Per joint, the smoothing velocity :math:`v_s` (from ``grid`` times ``threshold``) whose
-    prediction ``Fc_k tanh(qd_k / v_s)``, low-pass filtered as the torque was, best fits the
-    torque at all of ``prep``'s samples (module docstring); zeros without Coulomb friction."""
+def coulomb_smoothing(cols, x, prep, threshold, grid=SMOOTHING_GRID, leads=LEAD_GRID):
+    """Per joint, the smoothing velocity :math:`v_s` (from ``grid`` times ``threshold``) and the
+    lead :math:`\tau_\ell` (s, from ``leads``) whose prediction
+    ``Fc_k tanh((qd_k + lead_k qdd_k) / v_s)``, low-pass filtered as the torque was, best fits the
+    torque at all of ``prep``'s samples (module docstring, step 3: a coordinate search on the grid,
+    ``v_s`` at lead 0 first, then lead and ``v_s`` in turn until neither changes; the other
+    parameters at ``x``). Returns ``(v_s, lead)``, two arrays (nv); zeros without Coulomb friction."""
     n = cols.robot.nv
-    out = np.zeros(n)
+    vs_out, lead_out = np.zeros(n), np.zeros(n)
     if "Fc" not in cols.terms or threshold <= 0:
-        return out
+        return vs_out, lead_out
     N = prep.q.shape[0]
     W = cols.numeric(prep.q.T, prep.qd.T, prep.qdd.T).reshape(N, n, -1)
     i0 = cols.nrigid + cols.terms.index("Fc") * n
     fc = x[i0:i0 + n]
     rest = prep.tau - np.einsum("ijk,k->ij", W, x) + fc * np.sign(prep.qd)
     v = prep.qd_full
-    for k in range(n):
-        sse = []
-        for g in grid:  # the friction column at the full rate, filtered as the torque was
-            f = np.sign(v[:, k]) if g == 0 else np.tanh(v[:, k] / (g * threshold))
-            f = logs.lowpass(f[:, None], prep.rate, prep.cutoff)[prep.keep, 0]
-            sse.append(float(np.sum((rest[:, k] - fc[k] * f) ** 2)))
-        out[k] = grid[int(np.argmin(sse))] * threshold
-    return out
+    a = prep.qdd_full if prep.qdd_full is not None else np.gradient(v, 1.0 / prep.rate, axis=0)
+    vs = np.asarray(grid, float) * threshold
+    leads = np.asarray(leads, float)
+
+    def sse(k, L, G):  # the friction columns at the full rate, filtered as the torque was
+        u = v[:, k:k + 1] + L * a[:, k:k + 1]
+        F = np.where(G > 0, np.tanh(u / np.where(G > 0, G, 1.0)), np.sign(u))
+        F = logs.lowpass(F, prep.rate, prep.cutoff)[prep.keep]
+        return np.sum((rest[:, k:k + 1] - fc[k] * F) ** 2, axis=0)
+
+    for k in range(n):  # coordinate descent on the grid: v_s at lead 0, then lead and v_s in turn
+        seen = {}
+
+        def best(kind, idx):
+            if (kind, idx) not in seen:
+                if kind == "vs":
+                    seen[kind, idx] = int(np.argmin(sse(k, np.full(vs.size, leads[idx]), vs)))
+                else:
+                    seen[kind, idx] = int(np.argmin(sse(k, leads, np.full(leads.size, vs[idx]))))
+            return seen[kind, idx]
+
+        i = int(np.argmin(np.abs(leads)))
+        j = best("vs", i)
+        for _ in range(leads.size * vs.size):  # the SSE never rises; the cap only guards against ties
+            i2 = best("lead", j)
+            j2 = best("vs", i2)
+            if (i2, j2) == (i, j):
+                break
+            i, j = i2, j2
+        vs_out[k], lead_out[k] = vs[j], leads[i]
+    return vs_out, lead_out
 
 
 def _validation(ident, vl, cutoff, torque):
@@ -346,8 +380,8 @@ def identify(robot, data, validate=None, friction=("viscous", "coulomb"), armatu
                   "coulomb_threshold": float(coulomb_threshold), "coulomb_window_s": float(window),
                   "torque": torque, "drive_terms": list(cols.terms),
                   "sensitivity_cutoffs_hz": [f * prep.cutoff for f in SENSITIVITY_CUTOFFS], "sensitivity_skipped": skipped}
-    ident = Identification(robot, cols, base, fit, x, info, kappa, None, processing,
-                           smoothing=coulomb_smoothing(cols, x, prep, coulomb_threshold))
+    smoothing, lead = coulomb_smoothing(cols, x, prep, coulomb_threshold)
+    ident = Identification(robot, cols, base, fit, x, info, kappa, None, processing, smoothing=smoothing, lead=lead)
     if vl is not None:
         ident.validation = _validation(ident, vl, prep.cutoff, torque)
     return ident
