@@ -11,6 +11,7 @@ import workbench as wb
 from workbench.ident import data as logs
 from workbench.ident import synthetic
 from workbench.ident.consistent import is_consistent
+from workbench.ident.identify import COULOMB_THRESHOLD, coulomb_smoothing
 from workbench.io.output import MANIFEST, read_manifest
 
 SEED = 0
@@ -55,15 +56,25 @@ def test_validation_nrmse(case):
     d = r.model.createData()
     nom = logs.lowpass(np.array([pin.rnea(r.model, d, p.q[i], p.qd[i], p.qdd[i]) for i in range(p.t.size)]), p.rate, p.cutoff)
     nominal = np.sqrt(np.mean((nom - p.tau) ** 2, 0)) / np.sqrt(np.mean(p.tau ** 2, 0))
-    # joints 1-5 reach the 0.6-3.4 % floor; the wrist's last joint is mostly friction:
-    # sign(qd) gives 11 % even with the true parameters, the fitted tanh(qd / v_s) about 4 %
-    # (bench/bench_identify.py, 20 seeded truths: 3.7-4.8 %)
-    assert np.all(nrmse[:5] <= 0.034), (SEED, nrmse)
-    assert nrmse[5] <= 0.06, (SEED, nrmse)
-    sign = case.ident.columns.numeric(p.q.T, p.qd.T, p.qdd.T) @ case.ident.standard
-    sign = logs.lowpass(sign.reshape(-1, 6), p.rate, p.cutoff)
-    nrmse_sign = np.sqrt(np.mean((sign - p.tau) ** 2, 0)) / np.sqrt(np.mean(p.tau ** 2, 0))
-    assert nrmse[5] < 0.6 * nrmse_sign[5], (SEED, nrmse, nrmse_sign)
+    # every joint reaches the 0.6-3.4 % floor. The wrist's last joint is mostly friction:
+    # sign(qd) gives 11 % even with the true parameters, tanh(qd / v_s) about 4 %, the friction
+    # taken at qd + lead qdd (MuJoCo's soft friction constraint) 1.8-2.9 % (20 seeded truths)
+    assert np.all(nrmse <= 0.034), (SEED, nrmse)
+
+    def nrmse_of(W):
+        pr = logs.lowpass((W @ ident.standard).reshape(-1, 6), p.rate, p.cutoff)
+        return np.sqrt(np.mean((pr - p.tau) ** 2, 0)) / np.sqrt(np.mean(p.tau ** 2, 0))
+
+    nrmse_sign = nrmse_of(ident.columns.numeric(p.q.T, p.qd.T, p.qdd.T))
+    assert nrmse[5] < 0.3 * nrmse_sign[5], (SEED, nrmse, nrmse_sign)
+    # the lead is what takes joint 6 below the floor: the best v_s without it (the same search) is worse
+    prep = logs.prepare(logs.as_log(r, case.data))
+    vs0, lead0 = coulomb_smoothing(ident.columns, ident.standard, prep, COULOMB_THRESHOLD, leads=(0.0,))
+    assert np.all(lead0 == 0), lead0
+    nrmse_lag = nrmse_of(ident.columns.numeric(p.q.T, p.qd.T, p.qdd.T, smooth=vs0))
+    assert nrmse[5] < 0.8 * nrmse_lag[5] and nrmse_lag[5] > 0.034, (SEED, nrmse, nrmse_lag)
+    # the leads bracket the 1/b = 9.5 ms of MuJoCo's default friction constraint (solref 0.02 s, dmax 0.95)
+    assert np.all((ident.lead >= 0.0025) & (ident.lead <= 0.02)), (SEED, ident.lead)
     assert np.all(nrmse < 0.25 * nominal), (SEED, nrmse, nominal)
     raw = case.ident.validation["raw"]["nrmse"]
     assert len(raw) == 6 and all(0 < x < 0.25 for x in raw), (SEED, raw)
@@ -115,9 +126,10 @@ def test_consistent_model_and_urdf(case, tmp_path):
 
     q, v, a = case.ur5.random_state(SEED, 1)
     tau = pin.rnea(rob.model, rob.model.createData(), q[:, 0], v[:, 0], a[:, 0])
-    vs = ident.smoothing
-    assert vs.shape == (6,) and np.all(vs >= 0), SEED
-    fric = np.where(vs > 0, np.tanh(v[:, 0] / np.where(vs > 0, vs, 1.0)), np.sign(v[:, 0]))
+    vs, lead = ident.smoothing, ident.lead
+    assert vs.shape == lead.shape == (6,) and np.all(vs >= 0), SEED
+    u = v[:, 0] + lead * a[:, 0]  # the Coulomb friction at the velocity lead seconds ahead
+    fric = np.where(vs > 0, np.tanh(u / np.where(vs > 0, vs, 1.0)), np.sign(u))
     drive = ident.drive("Fv") * v[:, 0] + ident.drive("Fc") * fric  # the armature is in rob.model (pin.rnea adds it)
     assert np.allclose(ident.predict(q.T, v.T, a.T)[0], tau + drive), SEED
     # and the workbench's model of the identified robot: M with the armature, friction(v) with tanh(v / vs)

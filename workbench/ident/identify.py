@@ -14,11 +14,18 @@ The steps, each documented where it is done:
    periods: the low-passed torque smears the stiction that far), are left out of the fit when
    Coulomb friction is identified. (MuJoCo's ``frictionloss`` on a UR5 at 1 kHz was measured to be
    exactly ``frictionloss * sign(qd)`` above 0.1 rad/s and up to twice off below 0.05 rad/s.) The
-   *prediction* at low speed uses :math:`F_{c,k} \tanh(\dot q_k / v_{s,k})`, with the smoothing
-   velocity :math:`v_{s,k}` chosen per joint on the data (all samples, the slow ones included;
-   :data:`SMOOTHING_GRID`); a joint whose data prefer ``sign`` keeps ``v_s = 0``. On the UR5's
-   wrist joint, whose torque is mostly friction, this takes the held-out NRMSE from 11-13 % to
-   about 5 % (with the true parameters, ``sign`` gives 11 %: the floor is the friction model);
+   *prediction* at low speed uses :math:`F_{c,k} \tanh((\dot q_k + \tau_k \ddot q_k) / v_{s,k})`:
+   the friction at the velocity a lead :math:`\tau_k` ahead, smoothed. That is the form of MuJoCo's
+   friction constraint: a soft constraint whose force, below saturation, is
+   :math:`D (\ddot q + b \dot q) = D b (\dot q + \ddot q / b)` (reference acceleration
+   :math:`-b \dot q`, :math:`b = 2 / (d_\max t_c)`: 1/b = 9.5 ms for the default ``solref`` 0.02 s
+   and ``solimp`` :math:`d_\max` 0.95), clipped at :math:`\pm F_c`; a real joint's friction lags
+   instead (pre-sliding), a negative lead. Lead and smoothing velocity are chosen per joint on the
+   training data only (all samples, the slow ones included; a coordinate search on
+   :data:`LEAD_GRID` x :data:`SMOOTHING_GRID`, :func:`coulomb_smoothing`); ``v_s = 0`` is ``sign``.
+   On the UR5's wrist joint, whose torque is 72 % friction, the held-out NRMSE is 11 % with
+   ``sign`` and the true parameters, 3.7-4.4 % with ``tanh(qd / v_s)``, 1.8-2.9 % with the lead
+   (20 seeded truths; the leads found: 5-15 ms). The fit itself is unchanged;
 4. the data must excite every base parameter: a parameter whose column of the column-scaled
    regressor is (numerically) a combination of the others (:data:`EXCITATION_TOL` on the pivoted
    QR's diagonal) is named in a one-line error, rather than fitted;
@@ -100,7 +107,7 @@ class Identification:
         Per joint, the smoothing velocity :math:`v_s` of the predicted Coulomb friction
         (``tanh(qd / v_s)``; 0: ``sign``), see the module docstring.
     lead : ndarray or None
-        Per joint, the lead :math:`\tau_\ell` (s) of the predicted Coulomb friction: it is taken at
+        Per joint, the lead (s) of the predicted Coulomb friction: it is taken at
         ``qd + lead qdd`` (module docstring, step 3).
     """
 
@@ -238,7 +245,7 @@ def _excitation_check(Wb, mask, names):
 
 def coulomb_smoothing(cols, x, prep, threshold, grid=SMOOTHING_GRID, leads=LEAD_GRID):
     """Per joint, the smoothing velocity :math:`v_s` (from ``grid`` times ``threshold``) and the
-    lead :math:`\tau_\ell` (s, from ``leads``) whose prediction
+    lead (s, from ``leads``) whose prediction
     ``Fc_k tanh((qd_k + lead_k qdd_k) / v_s)``, low-pass filtered as the torque was, best fits the
     torque at all of ``prep``'s samples (module docstring, step 3: a coordinate search on the grid,
     ``v_s`` at lead 0 first, then lead and ``v_s`` in turn until neither changes; the other
