@@ -174,8 +174,8 @@ def test_non_unit_axis_refused(tmp_path):
         robot.symbolic("constants")
 
 
-def _generic(name):
-    robot = wb.load_robot(name)
+def _generic(name, drive=None):
+    robot = wb.load_robot(name, drive=drive)
     sk, n = robot.symbolic("constants"), robot.nv
     k0 = sk.parameterization.nominal["kappa"]
     d = Domain(f"{name}'s kinematic tree: q in [-pi, pi]^n, qd, v in [-2, 2]^n, kappa at the URDF's values")
@@ -269,3 +269,46 @@ def test_bound_model_errors():
         bind(sk, pi=ca.SX.sym("pi", 20))
     with pytest.raises(WorkbenchError, match="entries"):
         bind(sk, kappa=ca.SX.sym("k", 3))
+
+
+ARMATURE = [0.31, 0.29, 0.17, 0.023, 0.021, 0.019]
+
+
+def test_armature_is_a_constant_symbol():
+    """With an armature, kappa ends with one entry per joint, which enters M (and so tau, aba) exactly
+    as the numeric model's; without one kappa has no such block."""
+    plain = wb.load_robot("ur5")
+    assert [b for b, _ in constants_layout(plain)][-1] == "tip.placement"
+    robot = wb.load_robot("ur5", drive={"armature": ARMATURE, "viscous": 0.2})
+    layout, names = constants_layout(robot), constants_names(robot)
+    assert layout[-1] == ("armature", 6) and names[-6:] == [f"armature.{k}" for k in range(1, 7)], layout[-1]
+    sk = robot.symbolic("constants")
+    k0 = sk.parameterization.nominal["kappa"]
+    assert k0.size == len(names) == constants_values(plain).size + 6 and np.array_equal(k0[-6:], ARMATURE)
+    assert np.array_equal(k0[:-6], constants_values(plain))
+    rng = np.random.default_rng(4301)
+    q, v, a = rng.uniform(-np.pi, np.pi, 6), rng.uniform(-2, 2, 6), rng.uniform(-5, 5, 6)
+    ref = _pin_values(robot, q, v, a)
+    for fname, args in (("M", (q,)), ("tau", (q, v, a)), ("aba", (q, v, a))):
+        err = _rel(np.asarray(getattr(sk, fname)(*args, k0)).reshape(np.shape(ref[fname])), ref[fname])
+        assert err < TOL, f"{fname} with armature: relative error {err:.3g} vs Pinocchio (seed 4301)"
+    # the armature is a symbol: another value moves M's diagonal by exactly the change
+    k1 = k0.copy()
+    k1[-6:] += 0.5
+    dM = np.asarray(sk.M(q, k1)) - np.asarray(sk.M(q, k0))
+    assert np.allclose(dM, 0.5 * np.eye(6), rtol=0, atol=1e-12), dM
+    kap = ca.SX.sym("kappa", k0.size)
+    M = sk.M(ca.DM(q), kap)
+    assert all(ca.depends_on(M[i, i], kap[k0.size - 6 + i]) for i in range(6))
+    assert not any(ca.depends_on(M[0, 1], kap[k0.size - 6 + i]) for i in range(6))
+
+
+def test_aba_inverts_rnea_formally_with_armature():
+    """aba(q, v, M a + h) = a stays a formal identity when the arm has an armature (now in kappa)."""
+    r, sk, n, d, q, qd, v, kappa = _generic("ur5", drive={"armature": ARMATURE})
+    qdd = sk.aba(q, qd, ca.mtimes(sk.M(q, kappa), v) + sk.h(q, qd, kappa), kappa)
+    c = Identity("ur5/aba-inverse-armature", "aba(q, qd, M v + h) = v for every arm of this tree and armature",
+                 qdd, v, d, samples=20, starts=0, budget=0.5)
+    out = c.evaluate()
+    assert out.label == "holds (proven: identity-test)", out.evidence
+    assert verify_certificate(c, out.certificate)

@@ -21,7 +21,11 @@ whose Functions take one extra input ``kappa`` after their own (``M(q, kappa)``,
   :math:`\det R(u) = 1`, for every ``u != 0`` (:func:`quaternion_rotation`);
 * the 10 dynamic parameters of every body (Pinocchio's ``toDynamicParameters`` order);
 * the gravity vector (3);
-* the tip frame's placement in its parent joint frame: translation (3) and quaternion (4).
+* the tip frame's placement in its parent joint frame: translation (3) and quaternion (4);
+* only for a robot with an armature (:mod:`workbench.model.drive`, any joint's non-zero): the
+  armature of every velocity coordinate (nv), added to ``M``'s diagonal as in the numeric
+  model, so that it is a symbol like the inertias (a robot without one has no such block, and
+  its ``kappa`` is as before).
 
 :func:`constants_values` gives the nominal ``kappa0`` read from the Pinocchio model (the
 quaternion of every placement, the URDF's inertias, the model's gravity); at ``kappa0``
@@ -39,6 +43,9 @@ kinematic tree (joint types and axes), any placements, inertias and gravity -- h
 for the nominal one. A claim declares ``kappa`` as a point-box variable
 (``Domain.var("kappa", nk, kappa0, kappa0)``): sampling and IPOPT use the nominal values, the
 identity test draws ``kappa`` at random.
+
+The friction terms (``robot.drive``'s viscous, Coulomb and offset) stay numeric: they enter
+only the separate ``friction(v)`` Function, outside ``M``, ``h`` and ``aba``.
 
 Joint axes stay numeric: every joint axis must be a signed unit coordinate axis ``+-e_k``
 (the usual URDF ``<axis xyz="0 0 1"/>``), whose rotation ``R_k(q)`` has exact entries
@@ -139,21 +146,31 @@ def _joints(robot):
     return joints_of(robot.model)
 
 
+def _has_armature(robot):
+    """Whether ``kappa`` has the armature block: any joint's armature non-zero (as the numeric
+    model's :class:`~workbench.model.dynamics.Kinematics` has one)."""
+    return bool(np.any(np.asarray(robot.model.armature, dtype=float) != 0))
+
+
 def constants_layout(robot):
     """``[(block, size)]``: the blocks of ``kappa`` in order (``"<joint>.placement"`` 7 each,
-    ``"<joint>.pi"`` 10 each, ``"gravity"`` 3, ``"tip.placement"`` 7)."""
+    ``"<joint>.pi"`` 10 each, ``"gravity"`` 3, ``"tip.placement"`` 7, and ``"armature"`` nv for a
+    robot with an armature)."""
     names = [robot.model.names[j.id] for j in _joints(robot)]
     return ([(f"{n}.placement", 7) for n in names] + [(f"{n}.pi", 10) for n in names]
-            + [("gravity", 3), ("tip.placement", 7)])
+            + [("gravity", 3), ("tip.placement", 7)] + ([("armature", robot.nv)] if _has_armature(robot) else []))
 
 
 def constants_names(robot):
     """The names of the entries of ``kappa``: ``"<joint>.px"``, ..., ``"<joint>.uw"``,
-    ``"<joint>.m"``, ..., ``"gravity.z"``, ``"tip.px"``, ..., ``"tip.uw"``."""
+    ``"<joint>.m"``, ..., ``"gravity.z"``, ``"tip.px"``, ..., ``"tip.uw"``, then (with an
+    armature) ``"armature.1"``, ..., ``"armature.<nv>"`` (one per velocity coordinate)."""
     names = [robot.model.names[j.id] for j in _joints(robot)]
     out = [f"{n}.{p}" for n in names for p in _PLACEMENT_NAMES]
     out += [f"{n}.{p}" for n in names for p in _PI_NAMES]
     out += ["gravity.x", "gravity.y", "gravity.z"] + [f"tip.{p}" for p in _PLACEMENT_NAMES]
+    if _has_armature(robot):
+        out += [f"armature.{k}" for k in range(1, robot.nv + 1)]
     return out
 
 
@@ -164,13 +181,15 @@ def _placement_values(M, what):
 def constants_values(robot):
     """The nominal ``kappa0`` of ``robot`` (numpy array, :func:`constants_names` order): the
     quaternion of every placement rotation, the translations, the URDF's dynamic parameters,
-    the model's gravity and the tip frame's placement."""
+    the model's gravity, the tip frame's placement and (with one) the armature."""
     model = robot.model
     joints = _joints(robot)
     parts = [_placement_values(model.jointPlacements[j.id], f"placement of joint '{model.names[j.id]}'") for j in joints]
     parts += [np.asarray(model.inertias[j.id].toDynamicParameters(), dtype=float) for j in joints]
     parts.append(np.asarray(model.gravity.linear, dtype=float))
     parts.append(_placement_values(model.frames[robot.tip_id].placement, f"placement of the tip frame '{robot.tip}'"))
+    if _has_armature(robot):
+        parts.append(np.asarray(model.armature, dtype=float))
     return np.concatenate(parts)
 
 
@@ -191,7 +210,8 @@ def constants_parameterization(robot):
                 f"'{j.name}' of robot '{robot.name}' has axis {np.round(j.axis, 12).tolist()}"
             )
     nb = len(joints)
-    nk = 17 * nb + 10
+    arm = _has_armature(robot)
+    nk = 17 * nb + 10 + (robot.nv if arm else 0)
     kappa = ca.SX.sym("kappa", nk)
     kappa0 = constants_values(robot)
     if kappa0.size != nk:  # pragma: no cover - the layout and the values are built together
@@ -208,6 +228,8 @@ def constants_parameterization(robot):
         k.pis = [kappa[7 * nb + 10 * b : 7 * nb + 10 * b + 10] for b in range(nb)]
         k.gravity = kappa[17 * nb : 17 * nb + 3]
         k.tip_placement = placement(17 * nb + 3)
+        if arm:  # where the numeric model has an armature (kin.armature, nv), the symbols in its place
+            k.armature = kappa[17 * nb + 10 : 17 * nb + 10 + robot.nv]
         return k
 
     return Parameterization(NAME, [("kappa", kappa)], apply, nominal={"kappa": kappa0})

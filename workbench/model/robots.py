@@ -412,7 +412,7 @@ class Robot:
             ``None``: numeric inertial parameters from the URDF. ``"inertial"``:
             all ``10 nb`` dynamic parameters as one input ``pi``. ``"constants"``: every
             numeric constant (placements as translations and quaternions, inertias, gravity,
-            the tip placement) as one input ``kappa``, nominal value
+            the tip placement, the armature if any) as one input ``kappa``, nominal value
             ``symbolic("constants").parameterization.nominal["kappa"]``
             (:mod:`workbench.model.generic`). The name of the robot's
             declared parameterization (:attr:`parameterization`, e.g. ``"point-masses"``:
