@@ -135,7 +135,8 @@ def run(out_dir):
                      "nrmse_urdf_model": _nrmse(nom, pv.tau).tolist(),
                      "coverage_95": float(np.mean(z <= 1.959964 * ident.fit.std)),
                      "coverage_95_naive": float(np.mean(z <= 1.959964 * ident.fit.std_naive)),
-                     "condition_number": ident.condition_number, "consistent": ident.consistent_info["status"]})
+                     "condition_number": ident.condition_number, "consistent": ident.consistent_info["status"],
+                     "coulomb_smoothing_velocity": ident.smoothing.tolist(), "coulomb_lead_s": ident.lead.tolist()})
         print(json.dumps({k: rows[-1].get(k) for k in ("seed", "identify_s", "figaroh_s", "coverage_95", "coverage_95_naive")}
                          | {"nrmse": np.round(rows[-1]["nrmse"], 4).tolist()}), flush=True)
     result = {
