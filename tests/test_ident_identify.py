@@ -11,6 +11,8 @@ import workbench as wb
 from workbench.ident import data as logs
 from workbench.ident import synthetic
 from workbench.ident.consistent import is_consistent
+from workbench.ident.identify import COULOMB_THRESHOLD, coulomb_smoothing
+from workbench.io.output import MANIFEST, read_manifest
 
 SEED = 0
 DRIVE = {"armature": [0.5, 0.5, 0.3, 0.05, 0.05, 0.05], "damping": [2.0, 2.0, 1.5, 0.3, 0.3, 0.3],
@@ -54,15 +56,25 @@ def test_validation_nrmse(case):
     d = r.model.createData()
     nom = logs.lowpass(np.array([pin.rnea(r.model, d, p.q[i], p.qd[i], p.qdd[i]) for i in range(p.t.size)]), p.rate, p.cutoff)
     nominal = np.sqrt(np.mean((nom - p.tau) ** 2, 0)) / np.sqrt(np.mean(p.tau ** 2, 0))
-    # joints 1-5 reach the 0.6-3.4 % floor; the wrist's last joint is mostly friction:
-    # sign(qd) gives 11 % even with the true parameters, the fitted tanh(qd / v_s) about 4 %
-    # (bench/bench_identify.py, 20 seeded truths: 3.7-4.8 %)
-    assert np.all(nrmse[:5] <= 0.034), (SEED, nrmse)
-    assert nrmse[5] <= 0.06, (SEED, nrmse)
-    sign = case.ident.columns.numeric(p.q.T, p.qd.T, p.qdd.T) @ case.ident.standard
-    sign = logs.lowpass(sign.reshape(-1, 6), p.rate, p.cutoff)
-    nrmse_sign = np.sqrt(np.mean((sign - p.tau) ** 2, 0)) / np.sqrt(np.mean(p.tau ** 2, 0))
-    assert nrmse[5] < 0.6 * nrmse_sign[5], (SEED, nrmse, nrmse_sign)
+    # every joint reaches the 0.6-3.4 % floor. The wrist's last joint is mostly friction:
+    # sign(qd) gives 11 % even with the true parameters, tanh(qd / v_s) about 4 %, the friction
+    # taken at qd + lead qdd (MuJoCo's soft friction constraint) 1.8-2.9 % (20 seeded truths)
+    assert np.all(nrmse <= 0.034), (SEED, nrmse)
+
+    def nrmse_of(W):
+        pr = logs.lowpass((W @ ident.standard).reshape(-1, 6), p.rate, p.cutoff)
+        return np.sqrt(np.mean((pr - p.tau) ** 2, 0)) / np.sqrt(np.mean(p.tau ** 2, 0))
+
+    nrmse_sign = nrmse_of(ident.columns.numeric(p.q.T, p.qd.T, p.qdd.T))
+    assert nrmse[5] < 0.3 * nrmse_sign[5], (SEED, nrmse, nrmse_sign)
+    # the lead is what takes joint 6 below the floor: the best v_s without it (the same search) is worse
+    prep = logs.prepare(logs.as_log(r, case.data))
+    vs0, lead0 = coulomb_smoothing(ident.columns, ident.standard, prep, COULOMB_THRESHOLD, leads=(0.0,))
+    assert np.all(lead0 == 0), lead0
+    nrmse_lag = nrmse_of(ident.columns.numeric(p.q.T, p.qd.T, p.qdd.T, smooth=vs0))
+    assert nrmse[5] < 0.8 * nrmse_lag[5] and nrmse_lag[5] > 0.034, (SEED, nrmse, nrmse_lag)
+    # the leads bracket the 1/b = 9.5 ms of MuJoCo's default friction constraint (solref 0.02 s, dmax 0.95)
+    assert np.all((ident.lead >= 0.0025) & (ident.lead <= 0.02)), (SEED, ident.lead)
     assert np.all(nrmse < 0.25 * nominal), (SEED, nrmse, nominal)
     raw = case.ident.validation["raw"]["nrmse"]
     assert len(raw) == 6 and all(0 < x < 0.25 for x in raw), (SEED, raw)
@@ -114,9 +126,10 @@ def test_consistent_model_and_urdf(case, tmp_path):
 
     q, v, a = case.ur5.random_state(SEED, 1)
     tau = pin.rnea(rob.model, rob.model.createData(), q[:, 0], v[:, 0], a[:, 0])
-    vs = ident.smoothing
-    assert vs.shape == (6,) and np.all(vs >= 0), SEED
-    fric = np.where(vs > 0, np.tanh(v[:, 0] / np.where(vs > 0, vs, 1.0)), np.sign(v[:, 0]))
+    vs, lead = ident.smoothing, ident.lead
+    assert vs.shape == lead.shape == (6,) and np.all(vs >= 0), SEED
+    u = v[:, 0] + lead * a[:, 0]  # the Coulomb friction at the velocity lead seconds ahead
+    fric = np.where(vs > 0, np.tanh(u / np.where(vs > 0, vs, 1.0)), np.sign(u))
     drive = ident.drive("Fv") * v[:, 0] + ident.drive("Fc") * fric  # the armature is in rob.model (pin.rnea adds it)
     assert np.allclose(ident.predict(q.T, v.T, a.T)[0], tau + drive), SEED
     # and the workbench's model of the identified robot: M with the armature, friction(v) with the
@@ -126,14 +139,17 @@ def test_consistent_model_and_urdf(case, tmp_path):
     want = tau + drive
     got = np.asarray(sym.tau(q[:, 0], v[:, 0], a[:, 0])).ravel() + np.asarray(sym.friction(v[:, 0])).ravel()
     assert np.allclose(got, want, rtol=1e-10, atol=1e-10), SEED
-    # ident.robot's torque (its symbolic model: tau + friction) is ident.predict's at seeded random states,
-    # slow ones included (where the smoothing shows)
+    # ident.robot's torque (its symbolic model: tau + friction) is ident.predict's without the lead (a robot's
+    # friction is a function of qd only) at seeded random states, slow ones included (where the smoothing shows)
     Q, V, A = case.ur5.random_state(SEED + 7, 40)
     V[:, :20] *= 0.02
     tau_f = sym.tau.map(40)(Q, V, A) + sym.friction.map(40)(V)
-    pred = ident.predict(Q.T, V.T, A.T)
+    pred = ident.predict(Q.T, V.T, A.T, lead=0)
     err = np.max(np.abs(np.asarray(tau_f).T - pred)) / np.max(np.abs(pred))
     assert err < 1e-10, (SEED + 7, err)
+    lead = ident.predict(Q.T, V.T, A.T) - pred  # the identified lead changes the Coulomb term only
+    assert np.any(ident.lead != 0) and np.max(np.abs(lead)) > 1e-6, (SEED + 7, ident.lead)
+    assert np.all(np.abs(lead) <= 2 * np.abs(ident.drive("Fc"))[None, :] + 1e-12), SEED + 7
     # identified.urdf + the drive table of identification.json round-trip through load_robot
     ident.write(tmp_path)
     table = json.loads((tmp_path / "identification.json").read_text())["drive"]
@@ -257,6 +273,21 @@ def test_log_writes_samples(tmp_path):
     with pytest.raises(wb.WorkbenchError):
         wb.log(res, user)
     assert user.read_text() == "precious\n"
+    # a user's CSV with exactly a log's header is still the user's: only the manifest decides
+    header = p.read_text().split("\n", 1)[0]
+    theirs = tmp_path / "theirs.csv"
+    theirs.write_text(header + "\n1,2,3,4,5\n")
+    with pytest.raises(wb.WorkbenchError, match="did not write"):
+        wb.log(res, theirs)
+    assert theirs.read_text() == header + "\n1,2,3,4,5\n"
+    assert read_manifest(tmp_path)["files"] == ["log.csv"]
+    p.write_text("changed\n")  # the workbench's own log (the manifest lists it) is replaced
+    assert wb.log(res, p) == p and np.allclose(logs.read_log(robot, p).q, s["y"])
+    wb.log(res, tmp_path / "log2.csv")
+    assert read_manifest(tmp_path)["files"] == ["log.csv", "log2.csv"]
+    assert sorted(f.name for f in tmp_path.iterdir() if f.name.startswith(".")) == [MANIFEST]
+    with pytest.raises(wb.WorkbenchError):
+        wb.log(res, tmp_path / "no_such_folder" / "log.csv")
     with pytest.raises(wb.WorkbenchError):
         wb.log(SimpleNamespace(samples=None), tmp_path / "x.csv")
 
