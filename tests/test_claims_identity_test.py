@@ -5,6 +5,7 @@ proven with ``identity-test`` certificates that replay; tampered certificates ar
 false identities on the panda and the UR5 (a term left out, gains swapped) come out ``fails``
 with a counterexample confirmed in 200-bit ball arithmetic.
 """
+import math
 import copy
 
 import casadi as ca
@@ -47,8 +48,9 @@ def test_non_identities_are_non_zero(name):
     r = {
         "sign": ca.sin(2 * a) + 2 * ca.sin(a) * ca.cos(a),
         "missing-term": ca.cos(a + b) - ca.cos(a) * ca.cos(b),
-        # 0.1 * 3 != 0.3 in binary: not a formal identity (the engine then samples it)
-        "float-constant": 0.1 * 3 * a - 0.3 * a,
+        # pi * 3 folded in binary is not the rounding of a short rational: not a formal identity
+        # (0.1 * 3 and 0.3 are: both read as 3/10, tests/test_claims_atoms.py)
+        "float-constant": math.pi * 3 * a - math.nextafter(math.pi * 3, 0) * a,
     }[name]
     ok, why = identity_test(r, d, seed=3)
     assert ok is False, (name, why)

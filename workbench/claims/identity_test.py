@@ -67,6 +67,7 @@ from fractions import Fraction
 
 import casadi as ca
 
+from . import atoms as _atoms_mod
 from .arb_backend import flint  # python-flint, imported on first use
 from .piecewise import decisions as _decisions
 from .piecewise import run as _run
@@ -418,6 +419,17 @@ def _bounds(f, nx, decisions=None):
     return out, be.angles
 
 
+def _prepare(f, domain, atoms=False, snap=False):
+    """``(decisions, bounds, angles, evaluate(p, xs, ts))`` of the plain test, or with ``atoms``
+    of the test with uninterpreted atoms (:mod:`.atoms`), with ``snap`` its float constants read
+    as the short rationals they round (:func:`.atoms.snap`); raises :class:`Unsupported`."""
+    if not atoms:
+        dec = _decisions(f, domain)
+        bounds, angles = _bounds(f, domain.nx, dec)
+        return dec, bounds, angles, lambda p, xs, ts: _evaluate(f, p, xs, ts, dec)
+    return _atoms_mod.prepare(f, domain, DegreeBackend(), lambda p, ts: ModBackend(p, _circle(p, ts)), snap)
+
+
 def prime_bits(bounds):
     """Bits ``b`` of the primes for these bounds (the per-point error is about ``2**-MARGIN_BITS``)."""
     big = max(bounds["degree_numerator"] + bounds["degree_divisors"], bounds["content_bits"], 1)
@@ -483,11 +495,28 @@ def identity_test(expr, domain, seed=0, deadline=None):
     f = _function(expr, domain)
     if f.nnz_out(0) == 0:
         return None, "identity test: empty residual"
-    try:
-        dec = _decisions(f, domain)
-        bounds, angles = _bounds(f, domain.nx, dec)
-    except Unsupported as exc:
-        return None, f"identity test not applicable ({exc}; falls back to the other routes)"
+    first = None
+    for atoms, snap in ((False, False), (True, False), (True, True)):
+        # plain; then the operations it cannot evaluate as uninterpreted functions of their
+        # arguments; then also the float constants read as the short rationals they round
+        try:
+            prep = _prepare(f, domain, atoms, snap)
+        except Unsupported as exc:
+            first = first or (None, f"identity test not applicable ({exc}; falls back to the other routes)")
+            continue
+        ok, out = _test(f, domain, seed, deadline, t0, prep, atoms, snap)
+        if ok:
+            return ok, out
+        if first is None:
+            first = (ok, out)
+        elif first[0] is None and "with uninterpreted atoms" not in first[1]:
+            # non-zero with atoms is not evidence against the real operations: still not applicable
+            first = (None, first[1][:-1] + f"; with uninterpreted atoms: {out.removeprefix('identity test: ')})")
+    return first
+
+
+def _test(f, domain, seed, deadline, t0, prep, atoms, snap):
+    dec, bounds, angles, evalf = prep
     b = prime_bits(bounds)
     eps = _epsilon(bounds, b)
     if eps >= 0.5:  # pragma: no cover - prime_bits keeps eps near 2**-MARGIN_BITS
@@ -504,7 +533,7 @@ def identity_test(expr, domain, seed=0, deadline=None):
         p, xs, ts = _draw(seed, index, domain.nx, angles, b)
         index += 1
         try:
-            vals = _evaluate(f, p, xs, ts, dec)
+            vals = evalf(p, xs, ts)
         except BadPoint:
             bad += 1
             continue
@@ -538,6 +567,15 @@ def identity_test(expr, domain, seed=0, deadline=None):
                          "rational unit circle); if the residual were not a formal identity, this happens with probability <= error_probability",
         },
     }
+    if atoms:
+        cert["data"]["atoms"] = True
+        cert["data"]["statement"] += ("; the operations it cannot evaluate (" + (", ".join(bounds["atoms"]) or "none") + ") are "
+                                      "uninterpreted functions of their argument values (workbench.claims.atoms): the identity holds "
+                                      "for every function in their place, the real ones among them")
+    if snap:
+        cert["data"]["constants_snapped"] = True
+        cert["data"]["statement"] += ("; the float constants are read as the short rationals they round (bounds.constants_snapped, "
+                                      "e.g. 0.03 as 3/100): the identity holds for the numbers the constants denote")
     if fixed:  # e.g. the constants kappa of robot.symbolic("constants"): proven for every value, not only the box's
         cert["data"]["point_box_variables"] = fixed
         cert["data"]["statement"] += ("; the point-box variables " + ", ".join(fixed) + " (their box: one nominal value, used by "
@@ -552,8 +590,7 @@ def verify_identity_test(expr, domain, cert):
     data = cert.get("data", {})
     f = _function(expr, domain)
     try:
-        dec = _decisions(f, domain)
-        bounds, angles = _bounds(f, domain.nx, dec)
+        dec, bounds, angles, evalf = _prepare(f, domain, atoms=bool(data.get("atoms")), snap=bool(data.get("constants_snapped")))
     except Unsupported:
         return False
     if len(dec) != int(data.get("piecewise_decided_on_box", 0)):
@@ -576,7 +613,7 @@ def verify_identity_test(expr, domain, cert):
     for idx in sorted(set(range(indices[-1])) - set(indices)):
         p, xs, ts = _draw(int(data["seed"]), idx, domain.nx, angles, b)
         try:
-            _evaluate(f, p, xs, ts, dec)
+            evalf(p, xs, ts)
             return False
         except BadPoint:
             pass
@@ -590,7 +627,7 @@ def verify_identity_test(expr, domain, cert):
         if not flint.fmpz(p).is_prime() or p.bit_length() != b:
             return False
         try:
-            vals = _evaluate(f, p, xs, ts, dec)
+            vals = evalf(p, xs, ts)
         except (BadPoint, Unsupported):
             return False
         if any(vals):
