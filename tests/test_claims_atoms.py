@@ -78,6 +78,8 @@ def test_adaptation_step_with_decimal_gain_proven():
 def test_snap_reads_decimals_not_arbitrary_floats():
     assert snap(0.03) == Fraction(3, 100) and snap(2 / 0.06) == Fraction(100, 3)
     assert snap(0.5) == Fraction(1, 2)
+    assert snap(1e-8) == Fraction(1, 10**8) and snap(1 / 1e8) == Fraction(1, 10**8)  # a short decimal
+    assert snap(-1.00000001) == Fraction(-100000001, 10**8)
     assert snap(math.pi) == Fraction(math.pi)  # 355/113 is 2.7e-7 away: not a rounding of it
     assert snap(0.333333333333333) == Fraction(0.333333333333333)  # 15 digits: 6 ulp from 1/3
 

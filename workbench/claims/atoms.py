@@ -92,10 +92,13 @@ class AtomBackend:
 
 #: Largest denominator of a snapped constant, and its distance to the float in units in the last place.
 SNAP_DENOMINATOR, SNAP_ULPS = 10**6, 4
+#: Or a decimal of at most this many significant digits (within the same distance).
+SNAP_DIGITS = 12
 
 
 def snap(v):
-    """The short rational a float constant rounds (``p/q``, ``q <= 10**6``, within 4 ulp), else the float's own value.
+    """The short rational a float constant rounds (``p/q``, ``q <= 10**6``, or a decimal of at most
+    12 significant digits, within 4 ulp), else the float's own value.
 
     ``0.03`` is ``3/100`` and the folded ``2/0.06`` is ``100/3``: a gain written in decimal is
     read as the number it denotes, not as its binary rounding.
@@ -104,8 +107,15 @@ def snap(v):
     fr = Fraction(v)
     if not math.isfinite(v) or fr.denominator == 1:
         return fr
+    tol = SNAP_ULPS * Fraction(math.ulp(v))
     q = fr.limit_denominator(SNAP_DENOMINATOR)
-    return q if abs(q - fr) <= SNAP_ULPS * Fraction(math.ulp(v)) else fr
+    if abs(q - fr) <= tol:
+        return q
+    for k in range(1, SNAP_DIGITS + 1):  # a short decimal: 1e-08, -1.00000001
+        q = Fraction(f"{v:.{k}e}")
+        if abs(q - fr) <= tol:
+            return q
+    return fr
 
 
 def atom_decisions(f, domain):
