@@ -153,6 +153,14 @@ class Definiteness(Claim):
             notes.append(data)
         elif d.nx - len(frozen) > BB_MAX_DIM:
             notes.append(f"interval branch-and-bound not tried ({d.nx - len(frozen)} > {BB_MAX_DIM} variables)")
+        if self.prove and strict and not (d.constraints or d.punctures):  # exact minors, block by block (.minors)
+            from .minors import prove_minors
+
+            ok, mc = prove_minors(self)
+            if ok:
+                return Verdict("holds", "minors", {"minors": {"blocks": [b["indices"] for b in mc["data"]["blocks"]]}, "other_routes": "; ".join(notes)},
+                               proven=True, certificate=mc)
+            notes.append(mc)
         P = 0.5 * (self.P + self.P.T)
         f = ca.Function("defin", [d.x], [ca.densify(P), ca.densify(self.P - self.P.T)])
         X = d.samples(self.samples, self.seed)

@@ -25,6 +25,8 @@ def verify_certificate(claim, cert):
       recorded ones, the degree bounds recomputed, every evaluation mod p replayed
       (:func:`.identity_test.verify_identity_test`).
     * ``exact-comparison``: the constants are re-compared as rationals.
+    * ``minors``: the exact minors recomputed, their factors compared, every bisection tree
+      replayed (:func:`.minors.verify_minors`).
     * ``composition``: both parts (:mod:`.quadratic`, :mod:`.reduction`; a quadratic form
       detected automatically: :func:`.autoquad.verify_detected`).
     """
@@ -90,6 +92,10 @@ def verify_certificate(claim, cert):
         tree = zlib.decompress(base64.b64decode(data["tree_zlib_b64"])).decode()
         leaf = claim.interval_leaf_test(strict=data.get("strict", False))
         return replay_tree(claim.domain, tree, leaf, data.get("frozen", ()))
+    if m == "minors":
+        from .minors import verify_minors
+
+        return verify_minors(claim, cert)
     if m == "sos":
         return check_sos(claim.rhs - claim.lhs, claim.domain, data)
     if m == "exact-comparison":
