@@ -112,6 +112,16 @@ class Inequality(Claim):
                 return w
             if why:
                 v.evidence["detected_quadratic"] = why
+            if not self.strict:  # a quadratic form with variable coefficients (.paramquad)
+                from .paramquad import try_parametric
+
+                w, why = try_parametric(self)
+                if w is not None:
+                    if v.evidence.get("not_proven"):
+                        w.evidence["other_routes"] = v.evidence["not_proven"]
+                    return w
+                if why:
+                    v.evidence["parametric_quadratic"] = why
         if note:
             v.evidence["composition"] = note
             if v.verdict == "holds" and not v.proven:

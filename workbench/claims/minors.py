@@ -12,7 +12,8 @@ the dependency blow-up of the matrix entries: ``k_i^2 (2 l_i - 1)`` is decided o
 The certificate records the blocks, every minor's factors (SymPy ``srepr``), their signs and
 bisection trees (``"L"`` a leaf decided, ``"(" left right ")"`` a split of the widest variable
 at its midpoint); :func:`verify_minors` recomputes the minors from the claim, compares the
-factors and replays every tree leaf by leaf. Only the strict senses (``pd``, ``nd``).
+factors and replays every tree leaf by leaf. The semidefinite senses (``psd``, ``nsd``) use
+every principal minor of a block (each identically 0, or positive on the box).
 """
 from __future__ import annotations
 
@@ -28,11 +29,9 @@ MAX_BOXES = 4000
 MAX_BLOCK = 4
 
 
-def _blocks(P):
-    """Index lists of the connected components of the structural non-zeros of ``P + P^T``."""
-    n = P.shape[0]
-    S = ca.SX(P + P.T).sparsity()
-    rows, cols = S.get_triplet()
+def _blocks(M):
+    """Index lists of the connected components of the non-zero entries of the SymPy matrix ``M``."""
+    n = M.shape[0]
     parent = list(range(n))
 
     def find(i):
@@ -41,31 +40,54 @@ def _blocks(P):
             i = parent[i]
         return i
 
-    for r, c in zip(rows, cols):
-        parent[find(r)] = find(c)
+    for r in range(n):
+        for c in range(n):
+            if M[r, c] != 0:
+                parent[find(r)] = find(c)
     groups = {}
     for i in range(n):
         groups.setdefault(find(i), []).append(i)
     return sorted(groups.values())
 
 
+def _subsets(m, strict):
+    """The leading index sets (strict senses) or every non-empty subset (semidefinite)."""
+    if strict:
+        return [list(range(k)) for k in range(1, m + 1)]
+    from itertools import combinations
+
+    return [list(c) for k in range(1, m + 1) for c in combinations(range(m), k)]
+
+
+def _factors(e):
+    """``(coefficient, [(factor, power)])`` of a rational function (the denominator's powers negative)."""
+    import sympy as sp
+
+    num, den = sp.fraction(sp.cancel(sp.together(e)))
+    cn, fn = sp.factor_list(num)
+    cd, fd = sp.factor_list(den)
+    return cn / cd, list(fn) + [(f, -int(k)) for f, k in fd]
+
+
 def _minors(claim):
-    """``(blocks, [[factor list of each leading minor] per block], symbols)`` of ``s P``."""
+    """``(blocks, [[(subset, factor list) of each minor] per block], symbols)`` of ``s P``."""
     import sympy as sp
 
     from ..model.closed_form import to_sympy
 
     d, s = claim.domain, (1 if claim.sense in ("pd", "psd") else -1)
+    strict = claim.sense in ("pd", "nd")
     P = 0.5 * (claim.P + claim.P.T)
-    blocks = _blocks(claim.P)
+    M = to_sympy(ca.Function("P", [d.x], [ca.densify(P)], ["x"], ["P"]))
+    M = M.applyfunc(lambda e: sp.cancel(sp.together(e)))
+    blocks = _blocks(M)
     if max(len(b) for b in blocks) > MAX_BLOCK:
         raise ValueError(f"a block of size {max(len(b) for b in blocks)} > {MAX_BLOCK}")
-    M = to_sympy(ca.Function("P", [d.x], [ca.densify(P)], ["x"], ["P"]))
     syms = [sp.Symbol(f"x{i + 1}", real=True) if d.nx > 1 else sp.Symbol("x", real=True) for i in range(d.nx)]
     out = []
     for b in blocks:
         Mb = s * M.extract(b, b)
-        out.append([sp.factor_list(sp.together(Mb[:k, :k].det(method="berkowitz"))) for k in range(1, len(b) + 1)])
+        out.append([(sub, _factors(Mb.extract(sub, sub).det(method="berkowitz"))) for sub in _subsets(len(b), strict)])
     return blocks, out, syms
 
 
@@ -86,6 +108,8 @@ def _arb_eval(e, env):
         for a in e.args:
             out = out * _arb_eval(a, env)
         return out
+    if isinstance(e, sp.exp):
+        return _arb_eval(e.args[0], env).exp()
     if e.is_Pow and e.exp.is_Integer:
         base, n = _arb_eval(e.base, env), int(e.exp)
         return base**n if n >= 0 else 1 / base**(-n)
@@ -158,8 +182,7 @@ def prove_minors(claim, budget=MAX_BOXES):
     """``(True, certificate)`` or ``(None, reason)``: definiteness by exact minors on the box."""
     import sympy as sp
 
-    if claim.sense not in ("pd", "nd"):
-        return None, "minors: only the strict senses pd, nd"
+    strict = claim.sense in ("pd", "nd")
     try:
         blocks, minors, syms = _minors(claim)
     except Exception as exc:  # noqa: BLE001 - an operation SymPy has no counterpart for, a large block
@@ -167,10 +190,13 @@ def prove_minors(claim, budget=MAX_BOXES):
     out = []
     for b, ms in zip(blocks, minors):
         rows = []
-        for k, (coeff, factors) in enumerate(ms):
+        for k, (sub, (coeff, factors)) in enumerate(ms):
             sign, facs = (1 if coeff > 0 else -1), []
-            if coeff == 0:
+            if coeff == 0 and strict:
                 return None, f"minors: the leading minor {k + 1} of block {b} is identically 0"
+            if coeff == 0:  # a semidefinite block: a principal minor identically 0 is fine
+                rows.append({"subset": sub, "coefficient": "0", "factors": []})
+                continue
             for f, e in factors:
                 box = _factor_box(f, syms, claim.domain)
                 mid = {s: flint.arb(0.5 * (lo + hi)) for s, (lo, hi) in box.items()}
@@ -181,11 +207,11 @@ def prove_minors(claim, budget=MAX_BOXES):
                 tree = _bisect(f, box, fs, budget)
                 if tree is None:
                     return None, f"minors: factor {sp.sstr(f)[:60]} of block {b} not shown sign-definite on the box"
-                sign *= fs**int(e)
+                sign *= fs ** abs(int(e))
                 facs.append({"factor": sp.srepr(f), "power": int(e), "sign": fs, "tree": tree})
             if sign <= 0:
-                return None, f"minors: the leading minor {k + 1} of block {b} is negative on the box"
-            rows.append({"coefficient": str(coeff), "factors": facs})
+                return None, f"minors: the minor {sub} of block {b} is negative on the box"
+            rows.append({"subset": sub, "coefficient": str(coeff), "factors": facs})
         out.append({"indices": b, "minors": rows})
     data = {"blocks": out, "statement": "each block's leading principal minors of the sense-signed symmetric part, exact (SymPy), "
                                          "factored; every factor sign-definite on the closed box in ball arithmetic (bisection trees)"}
@@ -206,16 +232,20 @@ def verify_minors(claim, cert):
     for r, ms in zip(rec, minors):
         if len(r["minors"]) != len(ms):
             return False
-        for row, (coeff, factors) in zip(r["minors"], ms):
-            if row["coefficient"] != str(coeff) or len(row["factors"]) != len(factors):
+        for row, (sub, (coeff, factors)) in zip(r["minors"], ms):
+            if row.get("subset") != sub or row["coefficient"] != str(coeff) or len(row["factors"]) != len(factors):
                 return False
+            if coeff == 0:
+                if claim.sense in ("pd", "nd"):
+                    return False
+                continue
             sign = 1 if coeff > 0 else -1
             for fr, (f, e) in zip(row["factors"], factors):
                 if fr["factor"] != sp.srepr(f) or int(fr["power"]) != int(e) or fr["sign"] not in (1, -1):
                     return False
                 if not _replay(f, _factor_box(f, syms, claim.domain), fr["sign"], fr["tree"]):
                     return False
-                sign *= fr["sign"] ** int(e)
+                sign *= fr["sign"] ** abs(int(e))
             if sign <= 0:
                 return False
     return True

@@ -33,6 +33,10 @@ def verify_certificate(claim, cert):
     if cert is None:
         return False
     if cert.get("method") == "composition":
+        if (cert.get("data") or {}).get("route") == "parametric-quadratic":
+            from .paramquad import verify_parametric
+
+            return verify_parametric(claim, cert, verify_certificate)
         if "detected" in (cert.get("data") or {}):
             from .autoquad import verify_detected
 
