@@ -374,10 +374,12 @@ def _theorem61_claims():
     # (6.45): integral of delta e^{-sigma t}
     dq = Domain("T in [0, 20], delta in [0.01, 1], sigma in [0.01, 1]")
     T, de_, sg = dq.var("T", 1, 0, 20), dq.var("delta", 1, 0.01, 1), dq.var("sigma", 1, 0.01, 1)
-    xg, wg = np.polynomial.legendre.leggauss(40)
-    quad_int = sum(float(wk) * (T / 2) * de_ * ca.exp(-sg * (T / 2) * (float(xk) + 1)) for xk, wk in zip(xg, wg))
-    out.append(Identity("6.45", "integral_0^T delta e^{-sigma t} dt = delta/sigma (1 - e^{-sigma T}) (the constant of (6.45))", quad_int,
-                        de_ / sg * (1 - ca.exp(-sg * T)), dq, exact=False, reading="40-point Gauss-Legendre quadrature of the left side"))
+    # integral_0^T f = F(T) for every T >= 0 iff F' = f and F(0) = 0 (fundamental theorem of calculus): an exact
+    # identity of the antiderivative (it replaced a 40-point Gauss-Legendre quadrature, only approximate)
+    F = de_ / sg * (1 - ca.exp(-sg * T))
+    out.append(Identity("6.45", "integral_0^T delta e^{-sigma t} dt = delta/sigma (1 - e^{-sigma T}) (the constant of (6.45))",
+                        ca.vertcat(ca.jacobian(F, T), ca.substitute(F, T, 0)), ca.vertcat(de_ * ca.exp(-sg * T), 0), dq, exact=False,
+                        reading="F(T) = delta/sigma (1 - e^{-sigma T}): dF/dT = delta e^{-sigma T} and F(0) = 0 (fundamental theorem of calculus)"))
     # Theorem 6.1
     out.append(Condition("T6.1/conditions", "Theorem 6.1's hypotheses at the section 6.8 gains: Kd, Kp, Lambda > 0, delta, sigma, gamma_a, gamma_eta > 0, Gamma > 0, K_ij >= 0",
                          [Cond("min eig Kd > 0", float(min(GAINS["Kd"])), ">", 0.0),
