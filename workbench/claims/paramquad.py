@@ -25,6 +25,8 @@ rebuilds ``P(y)`` from the claim and the recorded ``S`` and replays both.
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import casadi as ca
 import numpy as np
 
@@ -101,12 +103,11 @@ def _form(claim, S):
 
 
 def _parts(claim, S):
-    from .definiteness import Definiteness
     from .quadratic import identity_part
 
     xs, P = _form(claim, S)
     ident = identity_part(claim, ca.mtimes([xs.T, P, xs]))
-    psd = Definiteness(claim.id + "/P(y)", "P(y) positive semidefinite on the box", P, "psd", claim.domain)
+    psd = SimpleNamespace(P=P, sense="psd", domain=claim.domain)  # what minors.prove_minors reads of a Definiteness
     return ident, psd
 
 
