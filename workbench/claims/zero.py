@@ -30,6 +30,11 @@ def prove_zero(r, d, budget, sympy=True, seed=0, randomized=True):
     # mod p shows that no exact reduction can succeed (same generalisation of sin/cos)
     t0 = time.monotonic()
     it_ok, it_c = identity_test(r, d, seed=seed, deadline=t0 + 20.0 * budget) if randomized else (None, "identity test not used")
+    if it_ok and sympy and (it_c["data"].get("atoms") or it_c["data"].get("constants_snapped")):
+        # the plain test failed (atoms, decimal constants): SymPy, deterministic, is still preferred
+        ok, how = symbolic_zero(r, d)
+        if ok:
+            return True, how, {"method": "sympy", "data": {"route": how}}
     if it_ok is False:
         why = it_c  # no exact reduction can give 0 either
     elif it_ok and len(it_c["data"]["angles"]) > POLY_MAX_ANGLES:
