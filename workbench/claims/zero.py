@@ -30,15 +30,16 @@ def prove_zero(r, d, budget, sympy=True, seed=0, randomized=True):
     # mod p shows that no exact reduction can succeed (same generalisation of sin/cos)
     t0 = time.monotonic()
     it_ok, it_c = identity_test(r, d, seed=seed, deadline=t0 + 20.0 * budget) if randomized else (None, "identity test not used")
-    if it_ok and sympy and (it_c["data"].get("atoms") or it_c["data"].get("constants_snapped")):
-        # the plain test failed (atoms, decimal constants): SymPy, deterministic, is still preferred
-        ok, how = symbolic_zero(r, d)
-        if ok:
-            return True, how, {"method": "sympy", "data": {"route": how}}
+    # a test that needed atoms or decimal constants (the plain one failed): the deterministic
+    # routes polynomial reduction and SymPy, which proved such claims before, still go first
+    repeated = bool(it_ok) and sympy and bool(it_c["data"].get("atoms") or it_c["data"].get("constants_snapped"))
     if it_ok is False:
         why = it_c  # no exact reduction can give 0 either
     elif it_ok and len(it_c["data"]["angles"]) > POLY_MAX_ANGLES:
         b = it_c["data"]
+        ok, how = symbolic_zero(r, d) if repeated else (None, "")
+        if ok:
+            return True, how, {"method": "sympy", "data": {"route": how}}
         return True, (f"identity test mod {len(b['primes'])} random {b['prime_bits']}-bit primes gives 0 (error probability {b['error_bound']}); "
                       f"polynomial reduction not tried ({len(b['angles'])} > {POLY_MAX_ANGLES} angles)"), it_c
     else:
@@ -47,6 +48,9 @@ def prove_zero(r, d, budget, sympy=True, seed=0, randomized=True):
             return True, "polynomial reduction (s^2 + c^2 = 1) gives 0", c
         if it_ok:
             b = it_c["data"]
+            ok, how = symbolic_zero(r, d) if repeated else (None, "")
+            if ok:
+                return True, how, {"method": "sympy", "data": {"route": how}}
             return True, f"identity test mod {len(b['primes'])} random {b['prime_bits']}-bit primes gives 0 (error probability {b['error_bound']})", it_c
         why = f"{c}; {it_c}"
     if not sympy:
