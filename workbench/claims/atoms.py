@@ -38,7 +38,7 @@ import casadi as ca
 from .ops import BINARY_OPS, UNARY_OPS, Unsupported, execute
 from .piecewise import BRANCH_OPS, Interval, IntervalBackend, decide
 
-__all__ = ["AtomBackend", "DegreeAtoms", "atom_decisions", "mod_atom", "prepare", "run_atoms", "snap", "ATOM_OPS"]
+__all__ = ["AtomBackend", "DegreeAtoms", "atom_decisions", "describe", "merge_reason", "mod_atom", "prepare", "run_atoms", "snap", "ATOM_OPS"]
 
 #: Backend operations that are always atoms (non-rational).
 ATOM_OPS = frozenset(("exp", "log", "tan", "atan", "tanh", "sinh", "cosh", "asin", "acos", "erf", "atan2", "copysign"))
@@ -214,3 +214,27 @@ def prepare(f, domain, deg, mod_backend, snap=False):
         return [v[0] for v in run_atoms(f, [be.inputs(xs)], AtomBackend(be, mod_atom(p), const), dec)]
 
     return dec, bounds, deg.angles, evaluate
+
+
+def merge_reason(first, ok, out):
+    """The identity test's answer after a failed repetition: the first one, except that a
+    plain 'not applicable' stays not applicable (non-zero with atoms is not evidence against
+    the real operations) with the repetition's reason appended."""
+    if first is None:
+        return (ok, out)
+    if first[0] is None and "with uninterpreted atoms" not in first[1]:
+        return (None, first[1][:-1] + f"; with uninterpreted atoms: {out.removeprefix('identity test: ')})")
+    return first
+
+
+def describe(data, bounds, atoms, snap):
+    """Mark an identity-test certificate's ``data`` with the repetition that proved it."""
+    if atoms:
+        data["atoms"] = True
+        data["statement"] += ("; the operations it cannot evaluate (" + (", ".join(bounds["atoms"]) or "none") + ") are "
+                              "uninterpreted functions of their argument values (workbench.claims.atoms): the identity holds "
+                              "for every function in their place, the real ones among them")
+    if snap:
+        data["constants_snapped"] = True
+        data["statement"] += ("; the float constants are read as the short rationals they round (bounds.constants_snapped, "
+                              "e.g. 0.03 as 3/100): the identity holds for the numbers the constants denote")

@@ -41,12 +41,10 @@ branch is the same on the whole domain box (decided by an interval enclosure of 
 arguments with outward-rounded float endpoints, :mod:`.piecewise`) are replaced by that branch: the residual is then tested *on the
 domain* (closed box; at a tie both branches agree), which is what the claim states.
 
-Float constants are the exact binary rationals they are (``fractions.Fraction``), as in the
-polynomial reduction: ``0.1 * 3`` and ``0.3`` differ formally, and such a residual is not
-an identity for this test (the engine then samples it, and it comes out unrefuted within its
-tolerance). ``sqrt``, undecided piecewise operations, ``atan2``, ``exp`` and the
-other non-rational operations are not handled (:class:`.walk.Unsupported`): the claim falls
-back to the other routes and the evidence says so.
+Float constants are the exact binary rationals they are (as in the polynomial reduction).
+Operations it cannot evaluate (``exp``, ``atan2``, undecided piecewise ones) make it repeat
+with them as uninterpreted atoms, then also with the constants read as the short rationals
+they round (:mod:`.atoms`); if that fails too, the claim falls back to the other routes.
 
 The certificate records the seed, the primes, the points (variables and ``t`` of every base
 angle), the bounds and the error probability; :func:`verify_identity_test` regenerates the
@@ -420,9 +418,8 @@ def _bounds(f, nx, decisions=None):
 
 
 def _prepare(f, domain, atoms=False, snap=False):
-    """``(decisions, bounds, angles, evaluate(p, xs, ts))`` of the plain test, or with ``atoms``
-    of the test with uninterpreted atoms (:mod:`.atoms`), with ``snap`` its float constants read
-    as the short rationals they round (:func:`.atoms.snap`); raises :class:`Unsupported`."""
+    """``(decisions, bounds, angles, evaluate(p, xs, ts))``, plain or with atoms (``snap``: the
+    constants read by :func:`.atoms.snap`); raises :class:`Unsupported`."""
     if not atoms:
         dec = _decisions(f, domain)
         bounds, angles = _bounds(f, domain.nx, dec)
@@ -507,11 +504,7 @@ def identity_test(expr, domain, seed=0, deadline=None):
         ok, out = _test(f, domain, seed, deadline, t0, prep, atoms, snap)
         if ok:
             return ok, out
-        if first is None:
-            first = (ok, out)
-        elif first[0] is None and "with uninterpreted atoms" not in first[1]:
-            # non-zero with atoms is not evidence against the real operations: still not applicable
-            first = (None, first[1][:-1] + f"; with uninterpreted atoms: {out.removeprefix('identity test: ')})")
+        first = _atoms_mod.merge_reason(first, ok, out)
     return first
 
 
@@ -567,15 +560,7 @@ def _test(f, domain, seed, deadline, t0, prep, atoms, snap):
                          "rational unit circle); if the residual were not a formal identity, this happens with probability <= error_probability",
         },
     }
-    if atoms:
-        cert["data"]["atoms"] = True
-        cert["data"]["statement"] += ("; the operations it cannot evaluate (" + (", ".join(bounds["atoms"]) or "none") + ") are "
-                                      "uninterpreted functions of their argument values (workbench.claims.atoms): the identity holds "
-                                      "for every function in their place, the real ones among them")
-    if snap:
-        cert["data"]["constants_snapped"] = True
-        cert["data"]["statement"] += ("; the float constants are read as the short rationals they round (bounds.constants_snapped, "
-                                      "e.g. 0.03 as 3/100): the identity holds for the numbers the constants denote")
+    _atoms_mod.describe(cert["data"], bounds, atoms, snap)
     if fixed:  # e.g. the constants kappa of robot.symbolic("constants"): proven for every value, not only the box's
         cert["data"]["point_box_variables"] = fixed
         cert["data"]["statement"] += ("; the point-box variables " + ", ".join(fixed) + " (their box: one nominal value, used by "

@@ -127,7 +127,7 @@ def _sign_on(e, box, sign):
 
 def _bisect(e, box, sign, budget):
     """The bisection tree proving ``sign * e > 0`` on ``box`` (a dict symbol -> (lo, hi)), or None."""
-    stack, count = [], [0]
+    count = [0]
 
     def rec(bx):
         count[0] += 1
@@ -146,7 +146,6 @@ def _bisect(e, box, sign, budget):
         right = rec({**bx, k: (mid, hi)})
         return None if right is None else "(" + left + right + ")"
 
-    del stack
     return rec(box)
 
 
