@@ -40,6 +40,7 @@ from .certify import verify_certificate
 from .reporting import counts, record, table, to_json
 from .sources import load_claims, source_files
 from . import region  # noqa: E402,F401  registers the route of a domain over an identified region
+from . import region_cert  # noqa: E402,F401  registers the replay of its certificates
 
 __all__ = [
     "Domain",

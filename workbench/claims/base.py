@@ -9,7 +9,7 @@ from .domain import Domain
 from .engine import seed_of
 from .ties import rank
 
-__all__ = ["Claim", "derivative", "claim_sides", "RTOL", "POLY_MAX_ANGLES", "BB_MAX_DIM", "DOMAIN_ROUTES"]
+__all__ = ["Claim", "derivative", "claim_sides", "RTOL", "POLY_MAX_ANGLES", "BB_MAX_DIM", "DOMAIN_ROUTES", "DOMAIN_WRAPS"]
 
 #: Default relative tolerance: a residual ``r`` with ``|r| / (1 + |lhs| + |rhs|)`` above this is a failure.
 RTOL = 1e-9
@@ -21,6 +21,9 @@ BB_MAX_DIM = 8
 #: Routes tried before a claim kind's own when the domain has a non-empty attribute of this name:
 #: ``{attribute: route(claim) -> Verdict or None}`` (:mod:`.region` registers ``"regions"``).
 DOMAIN_ROUTES = {}
+#: Applied to the verdict of a claim kind's own routes when the domain has a non-empty attribute of this name:
+#: ``{attribute: wrap(claim, verdict) -> verdict}`` (:mod:`.region` wraps a proof's certificate with its region).
+DOMAIN_WRAPS = {}
 
 class Claim:
     """Base class: ``id``, ``statement``, ``reading``, ``domain``; subclasses implement ``_evaluate``.
@@ -64,6 +67,9 @@ class Claim:
                     break
         if v is None:
             v = self._evaluate()
+            for attr, wrap in DOMAIN_WRAPS.items():
+                if getattr(self.domain, attr, None):
+                    v = wrap(self, v)
         v.evidence.setdefault("domain", self.domain.describe())
         v.evidence.setdefault("seed", self.seed)
         v.evidence.setdefault("tolerance", self.tol)

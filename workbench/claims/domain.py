@@ -56,6 +56,7 @@ class Domain:
         self.constraints: list[tuple] = []  # (label, SX expression, lo, hi)
         self.punctures: list[tuple] = []  # (label, SX vector z, point z0)
         self.regions: list[tuple] = []  # (name, SX vector beta, workbench.ident.estimate.Region)
+        self.ellipsoids: dict = {}  # name -> (index of its constraint, P, h): Domain.region
 
     # ------------------------------------------------------------------
     def var(self, name, size=1, lo=-1.0, hi=1.0):
@@ -90,18 +91,24 @@ class Domain:
         (an identification's :meth:`~workbench.ident.identify.Identification.region`).
 
         Its box is the ellipsoid's bounding box; the constraint :math:`(\beta - \hat\beta)^T
-        \Sigma^{-1} (\beta - \hat\beta) \le \chi^2_p` keeps samples and searches inside, and
-        a claim over it is proven over the ellipsoid itself (:mod:`.region`). Returns the SX vector.
+        P (\beta - \hat\beta) \le h` (:math:`P` the float inverse of :math:`\Sigma`, :math:`h` just above
+        :math:`\chi^2_p`) keeps samples and searches inside; box and constraint are shown to contain the
+        ellipsoid in ball arithmetic (:mod:`.ellipsoid`; ``ellipsoids[name] = (constraint index, P, h)``).
+        A claim over it is proven over the ellipsoid itself (:mod:`.region`). Returns the SX vector.
         """
         if not (hasattr(region, "covariance") and hasattr(region, "centre")):
             raise WorkbenchError(f"domain region {name!r}: expected an identified region, got {type(region).__name__}")
         if self.regions:
             raise WorkbenchError(f"domain region {name!r}: a domain takes one region (it has {self.regions[0][0]!r})")
-        lo, hi = region.bounding_box()
+        from . import ellipsoid as ell
+
+        r2 = ell.radius2_upper(region.level, len(region.centre))
+        lo, hi = ell.covering_box(region.centre, region.covariance, r2)
         b = self.var(name, len(region.centre), lo, hi)
-        dlt = b - ca.DM(region.centre)
         P = np.linalg.pinv(0.5 * (region.covariance + region.covariance.T))
-        self.require(ca.mtimes(dlt.T, ca.mtimes(ca.DM(P), dlt)), -np.inf, region.radius2,
+        P = 0.5 * (P + P.T)  # exactly symmetric
+        self.ellipsoids[name] = (len(self.constraints), P, ell.constraint_bound(region.covariance, P, r2))
+        self.require(ell.ellipsoid_expr(b, region.centre, P), -np.inf, self.ellipsoids[name][2],
                      label or f"{name} in the {region.level:g} confidence ellipsoid")
         self.regions.append((name, b, region))
         return b

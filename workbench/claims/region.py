@@ -48,93 +48,48 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .base import DOMAIN_ROUTES, claim_sides
+from .base import DOMAIN_ROUTES, DOMAIN_WRAPS, claim_sides
 from .conclude import recheck
-from .domain import Domain, Var
+from . import ellipsoid as ell
+from .region_points import INSIDE, inside_hp, reduced_domain, region_point, robot_of
 from .verdict import Verdict
 
-__all__ = ["INSIDE", "over_region", "support_expression", "reduced_domain", "region_point", "robot_of"]
-
-#: A counterexample's beta is pulled this far (relative to the radius) inside the ellipsoid.
-INSIDE = 1e-12
+__all__ = ["INSIDE", "over_region", "over_box", "support_expression", "proof_data", "reduced_domain", "region_point", "robot_of",
+           "inside_hp", "sub_claim", "inequality_reduction", "face_reduction"]
 
 
-def support_expression(g, beta, region):
+
+def support_expression(g, beta, region, white=None):
     """``(h, c)``: :math:`h = g(\\hat\\beta) + \\sqrt{\\chi^2 c^T \\Sigma c}` (the exact maximum over the
-    ellipsoid) and :math:`c = \\partial g/\\partial \\beta`, or None if ``g`` is not affine in ``beta``."""
+    ellipsoid) and :math:`c = \\partial g/\\partial \\beta`, or None if ``g`` is not affine in ``beta``.
+
+    ``white`` is ``(centre, radius2, L, e)`` (default :func:`proof_data`): :math:`c^T \\Sigma c` is bounded by
+    :math:`\\lVert L^T c\\rVert^2 + e \\lVert c\\rVert^2` (:func:`.ellipsoid.whitening_covers`); interval
+    arithmetic on the whitened form does not suffer the cancellations of a correlated :math:`\\Sigma`."""
+    centre, r2, L, e = proof_data(region) if white is None else white
     g = ca.SX(g)
     c = ca.jacobian(g, beta)
     if ca.depends_on(c, beta):
         return None
-    g0 = ca.substitute(g, beta, ca.DM(region.centre))
-    L, e = _whitening(region)
-    w = ca.mtimes(ca.DM(L.T), c.T)
-    q = ca.sumsqr(w) + e * ca.sumsqr(c)  # >= c^T Sigma c (rigorously: _whitening)
-    return g0 + ca.sqrt(region.radius2 * q), c
+    g0 = ca.substitute(g, beta, ca.DM(np.asarray(centre, float)))
+    w = ca.mtimes(ca.DM(np.asarray(L, float).T), c.T)
+    q = ca.sumsqr(w) + float(e) * ca.sumsqr(c)
+    return g0 + ca.sqrt(float(r2) * q), c
 
 
-def _whitening(region):
-    r"""``(L, e)`` with :math:`c^T \Sigma c \le \lVert L^T c\rVert^2 + e \lVert c\rVert^2` for every ``c``.
+def proof_data(region):
+    """``(centre, radius2, L, e)`` of a proof over ``region``: the radius covering the level
+    (:func:`.ellipsoid.radius2_upper`), the symmetric square root ``L`` and the ball-arithmetic bound
+    ``e`` of :math:`\\lambda_{max}(\\Sigma - L L^T)` (cached on the region)."""
+    def build():
+        L = region.factor()
+        return (region.centre, ell.radius2_upper(region.level, len(region.centre)), L, ell.whitening(region.covariance, L))
 
-    ``L`` is the float symmetric square root; ``e`` bounds :math:`\lambda_{max}(\Sigma - L L^T)` by the
-    row sums of the float residual plus the rounding bound of computing it (``(p + 2) u |L| |L|^T``,
-    doubled). Interval arithmetic on the whitened form does not suffer the cancellations of a
-    correlated :math:`\Sigma` (the reason it is used)."""
-    S = 0.5 * (region.covariance + region.covariance.T)
-    L = region.factor()
-    p = S.shape[0]
-    E = S - L @ L.T
-    A = np.abs(L) @ np.abs(L).T
-    gamma = 2.0 * (p + 2) * np.finfo(float).eps
-    e = float(np.max(np.sum(np.abs(E) + gamma * (A + np.abs(S)), axis=1))) * (1 + 1e-6)
-    return L, e
+    return region.cached("claims.region.proof_data", build)
 
 
-def reduced_domain(d, beta, note="base parameters eliminated by their exact maximum over the ellipsoid"):
-    """The domain ``d`` without ``beta`` (its variable, and constraints and punctures that use it)."""
-    out = Domain(f"{d.description} ({note})" if d.description else note)
-    out.vars = [Var(v.name, v.sym, v.lo.copy(), v.hi.copy()) for v in d.vars if not ca.depends_on(v.sym, beta)]
-    out.params = dict(d.params)
-    out.constraints = [c for c in d.constraints if not ca.depends_on(c[1], beta)]
-    out.punctures = [p for p in d.punctures if not ca.depends_on(p[1], beta)]
-    return out
-
-
-def region_point(region, c, sign=1.0):
-    """:math:`\\beta^*` maximising ``sign * c^T beta`` over the ellipsoid, pulled inside by :data:`INSIDE`."""
-    c = np.asarray(c, float).ravel() * sign
-    Sc = region.covariance @ c
-    q = float(c @ Sc)
-    if q <= 0:
-        return region.centre.copy()
-    return region.centre + (1 - INSIDE) * np.sqrt(region.radius2) * Sc / np.sqrt(q)
-
-
-def _inside_hp(region, beta):
-    """``(beta - centre)^T Sigma^-1 (beta - centre) <= radius2`` in 50-digit arithmetic."""
-    import mpmath as mp
-
-    with mp.workdps(50):
-        S = mp.matrix([[mp.mpf(float(a)) for a in row] for row in region.covariance])
-        dlt = mp.matrix([mp.mpf(float(b)) - mp.mpf(float(c)) for b, c in zip(beta, region.centre)])
-        m2 = (dlt.T * mp.lu_solve(S, dlt))[0]
-        return bool(m2 <= mp.mpf(region.radius2)), float(m2)
-
-
-def robot_of(region, beta):
-    """The robot a base-parameter point stands for: ``{"consistent", "how", "standard", "urdf"}``."""
-    from ..ident.consistent import identified_urdf
-    from ..ident.draws import robot_map
-
-    x, how = robot_map(region)(beta)
-    if x is None:
-        return {"consistent": False, "how": how, "standard": None, "urdf": None,
-                "note": "no physically consistent robot has these base parameters"}
-    return {"consistent": True, "how": how, "standard": dict(zip(region.columns.names, map(float, x))),
-            "urdf": identified_urdf(region.robot, x, region.columns.terms)}
-
-
-def _sub_claim(claim, id_suffix, h, domain, strict):
+def sub_claim(claim, id_suffix, h, domain, strict):
+    """The reduced claim ``h <= 0`` (``< 0``) of ``claim`` over ``domain`` (built alike by a proof and its replay)."""
     from .inequality import Inequality
 
     sub = Inequality(f"{claim.id}/{id_suffix}", claim.statement, h, 0, domain, strict=strict, samples=claim.samples,
@@ -147,11 +102,11 @@ def _evaluate_sub(claim, id_suffix, h, domain, strict, tol=None):
     """``(sub-claim, verdict)`` of ``h <= 0`` (``< 0`` if strict). A non-strict claim is first tried strictly
     (a proof of ``h < 0`` proves ``h <= 0``, and skips the identity routes, which have nothing to show for a
     support function); only if that is not proven is it evaluated as stated."""
-    sub = _sub_claim(claim, id_suffix, h, domain, True)
+    sub = sub_claim(claim, id_suffix, h, domain, True)
     v = sub.evaluate()
     if strict or (v.verdict == "holds" and v.proven):
         return sub, v
-    sub = _sub_claim(claim, id_suffix, h, domain, False)
+    sub = sub_claim(claim, id_suffix, h, domain, False)
     if tol is not None:
         sub.tol = tol
     try:
@@ -177,7 +132,7 @@ def _counterexample(claim, sub, v, beta, region, c_fun, sign, lhs, rhs, strict, 
     yp = sd.point(ys) if sd.nx else {}
     for var in d.vars:
         pt[var.name] = [float(a) for a in b] if ca.depends_on(var.sym, beta) else yp.get(var.name, float(var.lo[0]))
-    ok, m2 = _inside_hp(region, b)
+    ok, m2 = inside_hp(region, b)
     if not ok:
         return None
     proxy = Inequality(claim.id, claim.statement, lhs, rhs, d, strict=strict, tol=claim.tol)
@@ -191,29 +146,48 @@ def _counterexample(claim, sub, v, beta, region, c_fun, sign, lhs, rhs, strict, 
     return ce
 
 
-def _verdict_of(claim, subs, beta, region, name):
+def _verdict_of(claim, subs, region, name):
+    """``holds`` if every reduced claim holds; its certificate (``region-support``) keeps the region, the
+    whitening and every reduced claim's strictness and certificate (replayed by :mod:`.region_cert`)."""
     ev = {"region": _info(region, name), "reduced": [s.evidence for _, s in subs]}
     if all(s.verdict == "holds" for _, s in subs):
         proven = all(s.proven for _, s in subs)
         methods = sorted({s.method for _, s in subs})
-        cert = {"method": "region-support", "data": {"region": _info(region, name),
-                                                      "reduced": [s.certificate for _, s in subs]}} if proven else None
+        cert = None
+        if proven:
+            centre, r2, L, e = proof_data(region)
+            cert = {"method": "region-support", "data": {
+                **_info(region, name), "region": ell.record(region, r2),
+                "whitening": {"L": [[float(a) for a in row] for row in L], "e": float(e)},
+                "reduced": [{"strict": bool(sub.strict), "certificate": s.certificate} for sub, s in subs]}}
         return Verdict("holds", "region+" + "+".join(methods), ev, proven=proven, certificate=cert)
     return None
+
+
+def inequality_reduction(claim, beta, region, white=None):
+    """``(h, c, reduced domain, lhs, rhs, strict)`` of an inequality-like claim affine in ``beta``, or None."""
+    sides = claim_sides(claim)
+    if sides is None:
+        return None
+    lhs, rhs, strict = sides
+    red = support_expression(ca.SX(lhs) - ca.SX(rhs), beta, region, white)
+    if red is None:
+        return None
+    return red[0], red[1], reduced_domain(claim.domain, beta), lhs, rhs, strict
 
 
 def _inequality(claim, beta, region, name):
     sides = claim_sides(claim)
     if sides is None:
         return None
-    lhs, rhs, strict = sides
-    red = support_expression(ca.SX(lhs) - ca.SX(rhs), beta, region)
+    red = inequality_reduction(claim, beta, region)
     if red is None:
-        return s_procedure(claim, ca.SX(lhs) - ca.SX(rhs), beta, region, name)
-    h, c = red
-    sd = reduced_domain(claim.domain, beta)
+        from .region_quad import s_procedure
+
+        return s_procedure(claim, ca.SX(sides[0]) - ca.SX(sides[1]), beta, region, name)
+    h, c, sd, lhs, rhs, strict = red
     sub, v = _evaluate_sub(claim, "over-region", h, sd, strict)
-    w = _verdict_of(claim, [(sub, v)], beta, region, name)
+    w = _verdict_of(claim, [(sub, v)], region, name)
     if w is not None:
         return w
     ev = {"region": _info(region, name), "reduced": v.evidence}
@@ -227,111 +201,18 @@ def _inequality(claim, beta, region, name):
     return Verdict("inconclusive" if v.verdict == "fails" else v.verdict, "region+" + v.method, ev, v.counterexample)
 
 
-def s_procedure(claim, g, beta, region, name):
-    """The S-procedure proof of ``g(beta) <= 0`` (``< 0``) over the ellipsoid for ``g`` quadratic in ``beta``
-    alone (module docstring): a proven :class:`Verdict`, or None."""
-    import cvxpy as cp
-    import flint
-
-    from . import certify as cert
-
-    if reduced_domain(claim.domain, beta).nx:
+def face_reduction(claim, beta, region, k, white=None):
+    """``(h, reduced domain, v, s v^T P v)`` of a definiteness claim's face ``v_k = 1`` (module docstring), or None."""
+    s = claim.SENSES[claim.sense][0]
+    P = 0.5 * (claim.P + claim.P.T)
+    n = P.shape[0]
+    if ca.depends_on(ca.jacobian(ca.vec(P), beta), beta):
         return None
-    H = ca.hessian(g, beta)[0]
-    if ca.depends_on(H, beta):
-        return None
-    f = ca.Function("quad", [beta], [ca.densify(g), ca.densify(ca.gradient(g, beta)), ca.densify(H)])
-    g0, gr, Hm = (np.asarray(v, float) for v in f(region.centre))
-    g0, gr = float(g0.ravel()[0]), gr.ravel()
-    L, p, r2 = region.factor(), len(region.centre), region.radius2
-    Hw, gw = L.T @ Hm @ L, L.T @ gr
-    lam, t = cp.Variable(nonneg=True), cp.Variable()
-    scale = max(1.0, abs(g0), float(np.max(np.abs(Hw))), float(np.max(np.abs(gw))))
-    Mx = cp.bmat([[lam * np.eye(p) - 0.5 * Hw / scale, -0.5 * gw[:, None] / scale],
-                  [-0.5 * gw[None, :] / scale, cp.reshape(-g0 / scale - lam * r2, (1, 1), order="F")]])
-    prob = cp.Problem(cp.Maximize(t), [0.5 * (Mx + Mx.T) >> t * np.eye(p + 1), t <= 1])
-    try:
-        prob.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError:
-        return None
-    if prob.status not in ("optimal", "optimal_inaccurate") or t.value is None:
-        return None
-    if t.value <= 0:  # no multiplier: the S-lemma is lossless, so look for the maximiser (a counterexample)
-        return _quadratic_counterexample(claim, g, beta, region, name, g0, Hw, gw, L)
-    lam_v = float(lam.value) * scale
-    old = flint.ctx.prec
-    try:
-        flint.ctx.prec = cert.HP_BITS
-        (vals,) = cert.hp_eval(ca.Function("quad_all", [beta], [ca.vertcat(ca.densify(g), ca.densify(ca.gradient(g, beta)),
-                                                                             ca.vec(ca.densify(H)))]), region.centre)
-        G0, GR, HB = vals[0], vals[1:1 + p], vals[1 + p:]
-        Lb = flint.arb_mat([[float(a) for a in row] for row in L])
-        K = Lb.transpose() * flint.arb_mat([[float(a) for a in row] for row in region.covariance]).inv() * Lb
-        Hb = flint.arb_mat([[HB[i + j * p] for j in range(p)] for i in range(p)])
-        HwB = Lb.transpose() * Hb * Lb
-        gwB = Lb.transpose() * flint.arb_mat([[a] for a in GR])
-        lb = flint.arb(lam_v)
-        n = p + 1
-        Mv = [None] * (n * n)
-        for i in range(p):
-            for j in range(p):
-                Mv[i + j * n] = lb * K[i, j] - HwB[i, j] / 2
-            Mv[i + p * n] = Mv[p + i * n] = -gwB[i, 0] / 2
-        Mv[p + p * n] = -G0 - lb * flint.arb(r2)
-        ok = cert.interval_matrix_pd(Mv, n, 0.0)
-    finally:
-        flint.ctx.prec = old
-    if not ok:
-        return None
-    cert_ = {"method": "region-s-procedure", "data": {"region": _info(region, name), "lambda": lam_v,
-                                                       "sdp_margin": float(t.value) * scale}}
-    ev = {"region": dict(_info(region, name), route="S-procedure: lambda >= 0 with -g + lambda (d^T Sigma^-1 d - chi2) "
-                         "positive definite, checked in ball arithmetic"), "lambda": lam_v}
-    return Verdict("holds", "region+s-procedure", ev, proven=True, certificate=cert_)
-
-
-def _trust_region_max(g0, H, b, r2):
-    """``y`` maximising ``g0 + b^T y + y^T H y / 2`` over ``|y|^2 <= r2`` (eigenvalues and a bisection on the multiplier)."""
-    w, Q = np.linalg.eigh(0.5 * (H + H.T))
-    c = Q.T @ b
-    r = np.sqrt(r2)
-    if w[-1] < 0:
-        y = -c / w
-        if y @ y <= r2:
-            return Q @ y
-    lo = max(w[-1], 0.0) + 1e-15 * max(1.0, abs(w[-1]))
-    if np.all(np.abs(c[w >= w[-1] - 1e-12 * max(1.0, abs(w[-1]))]) < 1e-300):  # the hard case: the top eigenvector
-        y = c / np.where(w < w[-1], w[-1] - w, np.inf)
-        extra = max(r2 - y @ y, 0.0)
-        y[-1] += np.sqrt(extra)
-        return Q @ y
-    hi = lo + np.linalg.norm(c) / r + abs(w[-1]) + 1.0
-    for _ in range(200):  # |c / (mu - w)| decreases in mu > w_max
-        mu = 0.5 * (lo + hi)
-        y = c / (mu - w)
-        lo, hi = (mu, hi) if y @ y > r2 else (lo, mu)
-    return Q @ (c / (hi - w))
-
-
-def _quadratic_counterexample(claim, g, beta, region, name, g0, Hw, gw, L):
-    """The maximiser of a quadratic claim over the ellipsoid, confirmed as a counterexample, or None."""
-    from .inequality import Inequality
-
-    u = _trust_region_max(g0, Hw, gw, region.radius2)
-    b = region.centre + (1 - INSIDE) * (L @ u)
-    ok, m2 = _inside_hp(region, b)
-    if not ok:
-        return None
-    d = claim.domain
-    pt = {v.name: [float(a) for a in b] for v in d.vars if ca.depends_on(v.sym, beta)}
-    lhs, rhs, strict = claim_sides(claim)
-    ce = recheck(Inequality(claim.id, claim.statement, lhs, rhs, d, strict=strict, tol=claim.tol), None, pt, residual=False)
-    if ce is None:
-        return None
-    ce.update({"found_by": "region", "mahalanobis2": m2, "radius2": region.radius2, "robot": robot_of(region, b)})
-    ev = {"region": dict(_info(region, name), route="quadratic: no S-procedure multiplier; the maximiser over the "
-                         "ellipsoid (trust-region subproblem) confirmed in ball arithmetic")}
-    return Verdict("fails", "region", ev, ce)
+    sd = reduced_domain(claim.domain, beta, note=f"base parameters eliminated; direction v with v_{k + 1} = 1")
+    free = sd.var(f"v_face{k + 1}", n - 1, -1.0, 1.0) if n > 1 else ca.SX(0, 1)
+    vv = ca.vertcat(*[1 if j == k else free[j - (j > k)] for j in range(n)])
+    quad = s * ca.mtimes(vv.T, ca.mtimes(P, vv))  # >= 0 claimed; g = -quad <= 0
+    return support_expression(-quad, beta, region, white)[0], sd, vv, quad
 
 
 def _definiteness(claim, beta, region, name):
@@ -342,11 +223,7 @@ def _definiteness(claim, beta, region, name):
         return None
     subs = []
     for k in range(n):
-        sd = reduced_domain(claim.domain, beta, note=f"base parameters eliminated; direction v with v_{k + 1} = 1")
-        free = sd.var(f"v_face{k + 1}", n - 1, -1.0, 1.0) if n > 1 else ca.SX(0, 1)
-        vv = ca.vertcat(*[1 if j == k else free[j - (j > k)] for j in range(n)])
-        quad = s * ca.mtimes(vv.T, ca.mtimes(P, vv))  # >= 0 claimed; g = -quad <= 0
-        h, c = support_expression(-quad, beta, region)
+        h, sd, vv, quad = face_reduction(claim, beta, region, k)
         sub, v = _evaluate_sub(claim, f"over-region/v{k + 1}", h, sd, strict, tol=None if strict else claim.tol)
         subs.append((sub, v))
         if v.verdict == "fails" and v.counterexample is not None:
@@ -366,7 +243,7 @@ def _definiteness(claim, beta, region, name):
             return Verdict("inconclusive", "region+" + v.method, ev)
         if v.verdict != "holds":
             return Verdict(v.verdict, "region+" + v.method, {"region": _info(region, name), "reduced": v.evidence})
-    return _verdict_of(claim, subs, beta, region, name)
+    return _verdict_of(claim, subs, region, name)
 
 
 def over_region(claim):
@@ -381,4 +258,25 @@ def over_region(claim):
     return _inequality(claim, beta, region, name)
 
 
+def over_box(claim, v):
+    """A verdict of the claim's own routes over the ellipsoid's bounding box (the ellipsoid a constraint):
+    a proof's certificate is wrapped as ``region-box`` with the region, the constraint ``(index, P, h)`` and
+    the box, so that its replay checks in ball arithmetic that box and constraint contain the ellipsoid."""
+    d = claim.domain
+    if not (v.proven and v.certificate) or len(d.regions) != 1 or d.regions[0][0] not in d.ellipsoids:
+        return v
+    name, beta, region = d.regions[0]
+    idx, P, h = d.ellipsoids[name]
+    var = next(x for x in d.vars if x.name == name)
+    v.certificate = {"method": "region-box", "data": {
+        "variable": name, "region": ell.record(region, ell.radius2_upper(region.level, len(region.centre))),
+        "constraint": {"index": int(idx), "P": [[float(a) for a in row] for row in P], "hi": float(h)},
+        "box": {"lo": [float(a) for a in var.lo], "hi": [float(a) for a in var.hi]},
+        "inner": v.certificate}}
+    v.evidence.setdefault("region", {**_info(region, name), "route": "the claim's own routes over the ellipsoid's "
+                                     "bounding box, the ellipsoid a constraint (both shown to contain it)"})
+    return v
+
+
 DOMAIN_ROUTES["regions"] = over_region
+DOMAIN_WRAPS["regions"] = over_box

@@ -10,7 +10,11 @@ from .lmi import check_lyapunov_certificate
 from .polyzero import poly_zero
 from .sos import check_sos
 
-__all__ = ["verify_certificate"]
+__all__ = ["verify_certificate", "CERTIFICATE_ROUTES"]
+
+#: Replays registered by other modules: ``{method: verify(claim, cert, verify_certificate) -> bool}``, called
+#: with the claim as given (:mod:`.region_cert` registers the ``region-*`` methods).
+CERTIFICATE_ROUTES = {}
 
 
 def verify_certificate(claim, cert):
@@ -27,9 +31,13 @@ def verify_certificate(claim, cert):
     * ``exact-comparison``: the constants are re-compared as rationals.
     * ``composition``: both parts (:mod:`.quadratic`, :mod:`.reduction`; a quadratic form
       detected automatically: :func:`.autoquad.verify_detected`).
+    * ``region-support``, ``region-s-procedure``, ``region-box``: claims over an identified region,
+      recomputed from the certificate's region (:mod:`.region_cert`, via :data:`CERTIFICATE_ROUTES`).
     """
     if cert is None:
         return False
+    if cert.get("method") in CERTIFICATE_ROUTES:
+        return bool(CERTIFICATE_ROUTES[cert["method"]](claim, cert, verify_certificate))
     if cert.get("method") == "composition":
         if "detected" in (cert.get("data") or {}):
             from .autoquad import verify_detected
