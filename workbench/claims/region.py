@@ -54,38 +54,61 @@ from . import ellipsoid as ell
 from .region_points import INSIDE, inside_hp, reduced_domain, region_point, robot_of
 from .verdict import Verdict
 
-__all__ = ["INSIDE", "over_region", "over_box", "support_expression", "proof_data", "reduced_domain", "region_point", "robot_of",
+__all__ = ["INSIDE", "over_region", "over_box", "support_expression", "support_parts", "proof_data", "reduced_domain", "region_point", "robot_of",
            "inside_hp", "sub_claim", "inequality_reduction", "face_reduction"]
 
 
 
 def support_expression(g, beta, region, white=None):
     """``(h, c)``: :math:`h = g(\\hat\\beta) + \\sqrt{\\chi^2 c^T \\Sigma c}` (the exact maximum over the
-    ellipsoid) and :math:`c = \\partial g/\\partial \\beta`, or None if ``g`` is not affine in ``beta``.
+    ellipsoid) and :math:`c = \\partial g/\\partial \\beta`, or None if ``g`` is not affine in ``beta``
+    (:func:`support_parts`)."""
+    parts = support_parts(g, beta, region, white)
+    if parts is None:
+        return None
+    A, Q, r2, c, _ = parts
+    return A + ca.sqrt(r2 * Q), c
 
-    ``white`` is ``(centre, radius2, L, e)`` (default :func:`proof_data`): :math:`c^T \\Sigma c` is bounded by
-    :math:`\\lVert L^T c\\rVert^2 + e \\lVert c\\rVert^2` (:func:`.ellipsoid.whitening_covers`); interval
-    arithmetic on the whitened form does not suffer the cancellations of a correlated :math:`\\Sigma`."""
-    centre, r2, L, e = proof_data(region) if white is None else white
+
+def support_parts(g, beta, region, white=None):
+    """``(A, Q, r2, c, whitening)`` with :math:`h = A + \\sqrt{r^2 Q}` (:func:`support_expression`), or None if
+    ``g`` is not affine in ``beta`` (or ``white`` does not fit it).
+
+    ``A = g(centre)``; ``Q = ||L^T c_S||^2 + e ||c_S||^2`` bounds :math:`c^T \\Sigma c`, ``S`` the columns of ``c``
+    that are not structurally zero, ``L`` a float square root of :math:`\\Sigma_{SS}` and ``e`` the ball-arithmetic
+    bound of :math:`\\lambda_{max}(\\Sigma_{SS} - L L^T)` (:func:`.ellipsoid.whitening_covers`). Interval arithmetic
+    on the whitened form does not suffer the cancellations of a correlated :math:`\\Sigma`. ``white`` is
+    ``(centre, r2, whitening)`` from a certificate (its replay); by default the region's (:func:`proof_data`)."""
     g = ca.SX(g)
     c = ca.jacobian(g, beta)
     if ca.depends_on(c, beta):
         return None
+    cols = sorted(set(int(j) for j in c.sparsity().get_col()))
+    if white is None:
+        centre, r2 = region.centre, ell.radius2_upper(region.level, len(region.centre))
+        L, e = proof_data(region, tuple(cols))
+    else:
+        centre, r2, w = white
+        if [int(j) for j in w.get("columns", [])] != cols:
+            return None
+        L, e = np.asarray(w.get("L"), float).reshape(len(cols), len(cols)), float(w.get("e", -1))
+    cS = ca.horzcat(*[c[j] for j in cols]) if cols else ca.SX(1, 0)
+    q = ca.sumsqr(ca.mtimes(ca.DM(L.T), cS.T)) + e * ca.sumsqr(cS) if cols else ca.SX(0)
     g0 = ca.substitute(g, beta, ca.DM(np.asarray(centre, float)))
-    w = ca.mtimes(ca.DM(np.asarray(L, float).T), c.T)
-    q = ca.sumsqr(w) + float(e) * ca.sumsqr(c)
-    return g0 + ca.sqrt(float(r2) * q), c
+    rec = {"columns": cols, "L": [[float(a) for a in row] for row in L], "e": float(e)}
+    return g0, q, float(r2), c, rec
 
 
-def proof_data(region):
-    """``(centre, radius2, L, e)`` of a proof over ``region``: the radius covering the level
-    (:func:`.ellipsoid.radius2_upper`), the symmetric square root ``L`` and the ball-arithmetic bound
-    ``e`` of :math:`\\lambda_{max}(\\Sigma - L L^T)` (cached on the region)."""
+def proof_data(region, cols):
+    """``(L, e)`` for the columns ``cols``: the symmetric square root of :math:`\\Sigma_{SS}` and the
+    ball-arithmetic bound ``e`` of :math:`\\lambda_{max}(\\Sigma_{SS} - L L^T)` (cached on the region)."""
     def build():
-        L = region.factor()
-        return (region.centre, ell.radius2_upper(region.level, len(region.centre)), L, ell.whitening(region.covariance, L))
+        S = region.covariance[np.ix_(cols, cols)]
+        w, V = np.linalg.eigh(0.5 * (S + S.T))
+        L = (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+        return L, ell.whitening(S, L)
 
-    return region.cached("claims.region.proof_data", build)
+    return region.cached(("claims.region.whitening", cols), build)
 
 
 def sub_claim(claim, id_suffix, h, domain, strict):
@@ -98,21 +121,45 @@ def sub_claim(claim, id_suffix, h, domain, strict):
     return sub.share_caches(claim)
 
 
-def _evaluate_sub(claim, id_suffix, h, domain, strict, tol=None):
-    """``(sub-claim, verdict)`` of ``h <= 0`` (``< 0`` if strict). A non-strict claim is first tried strictly
-    (a proof of ``h < 0`` proves ``h <= 0``, and skips the identity routes, which have nothing to show for a
-    support function); only if that is not proven is it evaluated as stated."""
+def _evaluate_sub(claim, id_suffix, parts, domain, strict, tol=None):
+    """``(sub-claim, verdict)`` of ``h <= 0`` (``< 0`` if strict), ``h = A + sqrt(r2 Q)`` from ``parts``.
+
+    First the centred form (:mod:`.centred`) on ``h < 0`` (a proof of ``h < 0`` proves ``h <= 0``). Not
+    proven: the reduced claim's own routes, a non-strict claim first strictly (which skips the identity
+    routes, which have nothing to show for a support function), then as stated."""
+    from .centred import centred_prove
+
+    A, Q, r2 = parts[:3]
+    h = A + ca.sqrt(r2 * Q)
+    note = "no variable left"
+    if domain.nx:
+        status, data = centred_prove(A, Q, r2, domain, budget=claim.budget)
+        if status == "proven":
+            ev = {"interval": {k: x for k, x in data["data"].items() if k != "tree_zlib_b64"}}
+            return sub_claim(claim, id_suffix, h, domain, True), Verdict("holds", "interval-centred", ev, proven=True,
+                                                                         certificate=data)
+        note = data if isinstance(data, str) else "a midpoint with h > 0, not confirmed (the other routes decide)"
+        if status == "refuted":  # the midpoint, confirmed in ball arithmetic against the claim as stated
+            sub = sub_claim(claim, id_suffix, h, domain, strict)
+            if tol is not None:
+                sub.tol = tol
+            ce = recheck(sub, None, domain.point(np.asarray(data["point"], float)), residual=False)
+            if ce is not None:
+                ce["found_by"] = "interval-centred"
+                return sub, Verdict("fails", "interval-centred", {"note": "violation at a box midpoint of the centred "
+                                                                  "branch-and-bound, confirmed in ball arithmetic"}, ce)
     sub = sub_claim(claim, id_suffix, h, domain, True)
     v = sub.evaluate()
-    if strict or (v.verdict == "holds" and v.proven):
-        return sub, v
-    sub = sub_claim(claim, id_suffix, h, domain, False)
-    if tol is not None:
-        sub.tol = tol
-    try:
-        return sub, sub.evaluate()
-    except (OverflowError, RecursionError, ValueError) as exc:  # SymPy on the support function's constants
-        return sub, Verdict("inconclusive", "region", {"note": f"reduced claim not decided ({type(exc).__name__})"})
+    if not (strict or (v.verdict == "holds" and v.proven)):
+        sub = sub_claim(claim, id_suffix, h, domain, False)
+        if tol is not None:
+            sub.tol = tol
+        try:
+            v = sub.evaluate()
+        except (OverflowError, RecursionError, ValueError) as exc:  # SymPy on the support function's constants
+            v = Verdict("inconclusive", "region", {"note": f"reduced claim not decided ({type(exc).__name__})"})
+    v.evidence.setdefault("centred", note)
+    return sub, v
 
 
 def _info(region, name):
@@ -146,34 +193,35 @@ def _counterexample(claim, sub, v, beta, region, c_fun, sign, lhs, rhs, strict, 
     return ce
 
 
-def _verdict_of(claim, subs, region, name):
-    """``holds`` if every reduced claim holds; its certificate (``region-support``) keeps the region, the
-    whitening and every reduced claim's strictness and certificate (replayed by :mod:`.region_cert`)."""
+def _verdict_of(claim, subs, region, name, whitenings):
+    """``holds`` if every reduced claim holds; its certificate (``region-support``) keeps the region and every
+    reduced claim's strictness, whitening and certificate (replayed by :mod:`.region_cert`)."""
     ev = {"region": _info(region, name), "reduced": [s.evidence for _, s in subs]}
     if all(s.verdict == "holds" for _, s in subs):
         proven = all(s.proven for _, s in subs)
         methods = sorted({s.method for _, s in subs})
         cert = None
         if proven:
-            centre, r2, L, e = proof_data(region)
+            r2 = ell.radius2_upper(region.level, len(region.centre))
             cert = {"method": "region-support", "data": {
                 **_info(region, name), "region": ell.record(region, r2),
-                "whitening": {"L": [[float(a) for a in row] for row in L], "e": float(e)},
-                "reduced": [{"strict": bool(sub.strict), "certificate": s.certificate} for sub, s in subs]}}
+                "reduced": [{"strict": bool(sub.strict), "whitening": white, "certificate": s.certificate}
+                            for (sub, s), white in zip(subs, whitenings)]}}
         return Verdict("holds", "region+" + "+".join(methods), ev, proven=proven, certificate=cert)
     return None
 
 
 def inequality_reduction(claim, beta, region, white=None):
-    """``(h, c, reduced domain, lhs, rhs, strict)`` of an inequality-like claim affine in ``beta``, or None."""
+    """``(parts, reduced domain, lhs, rhs, strict)`` of an inequality-like claim affine in ``beta``
+    (``parts`` of :func:`support_parts`), or None."""
     sides = claim_sides(claim)
     if sides is None:
         return None
     lhs, rhs, strict = sides
-    red = support_expression(ca.SX(lhs) - ca.SX(rhs), beta, region, white)
-    if red is None:
+    parts = support_parts(ca.SX(lhs) - ca.SX(rhs), beta, region, white)
+    if parts is None:
         return None
-    return red[0], red[1], reduced_domain(claim.domain, beta), lhs, rhs, strict
+    return parts, reduced_domain(claim.domain, beta), lhs, rhs, strict
 
 
 def _inequality(claim, beta, region, name):
@@ -185,9 +233,10 @@ def _inequality(claim, beta, region, name):
         from .region_quad import s_procedure
 
         return s_procedure(claim, ca.SX(sides[0]) - ca.SX(sides[1]), beta, region, name)
-    h, c, sd, lhs, rhs, strict = red
-    sub, v = _evaluate_sub(claim, "over-region", h, sd, strict)
-    w = _verdict_of(claim, [(sub, v)], region, name)
+    parts, sd, lhs, rhs, strict = red
+    c = parts[3]
+    sub, v = _evaluate_sub(claim, "over-region", parts, sd, strict)
+    w = _verdict_of(claim, [(sub, v)], region, name, [parts[4]])
     if w is not None:
         return w
     ev = {"region": _info(region, name), "reduced": v.evidence}
@@ -202,7 +251,8 @@ def _inequality(claim, beta, region, name):
 
 
 def face_reduction(claim, beta, region, k, white=None):
-    """``(h, reduced domain, v, s v^T P v)`` of a definiteness claim's face ``v_k = 1`` (module docstring), or None."""
+    """``(parts, reduced domain, v, s v^T P v)`` of a definiteness claim's face ``v_k = 1`` (module docstring;
+    ``parts`` of :func:`support_parts`), or None."""
     s = claim.SENSES[claim.sense][0]
     P = 0.5 * (claim.P + claim.P.T)
     n = P.shape[0]
@@ -212,7 +262,8 @@ def face_reduction(claim, beta, region, k, white=None):
     free = sd.var(f"v_face{k + 1}", n - 1, -1.0, 1.0) if n > 1 else ca.SX(0, 1)
     vv = ca.vertcat(*[1 if j == k else free[j - (j > k)] for j in range(n)])
     quad = s * ca.mtimes(vv.T, ca.mtimes(P, vv))  # >= 0 claimed; g = -quad <= 0
-    return support_expression(-quad, beta, region, white)[0], sd, vv, quad
+    parts = support_parts(-quad, beta, region, white)
+    return None if parts is None else (parts, sd, vv, quad)
 
 
 def _definiteness(claim, beta, region, name):
@@ -221,11 +272,12 @@ def _definiteness(claim, beta, region, name):
     n = P.shape[0]
     if ca.depends_on(ca.jacobian(ca.vec(P), beta), beta):
         return None
-    subs = []
+    subs, whitenings = [], []
     for k in range(n):
-        h, sd, vv, quad = face_reduction(claim, beta, region, k)
-        sub, v = _evaluate_sub(claim, f"over-region/v{k + 1}", h, sd, strict, tol=None if strict else claim.tol)
+        parts, sd, vv, quad = face_reduction(claim, beta, region, k)
+        sub, v = _evaluate_sub(claim, f"over-region/v{k + 1}", parts, sd, strict, tol=None if strict else claim.tol)
         subs.append((sub, v))
+        whitenings.append(parts[4])
         if v.verdict == "fails" and v.counterexample is not None:
             ys = sd.flat(v.counterexample["point"])
             vf = ca.Function("v", [sd.x], [vv])
@@ -243,7 +295,7 @@ def _definiteness(claim, beta, region, name):
             return Verdict("inconclusive", "region+" + v.method, ev)
         if v.verdict != "holds":
             return Verdict(v.verdict, "region+" + v.method, {"region": _info(region, name), "reduced": v.evidence})
-    return _verdict_of(claim, subs, region, name)
+    return _verdict_of(claim, subs, region, name, whitenings)
 
 
 def over_region(claim):

@@ -4,10 +4,12 @@ Each replay recomputes the bound from the certificate's data, and fails if any o
 
 - the region record (level, centre, covariance) must be the claim's region, float for float, and its
   radius must cover the level (:func:`.ellipsoid.same_region`, 50 digits);
-- ``region-support``: the whitening ``(L, e)`` must bound :math:`c^T \Sigma c`
-  (:func:`.ellipsoid.whitening_covers`, ball arithmetic); the reduced claims
-  :math:`g(\hat\beta) + \sqrt{r^2 (\lVert L^T c\rVert^2 + e \lVert c\rVert^2)} \le 0` are rebuilt from the
-  claim and these numbers and their certificates replayed (a strict claim needs strict reduced claims);
+- ``region-support``: each reduced claim's whitening ``(S, L, e)`` must bound :math:`c^T \Sigma c`
+  (``S`` the columns of ``c`` that are not structurally zero, recomputed;
+  :func:`.ellipsoid.whitening_covers`, ball arithmetic); the reduced claims
+  :math:`g(\hat\beta) + \sqrt{r^2 (\lVert L^T c_S\rVert^2 + e \lVert c_S\rVert^2)} \le 0` are rebuilt from the
+  claim and these numbers and their certificates replayed (``interval-centred``: :func:`.centred.verify_centred`;
+  a strict claim needs strict reduced claims);
 - ``region-s-procedure``: the claim must be quadratic in ``beta`` alone, the multiplier
   :math:`\lambda \ge 0`, and the congruent matrix positive definite in ball arithmetic
   (:func:`.region_quad.s_procedure_check`);
@@ -23,6 +25,7 @@ import numpy as np
 
 from . import ellipsoid as ell
 from .base import claim_sides
+from .centred import verify_centred
 from .region import face_reduction, inequality_reduction, sub_claim
 from .region_quad import quadratic_parts, s_procedure_check
 from .replay import CERTIFICATE_ROUTES
@@ -49,33 +52,33 @@ def verify_support(claim, cert, verify):
     if got is None:
         return False
     _, beta, region = got
-    rec, w = data["region"], data.get("whitening") or {}
-    L, e = np.asarray(w.get("L"), float), float(w.get("e", -1))
-    if L.shape != region.covariance.shape or not ell.whitening_covers(region.covariance, L, e):
-        return False
-    white = (np.asarray(rec["centre"], float), float(rec["radius2"]), L, e)
-    reduced = data.get("reduced") or []
+    rec, reduced = data["region"], data.get("reduced") or []
+    centre, r2 = np.asarray(rec["centre"], float), float(rec["radius2"])
     if getattr(claim, "kind", None) == "definiteness":
-        strict = claim.SENSES[claim.sense][1]
-        n = claim.P.shape[0]
+        strict, n = claim.SENSES[claim.sense][1], claim.P.shape[0]
         if len(reduced) != n:
             return False
-        parts = []
-        for k in range(n):
-            red = face_reduction(claim, beta, region, k, white)
-            if red is None:
-                return False
-            parts.append((f"over-region/v{k + 1}", red[0], red[1]))
+        build = [lambda w, k=k: face_reduction(claim, beta, region, k, w) for k in range(n)]
+        names = [f"over-region/v{k + 1}" for k in range(n)]
     else:
-        red = inequality_reduction(claim, beta, region, white)
-        if red is None or len(reduced) != 1:
+        sides = claim_sides(claim)
+        if sides is None or len(reduced) != 1:
             return False
-        strict = red[5]
-        parts = [("over-region", red[0], red[2])]
-    for (suffix, h, sd), item in zip(parts, reduced):
-        if strict and not item.get("strict"):
+        strict, build, names = sides[2], [lambda w: inequality_reduction(claim, beta, region, w)], ["over-region"]
+    for make, suffix, item in zip(build, names, reduced):
+        w = item.get("whitening") or {}
+        red = make((centre, r2, w))
+        if red is None or (strict and not item.get("strict")):
             return False
-        if not verify(sub_claim(claim, suffix, h, sd, bool(item.get("strict"))), item.get("certificate")):
+        (A, Q, r2_, c, _), sd = red[0], red[1]
+        cols = w["columns"]
+        if cols and not ell.whitening_covers(region.covariance[np.ix_(cols, cols)], np.asarray(w["L"], float), w["e"]):
+            return False
+        sub_cert = item.get("certificate") or {}
+        if sub_cert.get("method") == "interval-centred":
+            if not (item.get("strict") and verify_centred(A, Q, r2_, sd, sub_cert)):
+                return False
+        elif not verify(sub_claim(claim, suffix, A + ca.sqrt(r2_ * Q), sd, bool(item.get("strict"))), sub_cert):
             return False
     return True
 
@@ -121,5 +124,16 @@ def verify_box(claim, cert, verify):
     return bool(verify(claim, data.get("inner")))
 
 
-CERTIFICATE_ROUTES.update({"region-support": verify_support, "region-s-procedure": verify_s_procedure,
-                           "region-box": verify_box})
+def _guarded(verify_fn):
+    """``verify_fn`` answering False for a certificate whose data are malformed (a tampered shape or key)."""
+    def run(claim, cert, verify):
+        try:
+            return bool(verify_fn(claim, cert, verify))
+        except (KeyError, TypeError, ValueError, IndexError):
+            return False
+
+    return run
+
+
+CERTIFICATE_ROUTES.update({"region-support": _guarded(verify_support), "region-s-procedure": _guarded(verify_s_procedure),
+                           "region-box": _guarded(verify_box)})
