@@ -196,8 +196,7 @@ def test_lyapunov_decrease_with_model_error(case):
     """PD + gravity compensation on the true plant: Vdot = -qd^T Kd qd + qd^T (g0(q) - g(q; beta))
     (V = qd^T M qd / 2 + e^T Kp e / 2, skew symmetry; friction dropped, it only adds -qd^T F <= 0)
     is negative for |qd| >= 0.1 at the set point, for every robot of the region; not so for
-    |qd| <= 0.01, where the model error wins. (Over a box of q as well, the reduced claim has four
-    variables and the interval search did not finish in 120 s: docs/guide/robust.md.)"""
+    |qd| <= 0.01, where the model error wins. (Over a box of q as well: tests/test_region_certificates.py.)"""
     reg, sym = case.region, case.robot.symbolic()
     qr, Kd = np.array([0.5, -0.3]), 4.0
 

@@ -23,6 +23,12 @@ attained at :math:`\beta^* = \hat\beta + \sqrt{\chi^2}\, \Sigma c / \sqrt{c^T \S
   (:math:`c_v = \partial (v^T P v) / \partial \beta`); by homogeneity in ``v`` it is proven on the
   faces ``v_k = 1`` of the unit box (``v -> -v`` covers the others), one sub-claim per face.
 
+The reduced claim :math:`h = A + \sqrt{\chi^2 Q}` is tried first by the centred-form branch-and-bound
+(:mod:`.centred`; the nominal-minus-identified differences it holds cancel there, not in the natural
+interval), then by the engine's routes. Every proof keeps a certificate that records the region and
+replays from its numbers (:mod:`.region_cert`); :math:`Q` uses only the columns of :math:`c` that are not
+structurally zero, whitened by :math:`\Sigma_{SS}`.
+
 A counterexample of the reduced claim at :math:`y^*` gives :math:`\beta^*` (pulled inside by a
 relative :data:`INSIDE` of the radius); the original claim is then confirmed violated at
 :math:`(y^*, \beta^*)` in 200-bit ball arithmetic, :math:`\beta^*` is checked inside the
@@ -31,7 +37,7 @@ ellipsoid in 50-digit arithmetic (mpmath), and the counterexample carries the ro
 URDF, or the note that no consistent robot has them). Unconfirmed: ``"inconclusive"``. A strict
 claim whose reduced supremum is 0 is never proven (the reduced claim's strict rules).
 
-A claim **quadratic** in :math:`\beta` with no other variable, :math:`g = g_0 + \nabla g_0^T d +
+A claim **quadratic** in :math:`\beta` with no other variable (:mod:`.region_quad`), :math:`g = g_0 + \nabla g_0^T d +
 \frac12 d^T H d` (:math:`d = \beta - \hat\beta`), is proven by the S-procedure (lossless for one
 ellipsoid): some :math:`\lambda \ge 0` makes :math:`-g + \lambda (d^T \Sigma^{-1} d - \chi^2)`
 a positive definite form in :math:`(d, 1)`. Clarabel (cvxpy) finds :math:`\lambda` in whitened
@@ -40,8 +46,10 @@ coordinates; the matrix is then checked positive definite in ball arithmetic (it
 Not proven: the claim falls back as below (which may find a counterexample).
 
 Claims **not affine** in :math:`\beta` fall back to the engine's routes over the ellipsoid's
-bounding box with the ellipsoid as a constraint (sound, as the box contains the ellipsoid;
-interval branch-and-bound only up to :data:`workbench.claims.base.BB_MAX_DIM` variables).
+bounding box with the ellipsoid as a constraint (sound: box and constraint are shown to contain the
+ellipsoid, :mod:`.ellipsoid`; interval branch-and-bound only up to
+:data:`workbench.claims.base.BB_MAX_DIM` variables); a proof's certificate is wrapped as
+``region-box`` (:func:`over_box`).
 """
 from __future__ import annotations
 
