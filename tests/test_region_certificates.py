@@ -266,3 +266,38 @@ def test_lyapunov_decrease_over_a_box_of_q_and_qd(case):
     assert ce["lhs"] > ce["rhs"] and "high_precision" in ce and "consistent" in ce["robot"], (SEED, ce["lhs"], ce["rhs"])
     pt = ce["point"]
     assert np.all(np.abs(np.asarray(pt["q"]) - QR) <= W) and RHO[0] <= pt["rho"] <= RHO[1], (SEED, pt)
+
+
+@pytest.fixture(scope="module")
+def ur5_region(tmp_path_factory):
+    """The UR5 identified from a MuJoCo log of a seeded truth (as bench/bench_robust.py, seed 0; about 20 s)."""
+    ur5 = wb.load_robot("ur5")
+    true = wb.load_robot(synthetic.perturbed_urdf(ur5, tmp_path_factory.mktemp("ur5") / "true.urdf", seed=SEED))
+    D = synthetic.mujoco_log(ur5, true, wb.excitation(ur5, periods=2, seed=SEED), DRIVE, seed=SEED + 10)
+    return ur5, wb.identify(ur5, D).region(0.95)
+
+
+def test_ur5_lyapunov_decrease_over_a_box(ur5_region):
+    """PD + gravity (Kd = 30) on the UR5's 52-parameter region: Vdot <= -c |qd|^2 over a box of (q2, q3) and
+    |qd| in [0.5, 1.5] with joints 2 and 3 moving (the other joints held at q0): c = 5 proven (about 10,000
+    boxes), c = 25 fails with a counterexample inside the region."""
+    ur5, reg = ur5_region
+    q0 = np.array([0.0, -1.2, 1.0, -1.4, -1.57, 0.0])
+
+    def claim(c):
+        d = Domain("UR5: (q2, q3) in q0 -+ 0.2, |qd| in [0.5, 1.5] along joints 2 and 3")
+        q23 = d.var("q23", 2, q0[1:3] - 0.2, q0[1:3] + 0.2)
+        rho, phi = d.var("rho", 1, 0.5, 1.5), d.var("phi", 1, -np.pi, np.pi)
+        b = d.region("beta", reg)
+        q = ca.vertcat(q0[0], q23, *q0[3:])
+        qd = ca.vertcat(0, rho * ca.cos(phi), rho * ca.sin(phi), 0, 0, 0)
+        Vdot = -30.0 * ca.sumsqr(qd) + ca.dot(qd, ur5.symbolic().g(q) - reg.dynamics().g(q, b))
+        return Inequality(f"ur5/{c:g}", "Vdot <= -c |qd|^2", Vdot, -c * ca.sumsqr(qd), d, budget=30.0)
+
+    cl = claim(5.0)
+    v = cl.evaluate()
+    assert v.verdict == "holds" and v.proven and v.method == "region+interval-centred", (SEED, v.label, v.evidence)
+    assert verify_certificate(cl, v.certificate), SEED
+    w = claim(25.0).evaluate()
+    assert w.verdict == "fails" and reg.contains(w.counterexample["point"]["beta"]), (SEED, w.label)
+    assert w.counterexample["lhs"] > w.counterexample["rhs"], (SEED, w.counterexample)
