@@ -301,3 +301,37 @@ def test_ur5_lyapunov_decrease_over_a_box(ur5_region):
     w = claim(25.0).evaluate()
     assert w.verdict == "fails" and reg.contains(w.counterexample["point"]["beta"]), (SEED, w.label)
     assert w.counterexample["lhs"] > w.counterexample["rhs"], (SEED, w.counterexample)
+
+
+def test_tight_bound_over_a_box_of_q(case):
+    """g_2(q; beta) over a box of q whose maximum (over the box and the region) is interior: the maximum
+    attained (exact support per q, maximised from seeded samples) plus 1e-6 relative is proven by the
+    centred branch-and-bound with a larger budget and replays; 1e-6 below fails inside the region."""
+    reg = case.region
+    lo, hi = np.array([-1.0, -1.5]), np.array([1.0, 1.5])
+
+    def claim(bound, budget=40.0):
+        d = Domain("q box")
+        q = d.var("q", 2, lo, hi)
+        b = d.region("beta", reg)
+        return Inequality("g2/box", "g_2 <= bound", reg.dynamics().g(q, b)[1], bound, d, budget=budget), q, b
+
+    _, q, b = claim(0.0)
+    g = reg.dynamics().g(q, b)[1]
+    f = ca.Function("f", [q, b], [g, ca.jacobian(g, b)])
+
+    def S(z):
+        a, c = f(z, reg.centre)
+        c = np.asarray(c).ravel()
+        return float(a) - float(c @ reg.centre) + reg.support(c)
+
+    Z = np.random.default_rng(SEED + 1).uniform(lo, hi, (200, 2))
+    res = minimize(lambda z: -S(z), max(Z, key=S), method="L-BFGS-B", bounds=list(zip(lo, hi)))
+    top = -res.fun
+    assert np.all(np.abs(res.x) < np.minimum(-lo, hi) - 0.05), (SEED, res.x)  # interior
+    cl = claim(top + 1e-6 * abs(top))[0]
+    v = cl.evaluate()
+    assert v.verdict == "holds" and v.proven and v.method == "region+interval-centred", (SEED, top, v.label)
+    assert verify_certificate(cl, v.certificate), SEED
+    w = claim(top - 1e-6 * abs(top), budget=1.5)[0].evaluate()
+    assert w.verdict == "fails" and reg.contains(w.counterexample["point"]["beta"]), (SEED, top, w.label)

@@ -26,7 +26,11 @@ from .balls import BB_BITS
 from .interval import RUNAWAY_FACTOR, split_mask
 from .walk import BINARY_OPS, UNARY_OPS, ArbBackend, Unsupported
 
-__all__ = ["SMOOTH", "smooth", "Program", "centred_leaf", "centred_prove", "verify_centred"]
+__all__ = ["SMOOTH", "smooth", "Program", "centred_leaf", "centred_prove", "verify_centred", "MAX_BOXES"]
+
+#: Box cap of the centred branch-and-bound (its boxes are otherwise counted as :func:`.interval.box_budget` does,
+#: from the claim's budget; a leaf here costs about a millisecond, so the cap is above the natural search's).
+MAX_BOXES = 200000
 
 #: Operations whose graphs the mean-value form is used on (differentiable where their enclosures are finite).
 SMOOTH = {getattr(ca, f"OP_{n}") for n in (
@@ -151,14 +155,15 @@ def centred_prove(A, Q, r2, domain, budget=3.0, max_boxes=None):
     import numpy as np
 
     from .balls import arb_box
-    from .interval import box_budget
+    from .interval import COST_PER_INSTRUCTION
 
     leaf = centred_leaf(A, Q, r2, domain)
     if leaf is None or domain.nx == 0:
         return "open", "centred form not used (a non-smooth operation, or no variable)"
     h = ca.SX(A) + ca.sqrt(float(r2) * ca.SX(Q))
     f = ca.Function("h", [domain.x], [ca.densify(h)])
-    max_boxes = box_budget(f, budget) if max_boxes is None else max_boxes
+    if max_boxes is None:
+        max_boxes = int(min(MAX_BOXES, max(200, budget / (COST_PER_INSTRUCTION * max(f.n_instructions(), 10)))))
     excluded = _constraint_test(domain)
     frozen = set(split_mask(h, domain))
     t0, count, leaves, splits, heap, depth = time.monotonic(), 0, {}, {}, [], 0
