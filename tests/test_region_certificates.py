@@ -193,6 +193,11 @@ def test_box_route_certificate_replays_and_tampering_fails(case):
     bad["data"]["region"]["covariance"][0][0] *= 1.01
     assert not verify_certificate(cl, bad), SEED
     assert not verify_certificate(claim(0.99), cert), SEED
+    # 1 % below the maximum: a counterexample on the ellipsoid (found in whitened coordinates), inside it
+    w = claim(0.99).evaluate()
+    assert w.verdict == "fails", (SEED, w.label)
+    ce = w.counterexample
+    assert reg.contains(ce["point"]["beta"]) and ce["lhs"] > 0.99 * reg.radius2 ** 2, (SEED, ce["lhs"], reg.radius2)
 
 
 # --- a Lyapunov decrease over a box of q and qd -------------------------------------------------

@@ -238,9 +238,10 @@ def _inequality(claim, beta, region, name):
         return None
     red = inequality_reduction(claim, beta, region)
     if red is None:
-        from .region_quad import s_procedure
+        from .region_quad import ellipsoid_search, s_procedure
 
-        return s_procedure(claim, ca.SX(sides[0]) - ca.SX(sides[1]), beta, region, name)
+        v = s_procedure(claim, ca.SX(sides[0]) - ca.SX(sides[1]), beta, region, name)
+        return v if v is not None else ellipsoid_search(claim, beta, region, name)
     parts, sd, lhs, rhs, strict = red
     c = parts[3]
     sub, v = _evaluate_sub(claim, "over-region", parts, sd, strict)

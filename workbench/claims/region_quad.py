@@ -25,7 +25,7 @@ from .conclude import recheck
 from .region_points import INSIDE, inside_hp, reduced_domain, robot_of
 from .verdict import Verdict
 
-__all__ = ["s_procedure", "s_procedure_check", "quadratic_parts"]
+__all__ = ["s_procedure", "s_procedure_check", "quadratic_parts", "ellipsoid_search"]
 
 
 def quadratic_parts(claim, g, beta):
@@ -162,3 +162,71 @@ def _quadratic_counterexample(claim, beta, region, name, g0, Hw, gw, L):
     ev = {"region": _info(region, name, "quadratic: no S-procedure multiplier; the maximiser over the ellipsoid "
                           "(trust-region subproblem) confirmed in ball arithmetic")}
     return Verdict("fails", "region", ev, ce)
+
+
+def ellipsoid_search(claim, beta, region, name):
+    """A counterexample of an inequality-like claim not affine in ``beta``, searched in whitened coordinates
+    :math:`\\beta = \\hat\\beta + L u`, :math:`|u| \\le r` (seeded: directions on the sphere and inside it, and
+    the maximisers :math:`\\pm r L^T e_j / |L^T e_j|` of each :math:`\\beta_j`; the best refined by Nelder-Mead),
+    confirmed in ball arithmetic inside the ellipsoid: a ``fails`` :class:`Verdict`, or None (the claim then
+    runs over the bounding box). The box fallback's own search samples the box, where the boundary points
+    that maximise such a claim are rare."""
+    from scipy.optimize import minimize
+
+    from .inequality import Inequality
+
+    sides = claim_sides(claim)
+    if sides is None:
+        return None
+    lhs, rhs, strict = sides
+    d = claim.domain
+    f = ca.Function("g", [d.x], [ca.densify(ca.SX(lhs) - ca.SX(rhs))])
+    rng = np.random.default_rng(claim.seed + 3)
+    p, L, r = len(region.centre), region.factor(), np.sqrt(region.radius2) * (1 - 10 * INSIDE)
+    m = max(4 * claim.samples, 200)
+    V = rng.standard_normal((m, p))
+    V /= np.linalg.norm(V, axis=1, keepdims=True)
+    V[m // 2:] *= rng.random((m - m // 2, 1)) ** (1.0 / p)
+    T = L.T / np.maximum(np.linalg.norm(L.T, axis=0), 1e-300)  # column j: the direction maximising beta_j
+    U = r * np.vstack([V, T.T, -T.T])
+    slots = [(v, ca.depends_on(v.sym, beta)) for v in d.vars]
+
+    def points(U, Y):
+        cols = []
+        for v, is_beta in slots:
+            cols.append((region.centre[None, :] + U @ L.T) if is_beta else Y[v.name])
+        return np.hstack(cols).T
+
+    Y = {v.name: v.lo + rng.random((len(U), v.size)) * (v.hi - v.lo) for v, is_beta in slots if not is_beta}
+    X = points(U, Y)
+    vals = np.asarray(f.map(X.shape[1])(ca.DM(X))).ravel()
+    vals = np.where(np.isfinite(vals), vals, -np.inf)
+    proxy = Inequality(claim.id, claim.statement, lhs, rhs, d, strict=strict, tol=claim.tol)
+    for k in np.argsort(-vals)[:3]:
+        y0 = np.concatenate([Y[v.name][k] for v, is_beta in slots if not is_beta] + [U[k] / r])
+
+        def unpack(z):
+            u, ys, j = z[-p:], {}, 0
+            for v, is_beta in slots:
+                if not is_beta:
+                    ys[v.name] = np.clip(z[j:j + v.size], v.lo, v.hi)[None, :]
+                    j += v.size
+            n = np.linalg.norm(u)
+            return (r * u / n if n > 1 else r * u)[None, :], ys
+
+        res = minimize(lambda z: -float(f(ca.DM(points(*unpack(z))))), y0, method="Nelder-Mead",
+                       options={"maxiter": 200 * len(y0), "xatol": 1e-12, "fatol": 1e-15})
+        for z in (res.x, y0):
+            u, ys = unpack(z)
+            b = region.centre + (L @ u[0])
+            ok, m2 = inside_hp(region, b)
+            if not ok:
+                continue
+            pt = d.point(points(u, ys)[:, 0])
+            ce = recheck(proxy, None, pt, residual=False)
+            if ce is not None:
+                ce.update({"found_by": "region", "mahalanobis2": m2, "radius2": region.radius2, "robot": robot_of(region, b)})
+                ev = {"region": _info(region, name, "not affine in beta: a counterexample searched in the ellipsoid's "
+                                      "whitened coordinates, confirmed in ball arithmetic")}
+                return Verdict("fails", "region", ev, ce)
+    return None
