@@ -23,6 +23,12 @@ attained at :math:`\beta^* = \hat\beta + \sqrt{\chi^2}\, \Sigma c / \sqrt{c^T \S
   (:math:`c_v = \partial (v^T P v) / \partial \beta`); by homogeneity in ``v`` it is proven on the
   faces ``v_k = 1`` of the unit box (``v -> -v`` covers the others), one sub-claim per face.
 
+The reduced claim :math:`h = A + \sqrt{\chi^2 Q}` is tried first by the centred-form branch-and-bound
+(:mod:`.centred`; the nominal-minus-identified differences it holds cancel there, not in the natural
+interval), then by the engine's routes. Every proof keeps a certificate that records the region and
+replays from its numbers (:mod:`.region_cert`); :math:`Q` uses only the columns of :math:`c` that are not
+structurally zero, whitened by :math:`\Sigma_{SS}`.
+
 A counterexample of the reduced claim at :math:`y^*` gives :math:`\beta^*` (pulled inside by a
 relative :data:`INSIDE` of the radius); the original claim is then confirmed violated at
 :math:`(y^*, \beta^*)` in 200-bit ball arithmetic, :math:`\beta^*` is checked inside the
@@ -31,7 +37,7 @@ ellipsoid in 50-digit arithmetic (mpmath), and the counterexample carries the ro
 URDF, or the note that no consistent robot has them). Unconfirmed: ``"inconclusive"``. A strict
 claim whose reduced supremum is 0 is never proven (the reduced claim's strict rules).
 
-A claim **quadratic** in :math:`\beta` with no other variable, :math:`g = g_0 + \nabla g_0^T d +
+A claim **quadratic** in :math:`\beta` with no other variable (:mod:`.region_quad`), :math:`g = g_0 + \nabla g_0^T d +
 \frac12 d^T H d` (:math:`d = \beta - \hat\beta`), is proven by the S-procedure (lossless for one
 ellipsoid): some :math:`\lambda \ge 0` makes :math:`-g + \lambda (d^T \Sigma^{-1} d - \chi^2)`
 a positive definite form in :math:`(d, 1)`. Clarabel (cvxpy) finds :math:`\lambda` in whitened
@@ -40,101 +46,81 @@ coordinates; the matrix is then checked positive definite in ball arithmetic (it
 Not proven: the claim falls back as below (which may find a counterexample).
 
 Claims **not affine** in :math:`\beta` fall back to the engine's routes over the ellipsoid's
-bounding box with the ellipsoid as a constraint (sound, as the box contains the ellipsoid;
-interval branch-and-bound only up to :data:`workbench.claims.base.BB_MAX_DIM` variables).
+bounding box with the ellipsoid as a constraint (sound: box and constraint are shown to contain the
+ellipsoid, :mod:`.ellipsoid`; interval branch-and-bound only up to
+:data:`workbench.claims.base.BB_MAX_DIM` variables); a proof's certificate is wrapped as
+``region-box`` (:func:`over_box`).
 """
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
 
-from .base import DOMAIN_ROUTES, claim_sides
+from .base import DOMAIN_ROUTES, DOMAIN_WRAPS, claim_sides
 from .conclude import recheck
-from .domain import Domain, Var
+from . import ellipsoid as ell
+from .region_points import INSIDE, inside_hp, reduced_domain, region_point, robot_of
 from .verdict import Verdict
 
-__all__ = ["INSIDE", "over_region", "support_expression", "reduced_domain", "region_point", "robot_of"]
-
-#: A counterexample's beta is pulled this far (relative to the radius) inside the ellipsoid.
-INSIDE = 1e-12
+__all__ = ["INSIDE", "over_region", "over_box", "support_expression", "support_parts", "proof_data", "reduced_domain", "region_point", "robot_of",
+           "inside_hp", "sub_claim", "inequality_reduction", "face_reduction"]
 
 
-def support_expression(g, beta, region):
+
+def support_expression(g, beta, region, white=None):
     """``(h, c)``: :math:`h = g(\\hat\\beta) + \\sqrt{\\chi^2 c^T \\Sigma c}` (the exact maximum over the
-    ellipsoid) and :math:`c = \\partial g/\\partial \\beta`, or None if ``g`` is not affine in ``beta``."""
+    ellipsoid) and :math:`c = \\partial g/\\partial \\beta`, or None if ``g`` is not affine in ``beta``
+    (:func:`support_parts`)."""
+    parts = support_parts(g, beta, region, white)
+    if parts is None:
+        return None
+    A, Q, r2, c, _ = parts
+    return A + ca.sqrt(r2 * Q), c
+
+
+def support_parts(g, beta, region, white=None):
+    """``(A, Q, r2, c, whitening)`` with :math:`h = A + \\sqrt{r^2 Q}` (:func:`support_expression`), or None if
+    ``g`` is not affine in ``beta`` (or ``white`` does not fit it).
+
+    ``A = g(centre)``; ``Q = ||L^T c_S||^2 + e ||c_S||^2`` bounds :math:`c^T \\Sigma c`, ``S`` the columns of ``c``
+    that are not structurally zero, ``L`` a float square root of :math:`\\Sigma_{SS}` and ``e`` the ball-arithmetic
+    bound of :math:`\\lambda_{max}(\\Sigma_{SS} - L L^T)` (:func:`.ellipsoid.whitening_covers`). Interval arithmetic
+    on the whitened form does not suffer the cancellations of a correlated :math:`\\Sigma`. ``white`` is
+    ``(centre, r2, whitening)`` from a certificate (its replay); by default the region's (:func:`proof_data`)."""
     g = ca.SX(g)
     c = ca.jacobian(g, beta)
     if ca.depends_on(c, beta):
         return None
-    g0 = ca.substitute(g, beta, ca.DM(region.centre))
-    L, e = _whitening(region)
-    w = ca.mtimes(ca.DM(L.T), c.T)
-    q = ca.sumsqr(w) + e * ca.sumsqr(c)  # >= c^T Sigma c (rigorously: _whitening)
-    return g0 + ca.sqrt(region.radius2 * q), c
+    cols = sorted(set(int(j) for j in c.sparsity().get_col()))
+    if white is None:
+        centre, r2 = region.centre, ell.radius2_upper(region.level, len(region.centre))
+        L, e = proof_data(region, tuple(cols))
+    else:
+        centre, r2, w = white
+        if [int(j) for j in w.get("columns", [])] != cols:
+            return None
+        L, e = np.asarray(w.get("L"), float).reshape(len(cols), len(cols)), float(w.get("e", -1))
+    cS = ca.horzcat(*[c[j] for j in cols]) if cols else ca.SX(1, 0)
+    q = ca.sumsqr(ca.mtimes(ca.DM(L.T), cS.T)) + e * ca.sumsqr(cS) if cols else ca.SX(0)
+    g0 = ca.substitute(g, beta, ca.DM(np.asarray(centre, float)))
+    rec = {"columns": cols, "L": [[float(a) for a in row] for row in L], "e": float(e)}
+    return g0, q, float(r2), c, rec
 
 
-def _whitening(region):
-    r"""``(L, e)`` with :math:`c^T \Sigma c \le \lVert L^T c\rVert^2 + e \lVert c\rVert^2` for every ``c``.
+def proof_data(region, cols):
+    """``(L, e)`` for the columns ``cols``: the symmetric square root of :math:`\\Sigma_{SS}` and the
+    ball-arithmetic bound ``e`` of :math:`\\lambda_{max}(\\Sigma_{SS} - L L^T)` (cached on the region)."""
+    def build():
+        S = region.covariance[np.ix_(cols, cols)]
+        w, V = np.linalg.eigh(0.5 * (S + S.T))
+        L = (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+        return L, ell.whitening(S, L)
 
-    ``L`` is the float symmetric square root; ``e`` bounds :math:`\lambda_{max}(\Sigma - L L^T)` by the
-    row sums of the float residual plus the rounding bound of computing it (``(p + 2) u |L| |L|^T``,
-    doubled). Interval arithmetic on the whitened form does not suffer the cancellations of a
-    correlated :math:`\Sigma` (the reason it is used)."""
-    S = 0.5 * (region.covariance + region.covariance.T)
-    L = region.factor()
-    p = S.shape[0]
-    E = S - L @ L.T
-    A = np.abs(L) @ np.abs(L).T
-    gamma = 2.0 * (p + 2) * np.finfo(float).eps
-    e = float(np.max(np.sum(np.abs(E) + gamma * (A + np.abs(S)), axis=1))) * (1 + 1e-6)
-    return L, e
+    return region.cached(("claims.region.whitening", cols), build)
 
 
-def reduced_domain(d, beta, note="base parameters eliminated by their exact maximum over the ellipsoid"):
-    """The domain ``d`` without ``beta`` (its variable, and constraints and punctures that use it)."""
-    out = Domain(f"{d.description} ({note})" if d.description else note)
-    out.vars = [Var(v.name, v.sym, v.lo.copy(), v.hi.copy()) for v in d.vars if not ca.depends_on(v.sym, beta)]
-    out.params = dict(d.params)
-    out.constraints = [c for c in d.constraints if not ca.depends_on(c[1], beta)]
-    out.punctures = [p for p in d.punctures if not ca.depends_on(p[1], beta)]
-    return out
-
-
-def region_point(region, c, sign=1.0):
-    """:math:`\\beta^*` maximising ``sign * c^T beta`` over the ellipsoid, pulled inside by :data:`INSIDE`."""
-    c = np.asarray(c, float).ravel() * sign
-    Sc = region.covariance @ c
-    q = float(c @ Sc)
-    if q <= 0:
-        return region.centre.copy()
-    return region.centre + (1 - INSIDE) * np.sqrt(region.radius2) * Sc / np.sqrt(q)
-
-
-def _inside_hp(region, beta):
-    """``(beta - centre)^T Sigma^-1 (beta - centre) <= radius2`` in 50-digit arithmetic."""
-    import mpmath as mp
-
-    with mp.workdps(50):
-        S = mp.matrix([[mp.mpf(float(a)) for a in row] for row in region.covariance])
-        dlt = mp.matrix([mp.mpf(float(b)) - mp.mpf(float(c)) for b, c in zip(beta, region.centre)])
-        m2 = (dlt.T * mp.lu_solve(S, dlt))[0]
-        return bool(m2 <= mp.mpf(region.radius2)), float(m2)
-
-
-def robot_of(region, beta):
-    """The robot a base-parameter point stands for: ``{"consistent", "how", "standard", "urdf"}``."""
-    from ..ident.consistent import identified_urdf
-    from ..ident.draws import robot_map
-
-    x, how = robot_map(region)(beta)
-    if x is None:
-        return {"consistent": False, "how": how, "standard": None, "urdf": None,
-                "note": "no physically consistent robot has these base parameters"}
-    return {"consistent": True, "how": how, "standard": dict(zip(region.columns.names, map(float, x))),
-            "urdf": identified_urdf(region.robot, x, region.columns.terms)}
-
-
-def _sub_claim(claim, id_suffix, h, domain, strict):
+def sub_claim(claim, id_suffix, h, domain, strict):
+    """The reduced claim ``h <= 0`` (``< 0``) of ``claim`` over ``domain`` (built alike by a proof and its replay)."""
     from .inequality import Inequality
 
     sub = Inequality(f"{claim.id}/{id_suffix}", claim.statement, h, 0, domain, strict=strict, samples=claim.samples,
@@ -143,21 +129,45 @@ def _sub_claim(claim, id_suffix, h, domain, strict):
     return sub.share_caches(claim)
 
 
-def _evaluate_sub(claim, id_suffix, h, domain, strict, tol=None):
-    """``(sub-claim, verdict)`` of ``h <= 0`` (``< 0`` if strict). A non-strict claim is first tried strictly
-    (a proof of ``h < 0`` proves ``h <= 0``, and skips the identity routes, which have nothing to show for a
-    support function); only if that is not proven is it evaluated as stated."""
-    sub = _sub_claim(claim, id_suffix, h, domain, True)
+def _evaluate_sub(claim, id_suffix, parts, domain, strict, tol=None):
+    """``(sub-claim, verdict)`` of ``h <= 0`` (``< 0`` if strict), ``h = A + sqrt(r2 Q)`` from ``parts``.
+
+    First the centred form (:mod:`.centred`) on ``h < 0`` (a proof of ``h < 0`` proves ``h <= 0``). Not
+    proven: the reduced claim's own routes, a non-strict claim first strictly (which skips the identity
+    routes, which have nothing to show for a support function), then as stated."""
+    from .centred import centred_prove
+
+    A, Q, r2 = parts[:3]
+    h = A + ca.sqrt(r2 * Q)
+    note = "no variable left"
+    if domain.nx:
+        status, data = centred_prove(A, Q, r2, domain, budget=claim.budget)
+        if status == "proven":
+            ev = {"interval": {k: x for k, x in data["data"].items() if k != "tree_zlib_b64"}}
+            return sub_claim(claim, id_suffix, h, domain, True), Verdict("holds", "interval-centred", ev, proven=True,
+                                                                         certificate=data)
+        note = data if isinstance(data, str) else "a midpoint with h > 0, not confirmed (the other routes decide)"
+        if status == "refuted":  # the midpoint, confirmed in ball arithmetic against the claim as stated
+            sub = sub_claim(claim, id_suffix, h, domain, strict)
+            if tol is not None:
+                sub.tol = tol
+            ce = recheck(sub, None, domain.point(np.asarray(data["point"], float)), residual=False)
+            if ce is not None:
+                ce["found_by"] = "interval-centred"
+                return sub, Verdict("fails", "interval-centred", {"note": "violation at a box midpoint of the centred "
+                                                                  "branch-and-bound, confirmed in ball arithmetic"}, ce)
+    sub = sub_claim(claim, id_suffix, h, domain, True)
     v = sub.evaluate()
-    if strict or (v.verdict == "holds" and v.proven):
-        return sub, v
-    sub = _sub_claim(claim, id_suffix, h, domain, False)
-    if tol is not None:
-        sub.tol = tol
-    try:
-        return sub, sub.evaluate()
-    except (OverflowError, RecursionError, ValueError) as exc:  # SymPy on the support function's constants
-        return sub, Verdict("inconclusive", "region", {"note": f"reduced claim not decided ({type(exc).__name__})"})
+    if not (strict or (v.verdict == "holds" and v.proven)):
+        sub = sub_claim(claim, id_suffix, h, domain, False)
+        if tol is not None:
+            sub.tol = tol
+        try:
+            v = sub.evaluate()
+        except (OverflowError, RecursionError, ValueError) as exc:  # SymPy on the support function's constants
+            v = Verdict("inconclusive", "region", {"note": f"reduced claim not decided ({type(exc).__name__})"})
+    v.evidence.setdefault("centred", note)
+    return sub, v
 
 
 def _info(region, name):
@@ -177,7 +187,7 @@ def _counterexample(claim, sub, v, beta, region, c_fun, sign, lhs, rhs, strict, 
     yp = sd.point(ys) if sd.nx else {}
     for var in d.vars:
         pt[var.name] = [float(a) for a in b] if ca.depends_on(var.sym, beta) else yp.get(var.name, float(var.lo[0]))
-    ok, m2 = _inside_hp(region, b)
+    ok, m2 = inside_hp(region, b)
     if not ok:
         return None
     proxy = Inequality(claim.id, claim.statement, lhs, rhs, d, strict=strict, tol=claim.tol)
@@ -191,29 +201,51 @@ def _counterexample(claim, sub, v, beta, region, c_fun, sign, lhs, rhs, strict, 
     return ce
 
 
-def _verdict_of(claim, subs, beta, region, name):
+def _verdict_of(claim, subs, region, name, whitenings):
+    """``holds`` if every reduced claim holds; its certificate (``region-support``) keeps the region and every
+    reduced claim's strictness, whitening and certificate (replayed by :mod:`.region_cert`)."""
     ev = {"region": _info(region, name), "reduced": [s.evidence for _, s in subs]}
     if all(s.verdict == "holds" for _, s in subs):
         proven = all(s.proven for _, s in subs)
         methods = sorted({s.method for _, s in subs})
-        cert = {"method": "region-support", "data": {"region": _info(region, name),
-                                                      "reduced": [s.certificate for _, s in subs]}} if proven else None
+        cert = None
+        if proven:
+            r2 = ell.radius2_upper(region.level, len(region.centre))
+            cert = {"method": "region-support", "data": {
+                **_info(region, name), "region": ell.record(region, r2),
+                "reduced": [{"strict": bool(sub.strict), "whitening": white, "certificate": s.certificate}
+                            for (sub, s), white in zip(subs, whitenings)]}}
         return Verdict("holds", "region+" + "+".join(methods), ev, proven=proven, certificate=cert)
     return None
+
+
+def inequality_reduction(claim, beta, region, white=None):
+    """``(parts, reduced domain, lhs, rhs, strict)`` of an inequality-like claim affine in ``beta``
+    (``parts`` of :func:`support_parts`), or None."""
+    sides = claim_sides(claim)
+    if sides is None:
+        return None
+    lhs, rhs, strict = sides
+    parts = support_parts(ca.SX(lhs) - ca.SX(rhs), beta, region, white)
+    if parts is None:
+        return None
+    return parts, reduced_domain(claim.domain, beta), lhs, rhs, strict
 
 
 def _inequality(claim, beta, region, name):
     sides = claim_sides(claim)
     if sides is None:
         return None
-    lhs, rhs, strict = sides
-    red = support_expression(ca.SX(lhs) - ca.SX(rhs), beta, region)
+    red = inequality_reduction(claim, beta, region)
     if red is None:
-        return s_procedure(claim, ca.SX(lhs) - ca.SX(rhs), beta, region, name)
-    h, c = red
-    sd = reduced_domain(claim.domain, beta)
-    sub, v = _evaluate_sub(claim, "over-region", h, sd, strict)
-    w = _verdict_of(claim, [(sub, v)], beta, region, name)
+        from .region_quad import ellipsoid_search, s_procedure
+
+        v = s_procedure(claim, ca.SX(sides[0]) - ca.SX(sides[1]), beta, region, name)
+        return v if v is not None else ellipsoid_search(claim, beta, region, name)
+    parts, sd, lhs, rhs, strict = red
+    c = parts[3]
+    sub, v = _evaluate_sub(claim, "over-region", parts, sd, strict)
+    w = _verdict_of(claim, [(sub, v)], region, name, [parts[4]])
     if w is not None:
         return w
     ev = {"region": _info(region, name), "reduced": v.evidence}
@@ -227,111 +259,20 @@ def _inequality(claim, beta, region, name):
     return Verdict("inconclusive" if v.verdict == "fails" else v.verdict, "region+" + v.method, ev, v.counterexample)
 
 
-def s_procedure(claim, g, beta, region, name):
-    """The S-procedure proof of ``g(beta) <= 0`` (``< 0``) over the ellipsoid for ``g`` quadratic in ``beta``
-    alone (module docstring): a proven :class:`Verdict`, or None."""
-    import cvxpy as cp
-    import flint
-
-    from . import certify as cert
-
-    if reduced_domain(claim.domain, beta).nx:
+def face_reduction(claim, beta, region, k, white=None):
+    """``(parts, reduced domain, v, s v^T P v)`` of a definiteness claim's face ``v_k = 1`` (module docstring;
+    ``parts`` of :func:`support_parts`), or None."""
+    s = claim.SENSES[claim.sense][0]
+    P = 0.5 * (claim.P + claim.P.T)
+    n = P.shape[0]
+    if ca.depends_on(ca.jacobian(ca.vec(P), beta), beta):
         return None
-    H = ca.hessian(g, beta)[0]
-    if ca.depends_on(H, beta):
-        return None
-    f = ca.Function("quad", [beta], [ca.densify(g), ca.densify(ca.gradient(g, beta)), ca.densify(H)])
-    g0, gr, Hm = (np.asarray(v, float) for v in f(region.centre))
-    g0, gr = float(g0.ravel()[0]), gr.ravel()
-    L, p, r2 = region.factor(), len(region.centre), region.radius2
-    Hw, gw = L.T @ Hm @ L, L.T @ gr
-    lam, t = cp.Variable(nonneg=True), cp.Variable()
-    scale = max(1.0, abs(g0), float(np.max(np.abs(Hw))), float(np.max(np.abs(gw))))
-    Mx = cp.bmat([[lam * np.eye(p) - 0.5 * Hw / scale, -0.5 * gw[:, None] / scale],
-                  [-0.5 * gw[None, :] / scale, cp.reshape(-g0 / scale - lam * r2, (1, 1), order="F")]])
-    prob = cp.Problem(cp.Maximize(t), [0.5 * (Mx + Mx.T) >> t * np.eye(p + 1), t <= 1])
-    try:
-        prob.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError:
-        return None
-    if prob.status not in ("optimal", "optimal_inaccurate") or t.value is None:
-        return None
-    if t.value <= 0:  # no multiplier: the S-lemma is lossless, so look for the maximiser (a counterexample)
-        return _quadratic_counterexample(claim, g, beta, region, name, g0, Hw, gw, L)
-    lam_v = float(lam.value) * scale
-    old = flint.ctx.prec
-    try:
-        flint.ctx.prec = cert.HP_BITS
-        (vals,) = cert.hp_eval(ca.Function("quad_all", [beta], [ca.vertcat(ca.densify(g), ca.densify(ca.gradient(g, beta)),
-                                                                             ca.vec(ca.densify(H)))]), region.centre)
-        G0, GR, HB = vals[0], vals[1:1 + p], vals[1 + p:]
-        Lb = flint.arb_mat([[float(a) for a in row] for row in L])
-        K = Lb.transpose() * flint.arb_mat([[float(a) for a in row] for row in region.covariance]).inv() * Lb
-        Hb = flint.arb_mat([[HB[i + j * p] for j in range(p)] for i in range(p)])
-        HwB = Lb.transpose() * Hb * Lb
-        gwB = Lb.transpose() * flint.arb_mat([[a] for a in GR])
-        lb = flint.arb(lam_v)
-        n = p + 1
-        Mv = [None] * (n * n)
-        for i in range(p):
-            for j in range(p):
-                Mv[i + j * n] = lb * K[i, j] - HwB[i, j] / 2
-            Mv[i + p * n] = Mv[p + i * n] = -gwB[i, 0] / 2
-        Mv[p + p * n] = -G0 - lb * flint.arb(r2)
-        ok = cert.interval_matrix_pd(Mv, n, 0.0)
-    finally:
-        flint.ctx.prec = old
-    if not ok:
-        return None
-    cert_ = {"method": "region-s-procedure", "data": {"region": _info(region, name), "lambda": lam_v,
-                                                       "sdp_margin": float(t.value) * scale}}
-    ev = {"region": dict(_info(region, name), route="S-procedure: lambda >= 0 with -g + lambda (d^T Sigma^-1 d - chi2) "
-                         "positive definite, checked in ball arithmetic"), "lambda": lam_v}
-    return Verdict("holds", "region+s-procedure", ev, proven=True, certificate=cert_)
-
-
-def _trust_region_max(g0, H, b, r2):
-    """``y`` maximising ``g0 + b^T y + y^T H y / 2`` over ``|y|^2 <= r2`` (eigenvalues and a bisection on the multiplier)."""
-    w, Q = np.linalg.eigh(0.5 * (H + H.T))
-    c = Q.T @ b
-    r = np.sqrt(r2)
-    if w[-1] < 0:
-        y = -c / w
-        if y @ y <= r2:
-            return Q @ y
-    lo = max(w[-1], 0.0) + 1e-15 * max(1.0, abs(w[-1]))
-    if np.all(np.abs(c[w >= w[-1] - 1e-12 * max(1.0, abs(w[-1]))]) < 1e-300):  # the hard case: the top eigenvector
-        y = c / np.where(w < w[-1], w[-1] - w, np.inf)
-        extra = max(r2 - y @ y, 0.0)
-        y[-1] += np.sqrt(extra)
-        return Q @ y
-    hi = lo + np.linalg.norm(c) / r + abs(w[-1]) + 1.0
-    for _ in range(200):  # |c / (mu - w)| decreases in mu > w_max
-        mu = 0.5 * (lo + hi)
-        y = c / (mu - w)
-        lo, hi = (mu, hi) if y @ y > r2 else (lo, mu)
-    return Q @ (c / (hi - w))
-
-
-def _quadratic_counterexample(claim, g, beta, region, name, g0, Hw, gw, L):
-    """The maximiser of a quadratic claim over the ellipsoid, confirmed as a counterexample, or None."""
-    from .inequality import Inequality
-
-    u = _trust_region_max(g0, Hw, gw, region.radius2)
-    b = region.centre + (1 - INSIDE) * (L @ u)
-    ok, m2 = _inside_hp(region, b)
-    if not ok:
-        return None
-    d = claim.domain
-    pt = {v.name: [float(a) for a in b] for v in d.vars if ca.depends_on(v.sym, beta)}
-    lhs, rhs, strict = claim_sides(claim)
-    ce = recheck(Inequality(claim.id, claim.statement, lhs, rhs, d, strict=strict, tol=claim.tol), None, pt, residual=False)
-    if ce is None:
-        return None
-    ce.update({"found_by": "region", "mahalanobis2": m2, "radius2": region.radius2, "robot": robot_of(region, b)})
-    ev = {"region": dict(_info(region, name), route="quadratic: no S-procedure multiplier; the maximiser over the "
-                         "ellipsoid (trust-region subproblem) confirmed in ball arithmetic")}
-    return Verdict("fails", "region", ev, ce)
+    sd = reduced_domain(claim.domain, beta, note=f"base parameters eliminated; direction v with v_{k + 1} = 1")
+    free = sd.var(f"v_face{k + 1}", n - 1, -1.0, 1.0) if n > 1 else ca.SX(0, 1)
+    vv = ca.vertcat(*[1 if j == k else free[j - (j > k)] for j in range(n)])
+    quad = s * ca.mtimes(vv.T, ca.mtimes(P, vv))  # >= 0 claimed; g = -quad <= 0
+    parts = support_parts(-quad, beta, region, white)
+    return None if parts is None else (parts, sd, vv, quad)
 
 
 def _definiteness(claim, beta, region, name):
@@ -340,15 +281,12 @@ def _definiteness(claim, beta, region, name):
     n = P.shape[0]
     if ca.depends_on(ca.jacobian(ca.vec(P), beta), beta):
         return None
-    subs = []
+    subs, whitenings = [], []
     for k in range(n):
-        sd = reduced_domain(claim.domain, beta, note=f"base parameters eliminated; direction v with v_{k + 1} = 1")
-        free = sd.var(f"v_face{k + 1}", n - 1, -1.0, 1.0) if n > 1 else ca.SX(0, 1)
-        vv = ca.vertcat(*[1 if j == k else free[j - (j > k)] for j in range(n)])
-        quad = s * ca.mtimes(vv.T, ca.mtimes(P, vv))  # >= 0 claimed; g = -quad <= 0
-        h, c = support_expression(-quad, beta, region)
-        sub, v = _evaluate_sub(claim, f"over-region/v{k + 1}", h, sd, strict, tol=None if strict else claim.tol)
+        parts, sd, vv, quad = face_reduction(claim, beta, region, k)
+        sub, v = _evaluate_sub(claim, f"over-region/v{k + 1}", parts, sd, strict, tol=None if strict else claim.tol)
         subs.append((sub, v))
+        whitenings.append(parts[4])
         if v.verdict == "fails" and v.counterexample is not None:
             ys = sd.flat(v.counterexample["point"])
             vf = ca.Function("v", [sd.x], [vv])
@@ -366,7 +304,7 @@ def _definiteness(claim, beta, region, name):
             return Verdict("inconclusive", "region+" + v.method, ev)
         if v.verdict != "holds":
             return Verdict(v.verdict, "region+" + v.method, {"region": _info(region, name), "reduced": v.evidence})
-    return _verdict_of(claim, subs, beta, region, name)
+    return _verdict_of(claim, subs, region, name, whitenings)
 
 
 def over_region(claim):
@@ -381,4 +319,25 @@ def over_region(claim):
     return _inequality(claim, beta, region, name)
 
 
+def over_box(claim, v):
+    """A verdict of the claim's own routes over the ellipsoid's bounding box (the ellipsoid a constraint):
+    a proof's certificate is wrapped as ``region-box`` with the region, the constraint ``(index, P, h)`` and
+    the box, so that its replay checks in ball arithmetic that box and constraint contain the ellipsoid."""
+    d = claim.domain
+    if not (v.proven and v.certificate) or len(d.regions) != 1 or d.regions[0][0] not in d.ellipsoids:
+        return v
+    name, beta, region = d.regions[0]
+    idx, P, h = d.ellipsoids[name]
+    var = next(x for x in d.vars if x.name == name)
+    v.certificate = {"method": "region-box", "data": {
+        "variable": name, "region": ell.record(region, ell.radius2_upper(region.level, len(region.centre))),
+        "constraint": {"index": int(idx), "P": [[float(a) for a in row] for row in P], "hi": float(h)},
+        "box": {"lo": [float(a) for a in var.lo], "hi": [float(a) for a in var.hi]},
+        "inner": v.certificate}}
+    v.evidence.setdefault("region", {**_info(region, name), "route": "the claim's own routes over the ellipsoid's "
+                                     "bounding box, the ellipsoid a constraint (both shown to contain it)"})
+    return v
+
+
 DOMAIN_ROUTES["regions"] = over_region
+DOMAIN_WRAPS["regions"] = over_box
