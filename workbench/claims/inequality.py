@@ -104,6 +104,13 @@ class Inequality(Claim):
             if v is not None:
                 return v
         v = self._evaluate_routes()
+        if self.prove and v.verdict != "fails" and not v.proven and self.domain.nx and not self.domain.constraints:
+            from .lift import try_lifted  # guarded norms as lifted variables
+
+            w, why = try_lifted(self)
+            if w is not None:
+                return w
+            v.evidence["lifted_norms"] = why
         if self.via is None and self.prove and self.detect_quadratic and v.verdict != "fails" and not v.proven and self.domain.nx:
             w, why = try_detected(self)
             if w is not None:

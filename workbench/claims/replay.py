@@ -107,6 +107,10 @@ def verify_certificate(claim, cert):
         return claim.recheck_exact()
     if m == "items":
         return all(verify_certificate(claim.item_claim(i), c) for i, c in enumerate(data["certificates"]))
+    if m == "lifted-norms":
+        from .lift import verify_lifted
+
+        return verify_lifted(claim, cert)
     if m == "homogeneity+interval":
         return claim.recheck_homogeneous(cert)
     raise ValueError(f"unknown certificate method {m!r}")
