@@ -36,6 +36,8 @@ from .walk import walk
 __all__ = ["LiftBackend", "lifted_sign", "try_lifted", "verify_lifted"]
 
 MAX_GUARDS = 4
+MAX_BOXES = 20000  # interval bisection of a reduced form
+MAX_RELATION_TERMS = 400  # the SymPy Groebner basis stays small
 
 
 class _Nonneg(tuple):
@@ -150,6 +152,8 @@ def _groebner(be, rels):
     used = sorted({i for p in rels for m in p.monoms() for i, e in enumerate(m) if e}, key=lambda i: i)
     if not used:
         return rels
+    if sum(len(p) for p in rels) > MAX_RELATION_TERMS:
+        raise Unsupported(f"relations over {MAX_RELATION_TERMS} terms")
     gens = sp.symbols([be.names[i] for i in used])
 
     def to_sp(p):
@@ -208,7 +212,7 @@ def _sign(p, be, d, case):
         strict = strict or used <= pos
     if len(signs) == 1 and strict:
         return 1 if signs.pop() else -1
-    return _box_sign(p, be, d, case)
+    return 0
 
 
 def _imul(a, b):
@@ -216,47 +220,79 @@ def _imul(a, b):
     return (min((x.lower() for x in c), key=float), max((x.upper() for x in c), key=float))
 
 
-def _box_sign(p, be, d, case):
-    """+1 / -1 if the monomial-wise interval enclosure (``arb`` endpoints) of ``p`` excludes 0, else 0."""
+def _enc(q, G):
+    """Monomial-wise interval enclosure (``arb`` endpoints) of the polynomial ``q`` on the ranges ``G``."""
     arb = flint.arb
-    n = len(be.names)
-    G = [None] * n
+    lo, hi = arb(0), arb(0)
+    for m, c in zip(q.monoms(), q.coeffs()):
+        t = (arb(c), arb(c))
+        for i, e in enumerate(m):
+            for _ in range(e):
+                if G[i] is None:
+                    return None
+                t = _imul(t, G[i])
+        lo, hi = (lo + t[0]).lower(), (hi + t[1]).upper()
+    return (lo, hi) if lo.is_finite() and hi.is_finite() else None
+
+
+def _ranges(be, d):
+    """Per generator a range (``arb`` endpoints) that contains its values on the domain (None: unknown)."""
+    arb = flint.arb
+    G = [None] * len(be.names)
     off = be.natoms + 2 * be.nin
     for j, (lo, hi) in enumerate(zip(d.lo, d.hi)):
         G[off + j] = (arb(lo), arb(hi))
         G[be.natoms + 2 * j] = G[be.natoms + 2 * j + 1] = (arb(-1), arb(1))
-
-    def enc(q):
-        lo, hi = arb(0), arb(0)
-        for m, c in zip(q.monoms(), q.coeffs()):
-            t = (arb(c), arb(c))
-            for i, e in enumerate(m):
-                for _ in range(e):
-                    if G[i] is None:
-                        return None
-                    t = _imul(t, G[i])
-            lo, hi = (lo + t[0]).lower(), (hi + t[1]).upper()
-        return lo, hi
-
     for k in sorted(be.atom_args):
         op, args = be.atom_args[k]
         if op == "exp" and args[0][1].is_one():
-            a = enc(args[0][0])
+            a = _enc(args[0][0], G)
             if a is not None:
                 G[be.natoms - 1 - k] = (a[0].exp().lower(), a[1].exp().upper())
     for key, (i, A) in be.guards.items():
-        a = enc(A)
-        if a is None or not a[1].is_finite():
-            return 0
-        G[off + be.nin + i] = (arb(0), a[1].sqrt().upper() if a[1] > 0 else arb(0))
-    v = enc(p)
-    if v is None or not (v[0].is_finite() and v[1].is_finite()):
-        return 0
-    return 1 if v[0] > 0 else (-1 if v[1] < 0 else 0)
+        a = _enc(A, G)
+        if a is not None:
+            G[off + be.nin + i] = (arb(0), a[1].sqrt().upper() if a[1] > 0 else arb(0))
+    return G
 
 
-def lifted_sign(expr, d):
-    """Prove ``expr < 0`` on the domain ``d`` by lifted norms: (True, data) or (False, why)."""
+def _side(v):
+    return 0 if v is None else (1 if v[0] > 0 else (-1 if v[1] < 0 else 0))
+
+
+def _bisect(N, D, G, limit):
+    """Number of boxes on each of which ``N/D < 0`` by enclosures (bisecting the generators in
+    ``N`` and ``D``), or None past ``limit`` boxes or with a generator of unknown range."""
+    gens = sorted({i for p in (N, D) for m in p.monoms() for i, e in enumerate(m) if e})
+    if any(G[i] is None for i in gens):
+        return None
+    stack, leaves, seen = [list(G)], 0, 0
+    while stack:
+        box = stack.pop()
+        seen += 1
+        if seen > limit:
+            return None
+        if _side(_enc(N, box)) * _side(_enc(D, box)) == -1:
+            leaves += 1
+            continue
+        j = max(gens, key=lambda i: float(box[i][1] - box[i][0]))
+        lo, hi = box[j]
+        mid = ((lo + hi) / 2).mid()
+        for part in ((lo, mid), (mid, hi)):
+            nb = list(box)
+            nb[j] = part
+            stack.append(nb)
+    return leaves
+
+
+def lifted_sign(expr, d, budget=1.5):
+    """Prove ``expr < 0`` on the domain ``d`` by lifted norms: (True, data) or (False, why).
+
+    ``budget`` (seconds, times 10) bounds the exact walks; past it the route gives up.
+    """
+    import time
+
+    deadline = time.monotonic() + 10.0 * budget
     f = ca.Function("g", [d.x], [ca.SX(expr)], ["x"], ["g"])
     nsqrt = sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) == ca.OP_SQRT)
     if nsqrt == 0:
@@ -265,26 +301,29 @@ def lifted_sign(expr, d):
     nlift = min(nsqrt, MAX_GUARDS)
     try:
         be = LiftBackend(d.nx, natoms, nlift, {})
-        walk(f, [be.inputs()], be)
+        walk(f, [be.inputs()], be, deadline=deadline)
         keys = sorted(be.guards, key=lambda k: be.guards[k][0])
         if not keys:
             return False, "no guarded norm"
         cases = []
         for assign in itertools.product([True, False], repeat=len(keys)):
             be = LiftBackend(d.nx, natoms, nlift, dict(zip(keys, assign)))
-            (N, D) = walk(f, [be.inputs()], be)[0][0]
+            (N, D) = walk(f, [be.inputs()], be, deadline=deadline)[0][0]
             if sorted(be.guards, key=lambda k: be.guards[k][0]) != keys:
                 return False, "the guards differ between cases"
             rels = [rel for _, rel in be.relations]
             for key, on in zip(keys, assign):
                 i, A = be.guards[key]
                 rels.append(be.L[i] ** 2 - A if on else A)
+            if time.monotonic() > deadline:
+                return False, "lifted norms: over the time budget"
             basis = _groebner(be, rels)
             Nr, Dr = _nf(N, basis), _nf(D, basis)
             sn, sd = _sign(Nr, be, d, assign), _sign(Dr, be, d, assign)
-            cases.append({"case": list(assign), "N": Nr.str(), "D": Dr.str(), "signs": [sn, sd]})
-            if sn * sd != -1:
-                return False, f"case {list(assign)}: the reduced residual's sign is not fixed by its monomials (N {len(Nr)} terms, D {len(Dr)} terms)"
+            boxes = 0 if sn * sd == -1 else _bisect(Nr, Dr, _ranges(be, d), MAX_BOXES)
+            cases.append({"case": list(assign), "N": Nr.str(), "D": Dr.str(), "signs": [sn, sd], "boxes": boxes})
+            if boxes is None:
+                return False, f"case {list(assign)}: the reduced residual's sign is fixed neither by its monomials nor by interval bisection (N {len(Nr)} terms, D {len(Dr)} terms)"
     except Unsupported as exc:
         return False, f"lifted norms: {exc}"
     return True, {"guards": len(keys), "cases": cases, "atoms": be.describe_atoms()}
@@ -294,7 +333,7 @@ def try_lifted(claim):
     """(Verdict, "") if the claim is proven by lifted norms, else (None, why)."""
     from .verdict import Verdict
 
-    ok, data = lifted_sign(claim.lhs - claim.rhs, claim.domain)
+    ok, data = lifted_sign(claim.lhs - claim.rhs, claim.domain, claim.budget)
     if not ok:
         return None, data
     c = {"method": "lifted-norms", "data": data}
@@ -304,5 +343,5 @@ def try_lifted(claim):
 
 def verify_lifted(claim, c):
     """Replay a ``lifted-norms`` certificate: recompute every case's reduced form and signs."""
-    ok, data = lifted_sign(claim.lhs - claim.rhs, claim.domain)
+    ok, data = lifted_sign(claim.lhs - claim.rhs, claim.domain, max(claim.budget, 6.0))
     return bool(ok) and data["cases"] == c["data"]["cases"] and data["guards"] == c["data"]["guards"]
