@@ -61,3 +61,15 @@ def test_squared_norm_read_as_the_lifted_variable():
     v = c.evaluate()
     assert v.verdict == "holds" and v.method == "lifted-norms", v.evidence
     assert verify_certificate(c, v.certificate)
+
+
+def test_norm_2_of_a_sum_of_squares_lifted_without_a_guard():
+    # casadi.norm_2: sqrt(v^T v) with no guard; both cases (||v|| > 0, v = 0) are read
+    d = Domain("y, z in [-1, 1]^2, a in [0.5, 2]")
+    y, z, a = d.var("y", 2, -1, 1), d.var("z", 2, -1, 1), d.var("a", 1, 0.5, 2)
+    v = y - 2 * z
+    c = Inequality("lift/norm_2", "a ||v||^2/(||v|| + 1) < a ||v|| + 1/10", a * ca.dot(v, v) / (ca.norm_2(v) + 1), a * ca.norm_2(v) + 0.1, d, strict=True)
+    w = c.evaluate()
+    assert w.verdict == "holds" and w.method == "lifted-norms", w.evidence
+    assert [k["case"] for k in w.certificate["data"]["cases"]] == [[True], [False]]
+    assert verify_certificate(c, w.certificate)

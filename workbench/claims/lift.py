@@ -103,14 +103,18 @@ class LiftBackend(PolyBackend):
         r = super().add(a, b)
         return _Nonneg(r) if isinstance(a, _Nonneg) and isinstance(b, _Nonneg) else r
 
+    def _guard(self, b):
+        """The case (True: ``A > 0``) of the sum of squares ``b = A``, registered on first use."""
+        key = b[0].str()
+        if key not in self.guards:
+            self.guards[key] = (len(self.guards), b[0])
+            if len(self.guards) > len(self.L):
+                raise Unsupported("too many guarded norms")
+        return self.case.get(key, True)
+
     def lt(self, a, b):
         if self._constant(a) == 0 and isinstance(b, _Nonneg) and b[1].is_one() and not b[0].is_constant():
-            key = b[0].str()
-            if key not in self.guards:
-                self.guards[key] = (len(self.guards), b[0])
-                if len(self.guards) > len(self.L):
-                    raise Unsupported("too many guarded norms")
-            return self._bool(self.case.get(key, True))
+            return self._bool(self._guard(b))
         raise Unsupported("a comparison other than 0 < (sum of squares)")
 
     def not_(self, a):
@@ -133,9 +137,10 @@ class LiftBackend(PolyBackend):
                 if n is not None and d is not None:
                     return (self.one * flint.fmpq(n, d), self.one)
             raise Unsupported("sqrt of a constant that is not a rational square")
-        if a[1].is_one() and a[0].str() in self.guards and self.case.get(a[0].str(), True):
-            return (self.L[self.guards[a[0].str()][0]], self.one)
-        raise Unsupported("sqrt of an expression that is not a guarded sum of squares")
+        if a[1].is_one() and (a[0].str() in self.guards or isinstance(a, _Nonneg)):
+            # a guarded norm's sqrt(A), or sqrt of a sum of squares (casadi.norm_2): l, or 0 if A = 0
+            return (self.L[self.guards[a[0].str()][0]], self.one) if self._guard(a) else (self.zero, self.one)
+        raise Unsupported("sqrt of an expression that is neither a guarded norm nor a sum of squares")
 
 
 def _isqrt(n):
@@ -288,11 +293,11 @@ def _bisect(N, D, G, limit):
 def lifted_sign(expr, d, budget=1.5):
     """Prove ``expr < 0`` on the domain ``d`` by lifted norms: (True, data) or (False, why).
 
-    ``budget`` (seconds, times 10) bounds the exact walks; past it the route gives up.
+    ``budget`` (seconds, times 4) bounds the exact walks; past it the route gives up.
     """
     import time
 
-    deadline = time.monotonic() + 10.0 * budget
+    deadline = time.monotonic() + 4.0 * budget
     f = ca.Function("g", [d.x], [ca.SX(expr)], ["x"], ["g"])
     nsqrt = sum(1 for k in range(f.n_instructions()) if f.instruction_id(k) == ca.OP_SQRT)
     if nsqrt == 0:
