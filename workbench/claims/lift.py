@@ -12,14 +12,20 @@ variable ``l_i`` per norm, the smallest in the lexicographic order:
 * the numerator and denominator are reduced to their normal form modulo a Groebner basis
   (SymPy, lex order, the ``x`` above the ``l``) of those relations and the ``sin``/``cos``
   ones: the ``x`` that enter only through ``A_i`` disappear;
+* ``sqrt`` of a sum of squares without a guard (``casadi.norm_2``) is lifted the same way
+  (``l_i``, or 0 in the false case);
 * the sign of each reduced polynomial is read off its monomials: every generator in it is
   nonnegative on the case's region (``l_i``, ``exp`` atoms, variables with ``lo >= 0``), all
   coefficients share one sign, and one monomial has only strictly positive generators
-  (``l_i`` of a true case, ``exp`` atoms, ``lo > 0``), so the polynomial is never 0.
+  (``l_i`` of a true case, ``exp`` atoms, ``lo > 0``), so the polynomial is never 0;
+  otherwise ``N/D < 0`` is shown by interval bisection of the generators left in ``N`` and
+  ``D`` (monomial-wise enclosures with ``arb`` endpoints; ``l_i`` in ``[0, sup sqrt(A_i)]``,
+  ``exp`` atoms in their enclosure, each generator's range taken independently).
 
-The claim holds (strictly, any margin > 0 suffices) when ``N/D < 0`` in every case. The
-certificate lists the guards and, per case, the reduced ``N`` and ``D`` and their signs;
-:func:`verify_lifted` recomputes them from the claim (a changed string fails the replay).
+The claim holds (strictly: ``lhs < rhs`` at every point) when ``N/D < 0`` in every case. The
+certificate lists the guards and, per case, the reduced ``N`` and ``D``, their signs and the
+number of boxes; :func:`verify_lifted` recomputes them from the claim (a changed or missing
+case fails the replay).
 """
 from __future__ import annotations
 
@@ -154,7 +160,7 @@ def _groebner(be, rels):
     """Groebner basis (lex, the backend's generator order) of ``rels`` as backend polynomials."""
     import sympy as sp
 
-    used = sorted({i for p in rels for m in p.monoms() for i, e in enumerate(m) if e}, key=lambda i: i)
+    used = sorted({i for p in rels for m in p.monoms() for i, e in enumerate(m) if e}, )
     if not used:
         return rels
     if sum(len(p) for p in rels) > MAX_RELATION_TERMS:
@@ -331,6 +337,8 @@ def lifted_sign(expr, d, budget=1.5):
                 return False, f"case {list(assign)}: the reduced residual's sign is fixed neither by its monomials nor by interval bisection (N {len(Nr)} terms, D {len(Dr)} terms)"
     except Unsupported as exc:
         return False, f"lifted norms: {exc}"
+    except (ValueError, OverflowError, ZeroDivisionError) as exc:  # e.g. a NaN or inf constant of the graph
+        return False, f"lifted norms: not exact ({exc})"
     return True, {"guards": len(keys), "cases": cases, "atoms": be.describe_atoms()}
 
 
