@@ -73,3 +73,16 @@ def test_norm_2_of_a_sum_of_squares_lifted_without_a_guard():
     assert w.verdict == "holds" and w.method == "lifted-norms", w.evidence
     assert [k["case"] for k in w.certificate["data"]["cases"]] == [[True], [False]]
     assert verify_certificate(c, w.certificate)
+
+
+def test_norm_of_a_configuration_dependent_vector():
+    # ||J(q) y|| with sin/cos of q: the Groebner basis holds s^2 + c^2 - 1 and l^2 - |J y|^2
+    d = Domain("q in [-3, 3], y in [-1, 1]^2, a in [0, 3]")
+    q, y, a = d.var("q", 1, -3, 3), d.var("y", 2, -1, 1), d.var("a", 1, 0, 3)
+    J = ca.vertcat(ca.horzcat(-ca.sin(q), 0), ca.horzcat(ca.cos(q), 1))
+    v = ca.mtimes(J, y)
+    lhs = -(a**2) * ca.dot(v, v) / (a * _norm(v) + 0.05)
+    c = Inequality("lift/jacobian", "-a^2 |J y|^2/(a |J y| + d) < -a |J y| + d", lhs, -a * _norm(v) + 0.05, d, strict=True)
+    w = c.evaluate()
+    assert w.verdict == "holds" and w.method == "lifted-norms", w.evidence
+    assert verify_certificate(c, w.certificate)
