@@ -110,7 +110,8 @@ class Inequality(Claim):
             w, why = try_lifted(self)
             if w is not None:
                 return w
-            v.evidence["lifted_norms"] = why
+            if why != "no square root":
+                v.evidence["lifted_norms"] = why
         if self.via is None and self.prove and self.detect_quadratic and v.verdict != "fails" and not v.proven and self.domain.nx:
             w, why = try_detected(self)
             if w is not None:
