@@ -12,6 +12,9 @@ from .engine import evaluate, maximise
 from .ties import canonical_eigvec, rank
 from .verdict import Verdict
 
+#: Share of the budget of the first interval pass, before exact minors (:meth:`Definiteness._evaluate`).
+FIRST_PASS = 0.2
+
 __all__ = ["Definiteness"]
 
 
@@ -112,6 +115,35 @@ class Definiteness(Claim):
         ev["margin"] = zm.margin_evidence(d, float(mins[i]), d.point(X[:, i]), self.tol, tried, value=value)
         return Verdict("inconclusive", method, ev)
 
+    def _interval(self, d, frozen, budget, notes):
+        """The interval branch-and-bound with ``budget``: a Verdict, or None (its note appended to ``notes``)."""
+        try:
+            leaf = self.interval_leaf_test()
+            leaf([cert.arb_of((a, b)) for a, b in zip(d.lo, d.hi)])
+            status, data = cert.interval_prove(None, d, strict=True, budget=budget, refute=self._refute_at, frozen=frozen, leaf=lambda box: (leaf(box), 0.0), cost_fun=self.sym_fun())
+        except cert.Unsupported as exc:
+            status, data = "open", f"interval arithmetic unsupported ({exc})"
+        if status == "proven":
+            return Verdict("holds", "interval", {"interval": {k: v for k, v in data["data"].items() if k != "tree_zlib_b64"}}, proven=True, certificate=data)
+        if status == "refuted":
+            data["found_by"] = "interval"
+            return Verdict("fails", "interval", {"note": "found by the interval branch-and-bound, confirmed in ball arithmetic"}, data)
+        if notes is not None:
+            notes.append(data)
+        return None
+
+    def _minors(self, notes):
+        """Exact minors, block by block (:mod:`.minors`): a Verdict, or None (its note appended)."""
+        from .minors import prove_minors
+
+        ok, mc = prove_minors(self)
+        if ok:
+            return Verdict("holds", "minors", {"minors": {"blocks": [b["indices"] for b in mc["data"]["blocks"]]},
+                                               "other_routes": "; ".join(str(n) for n in notes)},
+                           proven=True, certificate=mc)
+        notes.append(mc)
+        return None
+
     def _evaluate(self):
         d = self.domain
         self.check_free(self.P)
@@ -138,29 +170,25 @@ class Definiteness(Claim):
             ce["high_precision"] = {"bits": "exact (rationals)", "uPu": info["uPu"]}
             return Verdict("fails", "ldl-exact", ev, ce)
         frozen = cert.split_mask(self.P, d) if d.nx else []
-        if self.prove and d.nx - len(frozen) <= BB_MAX_DIM:
-            try:
-                leaf = self.interval_leaf_test()
-                leaf([cert.arb_of((a, b)) for a, b in zip(d.lo, d.hi)])
-                status, data = cert.interval_prove(None, d, strict=True, budget=self.budget, refute=self._refute_at, frozen=frozen, leaf=lambda box: (leaf(box), 0.0), cost_fun=self.sym_fun())
-            except cert.Unsupported as exc:
-                status, data = "open", f"interval arithmetic unsupported ({exc})"
-            if status == "proven":
-                return Verdict("holds", "interval", {"interval": {k: v for k, v in data["data"].items() if k != "tree_zlib_b64"}}, proven=True, certificate=data)
-            if status == "refuted":
-                data["found_by"] = "interval"
-                return Verdict("fails", "interval", {"note": "found by the interval branch-and-bound, confirmed in ball arithmetic"}, data)
-            notes.append(data)
-        elif d.nx - len(frozen) > BB_MAX_DIM:
+        bb = self.prove and d.nx - len(frozen) <= BB_MAX_DIM
+        if d.nx - len(frozen) > BB_MAX_DIM:
             notes.append(f"interval branch-and-bound not tried ({d.nx - len(frozen)} > {BB_MAX_DIM} variables)")
-        if self.prove and strict and not (d.constraints or d.punctures):  # exact minors, block by block (.minors)
-            from .minors import prove_minors
-
-            ok, mc = prove_minors(self)
-            if ok:
-                return Verdict("holds", "minors", {"minors": {"blocks": [b["indices"] for b in mc["data"]["blocks"]]}, "other_routes": "; ".join(notes)},
-                               proven=True, certificate=mc)
-            notes.append(mc)
+        minors_ok = self.prove and strict and not (d.constraints or d.punctures)
+        # With exact minors to try: a short interval pass (FIRST_PASS of the budget: what the interval
+        # proofs and refutations of the study need), then the minors (cheap where they apply), then the
+        # interval search with its whole budget. The verdict of a claim either route decides is the same.
+        if bb and minors_ok:
+            v = self._interval(d, frozen, self.budget * FIRST_PASS, None)
+            if v is not None:
+                return v
+        if minors_ok:
+            v = self._minors(notes)
+            if v is not None:
+                return v
+        if bb:
+            v = self._interval(d, frozen, self.budget, notes)
+            if v is not None:
+                return v
         P = 0.5 * (self.P + self.P.T)
         f = ca.Function("defin", [d.x], [ca.densify(P), ca.densify(self.P - self.P.T)])
         X = d.samples(self.samples, self.seed)
