@@ -118,6 +118,8 @@ def main(robot_name, out):
     result = {"robot": robot.name, "seconds": seconds, "segments_asked": SEGMENTS, "segments_solved": len(res["T_F"])}
     if res["T_F"]:
         P, V, A = (np.vstack([np.atleast_2d(x) for x in res[k]]) for k in ("P_F", "V_F", "A_F"))
+        if P.shape[1] != robot.nq:  # FIGAROH's model has every URDF joint (the panda's fingers): the active ones
+            P, V, A = P[:, ps["act_idxq"]], V[:, ps["act_idxv"]], A[:, ps["act_idxv"]]
         cols = columns(robot)
         base = base_set(cols)
         W = cols.numeric(P.T, V.T, A.T)[:, base.columns]
