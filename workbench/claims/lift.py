@@ -64,22 +64,8 @@ class LiftBackend(PolyBackend):
     """
 
     def __init__(self, nin, natoms, nlift, case):
-        self.nin, self.natoms, self.max_terms = nin, natoms, 40000
-        names = [f"a{k}" for k in reversed(range(natoms))]
-        for k in range(nin):
-            names += [f"s{k}", f"c{k}"]
-        names += [f"x{k}" for k in range(nin)] + [f"l{k}" for k in range(nlift)]
-        self.names = names
-        self.ctx = flint.fmpq_mpoly_ctx.get(tuple(names), "lex")
-        g = self.ctx.gens()
-        self.A = list(reversed(g[:natoms]))
-        self.S = [g[natoms + 2 * k] for k in range(nin)]
-        self.C = [g[natoms + 2 * k + 1] for k in range(nin)]
-        self.X = list(g[natoms + 2 * nin : natoms + 3 * nin])
-        self.L = list(g[natoms + 3 * nin :])
-        self.used_trig, self.relations, self.atoms = set(), [], {}
-        self.one = self.ctx.from_dict({(0,) * len(names): 1})
-        self.zero = self.one - self.one
+        super().__init__(nin, natoms, 40000, extra=[f"l{k}" for k in range(nlift)])
+        self.L = self.extra
         self.case, self.guards = dict(case), {}  # key -> (index, A)
         self.atom_args = {}
 

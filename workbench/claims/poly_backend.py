@@ -20,21 +20,25 @@ class PolyBackend:
         Room for opaque atoms (an upper bound: the number of non-polynomial instructions).
     max_terms : int
         Give up (:class:`Unsupported`) when a numerator or denominator grows beyond this.
+    extra : sequence of str
+        Names of further generators after the inputs (:attr:`extra`; e.g. the lifted norms of
+        :mod:`.lift`).
     """
 
-    def __init__(self, nin, natoms, max_terms=40000):
+    def __init__(self, nin, natoms, max_terms=40000, extra=()):
         self.nin, self.natoms, self.max_terms = nin, natoms, max_terms
         names = [f"a{k}" for k in reversed(range(natoms))]
         for k in range(nin):
             names += [f"s{k}", f"c{k}"]
-        names += [f"x{k}" for k in range(nin)]
+        names += [f"x{k}" for k in range(nin)] + list(extra)
         self.names = names
         self.ctx = flint.fmpq_mpoly_ctx.get(tuple(names), "lex")
         g = self.ctx.gens()
         self.A = list(reversed(g[:natoms]))
         self.S = [g[natoms + 2 * k] for k in range(nin)]
         self.C = [g[natoms + 2 * k + 1] for k in range(nin)]
-        self.X = list(g[natoms + 2 * nin :])
+        self.X = list(g[natoms + 2 * nin : natoms + 3 * nin])
+        self.extra = list(g[natoms + 3 * nin :])  # generators after the inputs (``extra`` names)
         self.used_trig = set()
         self.relations = []  # (leading generator, relation polynomial) in creation order
         self.atoms = {}  # key -> (index, description)
