@@ -154,15 +154,19 @@ def test_true_natural_claims_are_proven(name):
         assert data["bounds"].get("square_roots", 0) >= 7, msg
 
 
-@pytest.mark.parametrize("name", list(FALSE))
-def test_subtly_false_natural_claims_fail_with_confirmed_counterexamples(name):
-    claim = FALSE[name]()
+def _fails_confirmed(claim):
+    """``claim`` fails, with a counterexample confirmed in at least 200-bit ball arithmetic."""
     v = claim.evaluate()
     msg = f"{claim.id} (seed {claim.seed}): {v.label}"
     assert v.verdict == "fails" and not v.proven, msg
     hp = v.counterexample["high_precision"]
     low = hp.get("relative_residual_lower_bound", hp.get("relative_violation_lower_bound"))
     assert hp["bits"] >= 200 and low is not None and low > claim.tol, f"{msg}: not confirmed in ball arithmetic: {hp}"
+
+
+@pytest.mark.parametrize("name", list(FALSE))
+def test_subtly_false_natural_claims_fail_with_confirmed_counterexamples(name):
+    _fails_confirmed(FALSE[name]())
 
 
 @pytest.mark.parametrize("name", list(TRUE_MINV))
@@ -186,13 +190,7 @@ def test_true_claims_with_the_models_minv_are_proven(name):
 
 @pytest.mark.parametrize("name", list(FALSE_MINV))
 def test_subtly_false_claims_with_the_models_minv_fail(name):
-    claim = FALSE_MINV[name]()
-    v = claim.evaluate()
-    msg = f"{claim.id} (seed {claim.seed}): {v.label}"
-    assert v.verdict == "fails" and not v.proven, msg
-    hp = v.counterexample["high_precision"]
-    low = hp.get("relative_residual_lower_bound", hp.get("relative_violation_lower_bound"))
-    assert hp["bits"] >= 200 and low is not None and low > claim.tol, f"{msg}: not confirmed in ball arithmetic: {hp}"
+    _fails_confirmed(FALSE_MINV[name]())
 
 
 def test_operands_of_minv_outputs_are_read_back_through_their_steps():

@@ -115,9 +115,7 @@ class Inequality(Claim):
         if self.via is None and self.prove and self.detect_quadratic and v.verdict != "fails" and not v.proven and self.domain.nx:
             w, why = try_detected(self)
             if w is not None:
-                if v.evidence.get("not_proven"):
-                    w.evidence["other_routes"] = v.evidence["not_proven"]
-                return w
+                return _with_other_routes(w, v)
             if why:
                 v.evidence["detected_quadratic"] = why
             if not self.strict:  # a quadratic form with variable coefficients (.paramquad)
@@ -125,9 +123,7 @@ class Inequality(Claim):
 
                 w, why = try_parametric(self)
                 if w is not None:
-                    if v.evidence.get("not_proven"):
-                        w.evidence["other_routes"] = v.evidence["not_proven"]
-                    return w
+                    return _with_other_routes(w, v)
                 if why:
                     v.evidence["parametric_quadratic"] = why
         if note:
@@ -306,3 +302,9 @@ def _face_domain(d, j, side):
     fd.constraints = list(d.constraints)
     return fd
 
+
+def _with_other_routes(w, v):
+    """The verdict ``w`` of a later route, with what stopped the earlier routes of ``v`` as its ``other_routes``."""
+    if v.evidence.get("not_proven"):
+        w.evidence["other_routes"] = v.evidence["not_proven"]
+    return w
